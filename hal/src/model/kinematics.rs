@@ -1,6 +1,6 @@
 //! Forward kinematics and the geometric Jacobian.
 
-use super::{JointKind, JointModel, Model};
+use super::{JointKind, JointModel, Model, mat3};
 use nalgebra::{IsometryMatrix3, Matrix3, Rotation3, SMatrix, SVector, Translation3, Vector3};
 
 /// Pose of a body relative to its parent for joint value `q`: rotation parent <- body and
@@ -10,13 +10,20 @@ pub(crate) fn joint_transform(j: &JointModel, q: f64) -> (Matrix3<f64>, Vector3<
     match j.kind {
         JointKind::Revolute => {
             let (s, c) = q.sin_cos();
-            let r = &j.rot;
             // rot * Rz(q): only the first two columns mix.
-            let c0 = r.column(0);
-            let c1 = r.column(1);
-            let n0 = c0 * c + c1 * s;
-            let n1 = c1 * c - c0 * s;
-            (Matrix3::from_columns(&[n0, n1, r.column(2).into()]), j.pos)
+            let r = &j.rot;
+            let m = Matrix3::new(
+                c * r.m11 + s * r.m12,
+                c * r.m12 - s * r.m11,
+                r.m13,
+                c * r.m21 + s * r.m22,
+                c * r.m22 - s * r.m21,
+                r.m23,
+                c * r.m31 + s * r.m32,
+                c * r.m32 - s * r.m31,
+                r.m33,
+            );
+            (m, j.pos)
         }
         JointKind::Prismatic => (j.rot, j.pos + j.rot.column(2) * q),
     }
@@ -58,8 +65,8 @@ impl<const N: usize> Model<N> {
         let mut p_prev = Vector3::zeros();
         for i in 0..N {
             let (r, p) = joint_transform(&self.joints[i], q[i]);
-            p_prev += r_prev * p;
-            r_prev *= r;
+            p_prev += mat3::mul_v(&r_prev, &p);
+            r_prev = mat3::mul(&r_prev, &r);
             rot[i] = r_prev;
             pos[i] = p_prev;
         }

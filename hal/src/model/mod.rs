@@ -25,6 +25,7 @@
 mod dynamics;
 mod inertia;
 mod kinematics;
+mod mat3;
 mod urdf;
 
 pub use dynamics::DynamicsError;

@@ -180,20 +180,37 @@ impl QuantityReport {
 
     /// Records one comparison: `abs` error and the reference magnitude it is relative to.
     fn record(&mut self, id: &str, abs: f64, scale: f64) {
-        // NaN must fail, so compare with `!(x <= y)`.
         let rel = abs / scale.max(f64::MIN_POSITIVE);
         let judged = if self.relative { rel } else { abs };
-        let worst_so_far = if self.relative { self.max_rel } else { self.max_abs };
-        if self.compared == 0 || !(judged <= worst_so_far) {
+        let worst_so_far = if self.relative {
+            self.max_rel
+        } else {
+            self.max_abs
+        };
+        // A NaN (a failed evaluation) is the worst error there is and must fail the check.
+        let worse = judged > worst_so_far || (judged.is_nan() && !worst_so_far.is_nan());
+        if self.compared == 0 || worse {
             self.worst = id.to_string();
         }
-        self.max_abs = if abs.is_nan() { f64::NAN } else { self.max_abs.max(abs) };
-        self.max_rel = if rel.is_nan() { f64::NAN } else { self.max_rel.max(rel) };
+        self.max_abs = if abs.is_nan() {
+            f64::NAN
+        } else {
+            self.max_abs.max(abs)
+        };
+        self.max_rel = if rel.is_nan() {
+            f64::NAN
+        } else {
+            self.max_rel.max(rel)
+        };
         self.compared += 1;
     }
 
     pub fn passed(&self) -> bool {
-        let judged = if self.relative { self.max_rel } else { self.max_abs };
+        let judged = if self.relative {
+            self.max_rel
+        } else {
+            self.max_abs
+        };
         self.compared > 0 && judged <= self.tolerance
     }
 }
@@ -254,9 +271,13 @@ fn max_abs_diff<const R: usize, const C: usize>(
     b: &SMatrix<f64, R, C>,
 ) -> f64 {
     // A NaN anywhere must show, so fold with a NaN-propagating max.
-    (a - b)
-        .iter()
-        .fold(0.0_f64, |m, v| if v.is_nan() || m.is_nan() { f64::NAN } else { m.max(v.abs()) })
+    (a - b).iter().fold(0.0_f64, |m, v| {
+        if v.is_nan() || m.is_nan() {
+            f64::NAN
+        } else {
+            m.max(v.abs())
+        }
+    })
 }
 
 fn inf_norm<const R: usize, const C: usize>(a: &SMatrix<f64, R, C>) -> f64 {
@@ -297,7 +318,11 @@ pub fn check(model: &PandaModel, reference: &Reference) -> Report {
         let kin = model.forward_kinematics(&q);
 
         let p_ref = Vector3::from(c.flange.position);
-        flange_pos.record(id, max_abs_diff(&kin.flange.translation.vector, &p_ref), 1.0);
+        flange_pos.record(
+            id,
+            max_abs_diff(&kin.flange.translation.vector, &p_ref),
+            1.0,
+        );
         let r_ref: Matrix3<f64> = rows(&c.flange.rotation);
         flange_rot.record(id, max_abs_diff(kin.flange.rotation.matrix(), &r_ref), 1.0);
         let uq = UnitQuaternion::from_rotation_matrix(&kin.flange.rotation);
@@ -324,7 +349,11 @@ pub fn check(model: &PandaModel, reference: &Reference) -> Report {
         }
 
         let j_ref = rows(&c.jacobian);
-        jac.record(id, max_abs_diff(&model.flange_jacobian(&kin), &j_ref), inf_norm(&j_ref));
+        jac.record(
+            id,
+            max_abs_diff(&model.flange_jacobian(&kin), &j_ref),
+            inf_norm(&j_ref),
+        );
         let m_ref = rows(&c.mass_matrix);
         mass.record(id, max_abs_diff(&model.crba(&q), &m_ref), inf_norm(&m_ref));
 
@@ -334,7 +363,11 @@ pub fn check(model: &PandaModel, reference: &Reference) -> Report {
         };
         torque(&mut grav, model.gravity_torque(&q), &c.gravity);
         torque(&mut cor, model.coriolis_torque(&q, &dq), &c.coriolis);
-        torque(&mut nle, model.nonlinear_effects(&q, &dq), &c.nonlinear_effects);
+        torque(
+            &mut nle,
+            model.nonlinear_effects(&q, &dq),
+            &c.nonlinear_effects,
+        );
         torque(&mut rnea, model.rnea(&q, &dq, &ddq), &c.tau_rnea);
 
         let fd_ref = vector(&c.fd_ddq);

@@ -33,12 +33,15 @@ fn run(args: &Args) -> Result<bool, LoadError> {
     let file = args.file.display().to_string();
     let reference = model_check::load_reference(&file)?;
     let urdf_path = args.urdf.clone().unwrap_or_else(default_urdf);
-    let urdf = std::fs::read(&urdf_path)
-        .map_err(|e| LoadError::Io(urdf_path.display().to_string(), e))?;
+    let urdf =
+        std::fs::read(&urdf_path).map_err(|e| LoadError::Io(urdf_path.display().to_string(), e))?;
     let sha = model_check::sha256_hex(&urdf);
     match &reference.model.urdf_sha256 {
         Some(expected) if *expected == sha => {
-            println!("model: {} (sha256 matches the reference)", urdf_path.display())
+            println!(
+                "model: {} (sha256 matches the reference)",
+                urdf_path.display()
+            )
         }
         Some(expected) => println!(
             "model: {} WARNING: sha256 {sha} differs from the reference's {expected}",

@@ -237,7 +237,7 @@ impl<const N: usize> Model<N> {
         for i in (0..N).rev() {
             if i + 1 < N {
                 mass[i] += mass[i + 1];
-                h[i] = h[i] + h[i + 1];
+                h[i] += h[i + 1];
                 inertia[i] = inertia[i].add(&inertia[i + 1]);
             }
             // Spatial force of the composite body for a unit motion of joint i:
@@ -361,7 +361,8 @@ impl<const N: usize> Model<N> {
             let b = ia_b[i] - mat3::outer(&uw, &(uv * di));
             let c = ia_c[i] - mat3::outer(&uv, &(uv * di));
             let pn = pa_n[i] + mat3::mul_v(&a, &c_w[i]) + mat3::mul_v(&b, &c_v[i]) + uw * (ui * di);
-            let pf = pa_f[i] + mat3::tr_mul_v(&b, &c_w[i]) + mat3::mul_v(&c, &c_v[i]) + uv * (ui * di);
+            let pf =
+                pa_f[i] + mat3::tr_mul_v(&b, &c_w[i]) + mat3::mul_v(&c, &c_v[i]) + uv * (ui * di);
             // To the parent frame: Xᵀ Ia X with X = [E 0; -E rx, E], E = Rᵀ, which is
             // A' - B' rx + rx B'ᵀ - rx C' rx, B' + rx C', C' for the rotated blocks ' = R . Rᵀ.
             let r = &rot[i];

@@ -170,10 +170,16 @@ mod tests {
         assert_eq!(b.validate(), Err(InertiaProblem::NonFinite));
         let mut b = rod();
         b.inertia[(2, 2)] = -0.1;
-        assert!(matches!(b.validate(), Err(InertiaProblem::NotPositiveDefinite(_))));
+        assert!(matches!(
+            b.validate(),
+            Err(InertiaProblem::NotPositiveDefinite(_))
+        ));
         let mut b = rod();
         b.inertia = Matrix3::from_diagonal(&Vector3::new(0.01, 0.01, 0.05));
-        assert!(matches!(b.validate(), Err(InertiaProblem::TriangleInequality(_))));
+        assert!(matches!(
+            b.validate(),
+            Err(InertiaProblem::TriangleInequality(_))
+        ));
         assert!(rod().validate().is_ok());
     }
 }

@@ -110,7 +110,9 @@ pub enum ModelError {
          osif supports one chain of revolute/prismatic joints (fixed side branches are merged)"
     )]
     NotSerialChain { link: String, branches: Vec<String> },
-    #[error("joint '{joint}' has unsupported type '{kind}' (only revolute, continuous, prismatic and fixed)")]
+    #[error(
+        "joint '{joint}' has unsupported type '{kind}' (only revolute, continuous, prismatic and fixed)"
+    )]
     UnsupportedJoint { joint: String, kind: String },
     #[error("joint '{joint}': {field} is not finite")]
     NonFiniteJoint { joint: String, field: &'static str },
@@ -227,7 +229,10 @@ pub struct Model<const N: usize> {
 
 impl<const N: usize> Model<N> {
     /// Loads and validates a URDF file.
-    pub fn from_urdf_file(path: impl AsRef<Path>, config: &ModelConfig) -> Result<Self, ModelError> {
+    pub fn from_urdf_file(
+        path: impl AsRef<Path>,
+        config: &ModelConfig,
+    ) -> Result<Self, ModelError> {
         let path = path.as_ref();
         let text = std::fs::read_to_string(path).map_err(|e| ModelError::Io {
             path: path.display().to_string(),

@@ -23,7 +23,11 @@ fn pose_to_iso(pose: &urdf_rs::Pose) -> IsometryMatrix3<f64> {
 }
 
 fn pose_is_finite(pose: &urdf_rs::Pose) -> bool {
-    pose.xyz.0.iter().chain(pose.rpy.0.iter()).all(|v| v.is_finite())
+    pose.xyz
+        .0
+        .iter()
+        .chain(pose.rpy.0.iter())
+        .all(|v| v.is_finite())
 }
 
 /// A rotation `A` with `A e_z = axis` (axis unit length). Identity for +z, a half turn about x
@@ -123,7 +127,10 @@ impl<'a> Tree<'a> {
 
     fn child_index(&self, joint: &urdf_rs::Joint) -> usize {
         // Every joint's child was resolved in `new`.
-        self.index.get(joint.child.link.as_str()).copied().unwrap_or(0)
+        self.index
+            .get(joint.child.link.as_str())
+            .copied()
+            .unwrap_or(0)
     }
 
     /// Whether the subtree below `link` (a DAG walk is safe: every link has one parent, and
@@ -145,9 +152,9 @@ impl<'a> Tree<'a> {
         }
         let mut moving = vec![false; n];
         for &l in order.iter().rev() {
-            moving[l] = self.children[l].iter().any(|j| {
-                j.joint_type != urdf_rs::JointType::Fixed || moving[self.child_index(j)]
-            });
+            moving[l] = self.children[l]
+                .iter()
+                .any(|j| j.joint_type != urdf_rs::JointType::Fixed || moving[self.child_index(j)]);
         }
         moving
     }
@@ -170,7 +177,8 @@ pub(super) fn build<const N: usize>(
     text: &str,
     config: &ModelConfig,
 ) -> Result<Model<N>, ModelError> {
-    let robot = urdf_rs::read_from_string(text).map_err(|e| ModelError::Malformed(e.to_string()))?;
+    let robot =
+        urdf_rs::read_from_string(text).map_err(|e| ModelError::Malformed(e.to_string()))?;
     let tree = Tree::new(&robot)?;
 
     let base = match &config.base_link {
@@ -197,7 +205,9 @@ pub(super) fn build<const N: usize>(
     if !(off.translation.vector.iter().all(|v| v.is_finite())
         && off.rotation.matrix().iter().all(|v| v.is_finite()))
     {
-        return Err(ModelError::NonFiniteConfig { field: "tcp_offset" });
+        return Err(ModelError::NonFiniteConfig {
+            field: "tcp_offset",
+        });
     }
 
     let moving = tree.moving_below(base);
@@ -302,23 +312,23 @@ pub(super) fn build<const N: usize>(
     }
 
     let last = N - 1;
-    let frame_on_last = |role: &'static str, name: &str| -> Result<IsometryMatrix3<f64>, ModelError> {
-        tree.find(role, name)?;
-        let f = frames
-            .iter()
-            .find(|f| f.name == name)
-            .ok_or_else(|| ModelError::NotOnLastBody {
-                role,
-                name: name.to_string(),
+    let frame_on_last =
+        |role: &'static str, name: &str| -> Result<IsometryMatrix3<f64>, ModelError> {
+            tree.find(role, name)?;
+            let f = frames.iter().find(|f| f.name == name).ok_or_else(|| {
+                ModelError::NotOnLastBody {
+                    role,
+                    name: name.to_string(),
+                }
             })?;
-        if f.body != Some(last) {
-            return Err(ModelError::NotOnLastBody {
-                role,
-                name: name.to_string(),
-            });
-        }
-        Ok(f.placement)
-    };
+            if f.body != Some(last) {
+                return Err(ModelError::NotOnLastBody {
+                    role,
+                    name: name.to_string(),
+                });
+            }
+            Ok(f.placement)
+        };
     let flange_name = match &config.flange_link {
         Some(name) => name.clone(),
         None => default_flange(&tree, &link_names[last]),

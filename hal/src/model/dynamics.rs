@@ -14,6 +14,9 @@ pub enum DynamicsError {
     /// without mass). The caller holds its last good value.
     #[error("mass matrix is not positive definite")]
     SingularMassMatrix,
+    /// The inputs or the result were not finite (a NaN or infinite q, dq or tau).
+    #[error("non-finite input or result")]
+    NonFinite,
 }
 
 const EZ: Vector3<f64> = Vector3::new(0.0, 0.0, 1.0);
@@ -82,6 +85,23 @@ impl Sym3 {
             self.xy * v.x + self.yy * v.y + self.yz * v.z,
             self.xz * v.x + self.yz * v.y + self.zz * v.z,
         )
+    }
+}
+
+fn all_finite<const N: usize>(
+    q: &SVector<f64, N>,
+    dq: &SVector<f64, N>,
+    tau: &SVector<f64, N>,
+) -> Result<(), DynamicsError> {
+    let finite = q
+        .iter()
+        .chain(dq.iter())
+        .chain(tau.iter())
+        .all(|v| v.is_finite());
+    if finite {
+        Ok(())
+    } else {
+        Err(DynamicsError::NonFinite)
     }
 }
 
@@ -262,6 +282,7 @@ impl<const N: usize> Model<N> {
         dq: &SVector<f64, N>,
         tau: &SVector<f64, N>,
     ) -> Result<SVector<f64, N>, DynamicsError> {
+        all_finite(q, dq, tau)?;
         // One set of joint transforms (the sines and cosines) serves both.
         let (rot, pos) = transforms(self, q);
         let m = self.crba_with(&rot, &pos);
@@ -271,7 +292,7 @@ impl<const N: usize> Model<N> {
         if ddq.iter().all(|v| v.is_finite()) {
             Ok(ddq)
         } else {
-            Err(DynamicsError::SingularMassMatrix)
+            Err(DynamicsError::NonFinite)
         }
     }
 
@@ -285,6 +306,7 @@ impl<const N: usize> Model<N> {
         dq: &SVector<f64, N>,
         tau: &SVector<f64, N>,
     ) -> Result<SVector<f64, N>, DynamicsError> {
+        all_finite(q, dq, tau)?;
         let (rot, pos) = transforms(self, q);
         let mut ia_a = [Matrix3::zeros(); N];
         let mut ia_b = [Matrix3::zeros(); N];
@@ -404,7 +426,7 @@ impl<const N: usize> Model<N> {
         if ddq.iter().all(|v| v.is_finite()) {
             Ok(ddq)
         } else {
-            Err(DynamicsError::SingularMassMatrix)
+            Err(DynamicsError::NonFinite)
         }
     }
 }

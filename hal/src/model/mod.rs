@@ -101,6 +101,8 @@ pub enum ModelError {
         first: String,
         second: String,
     },
+    #[error("the joints form a cycle through link '{0}': a URDF must be a tree")]
+    Cycle(String),
     #[error("the URDF has no single root link (roots: {0:?})")]
     NoSingleRoot(Vec<String>),
     #[error("the {role} link '{name}' is not in the URDF")]
@@ -146,6 +148,11 @@ pub enum ModelError {
     Payload(InertiaProblem),
     #[error("{field} is not finite")]
     NonFiniteConfig { field: &'static str },
+}
+
+pub(crate) fn is_finite_pose(pose: &IsometryMatrix3<f64>) -> bool {
+    pose.translation.vector.iter().all(|v| v.is_finite())
+        && pose.rotation.matrix().iter().all(|v| v.is_finite())
 }
 
 /// Joint limits from the URDF (continuous joints have infinite position limits).
@@ -324,9 +331,19 @@ impl<const N: usize> Model<N> {
         self.flange.inverse() * self.tcp
     }
 
-    /// Sets the TCP pose in the flange frame. RT-safe.
-    pub fn set_tcp_in_flange(&mut self, flange_t_tcp: IsometryMatrix3<f64>) {
+    /// Sets the TCP pose in the flange frame. A non-finite pose is refused and nothing
+    /// changes. RT-safe.
+    pub fn set_tcp_in_flange(
+        &mut self,
+        flange_t_tcp: IsometryMatrix3<f64>,
+    ) -> Result<(), ModelError> {
+        if !is_finite_pose(&flange_t_tcp) {
+            return Err(ModelError::NonFiniteConfig {
+                field: "tcp_offset",
+            });
+        }
         self.tcp = self.flange * flange_t_tcp;
+        Ok(())
     }
 
     /// Names of all frames the model knows (every URDF link from the base on).

@@ -85,6 +85,7 @@ impl<'a> Tree<'a> {
         let n = robot.links.len();
         let mut children = vec![Vec::new(); n];
         let mut parent: Vec<Option<&urdf_rs::Joint>> = vec![None; n];
+        let mut parent_link: Vec<Option<usize>> = vec![None; n];
         for joint in &robot.joints {
             let find = |name: &str| {
                 index
@@ -105,7 +106,34 @@ impl<'a> Tree<'a> {
                 });
             }
             parent[c] = Some(joint);
+            parent_link[c] = Some(p);
             children[p].push(joint);
+        }
+        // With one parent per link, the walk up from a link either ends at a root or enters a
+        // cycle. A cycle has no root, so unchecked it would be silently ignored (off the chain)
+        // or walked forever by `build` (from a `base_link` inside it). Linear time: a walk stops
+        // at the first link an earlier walk already cleared.
+        let mut state = vec![0u8; n]; // 0 unseen, 1 on the current walk, 2 reaches a root
+        for start in 0..n {
+            let mut link = start;
+            while state[link] == 0 {
+                state[link] = 1;
+                match parent_link[link] {
+                    Some(p) => link = p,
+                    None => break,
+                }
+            }
+            if state[link] == 1 && parent_link[link].is_some() {
+                return Err(ModelError::Cycle(robot.links[link].name.clone()));
+            }
+            let mut l = start;
+            while state[l] == 1 {
+                state[l] = 2;
+                match parent_link[l] {
+                    Some(p) => l = p,
+                    None => break,
+                }
+            }
         }
         Ok(Self {
             links: robot.links.iter().collect(),
@@ -177,6 +205,7 @@ pub(super) fn build<const N: usize>(
     text: &str,
     config: &ModelConfig,
 ) -> Result<Model<N>, ModelError> {
+    const { assert!(N > 0, "a model needs at least one moving joint") };
     let robot =
         urdf_rs::read_from_string(text).map_err(|e| ModelError::Malformed(e.to_string()))?;
     let tree = Tree::new(&robot)?;
@@ -201,10 +230,7 @@ pub(super) fn build<const N: usize>(
     if !config.gravity.iter().all(|g| g.is_finite()) {
         return Err(ModelError::NonFiniteConfig { field: "gravity" });
     }
-    let off = &config.tcp_offset;
-    if !(off.translation.vector.iter().all(|v| v.is_finite())
-        && off.rotation.matrix().iter().all(|v| v.is_finite()))
-    {
+    if !super::is_finite_pose(&config.tcp_offset) {
         return Err(ModelError::NonFiniteConfig {
             field: "tcp_offset",
         });
@@ -280,7 +306,7 @@ pub(super) fn build<const N: usize>(
                         pos: placement.translation.vector,
                         align,
                     });
-                    limits.push(joint_limits(joint, kind)?);
+                    limits.push(joint_limits(joint)?);
                     joint_names.push(joint.name.clone());
                     link_names.push(joint.child.link.clone());
                     bodies.push(RigidInertia::ZERO);
@@ -386,10 +412,7 @@ fn default_flange(tree: &Tree<'_>, last_link: &str) -> String {
     }
 }
 
-fn joint_limits(
-    joint: &urdf_rs::Joint,
-    kind: JointKind,
-) -> Result<(f64, f64, f64, f64), ModelError> {
+fn joint_limits(joint: &urdf_rs::Joint) -> Result<(f64, f64, f64, f64), ModelError> {
     let l = &joint.limit;
     let bad = |reason: String| ModelError::BadLimits {
         joint: joint.name.clone(),
@@ -400,15 +423,19 @@ fn joint_limits(
     } else {
         (l.lower, l.upper)
     };
-    if lower.is_nan() || upper.is_nan() || lower > upper {
-        return Err(bad(format!("lower {lower} > upper {upper}")));
+    if lower.is_nan() || upper.is_nan() || lower >= upper {
+        return Err(bad(format!(
+            "position range [{lower}, {upper}] is empty (a missing <limit> element?)"
+        )));
     }
-    let _ = kind;
-    // A zero or missing velocity/effort limit means "not given": treat as unlimited.
+    if l.velocity.is_nan() || l.effort.is_nan() || l.velocity < 0.0 || l.effort < 0.0 {
+        return Err(bad(format!(
+            "velocity {} and effort {} must be >= 0",
+            l.velocity, l.effort
+        )));
+    }
+    // A zero velocity/effort limit means "not given" in URDF practice: treat as unlimited.
     let positive_or_inf = |v: f64| if v > 0.0 { v } else { f64::INFINITY };
-    if l.velocity.is_nan() || l.effort.is_nan() {
-        return Err(bad("velocity or effort is NaN".into()));
-    }
     Ok((
         lower,
         upper,

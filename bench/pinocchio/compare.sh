@@ -36,10 +36,10 @@ for round in 1 2; do
 done
 printf '%-18s %12s %12s %12s %12s\n' algorithm "osif p50 ns" "osif p99" "pin p50 ns" "pin p99"
 for name in fk fk+jacobian rnea gravity crba aba forward_dynamics; do
-  o=$(grep -h "^$name " "$out"/osif.* | sort -k2 -n | head -1 | cut -d' ' -f2-)
-  p=$(grep -h "^$name " "$out"/pin.* | sort -k2 -n | head -1 | cut -d' ' -f2-)
+  o=$(grep -h "^$name " "$out"/osif.* | sort -k2 -n | head -1 | cut -d' ' -f2- || true)
+  p=$(grep -h "^$name " "$out"/pin.* | sort -k2 -n | head -1 | cut -d' ' -f2- || true)
   # shellcheck disable=SC2086
-  printf '%-18s %12s %12s %12s %12s\n' "$name" ${o:-- -} ${p:-- -}
+  printf '%-18s %12s %12s %12s %12s\n' "$name" ${o:-"-" "-"} ${p:-"-" "-"}
 done
 echo "(best of two alternating rounds; each figure is the median or p99 of $batches batch means of $calls calls)"
 rm -rf "$out"

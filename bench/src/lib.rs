@@ -1,1 +1,2 @@
+pub mod math_check;
 pub mod model_check;

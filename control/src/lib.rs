@@ -1,0 +1,21 @@
+//! # osif-control: the OSIF controller as pure maths
+//!
+//! No IO, threads, clocks or logging. Per-cycle functions are RT-safe: no allocation, no panic,
+//! bounded work. Equation numbers are those of Roveda et al., "Sensorless Optimal Switching
+//! Impact/Force Controller" (IEEE Access); "corrected" marks where the paper's printed form is
+//! wrong and the form used here is the one checked against SciPy and FuzzyLite.
+//!
+//! Modules, in Figure 2's order:
+//! * Low level (Sec. III-IV): [`ekf`], [`observer`] (momentum-observer baseline), [`wrench`],
+//!   [`impedance`], [`joint`].
+//! * High level (Sec. V-VIII): [`fuzzy`], [`impact`], [`force`], [`adapt`].
+
+pub mod adapt;
+pub mod ekf;
+pub mod force;
+pub mod fuzzy;
+pub mod impact;
+pub mod impedance;
+pub mod joint;
+pub mod observer;
+pub mod wrench;

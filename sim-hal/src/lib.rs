@@ -1,0 +1,1 @@
+//! # osif-sim: the simulated Franka Panda (being written)

@@ -1,1 +1,282 @@
-//! (being written)
+//! Optimal impact control (Sec. VI, App. A): the impact model (eqs. 29-30), the LQR design of
+//! eqs. (33)-(38) in the corrected closed form of App. A, and the set-point laws.
+//!
+//! State `η = [ẋ, ∫f̂]` with `∫f̂ = ∫(-c ẋ) dt`, `c = (1+λ) M / Δt_imp` (the modelled impact
+//! force, eq. 29); reference `η_ref = [v_ref, ∫f_ref]`.
+//!
+//! * `A = [[-D/M, 1/M], [-c, 0]]`, `b = [D/M, 0]`, `Q = diag(q_v, q_∫f)`, R = 1 (eqs. 33-36).
+//! * CARE (38) solved in closed form (App. A corrected, `d = D/M`):
+//!   `S12 = -2 q_∫f / (2/M + sqrt((2/M)² + 4 d² q_∫f))` (eqs. 56-57 corrected: the printed
+//!   discriminant `(2/M)² - 4 d² - q_∫f` is negative; this is the minus root of (56) in a
+//!   cancellation-free form), `S11 = w / (d (1 + sqrt(1 + w)))` with `w = q_v - 2 c S12` (the
+//!   plus root of eq. 58 with eq. 59), `S22 = (S11/M - S12 d - S11 S12 d²) / c` (eq. 60).
+//! * `K = bᵀ S`; eq. (32) with `G1 = K1`, `G2 = -K2`.
+//! * Laws: `u_pi = K (η_ref - η)` (default, spec §4), `u_lqt = -bᵀ(S η - η_d)` with
+//!   `η_d = M_ff η_ref`, `M_ff = -((A - b bᵀ S)ᵀ)⁻¹ Q` (eqs. 54-55 corrected: (55) prints η_d on
+//!   both sides, (54) prints η_ref for η_d); `u_eq54_as_printed = -bᵀ(S η - η_ref)`.
+//!
+//! Gains depend only on the damping used (D_min, spec §4 rule 5) and are computed once in
+//! [`ImpactLqr::new`]; the laws are RT-safe.
+
+use nalgebra::{Matrix2, RowVector2, Vector2};
+use serde::Deserialize;
+use std::fmt;
+
+/// Parameters of the impact design (spec §7 defaults).
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ImpactParams {
+    /// Impedance mass M_t, kg.
+    pub m: f64,
+    /// Impedance damping D_t used by the design (D_min), N s/m.
+    pub d: f64,
+    /// Coefficient of restitution λ ∈ [0, 1].
+    pub lambda: f64,
+    /// Impact duration Δt_imp, s.
+    pub dt_imp: f64,
+    /// Velocity weight q_v.
+    pub q_v: f64,
+    /// Impact-force-integral weight q_∫f.
+    pub q_intf: f64,
+}
+
+impl Default for ImpactParams {
+    fn default() -> Self {
+        Self {
+            m: 10.0,
+            d: 200.0,
+            lambda: 0.2,
+            dt_imp: 0.005,
+            q_v: 10.0,
+            q_intf: 0.01,
+        }
+    }
+}
+
+/// Why an impact design was refused.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ImpactError {
+    /// A parameter is NaN or infinite.
+    NonFinite(&'static str),
+    /// A parameter that must be > 0 (M, D, Δt_imp) is not.
+    NonPositive(&'static str),
+    /// A weight is negative or λ is outside [0, 1].
+    OutOfRange(&'static str),
+    /// The closed-form solution is not finite or does not stabilise the loop.
+    NotStabilizing,
+}
+
+impl fmt::Display for ImpactError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::NonFinite(p) => write!(f, "NonFinite: parameter `{p}` is not finite"),
+            Self::NonPositive(p) => write!(f, "NonPositive: parameter `{p}` must be > 0"),
+            Self::OutOfRange(p) => write!(f, "OutOfRange: parameter `{p}` is out of range"),
+            Self::NotStabilizing => write!(
+                f,
+                "NotStabilizing: the Riccati solution is not finite or not stabilising"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for ImpactError {}
+
+/// Eq. (30): the impact velocity that keeps the impact force (29) at `f_ref_imp`:
+/// `v_ref = -Δt_imp f_ref_imp / ((1+λ) M)`. RT-safe.
+pub fn v_ref(dt_imp: f64, lambda: f64, m: f64, f_ref_imp: f64) -> f64 {
+    -dt_imp * f_ref_imp / ((1.0 + lambda) * m)
+}
+
+/// Eq. (29): the modelled impact force of a velocity, `-(1+λ) M ẋ / Δt_imp`. RT-safe.
+pub fn impact_force(dt_imp: f64, lambda: f64, m: f64, xdot: f64) -> f64 {
+    -(1.0 + lambda) * m * xdot / dt_imp
+}
+
+/// The intermediate values of App. A (for the golden comparison).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ImpactAnalytic {
+    /// `(2/M)² + 4 d² q_∫f` (eq. 57 corrected).
+    pub delta_12_corrected: f64,
+    /// `(2/M)² - 4 d² - q_∫f` (eq. 57 as printed: negative, no real S12).
+    pub delta_12_as_printed: f64,
+    /// Eq. (59): `4 d² (1 - (2 S12 c - q_v))`.
+    pub delta_11: f64,
+    /// Eq. (56) corrected, minus root: `(2/M - sqrt(Δ12)) / (2 d²)`.
+    pub s12_eq56_minus_root: f64,
+    /// Eq. (58), plus root: `(-2 d + sqrt(Δ11)) / (2 d²)`.
+    pub s11_eq58_plus_root: f64,
+}
+
+/// The impact LQR, designed once.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ImpactLqr {
+    pub params: ImpactParams,
+    /// `c = (1+λ) M / Δt_imp`.
+    pub c: f64,
+    pub a: Matrix2<f64>,
+    pub b: Vector2<f64>,
+    pub q: Matrix2<f64>,
+    /// Stabilising CARE solution (App. A corrected).
+    pub s: Matrix2<f64>,
+    /// `K = bᵀ S`.
+    pub k: RowVector2<f64>,
+    /// `A - b K`.
+    pub a_cl: Matrix2<f64>,
+    /// `η_d = M_ff η_ref` (eq. 55 corrected).
+    pub m_ff: Matrix2<f64>,
+    /// `bᵀ M_ff`.
+    pub c_ff: RowVector2<f64>,
+}
+
+impl ImpactLqr {
+    /// Designs the controller (setup; spec §4 rule 5: once, for D_min).
+    pub fn new(p: &ImpactParams) -> Result<Self, ImpactError> {
+        for (name, v) in [
+            ("m", p.m),
+            ("d", p.d),
+            ("lambda", p.lambda),
+            ("dt_imp", p.dt_imp),
+            ("q_v", p.q_v),
+            ("q_intf", p.q_intf),
+        ] {
+            if !v.is_finite() {
+                return Err(ImpactError::NonFinite(name));
+            }
+        }
+        for (name, v) in [("m", p.m), ("d", p.d), ("dt_imp", p.dt_imp)] {
+            if v <= 0.0 {
+                return Err(ImpactError::NonPositive(name));
+            }
+        }
+        if !(0.0..=1.0).contains(&p.lambda) {
+            return Err(ImpactError::OutOfRange("lambda"));
+        }
+        if p.q_v < 0.0 {
+            return Err(ImpactError::OutOfRange("q_v"));
+        }
+        if p.q_intf < 0.0 {
+            return Err(ImpactError::OutOfRange("q_intf"));
+        }
+        let m = p.m;
+        let c = (1.0 + p.lambda) * m / p.dt_imp;
+        let d = p.d / m;
+        // Eqs. (33)-(36).
+        let a = Matrix2::new(-d, 1.0 / m, -c, 0.0);
+        let b = Vector2::new(d, 0.0);
+        let q = Matrix2::new(p.q_v, 0.0, 0.0, p.q_intf);
+        // App. A corrected closed form.
+        let two_m = 2.0 / m;
+        let s12 = -2.0 * p.q_intf / (two_m + (two_m * two_m + 4.0 * d * d * p.q_intf).sqrt());
+        let w = p.q_v - 2.0 * c * s12;
+        let s11 = w / (d * (1.0 + (1.0 + w).sqrt()));
+        let s22 = (s11 / m - s12 * d - s11 * s12 * d * d) / c;
+        let s = Matrix2::new(s11, s12, s12, s22);
+        let k = b.transpose() * s;
+        let a_cl = a - b * k;
+        // 2x2 Routh-Hurwitz: trace < 0 and det > 0.
+        let stable = a_cl.trace() < 0.0 && a_cl.determinant() > 0.0;
+        if !(s.iter().all(|v| v.is_finite()) && stable) {
+            return Err(ImpactError::NotStabilizing);
+        }
+        let inv = a_cl
+            .transpose()
+            .try_inverse()
+            .ok_or(ImpactError::NotStabilizing)?;
+        let m_ff = -inv * q;
+        let c_ff = b.transpose() * m_ff;
+        Ok(Self {
+            params: *p,
+            c,
+            a,
+            b,
+            q,
+            s,
+            k,
+            a_cl,
+            m_ff,
+            c_ff,
+        })
+    }
+
+    /// Eq. (30) for this design's M, λ, Δt_imp. RT-safe.
+    pub fn v_ref(&self, f_ref_imp: f64) -> f64 {
+        v_ref(
+            self.params.dt_imp,
+            self.params.lambda,
+            self.params.m,
+            f_ref_imp,
+        )
+    }
+
+    /// Eq. (32) velocity gain `G1 = K1`. RT-safe.
+    pub fn g1(&self) -> f64 {
+        self.k[0]
+    }
+
+    /// Eq. (32) integral gain `G2 = -K2`. RT-safe.
+    pub fn g2(&self) -> f64 {
+        -self.k[1]
+    }
+
+    /// `η_d = M_ff η_ref` (eq. 55 corrected). RT-safe.
+    pub fn eta_d(&self, eta_ref: &Vector2<f64>) -> Vector2<f64> {
+        self.m_ff * eta_ref
+    }
+
+    /// The default law, eq. (32) with `G1 = K1`, `G2 = -K2`: `u = K (η_ref - η)`. RT-safe.
+    pub fn u_pi(&self, eta: &Vector2<f64>, eta_ref: &Vector2<f64>) -> f64 {
+        (self.k * (eta_ref - eta))[0]
+    }
+
+    /// The LQ-tracking law of App. A, eq. (54) corrected: `u = -bᵀ(S η - η_d)`. RT-safe.
+    pub fn u_lqt(&self, eta: &Vector2<f64>, eta_ref: &Vector2<f64>) -> f64 {
+        -(self.b.transpose() * (self.s * eta - self.eta_d(eta_ref)))[0]
+    }
+
+    /// Eq. (54) as printed (η_ref in place of η_d; drives the velocity to 0). RT-safe.
+    pub fn u_eq54_as_printed(&self, eta: &Vector2<f64>, eta_ref: &Vector2<f64>) -> f64 {
+        -(self.b.transpose() * (self.s * eta - eta_ref))[0]
+    }
+
+    /// App. A's intermediate values (eqs. 56-59), for comparison with the golden file.
+    pub fn analytic(&self) -> ImpactAnalytic {
+        let p = &self.params;
+        let d = p.d / p.m;
+        let two_m = 2.0 / p.m;
+        let delta_12_corrected = two_m * two_m + 4.0 * d * d * p.q_intf;
+        let delta_12_as_printed = two_m * two_m - 4.0 * d * d - p.q_intf;
+        let s12 = self.s[(0, 1)];
+        let delta_11 = 4.0 * d * d * (1.0 - (2.0 * s12 * self.c - p.q_v));
+        ImpactAnalytic {
+            delta_12_corrected,
+            delta_12_as_printed,
+            delta_11,
+            s12_eq56_minus_root: (two_m - delta_12_corrected.sqrt()) / (2.0 * d * d),
+            s11_eq58_plus_root: (-2.0 * d + delta_11.sqrt()) / (2.0 * d * d),
+        }
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_default_design_solves_the_riccati_equation() {
+        let l = ImpactLqr::new(&ImpactParams::default()).unwrap();
+        let r = l.s * l.a + l.a.transpose() * l.s + l.q - l.s * l.b * l.b.transpose() * l.s;
+        assert!(r.abs().max() < 1e-12, "{r}");
+        assert!((l.s[(0, 0)] - 0.2408177318931955).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_non_positive_mass_is_refused() {
+        let p = ImpactParams {
+            m: 0.0,
+            ..ImpactParams::default()
+        };
+        assert_eq!(ImpactLqr::new(&p), Err(ImpactError::NonPositive("m")));
+    }
+}

@@ -1,1 +1,459 @@
-//! (being written)
+//! Inner joint position loop (Sec. III-B, III-C): the joint reference of eq. (4), the PID of
+//! eq. (5) with anti-windup and saturation, and the dynamics compensation of eq. (7) per the
+//! HAL's [`TorqueConvention`].
+//!
+//! ## Joint reference, eq. (4) (corrected: the Panda is redundant, `J^-1` does not exist)
+//! `dq_d = J^+ (xd_c + K_pc e) + (I - J^+ J) k_ns (q_ns - q)`, `e = x_c - x` with the orientation
+//! error as the rotation vector of `R_c R^T` (base frame, matching the Jacobian's angular rows),
+//! `q_d = ∫ dq_d`, `∫q_d = ∫ q_d` (for the paper-form EKF).
+//!
+//! **Damped least squares** (a decision; the spec asks for DLS without a value):
+//! `J^+ = J^T (J J^T + λ² I)^-1` with a constant `λ = 0.01` (m, rad mixed, as J is). Each
+//! singular direction σ of J is inverted as `σ / (σ² + λ²)`, never more than `1 / (2λ) = 50`:
+//! away from singularities (the Panda's σ_min is ~0.1-0.5 in its workspace) the bias is below
+//! 1 % and the `K_pc` feedback removes it; at a singularity the commanded joint speed stays
+//! bounded by `|xd_c + K_pc e| / (2λ)`, and the Cartesian error along the singular direction is
+//! simply not corrected (it stays, it does not blow up). `I - J^+ J` is then not an exact
+//! projector: the posture pull leaks into the task by O(λ²/σ²).
+//!
+//! The null-space pull (`k_ns`, default 1 1/s, a decision) draws the elbow back to the start
+//! posture `q_ns`.
+//!
+//! ## PID, eq. (5), with anti-windup
+//! `tau_PID = K_p (q_d - q) + K_d (dq_d - dq) + K_i ∫(q_d - q)`. The integral is advanced by
+//! the rectangle rule; it is not advanced on a joint whose total command saturates in the
+//! direction of the error (conditional integration), and `|K_i ∫e|` is clamped to
+//! `integral_limit` (default 25 N m on J1-4, 5 N m on J5-7: a decision; the integral must carry
+//! the joint torque of the task's contact force (30 N at the ready pose loads J2 with ~9 N m,
+//! 50 N with ~15 N m) plus the model error, and the paper-form EKF's `∫q` shadow turns any
+//! clamping into a drifting bias, spec §3). The total command `tau_PID + comp` is
+//! clamped to `tau_max`; [`JointTorque::tau_pid`] is the PID torque *actually applied*
+//! (`clamped - comp`), the EKF's known input.
+
+use nalgebra::{Rotation3, SMatrix, Vector3, Vector6};
+use osif_hal::model::PandaModel;
+use osif_hal::{DOF, JointVector, TorqueConvention};
+
+/// The TCP Jacobian (linear rows first, base frame).
+pub type Jacobian = SMatrix<f64, 6, DOF>;
+
+/// Joint reference parameters (eq. 4).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointReferenceConfig {
+    /// Cartesian feedback gain K_pc per axis (x, y, z, rx, ry, rz), 1/s. Default 0.25.
+    pub k_pc: [f64; 6],
+    /// Damping λ of the least-squares pseudo-inverse. Default 0.01.
+    pub damping: f64,
+    /// Null-space posture gain k_ns, 1/s. Default 1.
+    pub k_ns: f64,
+    /// Sample time, s.
+    pub dt: f64,
+}
+
+impl Default for JointReferenceConfig {
+    fn default() -> Self {
+        Self {
+            k_pc: [0.25; 6],
+            damping: 0.01,
+            k_ns: 1.0,
+            dt: 1e-3,
+        }
+    }
+}
+
+/// Why a joint-loop configuration was refused.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum JointConfigError {
+    /// A parameter is NaN or infinite.
+    #[error("NonFinite: joint-loop parameter {0} is not finite")]
+    NonFinite(&'static str),
+    /// A parameter that must be > 0 is not.
+    #[error("NotPositive: joint-loop parameter {0} must be > 0")]
+    NotPositive(&'static str),
+    /// A parameter that must be >= 0 is negative.
+    #[error("Negative: joint-loop parameter {0} must be >= 0")]
+    Negative(&'static str),
+}
+
+fn check(name: &'static str, v: f64, strictly: bool) -> Result<(), JointConfigError> {
+    if !v.is_finite() {
+        Err(JointConfigError::NonFinite(name))
+    } else if strictly && v <= 0.0 {
+        Err(JointConfigError::NotPositive(name))
+    } else if v < 0.0 {
+        Err(JointConfigError::Negative(name))
+    } else {
+        Ok(())
+    }
+}
+
+fn check_vec<'a>(
+    name: &'static str,
+    v: impl IntoIterator<Item = &'a f64>,
+    strictly: bool,
+) -> Result<(), JointConfigError> {
+    v.into_iter().try_for_each(|x| check(name, *x, strictly))
+}
+
+/// Why a joint-reference step failed (state unchanged; hold the last setpoint).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum JointReferenceError {
+    /// An input was NaN or infinite.
+    #[error("NonFiniteInput: joint-reference input is not finite")]
+    NonFiniteInput,
+    /// `J J^T + λ² I` was not positive definite (cannot happen with λ > 0 and finite J).
+    #[error("SingularJacobian: damped J J^T is not positive definite")]
+    SingularJacobian,
+}
+
+/// The joint setpoint the PID tracks.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointSetpoint {
+    /// Joint position reference q_d, rad.
+    pub q_d: JointVector,
+    /// Joint velocity reference dq_d, rad/s.
+    pub dq_d: JointVector,
+    /// ∫q_d, rad s (for the paper-form EKF).
+    pub int_q_d: JointVector,
+}
+
+/// One joint-reference step's inputs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointReferenceInput {
+    /// Measured joint positions, rad.
+    pub q: JointVector,
+    /// Measured TCP position in the base, m.
+    pub p: Vector3<f64>,
+    /// Measured TCP orientation (base <- TCP).
+    pub r: Rotation3<f64>,
+    /// TCP Jacobian at q.
+    pub jacobian: Jacobian,
+    /// Compliant reference position x_c, m.
+    pub p_c: Vector3<f64>,
+    /// Compliant reference orientation R_c.
+    pub r_c: Rotation3<f64>,
+    /// Compliant reference twist xd_c (linear; angular, base frame).
+    pub twist_c: Vector6<f64>,
+}
+
+/// Damped least-squares pseudo-inverse `J^T (J J^T + λ² I)^-1` (7×6). RT-safe.
+pub fn damped_pseudo_inverse(
+    jacobian: &Jacobian,
+    damping: f64,
+) -> Result<SMatrix<f64, DOF, 6>, JointReferenceError> {
+    let mut jjt = jacobian * jacobian.transpose();
+    for i in 0..6 {
+        jjt[(i, i)] += damping * damping;
+    }
+    let chol = nalgebra::Cholesky::new(jjt).ok_or(JointReferenceError::SingularJacobian)?;
+    Ok(chol.solve(jacobian).transpose())
+}
+
+/// The joint reference generator, eq. (4).
+#[derive(Debug, Clone)]
+pub struct JointReference {
+    cfg: JointReferenceConfig,
+    q_ns: JointVector,
+    last: JointSetpoint,
+}
+
+impl JointReference {
+    /// Validates the parameters and starts at `q0` (also the null-space posture). Setup.
+    pub fn new(cfg: JointReferenceConfig, q0: &JointVector) -> Result<Self, JointConfigError> {
+        check_vec("k_pc", &cfg.k_pc, false)?;
+        check("damping", cfg.damping, true)?;
+        check("k_ns", cfg.k_ns, false)?;
+        check("dt", cfg.dt, true)?;
+        if q0.iter().any(|v| !v.is_finite()) {
+            return Err(JointConfigError::NonFinite("q0"));
+        }
+        let mut s = Self {
+            cfg,
+            q_ns: *q0,
+            last: JointSetpoint {
+                q_d: *q0,
+                dq_d: JointVector::zeros(),
+                int_q_d: JointVector::zeros(),
+            },
+        };
+        s.reset(q0);
+        Ok(s)
+    }
+
+    /// Restarts at `q0` at rest (`q_d = q0`, `∫q_d = 0`) and takes `q0` as the null-space
+    /// posture. RT-safe.
+    pub fn reset(&mut self, q0: &JointVector) {
+        self.q_ns = *q0;
+        self.last = JointSetpoint {
+            q_d: *q0,
+            dq_d: JointVector::zeros(),
+            int_q_d: JointVector::zeros(),
+        };
+    }
+
+    /// The last setpoint (held across failed steps).
+    pub fn setpoint(&self) -> &JointSetpoint {
+        &self.last
+    }
+
+    /// One step of eq. (4) and the integrations `q_d = ∫dq_d`, `∫q_d`. RT-safe.
+    pub fn step(
+        &mut self,
+        input: &JointReferenceInput,
+    ) -> Result<&JointSetpoint, JointReferenceError> {
+        let finite = input.q.iter().all(|v| v.is_finite())
+            && input.p.iter().all(|v| v.is_finite())
+            && input.p_c.iter().all(|v| v.is_finite())
+            && input.r.matrix().iter().all(|v| v.is_finite())
+            && input.r_c.matrix().iter().all(|v| v.is_finite())
+            && input.twist_c.iter().all(|v| v.is_finite())
+            && input.jacobian.iter().all(|v| v.is_finite());
+        if !finite {
+            return Err(JointReferenceError::NonFiniteInput);
+        }
+        // e = x_c - x, orientation error as the rotation vector of R_c R^T (base frame).
+        let e_p = input.p_c - input.p;
+        let e_r = (input.r_c * input.r.inverse()).scaled_axis();
+        let mut v = input.twist_c;
+        for i in 0..3 {
+            v[i] += self.cfg.k_pc[i] * e_p[i];
+            v[i + 3] += self.cfg.k_pc[i + 3] * e_r[i];
+        }
+        let jp = damped_pseudo_inverse(&input.jacobian, self.cfg.damping)?;
+        // eq. (4), corrected: dq_d = J+ v + (I - J+ J) n = n + J+ (v - J n).
+        let n = (self.q_ns - input.q) * self.cfg.k_ns;
+        let dq_d = n + jp * (v - input.jacobian * n);
+        let q_d = self.last.q_d + dq_d * self.cfg.dt;
+        let int_q_d = self.last.int_q_d + q_d * self.cfg.dt;
+        if !(dq_d.iter().chain(q_d.iter()).chain(int_q_d.iter())).all(|v| v.is_finite()) {
+            return Err(JointReferenceError::NonFiniteInput);
+        }
+        self.last = JointSetpoint { q_d, dq_d, int_q_d };
+        Ok(&self.last)
+    }
+}
+
+/// PID gains and limits (eq. 5). `Default` is the spec's (§2) with the Panda's torque limits.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PidConfig {
+    /// Proportional gains K_p, N m/rad.
+    pub kp: JointVector,
+    /// Derivative gains K_d, N m s/rad.
+    pub kd: JointVector,
+    /// Integral gains K_i, N m/(rad s).
+    pub ki: JointVector,
+    /// Anti-windup clamp on `|K_i ∫e|`, N m.
+    pub integral_limit: JointVector,
+    /// Saturation of the total command, N m (87 J1-4, 12 J5-7).
+    pub tau_max: JointVector,
+    /// Sample time, s.
+    pub dt: f64,
+}
+
+impl Default for PidConfig {
+    fn default() -> Self {
+        Self {
+            kp: JointVector::from_column_slice(&[
+                1000.0, 1500.0, 1500.0, 1500.0, 400.0, 200.0, 150.0,
+            ]),
+            kd: JointVector::from_column_slice(&[32.0, 40.0, 30.0, 45.0, 20.0, 20.0, 10.0]),
+            ki: JointVector::from_column_slice(&[15.0, 15.0, 20.0, 40.0, 40.0, 30.0, 40.0]),
+            integral_limit: JointVector::from_column_slice(&[
+                25.0, 25.0, 25.0, 25.0, 5.0, 5.0, 5.0,
+            ]),
+            tau_max: JointVector::from_column_slice(&[87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0]),
+            dt: 1e-3,
+        }
+    }
+}
+
+/// Why a PID step failed (integral unchanged; hold the last command).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum PidStepError {
+    /// An input was NaN or infinite.
+    #[error("NonFiniteInput: PID input is not finite")]
+    NonFiniteInput,
+}
+
+/// One PID step's result.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointTorque {
+    /// The command for the HAL (`tau_PID + comp`, saturated), N m.
+    pub tau_cmd: JointVector,
+    /// The PID torque actually applied (`tau_cmd - comp`): the EKF's known input, N m.
+    pub tau_pid: JointVector,
+    /// Bit i set: joint i saturated this step.
+    pub saturated: u8,
+}
+
+/// Errors are clamped to this before the gains multiply them, so any finite input gives a
+/// finite torque (a decision; physically meaningless beyond a few rad anyway).
+const ERROR_CLAMP: f64 = 1e6;
+
+/// The joint PID of eq. (5) with anti-windup and saturation.
+#[derive(Debug, Clone)]
+pub struct JointPid {
+    cfg: PidConfig,
+    /// ∫(q_d - q) dt, rad s.
+    int_e: JointVector,
+    last: JointTorque,
+}
+
+impl JointPid {
+    /// Validates the gains. Setup.
+    pub fn new(cfg: PidConfig) -> Result<Self, JointConfigError> {
+        check_vec("kp", cfg.kp.iter(), false)?;
+        check_vec("kd", cfg.kd.iter(), false)?;
+        check_vec("ki", cfg.ki.iter(), false)?;
+        check_vec("integral_limit", cfg.integral_limit.iter(), false)?;
+        check_vec("tau_max", cfg.tau_max.iter(), true)?;
+        check("dt", cfg.dt, true)?;
+        Ok(Self {
+            cfg,
+            int_e: JointVector::zeros(),
+            last: JointTorque {
+                tau_cmd: JointVector::zeros(),
+                tau_pid: JointVector::zeros(),
+                saturated: 0,
+            },
+        })
+    }
+
+    /// The gains in use.
+    pub fn config(&self) -> &PidConfig {
+        &self.cfg
+    }
+
+    /// Zeroes the integral (task start). RT-safe.
+    pub fn reset(&mut self) {
+        self.int_e = JointVector::zeros();
+    }
+
+    /// `∫(q_d - q) dt` as used (after anti-windup), rad s.
+    pub fn integral(&self) -> &JointVector {
+        &self.int_e
+    }
+
+    /// The last good output.
+    pub fn output(&self) -> &JointTorque {
+        &self.last
+    }
+
+    /// eq. (5) plus `comp` (eq. 7, from [`DynamicsCompensation::torque`]), saturated, with
+    /// anti-windup. RT-safe.
+    pub fn step(
+        &mut self,
+        setpoint: &JointSetpoint,
+        q: &JointVector,
+        dq: &JointVector,
+        comp: &JointVector,
+    ) -> Result<&JointTorque, PidStepError> {
+        let fin = |v: &JointVector| v.iter().all(|x| x.is_finite());
+        if !(fin(&setpoint.q_d) && fin(&setpoint.dq_d) && fin(q) && fin(dq) && fin(comp)) {
+            return Err(PidStepError::NonFiniteInput);
+        }
+        let c = &self.cfg;
+        let mut out = JointTorque {
+            tau_cmd: JointVector::zeros(),
+            tau_pid: JointVector::zeros(),
+            saturated: 0,
+        };
+        let mut int_e = self.int_e;
+        for i in 0..DOF {
+            let e = (setpoint.q_d[i] - q[i]).clamp(-ERROR_CLAMP, ERROR_CLAMP);
+            let de = (setpoint.dq_d[i] - dq[i]).clamp(-ERROR_CLAMP, ERROR_CLAMP);
+            let i_lim = if c.ki[i] > 0.0 {
+                c.integral_limit[i] / c.ki[i]
+            } else {
+                0.0
+            };
+            let candidate = (int_e[i] + e * c.dt).clamp(-i_lim, i_lim);
+            let pd = c.kp[i] * e + c.kd[i] * de;
+            let raw = pd + c.ki[i] * candidate + comp[i];
+            let lim = c.tau_max[i];
+            let cmd = raw.clamp(-lim, lim);
+            if cmd != raw {
+                out.saturated |= 1 << i;
+            }
+            // Conditional integration: no integration further into the saturation.
+            let pushes_further = (raw > lim && e > 0.0) || (raw < -lim && e < 0.0);
+            if !pushes_further {
+                int_e[i] = candidate;
+            }
+            out.tau_cmd[i] = cmd;
+            out.tau_pid[i] = cmd - comp[i];
+        }
+        if !(fin(&out.tau_cmd) && fin(&out.tau_pid)) {
+            return Err(PidStepError::NonFiniteInput);
+        }
+        self.int_e = int_e;
+        self.last = out;
+        Ok(&self.last)
+    }
+}
+
+/// Joint friction of Gaz et al. (RA-L 2019), per joint:
+/// `tau_f = phi1 / (1 + exp(-phi2 (dq + phi3))) - phi1 / (1 + exp(-phi2 phi3))`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointFriction {
+    /// phi1, N m.
+    pub phi1: JointVector,
+    /// phi2, s/rad.
+    pub phi2: JointVector,
+    /// phi3, rad/s.
+    pub phi3: JointVector,
+}
+
+impl JointFriction {
+    /// The Panda's identified friction (spec §8).
+    pub fn panda() -> Self {
+        Self {
+            phi1: JointVector::from_column_slice(&[
+                0.54615, 0.87224, 0.64068, 1.2794, 0.83904, 0.30301, 0.56489,
+            ]),
+            phi2: JointVector::from_column_slice(&[
+                5.1181, 9.0657, 10.136, 5.5903, 8.3469, 17.133, 10.336,
+            ]),
+            phi3: JointVector::from_column_slice(&[
+                0.039533, 0.025882, -0.04607, 0.036194, 0.026226, -0.021047, 0.0035526,
+            ]),
+        }
+    }
+
+    /// Friction torque at `dq`. RT-safe.
+    pub fn torque(&self, dq: &JointVector) -> JointVector {
+        let mut t = JointVector::zeros();
+        for i in 0..DOF {
+            let s = |x: f64| 1.0 / (1.0 + (-self.phi2[i] * x).exp());
+            t[i] = self.phi1[i] * (s(dq[i] + self.phi3[i]) - s(self.phi3[i]));
+        }
+        t
+    }
+}
+
+/// Dynamics compensation, eq. (7), per the HAL's torque convention.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DynamicsCompensation {
+    /// What the HAL expects.
+    pub convention: TorqueConvention,
+    /// Friction model added under [`TorqueConvention::Full`] (none: no friction term).
+    pub friction: Option<JointFriction>,
+}
+
+impl DynamicsCompensation {
+    /// The compensation torque added to `tau_PID`: `C(q,dq) dq` for
+    /// [`TorqueConvention::ExcludesGravityAndFriction`] (the robot adds g and friction itself),
+    /// `C(q,dq) dq + g(q) + tau_f(dq)` for [`TorqueConvention::Full`] (eq. 7). RT-safe.
+    pub fn torque(&self, model: &PandaModel, q: &JointVector, dq: &JointVector) -> JointVector {
+        match self.convention {
+            TorqueConvention::ExcludesGravityAndFriction => model.coriolis_torque(q, dq),
+            TorqueConvention::Full => {
+                let mut t = model.nonlinear_effects(q, dq);
+                if let Some(f) = &self.friction {
+                    t += f.torque(dq);
+                }
+                t
+            }
+        }
+    }
+}

@@ -123,9 +123,10 @@ impl Default for EkfConfig {
             kd: JointVector::from_column_slice(&[32.0, 40.0, 30.0, 45.0, 20.0, 20.0, 10.0]),
             ki: JointVector::from_column_slice(&[15.0, 15.0, 20.0, 40.0, 40.0, 30.0, 40.0]),
             initial_tau_variance: 100.0,
-            // A decision: a consistent filter averages ~14; a 30 N step lifts the 50-step
-            // average to a few tens for some 20 ms; a 1 mrad position jump sends it into the
-            // thousands. 200 separates the two by an order of magnitude each way.
+            // A decision: a consistent filter averages ~14 (measured 13-14 in free space on the
+            // simulated Panda, at most 27 through a 30 N step); a 1 mrad jump of one position
+            // reading (NIS ~2500 per step) lifts the 50-step average past 200 within a few
+            // steps. 200 leaves a wide margin on both sides.
             nis_bound: 200.0,
             nis_window: 50.0,
         }
@@ -367,8 +368,9 @@ impl<const NB: usize> Blocks<NB> {
 }
 
 /// Hand-written 7×7 kernels on nalgebra's column-major storage: fixed trip counts the compiler
-/// unrolls and vectorises. Measured 3-4x faster than nalgebra's generic products for 7×7 (the
-/// EKF step is ~30 such products).
+/// unrolls and vectorises. Replacing nalgebra's generic products and triangular solves by
+/// these (the EKF step is ~30 such products) made the step ~30 % faster in one bench session
+/// (bench/benches/estimator.rs).
 mod k7 {
     use super::Mat7;
     use nalgebra::ArrayStorage;

@@ -80,7 +80,6 @@ fn covariance_stays_symmetric_psd_over_two_thousand_steps() {
 }
 
 #[test]
-#[cfg_attr(debug_assertions, ignore = "1e5 steps: run with --release")]
 fn covariance_stays_symmetric_psd_over_a_hundred_thousand_steps() {
     covariance_stays_symmetric_psd(EkfForm::Observable, 100_000, 1_000);
     covariance_stays_symmetric_psd(EkfForm::Paper, 100_000, 1_000);

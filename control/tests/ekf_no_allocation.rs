@@ -71,10 +71,6 @@ fn a_thousand_cycles_of_the_estimators_and_the_low_level_allocate_nothing() {
 }
 
 #[test]
-#[cfg_attr(
-    debug_assertions,
-    ignore = "1e4 cycles take minutes unoptimised: run with --release"
-)]
 fn ten_thousand_cycles_of_the_estimators_and_the_low_level_allocate_nothing() {
     cycles_allocate_nothing(10_000);
 }

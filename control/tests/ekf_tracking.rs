@@ -8,7 +8,7 @@
 
 mod ekf_sim;
 
-use ekf_sim::{DT, Sample, crossing, mean_rms, run};
+use ekf_sim::{DT, SIGMA_DQ, SIGMA_Q, Sample, crossing, mean_rms, run};
 use osif_control::ekf::EkfConfig;
 use osif_control::joint::PidConfig;
 use std::sync::OnceLock;
@@ -40,20 +40,32 @@ fn log(noisy: bool) -> &'static [Sample] {
     static NOISY: OnceLock<Vec<Sample>> = OnceLock::new();
     static CLEAN: OnceLock<Vec<Sample>> = OnceLock::new();
     let cell = if noisy { &NOISY } else { &CLEAN };
-    cell.get_or_init(|| {
-        let steps = (END / DT).round() as usize;
-        // Sample k applies the force over [t_k, t_k + dt]; `run` asks for force(t + dt), so
-        // shift by half a period to sample the profile at the period's midpoint.
-        run(
-            steps,
-            7,
-            if noisy { 1.0 } else { 0.0 },
-            |t| profile(t - 0.5 * DT),
-            EkfConfig::default(),
-            PidConfig::default(),
-            100.0,
-        )
-    })
+    cell.get_or_init(|| simulate(noisy, SIGMA_DQ))
+}
+
+/// One closed-loop run; the EKF tuned for σ_q = 2e-5 and `sigma_dq`, the sensor noise that
+/// (`noisy`) or none.
+fn simulate(noisy: bool, sigma_dq: f64) -> Vec<Sample> {
+    let steps = (END / DT).round() as usize;
+    let noise = if noisy {
+        (SIGMA_Q, sigma_dq)
+    } else {
+        (0.0, 0.0)
+    };
+    // Sample k applies the force over [t_k, t_k + dt]; `run` asks for force(t + dt), so
+    // shift by half a period to sample the profile at the period's midpoint.
+    run(
+        steps,
+        7,
+        noise,
+        |t| profile(t - 0.5 * DT),
+        EkfConfig {
+            sigma_dq,
+            ..EkfConfig::default()
+        },
+        PidConfig::default(),
+        100.0,
+    )
 }
 
 /// The figures of one estimator. Lag and rise are taken on the noise-free run (the crossing of
@@ -74,8 +86,10 @@ struct Figures {
 }
 
 fn figures(f: impl Fn(&Sample) -> f64 + Copy) -> Figures {
-    let clean = log(false);
-    let log = log(true);
+    figures_of(log(false), log(true), f)
+}
+
+fn figures_of(clean: &[Sample], log: &[Sample], f: impl Fn(&Sample) -> f64 + Copy) -> Figures {
     let (bias, noise_rms) = mean_rms(log, 0.2, RAMP_START, f);
     let t_true = RAMP_START + F_SWITCH / RAMP_RATE;
     let lag_ms = (crossing(clean, RAMP_START, F_SWITCH, f).unwrap() - t_true) * 1e3;
@@ -214,4 +228,19 @@ fn paper_form_agrees_with_the_observable_form_at_the_recommended_tuning() {
     }
     assert!((paper.lag_ms - ekf.lag_ms).abs() < 0.1);
     assert!((paper.rise_ms - ekf.rise_ms).abs() < 0.1);
+}
+
+/// The spec's second operating point: σ_dq doubled to 4e-3 rad/s (the EKF retuned for it):
+/// 0.41 N, 7.1 ms for the EKF; the observer at K_o = 100 keeps its lag and gets noisier.
+#[test]
+fn with_doubled_velocity_noise_the_ekf_trades_lag_for_noise() {
+    let (clean, noisy) = (simulate(false, 4e-3), simulate(true, 4e-3));
+    let ekf = figures_of(&clean, &noisy, |s| s.f_ekf);
+    let obs = figures_of(&clean, &noisy, |s| s.f_obs);
+    print("EKF, σ_dq = 4e-3", &ekf, "0.41 N, 7.1 ms");
+    print("observer, σ_dq = 4e-3", &obs, "misses 10 ms");
+    let base = figures(|s| s.f_ekf);
+    assert!(ekf.lag_ms > base.lag_ms, "more noise, slower filter");
+    assert!(ekf.noise_rms > base.noise_rms);
+    assert!((ekf.step_hold - F).abs() < 0.3 && (obs.step_hold - F).abs() < 0.3);
 }

@@ -57,10 +57,6 @@ fn drift_with_plant(mut p: Plant, seconds: f64) -> (f64, f64, f64) {
 }
 
 #[test]
-#[cfg_attr(
-    debug_assertions,
-    ignore = "5 s of physics at 0.1 ms: run with --release (about 1 s there)"
-)]
 fn a_released_frictionless_arm_conserves_energy_to_1e_4_over_5_s() {
     let (e0, worst, ke_max) = drift(Integrator::Rk4, 5.0);
     // Relative to the energy that sloshes between kinetic and potential (the peak kinetic

@@ -146,13 +146,14 @@ pub struct Sample {
 }
 
 /// Runs the closed loop for `steps` cycles with the contact force `force(t)` (N along -z) and
-/// returns the log. The sensor noise is `noise_scale` times the spec's (σ_q = 2e-5 rad,
-/// σ_dq = 2e-3 rad/s); the estimators are always tuned for the spec's noise. `ekf_cfg` configures the observable form; the paper form uses the same
+/// returns the log. `noise` is the sensor noise actually added, (σ_q rad, σ_dq rad/s); the
+/// estimators are tuned by `ekf_cfg` (its σ's need not match: a noise-free run with the
+/// spec's tuning shows the same deterministic lag and rise without noise). `ekf_cfg` configures the observable form; the paper form uses the same
 /// tuning. `pid_cfg` for the PID.
 pub fn run(
     steps: usize,
     seed: u64,
-    noise_scale: f64,
+    noise: (f64, f64),
     force: impl Fn(f64) -> f64,
     ekf_cfg: EkfConfig,
     pid_cfg: PidConfig,
@@ -198,8 +199,8 @@ pub fn run(
     let mut f_ext = Vector6::<f64>::zeros();
     for k in 0..steps {
         let t = k as f64 * DT;
-        let yq = plant.q + rng.normal_vec(SIGMA_Q * noise_scale);
-        let ydq = plant.dq + rng.normal_vec(SIGMA_DQ * noise_scale);
+        let yq = plant.q + rng.normal_vec(noise.0);
+        let ydq = plant.dq + rng.normal_vec(noise.1);
         let kin = model.forward_kinematics(&yq);
         let jac = model.tcp_jacobian(&kin);
         let mut sample = Sample {

@@ -12,49 +12,28 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use criterion::{Criterion, criterion_group};
-use nalgebra::{
-    Cholesky, IsometryMatrix3, Matrix3, Rotation3, SMatrix, SVector, Translation3, Vector3,
-};
+use nalgebra::{Cholesky, SMatrix, SVector};
 use osif_control::ekf::{Ekf, EkfConfig, EkfForm, EkfInput};
 use osif_control::observer::{MomentumObserver, MomentumObserverConfig};
 use osif_control::wrench::{WrenchConfig, WrenchEstimator};
 use osif_hal::JointVector;
-use osif_hal::model::{ModelConfig, PandaModel, RigidInertia};
-use std::f64::consts::{FRAC_PI_2, FRAC_PI_4};
+use osif_hal::model::{ModelConfig, PandaModel};
 use std::hint::black_box;
 
 /// The Panda with armature 0.1 and the Franka Hand, as the estimator tests use it.
 fn model() -> PandaModel {
     let urdf = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/panda.urdf");
-    let hand_frame = IsometryMatrix3::from_parts(
-        Translation3::identity(),
-        Rotation3::from_axis_angle(&Vector3::z_axis(), -FRAC_PI_4),
-    );
-    let hand = RigidInertia::new(
-        0.73,
-        Vector3::new(-0.01, 0.0, 0.03),
-        Matrix3::from_diagonal(&Vector3::new(0.001, 0.0025, 0.0017)),
-    )
-    .transformed(&hand_frame);
     let cfg = ModelConfig {
-        tcp_offset: hand_frame * Translation3::new(0.0, 0.0, 0.1034),
+        tcp_offset: osif_hal::panda::hand_tcp(),
         armature: vec![0.1; 7],
-        payload: hand,
+        payload: osif_hal::panda::hand_inertia(),
         ..ModelConfig::default()
     };
     PandaModel::from_urdf_file(urdf, &cfg).expect("panda.urdf loads")
 }
 
 fn ready() -> JointVector {
-    JointVector::from_column_slice(&[
-        0.0,
-        -FRAC_PI_4,
-        0.0,
-        -3.0 * FRAC_PI_4,
-        0.0,
-        FRAC_PI_2,
-        FRAC_PI_4,
-    ])
+    osif_hal::panda::ready_q()
 }
 
 fn input(m: &PandaModel) -> EkfInput {

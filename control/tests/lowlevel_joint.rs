@@ -11,7 +11,6 @@ use osif_control::joint::{
 use osif_hal::model::{ModelConfig, PandaModel};
 use osif_hal::{JointVector, TorqueConvention};
 use proptest::prelude::*;
-use std::f64::consts::{FRAC_PI_2, FRAC_PI_4};
 
 fn panda() -> PandaModel {
     let urdf = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/panda.urdf");
@@ -23,15 +22,7 @@ fn panda() -> PandaModel {
 }
 
 fn ready() -> JointVector {
-    JointVector::from_column_slice(&[
-        0.0,
-        -FRAC_PI_4,
-        0.0,
-        -3.0 * FRAC_PI_4,
-        0.0,
-        FRAC_PI_2,
-        FRAC_PI_4,
-    ])
+    osif_hal::panda::ready_q()
 }
 
 fn setpoint(q_d: JointVector) -> JointSetpoint {

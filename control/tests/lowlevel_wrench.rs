@@ -6,7 +6,6 @@ use nalgebra::Vector6;
 use osif_control::wrench::{TarePhase, WrenchConfig, WrenchEstimator, WrenchStepError, WrenchTare};
 use osif_hal::JointVector;
 use osif_hal::model::{ModelConfig, PandaModel};
-use std::f64::consts::{FRAC_PI_2, FRAC_PI_4};
 
 fn panda() -> PandaModel {
     let urdf = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/panda.urdf");
@@ -14,15 +13,7 @@ fn panda() -> PandaModel {
 }
 
 fn ready() -> JointVector {
-    JointVector::from_column_slice(&[
-        0.0,
-        -FRAC_PI_4,
-        0.0,
-        -3.0 * FRAC_PI_4,
-        0.0,
-        FRAC_PI_2,
-        FRAC_PI_4,
-    ])
+    osif_hal::panda::ready_q()
 }
 
 #[test]

@@ -14,6 +14,7 @@
 //! URDF loading, validation) is setup and runs before the loop starts.
 
 pub mod model;
+pub mod panda;
 
 use nalgebra::SVector;
 

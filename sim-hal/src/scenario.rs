@@ -28,7 +28,7 @@
 
 use crate::contact::{ContactMaterial, EnvironmentKind, Shaft, Surface};
 use crate::sensors::SensorConfig;
-use nalgebra::{IsometryMatrix3, Matrix3, Rotation3, Translation3, Vector2, Vector3};
+use nalgebra::{IsometryMatrix3, Rotation3, Translation3, Vector2, Vector3};
 use osif_hal::model::{ModelConfig, ModelError, PandaModel, RigidInertia};
 use osif_hal::{DOF, JointVector};
 use rand::RngExt;
@@ -38,25 +38,7 @@ use rand_distr::StandardNormal;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
-/// The ready pose (spec §8).
-pub const READY_POSE: [f64; DOF] = [
-    0.0,
-    -std::f64::consts::FRAC_PI_4,
-    0.0,
-    -3.0 * std::f64::consts::FRAC_PI_4,
-    0.0,
-    std::f64::consts::FRAC_PI_2,
-    std::f64::consts::FRAC_PI_4,
-];
-
-/// Franka Hand (spec §8): mass, kg.
-pub const HAND_MASS: f64 = 0.73;
-/// Franka Hand COM in its own frame, m.
-pub const HAND_COM: [f64; 3] = [-0.01, 0.0, 0.03];
-/// Franka Hand principal inertia about its COM, kg m².
-pub const HAND_INERTIA: [f64; 3] = [0.001, 0.0025, 0.0017];
-/// Franka Hand TCP along the flange z, m.
-pub const HAND_TCP_Z: f64 = 0.1034;
+pub use osif_hal::panda::{HAND_COM, HAND_INERTIA, HAND_MASS, HAND_TCP_Z, READY_Q as READY_POSE};
 
 /// Why a scenario could not be loaded.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -618,16 +600,7 @@ impl Scenario {
         if !self.hand {
             return RigidInertia::ZERO;
         }
-        let flange_t_hand = IsometryMatrix3::from_parts(
-            Translation3::identity(),
-            Rotation3::from_axis_angle(&Vector3::z_axis(), -std::f64::consts::FRAC_PI_4),
-        );
-        RigidInertia::new(
-            HAND_MASS,
-            Vector3::from(HAND_COM),
-            Matrix3::from_diagonal(&Vector3::from(HAND_INERTIA)),
-        )
-        .transformed(&flange_t_hand)
+        osif_hal::panda::hand_inertia()
     }
 
     /// The firmware's (nominal) model: the URDF, the hand, the armature; no payload, no error.

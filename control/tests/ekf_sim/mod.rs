@@ -7,14 +7,13 @@
 
 #![allow(dead_code, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use nalgebra::{IsometryMatrix3, Matrix3, Rotation3, Translation3, Vector3, Vector6};
+use nalgebra::Vector6;
 use osif_control::ekf::{Ekf, EkfConfig, EkfForm, EkfInput};
 use osif_control::joint::{JointPid, JointSetpoint, PidConfig};
 use osif_control::observer::{MomentumObserver, MomentumObserverConfig};
 use osif_control::wrench::{WrenchConfig, WrenchEstimator};
 use osif_hal::JointVector;
-use osif_hal::model::{ModelConfig, PandaModel, RigidInertia};
-use std::f64::consts::{FRAC_PI_2, FRAC_PI_4};
+use osif_hal::model::{ModelConfig, PandaModel};
 
 pub const DT: f64 = 1e-3;
 pub const SUBSTEPS: usize = 10;
@@ -23,35 +22,14 @@ pub const SIGMA_DQ: f64 = 2e-3;
 
 /// The ready pose.
 pub fn ready() -> JointVector {
-    JointVector::from_column_slice(&[
-        0.0,
-        -FRAC_PI_4,
-        0.0,
-        -3.0 * FRAC_PI_4,
-        0.0,
-        FRAC_PI_2,
-        FRAC_PI_4,
-    ])
-}
-
-/// The Franka Hand in the flange frame (spec §8): frame Rz(-π/4), 0.73 kg, COM (-0.01, 0, 0.03)
-/// m, inertia diag(0.001, 0.0025, 0.0017) kg m², both in the hand frame.
-fn hand_frame() -> IsometryMatrix3<f64> {
-    IsometryMatrix3::from_parts(
-        Translation3::identity(),
-        Rotation3::from_axis_angle(&Vector3::z_axis(), -FRAC_PI_4),
-    )
+    osif_hal::panda::ready_q()
 }
 
 pub fn panda() -> PandaModel {
     let urdf = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/panda.urdf");
-    let hand = RigidInertia::new(
-        0.73,
-        Vector3::new(-0.01, 0.0, 0.03),
-        Matrix3::from_diagonal(&Vector3::new(0.001, 0.0025, 0.0017)),
-    )
-    .transformed(&hand_frame());
-    let tcp = hand_frame() * Translation3::new(0.0, 0.0, 0.1034);
+    // The Franka Hand as a fixed body, its TCP (spec §8).
+    let hand = osif_hal::panda::hand_inertia();
+    let tcp = osif_hal::panda::hand_tcp();
     let cfg = ModelConfig {
         tcp_offset: tcp,
         armature: vec![0.1; 7],

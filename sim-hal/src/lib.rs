@@ -227,6 +227,12 @@ impl SimHal {
         &self.plant
     }
 
+    /// Whether a cycle that cannot start a contact runs as one RK4 step of 1 ms instead of the
+    /// physics steps (see [`Plant::set_free_space_macro_step`]; on by default). Setup.
+    pub fn set_free_space_macro_step(&mut self, on: bool) {
+        self.plant.set_free_space_macro_step(on);
+    }
+
     /// Physics steps per control cycle.
     pub fn substeps(&self) -> usize {
         self.substeps

@@ -3,7 +3,7 @@
 //! Loads the scenario (default `config/scenarios/probe-10n.toml`), holds the arm at its start
 //! pose with a simple joint PD (the command excludes gravity and friction, as the FCI's does),
 //! runs `S` simulated seconds in lockstep with the scenario's physics step, and prints simulated
-//! seconds per wall-clock second.
+//! seconds per wall-clock second. `--fixed-step` turns off the free-space macro step.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use clap::Parser;
@@ -19,11 +19,17 @@ struct Args {
     /// Simulated seconds to run.
     #[arg(long, default_value_t = 20.0)]
     seconds: f64,
+    /// Integrate every cycle at the physics step even in free space (no 1 ms RK4 macro step).
+    #[arg(long)]
+    fixed_step: bool,
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args = Args::parse();
     let mut sim = SimHal::from_scenario_file(&args.scenario, SimPacing::Lockstep)?;
+    if args.fixed_step {
+        sim.set_free_space_macro_step(false);
+    }
     let q0 = *sim.plant().q();
     let kp = JointVector::from_column_slice(&[600.0, 600.0, 600.0, 600.0, 250.0, 150.0, 50.0]);
     let kd = JointVector::from_column_slice(&[50.0, 50.0, 50.0, 20.0, 20.0, 20.0, 10.0]);

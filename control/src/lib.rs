@@ -9,6 +9,7 @@
 //! * Low level (Sec. III-IV): [`ekf`], [`observer`] (momentum-observer baseline), [`wrench`],
 //!   [`impedance`], [`joint`].
 //! * High level (Sec. V-VIII): [`fuzzy`], [`impact`], [`force`], [`adapt`].
+//! * [`safety`]: the guard of osif-spec §6, the single choke point before the HAL.
 
 pub mod adapt;
 pub mod ekf;
@@ -18,4 +19,5 @@ pub mod impact;
 pub mod impedance;
 pub mod joint;
 pub mod observer;
+pub mod safety;
 pub mod wrench;

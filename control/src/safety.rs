@@ -1,0 +1,304 @@
+//! The safety guard (osif-spec §6): the single choke point between the controller and the HAL.
+//!
+//! Every cycle the daemon passes the controller's torque command and the cycle's facts through
+//! [`Guard::step`], and writes only what comes out. The guard
+//! * replaces a non-finite command by the last good one and trips;
+//! * saturates every joint torque at its limit (87/12 N m on the Panda);
+//! * limits the rate of change to `dtau_max` (1000 N m/s: 1 N m per 1 ms cycle), so no fault,
+//!   mode change or bad command turns into a torque step;
+//! * trips on joint position (with a margin) and velocity limits, the Cartesian TCP speed, the
+//!   contact-force abort limit, an unhealthy estimator, a non-finite state, and a run of
+//!   consecutive missed deadlines (20, as libfranka);
+//! * latches the first fault until [`Guard::recover`].
+//!
+//! Decision (the spec is silent on what a tripped guard commands): a joint-space damping torque
+//! `-D dq`, rate-limited from the last command like everything else. With the FCI convention the
+//! robot keeps compensating gravity, so the arm comes to rest where it is without a torque
+//! step; a HAL with a brake (a real Panda) stops on its own fault as well.
+
+use osif_hal::{DOF, JointVector};
+
+/// Why the guard tripped. The first one is latched until [`Guard::recover`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FaultCode {
+    /// The controller produced a NaN or infinite torque on this joint (0-based).
+    NonFiniteCommand { joint: u8 },
+    /// The measured state (q or dq) was not finite.
+    NonFiniteState,
+    /// A joint came within the margin of its position limit.
+    JointPositionLimit { joint: u8 },
+    /// A joint exceeded its velocity limit.
+    JointVelocityLimit { joint: u8 },
+    /// The TCP moved faster than the Cartesian speed limit.
+    TcpSpeedLimit,
+    /// The (estimated) contact force exceeded the abort limit.
+    ContactForceLimit,
+    /// The external-torque estimator reported itself unhealthy (innovation bound).
+    EstimatorUnhealthy,
+    /// This many consecutive cycles missed their deadline.
+    DeadlineMissed { run: u32 },
+}
+
+impl std::fmt::Display for FaultCode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::NonFiniteCommand { joint } => {
+                write!(f, "NonFiniteCommand: joint {} torque not finite", joint + 1)
+            }
+            Self::NonFiniteState => write!(f, "NonFiniteState: q or dq not finite"),
+            Self::JointPositionLimit { joint } => {
+                write!(
+                    f,
+                    "JointPositionLimit: joint {} at its limit margin",
+                    joint + 1
+                )
+            }
+            Self::JointVelocityLimit { joint } => {
+                write!(f, "JointVelocityLimit: joint {} too fast", joint + 1)
+            }
+            Self::TcpSpeedLimit => write!(f, "TcpSpeedLimit: TCP faster than the limit"),
+            Self::ContactForceLimit => write!(f, "ContactForceLimit: contact force above abort"),
+            Self::EstimatorUnhealthy => write!(f, "EstimatorUnhealthy: innovation out of bounds"),
+            Self::DeadlineMissed { run } => {
+                write!(f, "DeadlineMissed: {run} consecutive cycles late")
+            }
+        }
+    }
+}
+
+/// The guard's limits. `Default` is the Panda's (spec §6, §8).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SafetyLimits {
+    /// Torque limit per joint, N m.
+    pub tau_max: JointVector,
+    /// Torque rate limit, N m/s.
+    pub dtau_max: f64,
+    /// Joint position limits, rad.
+    pub q_min: JointVector,
+    pub q_max: JointVector,
+    /// Distance from a position limit at which the guard trips, rad.
+    pub q_margin: f64,
+    /// Joint velocity limits, rad/s.
+    pub dq_max: JointVector,
+    /// Cartesian TCP speed limit, m/s.
+    pub tcp_speed_max: f64,
+    /// Contact-force abort limit, N.
+    pub force_abort_n: f64,
+    /// Consecutive missed deadlines that stop the robot.
+    pub max_missed_run: u32,
+    /// Damping of the tripped guard's hold torque `-D dq`, N m s/rad.
+    pub hold_damping: JointVector,
+    /// Control period, s.
+    pub dt: f64,
+}
+
+impl Default for SafetyLimits {
+    fn default() -> Self {
+        Self {
+            tau_max: JointVector::from_column_slice(&[87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0]),
+            dtau_max: 1000.0,
+            q_min: JointVector::from_column_slice(&[
+                -2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973,
+            ]),
+            q_max: JointVector::from_column_slice(&[
+                2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973,
+            ]),
+            q_margin: 0.02,
+            dq_max: JointVector::from_column_slice(&[2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61]),
+            // Far above any probe or assembly speed (v_ref is 4-8 mm/s), below a fling.
+            tcp_speed_max: 0.5,
+            force_abort_n: 60.0,
+            max_missed_run: 20,
+            hold_damping: JointVector::from_column_slice(&[20.0, 20.0, 20.0, 20.0, 5.0, 5.0, 2.0]),
+            dt: 1e-3,
+        }
+    }
+}
+
+/// A limit that cannot be used.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum SafetyConfigError {
+    #[error("safety limit `{0}` must be finite and > 0")]
+    NotPositive(&'static str),
+    #[error("joint {} position limits are empty once the margin is applied", .0 + 1)]
+    EmptyRange(usize),
+}
+
+/// What the guard sees each cycle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GuardInput {
+    /// Measured joint positions and velocities.
+    pub q: JointVector,
+    pub dq: JointVector,
+    /// The controller's torque command (HAL convention).
+    pub tau: JointVector,
+    /// TCP linear speed, m/s.
+    pub tcp_speed: f64,
+    /// Contact force magnitude the controller acts on, N.
+    pub contact_force: f64,
+    /// The estimator's health flag.
+    pub estimator_healthy: bool,
+    /// Consecutive missed deadlines up to this cycle (0 when this one was on time).
+    pub missed_run: u32,
+}
+
+/// What the guard lets through.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GuardOutput {
+    /// The torque to write: finite, within limits, rate-limited.
+    pub tau: JointVector,
+    /// The latched fault, if any.
+    pub fault: Option<FaultCode>,
+    /// Whether saturation or the rate limit changed the command this cycle.
+    pub limited: bool,
+}
+
+/// The guard. Setup: [`Guard::new`]; per cycle: [`Guard::step`].
+#[derive(Debug, Clone)]
+pub struct Guard {
+    limits: SafetyLimits,
+    last_tau: JointVector,
+    fault: Option<FaultCode>,
+}
+
+fn positive(v: f64, name: &'static str) -> Result<(), SafetyConfigError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(SafetyConfigError::NotPositive(name))
+    }
+}
+
+impl Guard {
+    /// A guard with validated limits, starting from a zero command.
+    pub fn new(limits: SafetyLimits) -> Result<Self, SafetyConfigError> {
+        for i in 0..DOF {
+            positive(limits.tau_max[i], "tau_max")?;
+            positive(limits.dq_max[i], "dq_max")?;
+            positive(limits.hold_damping[i], "hold_damping")?;
+            let lo = limits.q_min[i] + limits.q_margin;
+            let hi = limits.q_max[i] - limits.q_margin;
+            if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+                return Err(SafetyConfigError::EmptyRange(i));
+            }
+        }
+        positive(limits.dtau_max, "dtau_max")?;
+        positive(limits.tcp_speed_max, "tcp_speed_max")?;
+        positive(limits.force_abort_n, "force_abort_n")?;
+        positive(limits.dt, "dt")?;
+        if limits.max_missed_run == 0 {
+            return Err(SafetyConfigError::NotPositive("max_missed_run"));
+        }
+        if !(limits.q_margin.is_finite() && limits.q_margin >= 0.0) {
+            return Err(SafetyConfigError::NotPositive("q_margin"));
+        }
+        Ok(Self {
+            limits,
+            last_tau: JointVector::zeros(),
+            fault: None,
+        })
+    }
+
+    /// The limits in force.
+    pub fn limits(&self) -> &SafetyLimits {
+        &self.limits
+    }
+
+    /// The latched fault.
+    pub fn fault(&self) -> Option<FaultCode> {
+        self.fault
+    }
+
+    /// The last torque the guard let through.
+    pub fn last_tau(&self) -> &JointVector {
+        &self.last_tau
+    }
+
+    /// Clears the latched fault (the operator's `recover`). The rate limit still starts from
+    /// the last command, so recovery is bumpless. RT-safe.
+    pub fn recover(&mut self) {
+        self.fault = None;
+    }
+
+    /// The first limit this cycle's facts violate, if any.
+    fn detect(&self, input: &GuardInput) -> Option<FaultCode> {
+        let l = &self.limits;
+        if !(input.q.iter().chain(input.dq.iter()).all(|v| v.is_finite())) {
+            return Some(FaultCode::NonFiniteState);
+        }
+        for i in 0..DOF {
+            let joint = i as u8; // DOF = 7
+            if !input.tau[i].is_finite() {
+                return Some(FaultCode::NonFiniteCommand { joint });
+            }
+            if input.q[i] < l.q_min[i] + l.q_margin || input.q[i] > l.q_max[i] - l.q_margin {
+                return Some(FaultCode::JointPositionLimit { joint });
+            }
+            if input.dq[i].abs() > l.dq_max[i] {
+                return Some(FaultCode::JointVelocityLimit { joint });
+            }
+        }
+        // NaN speeds or forces count as violations.
+        if input.tcp_speed.is_nan() || input.tcp_speed > l.tcp_speed_max {
+            return Some(FaultCode::TcpSpeedLimit);
+        }
+        if input.contact_force.is_nan() || input.contact_force > l.force_abort_n {
+            return Some(FaultCode::ContactForceLimit);
+        }
+        if !input.estimator_healthy {
+            return Some(FaultCode::EstimatorUnhealthy);
+        }
+        if input.missed_run >= l.max_missed_run {
+            return Some(FaultCode::DeadlineMissed {
+                run: input.missed_run,
+            });
+        }
+        None
+    }
+
+    /// One cycle: check, choose the command (the controller's, or the hold torque once
+    /// tripped), saturate, rate-limit. The output is always finite, within `tau_max` and within
+    /// `dtau_max · dt` of the previous output. RT-safe.
+    pub fn step(&mut self, input: &GuardInput) -> GuardOutput {
+        if self.fault.is_none() {
+            self.fault = self.detect(input);
+        }
+        let l = &self.limits;
+        let wanted = match self.fault {
+            None => input.tau,
+            Some(_) => {
+                // Hold: damp the motion; a non-finite velocity contributes nothing.
+                JointVector::from_fn(|i, _| {
+                    let v = input.dq[i];
+                    if v.is_finite() {
+                        -l.hold_damping[i] * v
+                    } else {
+                        0.0
+                    }
+                })
+            }
+        };
+        let step_max = l.dtau_max * l.dt;
+        let mut limited = false;
+        let tau = JointVector::from_fn(|i, _| {
+            let w = if wanted[i].is_finite() {
+                wanted[i]
+            } else {
+                self.last_tau[i]
+            };
+            let sat = w.clamp(-l.tau_max[i], l.tau_max[i]);
+            let last = self.last_tau[i];
+            let out = sat.clamp(last - step_max, last + step_max);
+            if out != w {
+                limited = true;
+            }
+            out
+        });
+        self.last_tau = tau;
+        GuardOutput {
+            tau,
+            fault: self.fault,
+            limited,
+        }
+    }
+}

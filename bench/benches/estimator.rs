@@ -2,7 +2,7 @@
 //! 21 states; paper form, 28 states), one momentum-observer step, one wrench step (eq. 3 with
 //! its singularity guard).
 //!
-//! Anchor (`../shared/design/iceoryx2-notes.md`): a dense 28-state EKF predict + update with
+//! Anchor (the iceoryx2 design notes): a dense 28-state EKF predict + update with
 //! nalgebra `SMatrix` measures ~18 µs median on this machine and needs ~104 KiB of stack.
 //!
 //! Before criterion runs, the stack used by one EKF step of each form is measured by stack

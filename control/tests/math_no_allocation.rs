@@ -8,29 +8,10 @@ use osif_control::adapt::AdaptParams;
 use osif_control::force::{Sdre, SdreInput, SdreOptions, SdreParams};
 use osif_control::fuzzy::{Engine, SwitchingParams};
 use osif_control::impact::{ImpactLqr, ImpactParams};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
-
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
+use osif_hal::testing::{CountingAllocator, allocations_in};
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: CountingAllocator = CountingAllocator;
 
 #[test]
 fn fuzzy_sdre_impact_and_adaptation_allocate_nothing_per_evaluation() {
@@ -40,28 +21,28 @@ fn fuzzy_sdre_impact_and_adaptation_allocate_nothing_per_evaluation() {
     let impact = ImpactLqr::new(&ImpactParams::default()).unwrap();
     let adapt = AdaptParams::default();
 
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
     let mut checksum = 0.0;
-    for i in 0..10_000 {
-        let f = 0.006 * i as f64; // 0 .. 60 N: through every breakpoint
-        let alpha = force_only.evaluate1(&[f]).unwrap();
-        checksum += alpha + two_input.evaluate1(&[f, 0.002]).unwrap();
-        let _ = adapt.impedance(alpha);
-        let s = sdre.solve(&SdreInput {
-            f_hat: f,
-            xdot: -0.001,
-            x: -f / 1e4,
-            int_f_hat: 0.01 * f,
-            int_f_ref: 0.3,
-            k_t: 2000.0 * alpha,
-            d_t: 200.0 + 1800.0 * alpha,
-        });
-        checksum += if s.solvable { s.u } else { 0.0 };
-        let eta = Vector2::new(-0.004, -0.01 * i as f64);
-        checksum += impact.u_pi(&eta, &Vector2::new(-0.0042, -0.01 * i as f64));
-        checksum += impact.u_lqt(&eta, &Vector2::new(-0.0042, -0.01 * i as f64));
-    }
-    let after = ALLOCATIONS.load(Ordering::SeqCst);
+    let allocations = allocations_in(|| {
+        for i in 0..10_000 {
+            let f = 0.006 * i as f64; // 0 .. 60 N: through every breakpoint
+            let alpha = force_only.evaluate1(&[f]).unwrap();
+            checksum += alpha + two_input.evaluate1(&[f, 0.002]).unwrap();
+            let _ = adapt.impedance(alpha);
+            let s = sdre.solve(&SdreInput {
+                f_hat: f,
+                xdot: -0.001,
+                x: -f / 1e4,
+                int_f_hat: 0.01 * f,
+                int_f_ref: 0.3,
+                k_t: 2000.0 * alpha,
+                d_t: 200.0 + 1800.0 * alpha,
+            });
+            checksum += if s.solvable { s.u } else { 0.0 };
+            let eta = Vector2::new(-0.004, -0.01 * i as f64);
+            checksum += impact.u_pi(&eta, &Vector2::new(-0.0042, -0.01 * i as f64));
+            checksum += impact.u_lqt(&eta, &Vector2::new(-0.0042, -0.01 * i as f64));
+        }
+    });
     assert!(checksum.is_finite());
-    assert_eq!(after - before, 0, "allocated {} times", after - before);
+    assert_eq!(allocations, 0, "allocated {} times", allocations);
 }

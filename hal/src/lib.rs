@@ -15,6 +15,7 @@
 
 pub mod model;
 pub mod panda;
+pub mod testing;
 
 use nalgebra::SVector;
 

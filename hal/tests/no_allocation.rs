@@ -6,29 +6,10 @@
 use nalgebra::{Matrix3, Vector3};
 use osif_hal::JointVector;
 use osif_hal::model::{ModelConfig, PandaModel, RigidInertia};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
-
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
+use osif_hal::testing::{CountingAllocator, allocations_in};
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: CountingAllocator = CountingAllocator;
 
 #[test]
 fn model_algorithms_allocate_nothing_after_construction() {
@@ -42,31 +23,35 @@ fn model_algorithms_allocate_nothing_after_construction() {
         Matrix3::identity() * 1e-3,
     );
 
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
     let mut checksum = 0.0;
-    for i in 0..1000 {
-        q[0] = 0.001 * i as f64;
-        let kin = model.forward_kinematics(&q);
-        let jac = model.tcp_jacobian(&kin);
-        let m = model.crba(&q);
-        let tau = model.rnea(&q, &dq, &dq);
-        let g = model.gravity_torque(&q);
-        let c = model.coriolis_torque(&q, &dq);
-        let ddq = model.forward_dynamics(&q, &dq, &tau).unwrap();
-        let ddq2 = model.aba(&q, &dq, &tau).unwrap();
-        let e = model.kinetic_energy(&q, &dq) + model.potential_energy(&q);
-        if i == 500 {
-            model.set_payload(payload).unwrap();
+    let allocations = allocations_in(|| {
+        for i in 0..1000 {
+            q[0] = 0.001 * i as f64;
+            let kin = model.forward_kinematics(&q);
+            let jac = model.tcp_jacobian(&kin);
+            let m = model.crba(&q);
+            let tau = model.rnea(&q, &dq, &dq);
+            let g = model.gravity_torque(&q);
+            let c = model.coriolis_torque(&q, &dq);
+            let ddq = model.forward_dynamics(&q, &dq, &tau).unwrap();
+            let ddq2 = model.aba(&q, &dq, &tau).unwrap();
+            let e = model.kinetic_energy(&q, &dq) + model.potential_energy(&q);
+            if i == 500 {
+                model.set_payload(payload).unwrap();
+            }
+            checksum += jac[(0, 0)] + m[(0, 0)] + g[1] + c[2] + ddq[3] + ddq2[4] + e;
+            checksum += model.link_pose(&kin, 3).unwrap().translation.x;
         }
-        checksum += jac[(0, 0)] + m[(0, 0)] + g[1] + c[2] + ddq[3] + ddq2[4] + e;
-        checksum += model.link_pose(&kin, 3).unwrap().translation.x;
-    }
-    let after = ALLOCATIONS.load(Ordering::SeqCst);
+    });
     assert!(checksum.is_finite());
-    assert_eq!(
-        after - before,
-        0,
-        "the model allocated {} times",
-        after - before
-    );
+    assert_eq!(allocations, 0, "the model allocated {} times", allocations);
+}
+
+#[test]
+fn the_counting_allocator_sees_an_allocation() {
+    let n = allocations_in(|| {
+        let v = vec![1u8; 64];
+        std::hint::black_box(v);
+    });
+    assert!(n >= 1, "the counter missed a Vec allocation");
 }

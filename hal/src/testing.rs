@@ -1,0 +1,59 @@
+//! Test support shared by every crate: a counting global allocator that proves RT paths
+//! allocate nothing (architecture rule 10; the pattern of copper's allocation tests).
+//!
+//! In a test binary:
+//! ```ignore
+//! #[global_allocator]
+//! static GLOBAL: osif_hal::testing::CountingAllocator = osif_hal::testing::CountingAllocator;
+//! assert_eq!(osif_hal::testing::allocations_in(|| { /* RT work */ }), 0);
+//! ```
+//! Only allocations made by the calling thread inside `allocations_in` count, so the test
+//! harness's own threads cannot make the result flaky.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+
+/// The system allocator, counting allocations of threads inside [`allocations_in`].
+#[derive(Debug)]
+pub struct CountingAllocator;
+
+thread_local! {
+    // Const-initialised: touching them never allocates.
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+    static COUNTING: Cell<bool> = const { Cell::new(false) };
+}
+
+fn count() {
+    // `try_with`: the thread-locals may already be gone while a thread exits.
+    let _ = COUNTING.try_with(|c| {
+        if c.get() {
+            let _ = ALLOCATIONS.try_with(|a| a.set(a.get() + 1));
+        }
+    });
+}
+
+// SAFETY: every call is forwarded unchanged to the system allocator; counting touches only
+// const-initialised thread-locals, which never allocate.
+unsafe impl GlobalAlloc for CountingAllocator {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        count();
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        count();
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+/// Allocations (and reallocations) made by `f` on this thread. Meaningful only when
+/// [`CountingAllocator`] is the global allocator.
+pub fn allocations_in(f: impl FnOnce()) -> usize {
+    let before = ALLOCATIONS.with(Cell::get);
+    COUNTING.with(|c| c.set(true));
+    f();
+    COUNTING.with(|c| c.set(false));
+    ALLOCATIONS.with(Cell::get) - before
+}

@@ -2,7 +2,7 @@
 //! allocate nothing (architecture rule 10; the pattern of copper's allocation tests).
 //!
 //! In a test binary:
-//! ```ignore
+//! ```text
 //! #[global_allocator]
 //! static GLOBAL: osif_hal::testing::CountingAllocator = osif_hal::testing::CountingAllocator;
 //! assert_eq!(osif_hal::testing::allocations_in(|| { /* RT work */ }), 0);

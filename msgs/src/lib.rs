@@ -1,0 +1,1 @@
+//! osif wire types (being written).

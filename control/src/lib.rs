@@ -19,5 +19,6 @@ pub mod impact;
 pub mod impedance;
 pub mod joint;
 pub mod observer;
+pub mod osif;
 pub mod safety;
 pub mod wrench;

@@ -1,0 +1,645 @@
+//! The OSIF switch on the task axis (eq. 20): fuzzy α, the impact law (Sec. VI) or the force law
+//! (Sec. VII) chosen by α, and the adapted impedance (Sec. VIII), with the runtime rules of
+//! osif-spec §4 and the impact → force handoff designed here.
+//!
+//! ## Axis and signs (a decision: the spec's `f_hat = -f_ext_hat.z` contradicts its own §1)
+//! The task axis is z and the approach direction is -z. `f_ext` is the wrench the environment
+//! exerts *on the robot*, so a surface pressed from above pushes the robot up: `f_ext.z > 0`.
+//! The contact force is therefore `f̂ = +f_ext_hat.z` (>= 0 when pressing, as the golden file's
+//! `f = -K_e x` with `x < 0` in the surface), which is what the simulator's ground truth gives.
+//! The laws act on the compliant reference of the admittance (`z`, `ż` of `x_c`, eqs. 1-2): it
+//! is the plant the LQR and SDRE are designed for (`M ẍ + D (ẋ - ẋ_d) + K (x - x_d) = f`), it
+//! is noise-free, and the inner loops make the robot follow it.
+//!
+//! ## Runtime rules (spec §4)
+//! 1. Integrators are never reset at a switch: the impact integrals (`t_imp`, `∫f̂_imp`)
+//!    advance only in impact mode, the force integral only in force mode; [`OsifAxis::start`]
+//!    resets all.
+//! 2. Force mode is left only when `α <= α_min - hysteresis` (0.02).
+//! 3. Impact mode: `x_d = x`, `ẋ_d = u_impact`; force mode: `x_d = x + u_force`, `ẋ_d = 0`.
+//! 4. Below `K_t = kt_floor` (1 N/m) the SDRE is not called.
+//! 5. The impact gains use D_min only and are designed once ([`OsifAxis::new`]).
+//!
+//! ## The impact → force handoff ([`Handoff`])
+//! With the paper's laws alone ([`Handoff::Paper`]) the only push in impact mode once the surface
+//! stops the robot is the impact integral winding up, and right after the switch the force law
+//! pushes with `K_t u` where `K_t ≈ 0` (α is just above α_min): the force collapses, the loop
+//! chatters across α_min and each re-entry releases the wound-up impact integral (spec §4).
+//! [`Handoff::Bumpless`] (the default) is standard bumpless transfer for a gain-scheduled
+//! switching controller:
+//! * **Bounded blocked push.** The impact set-point is limited to
+//!   `|ẋ_d| <= (f_switch + margin) / D_min` (f_switch: the force at which α crosses α_min, 4.92 N
+//!   with the defaults; margin 2 N), with conditional integration (the reference integral stops
+//!   while saturated): once blocked, the robot presses with at most ~6.9 N whatever the surface
+//!   stiffness, enough to cross the switch with a margin for estimate noise. Free-space approach
+//!   is unaffected (`|v_ref| D_min` = 0.8-1.7 N).
+//! * **Push carried across the switch.** Eq. (39) is run in velocity (incremental) form: the
+//!   state is the commanded push `P = -K_t u = K_t (G1 ẋ + G2 x) + K_t G3 ∫(f_ref - f̂)`,
+//!   advanced each cycle by its increment at this cycle's gains,
+//!   `ΔP = K_t (G1 Δẋ + G2 Δx) + dt K_t G3 (f_ref - f̂)`. For constant gains it is exactly the
+//!   SDRE law; when K_t and the SDRE gains move with α (K_t goes from ~0 to K_max between 4.9
+//!   and 10 N) nothing jumps, which is the usual bumpless form of a gain-scheduled controller.
+//!   At each entry into force mode `P` starts at the impact law's last push. The set-point is
+//!   `x_d = x - P / K_t`; below the K_t floor the SDRE is not called (rule 4) and `P` is held
+//!   through a stiffness equal to the floor. Anti-windup keeps `P` in `[0, 2 f_ref]`: the law
+//!   never pulls on the surface and never pushes more than twice the reference.
+//! * Optionally the force reference is ramped from the switch ([`OsifConfig::force_ramp_rate`],
+//!   off by default: on stiff surfaces a ramp lets the force sag back across α_min).
+//!
+//! Measured on the 1-DoF plant of spec §4 (`control/tests/osif_axis.rs`: surface 1 cm below,
+//! K_e 5-50 kN/m, 10 and 20 N limits, f_ref 30 N, 5 ms estimate lag): Paper switches 3-7 times,
+//! Bumpless once; both land at 30.000 N; Bumpless overshoots by 0-1.25 N (≤ 4.2 %) and settles
+//! in 0.24-0.99 s (Paper 0.29-1.04 s); the force before the first switch is the same for both
+//! (5.0-6.1 N, under either limit).
+//!
+//! ## Surface latch
+//! `z_c = z + f̂ / K_e` (spec §1) is latched at each entry into force mode (a decision; the
+//! spec latches at the first switch only, which is the same for a probe, but in an assembly the
+//! part slides past the chamfer and meets a new surface: a stale `z_c` would make the SDRE's
+//! model force `-K_e x` hundreds of newtons). [`SurfaceLatch::First`] keeps the spec's literal
+//! rule.
+
+use crate::adapt::{AdaptError, AdaptParams, Mode, ModeSwitch};
+use crate::force::{Sdre, SdreError, SdreInput, SdreOptions, SdreParams, Unsolvable};
+use crate::fuzzy::{BuildError, Engine, EvalError, SwitchingParams};
+use crate::impact::{ImpactError, ImpactLqr, ImpactParams};
+use nalgebra::Vector2;
+use serde::Deserialize;
+
+/// The impact set-point law (spec §4: `u_pi` by default).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ImpactLaw {
+    /// Eq. (32) with `G1 = K1`, `G2 = -K2`: tracks v_ref exactly.
+    #[default]
+    UPi,
+    /// App. A's LQ tracking law (overshoots v_ref by ~5 % at D = 200).
+    ULqt,
+}
+
+/// The impact → force handoff (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Handoff {
+    /// Bounded blocked push and the push carried across the switch (the default).
+    #[default]
+    Bumpless,
+    /// The paper's laws with the runtime rules only.
+    Paper,
+}
+
+/// Which inputs the fuzzy engine sees.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum FuzzyInputs {
+    /// `|f̂|` only (Remark 3; the paper's experiments).
+    #[default]
+    ForceOnly,
+    /// `|f̂|` and `|ẋ|` (eq. 19, rules #1-#4).
+    ForceAndVelocity,
+}
+
+/// When the surface position `z_c` is latched.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum SurfaceLatch {
+    /// At every entry into force mode (the default).
+    #[default]
+    EveryContact,
+    /// At the first switch of a task only (the spec's literal rule).
+    First,
+}
+
+/// Configuration of the task-axis controller. `Default` is the spec's (§4, §7).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OsifConfig {
+    /// Impact design (its `d` must equal `adapt.d_min`, its `m` the SDRE's `m`).
+    pub impact: ImpactParams,
+    pub impact_law: ImpactLaw,
+    /// Force design (`f_ref` here is the default reference; tasks set their own).
+    pub sdre: SdreParams,
+    pub sdre_options: SdreOptions,
+    pub adapt: AdaptParams,
+    pub switching: SwitchingParams,
+    pub fuzzy_inputs: FuzzyInputs,
+    /// On α_min for leaving force mode (rule 2).
+    pub hysteresis: f64,
+    pub handoff: Handoff,
+    /// Blocked-push margin above f_switch, N (Bumpless).
+    pub handoff_margin: f64,
+    pub surface_latch: SurfaceLatch,
+    /// Rate at which the force reference rises from the switching force to f_ref, N/s
+    /// (Bumpless; 0 = a step).
+    pub force_ramp_rate: f64,
+    /// Control period, s.
+    pub dt: f64,
+}
+
+impl Default for OsifConfig {
+    fn default() -> Self {
+        Self {
+            impact: ImpactParams::default(),
+            impact_law: ImpactLaw::UPi,
+            sdre: SdreParams::default(),
+            sdre_options: SdreOptions::default(),
+            adapt: AdaptParams::default(),
+            switching: SwitchingParams::default(),
+            fuzzy_inputs: FuzzyInputs::ForceOnly,
+            hysteresis: ModeSwitch::DEFAULT_HYSTERESIS,
+            handoff: Handoff::Bumpless,
+            handoff_margin: 2.0,
+            surface_latch: SurfaceLatch::EveryContact,
+            force_ramp_rate: 0.0,
+            dt: 1e-3,
+        }
+    }
+}
+
+/// Why an [`OsifConfig`] was refused (setup).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum OsifConfigError {
+    #[error("impact: {0}")]
+    Impact(#[from] ImpactError),
+    #[error("force: {0}")]
+    Sdre(#[from] SdreError),
+    #[error("adaptation: {0}")]
+    Adapt(#[from] AdaptError),
+    #[error("fuzzy: {0}")]
+    Fuzzy(#[from] BuildError),
+    /// The impact gains must be designed for D_min (rule 5) and one impedance mass.
+    #[error("Inconsistent: {0}")]
+    Inconsistent(&'static str),
+    /// A scalar parameter is out of range.
+    #[error("OutOfRange: `{0}`")]
+    OutOfRange(&'static str),
+    /// α never exceeds α_min on the force range: force mode could never be entered.
+    #[error("NoSwitch: α never exceeds α_min on the fuzzy force range")]
+    NoSwitch,
+}
+
+/// Why a task-axis step or set-point was refused (state unchanged).
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum OsifStepError {
+    #[error("NonFinite: the `{0}` input is not finite")]
+    NonFinite(&'static str),
+    #[error("fuzzy: {0}")]
+    Fuzzy(EvalError),
+    /// A task reference is not finite or not positive.
+    #[error("BadReference: `{0}` must be finite and > 0")]
+    BadReference(&'static str),
+}
+
+/// One cycle's inputs on the task axis.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct AxisInput {
+    /// Contact force along the surface normal, tared, N (>= 0 pressing).
+    pub f_hat: f64,
+    /// Compliant reference z, m (base frame).
+    pub z: f64,
+    /// Compliant reference ż, m/s.
+    pub zdot: f64,
+}
+
+/// One cycle's outputs on the task axis (the impedance target of eqs. 1-2 on z).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AxisOutput {
+    pub alpha: f64,
+    pub mode: Mode,
+    /// Adapted stiffness handed to the impedance, N/m (eq. 52 corrected).
+    pub k_t: f64,
+    /// Adapted damping, N s/m (eq. 53 corrected).
+    pub d_t: f64,
+    /// Target position z_d, m.
+    pub z_d: f64,
+    /// Target velocity ż_d, m/s.
+    pub zdot_d: f64,
+    /// The active law's output (impact: a velocity, m/s; force: an offset, m).
+    pub u: f64,
+    /// Eq. (30) for the current impact limit, m/s (< 0).
+    pub v_ref: f64,
+    /// Latched surface z_c, m (NaN before the first contact).
+    pub z_c: f64,
+    /// The commanded push on the reference, N (>= 0 pressing): `-D ẋ_d - K (x_d - x)`.
+    pub push: f64,
+    /// Force integral in newtons (Bumpless) or `G3 ∫e` scaled by K_t (Paper).
+    pub force_integral: f64,
+    /// The SDRE was solved this cycle (false in impact mode and on a fallback).
+    pub sdre_solved: bool,
+    /// Why the SDRE fell back this cycle.
+    pub sdre_fallback: Option<Unsolvable>,
+    /// The impact set-point was saturated (Bumpless).
+    pub impact_saturated: bool,
+    /// The mode changed this cycle.
+    pub switched: bool,
+}
+
+/// Counters since [`OsifAxis::start`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct AxisCounters {
+    pub steps: u64,
+    pub phase_switches: u32,
+    /// SDRE fallbacks (unsolvable or below the K_t floor in force mode).
+    pub sdre_fallbacks: u64,
+}
+
+/// The task-axis controller (built at setup; `step` is RT-safe).
+#[derive(Debug, Clone)]
+pub struct OsifAxis {
+    cfg: OsifConfig,
+    engine: Engine,
+    impact: ImpactLqr,
+    sdre: Sdre,
+    switch: ModeSwitch,
+    f_switch: f64,
+    f_ref_imp: f64,
+    f_ref: f64,
+    v_ref: f64,
+    // Impact integrals (rule 1).
+    t_imp: f64,
+    int_f_imp: f64,
+    // Force integrals (rule 1): Paper uses ∫f̂ and ∫f_ref, Bumpless the push I_F.
+    int_f_hat: f64,
+    int_f_ref: f64,
+    push_integral: f64,
+    f_shaped: f64,
+    prev_x: f64,
+    prev_zdot: f64,
+    z_c: f64,
+    latched: bool,
+    last_push: f64,
+    counters: AxisCounters,
+}
+
+impl OsifAxis {
+    /// Validates the configuration, builds the fuzzy engine and designs the impact gains once
+    /// (setup, allocates). The task references start at 10 N impact limit and `cfg.sdre.f_ref`.
+    pub fn new(cfg: OsifConfig) -> Result<Self, OsifConfigError> {
+        cfg.adapt.validate()?;
+        if (cfg.impact.d - cfg.adapt.d_min).abs() > 1e-12 * cfg.adapt.d_min.max(1.0) {
+            return Err(OsifConfigError::Inconsistent(
+                "impact.d must equal adapt.d_min",
+            ));
+        }
+        if (cfg.impact.m - cfg.sdre.m).abs() > 1e-12 * cfg.sdre.m.max(1.0) {
+            return Err(OsifConfigError::Inconsistent("impact.m must equal sdre.m"));
+        }
+        if !(cfg.dt.is_finite() && cfg.dt > 0.0 && cfg.dt <= 0.1) {
+            return Err(OsifConfigError::OutOfRange("dt"));
+        }
+        if !(cfg.hysteresis.is_finite() && cfg.hysteresis >= 0.0 && cfg.hysteresis < 1.0) {
+            return Err(OsifConfigError::OutOfRange("hysteresis"));
+        }
+        if !(cfg.force_ramp_rate.is_finite() && cfg.force_ramp_rate >= 0.0) {
+            return Err(OsifConfigError::OutOfRange("force_ramp_rate"));
+        }
+        if !(cfg.handoff_margin.is_finite() && cfg.handoff_margin >= 0.0) {
+            return Err(OsifConfigError::OutOfRange("handoff_margin"));
+        }
+        let impact = ImpactLqr::new(&cfg.impact)?;
+        let sdre = Sdre::new(cfg.sdre, cfg.sdre_options)?;
+        let engine = match cfg.fuzzy_inputs {
+            FuzzyInputs::ForceOnly => Engine::osif_force_only(&cfg.switching)?,
+            FuzzyInputs::ForceAndVelocity => Engine::osif_two_input(&cfg.switching)?,
+        };
+        let switch = ModeSwitch::new(cfg.adapt.alpha_min, cfg.hysteresis)?;
+        let f_switch = switching_force(&engine, cfg.fuzzy_inputs, &cfg.switching, cfg.adapt)
+            .ok_or(OsifConfigError::NoSwitch)?;
+        let mut axis = Self {
+            cfg,
+            engine,
+            impact,
+            sdre,
+            switch,
+            f_switch,
+            f_ref_imp: 10.0,
+            f_ref: cfg.sdre.f_ref,
+            v_ref: 0.0,
+            t_imp: 0.0,
+            int_f_imp: 0.0,
+            int_f_hat: 0.0,
+            int_f_ref: 0.0,
+            push_integral: 0.0,
+            f_shaped: 0.0,
+            prev_x: 0.0,
+            prev_zdot: 0.0,
+            z_c: f64::NAN,
+            latched: false,
+            last_push: 0.0,
+            counters: AxisCounters::default(),
+        };
+        axis.start(10.0, cfg.sdre.f_ref)
+            .map_err(|_| OsifConfigError::OutOfRange("sdre.f_ref"))?;
+        Ok(axis)
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &OsifConfig {
+        &self.cfg
+    }
+
+    /// The force at which α first exceeds α_min (4.9157 N with the defaults), N.
+    pub fn switching_force(&self) -> f64 {
+        self.f_switch
+    }
+
+    /// The impact limit and the force reference in use, N.
+    pub fn references(&self) -> (f64, f64) {
+        (self.f_ref_imp, self.f_ref)
+    }
+
+    /// Counters since the last start.
+    pub fn counters(&self) -> &AxisCounters {
+        &self.counters
+    }
+
+    /// Task start: impact mode, every integrator reset (rule 1), the new references.
+    /// RT-safe; on a bad reference nothing changes.
+    pub fn start(&mut self, f_ref_imp: f64, f_ref: f64) -> Result<(), OsifStepError> {
+        self.set_references(f_ref_imp, f_ref)?;
+        self.switch.reset();
+        self.t_imp = 0.0;
+        self.int_f_imp = 0.0;
+        self.int_f_hat = 0.0;
+        self.int_f_ref = 0.0;
+        self.push_integral = 0.0;
+        self.f_shaped = 0.0;
+        self.z_c = f64::NAN;
+        self.latched = false;
+        self.last_push = 0.0;
+        self.counters = AxisCounters::default();
+        Ok(())
+    }
+
+    /// Live set-point update (the integrators are kept). RT-safe; on a bad reference nothing
+    /// changes.
+    pub fn set_references(&mut self, f_ref_imp: f64, f_ref: f64) -> Result<(), OsifStepError> {
+        if !(f_ref_imp.is_finite() && f_ref_imp > 0.0) {
+            return Err(OsifStepError::BadReference("f_ref_imp"));
+        }
+        if !(f_ref.is_finite() && f_ref > 0.0) {
+            return Err(OsifStepError::BadReference("f_ref"));
+        }
+        let sdre = Sdre::new(
+            SdreParams {
+                f_ref,
+                ..self.cfg.sdre
+            },
+            self.cfg.sdre_options,
+        )
+        .map_err(|_| OsifStepError::BadReference("f_ref"))?;
+        self.sdre = sdre;
+        self.f_ref_imp = f_ref_imp;
+        self.f_ref = f_ref;
+        // Eq. (30).
+        self.v_ref = self.impact.v_ref(f_ref_imp);
+        Ok(())
+    }
+
+    /// The current mode.
+    pub fn mode(&self) -> Mode {
+        self.switch.mode()
+    }
+
+    /// One cycle: α (eq. 21), the mode (eq. 20 with hysteresis), the active law and the adapted
+    /// impedance (eqs. 52-53). RT-safe: no allocation, no panic, bounded work. A non-finite
+    /// input is refused and the state is left unchanged.
+    pub fn step(&mut self, input: &AxisInput) -> Result<AxisOutput, OsifStepError> {
+        for (name, v) in [("f_hat", input.f_hat), ("z", input.z), ("zdot", input.zdot)] {
+            if !v.is_finite() {
+                return Err(OsifStepError::NonFinite(name));
+            }
+        }
+        let f = input.f_hat;
+        // Eq. (21) (force only) or eq. (19) (force and velocity): α from |f̂| (and |ẋ|).
+        let alpha = match self.cfg.fuzzy_inputs {
+            FuzzyInputs::ForceOnly => self.engine.evaluate1(&[f.abs()]),
+            FuzzyInputs::ForceAndVelocity => self.engine.evaluate1(&[f.abs(), input.zdot.abs()]),
+        }
+        .map_err(OsifStepError::Fuzzy)?;
+        let before = self.switch.mode();
+        let mode = self.switch.update(alpha);
+        let switched = mode != before;
+        if switched {
+            self.counters.phase_switches = self.counters.phase_switches.saturating_add(1);
+        }
+        self.counters.steps = self.counters.steps.saturating_add(1);
+        let imp = self.cfg.adapt.impedance(alpha);
+        let dt = self.cfg.dt;
+        let out = match mode {
+            Mode::Impact => self.impact_step(input, alpha, imp.d_t.max(self.cfg.adapt.d_min), dt),
+            Mode::Force => {
+                if switched
+                    && (!self.latched || self.cfg.surface_latch == SurfaceLatch::EveryContact)
+                {
+                    // Spec §1: the undeformed surface from the force model f = -K_e x.
+                    self.z_c = input.z + f / self.cfg.sdre.k_e;
+                    self.latched = true;
+                }
+                self.force_step(input, alpha, imp.k_t, imp.d_t, switched, dt)
+            }
+        };
+        let out = AxisOutput { switched, ..out };
+        self.last_push = out.push;
+        Ok(out)
+    }
+
+    fn impact_step(&mut self, input: &AxisInput, alpha: f64, d_t: f64, dt: f64) -> AxisOutput {
+        let c = self.impact.c;
+        // Rule 1: the impact integrals advance only here. ∫f̂ = ∫(-c ż) dt (eq. 29 modelled).
+        let int_f_imp = self.int_f_imp + dt * (-c * input.zdot);
+        let t_imp = self.t_imp + dt;
+        let eta = Vector2::new(input.zdot, int_f_imp);
+        let law = |t: f64| {
+            let eta_ref = Vector2::new(self.v_ref, self.f_ref_imp * t);
+            match self.cfg.impact_law {
+                ImpactLaw::UPi => self.impact.u_pi(&eta, &eta_ref),
+                ImpactLaw::ULqt => self.impact.u_lqt(&eta, &eta_ref),
+            }
+        };
+        let mut u = law(t_imp);
+        let mut saturated = false;
+        let mut t_next = t_imp;
+        if self.cfg.handoff == Handoff::Bumpless {
+            let u_max = (self.f_switch + self.cfg.handoff_margin) / self.cfg.adapt.d_min;
+            if u < -u_max {
+                // Conditional integration: the reference integral does not run on while the
+                // push is saturated (it would release as an overshoot later).
+                saturated = true;
+                t_next = self.t_imp;
+                u = law(t_next).max(-u_max);
+            } else if u > u_max {
+                saturated = true;
+                u = u_max;
+            }
+        }
+        self.int_f_imp = int_f_imp;
+        self.t_imp = t_next;
+        let u = if u.is_finite() { u } else { 0.0 };
+        AxisOutput {
+            alpha,
+            mode: Mode::Impact,
+            k_t: 0.0,
+            d_t,
+            // Rule 3: x_d = x, ẋ_d = u.
+            z_d: input.z,
+            zdot_d: u,
+            u,
+            v_ref: self.v_ref,
+            z_c: self.z_c,
+            push: -d_t * u,
+            force_integral: self.push_integral,
+            sdre_solved: false,
+            sdre_fallback: None,
+            impact_saturated: saturated,
+            switched: false,
+        }
+    }
+
+    fn force_step(
+        &mut self,
+        input: &AxisInput,
+        alpha: f64,
+        k_t: f64,
+        d_t: f64,
+        switched: bool,
+        dt: f64,
+    ) -> AxisOutput {
+        let f = input.f_hat;
+        let x = input.z - self.z_c;
+        let floor = self.cfg.sdre_options.kt_floor.max(f64::MIN_POSITIVE);
+        let mut out = AxisOutput {
+            alpha,
+            mode: Mode::Force,
+            k_t,
+            d_t,
+            z_d: input.z,
+            zdot_d: 0.0,
+            u: 0.0,
+            v_ref: self.v_ref,
+            z_c: self.z_c,
+            push: 0.0,
+            force_integral: self.push_integral,
+            sdre_solved: false,
+            sdre_fallback: None,
+            impact_saturated: false,
+            switched,
+        };
+        match self.cfg.handoff {
+            Handoff::Paper => {
+                // Rule 1: ∫f̂ and ∫f_ref advance only in force mode.
+                self.int_f_hat += dt * f;
+                self.int_f_ref += dt * self.f_ref;
+                let sol = self.sdre.solve(&SdreInput {
+                    f_hat: f,
+                    xdot: input.zdot,
+                    x,
+                    int_f_hat: self.int_f_hat,
+                    int_f_ref: self.int_f_ref,
+                    k_t,
+                    d_t,
+                });
+                if sol.solvable && sol.u.is_finite() {
+                    out.u = sol.u;
+                    out.sdre_solved = true;
+                    out.force_integral = k_t * sol.g3 * sol.int_e_f;
+                } else {
+                    // Rule 4 / documented fallback: u = 0, x_d = x.
+                    out.sdre_fallback = sol.reason.or(Some(Unsolvable::KtBelowFloor));
+                    self.counters.sdre_fallbacks = self.counters.sdre_fallbacks.saturating_add(1);
+                }
+                out.z_d = input.z + out.u;
+                out.push = -k_t * out.u;
+            }
+            Handoff::Bumpless => {
+                let (k_used, g1, g2, g3) = if k_t >= floor {
+                    let sol = self.sdre.solve(&SdreInput {
+                        f_hat: f,
+                        xdot: input.zdot,
+                        x,
+                        int_f_hat: 0.0,
+                        int_f_ref: 0.0,
+                        k_t,
+                        d_t,
+                    });
+                    let gains = [sol.g1, sol.g2, sol.g3];
+                    if sol.solvable && gains.iter().all(|g| g.is_finite()) {
+                        out.sdre_solved = true;
+                        (k_t, sol.g1, sol.g2, sol.g3)
+                    } else {
+                        out.sdre_fallback = sol.reason.or(Some(Unsolvable::Residual));
+                        (k_t, 0.0, 0.0, 0.0)
+                    }
+                } else {
+                    // Rule 4: no SDRE below the floor; the push is held through the floor.
+                    out.sdre_fallback = Some(Unsolvable::KtBelowFloor);
+                    (floor, 0.0, 0.0, 0.0)
+                };
+                if out.sdre_fallback.is_some() {
+                    self.counters.sdre_fallbacks = self.counters.sdre_fallbacks.saturating_add(1);
+                }
+                if switched {
+                    // Bumpless transfer: the push continues where the impact law left it.
+                    self.push_integral = self.last_push;
+                    self.f_shaped = f.max(self.last_push).clamp(0.0, self.f_ref);
+                    self.prev_x = x;
+                    self.prev_zdot = input.zdot;
+                }
+                // The reference, optionally shaped from the force at the switch towards f_ref.
+                let ramp = self.cfg.force_ramp_rate * dt;
+                self.f_shaped = if self.cfg.force_ramp_rate > 0.0 {
+                    self.f_shaped + (self.f_ref - self.f_shaped).clamp(-ramp, ramp)
+                } else {
+                    self.f_ref
+                };
+                // Eq. (39) in velocity form: push = -K_t u = K_t (G1 ẋ + G2 x) + K_t G3 ∫e,
+                // advanced by its increment at this cycle's gains, so a change of the gains
+                // with α moves nothing by itself.
+                let delta = k_used * (g1 * (input.zdot - self.prev_zdot) + g2 * (x - self.prev_x))
+                    + dt * k_used * g3 * (self.f_shaped - f);
+                let next = self.push_integral + delta;
+                if next.is_finite() {
+                    // Anti-windup: never pull on the surface, never push more than 2 f_ref.
+                    self.push_integral = next.clamp(0.0, 2.0 * self.f_ref);
+                }
+                self.prev_x = x;
+                self.prev_zdot = input.zdot;
+                out.k_t = k_used;
+                out.u = -self.push_integral / k_used;
+                out.z_d = input.z + out.u;
+                out.push = self.push_integral;
+                out.force_integral = self.push_integral;
+            }
+        }
+        out
+    }
+}
+
+/// The lowest force at which α exceeds α_min (at zero velocity for the two-input engine), by
+/// bisection on the fuzzy engine (setup). `None` if it never does on the force range.
+fn switching_force(
+    engine: &Engine,
+    inputs: FuzzyInputs,
+    p: &SwitchingParams,
+    adapt: AdaptParams,
+) -> Option<f64> {
+    let alpha = |f: f64| match inputs {
+        FuzzyInputs::ForceOnly => engine.evaluate1(&[f]).ok(),
+        FuzzyInputs::ForceAndVelocity => engine.evaluate1(&[f, 0.0]).ok(),
+    };
+    let (mut lo, mut hi) = (p.f_l1, p.f_h2);
+    if alpha(hi)? <= adapt.alpha_min {
+        return None;
+    }
+    if alpha(lo)? > adapt.alpha_min {
+        return Some(lo);
+    }
+    for _ in 0..100 {
+        let mid = 0.5 * (lo + hi);
+        if alpha(mid)? > adapt.alpha_min {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    Some(hi)
+}

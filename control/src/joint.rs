@@ -30,7 +30,7 @@
 //! clamped to `tau_max`; [`JointTorque::tau_pid`] is the PID torque *actually applied*
 //! (`clamped - comp`), the EKF's known input.
 
-use nalgebra::{Rotation3, SMatrix, Vector3, Vector6};
+use nalgebra::{Rotation3, SMatrix, UnitQuaternion, Vector3, Vector6};
 use osif_hal::model::PandaModel;
 use osif_hal::{DOF, JointVector, TorqueConvention};
 
@@ -213,7 +213,10 @@ impl JointReference {
         }
         // e = x_c - x, orientation error as the rotation vector of R_c R^T (base frame).
         let e_p = input.p_c - input.p;
-        let e_r = (input.r_c * input.r.inverse()).scaled_axis();
+        // Through the quaternion: `Rotation3::scaled_axis` takes acos of the trace, which is
+        // NaN when rounding puts the trace of a near-identity rotation above 3.
+        let e_r =
+            UnitQuaternion::from_rotation_matrix(&(input.r_c * input.r.inverse())).scaled_axis();
         let mut v = input.twist_c;
         for i in 0..3 {
             v[i] += self.cfg.k_pc[i] * e_p[i];

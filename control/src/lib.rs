@@ -9,9 +9,13 @@
 //! * Low level (Sec. III-IV): [`ekf`], [`observer`] (momentum-observer baseline), [`wrench`],
 //!   [`impedance`], [`joint`].
 //! * High level (Sec. V-VIII): [`fuzzy`], [`impact`], [`force`], [`adapt`].
+//! * [`osif`]: the eq. (20) switch on the task axis with the runtime rules and the handoff.
+//! * [`task`]: the probe and assemble state machines (spec §5).
+//! * [`controller`]: [`controller::Controller::step`], the whole Figure-2 chain.
 //! * [`safety`]: the guard of osif-spec §6, the single choke point before the HAL.
 
 pub mod adapt;
+pub mod controller;
 pub mod ekf;
 pub mod force;
 pub mod fuzzy;
@@ -21,4 +25,5 @@ pub mod joint;
 pub mod observer;
 pub mod osif;
 pub mod safety;
+pub mod task;
 pub mod wrench;

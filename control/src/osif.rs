@@ -19,6 +19,10 @@
 //! 3. Impact mode: `x_d = x`, `ẋ_d = u_impact`; force mode: `x_d = x + u_force`, `ẋ_d = 0`.
 //! 4. Below `K_t = kt_floor` (1 N/m) the SDRE is not called.
 //! 5. The impact gains use D_min only and are designed once ([`OsifAxis::new`]).
+//! 6. (Ours) Force mode, once entered, is kept for at least `min_force_dwell_s` (50 ms): the
+//!    sensorless estimate's ~0.35 N RMS noise is larger than the 0.02 hysteresis (~0.2 N at
+//!    α_min), and without a debounce the first contact chatters (9 switches measured on the
+//!    simulated Panda, 1-2 with it).
 //!
 //! ## The impact → force handoff ([`Handoff`])
 //! With the paper's laws alone ([`Handoff::Paper`]) the only push in impact mode once the surface
@@ -131,6 +135,9 @@ pub struct OsifConfig {
     /// Rate at which the force reference rises from the switching force to f_ref, N/s
     /// (Bumpless; 0 = a step).
     pub force_ramp_rate: f64,
+    /// Least time in force mode before it may be left, s (a debounce against estimate noise
+    /// near α_min; 0 = off).
+    pub min_force_dwell_s: f64,
     /// Control period, s.
     pub dt: f64,
 }
@@ -150,6 +157,7 @@ impl Default for OsifConfig {
             handoff_margin: 2.0,
             surface_latch: SurfaceLatch::EveryContact,
             force_ramp_rate: 0.0,
+            min_force_dwell_s: 0.05,
             dt: 1e-3,
         }
     }
@@ -262,6 +270,7 @@ pub struct OsifAxis {
     int_f_ref: f64,
     push_integral: f64,
     f_shaped: f64,
+    t_force: f64,
     prev_x: f64,
     prev_zdot: f64,
     z_c: f64,
@@ -288,6 +297,9 @@ impl OsifAxis {
         }
         if !(cfg.hysteresis.is_finite() && cfg.hysteresis >= 0.0 && cfg.hysteresis < 1.0) {
             return Err(OsifConfigError::OutOfRange("hysteresis"));
+        }
+        if !(cfg.min_force_dwell_s.is_finite() && cfg.min_force_dwell_s >= 0.0) {
+            return Err(OsifConfigError::OutOfRange("min_force_dwell_s"));
         }
         if !(cfg.force_ramp_rate.is_finite() && cfg.force_ramp_rate >= 0.0) {
             return Err(OsifConfigError::OutOfRange("force_ramp_rate"));
@@ -320,6 +332,7 @@ impl OsifAxis {
             int_f_ref: 0.0,
             push_integral: 0.0,
             f_shaped: 0.0,
+            t_force: 0.0,
             prev_x: 0.0,
             prev_zdot: 0.0,
             z_c: f64::NAN,
@@ -363,6 +376,7 @@ impl OsifAxis {
         self.int_f_ref = 0.0;
         self.push_integral = 0.0;
         self.f_shaped = 0.0;
+        self.t_force = 0.0;
         self.z_c = f64::NAN;
         self.latched = false;
         self.last_push = 0.0;
@@ -417,7 +431,18 @@ impl OsifAxis {
         }
         .map_err(OsifStepError::Fuzzy)?;
         let before = self.switch.mode();
-        let mode = self.switch.update(alpha);
+        let dwelling = before == Mode::Force && self.t_force < self.cfg.min_force_dwell_s;
+        let mode = if dwelling {
+            // Debounce: force mode is kept for `min_force_dwell_s` after entering it.
+            Mode::Force
+        } else {
+            self.switch.update(alpha)
+        };
+        self.t_force = if mode == Mode::Force && before == Mode::Force {
+            self.t_force + self.cfg.dt
+        } else {
+            0.0
+        };
         let switched = mode != before;
         if switched {
             self.counters.phase_switches = self.counters.phase_switches.saturating_add(1);

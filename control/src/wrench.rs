@@ -220,6 +220,9 @@ impl WrenchTare {
                     self.count += 1;
                     if self.phase() == TarePhase::Done {
                         self.tare = self.sum / f64::from(self.average_steps);
+                        // Tared from the cycle it completes on: the caller switches its logic
+                        // on `phase() == Done` after this call.
+                        return wrench - self.tare;
                     }
                 }
                 *wrench

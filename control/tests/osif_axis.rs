@@ -3,7 +3,7 @@
 //! follows the compliant reference perfectly, a Kelvin-Voigt surface 1 cm below the start, and
 //! a force estimate that lags the true force by a first-order 5 ms filter (the EKF's lag, spec
 //! §3). These are the conditions of spec §4's 1-DoF study; the full Panda is in
-//! `control/tests/controller_sim.rs`.
+//! `control/tests/tasks_on_sim.rs`.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 

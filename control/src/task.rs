@@ -1,0 +1,575 @@
+//! The probe and assemble tasks of osif-spec §5 as pure, deterministic state machines: phases,
+//! completion and abort reasons. The daemon and the in-process experiments run this same code
+//! through [`crate::controller::Controller`].
+//!
+//! **probe**: tare in free space → approach along -z under impact control → contact (the
+//! switch to force control) → the force settles at f_ref → hold for `hold_s` → retract to the
+//! start pose. **assemble**: the same (x, y stay compliant at K_max, D_max, spec §2); when the part slides
+//! (the switch back to impact control) the approach resumes; done when the insertion depth
+//! (the travel below the start) is reached and the force has settled; then release and retract.
+//!
+//! Decisions where the spec is silent:
+//! * **Settled**: `|f̂ - f_ref| <= max(5 % f_ref, 1 N)` for 100 ms in force mode (the
+//!   sensorless estimate has ~0.35 N RMS noise: a 2 % band would never hold still).
+//! * **Force abort**: `f̂ > max(2 f_ref, f_ref + 20 N)` → abort and retract.
+//! * **No contact**: `max_travel_m` travelled below the start without a switch → abort and hold
+//!   (nothing is pressed, so there is nothing to release).
+//! * **Timeout**: the whole task (not counting the retract) exceeds `timeout_s` → abort; in
+//!   contact the arm retracts first.
+//! * **Retract**: the z target returns to the start height at 20 mm/s; done within 1 mm.
+//! * **Release** (assemble): the force reference ramps to zero over 0.3 s before the retract
+//!   (a HAL with a gripper would open it here; the simulated one has none).
+
+use crate::adapt::Mode;
+use serde::Deserialize;
+
+/// Which task.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TaskKind {
+    Probe,
+    Assemble,
+}
+
+impl TaskKind {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Probe => "probe",
+            Self::Assemble => "assemble",
+        }
+    }
+}
+
+/// A task request (validated by [`TaskParams::validate`] before it reaches the RT thread).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TaskParams {
+    pub kind: TaskKind,
+    /// Impact-force limit f_ref_imp (eq. 30), N.
+    pub f_imp_max: f64,
+    /// Contact-force reference f_ref, N.
+    pub f_ref: f64,
+    /// Hold time once settled, s.
+    pub hold_s: f64,
+    /// Travel below the start without contact before giving up, m.
+    pub max_travel_m: f64,
+    /// Whole-task timeout (approach, contact, hold), s.
+    pub timeout_s: f64,
+    /// Assemble: the insertion is complete when the TCP has travelled this far below the
+    /// task's start height (and the force has settled), m. (From the start, not from the
+    /// first contact: with an aligned part the first contact the estimate sees is the bottom.)
+    pub depth_m: f64,
+}
+
+impl TaskParams {
+    /// A probe with the paper's values: 10 N impact limit, 30 N, 2 s hold, 10 cm, 60 s.
+    pub fn probe() -> Self {
+        Self {
+            kind: TaskKind::Probe,
+            f_imp_max: 10.0,
+            f_ref: 30.0,
+            hold_s: 2.0,
+            max_travel_m: 0.1,
+            timeout_s: 60.0,
+            depth_m: 0.0,
+        }
+    }
+
+    /// An assembly with the paper's values; the shipped scenarios start 3 cm above a 2 cm deep
+    /// shaft, so the part is home 5 cm below the start.
+    pub fn assemble() -> Self {
+        Self {
+            kind: TaskKind::Assemble,
+            depth_m: 0.05,
+            ..Self::probe()
+        }
+    }
+}
+
+/// Which task parameter was refused.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TaskField {
+    FImpMax,
+    FRef,
+    HoldS,
+    MaxTravelM,
+    TimeoutS,
+    DepthM,
+}
+
+impl TaskField {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::FImpMax => "f_imp_max",
+            Self::FRef => "f_ref",
+            Self::HoldS => "hold_s",
+            Self::MaxTravelM => "max_travel_m",
+            Self::TimeoutS => "timeout_s",
+            Self::DepthM => "depth_m",
+        }
+    }
+}
+
+/// Why task parameters were refused (nothing was started).
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum TaskParamError {
+    #[error("NotFinite: `{}` is not a finite number", .0.as_str())]
+    NotFinite(TaskField),
+    #[error("OutOfRange: `{}` = {value} is outside [{min}, {max}]", .field.as_str())]
+    OutOfRange {
+        field: TaskField,
+        value: f64,
+        min: f64,
+        max: f64,
+    },
+}
+
+/// The accepted ranges. `Default`: the Panda's safe envelope for this controller.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TaskLimits {
+    /// Impact limit range, N (the approach speed is proportional: 30 N is 12.5 mm/s).
+    pub f_imp_max: [f64; 2],
+    /// Contact force range, N: above the switching force (~4.9 N) with a margin, and below
+    /// the guard's force abort.
+    pub f_ref: [f64; 2],
+    pub hold_s: [f64; 2],
+    pub max_travel_m: [f64; 2],
+    pub timeout_s: [f64; 2],
+    pub depth_m: [f64; 2],
+}
+
+impl Default for TaskLimits {
+    fn default() -> Self {
+        Self {
+            f_imp_max: [1.0, 30.0],
+            f_ref: [6.0, 60.0],
+            hold_s: [0.0, 60.0],
+            max_travel_m: [0.001, 0.5],
+            timeout_s: [0.1, 600.0],
+            depth_m: [0.0005, 0.2],
+        }
+    }
+}
+
+impl TaskParams {
+    /// Every field finite and in range (the first failing field is named). `depth_m` is
+    /// checked for assemble only.
+    pub fn validate(&self, limits: &TaskLimits) -> Result<(), TaskParamError> {
+        let mut fields = field_checks(self, limits);
+        if self.kind == TaskKind::Probe {
+            fields[5] = None;
+        }
+        for (field, value, [min, max]) in fields.into_iter().flatten() {
+            if !value.is_finite() {
+                return Err(TaskParamError::NotFinite(field));
+            }
+            if !(value >= min && value <= max) {
+                return Err(TaskParamError::OutOfRange {
+                    field,
+                    value,
+                    min,
+                    max,
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+type FieldCheck = Option<(TaskField, f64, [f64; 2])>;
+
+fn field_checks(p: &TaskParams, l: &TaskLimits) -> [FieldCheck; 6] {
+    [
+        Some((TaskField::FImpMax, p.f_imp_max, l.f_imp_max)),
+        Some((TaskField::FRef, p.f_ref, l.f_ref)),
+        Some((TaskField::HoldS, p.hold_s, l.hold_s)),
+        Some((TaskField::MaxTravelM, p.max_travel_m, l.max_travel_m)),
+        Some((TaskField::TimeoutS, p.timeout_s, l.timeout_s)),
+        Some((TaskField::DepthM, p.depth_m, l.depth_m)),
+    ]
+}
+
+/// Where a task is. The numeric ids are the wire's (`as_u32`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TaskPhase {
+    /// Free space, still: the estimator converges and the wrench is tared.
+    Tare,
+    /// Moving down under impact control.
+    Approach,
+    /// In force control, not yet settled.
+    Contact,
+    /// Settled at f_ref, holding for `hold_s`.
+    Hold,
+    /// Assemble: the force reference ramps to zero.
+    Release,
+    /// Back to the start height.
+    Retract,
+    /// Finished (see the outcome).
+    Finished,
+}
+
+impl TaskPhase {
+    pub fn as_u32(self) -> u32 {
+        match self {
+            Self::Tare => 1,
+            Self::Approach => 2,
+            Self::Contact => 3,
+            Self::Hold => 4,
+            Self::Release => 5,
+            Self::Retract => 6,
+            Self::Finished => 7,
+        }
+    }
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Tare => "tare",
+            Self::Approach => "approach",
+            Self::Contact => "contact",
+            Self::Hold => "hold",
+            Self::Release => "release",
+            Self::Retract => "retract",
+            Self::Finished => "finished",
+        }
+    }
+}
+
+/// Why a task was aborted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AbortReason {
+    /// `max_travel_m` below the start without contact.
+    NoContact,
+    /// The contact force exceeded the task's abort level.
+    ForceLimit,
+    /// The task took longer than `timeout_s`.
+    Timeout,
+    /// The controller or the guard faulted.
+    Fault,
+    /// A stop command (or a lost lease).
+    Stopped,
+}
+
+impl AbortReason {
+    pub fn as_u32(self) -> u32 {
+        match self {
+            Self::NoContact => 1,
+            Self::ForceLimit => 2,
+            Self::Timeout => 3,
+            Self::Fault => 4,
+            Self::Stopped => 5,
+        }
+    }
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::NoContact => "no contact within max travel",
+            Self::ForceLimit => "contact force above the abort level",
+            Self::Timeout => "timeout",
+            Self::Fault => "fault",
+            Self::Stopped => "stopped",
+        }
+    }
+}
+
+/// How a task ended (or that it has not).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TaskOutcome {
+    Running,
+    Completed,
+    Aborted(AbortReason),
+}
+
+impl TaskOutcome {
+    /// 0 running, 1 completed, 100 + the abort reason.
+    pub fn as_u32(self) -> u32 {
+        match self {
+            Self::Running => 0,
+            Self::Completed => 1,
+            Self::Aborted(r) => 100 + r.as_u32(),
+        }
+    }
+}
+
+/// What the task sees each cycle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TaskInput {
+    /// Control period, s.
+    pub dt: f64,
+    /// Compliant reference z, m.
+    pub z: f64,
+    /// Tared contact force, N.
+    pub f_hat: f64,
+    /// The task-axis mode this cycle.
+    pub mode: Mode,
+    /// The wrench tare is done.
+    pub tare_done: bool,
+}
+
+/// What the controller should do this cycle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TaskDirective {
+    pub phase: TaskPhase,
+    /// Run the OSIF axis on z (approach, contact, hold, release).
+    pub axis_active: bool,
+    /// The force reference for the axis, N (ramps to 0 in release).
+    pub f_ref: f64,
+    /// Retract target height, m (`Some` in the retract phase).
+    pub retract_z: Option<f64>,
+    /// The tare should run (the task just started).
+    pub tare: bool,
+}
+
+/// What a task reports (times from the task start, s).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TaskReport {
+    pub elapsed_s: f64,
+    /// First switch to force mode.
+    pub detection_time_s: Option<f64>,
+    /// Force first settled.
+    pub settled_time_s: Option<f64>,
+    pub peak_force_n: f64,
+    /// Mean force over the hold, N.
+    pub hold_force_n: f64,
+    /// Height of the first contact, m.
+    pub first_contact_z: Option<f64>,
+}
+
+/// Settling band and time, retract speed and tolerance, release time (module docs).
+const SETTLE_S: f64 = 0.1;
+const RETRACT_SPEED: f64 = 0.02;
+const RETRACT_TOL: f64 = 1e-3;
+const RELEASE_S: f64 = 0.3;
+/// How close to the insertion depth counts as reached, m.
+const DEPTH_TOL: f64 = 1e-3;
+
+/// One running task.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TaskRunner {
+    params: TaskParams,
+    phase: TaskPhase,
+    outcome: TaskOutcome,
+    /// Why the retract was started (None: normal completion).
+    pending_abort: Option<AbortReason>,
+    t: f64,
+    t_phase: f64,
+    z_start: f64,
+    settled_for: f64,
+    hold_sum: f64,
+    hold_n: u64,
+    retract_z: f64,
+    report: TaskReport,
+}
+
+impl TaskRunner {
+    /// Starts a task at the height `z_start` (params already validated). RT-safe.
+    pub fn new(params: TaskParams, z_start: f64) -> Self {
+        Self {
+            params,
+            phase: TaskPhase::Tare,
+            outcome: TaskOutcome::Running,
+            pending_abort: None,
+            t: 0.0,
+            t_phase: 0.0,
+            z_start,
+            settled_for: 0.0,
+            hold_sum: 0.0,
+            hold_n: 0,
+            retract_z: z_start,
+            report: TaskReport {
+                elapsed_s: 0.0,
+                detection_time_s: None,
+                settled_time_s: None,
+                peak_force_n: 0.0,
+                hold_force_n: f64::NAN,
+                first_contact_z: None,
+            },
+        }
+    }
+
+    pub fn params(&self) -> &TaskParams {
+        &self.params
+    }
+
+    pub fn phase(&self) -> TaskPhase {
+        self.phase
+    }
+
+    pub fn outcome(&self) -> TaskOutcome {
+        self.outcome
+    }
+
+    pub fn report(&self) -> &TaskReport {
+        &self.report
+    }
+
+    /// Live update of the references (last value wins). RT-safe.
+    pub fn set_references(&mut self, f_imp_max: f64, f_ref: f64) {
+        self.params.f_imp_max = f_imp_max;
+        self.params.f_ref = f_ref;
+    }
+
+    /// Aborts from outside (stop command, lost lease, fault): retract when in contact, else
+    /// finish at once. RT-safe.
+    pub fn abort(&mut self, reason: AbortReason, z: f64) {
+        if self.phase == TaskPhase::Finished {
+            return;
+        }
+        match self.phase {
+            TaskPhase::Contact | TaskPhase::Hold | TaskPhase::Release
+                if reason != AbortReason::Fault =>
+            {
+                self.start_retract(Some(reason), z)
+            }
+            _ => self.finish(TaskOutcome::Aborted(reason)),
+        }
+    }
+
+    /// Ends the task now, without a retract (hold, fault). RT-safe.
+    pub fn stop_now(&mut self, reason: AbortReason) {
+        if self.phase != TaskPhase::Finished {
+            self.finish(TaskOutcome::Aborted(reason));
+        }
+    }
+
+    fn enter(&mut self, phase: TaskPhase) {
+        self.phase = phase;
+        self.t_phase = 0.0;
+    }
+
+    fn finish(&mut self, outcome: TaskOutcome) {
+        self.outcome = outcome;
+        self.enter(TaskPhase::Finished);
+    }
+
+    fn start_retract(&mut self, reason: Option<AbortReason>, z: f64) {
+        self.pending_abort = reason;
+        self.retract_z = z;
+        self.enter(TaskPhase::Retract);
+    }
+
+    fn settled(&self, f: f64) -> bool {
+        let band = (0.05 * self.params.f_ref).max(1.0);
+        (f - self.params.f_ref).abs() <= band
+    }
+
+    /// One cycle. RT-safe: no allocation, bounded work.
+    pub fn step(&mut self, input: &TaskInput) -> TaskDirective {
+        let dt = input.dt;
+        self.t_phase += dt;
+        if self.phase != TaskPhase::Retract && self.phase != TaskPhase::Finished {
+            self.t += dt;
+        }
+        self.report.elapsed_s = self.t;
+        let f = input.f_hat;
+        if self.phase != TaskPhase::Tare && f.is_finite() {
+            self.report.peak_force_n = self.report.peak_force_n.max(f);
+        }
+        let p = self.params;
+        let in_contact_phase = matches!(
+            self.phase,
+            TaskPhase::Approach | TaskPhase::Contact | TaskPhase::Hold | TaskPhase::Release
+        );
+        if in_contact_phase {
+            if f > (2.0 * p.f_ref).max(p.f_ref + 20.0) {
+                self.start_retract(Some(AbortReason::ForceLimit), input.z);
+            } else if self.t > p.timeout_s {
+                if self.report.first_contact_z.is_some() {
+                    self.start_retract(Some(AbortReason::Timeout), input.z);
+                } else {
+                    self.finish(TaskOutcome::Aborted(AbortReason::Timeout));
+                }
+            }
+        }
+        match self.phase {
+            TaskPhase::Tare => {
+                if input.tare_done {
+                    self.enter(TaskPhase::Approach);
+                }
+            }
+            TaskPhase::Approach => {
+                if input.mode == Mode::Force {
+                    if self.report.detection_time_s.is_none() {
+                        self.report.detection_time_s = Some(self.t);
+                        self.report.first_contact_z = Some(input.z);
+                    }
+                    self.settled_for = 0.0;
+                    self.enter(TaskPhase::Contact);
+                } else if self.report.first_contact_z.is_none()
+                    && self.z_start - input.z > p.max_travel_m
+                {
+                    self.finish(TaskOutcome::Aborted(AbortReason::NoContact));
+                }
+            }
+            TaskPhase::Contact => {
+                if input.mode == Mode::Impact {
+                    // The part slid (assemble) or the contact was lost: approach again.
+                    self.enter(TaskPhase::Approach);
+                } else {
+                    self.settled_for = if self.settled(f) {
+                        self.settled_for + dt
+                    } else {
+                        0.0
+                    };
+                    let deep_enough = match p.kind {
+                        TaskKind::Assemble => self.z_start - input.z >= p.depth_m - DEPTH_TOL,
+                        TaskKind::Probe => true,
+                    };
+                    if self.settled_for >= SETTLE_S && deep_enough {
+                        self.report.settled_time_s.get_or_insert(self.t);
+                        self.enter(TaskPhase::Hold);
+                    }
+                }
+            }
+            TaskPhase::Hold => {
+                if input.mode == Mode::Impact {
+                    self.enter(TaskPhase::Approach);
+                } else {
+                    self.hold_sum += f;
+                    self.hold_n += 1;
+                    self.report.hold_force_n = self.hold_sum / self.hold_n as f64;
+                    if self.t_phase >= p.hold_s {
+                        match p.kind {
+                            TaskKind::Probe => self.start_retract(None, input.z),
+                            TaskKind::Assemble => self.enter(TaskPhase::Release),
+                        }
+                    }
+                }
+            }
+            TaskPhase::Release => {
+                if self.t_phase >= RELEASE_S {
+                    self.start_retract(None, input.z);
+                }
+            }
+            TaskPhase::Retract => {
+                let step = RETRACT_SPEED * dt;
+                self.retract_z += (self.z_start - self.retract_z).clamp(-step, step);
+                if (input.z - self.z_start).abs() <= RETRACT_TOL
+                    && (self.retract_z - self.z_start).abs() <= f64::EPSILON
+                {
+                    let outcome = match self.pending_abort {
+                        None => TaskOutcome::Completed,
+                        Some(r) => TaskOutcome::Aborted(r),
+                    };
+                    self.finish(outcome);
+                }
+            }
+            TaskPhase::Finished => {}
+        }
+        let f_ref = if self.phase == TaskPhase::Release {
+            // Ramp to (almost) zero: the axis needs a positive reference.
+            (p.f_ref * (1.0 - self.t_phase / RELEASE_S)).max(0.5)
+        } else {
+            p.f_ref
+        };
+        TaskDirective {
+            phase: self.phase,
+            axis_active: matches!(
+                self.phase,
+                TaskPhase::Approach | TaskPhase::Contact | TaskPhase::Hold | TaskPhase::Release
+            ),
+            f_ref,
+            retract_z: (self.phase == TaskPhase::Retract).then_some(self.retract_z),
+            tare: self.phase == TaskPhase::Tare,
+        }
+    }
+}

@@ -65,5 +65,35 @@ fn bench_control(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench_control);
+/// The whole Figure-2 chain on a recorded probe (every phase: tare, approach, contact, hold).
+fn bench_controller_step(c: &mut Criterion) {
+    use osif_control::controller::EstimatorKind;
+    let mut g = c.benchmark_group("controller");
+    for est in [
+        EstimatorKind::Ekf,
+        EstimatorKind::Observer,
+        EstimatorKind::Sensor,
+    ] {
+        let rec = osif_bench::probe_recording::record_probe(est, 6000).unwrap();
+        let mut ctrl = rec.controller.clone();
+        let mut out = *ctrl.last_output();
+        let mut k = 0;
+        g.bench_function(format!("step_{}", est.as_str()), |b| {
+            b.iter(|| {
+                if k == rec.inputs.len() {
+                    k = 0;
+                    ctrl = rec.controller.clone();
+                }
+                if k == rec.start_cycle {
+                    ctrl.start_task(rec.task).unwrap();
+                }
+                ctrl.step(black_box(&rec.inputs[k]), &mut out);
+                k += 1;
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench_control, bench_controller_step);
 criterion_main!(benches);

@@ -1,0 +1,1 @@
+//! The osif client library (being written).

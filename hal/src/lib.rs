@@ -167,4 +167,20 @@ pub trait Hal {
     /// Send this cycle's torque command. A non-finite or over-limit command is refused with an
     /// error and changes nothing. RT-safe.
     fn write(&mut self, command: &TorqueCommand) -> Result<(), HalError>;
+
+    /// The true contact wrench on the robot at the TCP (base frame; force N, moment N m), for
+    /// HALs that know it (a simulator). Telemetry only: the controller never sees it. RT-safe.
+    fn ground_truth_wrench(&self) -> Option<[f64; 6]> {
+        None
+    }
+
+    /// The robot's own fault, if it reports one (reflexes, a simulated stall, …). RT-safe.
+    fn robot_fault(&self) -> Option<RobotFault> {
+        None
+    }
+
+    /// Clears the robot's fault (the robot's error recovery). Not RT: called on `recover`.
+    fn recover(&mut self) -> Result<(), HalError> {
+        Ok(())
+    }
 }

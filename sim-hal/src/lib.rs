@@ -332,6 +332,19 @@ impl SimHal {
 }
 
 impl Hal for SimHal {
+    fn ground_truth_wrench(&self) -> Option<[f64; 6]> {
+        Some(self.ground_truth().contact_wrench.into())
+    }
+
+    fn robot_fault(&self) -> Option<RobotFault> {
+        self.fault()
+    }
+
+    fn recover(&mut self) -> Result<(), HalError> {
+        SimHal::recover(self);
+        Ok(())
+    }
+
     fn capabilities(&self) -> Capabilities {
         Capabilities {
             dof: DOF,

@@ -1,1 +1,141 @@
-fn main() {}
+//! `osifd`: the osif real-time daemon.
+//!
+//! ```text
+//! osifd [--config FILE] [--hal sim] [--scenario FILE] [--clock auto|nanosleep|lockstep]
+//!       [--speed X] [--realtime enforce|ignore] [--check-config]
+//! ```
+//! Command-line flags override the config file. Exit codes: 0 clean shutdown (SIGINT/SIGTERM),
+//! 1 runtime error, 2 bad configuration or arguments.
+
+use clap::Parser;
+use osif_daemon::config::{ClockKind, DaemonConfig, HalKind, RealtimePolicy};
+use osif_daemon::daemon::{RunOptions, run};
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "osifd",
+    version,
+    about = "osif real-time daemon: sensorless impact/force control of a robot arm"
+)]
+struct Args {
+    /// Configuration file (TOML; see config/osifd.toml). Without it: the defaults.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// HAL: "sim" (the simulated Panda).
+    #[arg(long, value_parser = ["sim", "franka"])]
+    hal: Option<String>,
+    /// Scenario of the simulated world (sim only).
+    #[arg(long)]
+    scenario: Option<PathBuf>,
+    /// Loop pacing.
+    #[arg(long, value_parser = ["auto", "nanosleep", "lockstep"])]
+    clock: Option<String>,
+    /// Lockstep speed: simulated seconds per wall-clock second (0 = as fast as possible).
+    #[arg(long, default_value_t = 1.0)]
+    speed: f64,
+    /// Real-time policy.
+    #[arg(long, value_parser = ["enforce", "ignore"])]
+    realtime: Option<String>,
+    /// Validate the configuration and exit.
+    #[arg(long)]
+    check_config: bool,
+    /// Service-name prefix (to run isolated daemons side by side, e.g. in tests).
+    #[arg(long, default_value = "", hide = true)]
+    prefix: String,
+    /// Stop after this many cycles (tests, benchmarks).
+    #[arg(long, hide = true)]
+    cycles: Option<u64>,
+}
+
+static STOP: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_signal(_: libc::c_int) {
+    STOP.store(true, Ordering::Relaxed);
+}
+
+fn main() {
+    let args = Args::parse();
+    let mut cfg = match &args.config {
+        Some(p) => DaemonConfig::from_file(p),
+        None => Ok(DaemonConfig::default()),
+    }
+    .unwrap_or_else(|e| {
+        eprintln!("osifd: {e}");
+        std::process::exit(2)
+    });
+    if let Some(h) = &args.hal {
+        cfg.hal.kind = if h == "franka" {
+            HalKind::Franka
+        } else {
+            HalKind::Sim
+        };
+    }
+    if let Some(s) = &args.scenario {
+        cfg.hal.scenario = s.clone();
+    }
+    if let Some(c) = &args.clock {
+        cfg.rt.clock = match c.as_str() {
+            "lockstep" => ClockKind::Lockstep,
+            "nanosleep" => ClockKind::Nanosleep,
+            _ => ClockKind::Auto,
+        };
+    }
+    if let Some(r) = &args.realtime {
+        cfg.rt.realtime = if r == "enforce" {
+            RealtimePolicy::Enforce
+        } else {
+            RealtimePolicy::Ignore
+        };
+    }
+    if !(args.speed.is_finite() && args.speed >= 0.0) {
+        eprintln!("osifd: --speed must be a finite number >= 0");
+        std::process::exit(2);
+    }
+    if let Err(e) = cfg.validate() {
+        eprintln!("osifd: {e}");
+        std::process::exit(2);
+    }
+    if args.check_config {
+        println!("configuration OK");
+        return;
+    }
+    use std::io::IsTerminal;
+    tracing_subscriber::fmt()
+        .with_max_level(cfg.log.level.to_tracing())
+        .with_target(false)
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::stderr().is_terminal())
+        .init();
+    iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
+    // SAFETY: installing a handler that only stores to an atomic (async-signal-safe).
+    unsafe {
+        libc::signal(libc::SIGINT, on_signal as *const () as libc::sighandler_t);
+        libc::signal(libc::SIGTERM, on_signal as *const () as libc::sighandler_t);
+    }
+    let stop = Arc::new(AtomicBool::new(false));
+    let watcher = {
+        let stop = stop.clone();
+        std::thread::spawn(move || {
+            while !STOP.load(Ordering::Relaxed) {
+                std::thread::sleep(std::time::Duration::from_millis(10));
+            }
+            stop.store(true, Ordering::Relaxed);
+        })
+    };
+    let opts = RunOptions {
+        prefix: args.prefix,
+        speed: args.speed,
+        max_cycles: args.cycles,
+    };
+    let result = run(&cfg, &opts, stop);
+    STOP.store(true, Ordering::Relaxed);
+    let _ = watcher.join();
+    if let Err(e) = result {
+        tracing::error!("{e}");
+        eprintln!("osifd: {e}");
+        std::process::exit(1);
+    }
+}

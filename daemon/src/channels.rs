@@ -1,0 +1,221 @@
+//! What crosses the RT boundary, named by the side that calls it (architecture.md).
+//!
+//! * non-RT → RT: [`RtCommand`]s in a bounded wait-free SPSC queue (`rtrb`: a well-kept
+//!   real-time ring buffer; `push` and `pop` never block, lock or allocate). The RT thread
+//!   drains it once per cycle ([`CommandRx::read_from_rt`]).
+//! * RT → non-RT: one [`RtAck`] per command (the verdict the service thread replies with), and
+//!   [`RtEvent`]s for logging, in two more SPSC queues; the non-RT side drains them and logs with
+//!   `tracing` (the RT thread never logs).
+//! * RT → non-RT: [`RtShared`], a few atomics (robot state, cycle counter, …) that the service
+//!   thread reads to pre-check commands and to feed the systemd watchdog.
+
+use osif_control::task::TaskParams;
+use osif_msgs::RefusalReason;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
+
+/// Queue capacities: commands arrive at human rates (plus 20 Hz lease renewals that never
+/// reach the RT thread); events are a few per task. A full event queue drops the event and
+/// counts it, it never blocks the RT thread.
+pub const COMMAND_QUEUE: usize = 64;
+pub const EVENT_QUEUE: usize = 1024;
+
+/// A command for the RT thread (validated on the non-RT side first).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum RtCommandKind {
+    StartTask(TaskParams),
+    /// Stop the task (in contact it retracts first).
+    Stop,
+    /// Hold the current pose (compliant: a pressed force is released).
+    Hold,
+    /// Clear a latched fault and re-initialise the controller at the measured state.
+    Recover,
+    /// Live references for the running task.
+    SetReferences {
+        f_imp_max: f64,
+        f_ref: f64,
+    },
+    /// The lease holder vanished: safe hold at the current pose.
+    LeaseLost,
+    /// Hold, then leave the loop.
+    Shutdown,
+}
+
+/// A command with the id its acknowledgement carries.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RtCommand {
+    pub id: u64,
+    pub kind: RtCommandKind,
+}
+
+/// The RT thread's verdict on a command.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RtAck {
+    pub id: u64,
+    /// `Accepted` or the refusal.
+    pub reason: RefusalReason,
+    /// Robot state code after the command (`osif_msgs::RobotStateCode` as u32).
+    pub robot_state: u32,
+}
+
+/// Something the non-RT side should log.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum RtEvent {
+    /// The loop started (whether real-time scheduling is in effect is logged at setup).
+    Started {
+        cycle_s: f64,
+    },
+    TaskStarted {
+        cycle: u64,
+        task: u32,
+    },
+    PhaseChanged {
+        cycle: u64,
+        phase: u32,
+    },
+    TaskFinished {
+        cycle: u64,
+        outcome: u32,
+    },
+    ModeSwitched {
+        cycle: u64,
+        force_mode: bool,
+        f_hat: f64,
+    },
+    Fault {
+        cycle: u64,
+        code: u32,
+    },
+    Recovered {
+        cycle: u64,
+    },
+    /// A run of missed deadlines ended (or is still growing at `run`).
+    DeadlineMissed {
+        cycle: u64,
+        run: u32,
+    },
+    ControllerFault {
+        cycle: u64,
+        code: u32,
+    },
+    HalError {
+        cycle: u64,
+    },
+    Stopped {
+        cycle: u64,
+    },
+}
+
+/// Counters and state the RT thread publishes for the non-RT side.
+#[derive(Debug, Default)]
+pub struct RtShared {
+    pub robot_state: AtomicU32,
+    pub cycles: AtomicU64,
+    pub fault_code: AtomicU32,
+    pub task_running: AtomicBool,
+    /// Events dropped because the event queue was full.
+    pub events_dropped: AtomicU64,
+    /// The loop has ended.
+    pub stopped: AtomicBool,
+    /// Client id of the lease holder (0: none), written by the service thread.
+    pub lease_holder: AtomicU64,
+}
+
+impl RtShared {
+    pub fn new() -> Arc<Self> {
+        Arc::new(Self::default())
+    }
+
+    /// Written by the RT thread each cycle. RT-safe.
+    pub fn write_from_rt(&self, robot_state: u32, cycles: u64, fault_code: u32, running: bool) {
+        self.robot_state.store(robot_state, Ordering::Relaxed);
+        self.fault_code.store(fault_code, Ordering::Relaxed);
+        self.task_running.store(running, Ordering::Relaxed);
+        self.cycles.store(cycles, Ordering::Release);
+    }
+
+    /// Read by the service thread.
+    pub fn robot_state_from_non_rt(&self) -> u32 {
+        self.robot_state.load(Ordering::Relaxed)
+    }
+
+    pub fn cycles_from_non_rt(&self) -> u64 {
+        self.cycles.load(Ordering::Acquire)
+    }
+}
+
+/// The RT side of the queues.
+#[derive(Debug)]
+pub struct RtEnd {
+    commands: rtrb::Consumer<RtCommand>,
+    acks: rtrb::Producer<RtAck>,
+    events: rtrb::Producer<RtEvent>,
+    pub shared: Arc<RtShared>,
+}
+
+/// The non-RT side of the queues.
+#[derive(Debug)]
+pub struct NonRtEnd {
+    commands: rtrb::Producer<RtCommand>,
+    acks: rtrb::Consumer<RtAck>,
+    events: rtrb::Consumer<RtEvent>,
+    pub shared: Arc<RtShared>,
+}
+
+/// Both ends (setup; allocates the rings).
+pub fn channels() -> (NonRtEnd, RtEnd) {
+    let (cp, cc) = rtrb::RingBuffer::new(COMMAND_QUEUE);
+    let (ap, ac) = rtrb::RingBuffer::new(COMMAND_QUEUE);
+    let (ep, ec) = rtrb::RingBuffer::new(EVENT_QUEUE);
+    let shared = RtShared::new();
+    (
+        NonRtEnd {
+            commands: cp,
+            acks: ac,
+            events: ec,
+            shared: shared.clone(),
+        },
+        RtEnd {
+            commands: cc,
+            acks: ap,
+            events: ep,
+            shared,
+        },
+    )
+}
+
+impl RtEnd {
+    /// Next command, if any. RT-safe (wait-free).
+    pub fn read_from_rt(&mut self) -> Option<RtCommand> {
+        self.commands.pop().ok()
+    }
+
+    /// The verdict on a command. RT-safe; a full queue drops it (the waiting side times out).
+    pub fn ack_from_rt(&mut self, ack: RtAck) {
+        let _ = self.acks.push(ack);
+    }
+
+    /// An event for the log. RT-safe; a full queue counts a drop.
+    pub fn event_from_rt(&mut self, event: RtEvent) {
+        if self.events.push(event).is_err() {
+            self.shared.events_dropped.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+}
+
+impl NonRtEnd {
+    /// Queues a command; `false` when the queue is full (the RT thread is not draining).
+    pub fn write_from_non_rt(&mut self, cmd: RtCommand) -> bool {
+        self.commands.push(cmd).is_ok()
+    }
+
+    /// Next acknowledgement, if any.
+    pub fn ack_from_rt(&mut self) -> Option<RtAck> {
+        self.acks.pop().ok()
+    }
+
+    /// Next event, if any.
+    pub fn event_from_rt(&mut self) -> Option<RtEvent> {
+        self.events.pop().ok()
+    }
+}

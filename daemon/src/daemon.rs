@@ -1,0 +1,223 @@
+//! Setup glue, one short linear path (architecture.md): config → HAL, model, controller,
+//! guard, cycle → RT thread (OS setup, state publisher, loop) → service thread (this one) →
+//! shutdown. Nothing here runs per cycle.
+
+use crate::channels::{self, RtEnd};
+use crate::config::{ClockKind, DaemonConfig, HalKind, RealtimePolicy};
+use crate::ipc;
+use crate::rt::{self, LoopPacing, Realtime, RtSettings, cycle::Cycle};
+use crate::svc::{self, Service, SvcSettings};
+use osif_control::controller::Controller;
+use osif_control::safety::Guard;
+use osif_hal::Hal;
+use osif_sim::{SimHal, SimPacing, scenario::Scenario};
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+use std::time::Duration;
+
+/// Run-time options beside the config file.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// Service name prefix (tests run isolated daemons).
+    pub prefix: String,
+    /// Lockstep speed factor (1 = real time; 0 = as fast as the CPU allows).
+    pub speed: f64,
+    /// Stop after this many cycles (tests, benchmarks).
+    pub max_cycles: Option<u64>,
+}
+
+impl Default for RunOptions {
+    fn default() -> Self {
+        Self {
+            prefix: String::new(),
+            speed: 1.0,
+            max_cycles: None,
+        }
+    }
+}
+
+/// Why the daemon could not start or stopped with an error.
+#[derive(Debug, thiserror::Error)]
+pub enum DaemonError {
+    #[error("scenario: {0}")]
+    Scenario(String),
+    #[error("HAL: {0}")]
+    Hal(String),
+    #[error("controller: {0}")]
+    Controller(#[from] osif_control::controller::ControllerConfigError),
+    #[error("safety: {0}")]
+    Safety(String),
+    #[error(transparent)]
+    Rt(#[from] rt::RtSetupError),
+    #[error(transparent)]
+    Ipc(#[from] ipc::IpcError),
+    #[error(transparent)]
+    Svc(#[from] svc::SvcError),
+    #[error("the RT thread: {0}")]
+    Thread(String),
+    #[error("{0}")]
+    Unsupported(String),
+}
+
+/// A random-enough instance id (clients detect a restarted daemon by its change).
+pub fn instance_id() -> u64 {
+    let t = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64);
+    (t ^ (u64::from(std::process::id()) << 32)).wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1
+}
+
+/// Builds everything from the config and runs until `stop` is set (or `max_cycles`).
+pub fn run(
+    cfg: &DaemonConfig,
+    opts: &RunOptions,
+    stop: Arc<AtomicBool>,
+) -> Result<(), DaemonError> {
+    if cfg.hal.kind == HalKind::Franka {
+        return Err(DaemonError::Unsupported(
+            "hal.kind = \"franka\" is not available yet (the Franka HAL is issue 9); use \"sim\""
+                .into(),
+        ));
+    }
+    let scenario = Scenario::from_file(&cfg.hal.scenario)
+        .map_err(|e| DaemonError::Scenario(format!("{}: {e}", cfg.hal.scenario.display())))?;
+    let (sim_pacing, pacing) = match cfg.rt.clock {
+        ClockKind::Lockstep => (
+            SimPacing::Lockstep,
+            LoopPacing::Lockstep {
+                period_ns: cfg.rt.period().as_nanos() as u64,
+                speed: opts.speed,
+            },
+        ),
+        // The simulator has no clock of its own to pace by: the daemon sleeps.
+        ClockKind::Auto | ClockKind::Nanosleep => (
+            SimPacing::Caller,
+            LoopPacing::Nanosleep {
+                period_ns: cfg.rt.period().as_nanos() as u64,
+            },
+        ),
+    };
+    let mut hal = SimHal::from_scenario(&scenario, sim_pacing)
+        .map_err(|e| DaemonError::Hal(e.to_string()))?;
+    let caps = hal.capabilities();
+    let model = hal.nominal_model().clone();
+    let initial = hal.read().map_err(|e| DaemonError::Hal(e.to_string()))?;
+    let controller = Controller::new(cfg.controller_config(), model, &caps, &initial)?;
+    let guard = Guard::new(cfg.safety_limits()).map_err(|e| DaemonError::Safety(e.to_string()))?;
+    let id = instance_id();
+    let cycle = Cycle::new(hal, controller, guard, id, initial)
+        .map_err(|e| DaemonError::Hal(e.to_string()))?;
+    tracing::info!(
+        scenario = %cfg.hal.scenario.display(),
+        clock = cfg.rt.clock.as_str(),
+        estimator = ?cfg.controller.estimator,
+        instance = format!("{id:016x}"),
+        "osifd starting"
+    );
+
+    // Stale shared memory of a daemon killed with SIGKILL must not block this start.
+    {
+        let node = ipc::node(&format!("{}-cleanup", cfg.ipc.node_name))?;
+        let (cleaned, failed) = ipc::cleanup_dead_nodes(&node);
+        if cleaned + failed > 0 {
+            tracing::warn!(cleaned, failed, "removed resources of dead iceoryx2 nodes");
+        }
+    }
+
+    let ports = svc::Ports::open(&cfg.ipc.node_name, &opts.prefix)?;
+    let (non_rt, rt_end) = channels::channels();
+    let settings = RtSettings {
+        cpu: cfg.rt.cpu,
+        priority: i32::from(cfg.rt.priority),
+        realtime: match cfg.rt.realtime {
+            RealtimePolicy::Enforce => Realtime::Enforce,
+            RealtimePolicy::Ignore => Realtime::Ignore,
+        },
+        stack_kib: cfg.rt.stack_kib,
+        timer_slack_ns: cfg.rt.timer_slack_ns,
+    };
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel::<Result<rt::RtGranted, String>>();
+    let prefix = opts.prefix.clone();
+    let node_name = cfg.ipc.node_name.clone();
+    let max_cycles = opts.max_cycles;
+    let rt_thread = std::thread::Builder::new()
+        .name("osif-rt".into())
+        .stack_size(cfg.rt.stack_bytes())
+        .spawn(move || {
+            rt_thread_main(
+                cycle, rt_end, settings, pacing, max_cycles, prefix, node_name, ready_tx,
+            )
+        })
+        .map_err(|e| DaemonError::Thread(e.to_string()))?;
+    match ready_rx.recv_timeout(Duration::from_secs(10)) {
+        Ok(Ok(g)) => {
+            if g.failures.is_empty() {
+                tracing::info!(cpu = ?g.cpu, "real-time: SCHED_FIFO, mlockall, pinned");
+            } else {
+                tracing::warn!(
+                    "real-time not fully granted (realtime = \"ignore\": running best-effort): {}",
+                    g.failures.join("; ")
+                );
+            }
+        }
+        Ok(Err(e)) => {
+            let _ = rt_thread.join();
+            return Err(DaemonError::Thread(e));
+        }
+        Err(_) => return Err(DaemonError::Thread("the RT thread did not start".into())),
+    }
+    let service = Service::new(
+        SvcSettings {
+            prefix: opts.prefix.clone(),
+            node_name: cfg.ipc.node_name.clone(),
+            lease_timeout: cfg.lease.timeout(),
+            state_event_hz: f64::from(cfg.ipc.state_event_hz),
+            task_limits: cfg.task_limits(),
+            ack_timeout: Duration::from_millis(500),
+        },
+        non_rt,
+        id,
+    );
+    let result = svc::run(service, ports, stop);
+    rt_thread
+        .join()
+        .map_err(|_| DaemonError::Thread("the RT thread panicked".into()))?;
+    tracing::info!("osifd stopped");
+    result.map_err(DaemonError::from)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn rt_thread_main<H: Hal>(
+    mut cycle: Cycle<H>,
+    mut end: RtEnd,
+    settings: RtSettings,
+    pacing: LoopPacing,
+    max_cycles: Option<u64>,
+    prefix: String,
+    node_name: String,
+    ready: std::sync::mpsc::Sender<Result<rt::RtGranted, String>>,
+) {
+    // Setup on this thread (ports are !Send); then the loop, which only borrows.
+    let publisher = match ipc::node(&format!("{node_name}-rt"))
+        .and_then(|node| ipc::state_publisher(&node, &prefix).map(|p| (node, p)))
+    {
+        Ok(p) => p,
+        Err(e) => {
+            let _ = ready.send(Err(e.to_string()));
+            return;
+        }
+    };
+    let granted = match rt::setup_current_thread(&settings) {
+        Ok(g) => g,
+        Err(e) => {
+            let _ = ready.send(Err(e.to_string()));
+            return;
+        }
+    };
+    let _ = ready.send(Ok(granted));
+    let (_node, publisher) = publisher;
+    let mut publish = |s: &osif_msgs::StateV1| {
+        let _ = ipc::publish_state(&publisher, s);
+    };
+    rt::run_loop(&mut cycle, &mut end, pacing, max_cycles, &mut publish);
+}

@@ -1,0 +1,155 @@
+//! The daemon's iceoryx2 services, opened with the QoS numbers of `osif_msgs` (both sides use
+//! the same constants, so start-up order does not matter). A name prefix lets tests run
+//! isolated daemons side by side.
+
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::prelude::*;
+use osif_msgs::*;
+
+/// Why an iceoryx2 step failed (setup only).
+#[derive(Debug, thiserror::Error)]
+#[error("iceoryx2: {what}: {detail}")]
+pub struct IpcError {
+    pub what: &'static str,
+    pub detail: String,
+}
+
+fn err(what: &'static str) -> impl Fn(&dyn std::fmt::Debug) -> IpcError {
+    move |e| IpcError {
+        what,
+        detail: format!("{e:?}"),
+    }
+}
+
+/// `prefix + base` as a service name.
+pub fn service_name(prefix: &str, base: &str) -> Result<ServiceName, IpcError> {
+    let name = format!("{prefix}{base}");
+    ServiceName::new(&name).map_err(|e| err("service name")(&e))
+}
+
+/// A node without the "no config file" warning.
+pub fn node(name: &str) -> Result<Node<ipc::Service>, IpcError> {
+    let node_name = NodeName::new(name).map_err(|e| err("node name")(&e))?;
+    NodeBuilder::new()
+        .name(&node_name)
+        .config(&Config::default())
+        .create::<ipc::Service>()
+        .map_err(|e| err("node")(&e))
+}
+
+/// Removes what dead nodes left behind (a daemon killed with SIGKILL), so a restart comes up.
+/// Returns (cleaned, failed).
+pub fn cleanup_dead_nodes(node: &Node<ipc::Service>) -> (u64, u64) {
+    let s = node.try_cleanup_dead_nodes();
+    (s.cleanups, s.failed_cleanups)
+}
+
+pub type StatePublisher = Publisher<ipc::Service, StateV1, ()>;
+
+/// The state publisher (created on the RT thread: ports are `!Send`).
+pub fn state_publisher(
+    node: &Node<ipc::Service>,
+    prefix: &str,
+) -> Result<StatePublisher, IpcError> {
+    let service = node
+        .service_builder(&service_name(prefix, STATE_SERVICE)?)
+        .publish_subscribe::<StateV1>()
+        .max_publishers(STATE_MAX_PUBLISHERS)
+        .max_subscribers(STATE_MAX_SUBSCRIBERS)
+        .history_size(STATE_HISTORY_SIZE)
+        .subscriber_max_buffer_size(STATE_SUBSCRIBER_BUFFER_SIZE)
+        .subscriber_max_borrowed_samples(STATE_SUBSCRIBER_MAX_BORROWED_SAMPLES)
+        .enable_safe_overflow(STATE_SAFE_OVERFLOW)
+        .max_nodes(MAX_NODES)
+        .open_or_create()
+        .map_err(|e| err("state service")(&e))?;
+    service
+        .publisher_builder()
+        .max_loaned_samples(STATE_PUBLISHER_MAX_LOANED_SAMPLES)
+        .backpressure_strategy(BackpressureStrategy::DiscardData)
+        .create()
+        .map_err(|e| err("state publisher")(&e))
+}
+
+/// Publishes one state sample in place. RT-safe (iceoryx2 `loan_uninit` + `send`: no
+/// allocation, no syscall on the hot path); a failure is counted by the caller.
+pub fn publish_state(publisher: &StatePublisher, state: &StateV1) -> bool {
+    match publisher.loan_uninit() {
+        Ok(sample) => sample.write_payload(*state).send().is_ok(),
+        Err(_) => false,
+    }
+}
+
+pub type CommandServer = iceoryx2::port::server::Server<ipc::Service, CommandV1, (), ReplyV1, ()>;
+
+/// The command server.
+pub fn command_server(node: &Node<ipc::Service>, prefix: &str) -> Result<CommandServer, IpcError> {
+    let service = node
+        .service_builder(&service_name(prefix, COMMAND_SERVICE)?)
+        .request_response::<CommandV1, ReplyV1>()
+        .max_servers(COMMAND_MAX_SERVERS)
+        .max_clients(COMMAND_MAX_CLIENTS)
+        .max_active_requests_per_client(COMMAND_MAX_ACTIVE_REQUESTS_PER_CLIENT)
+        .max_loaned_requests(COMMAND_MAX_LOANED_REQUESTS)
+        .max_response_buffer_size(COMMAND_MAX_RESPONSE_BUFFER_SIZE)
+        .max_borrowed_responses_per_pending_response(
+            COMMAND_MAX_BORROWED_RESPONSES_PER_PENDING_RESPONSE,
+        )
+        .enable_safe_overflow_for_requests(COMMAND_SAFE_OVERFLOW_FOR_REQUESTS)
+        .enable_safe_overflow_for_responses(COMMAND_SAFE_OVERFLOW_FOR_RESPONSES)
+        .enable_fire_and_forget_requests(COMMAND_FIRE_AND_FORGET)
+        .max_nodes(MAX_NODES)
+        .open_or_create()
+        .map_err(|e| err("command service")(&e))?;
+    service
+        .server_builder()
+        .backpressure_strategy(BackpressureStrategy::DiscardData)
+        .create()
+        .map_err(|e| err("command server")(&e))
+}
+
+pub type SetpointSubscriber = iceoryx2::port::subscriber::Subscriber<ipc::Service, SetpointV1, ()>;
+
+/// The setpoint subscriber.
+pub fn setpoint_subscriber(
+    node: &Node<ipc::Service>,
+    prefix: &str,
+) -> Result<SetpointSubscriber, IpcError> {
+    let service = node
+        .service_builder(&service_name(prefix, SETPOINT_SERVICE)?)
+        .publish_subscribe::<SetpointV1>()
+        .max_publishers(SETPOINT_MAX_PUBLISHERS)
+        .max_subscribers(SETPOINT_MAX_SUBSCRIBERS)
+        .history_size(SETPOINT_HISTORY_SIZE)
+        .subscriber_max_buffer_size(SETPOINT_SUBSCRIBER_BUFFER_SIZE)
+        .subscriber_max_borrowed_samples(SETPOINT_SUBSCRIBER_MAX_BORROWED_SAMPLES)
+        .enable_safe_overflow(SETPOINT_SAFE_OVERFLOW)
+        .max_nodes(MAX_NODES)
+        .open_or_create()
+        .map_err(|e| err("setpoint service")(&e))?;
+    service
+        .subscriber_builder()
+        .create()
+        .map_err(|e| err("setpoint subscriber")(&e))
+}
+
+pub type StateNotifier = iceoryx2::port::notifier::Notifier<ipc::Service>;
+
+/// The state-event notifier.
+pub fn state_notifier(node: &Node<ipc::Service>, prefix: &str) -> Result<StateNotifier, IpcError> {
+    let service = node
+        .service_builder(&service_name(prefix, STATE_EVENT_SERVICE)?)
+        .event()
+        .max_notifiers(STATE_EVENT_MAX_NOTIFIERS)
+        .max_listeners(STATE_EVENT_MAX_LISTENERS)
+        .event_id_max_value(STATE_EVENT_ID_MAX_VALUE)
+        .notifier_dead_event(EventId::new(STATE_EVENT_NOTIFIER_DEAD))
+        .max_nodes(MAX_NODES)
+        .open_or_create()
+        .map_err(|e| err("state-event service")(&e))?;
+    service
+        .notifier_builder()
+        .default_event_id(EventId::new(STATE_EVENT_NEW_STATE))
+        .create()
+        .map_err(|e| err("state-event notifier")(&e))
+}

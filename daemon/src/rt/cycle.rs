@@ -1,0 +1,376 @@
+//! One control cycle of osifd, the same code in the daemon's RT thread and in in-process
+//! experiments: read the HAL → apply the pending commands (the robot state machine) → the
+//! controller (Figure 2) → the safety guard (the single choke point) → write the HAL → build
+//! the state message. No IO besides the HAL, no allocation, no lock, no logging: events go to
+//! the caller through a closure (a lock-free queue in the daemon).
+//!
+//! Robot state machine: Idle (no task since start; stiff hold) → Running (a task) → Holding
+//! (the task ended, or hold/stop/lease loss) → Running …; any guard trip or robot fault →
+//! Fault, latched until `Recover` (which re-initialises the controller at the measured state).
+
+use crate::channels::{RtAck, RtCommand, RtCommandKind, RtEvent};
+use crate::rt::timing::TimingStats;
+use nalgebra::UnitQuaternion;
+use osif_control::adapt::Mode;
+use osif_control::controller::{Controller, ControllerInput, ControllerOutput};
+use osif_control::safety::{FaultCode, Guard, GuardInput};
+use osif_control::task::{AbortReason, TaskKind, TaskOutcome, TaskPhase};
+use osif_hal::{Hal, JointState, JointVector, TorqueCommand};
+use osif_msgs::{ModeCode, RefusalReason, RobotStateCode, StateV1, TaskId};
+
+/// The robot state (wire codes of [`RobotStateCode`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RobotState {
+    Idle,
+    Holding,
+    Running,
+    Fault,
+}
+
+impl RobotState {
+    pub fn code(self) -> RobotStateCode {
+        match self {
+            Self::Idle => RobotStateCode::Idle,
+            Self::Holding => RobotStateCode::Holding,
+            Self::Running => RobotStateCode::Running,
+            Self::Fault => RobotStateCode::Fault,
+        }
+    }
+}
+
+/// Wire code of a guard fault (see `osif_msgs` fault codes): 2 non-finite state, 3 TCP speed,
+/// 4 contact force, 5 estimator, 6 deadline, 10+j non-finite command, 20+j position limit,
+/// 30+j velocity limit.
+pub fn fault_code(f: FaultCode) -> u32 {
+    match f {
+        FaultCode::NonFiniteCommand { joint } => 10 + u32::from(joint),
+        FaultCode::NonFiniteState => 2,
+        FaultCode::JointPositionLimit { joint } => 20 + u32::from(joint),
+        FaultCode::JointVelocityLimit { joint } => 30 + u32::from(joint),
+        FaultCode::TcpSpeedLimit => 3,
+        FaultCode::ContactForceLimit => 4,
+        FaultCode::EstimatorUnhealthy => 5,
+        FaultCode::DeadlineMissed { .. } => 6,
+    }
+}
+/// Wire code of a fault the robot (HAL) reported.
+pub const FAULT_ROBOT: u32 = 7;
+
+/// Wire code of a task phase (the control crate's ids; 0 = no task).
+pub fn phase_code(p: Option<TaskPhase>) -> u32 {
+    p.map_or(0, TaskPhase::as_u32)
+}
+
+/// Why a cycle could not run.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum CycleError {
+    #[error("the HAL read failed: {0}")]
+    Read(osif_hal::HalError),
+}
+
+/// Everything one cycle needs, built before the loop (rule 2: the loop only borrows).
+#[derive(Debug)]
+pub struct Cycle<H: Hal> {
+    pub hal: H,
+    controller: Controller,
+    guard: Guard,
+    robot_state: RobotState,
+    state: JointState,
+    out: ControllerOutput,
+    written: JointVector,
+    msg: StateV1,
+    cycles: u64,
+    instance_id: u64,
+    lease_holder: u64,
+    last_phase: u32,
+    last_mode: Mode,
+    fault: u32,
+    hal_errors: u64,
+    pub timing: TimingStats,
+}
+
+impl<H: Hal> Cycle<H> {
+    /// Setup, from the state the controller was built at (allocates nothing after this).
+    pub fn new(
+        hal: H,
+        controller: Controller,
+        guard: Guard,
+        instance_id: u64,
+        state: JointState,
+    ) -> Result<Self, CycleError> {
+        let out = *controller.last_output();
+        let mut msg = StateV1::zeroed();
+        msg.daemon_instance_id = instance_id;
+        Ok(Self {
+            hal,
+            controller,
+            guard,
+            robot_state: RobotState::Idle,
+            state,
+            out,
+            written: JointVector::zeros(),
+            msg,
+            cycles: 0,
+            instance_id,
+            lease_holder: 0,
+            last_phase: 0,
+            last_mode: Mode::Impact,
+            fault: 0,
+            hal_errors: 0,
+            timing: TimingStats::new(),
+        })
+    }
+
+    pub fn robot_state(&self) -> RobotState {
+        self.robot_state
+    }
+
+    pub fn controller(&self) -> &Controller {
+        &self.controller
+    }
+
+    pub fn guard(&self) -> &Guard {
+        &self.guard
+    }
+
+    pub fn output(&self) -> &ControllerOutput {
+        &self.out
+    }
+
+    pub fn cycles(&self) -> u64 {
+        self.cycles
+    }
+
+    pub fn fault(&self) -> u32 {
+        self.fault
+    }
+
+    /// The lease holder shown in the state message (the lease lives on the non-RT side).
+    pub fn set_lease_holder(&mut self, id: u64) {
+        self.lease_holder = id;
+    }
+
+    /// Reads this cycle's state (blocks only for a HAL that paces the loop). RT-safe.
+    pub fn read(&mut self) -> Result<(), CycleError> {
+        match self.hal.read() {
+            Ok(s) => {
+                self.state = s;
+                Ok(())
+            }
+            Err(e) => {
+                self.hal_errors += 1;
+                Err(CycleError::Read(e))
+            }
+        }
+    }
+
+    /// Applies one command (after [`Cycle::read`], before [`Cycle::compute_and_write`]).
+    /// Either the whole command takes effect or nothing changes. RT-safe.
+    pub fn apply(&mut self, cmd: &RtCommand, events: &mut impl FnMut(RtEvent)) -> RtAck {
+        let reason = self.apply_kind(&cmd.kind, events);
+        RtAck {
+            id: cmd.id,
+            reason,
+            robot_state: self.robot_state.code() as u32,
+        }
+    }
+
+    fn apply_kind(
+        &mut self,
+        kind: &RtCommandKind,
+        events: &mut impl FnMut(RtEvent),
+    ) -> RefusalReason {
+        use RobotState as S;
+        match (*kind, self.robot_state) {
+            (RtCommandKind::StartTask(_), S::Fault) => RefusalReason::Faulted,
+            (RtCommandKind::StartTask(_), S::Running) => RefusalReason::WrongState,
+            (RtCommandKind::StartTask(p), _) => match self.controller.start_task(p) {
+                Ok(()) => {
+                    self.robot_state = S::Running;
+                    events(RtEvent::TaskStarted {
+                        cycle: self.cycles,
+                        task: task_id(p.kind) as u32,
+                    });
+                    RefusalReason::Accepted
+                }
+                Err(_) => RefusalReason::OutOfRange,
+            },
+            (RtCommandKind::Stop, S::Running) => {
+                self.controller.abort_task(AbortReason::Stopped);
+                RefusalReason::Accepted
+            }
+            (RtCommandKind::Stop, _) => RefusalReason::Accepted,
+            (
+                RtCommandKind::Hold | RtCommandKind::LeaseLost | RtCommandKind::Shutdown,
+                S::Fault,
+            ) => RefusalReason::Accepted,
+            (RtCommandKind::Hold | RtCommandKind::LeaseLost | RtCommandKind::Shutdown, _) => {
+                self.controller.hold();
+                self.robot_state = S::Holding;
+                RefusalReason::Accepted
+            }
+            (RtCommandKind::Recover, S::Fault) => {
+                if self.hal.recover().is_err() {
+                    return RefusalReason::Faulted;
+                }
+                self.guard.recover();
+                self.controller.reset_to(&self.state);
+                self.robot_state = S::Idle;
+                self.fault = 0;
+                events(RtEvent::Recovered { cycle: self.cycles });
+                RefusalReason::Accepted
+            }
+            (RtCommandKind::Recover, _) => RefusalReason::Accepted,
+            (RtCommandKind::SetReferences { f_imp_max, f_ref }, S::Running) => {
+                match self.controller.set_references(f_imp_max, f_ref) {
+                    Ok(()) => RefusalReason::Accepted,
+                    Err(_) => RefusalReason::OutOfRange,
+                }
+            }
+            (RtCommandKind::SetReferences { .. }, _) => RefusalReason::WrongState,
+        }
+    }
+
+    /// Controller → guard → write → state message. `missed_run` is the current run of missed
+    /// deadlines (the guard's deadline policy). RT-safe.
+    pub fn compute_and_write(&mut self, missed_run: u32, events: &mut impl FnMut(RtEvent)) {
+        self.cycles += 1;
+        let input = ControllerInput {
+            state: self.state,
+            tau_written_prev: self.written,
+        };
+        let mut out = self.out;
+        self.controller.step(&input, &mut out);
+        self.out = out;
+        if let Some(f) = out.fault {
+            events(RtEvent::ControllerFault {
+                cycle: self.cycles,
+                code: f.as_u32(),
+            });
+        }
+        let g = self.guard.step(&GuardInput {
+            q: self.state.q,
+            dq: self.state.dq,
+            tau: out.tau_cmd,
+            tcp_speed: out.tcp_twist.fixed_rows::<3>(0).norm(),
+            contact_force: out.f_hat.abs(),
+            estimator_healthy: out.estimator_healthy,
+            missed_run,
+        });
+        // The state machine follows the guard, the robot and the task.
+        let robot_fault = self.hal.robot_fault();
+        let fault = g.fault.map(fault_code).or(robot_fault.map(|_| FAULT_ROBOT));
+        if let Some(code) = fault {
+            if self.robot_state != RobotState::Fault {
+                self.robot_state = RobotState::Fault;
+                self.fault = code;
+                self.controller.abort_task(AbortReason::Fault);
+                events(RtEvent::Fault {
+                    cycle: self.cycles,
+                    code,
+                });
+            }
+        } else if self.robot_state == RobotState::Running
+            && out.task_outcome.is_some_and(|o| o != TaskOutcome::Running)
+        {
+            self.robot_state = RobotState::Holding;
+            events(RtEvent::TaskFinished {
+                cycle: self.cycles,
+                outcome: out.task_outcome.map_or(0, TaskOutcome::as_u32),
+            });
+        }
+        let phase = phase_code(out.task_phase);
+        if phase != self.last_phase {
+            self.last_phase = phase;
+            events(RtEvent::PhaseChanged {
+                cycle: self.cycles,
+                phase,
+            });
+        }
+        if out.activity == osif_control::controller::ControlActivity::Task
+            && out.axis.mode != self.last_mode
+        {
+            self.last_mode = out.axis.mode;
+            events(RtEvent::ModeSwitched {
+                cycle: self.cycles,
+                force_mode: out.axis.mode == Mode::Force,
+                f_hat: out.f_hat,
+            });
+        }
+        self.written = g.tau;
+        if self
+            .hal
+            .write(&TorqueCommand {
+                seq: self.state.seq,
+                tau: g.tau,
+            })
+            .is_err()
+        {
+            self.hal_errors += 1;
+            events(RtEvent::HalError { cycle: self.cycles });
+        }
+        self.build_message();
+    }
+
+    /// The state message of the last cycle.
+    pub fn message(&self) -> &StateV1 {
+        &self.msg
+    }
+
+    fn build_message(&mut self) {
+        let o = &self.out;
+        let m = &mut self.msg;
+        m.seq = self.cycles;
+        m.daemon_instance_id = self.instance_id;
+        m.time_s = self.state.time_s;
+        m.q = self.state.q.into();
+        m.dq = self.state.dq.into();
+        m.tau_cmd = self.written.into();
+        m.o_p_tcp = o.tcp_position.into();
+        let q = UnitQuaternion::from_rotation_matrix(&o.tcp_rotation);
+        m.o_q_tcp = [q.i, q.j, q.k, q.w];
+        m.o_v_tcp = [o.tcp_twist[0], o.tcp_twist[1], o.tcp_twist[2]];
+        m.o_omega_tcp = [o.tcp_twist[3], o.tcp_twist[4], o.tcp_twist[5]];
+        m.f_ext_hat_o = o.wrench.into();
+        m.f_tare_o = o.tare.into();
+        m.f_hat = o.f_hat;
+        m.alpha = o.axis.alpha;
+        m.k_t = o.axis.k_t;
+        m.d_t = o.axis.d_t;
+        m.z_c_latched = o.axis.z_c;
+        match self.hal.ground_truth_wrench() {
+            Some(w) => {
+                m.f_ext_true_o = w;
+                m.has_ground_truth = true;
+            }
+            None => m.has_ground_truth = false,
+        }
+        m.lease_holder_id = self.lease_holder;
+        m.cycles = self.cycles;
+        m.missed_deadlines = self.timing.missed_deadlines;
+        m.sdre_fallbacks = self.controller.sdre_fallbacks();
+        m.robot_state = self.robot_state.code() as u32;
+        let task = self.controller.task();
+        m.task_id = task.map_or(TaskId::None, |t| task_id(t.params().kind)) as u32;
+        m.task_phase = phase_code(o.task_phase);
+        m.task_outcome = task.map_or(0, |t| t.outcome().as_u32());
+        m.fault_code = self.fault;
+        m.mode = match o.axis.mode {
+            Mode::Impact => ModeCode::Impact,
+            Mode::Force => ModeCode::Force,
+        } as u32;
+        m.longest_miss_run = self.timing.longest_miss_run;
+        m.last_wake_latency_ns = u32::try_from(self.timing.last_wake_ns).unwrap_or(u32::MAX);
+        m.last_compute_ns = u32::try_from(self.timing.last_compute_ns).unwrap_or(u32::MAX);
+        m.max_compute_ns =
+            u32::try_from(self.timing.compute.max_us() as u64 * 1000).unwrap_or(u32::MAX);
+        m.phase_switches = self.controller.axis().counters().phase_switches;
+    }
+}
+
+fn task_id(kind: TaskKind) -> TaskId {
+    match kind {
+        TaskKind::Probe => TaskId::Probe,
+        TaskKind::Assemble => TaskId::Assemble,
+    }
+}

@@ -1,0 +1,305 @@
+//! The real-time thread: OS setup (mlockall, affinity, SCHED_FIFO, timer slack, stack
+//! prefault) and the paced loop around [`cycle::Cycle`].
+//!
+//! ```text
+//! ┌──────────────── RT thread (this module) ─────────────────┐   ┌── service thread (svc) ──┐
+//! │ wait (HAL clock | clock_nanosleep ABSTIME | lockstep)     │   │ iceoryx2 command server   │
+//! │ read → commands (SPSC) → controller → guard → write       │◄──│ lease, setpoints, events  │
+//! │ publish state (iceoryx2, send only) → timing → atomics    │──►│ acks, log (tracing)       │
+//! └───────────────────────────────────────────────────────────┘   └───────────────────────────┘
+//! ```
+//! Nothing is constructed inside the loop; overruns are counted, never caught up.
+
+pub mod cycle;
+pub mod timing;
+
+use crate::channels::{RtCommandKind, RtEnd, RtEvent};
+use cycle::Cycle;
+use osif_hal::Hal;
+use osif_msgs::StateV1;
+use std::time::Duration;
+
+/// What to do when a real-time setting cannot be applied.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Realtime {
+    /// A failed step is an error: osifd does not start.
+    Enforce,
+    /// A failed step is a warning: osifd runs without it (laptops, CI).
+    Ignore,
+}
+
+/// How the loop is paced.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum LoopPacing {
+    /// The HAL's `read` blocks until the robot's next packet: no second sleeping loop.
+    Hal,
+    /// Absolute-deadline `clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME)` every `period_ns`.
+    Nanosleep { period_ns: u64 },
+    /// Simulated time; the loop runs `speed` × faster than real time (0: as fast as it can).
+    Lockstep { period_ns: u64, speed: f64 },
+}
+
+/// The OS side of real time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RtSettings {
+    pub cpu: Option<usize>,
+    pub priority: i32,
+    pub realtime: Realtime,
+    pub stack_kib: usize,
+    pub timer_slack_ns: u64,
+}
+
+/// What the OS granted.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RtGranted {
+    pub mlockall: bool,
+    pub cpu: Option<usize>,
+    pub sched_fifo: bool,
+    pub timer_slack: bool,
+    /// What failed, for the log (setup; allocation is fine here).
+    pub failures: Vec<String>,
+}
+
+/// A real-time step failed under `realtime = "enforce"`.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("real-time setup failed (realtime = \"enforce\"): {0}")]
+pub struct RtSetupError(pub String);
+
+/// The last core (the default RT core: the kernel and other work keep core 0).
+pub fn last_core() -> Option<usize> {
+    core_affinity::get_core_ids().and_then(|ids| ids.iter().map(|c| c.id).max())
+}
+
+/// Applies the settings to the calling thread (call it first thing on the RT thread).
+pub fn setup_current_thread(s: &RtSettings) -> Result<RtGranted, RtSetupError> {
+    let mut g = RtGranted::default();
+    // SAFETY: mlockall takes flags only; it affects the whole process's memory.
+    if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } == 0 {
+        g.mlockall = true;
+    } else {
+        g.failures
+            .push(format!("mlockall: {}", std::io::Error::last_os_error()));
+    }
+    let cpu = s.cpu.or_else(last_core);
+    if let Some(cpu) = cpu {
+        if core_affinity::set_for_current(core_affinity::CoreId { id: cpu }) {
+            g.cpu = Some(cpu);
+        } else {
+            g.failures.push(format!("affinity to core {cpu} refused"));
+        }
+    }
+    let param = libc::sched_param {
+        sched_priority: s.priority,
+    };
+    // SAFETY: a valid sched_param for the calling thread (pid 0).
+    if unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) } == 0 {
+        g.sched_fifo = true;
+    } else {
+        g.failures.push(format!(
+            "SCHED_FIFO priority {}: {} (needs CAP_SYS_NICE or LimitRTPRIO)",
+            s.priority,
+            std::io::Error::last_os_error()
+        ));
+    }
+    // SAFETY: PR_SET_TIMERSLACK takes an integer argument.
+    if unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, s.timer_slack_ns as libc::c_ulong) } == 0 {
+        g.timer_slack = true;
+    }
+    prefault_stack();
+    if s.realtime == Realtime::Enforce && !g.failures.is_empty() {
+        return Err(RtSetupError(g.failures.join("; ")));
+    }
+    Ok(g)
+}
+
+/// Touches the stack the RT thread will use, down to 64 KiB above its end, so no page fault
+/// happens in the loop (with mlockall granted the whole stack is resident anyway; this matters
+/// when it is not). The depth is bounded by the real stack limit (`pthread_getattr_np`), not by
+/// an estimate of frame sizes, so debug builds with larger frames cannot overflow.
+#[inline(never)]
+fn prefault_stack() {
+    const CHUNK: usize = 16 * 1024;
+    const MARGIN: usize = 64 * 1024;
+    let Some(low) = stack_low_address() else {
+        return;
+    };
+    #[inline(never)]
+    fn touch(limit: usize) {
+        let mut buf = [0u8; CHUNK];
+        std::hint::black_box(&mut buf);
+        let here = buf.as_ptr() as usize;
+        if here > limit + 2 * CHUNK {
+            touch(limit);
+        }
+        std::hint::black_box(&buf);
+    }
+    touch(low + MARGIN);
+}
+
+/// The lowest address of the calling thread's stack.
+fn stack_low_address() -> Option<usize> {
+    // SAFETY: pthread_getattr_np fills a zeroed attr for the calling thread; it is destroyed
+    // after use; the out-pointers are valid locals.
+    unsafe {
+        let mut attr: libc::pthread_attr_t = std::mem::zeroed();
+        if libc::pthread_getattr_np(libc::pthread_self(), &mut attr) != 0 {
+            return None;
+        }
+        let mut addr: *mut libc::c_void = std::ptr::null_mut();
+        let mut size: libc::size_t = 0;
+        let r = libc::pthread_attr_getstack(&attr, &mut addr, &mut size);
+        libc::pthread_attr_destroy(&mut attr);
+        (r == 0).then_some(addr as usize)
+    }
+}
+
+fn now_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: a valid timespec out-pointer.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    (ts.tv_sec as u64).wrapping_mul(1_000_000_000) + ts.tv_nsec as u64
+}
+
+fn sleep_until_ns(t: u64) {
+    let ts = libc::timespec {
+        tv_sec: (t / 1_000_000_000) as libc::time_t,
+        tv_nsec: (t % 1_000_000_000) as libc::c_long,
+    };
+    // SAFETY: absolute sleep on the monotonic clock; EINTR just ends the sleep early, which the
+    // loop treats as a normal (early) wake-up and sleeps again.
+    loop {
+        let r = unsafe {
+            libc::clock_nanosleep(
+                libc::CLOCK_MONOTONIC,
+                libc::TIMER_ABSTIME,
+                &ts,
+                std::ptr::null_mut(),
+            )
+        };
+        if r != libc::EINTR {
+            break;
+        }
+    }
+}
+
+/// How the loop ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LoopExit {
+    Shutdown,
+    /// `max_cycles` reached.
+    Cycles,
+}
+
+/// Cycles the arm is held (damped, compliant) after a shutdown request before the loop ends.
+pub const SHUTDOWN_HOLD_CYCLES: u64 = 200;
+
+/// The RT loop: paced, commands from `end`, every state to `publish`. RT-safe after setup.
+pub fn run_loop<H: Hal>(
+    cycle: &mut Cycle<H>,
+    end: &mut RtEnd,
+    pacing: LoopPacing,
+    max_cycles: Option<u64>,
+    publish: &mut impl FnMut(&StateV1),
+) -> LoopExit {
+    let period = match pacing {
+        LoopPacing::Hal => 0,
+        LoopPacing::Nanosleep { period_ns } => period_ns,
+        LoopPacing::Lockstep { period_ns, speed } => {
+            if speed > 0.0 {
+                (period_ns as f64 / speed) as u64
+            } else {
+                0
+            }
+        }
+    };
+    let mut next = now_ns() + period;
+    let mut shutdown_at: Option<u64> = None;
+    end.event_from_rt(RtEvent::Started {
+        cycle_s: period as f64 / 1e9,
+    });
+    loop {
+        if period > 0 {
+            sleep_until_ns(next);
+        }
+        let wake = now_ns();
+        if period > 0 && matches!(pacing, LoopPacing::Nanosleep { .. }) {
+            cycle.timing.last_wake_ns = wake.saturating_sub(next);
+            cycle.timing.wake.record(cycle.timing.last_wake_ns);
+        }
+        let mut events = |e: RtEvent| end.event_from_rt(e);
+        if cycle.read().is_err() {
+            events(RtEvent::HalError {
+                cycle: cycle.cycles(),
+            });
+        }
+        while let Some(cmd) = end.read_from_rt() {
+            let mut events = |e: RtEvent| end.event_from_rt(e);
+            let ack = cycle.apply(&cmd, &mut events);
+            if cmd.kind == RtCommandKind::Shutdown && shutdown_at.is_none() {
+                shutdown_at = Some(cycle.cycles());
+            }
+            end.ack_from_rt(ack);
+        }
+        let lease = end
+            .shared
+            .lease_holder
+            .load(std::sync::atomic::Ordering::Relaxed);
+        cycle.set_lease_holder(lease);
+        let miss_run = cycle.timing.miss_run;
+        let mut events = |e: RtEvent| end.event_from_rt(e);
+        cycle.compute_and_write(miss_run, &mut events);
+        publish(cycle.message());
+        let done = now_ns();
+        cycle.timing.last_compute_ns = done.saturating_sub(wake);
+        cycle.timing.compute.record(cycle.timing.last_compute_ns);
+        let mut missed = 0;
+        // Deadlines exist only for a wall-clock-paced loop; lockstep throttling is not one.
+        if period > 0 && matches!(pacing, LoopPacing::Nanosleep { .. }) {
+            next += period;
+            if done > next {
+                // Overrun: skip the deadlines that passed, never catch up.
+                missed = (done - next) / period + 1;
+                next += missed * period;
+            }
+        } else if period > 0 {
+            next = (next + period).max(done);
+        }
+        let before = cycle.timing.miss_run;
+        cycle.timing.cycle(missed);
+        if missed > 0 && before == 0 {
+            end.event_from_rt(RtEvent::DeadlineMissed {
+                cycle: cycle.cycles(),
+                run: cycle.timing.miss_run,
+            });
+        }
+        end.shared.write_from_rt(
+            cycle.robot_state().code() as u32,
+            cycle.cycles(),
+            cycle.fault(),
+            cycle.robot_state() == cycle::RobotState::Running,
+        );
+        if shutdown_at.is_some_and(|at| cycle.cycles() >= at + SHUTDOWN_HOLD_CYCLES) {
+            end.event_from_rt(RtEvent::Stopped {
+                cycle: cycle.cycles(),
+            });
+            end.shared
+                .stopped
+                .store(true, std::sync::atomic::Ordering::Release);
+            return LoopExit::Shutdown;
+        }
+        if max_cycles.is_some_and(|m| cycle.cycles() >= m) {
+            end.shared
+                .stopped
+                .store(true, std::sync::atomic::Ordering::Release);
+            return LoopExit::Cycles;
+        }
+    }
+}
+
+/// A relative pause for non-RT code.
+pub fn pause(d: Duration) {
+    std::thread::sleep(d);
+}

@@ -1,0 +1,479 @@
+//! The service thread (non-RT): answers commands, keeps the lease, forwards setpoints, wakes
+//! state listeners, logs the RT thread's events and feeds the systemd watchdog.
+//!
+//! Every command is checked here first (wire version, kind, lease, every parameter finite and
+//! in range) and then handed to the RT thread, whose verdict (it alone knows the robot state at
+//! that cycle) is the reply: either the whole command takes effect or nothing changes.
+//!
+//! Who may command (iceoryx2 has no access control: only the daemon's Unix user can open its
+//! shared memory at all): one lease holder at a time for everything that moves the robot;
+//! `Stop` and `Hold` from any client (anyone may stop the arm); `Status` from anyone. A lease
+//! not renewed within `lease_timeout` expires; if a task was running the arm holds its pose.
+
+use crate::channels::{NonRtEnd, RtCommand, RtCommandKind, RtEvent};
+use crate::ipc;
+use osif_control::task::{TaskField, TaskKind, TaskLimits, TaskParamError, TaskParams};
+use osif_msgs::{
+    CommandKind, CommandV1, FieldId, RefusalReason, ReplyV1, SetpointV1, StateV1, WIRE_VERSION,
+};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+/// Service-thread settings.
+#[derive(Debug, Clone)]
+pub struct SvcSettings {
+    /// Service name prefix ("" in production).
+    pub prefix: String,
+    pub node_name: String,
+    pub lease_timeout: Duration,
+    pub state_event_hz: f64,
+    pub task_limits: TaskLimits,
+    /// How long to wait for the RT thread's verdict.
+    pub ack_timeout: Duration,
+}
+
+/// The lease.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Lease {
+    client: u64,
+    token: u64,
+    expires: Instant,
+}
+
+/// Why the service thread stopped with an error.
+#[derive(Debug, thiserror::Error)]
+pub enum SvcError {
+    #[error(transparent)]
+    Ipc(#[from] ipc::IpcError),
+}
+
+/// The service thread's state.
+pub struct Service {
+    settings: SvcSettings,
+    rt: NonRtEnd,
+    instance_id: u64,
+    lease: Option<Lease>,
+    next_token: u64,
+    next_cmd: u64,
+    last_setpoint_seq: u64,
+}
+
+impl std::fmt::Debug for Service {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Service")
+            .field("instance_id", &self.instance_id)
+            .field("lease", &self.lease)
+            .finish()
+    }
+}
+
+fn field_id(f: TaskField) -> FieldId {
+    match f {
+        TaskField::FImpMax => FieldId::FImpMax,
+        TaskField::FRef => FieldId::FRef,
+        TaskField::HoldS => FieldId::HoldS,
+        TaskField::MaxTravelM => FieldId::MaxTravelM,
+        TaskField::TimeoutS => FieldId::TimeoutS,
+        TaskField::DepthM => FieldId::DepthM,
+    }
+}
+
+impl Service {
+    pub fn new(settings: SvcSettings, rt: NonRtEnd, instance_id: u64) -> Self {
+        Self {
+            settings,
+            rt,
+            instance_id,
+            lease: None,
+            next_token: instance_id.rotate_left(17) | 1,
+            next_cmd: 1,
+            last_setpoint_seq: 0,
+        }
+    }
+
+    fn reply(&self, cmd: &CommandV1, reason: RefusalReason, field: FieldId) -> ReplyV1 {
+        let mut r = ReplyV1::zeroed();
+        r.request_seq = cmd.request_seq;
+        r.accepted = reason == RefusalReason::Accepted;
+        r.reason = reason as u32;
+        r.field = field as u32;
+        r.daemon_instance_id = self.instance_id;
+        r.robot_state = self.rt.shared.robot_state_from_non_rt();
+        r.wire_version = WIRE_VERSION;
+        if let Some(l) = self.lease.filter(|l| l.client == cmd.client_id) {
+            r.lease_token = l.token;
+            r.lease_expires_in_ms = l
+                .expires
+                .saturating_duration_since(Instant::now())
+                .as_millis() as u64;
+        }
+        r
+    }
+
+    fn lease_ok(&self, cmd: &CommandV1, now: Instant) -> Result<(), RefusalReason> {
+        match self.lease {
+            None => Err(RefusalReason::NoLease),
+            Some(l) if l.expires <= now => Err(RefusalReason::NoLease),
+            Some(l) if l.client != cmd.client_id => Err(RefusalReason::LeaseHeldByOther),
+            Some(l) if l.token != cmd.lease_token => Err(RefusalReason::BadLeaseToken),
+            Some(_) => Ok(()),
+        }
+    }
+
+    /// Hands a command to the RT thread and waits (bounded) for its verdict.
+    fn to_rt(&mut self, kind: RtCommandKind) -> RefusalReason {
+        let id = self.next_cmd;
+        self.next_cmd += 1;
+        if !self.rt.write_from_non_rt(RtCommand { id, kind }) {
+            tracing::error!("the RT command queue is full: the RT thread is not running");
+            return RefusalReason::WrongState;
+        }
+        let start = Instant::now();
+        while start.elapsed() < self.settings.ack_timeout {
+            while let Some(ack) = self.rt.ack_from_rt() {
+                if ack.id == id {
+                    return ack.reason;
+                }
+            }
+            if self.rt.shared.stopped.load(Ordering::Acquire) {
+                break;
+            }
+            std::thread::sleep(Duration::from_micros(200));
+        }
+        tracing::error!(
+            "no verdict from the RT thread within {:?}",
+            self.settings.ack_timeout
+        );
+        RefusalReason::WrongState
+    }
+
+    /// Answers one command. Public for tests.
+    pub fn handle(&mut self, cmd: &CommandV1) -> ReplyV1 {
+        let now = Instant::now();
+        if cmd.check_version().is_err() {
+            return self.reply(cmd, RefusalReason::VersionMismatch, FieldId::None);
+        }
+        let Ok(kind) = cmd.kind() else {
+            return self.reply(cmd, RefusalReason::UnknownCommand, FieldId::None);
+        };
+        let needs_lease = !matches!(
+            kind,
+            CommandKind::AcquireLease | CommandKind::Stop | CommandKind::Hold | CommandKind::Status
+        );
+        if needs_lease {
+            if let Err(r) = self.lease_ok(cmd, now) {
+                return self.reply(cmd, r, FieldId::None);
+            }
+        }
+        let (reason, field) = match kind {
+            CommandKind::AcquireLease => match self.lease {
+                Some(l) if l.expires > now && l.client != cmd.client_id => {
+                    (RefusalReason::LeaseHeldByOther, FieldId::None)
+                }
+                _ => {
+                    self.next_token = self
+                        .next_token
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407)
+                        | 1;
+                    self.lease = Some(Lease {
+                        client: cmd.client_id,
+                        token: self.next_token,
+                        expires: now + self.settings.lease_timeout,
+                    });
+                    self.rt
+                        .shared
+                        .lease_holder
+                        .store(cmd.client_id, Ordering::Relaxed);
+                    tracing::info!(client = cmd.client_id, "lease granted");
+                    (RefusalReason::Accepted, FieldId::None)
+                }
+            },
+            CommandKind::RenewLease => {
+                if let Some(l) = self.lease.as_mut() {
+                    l.expires = now + self.settings.lease_timeout;
+                }
+                (RefusalReason::Accepted, FieldId::None)
+            }
+            CommandKind::ReleaseLease => {
+                self.lease = None;
+                self.rt.shared.lease_holder.store(0, Ordering::Relaxed);
+                tracing::info!(client = cmd.client_id, "lease released");
+                (RefusalReason::Accepted, FieldId::None)
+            }
+            CommandKind::StartProbe | CommandKind::StartAssemble => {
+                let p = &cmd.params;
+                let params = TaskParams {
+                    kind: if kind == CommandKind::StartProbe {
+                        TaskKind::Probe
+                    } else {
+                        TaskKind::Assemble
+                    },
+                    f_imp_max: p.f_imp_max,
+                    f_ref: p.f_ref,
+                    hold_s: p.hold_s,
+                    max_travel_m: p.max_travel_m,
+                    timeout_s: p.timeout_s,
+                    depth_m: p.depth_m,
+                };
+                match params.validate(&self.settings.task_limits) {
+                    Err(TaskParamError::NotFinite(f)) => (RefusalReason::NotFinite, field_id(f)),
+                    Err(TaskParamError::OutOfRange { field, .. }) => {
+                        (RefusalReason::OutOfRange, field_id(field))
+                    }
+                    Ok(()) => (self.to_rt(RtCommandKind::StartTask(params)), FieldId::None),
+                }
+            }
+            CommandKind::SetSetpoint => {
+                let (fi, fr) = (cmd.params.f_imp_max, cmd.params.f_ref);
+                match self.check_references(fi, fr) {
+                    Err((r, f)) => (r, f),
+                    Ok(()) => (
+                        self.to_rt(RtCommandKind::SetReferences {
+                            f_imp_max: fi,
+                            f_ref: fr,
+                        }),
+                        FieldId::None,
+                    ),
+                }
+            }
+            CommandKind::Stop => (self.to_rt(RtCommandKind::Stop), FieldId::None),
+            CommandKind::Hold => (self.to_rt(RtCommandKind::Hold), FieldId::None),
+            CommandKind::Recover => (self.to_rt(RtCommandKind::Recover), FieldId::None),
+            CommandKind::Status => (RefusalReason::Accepted, FieldId::None),
+        };
+        if reason != RefusalReason::Accepted {
+            tracing::info!(
+                client = cmd.client_id,
+                command = kind.as_str(),
+                reason = reason.as_str(),
+                field = field.as_str(),
+                "command refused"
+            );
+        } else if !matches!(kind, CommandKind::RenewLease | CommandKind::Status) {
+            tracing::info!(
+                client = cmd.client_id,
+                command = kind.as_str(),
+                "command accepted"
+            );
+        }
+        self.reply(cmd, reason, field)
+    }
+
+    fn check_references(&self, f_imp: f64, f_ref: f64) -> Result<(), (RefusalReason, FieldId)> {
+        let l = &self.settings.task_limits;
+        for (v, [lo, hi], field) in [
+            (f_imp, l.f_imp_max, FieldId::FImpMax),
+            (f_ref, l.f_ref, FieldId::FRef),
+        ] {
+            if !v.is_finite() {
+                return Err((RefusalReason::NotFinite, field));
+            }
+            if !(v >= lo && v <= hi) {
+                return Err((RefusalReason::OutOfRange, field));
+            }
+        }
+        Ok(())
+    }
+
+    /// A setpoint sample: applied if it carries the lease and is newer.
+    pub fn handle_setpoint(&mut self, s: &SetpointV1) {
+        let now = Instant::now();
+        let Some(lease) = self.lease.filter(|l| l.expires > now) else {
+            return;
+        };
+        if s.lease_token != lease.token || s.seq <= self.last_setpoint_seq {
+            return;
+        }
+        if s.check_version().is_err() {
+            return;
+        }
+        let (Some(fi), Some(fr)) = (s.f_ref_imp(), s.f_ref()) else {
+            return;
+        };
+        if self.check_references(fi, fr).is_err() {
+            tracing::warn!("setpoint refused: out of range");
+            return;
+        }
+        self.last_setpoint_seq = s.seq;
+        let _ = self.to_rt(RtCommandKind::SetReferences {
+            f_imp_max: fi,
+            f_ref: fr,
+        });
+    }
+
+    /// Expires the lease; a task running under it is stopped into a safe hold.
+    pub fn check_lease(&mut self) {
+        if let Some(l) = self.lease {
+            if l.expires <= Instant::now() {
+                self.lease = None;
+                self.rt.shared.lease_holder.store(0, Ordering::Relaxed);
+                let running = self.rt.shared.task_running.load(Ordering::Relaxed);
+                tracing::warn!(client = l.client, running, "lease expired");
+                if running {
+                    let r = self.to_rt(RtCommandKind::LeaseLost);
+                    tracing::warn!("lease lost during a task: safe hold ({})", r.as_str());
+                }
+            }
+        }
+    }
+
+    /// Logs what the RT thread reported.
+    pub fn drain_events(&mut self) -> bool {
+        let mut changed = false;
+        while let Some(e) = self.rt.event_from_rt() {
+            changed = true;
+            log_event(&e);
+        }
+        changed
+    }
+
+    /// Sends Shutdown and waits for the loop to end (bounded).
+    pub fn shutdown(&mut self, wait: Duration) {
+        let id = self.next_cmd;
+        self.next_cmd += 1;
+        let _ = self.rt.write_from_non_rt(RtCommand {
+            id,
+            kind: RtCommandKind::Shutdown,
+        });
+        let start = Instant::now();
+        while !self.rt.shared.stopped.load(Ordering::Acquire) && start.elapsed() < wait {
+            self.drain_events();
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        self.drain_events();
+    }
+
+    pub fn shared(&self) -> &crate::channels::RtShared {
+        &self.rt.shared
+    }
+}
+
+fn log_event(e: &RtEvent) {
+    match *e {
+        RtEvent::Started { cycle_s } => tracing::info!(period_s = cycle_s, "RT loop started"),
+        RtEvent::TaskStarted { cycle, task } => tracing::info!(cycle, task, "task started"),
+        RtEvent::PhaseChanged { cycle, phase } => tracing::info!(cycle, phase, "task phase"),
+        RtEvent::TaskFinished { cycle, outcome } => {
+            tracing::info!(cycle, outcome, "task finished")
+        }
+        RtEvent::ModeSwitched {
+            cycle,
+            force_mode,
+            f_hat,
+        } => tracing::debug!(cycle, force_mode, f_hat, "mode switch"),
+        RtEvent::Fault { cycle, code } => tracing::error!(cycle, code, "fault latched"),
+        RtEvent::Recovered { cycle } => tracing::info!(cycle, "recovered"),
+        RtEvent::DeadlineMissed { cycle, run } => {
+            tracing::warn!(cycle, run, "deadline missed")
+        }
+        RtEvent::ControllerFault { cycle, code } => {
+            tracing::warn!(cycle, code, "controller fault (last good command held)")
+        }
+        RtEvent::HalError { cycle } => tracing::error!(cycle, "HAL error"),
+        RtEvent::Stopped { cycle } => tracing::info!(cycle, "RT loop stopped"),
+    }
+}
+
+/// The service thread's iceoryx2 ports. Opened before the RT thread starts publishing, so a
+/// client that sees state can always command (a request sent before the server exists reaches
+/// nobody).
+pub struct Ports {
+    _node: iceoryx2::prelude::Node<iceoryx2::prelude::ipc::Service>,
+    server: ipc::CommandServer,
+    setpoints: ipc::SetpointSubscriber,
+    notifier: ipc::StateNotifier,
+}
+
+impl std::fmt::Debug for Ports {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Ports")
+    }
+}
+
+impl Ports {
+    /// Opens the command server, the setpoint subscriber and the state notifier.
+    pub fn open(node_name: &str, prefix: &str) -> Result<Self, SvcError> {
+        let node = ipc::node(&format!("{node_name}-svc"))?;
+        Ok(Self {
+            server: ipc::command_server(&node, prefix)?,
+            setpoints: ipc::setpoint_subscriber(&node, prefix)?,
+            notifier: ipc::state_notifier(&node, prefix)?,
+            _node: node,
+        })
+    }
+}
+
+/// Runs the service thread until `stop` is set, then shuts the RT loop down.
+pub fn run(mut svc: Service, ports: Ports, stop: Arc<AtomicBool>) -> Result<(), SvcError> {
+    let Ports {
+        server,
+        setpoints,
+        notifier,
+        ..
+    } = &ports;
+    let notify_every = if svc.settings.state_event_hz > 0.0 {
+        Duration::from_secs_f64(1.0 / svc.settings.state_event_hz)
+    } else {
+        Duration::MAX
+    };
+    let mut last_notify = Instant::now();
+    let mut last_cycles = 0;
+    let mut last_watchdog = Instant::now();
+    let watchdog = watchdog_interval();
+    let _ = sd_notify::notify(false, &[sd_notify::NotifyState::Ready]);
+    while !stop.load(Ordering::Relaxed) && !svc.shared().stopped.load(Ordering::Acquire) {
+        while let Ok(Some(active)) = server.receive() {
+            let cmd = *active.payload();
+            let reply = svc.handle(&cmd);
+            if active.send_copy(reply).is_err() {
+                tracing::warn!(client = cmd.client_id, "reply could not be sent");
+            }
+        }
+        while let Ok(Some(sample)) = setpoints.receive() {
+            let s = *sample.payload();
+            svc.handle_setpoint(&s);
+        }
+        svc.check_lease();
+        if svc.drain_events() {
+            let _ = notifier.notify_with_custom_event_id(iceoryx2::prelude::EventId::new(
+                osif_msgs::STATE_EVENT_CHANGED,
+            ));
+        }
+        if last_notify.elapsed() >= notify_every {
+            last_notify = Instant::now();
+            let _ = notifier.notify();
+        }
+        if let Some(w) = watchdog {
+            if last_watchdog.elapsed() >= w {
+                // Only while the RT loop is alive: its cycle counter moves.
+                let c = svc.shared().cycles_from_non_rt();
+                if c != last_cycles {
+                    let _ = sd_notify::notify(false, &[sd_notify::NotifyState::Watchdog]);
+                }
+                last_cycles = c;
+                last_watchdog = Instant::now();
+            }
+        }
+        std::thread::sleep(Duration::from_micros(500));
+    }
+    let _ = sd_notify::notify(false, &[sd_notify::NotifyState::Stopping]);
+    svc.shutdown(Duration::from_secs(2));
+    Ok(())
+}
+
+/// Half the systemd watchdog period, when systemd asked for one.
+fn watchdog_interval() -> Option<Duration> {
+    let mut usec = 0;
+    if sd_notify::watchdog_enabled(false, &mut usec) && usec > 0 {
+        Some(Duration::from_micros(usec / 2))
+    } else {
+        None
+    }
+}
+
+/// The state a client would see (for tests of the service logic).
+pub fn empty_state() -> StateV1 {
+    StateV1::zeroed()
+}

@@ -1,0 +1,295 @@
+//! osifd as a real process, and a raw iceoryx2 client speaking the wire protocol (independent
+//! of the `osif` CLI), for the daemon's process tests. Every wait is bounded; every test has a
+//! watchdog.
+
+#![allow(dead_code, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use iceoryx2::prelude::*;
+use osif_msgs::*;
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+
+/// Aborts the test process if a test hangs.
+pub fn watchdog(limit: Duration) {
+    std::thread::spawn(move || {
+        std::thread::sleep(limit);
+        eprintln!("watchdog: test exceeded {limit:?}");
+        std::process::exit(101);
+    });
+}
+
+static N: AtomicU64 = AtomicU64::new(0);
+
+/// A unique service prefix per daemon.
+pub fn unique_prefix(test: &str) -> String {
+    format!(
+        "osif-test/{}/{test}/{}/",
+        std::process::id(),
+        N.fetch_add(1, Ordering::Relaxed)
+    )
+}
+
+pub fn repo() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// A running osifd.
+pub struct Daemon {
+    pub child: Child,
+    pub prefix: String,
+}
+
+impl Daemon {
+    /// Starts osifd in lockstep at `speed` (0 = as fast as possible) on `scenario`.
+    pub fn start(prefix: &str, scenario: &str, speed: f64) -> Self {
+        let child = Command::new(env!("CARGO_BIN_EXE_osifd"))
+            .current_dir(repo())
+            .args([
+                "--hal",
+                "sim",
+                "--scenario",
+                &format!("config/scenarios/{scenario}.toml"),
+                "--clock",
+                "lockstep",
+                "--speed",
+                &speed.to_string(),
+                "--prefix",
+                prefix,
+            ])
+            .stdout(Stdio::null())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .unwrap();
+        Self {
+            child,
+            prefix: prefix.to_string(),
+        }
+    }
+
+    pub fn terminate(&mut self) -> Option<i32> {
+        let _ = Command::new("kill")
+            .args(["-TERM", &self.child.id().to_string()])
+            .status();
+        let start = Instant::now();
+        while start.elapsed() < Duration::from_secs(10) {
+            if let Ok(Some(s)) = self.child.try_wait() {
+                return s.code();
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        let _ = self.child.kill();
+        None
+    }
+
+    pub fn kill9(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+impl Drop for Daemon {
+    fn drop(&mut self) {
+        if let Ok(None) = self.child.try_wait() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
+pub struct RawClient {
+    pub node: Node<ipc::Service>,
+    pub client: iceoryx2::port::client::Client<ipc::Service, CommandV1, (), ReplyV1, ()>,
+    pub state: iceoryx2::port::subscriber::Subscriber<ipc::Service, StateV1, ()>,
+    pub id: u64,
+    pub token: u64,
+    seq: u64,
+}
+
+impl RawClient {
+    pub fn connect(prefix: &str, id: u64) -> Self {
+        set_log_level(LogLevel::Error);
+        let node = NodeBuilder::new()
+            .config(&Config::default())
+            .create::<ipc::Service>()
+            .unwrap();
+        let name = |b: &str| ServiceName::new(&format!("{prefix}{b}")).unwrap();
+        let cmd = node
+            .service_builder(&name(COMMAND_SERVICE))
+            .request_response::<CommandV1, ReplyV1>()
+            .max_servers(COMMAND_MAX_SERVERS)
+            .max_clients(COMMAND_MAX_CLIENTS)
+            .max_active_requests_per_client(COMMAND_MAX_ACTIVE_REQUESTS_PER_CLIENT)
+            .max_loaned_requests(COMMAND_MAX_LOANED_REQUESTS)
+            .max_response_buffer_size(COMMAND_MAX_RESPONSE_BUFFER_SIZE)
+            .max_borrowed_responses_per_pending_response(
+                COMMAND_MAX_BORROWED_RESPONSES_PER_PENDING_RESPONSE,
+            )
+            .enable_safe_overflow_for_requests(COMMAND_SAFE_OVERFLOW_FOR_REQUESTS)
+            .enable_safe_overflow_for_responses(COMMAND_SAFE_OVERFLOW_FOR_RESPONSES)
+            .enable_fire_and_forget_requests(COMMAND_FIRE_AND_FORGET)
+            .max_nodes(MAX_NODES)
+            .open_or_create()
+            .unwrap();
+        let client = cmd.client_builder().create().unwrap();
+        let st = node
+            .service_builder(&name(STATE_SERVICE))
+            .publish_subscribe::<StateV1>()
+            .max_publishers(STATE_MAX_PUBLISHERS)
+            .max_subscribers(STATE_MAX_SUBSCRIBERS)
+            .history_size(STATE_HISTORY_SIZE)
+            .subscriber_max_buffer_size(STATE_SUBSCRIBER_BUFFER_SIZE)
+            .subscriber_max_borrowed_samples(STATE_SUBSCRIBER_MAX_BORROWED_SAMPLES)
+            .enable_safe_overflow(STATE_SAFE_OVERFLOW)
+            .max_nodes(MAX_NODES)
+            .open_or_create()
+            .unwrap();
+        let state = st.subscriber_builder().create().unwrap();
+        Self {
+            node,
+            client,
+            state,
+            id,
+            token: 0,
+            seq: 0,
+        }
+    }
+
+    /// Sends a command and waits for its reply (None: no reply in time).
+    pub fn command(&mut self, kind: CommandKind, params: TaskParamsV1) -> Option<ReplyV1> {
+        self.seq += 1;
+        let mut c = CommandV1::zeroed();
+        c.client_id = self.id;
+        c.lease_token = self.token;
+        c.request_seq = self.seq;
+        c.kind = kind as u32;
+        c.wire_version = WIRE_VERSION;
+        c.params = params;
+        let start = Instant::now();
+        // A request sent while no server is connected reaches nobody: wait for the daemon.
+        let pending = loop {
+            let p = self.client.send_copy(c).ok()?;
+            if p.number_of_server_connections() > 0 {
+                break p;
+            }
+            if start.elapsed() > Duration::from_millis(2000) {
+                return None;
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        };
+        while start.elapsed() < Duration::from_millis(2000) {
+            if let Ok(Some(r)) = pending.receive() {
+                let r = *r.payload();
+                if r.lease_token != 0 {
+                    self.token = r.lease_token;
+                }
+                return Some(r);
+            }
+            std::thread::sleep(Duration::from_micros(200));
+        }
+        None
+    }
+
+    pub fn simple(&mut self, kind: CommandKind) -> Option<ReplyV1> {
+        self.command(kind, TaskParamsV1::zeroed())
+    }
+
+    /// Waits for the daemon to publish (bounded).
+    pub fn wait_for_state(&mut self, limit: Duration) -> Option<StateV1> {
+        let start = Instant::now();
+        while start.elapsed() < limit {
+            if let Some(s) = self.latest() {
+                return Some(s);
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        None
+    }
+
+    /// Drains the subscriber, returns the newest sample.
+    pub fn latest(&mut self) -> Option<StateV1> {
+        let mut last = None;
+        while let Ok(Some(s)) = self.state.receive() {
+            last = Some(*s.payload());
+        }
+        last
+    }
+
+    /// Drains every available sample into `f`.
+    pub fn drain(&mut self, mut f: impl FnMut(&StateV1)) {
+        while let Ok(Some(s)) = self.state.receive() {
+            f(s.payload());
+        }
+    }
+}
+
+pub fn probe_params(f_imp: f64, f_ref: f64) -> TaskParamsV1 {
+    let mut p = TaskParamsV1::zeroed();
+    p.f_imp_max = f_imp;
+    p.f_ref = f_ref;
+    p.hold_s = 1.0;
+    p.max_travel_m = 0.05;
+    p.timeout_s = 60.0;
+    p.depth_m = 0.0;
+    p
+}
+
+/// Summary of a task run watched through the state stream.
+#[derive(Debug, Default)]
+pub struct Watched {
+    pub outcome: u32,
+    pub samples: u64,
+    pub gaps: u64,
+    pub peak_true_before_switch: f64,
+    pub hold_true_mean: f64,
+    pub switched: bool,
+    pub last: Option<StateV1>,
+}
+
+/// Renews the lease and watches the state until the task ends (bounded by `limit`).
+pub fn run_until_done(c: &mut RawClient, limit: Duration) -> Watched {
+    let start = Instant::now();
+    let mut last_renew = Instant::now();
+    let mut w = Watched::default();
+    let mut last_seq = 0;
+    let (mut hold_sum, mut hold_n) = (0.0, 0u64);
+    let mut seen_running = false;
+    while start.elapsed() < limit {
+        if last_renew.elapsed() > Duration::from_millis(50) {
+            c.simple(CommandKind::RenewLease);
+            last_renew = Instant::now();
+        }
+        let mut done = false;
+        c.drain(|s| {
+            w.samples += 1;
+            if last_seq != 0 && s.seq > last_seq + 1 {
+                w.gaps += s.seq - last_seq - 1;
+            }
+            last_seq = s.seq;
+            if s.mode == ModeCode::Force as u32 {
+                w.switched = true;
+            }
+            if !w.switched && s.has_ground_truth {
+                w.peak_true_before_switch = w.peak_true_before_switch.max(s.f_ext_true_o[2]);
+            }
+            if s.task_phase == 4 {
+                hold_sum += s.f_ext_true_o[2];
+                hold_n += 1;
+            }
+            if s.task_id != 0 && s.task_outcome == 0 {
+                seen_running = true;
+            }
+            if seen_running && s.task_outcome != 0 {
+                w.outcome = s.task_outcome;
+                done = true;
+            }
+            w.last = Some(*s);
+        });
+        if done {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    w.hold_true_mean = hold_sum / hold_n.max(1) as f64;
+    w
+}

@@ -1,0 +1,663 @@
+//! The daemon configuration: the reference file, defaults, refusals that name the key, the
+//! built control-crate configurations.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use osif_control::controller::{ControllerConfig, EstimatorKind};
+use osif_control::osif::{Handoff, ImpactLaw};
+use osif_control::safety::SafetyLimits;
+use osif_control::task::{TaskKind, TaskLimits, TaskParams};
+use osif_daemon::config::{
+    ClockKind, ConfigError, DaemonConfig, HalKind, LogLevel, RealtimePolicy,
+};
+use proptest::prelude::*;
+use std::path::PathBuf;
+
+fn reference_path() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../config/osifd.toml")
+}
+
+fn parse(text: &str) -> Result<DaemonConfig, ConfigError> {
+    DaemonConfig::from_toml_str(text, "test.toml")
+}
+
+/// Parses text that must be refused; returns the error and its display.
+fn refused(text: &str) -> (ConfigError, String) {
+    match parse(text) {
+        Ok(cfg) => panic!("accepted:\n{text}\n{cfg:#?}"),
+        Err(e) => {
+            let shown = e.to_string();
+            (e, shown)
+        }
+    }
+}
+
+fn assert_names(text: &str, key: &str) -> ConfigError {
+    let (e, shown) = refused(text);
+    assert_eq!(e.key(), Some(key), "{shown}");
+    assert!(shown.contains(key), "`{key}` not in: {shown}");
+    assert!(shown.contains("test.toml"), "file not in: {shown}");
+    e
+}
+
+#[test]
+fn the_reference_file_equals_the_defaults() {
+    let cfg = DaemonConfig::from_file(reference_path()).unwrap();
+    assert_eq!(cfg, DaemonConfig::default());
+}
+
+#[test]
+fn the_reference_file_writes_every_key() {
+    // Every key except the optional `rt.cpu` (absent = the last core) is written: changing
+    // any value in the file must change the config, so a key the file forgot would show up
+    // here as a line that cannot be found.
+    let text = std::fs::read_to_string(reference_path()).unwrap();
+    let keys = [
+        "priority",
+        "realtime",
+        "stack-kib",
+        "clock",
+        "period-us",
+        "max-missed-run",
+        "timer-slack-ns",
+        "kind",
+        "scenario",
+        "host",
+        "estimator",
+        "ekf-form",
+        "sigma-q",
+        "sigma-dq",
+        "encoder-step",
+        "ekf-nis-bound",
+        "ekf-nis-window",
+        "observer-k-o",
+        "tare-settle-ms",
+        "tare-average-ms",
+        "mass-t",
+        "mass-r",
+        "stiffness-r",
+        "zeta-r",
+        "k-pc",
+        "dls-damping",
+        "k-ns",
+        "kp",
+        "kd",
+        "ki",
+        "integral-limit",
+        "f-l1",
+        "f-l2",
+        "f-h1",
+        "f-h2",
+        "alpha-m1",
+        "alpha-m2",
+        "alpha-c1",
+        "alpha-c2",
+        "v-l1",
+        "v-l2",
+        "v-h1",
+        "v-h2",
+        "resolution",
+        "fuzzy-inputs",
+        "hysteresis",
+        "min-force-dwell-s",
+        "lambda",
+        "dt-imp",
+        "q-v",
+        "q-intf",
+        "law",
+        "k-e",
+        "u-ke-frac",
+        "beta",
+        "q-x",
+        "q-xdot",
+        "g-x",
+        "g-intf",
+        "xdot-max",
+        "q-layout",
+        "q-clamp",
+        "ff-weight",
+        "kt-floor",
+        "handoff",
+        "handoff-margin-n",
+        "force-ramp-rate",
+        "surface-latch",
+        "alpha-min",
+        "alpha-max",
+        "k-min",
+        "k-max",
+        "d-min",
+        "d-max",
+        "tau-max",
+        "dtau-max",
+        "q-margin",
+        "dq-max",
+        "tcp-speed-max",
+        "force-abort-n",
+        "hold-damping",
+        "f-imp-max",
+        "f-ref",
+        "hold-s",
+        "max-travel-m",
+        "timeout-s",
+        "depth-m",
+        "default-f-imp-max",
+        "default-f-ref",
+        "default-hold-s",
+        "default-max-travel-m",
+        "default-timeout-s",
+        "default-depth-m",
+        "timeout-ms",
+        "state-event-hz",
+        "node-name",
+        "level",
+    ];
+    for key in keys {
+        assert!(
+            text.lines().any(|l| l.starts_with(&format!("{key} = "))),
+            "{key} missing from the reference file"
+        );
+    }
+    // ... and each is preceded by a comment.
+    let lines: Vec<&str> = text.lines().collect();
+    for (i, l) in lines.iter().enumerate() {
+        if l.contains(" = ") && !l.starts_with('#') {
+            let above = lines[..i]
+                .iter()
+                .rev()
+                .find(|p| !p.contains(" = ") || p.starts_with('#'));
+            assert!(
+                above.is_some_and(|p| p.starts_with('#')),
+                "no comment above line {}: {l}",
+                i + 1
+            );
+        }
+    }
+}
+
+#[test]
+fn an_empty_file_equals_the_defaults() {
+    assert_eq!(parse("").unwrap(), DaemonConfig::default());
+    assert_eq!(
+        parse("# nothing\n\n[rt]\n[controller.force]\n").unwrap(),
+        DaemonConfig::default()
+    );
+}
+
+#[test]
+fn the_defaults_are_valid() {
+    DaemonConfig::default().validate().unwrap();
+    let d = DaemonConfig::default();
+    assert_eq!(d.rt.priority, 80);
+    assert_eq!(d.rt.realtime, RealtimePolicy::Ignore);
+    assert_eq!(d.rt.stack_kib, 1024);
+    assert_eq!(d.rt.clock, ClockKind::Auto);
+    assert_eq!(d.rt.cpu, None);
+    assert_eq!(d.rt.cpu_or_last(2), 1);
+    assert_eq!(d.rt.period(), std::time::Duration::from_millis(1));
+    assert_eq!(d.rt.max_missed_run, 20);
+    assert_eq!(d.rt.timer_slack_ns, 1);
+    assert_eq!(d.hal.kind, HalKind::Sim);
+    assert_eq!(
+        d.hal.scenario,
+        PathBuf::from("config/scenarios/probe-10n.toml")
+    );
+    assert_eq!(d.hal.franka.realtime, RealtimePolicy::Enforce);
+    assert_eq!(d.lease.timeout(), std::time::Duration::from_millis(250));
+    assert_eq!(d.ipc.state_event_hz, 100);
+    assert_eq!(d.ipc.node_name, "osifd");
+    assert_eq!(d.log.level, LogLevel::Info);
+}
+
+#[test]
+fn the_default_file_builds_the_control_crates_defaults() {
+    let d = DaemonConfig::default();
+    assert_eq!(d.controller_config(), ControllerConfig::default());
+    assert_eq!(d.safety_limits(), SafetyLimits::default());
+    assert_eq!(d.task_limits(), TaskLimits::default());
+    assert_eq!(d.tasks.default_task(TaskKind::Probe), TaskParams::probe());
+    assert_eq!(
+        d.tasks.default_task(TaskKind::Assemble),
+        TaskParams::assemble()
+    );
+}
+
+#[test]
+fn a_changed_key_reaches_its_field() {
+    let cfg = parse(
+        r#"
+[rt]
+period-us = 500
+max-missed-run = 5
+[controller]
+estimator = "observer"
+tare-settle-ms = 50
+[controller.impedance]
+mass-t = 5.0
+[controller.joint]
+kp = [1, 2, 3, 4, 5, 6, 7]
+[controller.impact]
+law = "u-lqt"
+lambda = 0.3
+[controller.force]
+k-e = 20000.0
+handoff = "paper"
+[controller.adapt]
+d-min = 300.0
+[safety]
+tau-max = [80.0, 80.0, 80.0, 80.0, 10.0, 10.0, 10.0]
+force-abort-n = 70.0
+[tasks]
+default-f-ref = 25.0
+"#,
+    )
+    .unwrap();
+    let c = cfg.controller_config();
+    assert_eq!(c.dt, 5e-4);
+    for dt in [
+        c.ekf.dt,
+        c.observer.dt,
+        c.impedance.dt,
+        c.joint_reference.dt,
+        c.pid.dt,
+        c.osif.dt,
+    ] {
+        assert_eq!(dt, 5e-4);
+    }
+    assert_eq!(c.tare_settle_steps, 100); // 50 ms at 2 kHz
+    assert_eq!(c.tare_average_steps, 200);
+    assert_eq!(c.estimator, EstimatorKind::Observer);
+    // One mass for the impedance, the impact and the force laws.
+    assert_eq!(c.impedance.mass_t, 5.0);
+    assert_eq!(c.osif.impact.m, 5.0);
+    assert_eq!(c.osif.sdre.m, 5.0);
+    // The PID's gains are the EKF's model.
+    let kp = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0];
+    assert_eq!(c.pid.kp.as_slice(), &kp);
+    assert_eq!(c.ekf.kp.as_slice(), &kp);
+    assert_eq!(c.osif.impact_law, ImpactLaw::ULqt);
+    assert_eq!(c.osif.impact.lambda, 0.3);
+    assert_eq!(c.osif.sdre.k_e, 20000.0);
+    assert_eq!(c.osif.sdre.u, 4000.0);
+    assert_eq!(c.osif.handoff, Handoff::Paper);
+    // D_min is the impact design's D.
+    assert_eq!(c.osif.adapt.d_min, 300.0);
+    assert_eq!(c.osif.impact.d, 300.0);
+    assert_eq!(c.osif.sdre.f_ref, 25.0);
+    // The guard's torque limit is the PID's saturation.
+    assert_eq!(c.pid.tau_max[0], 80.0);
+    let s = cfg.safety_limits();
+    assert_eq!(s.tau_max[6], 10.0);
+    assert_eq!(s.force_abort_n, 70.0);
+    assert_eq!(s.max_missed_run, 5);
+    assert_eq!(s.dt, 5e-4);
+}
+
+#[test]
+fn a_missing_file_is_named() {
+    let e = DaemonConfig::from_file("/nonexistent/osifd.toml").unwrap_err();
+    assert!(matches!(e, ConfigError::Io { .. }), "{e:?}");
+    assert!(e.to_string().contains("/nonexistent/osifd.toml"), "{e}");
+}
+
+#[test]
+fn bad_toml_gives_its_line() {
+    let (e, shown) = refused("[rt]\npriority = 80\nclock = \n");
+    assert!(matches!(e, ConfigError::Syntax { .. }), "{e:?}");
+    assert_eq!(e.line(), Some(3), "{shown}");
+    assert!(shown.starts_with("test.toml:3:"), "{shown}");
+}
+
+#[test]
+fn an_unknown_key_is_refused_and_named() {
+    let e = assert_names("[rt]\npriority = 80\nprioirty = 81\n", "rt.prioirty");
+    assert_eq!(e.line(), Some(3));
+    assert!(
+        e.to_string().contains("priority"),
+        "expected keys listed: {e}"
+    );
+    assert_names(
+        "\n[controller.joint]\nkpp = [1.0]\n",
+        "controller.joint.kpp",
+    );
+    assert_names("[hal.franka]\nport = 1\n", "hal.franka.port");
+    assert_names("[bogus]\nx = 1\n", "bogus");
+    let e = assert_names("verbose = true\n", "verbose");
+    assert_eq!(e.line(), Some(1));
+}
+
+#[test]
+fn a_wrong_type_names_the_key_and_the_line() {
+    let e = assert_names("[rt]\n\npriority = \"high\"\n", "rt.priority");
+    assert_eq!(e.line(), Some(3));
+    assert!(matches!(e, ConfigError::Schema { .. }));
+    assert!(e.to_string().contains("test.toml:3:"), "{e}");
+    let e = assert_names(
+        "[controller.impedance]\nmass-t = \"10\"\n",
+        "controller.impedance.mass-t",
+    );
+    assert_eq!(e.line(), Some(2));
+    // A float for an integer, an unknown enum value, a wrong array entry.
+    assert_names("[lease]\ntimeout-ms = 250.5\n", "lease.timeout-ms");
+    let e = assert_names("[rt]\nclock = \"rdtsc\"\n", "rt.clock");
+    assert!(e.to_string().contains("nanosleep"), "{e}");
+    assert_names(
+        "[controller.joint]\nkd = [1.0, 2.0, \"x\", 4.0, 5.0, 6.0, 7.0]\n",
+        "controller.joint.kd[2]",
+    );
+    assert_names("[controller]\nimpedance = 3\n", "controller.impedance");
+}
+
+#[test]
+fn a_joint_vector_needs_seven_entries() {
+    let e = assert_names(
+        "[controller.joint]\nkp = [1000.0, 1500.0, 1500.0, 1500.0, 400.0, 200.0]\n",
+        "controller.joint.kp",
+    );
+    assert_eq!(e.line(), Some(2));
+    assert!(e.to_string().contains('7'), "{e}");
+    assert_names(
+        "[safety]\ntau-max = [1, 2, 3, 4, 5, 6, 7, 8]\n",
+        "safety.tau-max",
+    );
+    assert_names(
+        "[controller.joint]\nk-pc = [0.25]\n",
+        "controller.joint.k-pc",
+    );
+    assert_names("[tasks]\nf-ref = [6.0]\n", "tasks.f-ref");
+}
+
+#[test]
+fn nan_and_infinity_are_refused_naming_the_key() {
+    for (table, key) in [
+        ("controller", "sigma-q"),
+        ("controller.impedance", "mass-t"),
+        ("controller.force", "k-e"),
+        ("controller.force", "beta"),
+        ("controller.impact", "lambda"),
+        ("controller.switching", "hysteresis"),
+        ("controller.switching", "f-h2"),
+        ("controller.adapt", "k-max"),
+        ("safety", "dtau-max"),
+        ("tasks", "default-f-ref"),
+    ] {
+        for v in ["nan", "inf", "-inf", "+nan"] {
+            let e = assert_names(
+                &format!("[{table}]\n{key} = {v}\n"),
+                &format!("{table}.{key}"),
+            );
+            assert_eq!(e.line(), Some(2), "{e}");
+            assert!(matches!(e, ConfigError::Invalid { .. }), "{e:?}");
+        }
+    }
+    assert_names(
+        "[controller.joint]\nkp = [1, 2, 3, nan, 5, 6, 7]\n",
+        "controller.joint.kp[3]",
+    );
+    assert_names(
+        "[safety]\ndq-max = [1, 2, 3, 4, 5, 6, inf]\n",
+        "safety.dq-max[6]",
+    );
+    assert_names("[tasks]\nhold-s = [0.0, inf]\n", "tasks.hold-s");
+}
+
+#[test]
+fn negative_gains_are_refused_naming_the_key() {
+    assert_names(
+        "[controller.joint]\nkd = [32, 40, 30, -45, 20, 20, 10]\n",
+        "controller.joint.kd[3]",
+    );
+    assert_names("[controller.joint]\nk-ns = -1.0\n", "controller.joint.k-ns");
+    assert_names("[controller.force]\nq-x = -0.1\n", "controller.force.q-x");
+    assert_names(
+        "[controller.impact]\nq-v = -10.0\n",
+        "controller.impact.q-v",
+    );
+    assert_names(
+        "[controller.impedance]\nstiffness-r = -1.0\n",
+        "controller.impedance.stiffness-r",
+    );
+    assert_names(
+        "[controller]\nobserver-k-o = [100, 100, 100, 100, 100, 100, -1]\n",
+        "controller.observer-k-o[6]",
+    );
+    assert_names(
+        "[safety]\nhold-damping = [20, 20, 20, 20, 5, 5, 0]\n",
+        "safety.hold-damping[6]",
+    );
+    assert_names(
+        "[controller.impedance]\nmass-t = 0.0\n",
+        "controller.impedance.mass-t",
+    );
+}
+
+#[test]
+fn integers_out_of_range_are_refused_naming_the_key() {
+    let e = assert_names("[rt]\npriority = 0\n", "rt.priority");
+    assert!(e.to_string().contains("[1, 99]"), "{e}");
+    assert_names("[rt]\npriority = 100\n", "rt.priority");
+    assert_names("[rt]\npriority = -3\n", "rt.priority");
+    assert_names("[rt]\nstack-kib = 64\n", "rt.stack-kib");
+    assert_names("[rt]\nperiod-us = 0\n", "rt.period-us");
+    assert_names("[rt]\nmax-missed-run = 0\n", "rt.max-missed-run");
+    assert_names("[rt]\ntimer-slack-ns = 0\n", "rt.timer-slack-ns");
+    assert_names("[rt]\ntimer-slack-ns = 1000000\n", "rt.timer-slack-ns");
+    assert_names("[lease]\ntimeout-ms = 0\n", "lease.timeout-ms");
+    assert_names("[ipc]\nstate-event-hz = 0\n", "ipc.state-event-hz");
+    assert_names("[ipc]\nstate-event-hz = 2000\n", "ipc.state-event-hz");
+    assert_names(
+        "[controller.switching]\nresolution = 1\n",
+        "controller.switching.resolution",
+    );
+    assert_names(
+        "[controller]\ntare-average-ms = 0\n",
+        "controller.tare-average-ms",
+    );
+    for p in [1, 99] {
+        assert_eq!(
+            parse(&format!("[rt]\npriority = {p}\n"))
+                .unwrap()
+                .rt
+                .priority,
+            p
+        );
+    }
+}
+
+#[test]
+fn inconsistent_bounds_are_refused_naming_the_key_in_the_file() {
+    let e = assert_names(
+        "[controller.adapt]\nd-min = 3000.0\n",
+        "controller.adapt.d-min",
+    );
+    assert!(e.to_string().contains("d-max"), "{e}");
+    assert_names(
+        "[controller.adapt]\nd-max = 100.0\n",
+        "controller.adapt.d-max",
+    );
+    assert_names(
+        "[controller.adapt]\nd-min = 500.0\nd-max = 400.0\n",
+        "controller.adapt.d-max",
+    );
+    assert_names(
+        "[controller.adapt]\nalpha-min = 0.8\n",
+        "controller.adapt.alpha-min",
+    );
+    assert_names(
+        "[controller.adapt]\nk-min = 3000.0\n",
+        "controller.adapt.k-min",
+    );
+    assert_names(
+        "[controller.switching]\nf-l2 = 20.0\n",
+        "controller.switching.f-l2",
+    );
+    assert_names(
+        "[controller.switching]\nalpha-m2 = 0.1\n",
+        "controller.switching.alpha-m2",
+    );
+    assert_names("[tasks]\nf-ref = [40.0, 30.0]\n", "tasks.f-ref");
+    assert_names("[tasks]\ndefault-f-ref = 70.0\n", "tasks.default-f-ref");
+    // Below the switching force (4.92 N) force mode would never be entered.
+    let e = assert_names(
+        "[tasks]\nf-ref = [4.0, 60.0]\ndefault-f-ref = 5.0\n",
+        "tasks.f-ref",
+    );
+    assert!(e.to_string().contains("switching force"), "{e}");
+    // Above the guard's abort a task would abort itself.
+    let e = assert_names("[safety]\nforce-abort-n = 50.0\n", "safety.force-abort-n");
+    assert!(e.to_string().contains("tasks.f-ref"), "{e}");
+    assert_names(
+        "[safety]\nforce-abort-n = 50.0\n[tasks]\nf-ref = [6.0, 55.0]\n",
+        "tasks.f-ref",
+    );
+    assert_names("[rt]\nperiod-us = 20000\n", "rt.period-us");
+}
+
+#[test]
+fn hal_choices_are_checked() {
+    let e = assert_names("[hal]\nkind = \"franka\"\n", "hal.franka.host");
+    assert!(e.to_string().contains("required"), "{e}");
+    let cfg = parse("[hal]\nkind = \"franka\"\n[hal.franka]\nhost = \"172.16.0.2\"\n").unwrap();
+    assert_eq!(cfg.hal.kind, HalKind::Franka);
+    assert_eq!(cfg.hal.franka.host, "172.16.0.2");
+    assert_names(
+        "[rt]\nclock = \"lockstep\"\n[hal]\nkind = \"franka\"\n[hal.franka]\nhost = \"fci\"\n",
+        "rt.clock",
+    );
+    assert_eq!(
+        parse("[rt]\nclock = \"lockstep\"\n").unwrap().rt.clock,
+        ClockKind::Lockstep
+    );
+    assert_names("[hal]\nscenario = \"\"\n", "hal.scenario");
+    assert_names("[ipc]\nnode-name = \"\"\n", "ipc.node-name");
+    assert_names("[ipc]\nnode-name = \"os if\"\n", "ipc.node-name");
+    let cfg = parse("[rt]\ncpu = 0\nrealtime = \"enforce\"\n[log]\nlevel = \"trace\"\n").unwrap();
+    assert_eq!(cfg.rt.cpu, Some(0));
+    assert_eq!(cfg.rt.cpu_or_last(8), 0);
+    assert_eq!(cfg.rt.realtime, RealtimePolicy::Enforce);
+    assert_eq!(cfg.log.level, LogLevel::Trace);
+}
+
+#[test]
+fn validate_refuses_a_config_built_in_code() {
+    let mut cfg = DaemonConfig::default();
+    cfg.controller.joint.kp[2] = -1.0;
+    let e = cfg.validate().unwrap_err();
+    assert_eq!(e.key(), Some("controller.joint.kp[2]"));
+    assert_eq!(e.line(), None);
+}
+
+/// Rust's float formatting, in TOML's spelling of the non-finite values.
+fn toml_float(v: f64) -> String {
+    if v.is_nan() {
+        "nan".into()
+    } else if v.is_infinite() {
+        if v > 0.0 { "inf".into() } else { "-inf".into() }
+    } else {
+        format!("{v:?}")
+    }
+}
+
+const FLOAT_KEYS: [(&str, &str); 12] = [
+    ("controller", "sigma-q"),
+    ("controller.impedance", "mass-t"),
+    ("controller.impedance", "zeta-r"),
+    ("controller.joint", "dls-damping"),
+    ("controller.switching", "f-l2"),
+    ("controller.switching", "hysteresis"),
+    ("controller.impact", "dt-imp"),
+    ("controller.force", "k-e"),
+    ("controller.force", "xdot-max"),
+    ("controller.adapt", "d-min"),
+    ("safety", "force-abort-n"),
+    ("tasks", "default-f-ref"),
+];
+
+fn any_float() -> impl Strategy<Value = f64> {
+    prop_oneof![
+        any::<f64>(),
+        -10.0..100.0f64,
+        0.0..1.0f64,
+        (-300i32..300).prop_map(|e| 10f64.powi(e)),
+        Just(0.0),
+        Just(-0.0),
+        Just(f64::NAN),
+        Just(f64::INFINITY),
+        Just(f64::NEG_INFINITY),
+        Just(f64::MIN_POSITIVE),
+        Just(f64::MAX),
+    ]
+}
+
+proptest! {
+    // No regression file: the test must not write into the source tree.
+    #![proptest_config(ProptestConfig {
+        cases: 400,
+        failure_persistence: None,
+        ..ProptestConfig::default()
+    })]
+
+    #[test]
+    fn a_float_key_parses_and_validates_or_is_named(
+        which in 0..FLOAT_KEYS.len(),
+        v in any_float(),
+    ) {
+        let (table, key) = FLOAT_KEYS[which];
+        let text = format!("[{table}]\n{key} = {}\n", toml_float(v));
+        match parse(&text) {
+            Ok(cfg) => {
+                prop_assert!(v.is_finite());
+                cfg.validate().unwrap();
+                // The value reached the config (spot check through the built configs).
+                let c = cfg.controller_config();
+                let got = match (table, key) {
+                    ("controller", _) => c.ekf.sigma_q,
+                    (_, "mass-t") => c.impedance.mass_t,
+                    (_, "zeta-r") => c.impedance.zeta_r,
+                    (_, "dls-damping") => c.joint_reference.damping,
+                    (_, "f-l2") => c.osif.switching.f_l2,
+                    (_, "hysteresis") => c.osif.hysteresis,
+                    (_, "dt-imp") => c.osif.impact.dt_imp,
+                    (_, "k-e") => c.osif.sdre.k_e,
+                    (_, "xdot-max") => c.osif.sdre.xdot_max,
+                    (_, "d-min") => c.osif.adapt.d_min,
+                    (_, "force-abort-n") => cfg.safety_limits().force_abort_n,
+                    _ => c.osif.sdre.f_ref,
+                };
+                prop_assert_eq!(got, v);
+            }
+            Err(e) => {
+                let full = format!("{table}.{key}");
+                prop_assert!(
+                    e.key() == Some(full.as_str()),
+                    "{} = {}: {}", full, v, e
+                );
+                prop_assert_eq!(e.line(), Some(2));
+            }
+        }
+    }
+}
+
+#[test]
+fn errors_name_the_file_the_line_the_key_and_what_was_expected() {
+    let shown = |t: &str| refused(t).1;
+    assert_eq!(
+        shown("[rt]\n\npriority = \"high\"\n"),
+        "test.toml:3:12: `rt.priority`: invalid type: string \"high\", expected u8"
+    );
+    assert_eq!(
+        shown("[controller.joint]\nkp = [1.0, 2.0]\n"),
+        "test.toml:2:6: `controller.joint.kp`: invalid length 2, expected an array of 7 numbers"
+    );
+    assert_eq!(
+        shown("[controller.adapt]\nd-min = 3000.0\n"),
+        "test.toml:2: `controller.adapt.d-min` = 3000: expected a finite number <= d-max = 2000"
+    );
+    assert_eq!(
+        shown("[rt]\npriority = 0\n"),
+        "test.toml:2: `rt.priority` = 0: expected an integer in [1, 99]"
+    );
+    let e = shown("[controller.switching]\nf-l2 = 9.9\n");
+    assert!(
+        e.starts_with("test.toml:2: `controller.switching.f-l2` = 9.9: expected"),
+        "{e}"
+    );
+}

@@ -6,11 +6,16 @@
 //! * RT → non-RT: one [`RtAck`] per command (the verdict the service thread replies with), and
 //!   [`RtEvent`]s for logging, in two more SPSC queues; the non-RT side drains them and logs with
 //!   `tracing` (the RT thread never logs).
+//! * RT → publisher thread: every cycle's [`StateV1`] in an SPSC ring ([`StateTx`] /
+//!   [`StateRx`]). The RT thread does not call iceoryx2 itself: iceoryx2 0.10 allocates a
+//!   reference-counted cell per loaned sample (measured: one allocation per publish), and a
+//!   subscriber joining makes `send` update connections; both stay off the RT thread. A full
+//!   ring drops the sample and counts it.
 //! * RT → non-RT: [`RtShared`], a few atomics (robot state, cycle counter, …) that the service
 //!   thread reads to pre-check commands and to feed the systemd watchdog.
 
 use osif_control::task::TaskParams;
-use osif_msgs::RefusalReason;
+use osif_msgs::{RefusalReason, StateV1};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
 
@@ -19,6 +24,8 @@ use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
 /// counts it, it never blocks the RT thread.
 pub const COMMAND_QUEUE: usize = 64;
 pub const EVENT_QUEUE: usize = 1024;
+/// State samples buffered for the publisher thread (64 ms at 1 kHz).
+pub const STATE_QUEUE: usize = 64;
 
 /// A command for the RT thread (validated on the non-RT side first).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -119,6 +126,8 @@ pub struct RtShared {
     pub stopped: AtomicBool,
     /// Client id of the lease holder (0: none), written by the service thread.
     pub lease_holder: AtomicU64,
+    /// State samples dropped because the publisher thread fell behind.
+    pub states_dropped: AtomicU64,
 }
 
 impl RtShared {
@@ -160,6 +169,41 @@ pub struct NonRtEnd {
     acks: rtrb::Consumer<RtAck>,
     events: rtrb::Consumer<RtEvent>,
     pub shared: Arc<RtShared>,
+}
+
+/// The RT side of the state ring.
+#[derive(Debug)]
+pub struct StateTx {
+    tx: rtrb::Producer<StateV1>,
+    shared: Arc<RtShared>,
+}
+
+/// The publisher thread's side of the state ring.
+#[derive(Debug)]
+pub struct StateRx {
+    rx: rtrb::Consumer<StateV1>,
+}
+
+impl StateTx {
+    /// Hands one sample to the publisher thread. RT-safe (wait-free); a full ring drops it.
+    pub fn write_from_rt(&mut self, s: &StateV1) {
+        if self.tx.push(*s).is_err() {
+            self.shared.states_dropped.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+}
+
+impl StateRx {
+    /// The next sample, oldest first.
+    pub fn read_from_non_rt(&mut self) -> Option<StateV1> {
+        self.rx.pop().ok()
+    }
+}
+
+/// The state ring for `shared`'s RT thread (setup; allocates the ring).
+pub fn state_channel(shared: Arc<RtShared>) -> (StateTx, StateRx) {
+    let (tx, rx) = rtrb::RingBuffer::new(STATE_QUEUE);
+    (StateTx { tx, shared }, StateRx { rx })
 }
 
 /// Both ends (setup; allocates the rings).

@@ -126,6 +126,16 @@ pub fn run(
 
     let ports = svc::Ports::open(&cfg.ipc.node_name, &opts.prefix)?;
     let (non_rt, rt_end) = channels::channels();
+    let (state_tx, state_rx) = channels::state_channel(rt_end.shared.clone());
+    let pub_thread = {
+        let prefix = opts.prefix.clone();
+        let node_name = cfg.ipc.node_name.clone();
+        let shared = rt_end.shared.clone();
+        std::thread::Builder::new()
+            .name("osif-pub".into())
+            .spawn(move || publisher_thread_main(state_rx, shared, &prefix, &node_name))
+            .map_err(|e| DaemonError::Thread(e.to_string()))?
+    };
     let settings = RtSettings {
         cpu: cfg.rt.cpu,
         priority: i32::from(cfg.rt.priority),
@@ -137,15 +147,13 @@ pub fn run(
         timer_slack_ns: cfg.rt.timer_slack_ns,
     };
     let (ready_tx, ready_rx) = std::sync::mpsc::channel::<Result<rt::RtGranted, String>>();
-    let prefix = opts.prefix.clone();
-    let node_name = cfg.ipc.node_name.clone();
     let max_cycles = opts.max_cycles;
     let rt_thread = std::thread::Builder::new()
         .name("osif-rt".into())
         .stack_size(cfg.rt.stack_bytes())
         .spawn(move || {
             rt_thread_main(
-                cycle, rt_end, settings, pacing, max_cycles, prefix, node_name, ready_tx,
+                cycle, rt_end, state_tx, settings, pacing, max_cycles, ready_tx,
             )
         })
         .map_err(|e| DaemonError::Thread(e.to_string()))?;
@@ -166,6 +174,8 @@ pub fn run(
         }
         Err(_) => return Err(DaemonError::Thread("the RT thread did not start".into())),
     }
+    let non_rt_dropped_shared = non_rt.shared.clone();
+    let non_rt_dropped = &non_rt_dropped_shared.states_dropped;
     let service = Service::new(
         SvcSettings {
             prefix: opts.prefix.clone(),
@@ -182,42 +192,67 @@ pub fn run(
     rt_thread
         .join()
         .map_err(|_| DaemonError::Thread("the RT thread panicked".into()))?;
+    match pub_thread.join() {
+        Ok(Ok(())) => {}
+        Ok(Err(e)) => tracing::error!("state publisher: {e}"),
+        Err(_) => tracing::error!("the state publisher thread panicked"),
+    }
+    let dropped = non_rt_dropped.load(std::sync::atomic::Ordering::Relaxed);
+    if dropped > 0 {
+        tracing::warn!(
+            dropped,
+            "state samples dropped (the publisher thread fell behind)"
+        );
+    }
     tracing::info!("osifd stopped");
     result.map_err(DaemonError::from)
 }
 
-#[allow(clippy::too_many_arguments)]
 fn rt_thread_main<H: Hal>(
     mut cycle: Cycle<H>,
     mut end: RtEnd,
+    mut states: channels::StateTx,
     settings: RtSettings,
     pacing: LoopPacing,
     max_cycles: Option<u64>,
-    prefix: String,
-    node_name: String,
     ready: std::sync::mpsc::Sender<Result<rt::RtGranted, String>>,
 ) {
-    // Setup on this thread (ports are !Send); then the loop, which only borrows.
-    let publisher = match ipc::node(&format!("{node_name}-rt"))
-        .and_then(|node| ipc::state_publisher(&node, &prefix).map(|p| (node, p)))
-    {
-        Ok(p) => p,
-        Err(e) => {
-            let _ = ready.send(Err(e.to_string()));
-            return;
-        }
-    };
+    // OS setup on this thread; then the loop, which only borrows.
     let granted = match rt::setup_current_thread(&settings) {
         Ok(g) => g,
         Err(e) => {
             let _ = ready.send(Err(e.to_string()));
+            end.shared
+                .stopped
+                .store(true, std::sync::atomic::Ordering::Release);
             return;
         }
     };
     let _ = ready.send(Ok(granted));
-    let (_node, publisher) = publisher;
-    let mut publish = |s: &osif_msgs::StateV1| {
-        let _ = ipc::publish_state(&publisher, s);
-    };
+    let mut publish = |s: &osif_msgs::StateV1| states.write_from_rt(s);
     rt::run_loop(&mut cycle, &mut end, pacing, max_cycles, &mut publish);
+}
+
+/// Publishes the RT thread's state samples over iceoryx2 (non-RT; ports are created here).
+/// Polls the ring every 200 µs: at 1 kHz that delivers each sample within ~0.2 ms without
+/// spinning a core.
+fn publisher_thread_main(
+    mut rx: channels::StateRx,
+    shared: Arc<channels::RtShared>,
+    prefix: &str,
+    node_name: &str,
+) -> Result<(), ipc::IpcError> {
+    let node = ipc::node(&format!("{node_name}-pub"))?;
+    let publisher = ipc::state_publisher(&node, prefix)?;
+    loop {
+        let mut any = false;
+        while let Some(s) = rx.read_from_non_rt() {
+            any = true;
+            let _ = ipc::publish_state(&publisher, &s);
+        }
+        if !any && shared.stopped.load(std::sync::atomic::Ordering::Acquire) {
+            return Ok(());
+        }
+        std::thread::sleep(Duration::from_micros(200));
+    }
 }

@@ -166,8 +166,18 @@ fn a_lost_lease_during_a_task_holds_the_arm() {
     }
     let running = c.latest().unwrap();
     assert_eq!(running.robot_state, RobotStateCode::Running as u32);
-    std::thread::sleep(Duration::from_millis(600));
-    let s = c.latest().unwrap();
+    // The lease expires 250 ms after the last renewal; the arm then holds (bounded wait: the
+    // machine may be loaded).
+    let start = std::time::Instant::now();
+    let s = loop {
+        let s = c.wait_for_state(Duration::from_secs(5)).unwrap();
+        if s.robot_state != RobotStateCode::Running as u32
+            || start.elapsed() > Duration::from_secs(10)
+        {
+            break s;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    };
     assert_eq!(s.robot_state, RobotStateCode::Holding as u32, "{s:?}");
     assert_eq!(s.lease_holder_id, 0);
     assert_eq!(s.task_outcome, 105, "stopped");

@@ -321,6 +321,7 @@ impl<H: Hal> Cycle<H> {
         let o = &self.out;
         let m = &mut self.msg;
         m.seq = self.cycles;
+        m.wire_version = osif_msgs::WIRE_VERSION;
         m.daemon_instance_id = self.instance_id;
         m.time_s = self.state.time_s;
         m.q = self.state.q.into();

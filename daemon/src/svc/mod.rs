@@ -122,7 +122,7 @@ impl Service {
     }
 
     /// Hands a command to the RT thread and waits (bounded) for its verdict.
-    fn to_rt(&mut self, kind: RtCommandKind) -> RefusalReason {
+    fn send_to_rt(&mut self, kind: RtCommandKind) -> RefusalReason {
         let id = self.next_cmd;
         self.next_cmd += 1;
         if !self.rt.write_from_non_rt(RtCommand { id, kind }) {
@@ -161,10 +161,8 @@ impl Service {
             kind,
             CommandKind::AcquireLease | CommandKind::Stop | CommandKind::Hold | CommandKind::Status
         );
-        if needs_lease {
-            if let Err(r) = self.lease_ok(cmd, now) {
-                return self.reply(cmd, r, FieldId::None);
-            }
+        if needs_lease && let Err(r) = self.lease_ok(cmd, now) {
+            return self.reply(cmd, r, FieldId::None);
         }
         let (reason, field) = match kind {
             CommandKind::AcquireLease => match self.lease {
@@ -222,7 +220,10 @@ impl Service {
                     Err(TaskParamError::OutOfRange { field, .. }) => {
                         (RefusalReason::OutOfRange, field_id(field))
                     }
-                    Ok(()) => (self.to_rt(RtCommandKind::StartTask(params)), FieldId::None),
+                    Ok(()) => (
+                        self.send_to_rt(RtCommandKind::StartTask(params)),
+                        FieldId::None,
+                    ),
                 }
             }
             CommandKind::SetSetpoint => {
@@ -230,7 +231,7 @@ impl Service {
                 match self.check_references(fi, fr) {
                     Err((r, f)) => (r, f),
                     Ok(()) => (
-                        self.to_rt(RtCommandKind::SetReferences {
+                        self.send_to_rt(RtCommandKind::SetReferences {
                             f_imp_max: fi,
                             f_ref: fr,
                         }),
@@ -238,9 +239,9 @@ impl Service {
                     ),
                 }
             }
-            CommandKind::Stop => (self.to_rt(RtCommandKind::Stop), FieldId::None),
-            CommandKind::Hold => (self.to_rt(RtCommandKind::Hold), FieldId::None),
-            CommandKind::Recover => (self.to_rt(RtCommandKind::Recover), FieldId::None),
+            CommandKind::Stop => (self.send_to_rt(RtCommandKind::Stop), FieldId::None),
+            CommandKind::Hold => (self.send_to_rt(RtCommandKind::Hold), FieldId::None),
+            CommandKind::Recover => (self.send_to_rt(RtCommandKind::Recover), FieldId::None),
             CommandKind::Status => (RefusalReason::Accepted, FieldId::None),
         };
         if reason != RefusalReason::Accepted {
@@ -297,7 +298,7 @@ impl Service {
             return;
         }
         self.last_setpoint_seq = s.seq;
-        let _ = self.to_rt(RtCommandKind::SetReferences {
+        let _ = self.send_to_rt(RtCommandKind::SetReferences {
             f_imp_max: fi,
             f_ref: fr,
         });
@@ -305,16 +306,14 @@ impl Service {
 
     /// Expires the lease; a task running under it is stopped into a safe hold.
     pub fn check_lease(&mut self) {
-        if let Some(l) = self.lease {
-            if l.expires <= Instant::now() {
-                self.lease = None;
-                self.rt.shared.lease_holder.store(0, Ordering::Relaxed);
-                let running = self.rt.shared.task_running.load(Ordering::Relaxed);
-                tracing::warn!(client = l.client, running, "lease expired");
-                if running {
-                    let r = self.to_rt(RtCommandKind::LeaseLost);
-                    tracing::warn!("lease lost during a task: safe hold ({})", r.as_str());
-                }
+        if let Some(l) = self.lease.filter(|l| l.expires <= Instant::now()) {
+            self.lease = None;
+            self.rt.shared.lease_holder.store(0, Ordering::Relaxed);
+            let running = self.rt.shared.task_running.load(Ordering::Relaxed);
+            tracing::warn!(client = l.client, running, "lease expired");
+            if running {
+                let r = self.send_to_rt(RtCommandKind::LeaseLost);
+                tracing::warn!("lease lost during a task: safe hold ({})", r.as_str());
             }
         }
     }
@@ -445,16 +444,14 @@ pub fn run(mut svc: Service, ports: Ports, stop: Arc<AtomicBool>) -> Result<(), 
             last_notify = Instant::now();
             let _ = notifier.notify();
         }
-        if let Some(w) = watchdog {
-            if last_watchdog.elapsed() >= w {
-                // Only while the RT loop is alive: its cycle counter moves.
-                let c = svc.shared().cycles_from_non_rt();
-                if c != last_cycles {
-                    let _ = sd_notify::notify(false, &[sd_notify::NotifyState::Watchdog]);
-                }
-                last_cycles = c;
-                last_watchdog = Instant::now();
+        if watchdog.is_some_and(|w| last_watchdog.elapsed() >= w) {
+            // Only while the RT loop is alive: its cycle counter moves.
+            let c = svc.shared().cycles_from_non_rt();
+            if c != last_cycles {
+                let _ = sd_notify::notify(false, &[sd_notify::NotifyState::Watchdog]);
             }
+            last_cycles = c;
+            last_watchdog = Instant::now();
         }
         std::thread::sleep(Duration::from_micros(500));
     }

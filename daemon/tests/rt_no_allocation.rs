@@ -1,0 +1,99 @@
+//! The RT path allocates nothing: the real loop (`rt::run_loop`: commands from the SPSC queue,
+//! controller, guard, HAL write, state handed to the publisher thread, timing, events) runs a whole
+//! probe on the simulated Panda under a counting global allocator.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use osif_control::controller::{Controller, ControllerConfig};
+use osif_control::safety::{Guard, SafetyLimits};
+use osif_control::task::TaskParams;
+use osif_daemon::channels::{RtCommand, RtCommandKind, channels, state_channel};
+use osif_daemon::ipc;
+use osif_daemon::rt::{LoopPacing, cycle::Cycle, run_loop};
+use osif_hal::Hal;
+use osif_hal::testing::{CountingAllocator, allocations_in};
+use osif_sim::{SimHal, SimPacing, scenario::Scenario};
+
+#[global_allocator]
+static GLOBAL: CountingAllocator = CountingAllocator;
+
+#[test]
+fn the_rt_loop_allocates_nothing_through_a_probe() {
+    iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../config/scenarios/probe-20n.toml"
+    );
+    let scenario = Scenario::from_file(path).unwrap();
+    let mut hal = SimHal::from_scenario(&scenario, SimPacing::Lockstep).unwrap();
+    let initial = hal.read().unwrap();
+    let ctrl = Controller::new(
+        ControllerConfig::default(),
+        hal.nominal_model().clone(),
+        &hal.capabilities(),
+        &initial,
+    )
+    .unwrap();
+    let guard = Guard::new(SafetyLimits::default()).unwrap();
+    let mut cycle = Cycle::new(hal, ctrl, guard, 7, initial).unwrap();
+    let (mut non_rt, mut rt_end) = channels();
+    let (mut states, mut rx) = state_channel(rt_end.shared.clone());
+    // The publisher thread, as in the daemon: iceoryx2 on its own thread (its allocations are
+    // not the RT thread's; the counter is per thread).
+    let prefix = format!("osif-test/{}/noalloc/", std::process::id());
+    let shared = rt_end.shared.clone();
+    let publisher = std::thread::spawn(move || {
+        let node = ipc::node("noalloc").unwrap();
+        let publisher = ipc::state_publisher(&node, &prefix).unwrap();
+        let mut sent = 0u64;
+        loop {
+            let mut any = false;
+            while let Some(s) = rx.read_from_non_rt() {
+                any = true;
+                ipc::publish_state(&publisher, &s);
+                sent += 1;
+            }
+            if !any && shared.stopped.load(std::sync::atomic::Ordering::Acquire) {
+                return sent;
+            }
+            std::thread::sleep(std::time::Duration::from_micros(100));
+        }
+    });
+    let mut publish = |s: &osif_msgs::StateV1| states.write_from_rt(s);
+    let pacing = LoopPacing::Lockstep {
+        period_ns: 1_000_000,
+        speed: 0.0,
+    };
+    run_loop(&mut cycle, &mut rt_end, pacing, Some(100), &mut publish);
+    assert!(non_rt.write_from_non_rt(RtCommand {
+        id: 1,
+        kind: RtCommandKind::StartTask(TaskParams {
+            hold_s: 1.0,
+            ..TaskParams::probe()
+        }),
+    }));
+    rt_end
+        .shared
+        .stopped
+        .store(false, std::sync::atomic::Ordering::Relaxed);
+    let n = allocations_in(|| {
+        run_loop(&mut cycle, &mut rt_end, pacing, Some(9_000), &mut publish);
+    });
+    assert_eq!(n, 0, "allocations on the RT path");
+    assert!(non_rt.ack_from_rt().is_some(), "the start was acknowledged");
+    assert!(
+        cycle.controller().axis().counters().phase_switches >= 1,
+        "it made contact"
+    );
+    let sent = publisher.join().unwrap();
+    let dropped = rt_end
+        .shared
+        .states_dropped
+        .load(std::sync::atomic::Ordering::Relaxed);
+    // The publisher may have taken the warm-up's samples before or after the counted run.
+    assert!(
+        sent + dropped >= 9_000,
+        "every state was published or counted as dropped"
+    );
+    assert!(sent > 0);
+}

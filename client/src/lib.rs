@@ -1,1 +1,33 @@
-//! The osif client library (being written).
+//! osif-client: the typed client of `osifd` over iceoryx2, and the pieces of the `osif` CLI.
+//!
+//! - [`Client`] — one connection per process: commands with a bounded reply wait
+//!   (`COMMAND_REPLY_TIMEOUT_MS`), the lease ([`Client::acquire_lease`], [`LeaseKeeper`] renewing
+//!   at 20 Hz from the caller's loop, [`Client::release_lease`]), the state stream
+//!   ([`StateStream`], drained every 1 ms, counting `seq` gaps and daemon restarts).
+//! - [`task::run_task`] — a probe or assembly from start to outcome, mapped onto [`Error`].
+//! - [`csv`] — PlotJuggler-readable recording of every state sample, and reading it back.
+//! - [`plot`] — the paper's force / α / K_t figure as SVG.
+//! - [`metrics`] — peak impact force, final force error, detection delay, switches.
+//! - [`daemon_proc`] — `osifd` as a child process (the demo).
+//!
+//! iceoryx2 `ipc` ports are `!Send`: everything of one [`Client`] runs on one thread. Ctrl-C and
+//! SIGTERM are caught by iceoryx2's signal handler (installed with the node); the client's
+//! loops sleep through [`Client::sleep`] and end with [`Error::Interrupted`] (after stopping the
+//! task and releasing the lease) or, for recordings, normally.
+//!
+//! Every error has a process exit code ([`Error::exit_code`], table in [`error::exit`]).
+
+pub mod client;
+pub mod csv;
+pub mod daemon_proc;
+pub mod error;
+pub mod metrics;
+pub mod plot;
+pub mod task;
+
+pub use client::{
+    COMMAND_REPLY_TIMEOUT, Client, Lease, LeaseKeeper, POLL_INTERVAL, STATE_SILENCE_LIMIT,
+    ServiceNames, StateStream,
+};
+pub use error::{Error, exit};
+pub use task::{Progress, TaskRequest, TaskSummary, run_task};

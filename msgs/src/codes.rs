@@ -221,10 +221,14 @@ wire_code! {
 
 impl CommandKind {
     /// Whether the daemon requires the client to hold the lease (a matching token) for this kind.
-    /// `AcquireLease` and `Status` need none; everything else does.
+    /// `AcquireLease` and `Status` need none, and `Stop` and `Hold` are accepted from anyone
+    /// (anyone may stop the arm); everything else does.
     #[must_use]
     pub const fn needs_lease(self) -> bool {
-        !matches!(self, Self::AcquireLease | Self::Status)
+        !matches!(
+            self,
+            Self::AcquireLease | Self::Status | Self::Stop | Self::Hold
+        )
     }
 }
 
@@ -284,3 +288,316 @@ impl fmt::Display for DecodeError {
 }
 
 impl core::error::Error for DecodeError {}
+
+wire_code! {
+    /// Phase of the current task, carried in [`StateV1::task_phase`](crate::StateV1::task_phase)
+    /// (the numbers of osif-control's `TaskPhase::as_u32`).
+    TaskPhaseCode {
+        /// No task runs.
+        None = 0, "none", "no task runs";
+        /// Free space, still: the estimator converges and the wrench is tared.
+        Tare = 1, "tare", "taring the force estimate in free space";
+        /// Moving down under impact control.
+        Approach = 2, "approach", "approaching under impact control";
+        /// In force control, not yet settled.
+        Contact = 3, "contact", "in contact, force not yet settled";
+        /// Settled at f_ref, holding for `hold_s`.
+        Hold = 4, "hold", "holding the reference force";
+        /// Assemble: the force reference ramps to zero.
+        Release = 5, "release", "releasing the force";
+        /// Back to the start height.
+        Retract = 6, "retract", "retracting to the start height";
+        /// Finished (see the outcome).
+        Finished = 7, "finished", "the task finished";
+    }
+}
+
+wire_code! {
+    /// Outcome or abort reason of the current/last task, carried in
+    /// [`StateV1::task_outcome`](crate::StateV1::task_outcome) (osif-control's
+    /// `TaskOutcome::as_u32`: 0 running, 1 completed, 100 + the abort reason).
+    TaskOutcomeCode {
+        /// The task is running (or no task ran).
+        Running = 0, "running", "the task is running";
+        /// The task completed.
+        Completed = 1, "completed", "the task completed";
+        /// Aborted: `max_travel_m` below the start without contact.
+        NoContact = 101, "no-contact", "no contact within max travel";
+        /// Aborted: the contact force exceeded the task's abort level.
+        ForceLimit = 102, "force-limit", "contact force above the abort level";
+        /// Aborted: the task took longer than `timeout_s`.
+        Timeout = 103, "timeout", "the task took longer than its timeout";
+        /// Aborted: the controller or the safety guard faulted (see the fault code).
+        Fault = 104, "fault", "the controller or the safety guard faulted";
+        /// Aborted: a stop command (or a lost lease).
+        Stopped = 105, "stopped", "stopped by a stop command or a lost lease";
+    }
+}
+
+impl TaskOutcomeCode {
+    /// `true` for the abort reasons (codes >= 100).
+    #[must_use]
+    pub const fn is_aborted(self) -> bool {
+        self.as_u32() >= 100
+    }
+
+    /// `true` once the task has ended (completed or aborted).
+    #[must_use]
+    pub const fn is_finished(self) -> bool {
+        !matches!(self, Self::Running)
+    }
+}
+
+/// A latched safety fault, decoded from [`StateV1::fault_code`](crate::StateV1::fault_code).
+///
+/// The wire codes: `None` 0, `NonFiniteState` 2, `TcpSpeedLimit` 3, `ContactForceLimit` 4,
+/// `EstimatorUnhealthy` 5, `DeadlineMissed` 6, `RobotFault` 7, `ControllerFault` 8,
+/// `NonFiniteCommand` 10 + joint, `JointPositionLimit` 20 + joint, `JointVelocityLimit` 30 +
+/// joint, with the joint 0-based (0..=6). Every other code is unknown ([`FaultKind::from_u32`]
+/// returns `None`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum FaultKind {
+    /// No fault.
+    None,
+    /// The measured state (q or dq) was not finite.
+    NonFiniteState,
+    /// The TCP moved faster than the Cartesian speed limit.
+    TcpSpeedLimit,
+    /// The (estimated) contact force exceeded the abort limit.
+    ContactForceLimit,
+    /// The external-torque estimator reported itself unhealthy.
+    EstimatorUnhealthy,
+    /// Too many consecutive cycles missed their deadline.
+    DeadlineMissed,
+    /// The HAL (the robot) reported a fault.
+    RobotFault,
+    /// The controller failed (a numerical failure it could not hold through).
+    ControllerFault,
+    /// The controller produced a NaN or infinite torque on this joint (0-based).
+    NonFiniteCommand {
+        /// Joint, 0-based.
+        joint: u8,
+    },
+    /// A joint came within the margin of its position limit (0-based).
+    JointPositionLimit {
+        /// Joint, 0-based.
+        joint: u8,
+    },
+    /// A joint exceeded its velocity limit (0-based).
+    JointVelocityLimit {
+        /// Joint, 0-based.
+        joint: u8,
+    },
+}
+
+impl FaultKind {
+    /// Decodes a wire fault code; `None` for a code this build does not know.
+    #[must_use]
+    pub const fn from_u32(code: u32) -> Option<Self> {
+        const LAST_JOINT: u32 = crate::DOF as u32 - 1;
+        match code {
+            0 => Some(Self::None),
+            2 => Some(Self::NonFiniteState),
+            3 => Some(Self::TcpSpeedLimit),
+            4 => Some(Self::ContactForceLimit),
+            5 => Some(Self::EstimatorUnhealthy),
+            6 => Some(Self::DeadlineMissed),
+            7 => Some(Self::RobotFault),
+            8 => Some(Self::ControllerFault),
+            10..=16 if code - 10 <= LAST_JOINT => Some(Self::NonFiniteCommand {
+                joint: (code - 10) as u8,
+            }),
+            20..=26 if code - 20 <= LAST_JOINT => Some(Self::JointPositionLimit {
+                joint: (code - 20) as u8,
+            }),
+            30..=36 if code - 30 <= LAST_JOINT => Some(Self::JointVelocityLimit {
+                joint: (code - 30) as u8,
+            }),
+            _ => None,
+        }
+    }
+
+    /// The wire code.
+    #[must_use]
+    pub const fn as_u32(self) -> u32 {
+        match self {
+            Self::None => 0,
+            Self::NonFiniteState => 2,
+            Self::TcpSpeedLimit => 3,
+            Self::ContactForceLimit => 4,
+            Self::EstimatorUnhealthy => 5,
+            Self::DeadlineMissed => 6,
+            Self::RobotFault => 7,
+            Self::ControllerFault => 8,
+            Self::NonFiniteCommand { joint } => 10 + joint as u32,
+            Self::JointPositionLimit { joint } => 20 + joint as u32,
+            Self::JointVelocityLimit { joint } => 30 + joint as u32,
+        }
+    }
+
+    /// The joint (0-based) the fault is about, if any.
+    #[must_use]
+    pub const fn joint(self) -> Option<u8> {
+        match self {
+            Self::NonFiniteCommand { joint }
+            | Self::JointPositionLimit { joint }
+            | Self::JointVelocityLimit { joint } => Some(joint),
+            _ => None,
+        }
+    }
+
+    /// The stable kebab-case name of the kind (without the joint).
+    #[must_use]
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            Self::None => "none",
+            Self::NonFiniteState => "non-finite-state",
+            Self::TcpSpeedLimit => "tcp-speed-limit",
+            Self::ContactForceLimit => "contact-force-limit",
+            Self::EstimatorUnhealthy => "estimator-unhealthy",
+            Self::DeadlineMissed => "deadline-missed",
+            Self::RobotFault => "robot-fault",
+            Self::ControllerFault => "controller-fault",
+            Self::NonFiniteCommand { .. } => "non-finite-command",
+            Self::JointPositionLimit { .. } => "joint-position-limit",
+            Self::JointVelocityLimit { .. } => "joint-velocity-limit",
+        }
+    }
+
+    /// One human-readable sentence (without the joint; see [`FaultKind::joint`]).
+    #[must_use]
+    pub const fn describe(self) -> &'static str {
+        match self {
+            Self::None => "no fault",
+            Self::NonFiniteState => "the measured joint state was not finite",
+            Self::TcpSpeedLimit => "the TCP moved faster than the speed limit",
+            Self::ContactForceLimit => "the contact force exceeded the abort limit",
+            Self::EstimatorUnhealthy => "the external-torque estimator is unhealthy",
+            Self::DeadlineMissed => "too many consecutive control cycles missed their deadline",
+            Self::RobotFault => "the robot (HAL) reported a fault",
+            Self::ControllerFault => "the controller failed",
+            Self::NonFiniteCommand { .. } => "the commanded joint torque was not finite",
+            Self::JointPositionLimit { .. } => "a joint reached its position limit margin",
+            Self::JointVelocityLimit { .. } => "a joint exceeded its velocity limit",
+        }
+    }
+}
+
+impl fmt::Display for FaultKind {
+    /// The kebab-case name, with ` (joint N)` 1-based when the fault is about a joint.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())?;
+        match self.joint() {
+            Some(j) => write!(f, " (joint {})", j as u32 + 1),
+            None => Ok(()),
+        }
+    }
+}
+
+impl From<FaultKind> for u32 {
+    fn from(value: FaultKind) -> u32 {
+        value.as_u32()
+    }
+}
+
+/// Decodes a wire fault code into its description and the joint (0-based) it is about; `None`
+/// for an unknown code. Allocation-free: see [`FaultKind`] for the numbering.
+#[must_use]
+pub const fn fault_description(code: u32) -> Option<(&'static str, Option<u8>)> {
+    match FaultKind::from_u32(code) {
+        Some(kind) => Some((kind.describe(), kind.joint())),
+        None => None,
+    }
+}
+
+#[cfg(test)]
+mod task_and_fault_code_tests {
+    use super::*;
+
+    #[test]
+    fn task_phase_and_outcome_codes_have_the_documented_numbers() {
+        let phases = [
+            (TaskPhaseCode::None, 0),
+            (TaskPhaseCode::Tare, 1),
+            (TaskPhaseCode::Approach, 2),
+            (TaskPhaseCode::Contact, 3),
+            (TaskPhaseCode::Hold, 4),
+            (TaskPhaseCode::Release, 5),
+            (TaskPhaseCode::Retract, 6),
+            (TaskPhaseCode::Finished, 7),
+        ];
+        assert_eq!(phases.len(), TaskPhaseCode::ALL.len());
+        for (p, c) in phases {
+            assert_eq!(p.as_u32(), c);
+            assert_eq!(TaskPhaseCode::from_u32(c), Some(p));
+            assert_eq!(TaskPhaseCode::from_name(p.as_str()), Some(p));
+        }
+        assert_eq!(TaskPhaseCode::from_u32(8), None);
+        let outcomes = [
+            (TaskOutcomeCode::Running, 0),
+            (TaskOutcomeCode::Completed, 1),
+            (TaskOutcomeCode::NoContact, 101),
+            (TaskOutcomeCode::ForceLimit, 102),
+            (TaskOutcomeCode::Timeout, 103),
+            (TaskOutcomeCode::Fault, 104),
+            (TaskOutcomeCode::Stopped, 105),
+        ];
+        assert_eq!(outcomes.len(), TaskOutcomeCode::ALL.len());
+        for (o, c) in outcomes {
+            assert_eq!(o.as_u32(), c);
+            assert_eq!(TaskOutcomeCode::from_u32(c), Some(o));
+            assert_eq!(o.is_aborted(), c >= 100);
+            assert_eq!(o.is_finished(), c != 0);
+        }
+        assert_eq!(
+            TaskOutcomeCode::NoContact.describe(),
+            "no contact within max travel"
+        );
+        assert_eq!(
+            TaskOutcomeCode::ForceLimit.describe(),
+            "contact force above the abort level"
+        );
+        assert_eq!(TaskOutcomeCode::from_u32(2), None);
+        assert_eq!(TaskOutcomeCode::from_u32(100), None);
+        assert_eq!(TaskOutcomeCode::from_u32(106), None);
+    }
+
+    #[test]
+    fn every_known_fault_code_round_trips_and_others_are_unknown() {
+        let mut known = 0;
+        for code in 0..64u32 {
+            match FaultKind::from_u32(code) {
+                Some(kind) => {
+                    known += 1;
+                    assert_eq!(kind.as_u32(), code);
+                    let (text, joint) = fault_description(code).unwrap_or(("", None));
+                    assert_eq!(text, kind.describe());
+                    assert_eq!(joint, kind.joint());
+                }
+                None => assert_eq!(fault_description(code), None),
+            }
+        }
+        assert_eq!(known, 8 + 3 * 7);
+        assert_eq!(FaultKind::from_u32(1), None);
+        assert_eq!(FaultKind::from_u32(9), None);
+        assert_eq!(FaultKind::from_u32(17), None);
+        assert_eq!(FaultKind::from_u32(37), None);
+        assert_eq!(FaultKind::from_u32(u32::MAX), None);
+        assert_eq!(
+            FaultKind::from_u32(12),
+            Some(FaultKind::NonFiniteCommand { joint: 2 })
+        );
+        assert_eq!(
+            FaultKind::from_u32(26),
+            Some(FaultKind::JointPositionLimit { joint: 6 })
+        );
+        assert_eq!(
+            fault_description(30),
+            Some(("a joint exceeded its velocity limit", Some(0)))
+        );
+        assert_eq!(
+            fault_description(7),
+            Some(("the robot (HAL) reported a fault", None))
+        );
+    }
+}

@@ -29,8 +29,8 @@
 //! **State** ([`STATE_SERVICE`]): [`STATE_MAX_PUBLISHERS`] = 1 (only the daemon),
 //! [`STATE_MAX_SUBSCRIBERS`] = 16 (CLI, plotters, recorders, tests at once),
 //! [`STATE_HISTORY_SIZE`] = 1 (a subscriber that joins gets the latest state at once),
-//! [`STATE_SUBSCRIBER_BUFFER_SIZE`] = 4 (4 ms of samples: a client polling at 250 Hz loses none;
-//! a slower one just sees gaps in [`StateV1::seq`]), [`STATE_SUBSCRIBER_MAX_BORROWED_SAMPLES`] = 2,
+//! [`STATE_SUBSCRIBER_BUFFER_SIZE`] = 64 (64 ms of samples: a recorder polling every few ms
+//! loses none; a slower one just sees gaps in [`StateV1::seq`]), [`STATE_SUBSCRIBER_MAX_BORROWED_SAMPLES`] = 2,
 //! [`STATE_PUBLISHER_MAX_LOANED_SAMPLES`] = 1 (the RT thread loans, writes and sends one sample per
 //! cycle), [`STATE_SAFE_OVERFLOW`] = true (a full subscriber buffer drops its oldest sample; the RT
 //! publisher never blocks on a slow client). Publisher side, additionally: backpressure
@@ -67,7 +67,7 @@
 //! suffix on a wrench (`f_ext_hat_o`) means "expressed in O". Wrenches are
 //! `[fx, fy, fz, mx, my, mz]`, the wrench the environment exerts on the robot, moments about the
 //! TCP. Quaternions are `[x, y, z, w]`. The task axis is z, the approach direction -z, and the
-//! scalar contact force `f_hat = -f_ext_hat_o[2]` is >= 0 when pressing.
+//! scalar contact force `f_hat = +f_ext_hat_o[2]` (the surface pushes the robot up) is >= 0 when pressing.
 //!
 //! # Versioning
 //!
@@ -99,6 +99,7 @@ mod validate;
 pub use codes::{
     CommandKind, DecodeError, FieldId, ModeCode, RefusalReason, RobotStateCode, TaskId,
 };
+pub use codes::{FaultKind, TaskOutcomeCode, TaskPhaseCode, fault_description};
 pub use payloads::{CommandV1, ReplyV1, SetpointV1, StateV1, TaskParamsV1};
 pub use validate::{Refusal, TaskLimits};
 
@@ -127,8 +128,9 @@ pub const STATE_MAX_PUBLISHERS: usize = 1;
 pub const STATE_MAX_SUBSCRIBERS: usize = 16;
 /// State: history delivered to a subscriber that joins (the latest sample).
 pub const STATE_HISTORY_SIZE: usize = 1;
-/// State: per-subscriber buffer, samples (4 ms at 1 kHz).
-pub const STATE_SUBSCRIBER_BUFFER_SIZE: usize = 4;
+/// State: per-subscriber buffer, samples (64 ms at 1 kHz: a recorder on a loaded machine
+/// that wakes every millisecond or so loses nothing; 4 lost samples under load).
+pub const STATE_SUBSCRIBER_BUFFER_SIZE: usize = 64;
 /// State: samples a subscriber may hold at once.
 pub const STATE_SUBSCRIBER_MAX_BORROWED_SAMPLES: usize = 2;
 /// State: samples the publisher loans at once (publisher builder `max_loaned_samples`).

@@ -66,8 +66,8 @@ pub struct StateV1 {
     /// Tare wrench (the estimator's bias at the last tare, subtracted from `f_ext_hat_o`), at the
     /// TCP, in O; N and N m.
     pub f_tare_o: [f64; 6],
-    /// Scalar contact force along the task axis, `-f_ext_hat_o[2]`, N; >= 0 when the robot presses
-    /// down on the surface.
+    /// Scalar contact force along the task axis, `+f_ext_hat_o[2]` (the surface pushes the robot
+    /// up), N; >= 0 when the robot presses down on the surface.
     pub f_hat: f64,
     /// Fuzzy switching variable α in [0, 1] (dimensionless): 0 pure motion/impact, 1 pure contact.
     pub alpha: f64,

@@ -86,9 +86,12 @@ fn unknown_codes_decode_to_none() {
 }
 
 #[test]
-fn only_acquire_and_status_need_no_lease() {
+fn acquire_status_stop_and_hold_need_no_lease() {
     for k in CommandKind::ALL {
-        let expected = !matches!(k, CommandKind::AcquireLease | CommandKind::Status);
+        let expected = !matches!(
+            k,
+            CommandKind::AcquireLease | CommandKind::Status | CommandKind::Stop | CommandKind::Hold
+        );
         assert_eq!(k.needs_lease(), expected, "{k}");
     }
 }

@@ -1,1 +1,758 @@
-fn main() {}
+//! `osif`: the command-line client of osifd.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use std::ffi::OsString;
+use std::io::{IsTerminal, Write};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+use clap::{Args, Parser, Subcommand};
+use iceoryx2::prelude::{LogLevel, set_log_level};
+use osif_client::csv::{CsvWriter, RecordEnd, RecordLimits, read_rows, record, row_of};
+use osif_client::daemon_proc::{DaemonChild, default_osifd_path};
+use osif_client::error::fault_text;
+use osif_client::metrics::{SWITCHING_FORCE_N, task_metrics};
+use osif_client::plot::{PlotRefs, plot_svg};
+use osif_client::{Client, Error, Progress, TaskRequest, TaskSummary, exit, run_task};
+use osif_msgs::{
+    FaultKind, ModeCode, RobotStateCode, StateV1, TaskId, TaskOutcomeCode, TaskParamsV1,
+    TaskPhaseCode,
+};
+
+const EXIT_CODES: &str = "\
+Exit codes:
+  0    completed (probe/assemble: outcome completed; other commands: done)
+  1    other error (I/O, malformed CSV, plot, IPC failure)
+  2    usage error
+  3    refused by the daemon (the reason and the field are printed)
+  4    task aborted (the reason is printed, e.g. \"no contact within max travel\")
+  5    fault (the latched fault is printed)
+  6    timeout: the client waited longer than the task's timeout + 5 s (daemon time)
+  7    no daemon (service absent, no server, no reply within 500 ms; demo: osifd could not start)
+  8    daemon restarted (instance id changed) or lost (no state for 1 s, lease dropped)
+  130  interrupted (Ctrl-C / SIGTERM: the task was stopped and the lease released)
+
+Every duration the client reports is daemon time (StateV1::time_s), which in lockstep
+simulation runs faster than the wall clock.";
+
+/// The osif command-line client: run probes and assemblies on osifd, watch, record and plot.
+#[derive(Debug, Parser)]
+#[command(name = "osif", version, about, after_help = EXIT_CODES)]
+struct Cli {
+    /// Prefix in front of every iceoryx2 service name (tests and parallel daemons only).
+    #[arg(long, global = true, default_value = "", hide = true)]
+    service_prefix: String,
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Debug, Clone, Args)]
+struct TaskArgs {
+    /// Impact force limit f_imp_max, N.
+    #[arg(long = "f-imp", default_value_t = 10.0)]
+    f_imp: f64,
+    /// Force-control reference f_ref, N.
+    #[arg(long = "f-ref", default_value_t = 30.0)]
+    f_ref: f64,
+    /// Hold time at f_ref after the force settled, s.
+    #[arg(long, default_value_t = 2.0)]
+    hold: f64,
+    /// Travel without contact before aborting, m.
+    #[arg(long = "max-travel", default_value_t = 0.1)]
+    max_travel: f64,
+    /// Time limit of the whole task, s (daemon time).
+    #[arg(long, default_value_t = 60.0)]
+    timeout: f64,
+}
+
+impl TaskArgs {
+    fn params(&self, depth_m: f64) -> TaskParamsV1 {
+        TaskParamsV1 {
+            f_imp_max: self.f_imp,
+            f_ref: self.f_ref,
+            hold_s: self.hold,
+            max_travel_m: self.max_travel,
+            timeout_s: self.timeout,
+            depth_m,
+        }
+    }
+}
+
+#[derive(Debug, Subcommand)]
+enum Cmd {
+    /// Probe the surface below the TCP: approach, contact, hold f_ref, retract.
+    Probe(TaskArgs),
+    /// Insert the carried part onto its shaft: as probe, to a depth below the start.
+    Assemble {
+        #[command(flatten)]
+        task: TaskArgs,
+        /// Travel below the start height at which the insertion is complete, m.
+        #[arg(long, default_value_t = 0.05)]
+        depth: f64,
+    },
+    /// One snapshot of the daemon: robot state, task, fault, lease, timing.
+    Status {
+        /// Print the snapshot as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Live view of the state until Ctrl-C (or --seconds of wall time).
+    Monitor {
+        /// Display rate, Hz.
+        #[arg(long, default_value_t = 10.0)]
+        hz: f64,
+        /// Stop after this many wall-clock seconds.
+        #[arg(long)]
+        seconds: Option<f64>,
+    },
+    /// Stop the running task (any client may).
+    Stop,
+    /// Hold the current pose (any client may).
+    Hold,
+    /// Clear a latched fault (acquires the lease for the command).
+    Recover,
+    /// Record every state sample to CSV (PlotJuggler-readable) until Ctrl-C or a limit.
+    Record {
+        /// Output file.
+        #[arg(long)]
+        csv: PathBuf,
+        /// Stop after this much daemon time, s.
+        #[arg(long)]
+        seconds: Option<f64>,
+        /// Stop after this many samples.
+        #[arg(long)]
+        samples: Option<u64>,
+    },
+    /// Plot a recorded CSV (force, alpha, K_t over time) to SVG.
+    Plot {
+        /// The CSV written by `osif record` (or `osif demo`).
+        file: PathBuf,
+        /// Output SVG.
+        #[arg(long)]
+        out: PathBuf,
+        /// Draw the impact force limit at this force, N.
+        #[arg(long = "f-imp")]
+        f_imp: Option<f64>,
+        /// Draw the force reference at this force, N.
+        #[arg(long = "f-ref")]
+        f_ref: Option<f64>,
+    },
+    /// Start osifd on the simulated Panda, run a probe and an assembly, record, plot, summarise.
+    Demo {
+        /// Pace the simulation in real time (`--clock auto`) instead of lockstep.
+        #[arg(long)]
+        realtime: bool,
+        /// Output directory (probe.csv/.svg, assemble.csv/.svg).
+        #[arg(long, default_value = "./osif-out")]
+        out: PathBuf,
+        /// The daemon executable (default: osifd next to this executable).
+        #[arg(long)]
+        osifd: Option<PathBuf>,
+        /// Daemon config file (default: config/osifd.toml when it exists).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Directory of the scenario files.
+        #[arg(long, default_value = "config/scenarios")]
+        scenarios: PathBuf,
+        /// Lockstep speed passed to osifd (`--speed`: simulated seconds per wall second, 0 = as
+        /// fast as possible); default: the daemon's.
+        #[arg(long)]
+        speed: Option<f64>,
+    },
+}
+
+fn main() -> ExitCode {
+    set_log_level(LogLevel::Error);
+    let cli = Cli::parse();
+    let code = match run(cli) {
+        Ok(code) => code,
+        Err(e) => {
+            report_error(&e);
+            e.exit_code()
+        }
+    };
+    ExitCode::from(u8::try_from(code).unwrap_or(1))
+}
+
+fn report_error(e: &Error) {
+    eprintln!("osif: {e}");
+    if let Some(s) = e.summary() {
+        print_summary(s);
+    }
+}
+
+fn run(cli: Cli) -> Result<i32, Error> {
+    let prefix = cli.service_prefix.as_str();
+    let connect = || Client::connect_with_prefix(prefix);
+    match cli.cmd {
+        Cmd::Probe(task) => run_one(&mut connect()?, TaskRequest::probe(task.params(0.0))),
+        Cmd::Assemble { task, depth } => {
+            run_one(&mut connect()?, TaskRequest::assemble(task.params(depth)))
+        }
+        Cmd::Status { json } => status(&mut connect()?, json),
+        Cmd::Monitor { hz, seconds } => monitor(&mut connect()?, hz, seconds),
+        Cmd::Stop => {
+            let r = connect()?.stop()?;
+            println!("stop accepted (robot {})", robot_state_name(r.robot_state));
+            Ok(exit::OK)
+        }
+        Cmd::Hold => {
+            let r = connect()?.hold()?;
+            println!("hold accepted (robot {})", robot_state_name(r.robot_state));
+            Ok(exit::OK)
+        }
+        Cmd::Recover => {
+            let mut c = connect()?;
+            c.acquire_lease()?;
+            let result = c.recover();
+            let released = c.release_lease();
+            let r = result?;
+            released?;
+            println!("recovered (robot {})", robot_state_name(r.robot_state));
+            Ok(exit::OK)
+        }
+        Cmd::Record {
+            csv,
+            seconds,
+            samples,
+        } => record_cmd(&mut connect()?, &csv, RecordLimits { seconds, samples }),
+        Cmd::Plot {
+            file,
+            out,
+            f_imp,
+            f_ref,
+        } => {
+            let rows = read_rows(&file)?;
+            let title = format!("contact force ({})", file.display());
+            plot_svg(&rows, &out, PlotRefs { f_imp, f_ref }, &title)?;
+            println!("{} rows plotted to {}", rows.len(), out.display());
+            Ok(exit::OK)
+        }
+        Cmd::Demo {
+            realtime,
+            out,
+            osifd,
+            config,
+            scenarios,
+            speed,
+        } => demo(&DemoArgs {
+            realtime,
+            out,
+            osifd,
+            config,
+            scenarios,
+            speed,
+            prefix: prefix.to_owned(),
+        }),
+    }
+}
+
+fn robot_state_name(code: u32) -> String {
+    RobotStateCode::from_u32(code).map_or_else(|| format!("state {code}"), |s| s.to_string())
+}
+
+fn phase_name(code: u32) -> String {
+    TaskPhaseCode::from_u32(code).map_or_else(|| format!("phase {code}"), |p| p.to_string())
+}
+
+fn mode_name(code: u32) -> String {
+    ModeCode::from_u32(code).map_or_else(|| format!("mode {code}"), |m| m.to_string())
+}
+
+/// The live progress line: rewritten in place at ~10 Hz on a terminal, one line per phase
+/// change otherwise.
+struct ProgressPrinter {
+    tty: bool,
+    last_print: Option<Instant>,
+    last_phase: Option<u32>,
+    dirty: bool,
+}
+
+impl ProgressPrinter {
+    fn new() -> Self {
+        Self {
+            tty: std::io::stdout().is_terminal(),
+            last_print: None,
+            last_phase: None,
+            dirty: false,
+        }
+    }
+
+    fn line(p: &Progress) -> String {
+        format!(
+            "{:<9} alpha {:5.3}  f_hat {:6.2} N  {:<6}  travel {:6.1} mm  t {:7.3} s  switches {}",
+            phase_name(p.phase_code),
+            p.alpha,
+            p.f_hat,
+            p.mode.map_or("?", ModeCode::as_str),
+            p.travel_mm,
+            p.elapsed_s,
+            p.switches
+        )
+    }
+
+    fn on(&mut self, p: &Progress) {
+        if !p.started {
+            return;
+        }
+        let mut out = std::io::stdout().lock();
+        if self.tty {
+            let due = self
+                .last_print
+                .is_none_or(|t| t.elapsed() >= Duration::from_millis(100));
+            if due || self.last_phase != Some(p.phase_code) {
+                let _ = write!(out, "\r{:<100}", Self::line(p));
+                let _ = out.flush();
+                self.last_print = Some(Instant::now());
+                self.dirty = true;
+            }
+        } else if self.last_phase != Some(p.phase_code) {
+            let _ = writeln!(out, "{}", Self::line(p));
+        }
+        self.last_phase = Some(p.phase_code);
+    }
+
+    fn finish(&mut self) {
+        if self.dirty {
+            println!();
+            self.dirty = false;
+        }
+    }
+}
+
+fn print_summary(s: &TaskSummary) {
+    let outcome = s.outcome.map_or_else(
+        || format!("unknown outcome {}", s.outcome_code),
+        |o| format!("{} ({})", o.as_str(), o.describe()),
+    );
+    println!("task       {}", s.task);
+    println!("outcome    {outcome}");
+    if s.fault_code != 0 {
+        println!("fault      {}", fault_text(s.fault_code));
+    }
+    println!("peak f_hat {:.2} N", s.peak_f_hat);
+    println!("final f_hat {:.2} N", s.final_f_hat);
+    println!("switches   {}", s.switches);
+    println!(
+        "duration   {:.3} s (daemon time), max travel {:.1} mm",
+        s.duration_s, s.max_travel_mm
+    );
+    println!(
+        "samples    {} seen, {} gaps ({} lost), {} lease renewals, lease {}",
+        s.samples,
+        s.gaps,
+        s.lost,
+        s.renewals,
+        if s.lease_released {
+            "released"
+        } else {
+            "not released"
+        }
+    );
+}
+
+fn run_task_printing(
+    client: &mut Client,
+    request: &TaskRequest,
+    mut also: impl FnMut(&StateV1, &Progress) -> Result<(), Error>,
+) -> Result<TaskSummary, Error> {
+    let mut printer = ProgressPrinter::new();
+    let result = run_task(client, request, |s, p| {
+        printer.on(p);
+        also(s, p)
+    });
+    printer.finish();
+    result
+}
+
+fn run_one(client: &mut Client, request: TaskRequest) -> Result<i32, Error> {
+    let summary = run_task_printing(client, &request, |_, _| Ok(()))?;
+    print_summary(&summary);
+    Ok(exit::OK)
+}
+
+fn status(client: &mut Client, json: bool) -> Result<i32, Error> {
+    let (reply, s) = client.snapshot()?;
+    let task = TaskId::from_u32(s.task_id)
+        .map_or_else(|| format!("task {}", s.task_id), |t| t.to_string());
+    let outcome = TaskOutcomeCode::from_u32(s.task_outcome)
+        .map_or_else(|| format!("outcome {}", s.task_outcome), |o| o.to_string());
+    let fault = match FaultKind::from_u32(s.fault_code) {
+        Some(FaultKind::None) => "none".to_owned(),
+        Some(k) => format!("{k}: {}", k.describe()),
+        None => format!("unknown fault code {}", s.fault_code),
+    };
+    if json {
+        let v = serde_json::json!({
+            "daemon_instance_id": format!("{:#018x}", s.daemon_instance_id),
+            "wire_version": s.wire_version,
+            "robot_state": robot_state_name(s.robot_state),
+            "task": task,
+            "task_phase": phase_name(s.task_phase),
+            "task_outcome": outcome,
+            "fault_code": s.fault_code,
+            "fault": fault,
+            "mode": mode_name(s.mode),
+            "lease_holder_id": s.lease_holder(),
+            "time_s": s.time_s,
+            "cycles": s.cycles,
+            "missed_deadlines": s.missed_deadlines,
+            "longest_miss_run": s.longest_miss_run,
+            "last_compute_ns": s.last_compute_ns,
+            "max_compute_ns": s.max_compute_ns,
+            "last_wake_latency_ns": s.last_wake_latency_ns,
+            "sdre_fallbacks": s.sdre_fallbacks,
+            "f_hat_n": s.f_hat,
+            "alpha": s.alpha,
+            "o_p_tcp_m": s.o_p_tcp,
+        });
+        println!("{v:#}");
+        return Ok(exit::OK);
+    }
+    println!(
+        "daemon      instance {:#018x}, wire version {}, time {:.3} s",
+        s.daemon_instance_id, s.wire_version, s.time_s
+    );
+    println!(
+        "robot       {} (reply: {})",
+        robot_state_name(s.robot_state),
+        robot_state_name(reply.robot_state)
+    );
+    println!(
+        "task        {task}, phase {}, outcome {outcome}, mode {}",
+        phase_name(s.task_phase),
+        mode_name(s.mode)
+    );
+    println!("fault       {fault}");
+    match s.lease_holder() {
+        Some(id) => println!("lease       held by client {id:#018x}"),
+        None => println!("lease       free"),
+    }
+    println!(
+        "cycles      {}, missed deadlines {} (longest run {}), SDRE fallbacks {}",
+        s.cycles, s.missed_deadlines, s.longest_miss_run, s.sdre_fallbacks
+    );
+    println!(
+        "latency     compute {:.1} us (max {:.1} us), wake {:.1} us",
+        f64::from(s.last_compute_ns) * 1e-3,
+        f64::from(s.max_compute_ns) * 1e-3,
+        f64::from(s.last_wake_latency_ns) * 1e-3
+    );
+    println!(
+        "contact     f_hat {:.2} N, alpha {:.3}, TCP ({:.4}, {:.4}, {:.4}) m",
+        s.f_hat, s.alpha, s.o_p_tcp[0], s.o_p_tcp[1], s.o_p_tcp[2]
+    );
+    Ok(exit::OK)
+}
+
+fn monitor(client: &mut Client, hz: f64, seconds: Option<f64>) -> Result<i32, Error> {
+    let period = Duration::from_secs_f64(1.0 / hz.clamp(0.1, 100.0));
+    let tty = std::io::stdout().is_terminal();
+    let mut stream = client.state_stream()?;
+    let first = stream.wait_for_sample(client, osif_client::STATE_SILENCE_LIMIT)?;
+    let instance = first.daemon_instance_id;
+    let mut latest = first;
+    let start = Instant::now();
+    let mut next = Instant::now();
+    let mut out = std::io::stdout();
+    loop {
+        stream.drain(|s| {
+            latest = *s;
+            Ok(())
+        })?;
+        if latest.daemon_instance_id != instance {
+            return Err(Error::DaemonRestarted {
+                old: instance,
+                new: latest.daemon_instance_id,
+            });
+        }
+        stream.check_alive()?;
+        if Instant::now() >= next {
+            let s = &latest;
+            let line = format!(
+                "t {:9.3} s  {:<8} {:<9} {:<9} alpha {:5.3}  f_hat {:6.2} N  {:<6}  K_t {:7.1}  z {:.4} m  missed {}",
+                s.time_s,
+                robot_state_name(s.robot_state),
+                TaskId::from_u32(s.task_id).map_or("?", TaskId::as_str),
+                phase_name(s.task_phase),
+                s.alpha,
+                s.f_hat,
+                mode_name(s.mode),
+                s.k_t,
+                s.o_p_tcp[2],
+                s.missed_deadlines
+            );
+            if tty {
+                let _ = write!(out, "\r{line:<120}");
+                let _ = out.flush();
+            } else {
+                let _ = writeln!(out, "{line}");
+            }
+            next += period;
+        }
+        if seconds.is_some_and(|l| start.elapsed().as_secs_f64() >= l) {
+            break;
+        }
+        client.sleep(osif_client::POLL_INTERVAL);
+        if client.interrupted() {
+            break;
+        }
+    }
+    if tty {
+        println!();
+    }
+    Ok(exit::OK)
+}
+
+fn record_cmd(client: &mut Client, path: &Path, limits: RecordLimits) -> Result<i32, Error> {
+    let mut stream = client.state_stream()?;
+    let mut csv = CsvWriter::create(path)?;
+    let summary = record(client, &mut stream, &mut csv, limits, |_| {})?;
+    csv.finish()?;
+    let end = match summary.end {
+        RecordEnd::Seconds => "time limit",
+        RecordEnd::Samples => "sample limit",
+        RecordEnd::Interrupted => "interrupted",
+    };
+    eprintln!(
+        "recorded {} samples ({:.3} s daemon time) to {}; {} gaps in seq ({} samples lost); ended: {end}",
+        summary.rows,
+        summary.duration_s,
+        path.display(),
+        summary.gaps,
+        summary.lost
+    );
+    Ok(exit::OK)
+}
+
+struct DemoArgs {
+    realtime: bool,
+    out: PathBuf,
+    osifd: Option<PathBuf>,
+    config: Option<PathBuf>,
+    scenarios: PathBuf,
+    speed: Option<f64>,
+    prefix: String,
+}
+
+/// Waits (wall clock, bounded) until the daemon answers `Status` and publishes state.
+fn wait_for_daemon(daemon: &mut DaemonChild, prefix: &str) -> Result<Client, Error> {
+    let limit = Duration::from_secs(60);
+    let start = Instant::now();
+    let mut last_err = String::from("not started");
+    while start.elapsed() < limit {
+        daemon.check_running()?;
+        match Client::connect_with_prefix(prefix) {
+            Ok(mut client) => {
+                let ready = client.status().and_then(|_| {
+                    let mut stream = client.state_stream()?;
+                    stream.wait_for_sample(&mut client, Duration::from_millis(500))
+                });
+                match ready {
+                    Ok(_) => return Ok(client),
+                    Err(e) => last_err = e.to_string(),
+                }
+            }
+            Err(e) => last_err = e.to_string(),
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    Err(Error::DaemonProcess(format!(
+        "osifd did not come up within {} s (last: {last_err})",
+        limit.as_secs()
+    )))
+}
+
+fn demo_task(
+    args: &DemoArgs,
+    osifd: &Path,
+    name: &str,
+    scenario: &Path,
+    request: TaskRequest,
+) -> Result<TaskSummary, Error> {
+    let mut daemon_args: Vec<OsString> = Vec::new();
+    let config = args.config.clone().or_else(|| {
+        let p = PathBuf::from("config/osifd.toml");
+        p.is_file().then_some(p)
+    });
+    if let Some(c) = config {
+        daemon_args.push("--config".into());
+        daemon_args.push(c.into());
+    }
+    for a in ["--hal", "sim", "--scenario"] {
+        daemon_args.push(a.into());
+    }
+    daemon_args.push(scenario.into());
+    daemon_args.push("--clock".into());
+    daemon_args.push(if args.realtime { "auto" } else { "lockstep" }.into());
+    if let (Some(speed), false) = (args.speed, args.realtime) {
+        daemon_args.push("--speed".into());
+        daemon_args.push(speed.to_string().into());
+    }
+    if !args.prefix.is_empty() {
+        // the daemon's (hidden) service-name prefix, so a demo can run beside another daemon
+        daemon_args.push("--prefix".into());
+        daemon_args.push(args.prefix.clone().into());
+    }
+    println!(
+        "== {name}: starting {} {}",
+        osifd.display(),
+        daemon_args
+            .iter()
+            .map(|a| a.to_string_lossy().into_owned())
+            .collect::<Vec<_>>()
+            .join(" ")
+    );
+    let mut daemon = DaemonChild::spawn(osifd, &daemon_args)?;
+    let mut client = wait_for_daemon(&mut daemon, &args.prefix)?;
+    let csv_path = args.out.join(format!("{name}.csv"));
+    let svg_path = args.out.join(format!("{name}.svg"));
+    let mut csv = CsvWriter::create(&csv_path)?;
+    let mut rows = Vec::new();
+    let result = run_task_printing(&mut client, &request, |s, p| {
+        csv.write_state(s)?;
+        if p.started {
+            rows.push(row_of(s));
+        }
+        Ok(())
+    });
+    let csv_rows = csv.rows();
+    csv.finish()?;
+    drop(client);
+    let stopped = daemon.terminate(Duration::from_secs(10));
+    let summary = match &result {
+        Ok(s) => Some(s.clone()),
+        Err(e) => e.summary().cloned(),
+    };
+    if let Some(s) = &summary {
+        print_summary(s);
+    }
+    if !rows.is_empty() {
+        let file_rows = read_rows(&csv_path)?;
+        let refs = PlotRefs {
+            f_imp: Some(request.params.f_imp_max),
+            f_ref: Some(request.params.f_ref),
+        };
+        plot_svg(
+            &file_rows,
+            &svg_path,
+            refs,
+            &format!("{name}: contact force"),
+        )?;
+        let m = task_metrics(&rows, request.params.f_ref);
+        println!(
+            "peak impact force  {:.2} N ({}) before the first switch, limit {:.1} N: {}",
+            m.peak_impact_force_n,
+            if m.peak_is_true { "true" } else { "estimated" },
+            request.params.f_imp_max,
+            if m.peak_impact_force_n <= request.params.f_imp_max {
+                "within"
+            } else {
+                "EXCEEDED"
+            }
+        );
+        match m.final_force_error_n {
+            Some(e) => {
+                println!("final force error  {e:.3} N (mean |f - f_ref| over the last 1 s of hold)")
+            }
+            None => println!("final force error  n/a (no hold phase)"),
+        }
+        match m.detection_delay_s {
+            Some(d) => println!(
+                "detection delay    {:.1} ms (first force-mode sample minus first true force >= \
+                 {SWITCHING_FORCE_N} N{})",
+                d * 1e3,
+                if d < 0.0 {
+                    "; negative: the estimate switched before the true force got there"
+                } else {
+                    ""
+                }
+            ),
+            None => println!("detection delay    n/a"),
+        }
+        println!("switches           {}", m.switches);
+        println!(
+            "recorded           {csv_rows} samples to {}, plot {}",
+            csv_path.display(),
+            svg_path.display()
+        );
+        if let Some(s) = &summary
+            && s.lost > 0
+        {
+            println!(
+                "note               {} samples were overwritten before this client read them \
+                     ({} gaps){}",
+                s.lost,
+                s.gaps,
+                if args.realtime {
+                    ""
+                } else {
+                    ": lockstep runs faster than the client drains; use --speed 1 or --realtime for a complete record"
+                }
+            );
+        }
+    }
+    match stopped {
+        Ok(status) => println!("daemon stopped: {status}"),
+        Err(e) => eprintln!("osif: {e}"),
+    }
+    result
+}
+
+fn demo(args: &DemoArgs) -> Result<i32, Error> {
+    let osifd = match &args.osifd {
+        Some(p) => p.clone(),
+        None => default_osifd_path()?,
+    };
+    if let Ok(mut c) = Client::connect_with_prefix(&args.prefix)
+        && c.status().is_ok()
+    {
+        return Err(Error::DaemonProcess(
+            "a daemon is already running on the osif services; stop it first (the demo starts its own)"
+                .into(),
+        ));
+    }
+    std::fs::create_dir_all(&args.out).map_err(|e| Error::Io {
+        what: format!("create {}", args.out.display()),
+        source: e,
+    })?;
+    let probe = TaskParamsV1 {
+        f_imp_max: 10.0,
+        f_ref: 30.0,
+        hold_s: 2.0,
+        max_travel_m: 0.1,
+        timeout_s: 60.0,
+        depth_m: 0.0,
+    };
+    let assemble = TaskParamsV1 {
+        depth_m: 0.05,
+        ..probe
+    };
+    let tasks = [
+        ("probe", "probe-10n.toml", TaskRequest::probe(probe)),
+        (
+            "assemble",
+            "assemble-precollision.toml",
+            TaskRequest::assemble(assemble),
+        ),
+    ];
+    let mut first_error: Option<Error> = None;
+    for (name, scenario, request) in tasks {
+        match demo_task(args, &osifd, name, &args.scenarios.join(scenario), request) {
+            Ok(_) => println!("== {name}: completed\n"),
+            Err(e) => {
+                eprintln!("== {name}: {e}\n");
+                let stop = matches!(e, Error::Interrupted | Error::DaemonProcess(_));
+                first_error.get_or_insert(e);
+                if stop {
+                    break;
+                }
+            }
+        }
+    }
+    match first_error {
+        None => Ok(exit::OK),
+        Some(e) => Ok(e.exit_code()),
+    }
+}

@@ -1,0 +1,458 @@
+//! The client against a fake daemon (tests/common): the task paths, refusals, aborts, a
+//! missing daemon, a daemon restart, recording and plotting. Each test has a watchdog and
+//! services under its own prefix.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+mod common;
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+
+use common::{FakeDaemon, Publishing, Script, prefix, watchdog};
+use osif_client::csv::{CsvWriter, RecordEnd, RecordLimits, header, read_rows, record};
+use osif_client::metrics::task_metrics;
+use osif_client::plot::{PlotRefs, plot_svg};
+use osif_client::{Client, Error, TaskRequest, exit, run_task};
+use osif_msgs::*;
+
+fn probe_params() -> TaskParamsV1 {
+    TaskParamsV1 {
+        f_imp_max: 10.0,
+        f_ref: 30.0,
+        hold_s: 2.0,
+        max_travel_m: 0.1,
+        timeout_s: 60.0,
+        depth_m: 0.0,
+    }
+}
+
+fn temp_path(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("osif-client-tests-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+#[test]
+fn a_probe_that_completes_returns_its_summary_and_releases_the_lease() {
+    let _w = watchdog("probe_completes");
+    let fake = FakeDaemon::start(
+        &prefix("complete"),
+        Publishing::Continuous(Script::Complete),
+    );
+    let mut client = Client::connect_with_prefix(&fake.prefix).unwrap();
+    let mut phases = Vec::new();
+    let summary = run_task(&mut client, &TaskRequest::probe(probe_params()), |_, p| {
+        if p.started && phases.last() != Some(&p.phase_code) {
+            phases.push(p.phase_code);
+        }
+        Ok(())
+    })
+    .unwrap();
+    assert_eq!(summary.outcome, Some(TaskOutcomeCode::Completed));
+    assert_eq!(summary.task, TaskId::Probe);
+    assert!((summary.peak_f_hat - 30.0).abs() < 1e-9, "{summary:?}");
+    assert_eq!(summary.switches, 1);
+    assert!(summary.lease_released);
+    assert!(summary.renewals >= 3, "{summary:?}");
+    assert!(summary.max_travel_mm > 5.0, "{summary:?}");
+    let expected: Vec<u32> = [
+        TaskPhaseCode::Tare,
+        TaskPhaseCode::Approach,
+        TaskPhaseCode::Contact,
+        TaskPhaseCode::Hold,
+        TaskPhaseCode::Retract,
+        TaskPhaseCode::Finished,
+    ]
+    .iter()
+    .map(|p| p.as_u32())
+    .collect();
+    assert_eq!(phases, expected);
+    assert_eq!(client.lease(), None);
+    drop(client);
+    let report = fake.finish();
+    assert!(!report.lease_expired_in_task, "the keeper renewed in time");
+    assert_eq!(report.count(CommandKind::AcquireLease), 1);
+    assert_eq!(report.count(CommandKind::StartProbe), 1);
+    assert_eq!(report.count(CommandKind::ReleaseLease), 1);
+    assert!(report.count(CommandKind::RenewLease) >= 3);
+    // every lease-bound command carried the granted token
+    for (kind, token) in &report.commands {
+        if matches!(
+            kind,
+            Some(CommandKind::RenewLease | CommandKind::StartProbe)
+        ) {
+            assert_ne!(*token, 0);
+        }
+    }
+}
+
+#[test]
+fn a_refused_start_names_the_reason_and_the_field() {
+    let _w = watchdog("refused");
+    let fake = FakeDaemon::start(&prefix("refused"), Publishing::Continuous(Script::Complete));
+    let mut client = Client::connect_with_prefix(&fake.prefix).unwrap();
+    let params = TaskParamsV1 {
+        f_ref: 100.0,
+        ..probe_params()
+    };
+    let err = run_task(&mut client, &TaskRequest::probe(params), |_, _| Ok(())).unwrap_err();
+    match &err {
+        Error::Refused {
+            command,
+            reason,
+            field,
+        } => {
+            assert_eq!(*command, CommandKind::StartProbe);
+            assert_eq!(*reason, RefusalReason::OutOfRange);
+            assert_eq!(*field, FieldId::FRef);
+        }
+        other => panic!("expected Refused, got {other:?}"),
+    }
+    assert_eq!(err.exit_code(), exit::REFUSED);
+    let text = err.to_string();
+    assert!(
+        text.contains("out-of-range") && text.contains("f-ref"),
+        "{text}"
+    );
+    drop(client);
+    let report = fake.finish();
+    assert_eq!(
+        report.count(CommandKind::ReleaseLease),
+        1,
+        "the lease is given back after a refusal"
+    );
+}
+
+#[test]
+fn an_aborted_probe_reports_its_reason_text() {
+    let _w = watchdog("aborted");
+    let fake = FakeDaemon::start(
+        &prefix("aborted"),
+        Publishing::Continuous(Script::NoContact),
+    );
+    let mut client = Client::connect_with_prefix(&fake.prefix).unwrap();
+    let err = run_task(&mut client, &TaskRequest::probe(probe_params()), |_, _| {
+        Ok(())
+    })
+    .unwrap_err();
+    match &err {
+        Error::Aborted { outcome, summary } => {
+            assert_eq!(*outcome, TaskOutcomeCode::NoContact);
+            assert_eq!(summary.outcome, Some(TaskOutcomeCode::NoContact));
+            assert!(summary.lease_released);
+        }
+        other => panic!("expected Aborted, got {other:?}"),
+    }
+    assert_eq!(err.exit_code(), exit::ABORTED);
+    assert!(
+        err.to_string().contains("no contact within max travel"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_missing_daemon_is_reported_at_once() {
+    let _w = watchdog("no_daemon");
+    let start = Instant::now();
+    let err = Client::connect_with_prefix(&prefix("nobody")).unwrap_err();
+    assert!(matches!(err, Error::NoDaemon(_)), "{err:?}");
+    assert_eq!(err.exit_code(), exit::NO_DAEMON);
+    assert!(
+        start.elapsed() < osif_client::COMMAND_REPLY_TIMEOUT,
+        "{:?}",
+        start.elapsed()
+    );
+}
+
+#[test]
+fn a_command_service_without_a_server_is_no_daemon_at_once() {
+    let _w = watchdog("no_server");
+    // a daemon that died and left its service behind: the fake stops, a client keeps the
+    // service alive, a second client connects
+    let fake = FakeDaemon::start(
+        &prefix("no-server"),
+        Publishing::Continuous(Script::Complete),
+    );
+    let keeper = Client::connect_with_prefix(&fake.prefix).unwrap();
+    drop(fake);
+    let mut client = Client::connect_with_prefix(keeper.names().prefix()).unwrap();
+    let start = Instant::now();
+    let err = client.status().unwrap_err();
+    assert!(matches!(err, Error::NoDaemon(_)), "{err:?}");
+    assert!(
+        start.elapsed() < osif_client::COMMAND_REPLY_TIMEOUT,
+        "{:?}",
+        start.elapsed()
+    );
+}
+
+#[test]
+fn a_daemon_restart_during_a_task_is_reported() {
+    let _w = watchdog("restart");
+    let fake = FakeDaemon::start(
+        &prefix("restart"),
+        Publishing::Continuous(Script::RestartMidTask),
+    );
+    let mut client = Client::connect_with_prefix(&fake.prefix).unwrap();
+    let err = run_task(&mut client, &TaskRequest::probe(probe_params()), |_, _| {
+        Ok(())
+    })
+    .unwrap_err();
+    assert!(matches!(err, Error::DaemonRestarted { .. }), "{err:?}");
+    assert_eq!(err.exit_code(), exit::DAEMON_LOST);
+}
+
+#[test]
+fn stop_and_hold_are_accepted_without_a_lease_and_status_answers() {
+    let _w = watchdog("stop_hold");
+    let fake = FakeDaemon::start(
+        &prefix("stop-hold"),
+        Publishing::Continuous(Script::Complete),
+    );
+    let mut client = Client::connect_with_prefix(&fake.prefix).unwrap();
+    assert!(client.stop().unwrap().accepted);
+    assert!(client.hold().unwrap().accepted);
+    let (reply, state) = client.snapshot().unwrap();
+    assert_eq!(reply.daemon_instance_id, state.daemon_instance_id);
+    assert_eq!(state.robot_state(), Ok(RobotStateCode::Holding));
+    // recover needs the lease: refused without, accepted with
+    let err = client.recover().unwrap_err();
+    assert!(matches!(
+        err,
+        Error::Refused {
+            reason: RefusalReason::NoLease,
+            ..
+        }
+    ));
+    client.acquire_lease().unwrap();
+    assert!(client.recover().unwrap().accepted);
+    client.release_lease().unwrap();
+    drop(client);
+    let report = fake.finish();
+    let tokens: Vec<u64> = report
+        .commands
+        .iter()
+        .filter(|(k, _)| matches!(k, Some(CommandKind::Stop | CommandKind::Hold)))
+        .map(|(_, t)| *t)
+        .collect();
+    assert_eq!(tokens, vec![0, 0]);
+}
+
+#[test]
+fn the_recording_has_the_header_and_one_row_per_published_sample() {
+    let _w = watchdog("record");
+    const N: u64 = 300;
+    let go = Arc::new(AtomicBool::new(false));
+    let ack = Arc::new(AtomicU64::new(0));
+    let fake = FakeDaemon::start(
+        &prefix("record"),
+        Publishing::FlowControlled {
+            count: N,
+            go: Arc::clone(&go),
+            ack: Arc::clone(&ack),
+        },
+    );
+    let mut client = Client::connect_with_prefix(&fake.prefix).unwrap();
+    let mut stream = client.state_stream().unwrap();
+    let path = temp_path("record.csv");
+    let mut csv = CsvWriter::create(&path).unwrap();
+    go.store(true, Ordering::Relaxed);
+    let limits = RecordLimits {
+        seconds: None,
+        samples: Some(N),
+    };
+    let summary = record(&mut client, &mut stream, &mut csv, limits, |s| {
+        ack.store(s.seq + 1, Ordering::Relaxed);
+    })
+    .unwrap();
+    csv.finish().unwrap();
+    assert_eq!(summary.end, RecordEnd::Samples);
+    assert_eq!(summary.rows, N);
+    assert_eq!((summary.gaps, summary.lost), (0, 0));
+    let text = std::fs::read_to_string(&path).unwrap();
+    let mut lines = text.lines();
+    let head = lines.next().unwrap();
+    assert_eq!(head, header(true));
+    assert!(head.starts_with("time_s,"));
+    for col in [
+        "f_hat_n",
+        "alpha",
+        "mode",
+        "k_t_n_per_m",
+        "f_true_z_n",
+        "tcp_z_m",
+    ] {
+        assert!(head.split(',').any(|c| c == col), "{col} in {head}");
+    }
+    let width = head.split(',').count();
+    let seqs: Vec<u64> = lines
+        .map(|l| {
+            let cells: Vec<&str> = l.split(',').collect();
+            assert_eq!(cells.len(), width, "{l}");
+            cells[1].parse().unwrap()
+        })
+        .collect();
+    assert_eq!(
+        seqs,
+        (0..N).collect::<Vec<_>>(),
+        "every sample once, in order"
+    );
+    let rows = read_rows(&path).unwrap();
+    assert_eq!(rows.len() as u64, N);
+    assert!(rows.iter().all(|r| r.f_true.is_some()));
+    assert!(rows.windows(2).all(|w| w[1].time_s > w[0].time_s));
+    drop(client);
+    assert_eq!(fake.finish().published, N);
+}
+
+fn synthetic_states() -> Vec<StateV1> {
+    // 2 s: free space, contact at 0.5 s (true force ramps), force mode from 0.52 s, hold at 30 N
+    (0..2000u64)
+        .map(|i| {
+            let t = i as f64 * 1e-3;
+            let mut s = StateV1::new();
+            s.seq = i;
+            s.daemon_instance_id = 7;
+            s.time_s = 10.0 + t;
+            let f_true = if t < 0.5 {
+                0.0
+            } else {
+                (200.0 * (t - 0.5)).min(30.0)
+            };
+            s.has_ground_truth = true;
+            s.f_ext_true_o[2] = f_true;
+            s.f_hat = f_true + 0.1;
+            let force = t >= 0.52;
+            s.mode = if force { 1 } else { 0 };
+            s.alpha = if force { 0.9 } else { 0.0 };
+            s.k_t = if force {
+                2000.0 * (t - 0.52).min(1.0)
+            } else {
+                0.0
+            };
+            s.phase_switches = u32::from(force);
+            s.task_phase = if t < 0.5 {
+                TaskPhaseCode::Approach.as_u32()
+            } else if t < 0.8 {
+                TaskPhaseCode::Contact.as_u32()
+            } else {
+                TaskPhaseCode::Hold.as_u32()
+            };
+            s
+        })
+        .collect()
+}
+
+#[test]
+fn the_plot_is_a_non_empty_svg_with_three_panels() {
+    let _w = watchdog("plot");
+    let csv_path = temp_path("plot.csv");
+    let mut csv = CsvWriter::create(&csv_path).unwrap();
+    for s in synthetic_states() {
+        csv.write_state(&s).unwrap();
+    }
+    csv.finish().unwrap();
+    let rows = read_rows(&csv_path).unwrap();
+    assert_eq!(rows.len(), 2000);
+    let svg = temp_path("plot.svg");
+    let refs = PlotRefs {
+        f_imp: Some(10.0),
+        f_ref: Some(30.0),
+    };
+    plot_svg(&rows, &svg, refs, "test probe").unwrap();
+    let text = std::fs::read_to_string(&svg).unwrap();
+    assert!(text.contains("<svg"), "not an svg");
+    assert!(text.len() > 5_000, "{} bytes", text.len());
+    for label in ["alpha", "K_t", "f_ref 30 N", "impact limit 10 N", "f_true"] {
+        assert!(text.contains(label), "{label} missing");
+    }
+}
+
+#[test]
+fn the_metrics_measure_the_impact_peak_the_force_error_and_the_detection_delay() {
+    let rows: Vec<_> = synthetic_states()
+        .iter()
+        .map(osif_client::csv::row_of)
+        .collect();
+    let m = task_metrics(&rows, 30.0);
+    // before force mode (t < 0.52 s) the true force reaches 200 * 0.019 N
+    assert!((m.peak_impact_force_n - 3.8).abs() < 1e-6, "{m:?}");
+    assert!(m.peak_is_true);
+    // the last second of hold sits at 30 N
+    assert!(m.final_force_error_n.unwrap() < 1e-9, "{m:?}");
+    // true force reaches 4.92 N at 0.5246 s (sample 525), force mode at 0.520 s
+    let d = m.detection_delay_s.unwrap();
+    assert!((d - (0.520 - 0.525)).abs() < 1.5e-3, "{d}");
+    assert_eq!(m.switches, 1);
+}
+
+#[test]
+fn every_error_has_its_documented_exit_code() {
+    use osif_client::task::TaskSummary;
+    let summary = || {
+        Box::new(TaskSummary {
+            task: TaskId::Probe,
+            outcome_code: 0,
+            outcome: None,
+            fault_code: 7,
+            peak_f_hat: 0.0,
+            final_f_hat: 0.0,
+            switches: 0,
+            duration_s: 0.0,
+            max_travel_mm: 0.0,
+            samples: 0,
+            gaps: 0,
+            lost: 0,
+            renewals: 0,
+            lease_released: true,
+        })
+    };
+    let fault = Error::Fault {
+        fault_code: 22,
+        summary: summary(),
+    };
+    assert_eq!(fault.exit_code(), 5);
+    assert!(
+        fault.to_string().contains("joint-position-limit (joint 3)"),
+        "{fault}"
+    );
+    assert_eq!(
+        Error::Timeout {
+            waited_s: 70.0,
+            timeout_s: 60.0
+        }
+        .exit_code(),
+        6
+    );
+    assert_eq!(Error::DaemonLost("x".into()).exit_code(), 8);
+    assert_eq!(
+        Error::LeaseLost(RefusalReason::BadLeaseToken).exit_code(),
+        8
+    );
+    assert_eq!(Error::Interrupted.exit_code(), 130);
+    assert_eq!(Error::Plot("x".into()).exit_code(), 1);
+    let _ = Duration::ZERO;
+}
+
+#[test]
+fn a_malformed_csv_names_the_file_and_the_line() {
+    let _w = watchdog("bad_csv");
+    let path = temp_path("bad.csv");
+    let mut csv = CsvWriter::create(&path).unwrap();
+    for s in synthetic_states().iter().take(3) {
+        csv.write_state(s).unwrap();
+    }
+    csv.finish().unwrap();
+    let mut text = std::fs::read_to_string(&path).unwrap();
+    text.push_str("1.0,2,3\n");
+    std::fs::write(&path, text).unwrap();
+    let err = read_rows(&path).unwrap_err();
+    match &err {
+        Error::Csv { line, .. } => assert_eq!(*line, 5),
+        other => panic!("expected Csv, got {other:?}"),
+    }
+    assert_eq!(err.exit_code(), exit::OTHER);
+    let missing = read_rows(&temp_path("does-not-exist.csv")).unwrap_err();
+    assert!(matches!(missing, Error::Io { .. }), "{missing:?}");
+}

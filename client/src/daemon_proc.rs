@@ -24,19 +24,36 @@ pub fn default_osifd_path() -> Result<PathBuf, Error> {
 impl DaemonChild {
     /// Starts `program` with `args` (stdin closed, stdout and stderr inherited).
     pub fn spawn(program: &Path, args: &[OsString]) -> Result<Self, Error> {
+        Self::spawn_logging(program, args, None)
+    }
+
+    /// Starts `program` with `args`, its stdout and stderr (the daemon's log) appended to `log`
+    /// when given, else inherited.
+    pub fn spawn_logging(
+        program: &Path,
+        args: &[OsString],
+        log: Option<&Path>,
+    ) -> Result<Self, Error> {
         if !program.is_file() {
             return Err(Error::DaemonProcess(format!(
                 "{} not found (build it with `cargo build -p osif-daemon`, or pass --osifd PATH)",
                 program.display()
             )));
         }
-        let child = Command::new(program)
-            .args(args)
-            .stdin(Stdio::null())
-            .spawn()
-            .map_err(|e| {
-                Error::DaemonProcess(format!("cannot start {}: {e}", program.display()))
+        let mut cmd = Command::new(program);
+        cmd.args(args).stdin(Stdio::null());
+        if let Some(log) = log {
+            let file = std::fs::File::create(log).map_err(|e| {
+                Error::DaemonProcess(format!("cannot create {}: {e}", log.display()))
             })?;
+            let err = file.try_clone().map_err(|e| {
+                Error::DaemonProcess(format!("cannot create {}: {e}", log.display()))
+            })?;
+            cmd.stdout(file).stderr(err);
+        }
+        let child = cmd.spawn().map_err(|e| {
+            Error::DaemonProcess(format!("cannot start {}: {e}", program.display()))
+        })?;
         Ok(Self {
             child: Some(child),
             program: program.to_owned(),

@@ -21,6 +21,7 @@ pub mod client;
 pub mod csv;
 pub mod daemon_proc;
 pub mod error;
+pub mod experiment;
 pub mod metrics;
 pub mod plot;
 pub mod task;

@@ -12,9 +12,11 @@ use iceoryx2::prelude::{LogLevel, set_log_level};
 use osif_client::csv::{CsvWriter, RecordEnd, RecordLimits, read_rows, record, row_of};
 use osif_client::daemon_proc::{DaemonChild, default_osifd_path};
 use osif_client::error::fault_text;
+use osif_client::experiment;
 use osif_client::metrics::{SWITCHING_FORCE_N, task_metrics};
 use osif_client::plot::{PlotRefs, plot_svg};
 use osif_client::{Client, Error, Progress, TaskRequest, TaskSummary, exit, run_task};
+use osif_control::task::TaskKind;
 use osif_msgs::{
     FaultKind, ModeCode, RobotStateCode, StateV1, TaskId, TaskOutcomeCode, TaskParamsV1,
     TaskPhaseCode,
@@ -138,6 +140,18 @@ enum Cmd {
         #[arg(long = "f-ref")]
         f_ref: Option<f64>,
     },
+    /// Run an experiment in-process on the simulated Panda (lockstep, through osifd's RT
+    /// cycle): telemetry CSV, SVG plots, metrics.json; or `paper` / `sweep`.
+    Experiment(Box<ExperimentArgs>),
+    /// Re-run a recorded experiment from DIR/inputs.json into --out and check that the
+    /// telemetry is bit-identical (exit 0 when it is).
+    Replay {
+        /// The recorded experiment's directory.
+        dir: PathBuf,
+        /// Output directory of the re-run.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Start osifd on the simulated Panda, run a probe and an assembly, record, plot, summarise.
     Demo {
         /// Pace the simulation in real time (`--clock auto`) instead of lockstep.
@@ -229,6 +243,8 @@ fn run(cli: Cli) -> Result<i32, Error> {
             println!("{} rows plotted to {}", rows.len(), out.display());
             Ok(exit::OK)
         }
+        Cmd::Experiment(args) => Ok(experiment_cmd(&args)),
+        Cmd::Replay { dir, out } => Ok(replay_cmd(&dir, &out)),
         Cmd::Demo {
             realtime,
             out,
@@ -604,7 +620,9 @@ fn demo_task(
             .collect::<Vec<_>>()
             .join(" ")
     );
-    let mut daemon = DaemonChild::spawn(osifd, &daemon_args)?;
+    let log_path = args.out.join(format!("osifd-{name}.log"));
+    println!("   daemon log: {}", log_path.display());
+    let mut daemon = DaemonChild::spawn_logging(osifd, &daemon_args, Some(&log_path))?;
     let mut client = wait_for_daemon(&mut daemon, &args.prefix)?;
     let csv_path = args.out.join(format!("{name}.csv"));
     let svg_path = args.out.join(format!("{name}.svg"));
@@ -754,5 +772,220 @@ fn demo(args: &DemoArgs) -> Result<i32, Error> {
     match first_error {
         None => Ok(exit::OK),
         Some(e) => Ok(e.exit_code()),
+    }
+}
+
+// ---- experiments (in-process, no daemon) ---------------------------------------------------
+
+#[derive(Debug, Args)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
+struct ExperimentArgs {
+    #[command(subcommand)]
+    cmd: Option<ExperimentCmd>,
+    /// Scenario file (config/scenarios/*.toml).
+    #[arg(long, required = true)]
+    scenario: Option<PathBuf>,
+    /// The task.
+    #[arg(long, required = true, value_parser = ["probe", "assemble"])]
+    task: Option<String>,
+    /// External-torque estimate (default: the config's, "ekf").
+    #[arg(long, value_parser = ["ekf", "observer", "sensor"])]
+    estimator: Option<String>,
+    /// Impact force limit f_ref_imp, N (default 10).
+    #[arg(long = "f-imp")]
+    f_imp: Option<f64>,
+    /// Force reference f_ref, N (default 30).
+    #[arg(long = "f-ref")]
+    f_ref: Option<f64>,
+    /// Hold time at f_ref, s (default 2).
+    #[arg(long)]
+    hold: Option<f64>,
+    /// Overrides the scenario's simulator seed.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Daemon config file (default: the built-in defaults, as an empty osifd.toml).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Impact -> force handoff override: "bumpless" (osif) or "paper".
+    #[arg(long, value_parser = ["bumpless", "paper"])]
+    handoff: Option<String>,
+    /// Output directory.
+    #[arg(long, required = true)]
+    out: Option<PathBuf>,
+}
+
+#[derive(Debug, Subcommand)]
+enum ExperimentCmd {
+    /// The paper's section IX in order, to DIR/report.md with the plots.
+    Paper {
+        /// Output directory.
+        #[arg(long)]
+        out: PathBuf,
+        /// Directory of the shipped scenarios (default: config/scenarios, searched upwards).
+        #[arg(long)]
+        scenarios: Option<PathBuf>,
+    },
+    /// Probes over stiffness, surface height, impact limit, seed and estimator, in parallel:
+    /// sweep.csv and sweep.md with pass/fail per goal.
+    Sweep {
+        /// Output directory.
+        #[arg(long)]
+        out: PathBuf,
+        /// Seed 1 and the EKF only (24 cases instead of 144).
+        #[arg(long)]
+        quick: bool,
+        /// Directory of the shipped scenarios (default: config/scenarios, searched upwards).
+        #[arg(long)]
+        scenarios: Option<PathBuf>,
+    },
+}
+
+fn scenario_dir(given: Option<&Path>) -> Result<PathBuf, String> {
+    match given {
+        Some(d) => Ok(d.to_path_buf()),
+        None => experiment::find_scenario_dir()
+            .ok_or_else(|| "no config/scenarios here or above; pass --scenarios DIR".to_owned()),
+    }
+}
+
+fn print_metrics(m: &experiment::Metrics) {
+    let ms = |v: Option<f64>| v.map_or("-".to_owned(), |x| format!("{:.1} ms", x * 1e3));
+    let n = |v: Option<f64>| v.map_or("-".to_owned(), |x| format!("{x:.3}"));
+    println!(
+        "completed {}  faults {}  switches {}",
+        m.task_completed, m.faults, m.phase_switches
+    );
+    println!(
+        "peak impact force {:.2} N (limit {:.0} N; estimate {:.2} N)  approach {} m/s",
+        m.peak_impact_force_n,
+        m.f_ref_imp_n,
+        m.peak_impact_force_est_n,
+        n(m.approach_speed_mps)
+    );
+    println!(
+        "steady-state error {} N  overshoot {} %  settling {} s  wrench RMSE {} N",
+        n(m.steady_state_force_error_n),
+        n(m.force_overshoot_pct),
+        n(m.settling_time_s),
+        n(m.wrench_rmse_n)
+    );
+    println!(
+        "contact {} s  threshold {} s  detected {} s  reaction {} s  detection delay {}",
+        n(m.contact_time_s),
+        n(m.true_threshold_time_s),
+        n(m.detection_time_s),
+        n(m.reaction_time_s),
+        ms(m.detection_delay_s)
+    );
+}
+
+fn outcome_exit(run: &experiment::Run) -> i32 {
+    use osif_control::task::{AbortReason, TaskOutcome};
+    match run.outcome {
+        Some(TaskOutcome::Completed) => exit::OK,
+        Some(TaskOutcome::Aborted(AbortReason::Fault)) => exit::FAULT,
+        Some(_) if !run.fault_codes.is_empty() => exit::FAULT,
+        Some(_) => exit::ABORTED,
+        None => exit::TIMEOUT,
+    }
+}
+
+fn experiment_cmd(a: &ExperimentArgs) -> i32 {
+    let r = (|| -> Result<i32, String> {
+        match &a.cmd {
+            Some(ExperimentCmd::Paper { out, scenarios }) => {
+                let dir = scenario_dir(scenarios.as_deref())?;
+                experiment::paper::run_report(&dir, out).map_err(|e| e.to_string())?;
+                println!("report written to {}", out.join("report.md").display());
+                Ok(exit::OK)
+            }
+            Some(ExperimentCmd::Sweep {
+                out,
+                quick,
+                scenarios,
+            }) => {
+                let dir = scenario_dir(scenarios.as_deref())?;
+                let base = experiment::shipped(&dir, "probe-10n", TaskKind::Probe)
+                    .map_err(|e| e.to_string())?;
+                let res =
+                    experiment::sweep::sweep(&base, *quick, out).map_err(|e| e.to_string())?;
+                let pass = res
+                    .iter()
+                    .filter(|r| experiment::sweep::Verdict::of(&r.metrics).all())
+                    .count();
+                println!(
+                    "{} cases, {pass} pass every goal; {} and {}",
+                    res.len(),
+                    out.join("sweep.md").display(),
+                    out.join("sweep.csv").display()
+                );
+                Ok(exit::OK)
+            }
+            None => {
+                let (Some(scn), Some(task), Some(out)) = (&a.scenario, &a.task, &a.out) else {
+                    return Err("--scenario, --task and --out are required".into());
+                };
+                let kind = if task == "assemble" {
+                    TaskKind::Assemble
+                } else {
+                    TaskKind::Probe
+                };
+                let mut i =
+                    experiment::Inputs::from_scenario_file(scn, kind).map_err(|e| e.to_string())?;
+                if let Some(c) = &a.config {
+                    i.config_toml = Some(experiment::read_text(c).map_err(|e| e.to_string())?);
+                }
+                i.estimator.clone_from(&a.estimator);
+                i.handoff.clone_from(&a.handoff);
+                if let Some(v) = a.f_imp {
+                    i.f_imp_n = v;
+                }
+                if let Some(v) = a.f_ref {
+                    i.f_ref_n = v;
+                }
+                if let Some(v) = a.hold {
+                    i.hold_s = v;
+                }
+                i.seed = a.seed;
+                let run = experiment::run(&i, true).map_err(|e| e.to_string())?;
+                let m = experiment::write_outputs(&run, out).map_err(|e| e.to_string())?;
+                println!(
+                    "{} {} ({}): {}",
+                    i.name,
+                    i.task,
+                    i.estimator_name().map_err(|e| e.to_string())?,
+                    experiment::outcome_text(run.outcome)
+                );
+                print_metrics(&m);
+                println!("written to {}", out.display());
+                Ok(outcome_exit(&run))
+            }
+        }
+    })();
+    r.unwrap_or_else(|e| {
+        eprintln!("osif: experiment: {e}");
+        exit::OTHER
+    })
+}
+
+fn replay_cmd(dir: &Path, out: &Path) -> i32 {
+    match experiment::replay(dir, out) {
+        Ok((run, same)) => {
+            println!(
+                "replayed {} ({}): telemetry {}",
+                run.inputs.name,
+                experiment::outcome_text(run.outcome),
+                if same {
+                    "bit-identical"
+                } else {
+                    "DIFFERS from the recording"
+                }
+            );
+            if same { exit::OK } else { exit::OTHER }
+        }
+        Err(e) => {
+            eprintln!("osif: replay: {e}");
+            exit::OTHER
+        }
     }
 }

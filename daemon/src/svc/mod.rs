@@ -198,6 +198,11 @@ impl Service {
                 self.lease = None;
                 self.rt.shared.lease_holder.store(0, Ordering::Relaxed);
                 tracing::info!(client = cmd.client_id, "lease released");
+                // No task runs without a lease holder: releasing it mid-task holds the arm.
+                if self.rt.shared.task_running.load(Ordering::Relaxed) {
+                    let r = self.send_to_rt(RtCommandKind::LeaseLost);
+                    tracing::warn!("lease released during a task: safe hold ({})", r.as_str());
+                }
                 (RefusalReason::Accepted, FieldId::None)
             }
             CommandKind::StartProbe | CommandKind::StartAssemble => {

@@ -1,0 +1,402 @@
+//! `osif experiment paper`: the paper's §IX in order, in simulation with ground truth, written
+//! to `DIR/report.md` with the plots and each of our figures beside the paper's value.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use osif_control::task::TaskKind;
+
+use super::chart::{Series, xy_svg};
+use super::metrics::{self, Metrics};
+use super::sweep::{self, Verdict};
+use super::{ExperimentError, Inputs, Run, shipped, tuning, write_file, write_outputs};
+
+/// One named run of the report.
+struct Item {
+    id: &'static str,
+    inputs: Inputs,
+}
+
+fn ms(v: Option<f64>) -> String {
+    v.map_or_else(|| "-".to_owned(), |x| format!("{:.1}", x * 1e3))
+}
+
+fn s3(v: Option<f64>) -> String {
+    v.map_or_else(|| "-".to_owned(), |x| format!("{x:.3}"))
+}
+
+fn f2(v: Option<f64>) -> String {
+    v.map_or_else(|| "-".to_owned(), |x| format!("{x:.2}"))
+}
+
+fn with(base: Inputs, f: impl FnOnce(&mut Inputs)) -> Inputs {
+    let mut i = base;
+    f(&mut i);
+    i
+}
+
+/// The report's main table row of a run.
+fn metrics_row(label: &str, m: &Metrics) -> String {
+    format!(
+        "| {label} | {} | {} | {:.2} / {:.0} | {:.2} | {} | {} | {} | {} | {} | {} | {} |",
+        if m.task_completed { "yes" } else { "no" },
+        m.faults,
+        m.peak_impact_force_n,
+        m.f_ref_imp_n,
+        m.peak_impact_force_est_n,
+        m.approach_speed_mps
+            .map_or("-".into(), |v| format!("{:.1}", v * 1e3)),
+        s3(m.steady_state_force_error_n),
+        f2(m.force_overshoot_pct),
+        s3(m.settling_time_s),
+        s3(m.wrench_rmse_n),
+        m.phase_switches,
+        ms(m.detection_delay_s),
+    )
+}
+
+const METRICS_HEAD: &str = "| run | completed | faults | peak impact / limit (N) | est. peak (N) | \
+v at contact (mm/s) | ss error (N) | overshoot (%) | settling (s) | wrench RMSE (N) | switches | \
+detection delay (ms) |\n|---|---|---|---|---|---|---|---|---|---|---|---|";
+
+/// Fig. 4: estimate vs truth, x, y, z force over the run.
+fn fig4(run: &Run, out: &Path) -> Result<(), ExperimentError> {
+    let s = &run.samples;
+    let mut series = Vec::new();
+    for (k, axis) in ["x", "y", "z"].iter().enumerate() {
+        series.push(Series {
+            label: format!("f_{axis} true"),
+            points: s.iter().map(|x| (x.t, x.f_true_xyz[k])).collect(),
+            markers: false,
+        });
+        series.push(Series {
+            label: format!("f_{axis} estimated (EKF)"),
+            points: s.iter().map(|x| (x.t, x.f_hat_xyz[k])).collect(),
+            markers: false,
+        });
+    }
+    xy_svg(
+        out,
+        "Fig. 4: external force on the robot, EKF estimate vs ground truth (probe-10n)",
+        "time (s)",
+        "force on the robot, base frame (N)",
+        &series,
+    )
+}
+
+/// Runs the report into `out`.
+pub fn run_report(scen_dir: &Path, out: &Path) -> Result<String, ExperimentError> {
+    std::fs::create_dir_all(out).map_err(|source| ExperimentError::Io {
+        what: format!("create {}", out.display()),
+        source,
+    })?;
+    let p10 = shipped(scen_dir, "probe-10n", TaskKind::Probe)?;
+    let p20 = with(shipped(scen_dir, "probe-20n", TaskKind::Probe)?, |i| {
+        i.f_imp_n = 20.0;
+    });
+    let a1 = shipped(scen_dir, "assemble-aligned", TaskKind::Assemble)?;
+    let a2 = shipped(scen_dir, "assemble-precollision", TaskKind::Assemble)?;
+    let est = |i: &Inputs, e: &str| with(i.clone(), |x| x.estimator = Some(e.to_owned()));
+    let items = vec![
+        Item {
+            id: "fig4-estimation-ekf",
+            inputs: est(&p10, "ekf"),
+        },
+        Item {
+            id: "fig4-estimation-observer",
+            inputs: est(&p10, "observer"),
+        },
+        Item {
+            id: "fig5-impact-10n",
+            inputs: est(&p10, "ekf"),
+        },
+        Item {
+            id: "fig5-impact-20n",
+            inputs: est(&p20, "ekf"),
+        },
+        Item {
+            id: "fig6-osif-sensorless",
+            inputs: est(&p10, "ekf"),
+        },
+        Item {
+            id: "fig6-osif-sensor",
+            inputs: est(&p10, "sensor"),
+        },
+        Item {
+            id: "fig7-assembly-trial1",
+            inputs: est(&a1, "ekf"),
+        },
+        Item {
+            id: "fig7-assembly-trial2",
+            inputs: est(&a2, "ekf"),
+        },
+        Item {
+            id: "fig7-assembly-trial1-sensor",
+            inputs: est(&a1, "sensor"),
+        },
+    ];
+    // The handoff side by side: the paper's laws vs ours.
+    let mut handoff_cases = Vec::new();
+    for &f_imp in &sweep::F_IMP {
+        for &k in &sweep::STIFFNESS {
+            for h in ["paper", "bumpless"] {
+                handoff_cases.push((
+                    f_imp,
+                    k,
+                    h,
+                    with(est(&p10, "ekf"), |i| {
+                        i.f_imp_n = f_imp;
+                        i.surface_stiffness_n_per_m = Some(k);
+                        i.handoff = Some(h.to_owned());
+                        i.name = format!("probe-10n K{:.0}k f{f_imp:.0} {h}", k / 1e3);
+                    }),
+                ));
+            }
+        }
+    }
+    let mut all: Vec<Inputs> = items.iter().map(|i| i.inputs.clone()).collect();
+    all.extend(handoff_cases.iter().map(|c| c.3.clone()));
+    let runs = sweep::run_parallel(&all, 0, true)?;
+    let (item_runs, handoff_runs) = runs.split_at(items.len());
+    let mut m = std::collections::BTreeMap::new();
+    for (it, r) in items.iter().zip(item_runs) {
+        let mm = write_outputs(r, &out.join(it.id))?;
+        m.insert(it.id, (mm, r));
+    }
+    let get = |id: &str| -> Result<&(Metrics, &Run), ExperimentError> {
+        m.get(id)
+            .ok_or_else(|| ExperimentError::Setup(format!("run {id} missing")))
+    };
+    fig4(
+        get("fig4-estimation-ekf")?.1,
+        &out.join("fig4-estimation.svg"),
+    )?;
+    let tpoints = tuning::run(&est(&p10, "ekf"))?;
+    let tuning_md = tuning::write(&tpoints, &out.join("ekf-tuning.svg"))?;
+
+    let mut r = String::new();
+    let _ = writeln!(
+        r,
+        "# osif: the paper's experiments (Roveda et al., §IX) in simulation\n\n\
+Generated by `osif experiment paper --out DIR`. Every run goes in-process and lockstep through \
+the RT cycle of osifd (`osif_daemon::rt::cycle::Cycle<SimHal>`: read → start-task command → \
+controller → safety guard → write), with the simulated Panda's ground truth beside the \
+estimates. The default daemon configuration (the paper's §IX-B parameters, osif's defaults \
+among the options: 21-state EKF, `handoff = \"bumpless\"`) unless a row says otherwise; f_ref = \
+30 N, hold 2 s. Each run's directory holds `telemetry.csv` (the client CSV of every state \
+message), `truth.csv`, `force.svg` (force / α / K_t), `metrics.json`, `inputs.json` (replay with \
+`osif replay --out NEW DIR`).\n\n\
+Times are simulated seconds since the start of the run; the task (tare, then approach) starts \
+at t = 0. Force = the true contact force on the robot along +z (pressing), N.\n"
+    );
+
+    // ---- IX-D
+    let (e_ekf, r_ekf) = get("fig4-estimation-ekf")?;
+    let (e_obs, _) = get("fig4-estimation-observer")?;
+    let _ = writeln!(
+        r,
+        "## 1. External wrench estimation (§IX-D, Fig. 4)\n\n\
+The paper pushes the impedance-controlled robot by hand and compares the EKF's wrench with the \
+Panda's sensors. The simulator has no way to apply a push in free space (its environment is a \
+surface or a shaft), so the comparison is made over a probe against the `probe-10n` surface \
+(10 kN/m): the contact force rises from 0 to 30 N, is held and released, and the estimate is \
+compared with the simulator's true contact force.\n\n\
+![Fig. 4](fig4-estimation.svg)\n\n\
+| estimator | wrench RMSE in contact (N) | lag at the switching force (ms) | free-space noise of f_z, RMS (N) | paper |\n|---|---|---|---|---|\n\
+| EKF (sensorless) | {} | {} | {} | \"high accuracy and reduced delay\" (no number) |\n\
+| momentum observer | {} | {} | {} | – |\n",
+        s3(e_ekf.wrench_rmse_n),
+        ms(e_ekf.detection_delay_s),
+        s3(tuning::free_space_noise(&r_ekf.samples)),
+        s3(e_obs.wrench_rmse_n),
+        ms(e_obs.detection_delay_s),
+        s3(tuning::free_space_noise(
+            &get("fig4-estimation-observer")?.1.samples
+        )),
+    );
+
+    // ---- IX-E
+    let (i10, _) = get("fig5-impact-10n")?;
+    let (i20, _) = get("fig5-impact-20n")?;
+    let _ = writeln!(
+        r,
+        "## 2. Optimal impact control (§IX-E, Fig. 5)\n\n\
+Approach at the speed of eq. (30) for the limit, 10 N (`probe-10n`) and 20 N (`probe-20n`).\n\n\
+| limit | approach speed at contact (mm/s) | peak true impact force (N) | peak estimated (N) | within the limit | paper |\n|---|---|---|---|---|---|\n\
+| 10 N | {} | {:.2} | {:.2} | {} | within the limit (Fig. 5) |\n\
+| 20 N | {} | {:.2} | {:.2} | {} | within the limit (Fig. 5) |\n\n\
+![10 N](fig5-impact-10n/force.svg)\n![20 N](fig5-impact-20n/force.svg)\n",
+        i10.approach_speed_mps
+            .map_or("-".into(), |v| format!("{:.1}", v * 1e3)),
+        i10.peak_impact_force_n,
+        i10.peak_impact_force_est_n,
+        i10.peak_impact_force_n <= i10.f_ref_imp_n,
+        i20.approach_speed_mps
+            .map_or("-".into(), |v| format!("{:.1}", v * 1e3)),
+        i20.peak_impact_force_n,
+        i20.peak_impact_force_est_n,
+        i20.peak_impact_force_n <= i20.f_ref_imp_n,
+    );
+
+    // ---- IX-F
+    let _ = writeln!(
+        r,
+        "## 3. OSIF probe, sensorless vs sensor-based (§IX-F, Fig. 6)\n\n{METRICS_HEAD}"
+    );
+    for (label, id) in [
+        ("sensorless (EKF)", "fig6-osif-sensorless"),
+        ("sensor-based (joint torque sensors)", "fig6-osif-sensor"),
+        ("sensorless (momentum observer)", "fig4-estimation-observer"),
+    ] {
+        let _ = writeln!(r, "{}", metrics_row(label, &get(id)?.0));
+    }
+    let _ = writeln!(
+        r,
+        "\nPaper: the sensorless controller tracks the force \"even if the measured force shows \
+limited overshoots\" (no number); the sensor-based controller's delay is \"a few control steps\".\n\n\
+![sensorless](fig6-osif-sensorless/force.svg)\n![sensor-based](fig6-osif-sensor/force.svg)\n"
+    );
+
+    // ---- IX-G
+    let (t1, _) = get("fig7-assembly-trial1")?;
+    let (t2, _) = get("fig7-assembly-trial2")?;
+    let _ = writeln!(
+        r,
+        "## 4. Assembly, trials 1 and 2 (§IX-G, Figs. 7–9)\n\n\
+Trial 1: `assemble-aligned` (the gear slides onto the shaft); trial 2: `assemble-precollision` \
+(the gear hits the chamfer first, slides, engages, bottoms). The force panel is Fig. 7, the α \
+panel Fig. 8, the K_t panel Fig. 9 (stiffness adaptation).\n\n{METRICS_HEAD}\n{}\n{}\n{}\n\n\
+| | switches (ours) | paper |\n|---|---|---|\n\
+| trial 1 | {} | one switching event |\n| trial 2 | {} | multiple transitions |\n\n\
+![trial 1](fig7-assembly-trial1/force.svg)\n![trial 2](fig7-assembly-trial2/force.svg)\n",
+        metrics_row("trial 1 (aligned), EKF", t1),
+        metrics_row("trial 2 (pre-collision), EKF", t2),
+        metrics_row(
+            "trial 1 (aligned), sensor",
+            &get("fig7-assembly-trial1-sensor")?.0
+        ),
+        t1.phase_switches,
+        t2.phase_switches,
+    );
+
+    // ---- timing
+    let _ = writeln!(
+        r,
+        "## 5. Timing: real impact, detected impact, control reaction (§IX-G)\n\n\
+The paper's delay (131 ms) is detected − real impact, which includes the time the force needs to \
+rise to the detection threshold (physics, set by the approach speed and the stiffness). The \
+estimator's own lag is `detection_delay_s` = detection − the time the true force reached the \
+switching force ({:.2} N).\n\n\
+| run | real impact (s) | true force at threshold (s) | detected (s) | control reaction (s) | detected − real impact (ms) | reaction − real impact (ms) | detection delay (estimator lag, ms) |\n|---|---|---|---|---|---|---|---|\n\
+| paper, trial 1 (hardware, sensorless) | 7.250 | – | 7.380 | 7.381 | 130 | 131 | – |",
+        t1.switch_force_n
+    );
+    for (label, id) in [
+        ("trial 1, EKF", "fig7-assembly-trial1"),
+        ("trial 1, sensor", "fig7-assembly-trial1-sensor"),
+        ("trial 2, EKF", "fig7-assembly-trial2"),
+        ("probe-10n, EKF", "fig6-osif-sensorless"),
+        ("probe-10n, sensor", "fig6-osif-sensor"),
+        ("probe-10n, observer", "fig4-estimation-observer"),
+    ] {
+        let x = &get(id)?.0;
+        let d = |a: Option<f64>, b: Option<f64>| ms(a.zip(b).map(|(a, b)| a - b));
+        let _ = writeln!(
+            r,
+            "| {label} | {} | {} | {} | {} | {} | {} | {} |",
+            s3(x.contact_time_s),
+            s3(x.true_threshold_time_s),
+            s3(x.detection_time_s),
+            s3(x.reaction_time_s),
+            d(x.detection_time_s, x.contact_time_s),
+            d(x.reaction_time_s, x.contact_time_s),
+            ms(x.detection_delay_s),
+        );
+    }
+    let _ = writeln!(
+        r,
+        "\nReading the table: the first true contact comes long before the force reaches the \
+threshold. With the approach speed of eq. (30) (4.2 mm/s for 10 N) the surface absorbs the \
+arm's momentum at about 1 N within ~40 ms; the rest of the rise to the switching force is the \
+impact law's blocked push winding up, slowly (hundreds of ms on the probe; seconds in the \
+assembly, where the first touch is the gear grazing the shaft or its chamfer at well under 1 N). \
+So detected − real impact is dominated by physics and the impact law, not by the estimator. \
+The estimator's lag (last column) is negative: α crosses α_min a few tens of ms *before* the \
+true force reaches the switching force: the force rises only ~0.01 N/ms there, so the first \
+crossing comes on a noise peak of the estimate (0.3-0.5 N RMS, sensors included) or a bias of a \
+few tenths of a newton; with the sensors the lag is -25 ms on the probe and -3 ms on the \
+assembly, on the same physics. The goal (≤ 10 ms) holds, but a negative number \
+means early, bias-driven detection rather than zero lag.\n"
+    );
+
+    // ---- handoff
+    let _ = writeln!(
+        r,
+        "\n## 6. The impact → force handoff: the paper's laws vs osif's (`handoff`)\n\n\
+`probe-10n` with the surface stiffness changed in memory, EKF, f_ref = 30 N. `paper`: the \
+paper's laws with the spec's runtime rules only; `bumpless` (default): bounded blocked push \
+carried across the switch, velocity-form SDRE, 50 ms force-mode dwell.\n\n\
+| K_e (kN/m) | limit (N) | handoff | outcome | peak impact (N) | switches | overshoot (%) | ss error (N) | all goals |\n|---|---|---|---|---|---|---|---|---|"
+    );
+    for ((f_imp, k, h, _), run) in handoff_cases.iter().zip(handoff_runs) {
+        let x = metrics::compute(run);
+        let _ = writeln!(
+            r,
+            "| {:.0} | {:.0} | {h} | {} | {:.2} | {} | {} | {} | {} |",
+            k / 1e3,
+            f_imp,
+            super::outcome_text(run.outcome),
+            x.peak_impact_force_n,
+            x.phase_switches,
+            f2(x.force_overshoot_pct),
+            s3(x.steady_state_force_error_n),
+            if Verdict::of(&x).all() {
+                "pass"
+            } else {
+                "fail"
+            },
+        );
+    }
+
+    // ---- tuning
+    let _ = writeln!(
+        r,
+        "\n## 7. Tuning record: EKF detection delay vs estimate noise\n\n\
+The EKF's process noise (`wrench_walk` and `tau_floor`: how fast `tau_ext` may move per step) \
+scaled in memory on the sensorless `probe-10n` probe. More process noise: a faster estimate \
+(shorter delay) and more noise in free space (the noise feeds α and, through the hysteresis, \
+chatter). The default (×1) is the knee.\n\n{tuning_md}\n![EKF tuning](ekf-tuning.svg)\n"
+    );
+
+    // ---- summary table
+    let _ = writeln!(
+        r,
+        "## Summary: ours beside the paper\n\n\
+| quantity | paper (hardware) | osif (simulation, ground truth) |\n|---|---|---|\n\
+| impact force, 10 N limit | within the limit | {:.2} N |\n\
+| impact force, 20 N limit | within the limit | {:.2} N |\n\
+| contact-detection delay, sensorless (probe-10n) | 131 ms (reaction − real impact) | {} ms (reaction − real impact); estimator lag {} ms |\n\
+| contact-detection delay, sensor-based (probe-10n) | a few control steps | {} ms (reaction − real impact); lag {} ms |\n\
+| force tracking at 30 N, sensorless | \"limited overshoots\" | overshoot {} %, ss error {} N |\n\
+| switches, assembly trial 1 | 1 | {} |\n\
+| switches, assembly trial 2 | multiple | {} |\n",
+        i10.peak_impact_force_n,
+        i20.peak_impact_force_n,
+        ms({
+            let x = &get("fig6-osif-sensorless")?.0;
+            x.reaction_time_s.zip(x.contact_time_s).map(|(a, b)| a - b)
+        }),
+        ms(get("fig6-osif-sensorless")?.0.detection_delay_s),
+        ms({
+            let x = &get("fig6-osif-sensor")?.0;
+            x.reaction_time_s.zip(x.contact_time_s).map(|(a, b)| a - b)
+        }),
+        ms(get("fig6-osif-sensor")?.0.detection_delay_s),
+        f2(get("fig6-osif-sensorless")?.0.force_overshoot_pct),
+        s3(get("fig6-osif-sensorless")?.0.steady_state_force_error_n),
+        t1.phase_switches,
+        t2.phase_switches,
+    );
+    write_file(&out.join("report.md"), r.as_bytes())?;
+    Ok(r)
+}

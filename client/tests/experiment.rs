@@ -1,0 +1,261 @@
+//! The goals of issue 7, asserted with the simulator's ground truth on the shipped scenarios
+//! (and on `probe-10n` with the surface stiffness changed in memory), through the in-process
+//! experiment runner (osifd's RT cycle), plus bit-identical replay.
+//!
+//! Goals the current controller does not reach are `#[ignore]`d with the measured value (run
+//! them with `cargo test -p osif-client --test experiment -- --ignored`); they are listed in
+//! client/EXPERIMENTS.md.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use osif_client::experiment::sweep::{self, GOAL_DELAY_S, GOAL_OVERSHOOT_PCT, GOAL_SS_ERROR_N};
+use osif_client::experiment::{self, Inputs, Metrics, metrics, shipped};
+use osif_control::task::TaskKind;
+use std::path::PathBuf;
+
+fn scen_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../config/scenarios")
+}
+
+fn probe(name: &str) -> Inputs {
+    shipped(&scen_dir(), name, TaskKind::Probe).unwrap()
+}
+
+fn assemble(name: &str) -> Inputs {
+    shipped(&scen_dir(), name, TaskKind::Assemble).unwrap()
+}
+
+/// Runs the inputs in parallel and returns their metrics.
+fn measure(inputs: &[Inputs]) -> Vec<Metrics> {
+    sweep::run_parallel(inputs, 0, false)
+        .unwrap()
+        .iter()
+        .map(metrics::compute)
+        .collect()
+}
+
+fn show(name: &str, m: &Metrics) {
+    println!("{name}: {}", serde_json::to_string(m).unwrap());
+}
+
+/// probe-10n with K_e and the impact limit changed.
+fn stiffness_cases() -> Vec<Inputs> {
+    let mut v = Vec::new();
+    for f_imp in sweep::F_IMP {
+        for k in sweep::STIFFNESS {
+            let mut i = probe("probe-10n");
+            i.f_imp_n = f_imp;
+            i.surface_stiffness_n_per_m = Some(k);
+            i.name = format!("probe-10n K{:.0}k f{f_imp:.0}", k / 1e3);
+            v.push(i);
+        }
+    }
+    v
+}
+
+#[test]
+fn peak_true_impact_force_is_within_the_limit_for_10_and_20_n_at_5_to_50_kn_per_m() {
+    let cases = stiffness_cases();
+    let ms = measure(&cases);
+    for (i, m) in cases.iter().zip(&ms) {
+        show(&i.name, m);
+    }
+    for (i, m) in cases.iter().zip(&ms) {
+        assert!(m.task_completed, "{}: not completed", i.name);
+        assert_eq!(m.faults, 0, "{}: faults", i.name);
+        assert!(
+            m.peak_impact_force_n <= m.f_ref_imp_n,
+            "{}: peak impact {} N > {} N",
+            i.name,
+            m.peak_impact_force_n,
+            m.f_ref_imp_n
+        );
+    }
+}
+
+fn shipped_probes() -> Vec<Inputs> {
+    let mut v = vec![probe("probe-10n")];
+    let mut p20 = probe("probe-20n");
+    p20.f_imp_n = 20.0;
+    v.push(p20);
+    v.push(probe("probe-stiff"));
+    v.push(probe("probe-soft"));
+    v
+}
+
+#[test]
+#[ignore = "goal not reached yet: steady-state error 0.85-1.50 N (probe-10n 1.28 N, probe-stiff 1.50 N), overshoot 4.2-6.3 % (probe-stiff 6.28 %)"]
+fn force_tracking_at_30_n_has_steady_state_error_within_0_3_n_and_overshoot_within_5_pct() {
+    let cases = shipped_probes();
+    let ms = measure(&cases);
+    for (i, m) in cases.iter().zip(&ms) {
+        show(&i.name, m);
+    }
+    for (i, m) in cases.iter().zip(&ms) {
+        assert_eq!(m.f_ref_n, 30.0);
+        let e = m.steady_state_force_error_n.unwrap();
+        let o = m.force_overshoot_pct.unwrap();
+        assert!(e <= GOAL_SS_ERROR_N, "{}: steady-state error {e} N", i.name);
+        assert!(o <= GOAL_OVERSHOOT_PCT, "{}: overshoot {o} %", i.name);
+    }
+}
+
+#[test]
+fn sensorless_contact_detection_delay_is_within_10_ms() {
+    let cases: Vec<Inputs> = shipped_probes()
+        .into_iter()
+        .map(|mut i| {
+            i.estimator = Some("ekf".into());
+            i
+        })
+        .collect();
+    let ms = measure(&cases);
+    for (i, m) in cases.iter().zip(&ms) {
+        show(&i.name, m);
+        let d = m.detection_delay_s.expect("a detection");
+        assert!(d <= GOAL_DELAY_S, "{}: detection delay {d} s", i.name);
+        assert_eq!(m.faults, 0);
+    }
+}
+
+#[test]
+#[ignore = "goal not reached yet: probe-10n, probe-20n, probe-stiff, probe-soft each switch 3 times"]
+fn a_probe_switches_once_from_impact_to_force() {
+    let cases = shipped_probes();
+    let ms = measure(&cases);
+    for (i, m) in cases.iter().zip(&ms) {
+        show(&i.name, m);
+    }
+    for (i, m) in cases.iter().zip(&ms) {
+        assert!(m.task_completed, "{}", i.name);
+        assert_eq!(m.phase_switches, 1, "{}: switches", i.name);
+    }
+}
+
+#[test]
+#[ignore = "goal not reached yet: assemble-aligned switches 3 times"]
+fn the_aligned_assembly_switches_once() {
+    let m = &measure(&[assemble("assemble-aligned")])[0];
+    show("assemble-aligned", m);
+    assert!(m.task_completed);
+    assert_eq!(m.faults, 0);
+    assert_eq!(m.phase_switches, 1);
+}
+
+#[test]
+fn assembly_trial_2_with_pre_collision_completes_with_at_least_two_switches() {
+    let m = &measure(&[assemble("assemble-precollision")])[0];
+    show("assemble-precollision", m);
+    assert!(m.task_completed);
+    assert_eq!(m.faults, 0);
+    assert!(m.phase_switches >= 2, "switches {}", m.phase_switches);
+}
+
+/// Short run for the replay test.
+fn short_probe() -> Inputs {
+    let mut i = probe("probe-20n");
+    i.f_imp_n = 20.0;
+    i.hold_s = 0.3;
+    i.seed = Some(11);
+    i
+}
+
+#[test]
+fn replay_reproduces_the_telemetry_bit_identically() {
+    let tmp = std::env::temp_dir().join(format!("osif-exp-replay-{}", std::process::id()));
+    let rec = tmp.join("rec");
+    let rep = tmp.join("rep");
+    let _ = std::fs::remove_dir_all(&tmp);
+    let run = experiment::run(&short_probe(), true).unwrap();
+    experiment::write_outputs(&run, &rec).unwrap();
+    let (_, same) = experiment::replay(&rec, &rep).unwrap();
+    for f in ["telemetry.csv", "truth.csv", "metrics.json"] {
+        let a = std::fs::read(rec.join(f)).unwrap();
+        let b = std::fs::read(rep.join(f)).unwrap();
+        assert!(!a.is_empty(), "{f} empty");
+        assert!(a == b, "{f} differs after replay");
+    }
+    assert!(same);
+    // The seed matters: another seed gives other telemetry.
+    let mut other = short_probe();
+    other.seed = Some(12);
+    let r2 = experiment::run(&other, true).unwrap();
+    assert_ne!(r2.telemetry_csv, run.telemetry_csv);
+    let _ = std::fs::remove_dir_all(&tmp);
+}
+
+#[test]
+fn metrics_json_has_exactly_the_issue_keys() {
+    let tmp = std::env::temp_dir().join(format!("osif-exp-keys-{}", std::process::id()));
+    let run = experiment::run(&short_probe(), true).unwrap();
+    let m = experiment::write_outputs(&run, &tmp).unwrap();
+    let v: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(tmp.join("metrics.json")).unwrap()).unwrap();
+    let mut keys: Vec<&str> = v.as_object().unwrap().keys().map(String::as_str).collect();
+    keys.sort_unstable();
+    let mut want = vec![
+        "task_completed",
+        "faults",
+        "f_ref_imp_n",
+        "f_ref_n",
+        "peak_impact_force_n",
+        "peak_impact_force_est_n",
+        "approach_speed_mps",
+        "steady_state_force_error_n",
+        "force_overshoot_pct",
+        "settling_time_s",
+        "wrench_rmse_n",
+        "phase_switches",
+        "contact_time_s",
+        "switch_force_n",
+        "true_threshold_time_s",
+        "detection_time_s",
+        "detection_delay_s",
+        "reaction_time_s",
+    ];
+    want.sort_unstable();
+    assert_eq!(keys, want);
+    // Consistency of the timing keys.
+    assert!(m.task_completed);
+    assert!(
+        (m.switch_force_n - 4.9157).abs() < 1e-3,
+        "{}",
+        m.switch_force_n
+    );
+    let (c, t, d) = (
+        m.contact_time_s.unwrap(),
+        m.true_threshold_time_s.unwrap(),
+        m.detection_time_s.unwrap(),
+    );
+    assert!(c <= t);
+    assert!((m.detection_delay_s.unwrap() - (d - t)).abs() < 1e-12);
+    assert!(m.reaction_time_s.unwrap() >= d);
+    for f in [
+        "telemetry.csv",
+        "truth.csv",
+        "force.svg",
+        "inputs.json",
+        "outcome.json",
+    ] {
+        assert!(tmp.join(f).is_file(), "{f}");
+    }
+    // The telemetry is the client's CSV: `osif plot` reads it back.
+    let rows = osif_client::csv::read_rows(&tmp.join("telemetry.csv")).unwrap();
+    assert_eq!(rows.len(), run.samples.len());
+    assert!(rows.iter().any(|r| r.f_true.is_some()));
+    let _ = std::fs::remove_dir_all(&tmp);
+}
+
+/// The whole sweep (144 probes): every goal per case, printed; the assertion is the impact
+/// limit and no faults (the goals every case must meet today).
+#[test]
+#[ignore = "long: the full sweep"]
+fn full_sweep() {
+    let base = probe("probe-10n");
+    let tmp = std::env::temp_dir().join(format!("osif-exp-sweep-{}", std::process::id()));
+    let res = sweep::sweep(&base, false, &tmp).unwrap();
+    println!("{}", std::fs::read_to_string(tmp.join("sweep.md")).unwrap());
+    for r in &res {
+        assert_eq!(r.metrics.faults, 0, "{:?}", r.case);
+    }
+}

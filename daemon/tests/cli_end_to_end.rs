@@ -1,0 +1,96 @@
+//! The `osif` CLI against a real osifd, as users run them: `osif demo` (probe and assembly with
+//! pre-collision, through osifd as a child process), and the lease holder (`osif probe`) killed
+//! with SIGKILL mid-task → the arm holds.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+mod common;
+
+use common::*;
+use osif_msgs::RobotStateCode;
+use std::path::PathBuf;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// The `osif` binary of this build (cargo builds every bin of the workspace before the tests of
+/// `cargo test --workspace`; a narrower invocation builds it here).
+fn osif_bin() -> PathBuf {
+    let osifd = PathBuf::from(env!("CARGO_BIN_EXE_osifd"));
+    let osif = osifd.with_file_name("osif");
+    if !osif.exists() {
+        let release = osifd.to_string_lossy().contains("/release/");
+        let mut c = Command::new(env!("CARGO"));
+        c.args(["build", "-p", "osif-client", "--bin", "osif"]);
+        if release {
+            c.arg("--release");
+        }
+        assert!(c.status().unwrap().success(), "building the osif CLI");
+    }
+    osif
+}
+
+#[test]
+fn osif_demo_runs_a_probe_and_an_assembly_end_to_end() {
+    watchdog(Duration::from_secs(600));
+    let out = std::env::temp_dir().join(format!("osif-demo-{}", std::process::id()));
+    let prefix = unique_prefix("demo");
+    let o = Command::new(osif_bin())
+        .current_dir(repo())
+        .args(["--service-prefix", &prefix, "demo", "--speed", "0", "--out"])
+        .arg(&out)
+        .args(["--osifd", env!("CARGO_BIN_EXE_osifd")])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    println!("{stdout}\n{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(o.status.code(), Some(0), "demo exit code");
+    for f in ["probe.csv", "probe.svg", "assemble.csv", "assemble.svg"] {
+        let m = std::fs::metadata(out.join(f)).unwrap();
+        assert!(m.len() > 100, "{f} written");
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn the_lease_holder_killed_mid_task_leaves_the_arm_holding() {
+    watchdog(Duration::from_secs(300));
+    let prefix = unique_prefix("kill-client");
+    let mut d = Daemon::start(&prefix, "probe-10n", 1.0);
+    let mut observer = RawClient::connect(&prefix, 99);
+    assert!(observer.wait_for_state(Duration::from_secs(30)).is_some());
+    let mut probe = Command::new(osif_bin())
+        .current_dir(repo())
+        .args(["--service-prefix", &prefix, "probe", "--timeout", "120"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // Wait until the task runs, then kill the client without a chance to clean up.
+    let start = Instant::now();
+    loop {
+        let s = observer.wait_for_state(Duration::from_secs(5)).unwrap();
+        if s.robot_state == RobotStateCode::Running as u32 && s.time_s > 1.0 {
+            break;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "the probe starts"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    probe.kill().unwrap();
+    let _ = probe.wait();
+    let killed = Instant::now();
+    let s = loop {
+        let s = observer.wait_for_state(Duration::from_secs(5)).unwrap();
+        if s.robot_state != RobotStateCode::Running as u32
+            || killed.elapsed() > Duration::from_secs(10)
+        {
+            break s;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    assert_eq!(s.robot_state, RobotStateCode::Holding as u32, "{s:?}");
+    assert_eq!(s.lease_holder_id, 0);
+    assert_eq!(d.terminate(), Some(0));
+}

@@ -489,19 +489,26 @@ impl Controller {
 
     /// One control cycle, in Figure 2's order. RT-safe: no allocation, no panic, bounded work.
     pub fn step(&mut self, input: &ControllerInput, out: &mut ControllerOutput) {
-        let result = self.try_step(input);
-        match result {
-            Ok(o) => {
-                self.last = o;
-            }
+        // The cycle is computed straight into the caller's buffer, starting from the last good
+        // output: two copies of the ~1 KiB output per cycle instead of four (it was built in a
+        // local, returned by value, stored, then copied out).
+        *out = self.last;
+        match self.try_step(input, out) {
+            Ok(()) => self.last = *out,
             Err(fault) => {
                 self.last.fault = Some(fault);
+                *out = self.last;
             }
         }
-        *out = self.last;
     }
 
-    fn try_step(&mut self, input: &ControllerInput) -> Result<ControllerOutput, ControllerFault> {
+    /// One cycle into `out` (which holds the last good output on entry; on error the caller
+    /// discards it).
+    fn try_step(
+        &mut self,
+        input: &ControllerInput,
+        out: &mut ControllerOutput,
+    ) -> Result<(), ControllerFault> {
         let s = &input.state;
         let finite = |v: &JointVector| v.iter().all(|x| x.is_finite());
         if !(finite(&s.q) && finite(&s.dq) && finite(&input.tau_written_prev)) {
@@ -512,7 +519,6 @@ impl Controller {
         let jac = self.model.tcp_jacobian(&kin);
         let p = kin.tcp.translation.vector;
         let rot = kin.tcp.rotation;
-        let mut out = self.last;
         out.fault = None;
         out.tcp_position = p;
         out.tcp_rotation = rot;
@@ -556,7 +562,8 @@ impl Controller {
                     // tau_m: what the motors applied net of friction (see `observer`).
                     let tau_m = match self.comp.convention {
                         TorqueConvention::ExcludesGravityAndFriction => {
-                            input.tau_written_prev + self.model.gravity_torque(&s.q)
+                            // This cycle's kinematics: no second set of sines and cosines.
+                            input.tau_written_prev + self.model.gravity_torque_with(&kin)
                         }
                         TorqueConvention::Full => {
                             let f = self.comp.friction.map(|f| f.torque(&s.dq));
@@ -692,7 +699,9 @@ impl Controller {
                 twist_c: c.twist_c,
             })
             .map_err(|_| ControllerFault::JointReference)?;
-        let comp = self.comp.torque(&self.model, &s.q, &s.dq);
+        // From this cycle's kinematics (bit-identical to `torque(q, dq)`): the RNEA reuses the
+        // controller's sines and cosines instead of computing its own.
+        let comp = self.comp.torque_with(&self.model, &kin, &s.dq);
         let torque = *self
             .pid
             .step(&sp, &s.q, &s.dq, &comp)
@@ -700,7 +709,7 @@ impl Controller {
         self.comp_prev = comp;
         out.tau_cmd = torque.tau_cmd;
         out.tau_pid = torque.tau_pid;
-        Ok(out)
+        Ok(())
     }
 }
 

@@ -247,14 +247,13 @@ impl EkfInput {
     }
 
     fn is_finite(&self) -> bool {
-        let v = |x: &JointVector| x.iter().all(|e| e.is_finite());
-        v(&self.q)
-            && v(&self.dq)
-            && v(&self.tau_pid)
-            && v(&self.q_d)
-            && v(&self.dq_d)
-            && v(&self.int_q_d)
-            && self.jacobian.iter().all(|e| e.is_finite())
+        all_finite(self.q.as_slice())
+            & all_finite(self.dq.as_slice())
+            & all_finite(self.tau_pid.as_slice())
+            & all_finite(self.q_d.as_slice())
+            & all_finite(self.dq_d.as_slice())
+            & all_finite(self.int_q_d.as_slice())
+            & all_finite(self.jacobian.as_slice())
     }
 }
 
@@ -295,11 +294,16 @@ impl<const NB: usize> Blocks<NB> {
     }
 
     fn is_finite(&self) -> bool {
-        self.x.iter().all(|v| v.iter().all(|e| e.is_finite()))
-            && self
-                .p
-                .iter()
-                .all(|row| row.iter().all(|b| b.iter().all(|e| e.is_finite())))
+        let mut ok = true;
+        for v in &self.x {
+            ok &= all_finite(v.as_slice());
+        }
+        for row in &self.p {
+            for b in row {
+                ok &= all_finite(b.as_slice());
+            }
+        }
+        ok
     }
 
     /// Measurement update with `H = [I 0 ..; 0 I ..]`, `R = diag(r_v, r_q)`, by block Cholesky.
@@ -322,18 +326,27 @@ impl<const NB: usize> Blocks<NB> {
             .unpack();
         let li11 = lower_inverse(&l11)?;
         // y = L11^-1 S12; L21 = y^T; Schur complement S22 - y^T y.
-        let y = k7::mul(&li11, &self.p[0][1]);
-        let schur = s22 - k7::tr_mul(&y, &y);
+        // li11 and li22 are lower triangular: `lower_mul` skips their zero half (same result).
+        let y = k7::lower_mul(&li11, &self.p[0][1]);
+        // y^T y is needed twice (here and for V2_1, since V1_1 = y): computed once.
+        let yty = k7::tr_mul(&y, &y);
+        let schur = s22 - yty;
         let l22 = Cholesky::new(schur)
             .ok_or(EkfStepError::SingularInnovation)?
             .unpack();
         let li22 = lower_inverse(&l22)?;
         // V = L^-1 H P, by blocks: V1_b = L11^-1 P_0b, V2_b = L22^-1 (P_1b - y^T V1_b).
+        // V1_1 = L11^-1 P_01 is `y` itself: reused, not recomputed.
         let mut v1 = [Mat7::zeros(); NB];
         let mut v2 = [Mat7::zeros(); NB];
         for b in 0..NB {
-            v1[b] = k7::mul(&li11, &self.p[0][b]);
-            v2[b] = k7::mul(&li22, &(self.p[1][b] - k7::tr_mul(&y, &v1[b])));
+            v1[b] = if b == 1 {
+                y
+            } else {
+                k7::lower_mul(&li11, &self.p[0][b])
+            };
+            let ytv = if b == 1 { yty } else { k7::tr_mul(&y, &v1[b]) };
+            v2[b] = k7::lower_mul(&li22, &(self.p[1][b] - ytv));
         }
         // Whitened innovation w = L^-1 nu.
         let w1 = li11 * (y_v - self.x[0]);
@@ -346,6 +359,9 @@ impl<const NB: usize> Blocks<NB> {
         // P+ = P - V^T V, upper blocks, mirrored.
         for a in 0..NB {
             for b in a..NB {
+                // (Computing only the upper triangle of the exactly symmetric diagonal blocks
+                // was tried: bit-identical but more instructions than the vectorised full
+                // product, measured.)
                 let d = k7::tr_mul2(&v1[a], &v1[b], &v2[a], &v2[b]);
                 self.p[a][b] -= d;
             }
@@ -386,6 +402,42 @@ mod k7 {
                 let s = b[j][k];
                 for i in 0..DOF {
                     c[j][i] += a[k][i] * s;
+                }
+            }
+        }
+        Mat7::from_data(ArrayStorage(c))
+    }
+
+    /// `l * b` for a lower-triangular `l`: column k of `l` is zero above row k, and those
+    /// terms only ever added exact zeros to the sums, so skipping them changes no bit of the
+    /// result (same summation order as [`mul`]) and saves ~40 % of the multiply-adds.
+    #[inline(always)]
+    pub fn lower_mul(l: &Mat7, b: &Mat7) -> Mat7 {
+        let (a, b) = (&l.data.0, &b.data.0);
+        let mut c = [[0.0; DOF]; DOF];
+        for j in 0..DOF {
+            for k in 0..DOF {
+                let s = b[j][k];
+                for i in k..DOF {
+                    c[j][i] += a[k][i] * s;
+                }
+            }
+        }
+        Mat7::from_data(ArrayStorage(c))
+    }
+
+    /// `l^T * l` for a lower-triangular `l` (B^-1 from its inverse Cholesky factor): only the
+    /// non-zero terms of [`tr_mul`], in its summation order (bit-identical), ~1/3 of the work.
+    #[inline(always)]
+    pub fn lower_tr_mul_self(l: &Mat7) -> Mat7 {
+        let lt = l.transpose();
+        let (at, b) = (&lt.data.0, &l.data.0);
+        let mut c = [[0.0; DOF]; DOF];
+        for j in 0..DOF {
+            for k in j..DOF {
+                let s = b[j][k];
+                for i in 0..k + 1 {
+                    c[j][i] += at[k][i] * s;
                 }
             }
         }
@@ -449,6 +501,10 @@ mod k7 {
             let (a, b, c, d) = (m(0.1), m(0.7), m(1.3), m(2.9));
             assert!((mul(&a, &b) - a * b).norm() < 1e-12);
             assert!((tr_mul(&a, &b) - a.tr_mul(&b)).norm() < 1e-12);
+            // The triangular kernels are bit-identical to the dense ones on triangular input.
+            let low = a.lower_triangle();
+            assert_eq!(lower_mul(&low, &b), mul(&low, &b));
+            assert_eq!(lower_tr_mul_self(&low), tr_mul(&low, &low));
             assert!((tr_mul2(&a, &b, &c, &d) - (a.tr_mul(&b) + c.tr_mul(&d))).norm() < 1e-12);
             let spd = a * a.transpose() + Mat7::identity();
             let l = nalgebra::Cholesky::new(spd)
@@ -458,6 +514,18 @@ mod k7 {
             assert!((inv * l - Mat7::identity()).norm() < 1e-12);
         }
     }
+}
+
+/// True when every entry is finite. A branch-free loop over the plain storage: the `all()`
+/// chains over nalgebra's iterators it replaces cost ~7000 instructions per step (~9 % of
+/// `Controller::step`) for the 462 entries of the state.
+#[inline(always)]
+fn all_finite(xs: &[f64]) -> bool {
+    let mut ok = true;
+    for x in xs {
+        ok &= x.is_finite();
+    }
+    ok
 }
 
 fn lower_inverse(l: &Mat7) -> Result<Mat7, EkfStepError> {
@@ -710,7 +778,7 @@ fn gain_and_q_dq(
         .unpack();
     let li = k7::lower_inverse(&l).ok_or(EkfStepError::SingularMassMatrix)?;
     // B^-1 = L^-T L^-1 (exactly symmetric up to round-off; symmetrised).
-    let mut g = k7::tr_mul(&li, &li) * cfg.dt;
+    let mut g = k7::lower_tr_mul_self(&li) * cfg.dt;
     g = (g + g.transpose()) * 0.5;
     let q_dq = match cfg.dq_noise {
         // dt² B^-1 D B^-1 = G D G.
@@ -735,8 +803,8 @@ fn predict_observable(
     let v = s.x[0];
     s.x[0] = v + g * (input.tau_pid + s.x[2]);
     s.x[1] += v * dt;
-    // Covariance F P F^T + Q, from the old blocks.
-    let p = s.p;
+    // Covariance F P F^T + Q, from the old blocks (only the six read are copied, not all of P).
+    let p = &s.p;
     let (pvv, pvq, pvt, pqq, pqt, ptt) = (p[0][0], p[0][1], p[0][2], p[1][1], p[1][2], p[2][2]);
     let at = pvt + k7::mul(&g, &ptt); // (FP)_vt
     let av = pvv + k7::mul(&g, &pvt.transpose()); // (FP)_vv

@@ -358,6 +358,27 @@ pub struct Trace {
     pub outputs: [f64; MAX_OUTPUTS],
 }
 
+/// The last defuzzification of [`Engine::evaluate1_memo`]: the activations it was computed
+/// from and its result.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CentroidMemo {
+    valid: bool,
+    activation: [[f64; MAX_TERMS]; MAX_OUTPUTS],
+    result: Result<(), EvalError>,
+    output: f64,
+}
+
+impl Default for CentroidMemo {
+    fn default() -> Self {
+        Self {
+            valid: false,
+            activation: [[0.0; MAX_TERMS]; MAX_OUTPUTS],
+            result: Ok(()),
+            output: f64::NAN,
+        }
+    }
+}
+
 impl Default for Trace {
     fn default() -> Self {
         Self {
@@ -985,6 +1006,13 @@ impl Engine {
     /// allocation (fixed-size scratch), no panic; bounded work (rules × depth + outputs ×
     /// resolution × terms).
     pub fn trace(&self, inputs: &[f64], trace: &mut Trace) -> Result<(), EvalError> {
+        self.activate(inputs, trace)?;
+        self.defuzzify(trace)
+    }
+
+    /// Steps 1-2 of [`Engine::trace`]: fuzzification, rule activation and aggregation into
+    /// `trace.activation` (the outputs are not written).
+    fn activate(&self, inputs: &[f64], trace: &mut Trace) -> Result<(), EvalError> {
         if inputs.len() != self.inputs.len() {
             return Err(EvalError::WrongInputCount {
                 expected: self.inputs.len(),
@@ -1062,6 +1090,11 @@ impl Engine {
                 }
             }
         }
+        Ok(())
+    }
+
+    /// Step 3 of [`Engine::trace`]: the outputs from `trace.activation` alone.
+    fn defuzzify(&self, trace: &mut Trace) -> Result<(), EvalError> {
         // 3. Implication, aggregation and Centroid (midpoint rule), per output.
         let mut no_activation = None;
         for (o, var) in self.outputs.iter().enumerate() {
@@ -1143,6 +1176,35 @@ impl Engine {
         let mut trace = Trace::default();
         self.trace(inputs, &mut trace)?;
         Ok(trace.outputs.first().copied().unwrap_or(f64::NAN))
+    }
+
+    /// [`Engine::evaluate1`] with a memo of the last defuzzification. The outputs are a pure
+    /// function of the rule activations, and the centroid over `resolution` samples is most of
+    /// the cost; the activations sit on a plateau (all 0 or 1) in free space and in steady
+    /// contact, so when they equal the memo's bit for bit the memo's result is returned, which
+    /// is exactly what the full evaluation would give. `memo` must only ever be used with
+    /// this engine. RT-safe.
+    pub fn evaluate1_memo(
+        &self,
+        inputs: &[f64],
+        memo: &mut CentroidMemo,
+    ) -> Result<f64, EvalError> {
+        let mut trace = Trace::default();
+        self.activate(inputs, &mut trace)?;
+        let same = memo.valid
+            && memo
+                .activation
+                .iter()
+                .flatten()
+                .zip(trace.activation.iter().flatten())
+                .all(|(a, b)| a.to_bits() == b.to_bits());
+        if !same {
+            memo.result = self.defuzzify(&mut trace);
+            memo.activation = trace.activation;
+            memo.output = trace.outputs.first().copied().unwrap_or(f64::NAN);
+            memo.valid = true;
+        }
+        memo.result.map(|()| memo.output)
     }
 }
 
@@ -1440,6 +1502,37 @@ mod tests {
         let hi = e.evaluate1(&[60.0]).unwrap();
         assert!((lo - 0.185738095238095).abs() < 1e-12, "{lo}");
         assert!((hi - 0.814261904761905).abs() < 1e-12, "{hi}");
+    }
+
+    /// The memo gives bit for bit what the full evaluation gives, on plateaus (memo hits),
+    /// on ramps (misses), after jumps back to a memoised plateau, and for the two-input engine.
+    #[test]
+    fn the_memoised_evaluation_is_bit_identical() {
+        let p = SwitchingParams::default();
+        for two in [false, true] {
+            let e = if two {
+                Engine::osif_two_input(&p).unwrap()
+            } else {
+                Engine::osif_force_only(&p).unwrap()
+            };
+            let mut memo = CentroidMemo::default();
+            let mut hits = 0;
+            for k in 0..4000 {
+                let f = match k % 1000 {
+                    k if k < 300 => 0.0,
+                    k if k < 600 => (k - 300) as f64 * 0.2,
+                    k if k < 900 => 60.0,
+                    k => (k % 7) as f64 * 3.1,
+                };
+                let x = [f, 0.01 * (k % 13) as f64];
+                let x = if two { &x[..] } else { &x[..1] };
+                let before = memo;
+                let got = e.evaluate1_memo(x, &mut memo).unwrap();
+                hits += usize::from(before.valid && before.activation == memo.activation);
+                assert_eq!(got.to_bits(), e.evaluate1(x).unwrap().to_bits(), "f = {f}");
+            }
+            assert!(hits > 1000, "only {hits} memo hits");
+        }
     }
 
     #[test]

@@ -31,7 +31,7 @@
 //! (`clamped - comp`), the EKF's known input.
 
 use nalgebra::{Rotation3, SMatrix, UnitQuaternion, Vector3, Vector6};
-use osif_hal::model::PandaModel;
+use osif_hal::model::{Kinematics, PandaModel};
 use osif_hal::{DOF, JointVector, TorqueConvention};
 
 /// The TCP Jacobian (linear rows first, base frame).
@@ -149,6 +149,20 @@ pub fn damped_pseudo_inverse(
     Ok(chol.solve(jacobian).transpose())
 }
 
+/// `J+ x` with the `J+` of [`damped_pseudo_inverse`], without forming `J+`. RT-safe.
+pub fn damped_pseudo_inverse_times(
+    jacobian: &Jacobian,
+    damping: f64,
+    x: &Vector6<f64>,
+) -> Result<JointVector, JointReferenceError> {
+    let mut jjt = jacobian * jacobian.transpose();
+    for i in 0..6 {
+        jjt[(i, i)] += damping * damping;
+    }
+    let chol = nalgebra::Cholesky::new(jjt).ok_or(JointReferenceError::SingularJacobian)?;
+    Ok(jacobian.tr_mul(&chol.solve(x)))
+}
+
 /// The joint reference generator, eq. (4).
 #[derive(Debug, Clone)]
 pub struct JointReference {
@@ -222,10 +236,17 @@ impl JointReference {
             v[i] += self.cfg.k_pc[i] * e_p[i];
             v[i + 3] += self.cfg.k_pc[i + 3] * e_r[i];
         }
-        let jp = damped_pseudo_inverse(&input.jacobian, self.cfg.damping)?;
-        // eq. (4), corrected: dq_d = J+ v + (I - J+ J) n = n + J+ (v - J n).
+        // eq. (4), corrected: dq_d = J+ v + (I - J+ J) n = n + J+ (v - J n), with
+        // J+ = J^T (J J^T + λ² I)^-1 applied to the one vector it multiplies: one 6×6
+        // Cholesky solve of a vector instead of forming the 7×6 J+ (six solves), which was
+        // half of this block's cost. Same maths as `damped_pseudo_inverse`, equal to
+        // rounding (~1e-16 relative; a test checks <= 1e-12).
         let n = (self.q_ns - input.q) * self.cfg.k_ns;
-        let dq_d = n + jp * (v - input.jacobian * n);
+        let dq_d = n + damped_pseudo_inverse_times(
+            &input.jacobian,
+            self.cfg.damping,
+            &(v - input.jacobian * n),
+        )?;
         let q_d = self.last.q_d + dq_d * self.cfg.dt;
         let int_q_d = self.last.int_q_d + q_d * self.cfg.dt;
         if !(dq_d.iter().chain(q_d.iter()).chain(int_q_d.iter())).all(|v| v.is_finite()) {
@@ -452,6 +473,26 @@ impl DynamicsCompensation {
             TorqueConvention::ExcludesGravityAndFriction => model.coriolis_torque(q, dq),
             TorqueConvention::Full => {
                 let mut t = model.nonlinear_effects(q, dq);
+                if let Some(f) = &self.friction {
+                    t += f.torque(dq);
+                }
+                t
+            }
+        }
+    }
+
+    /// [`Self::torque`] from this cycle's forward kinematics at `q` (the controller's): the
+    /// RNEA reuses its sines and cosines instead of recomputing them (bit-identical). RT-safe.
+    pub fn torque_with(
+        &self,
+        model: &PandaModel,
+        kin: &Kinematics<DOF>,
+        dq: &JointVector,
+    ) -> JointVector {
+        match self.convention {
+            TorqueConvention::ExcludesGravityAndFriction => model.coriolis_torque_with(kin, dq),
+            TorqueConvention::Full => {
+                let mut t = model.nonlinear_effects_with(kin, dq);
                 if let Some(f) = &self.friction {
                     t += f.torque(dq);
                 }

@@ -65,7 +65,7 @@
 
 use crate::adapt::{AdaptError, AdaptParams, Mode, ModeSwitch};
 use crate::force::{Sdre, SdreError, SdreInput, SdreOptions, SdreParams, Unsolvable};
-use crate::fuzzy::{BuildError, Engine, EvalError, SwitchingParams};
+use crate::fuzzy::{BuildError, CentroidMemo, Engine, EvalError, SwitchingParams};
 use crate::impact::{ImpactError, ImpactLqr, ImpactParams};
 use nalgebra::Vector2;
 use serde::Deserialize;
@@ -255,6 +255,8 @@ pub struct AxisCounters {
 pub struct OsifAxis {
     cfg: OsifConfig,
     engine: Engine,
+    /// The last α defuzzification (see [`Engine::evaluate1_memo`]).
+    alpha_memo: CentroidMemo,
     impact: ImpactLqr,
     sdre: Sdre,
     switch: ModeSwitch,
@@ -319,6 +321,7 @@ impl OsifAxis {
         let mut axis = Self {
             cfg,
             engine,
+            alpha_memo: CentroidMemo::default(),
             impact,
             sdre,
             switch,
@@ -426,8 +429,12 @@ impl OsifAxis {
         let f = input.f_hat;
         // Eq. (21) (force only) or eq. (19) (force and velocity): α from |f̂| (and |ẋ|).
         let alpha = match self.cfg.fuzzy_inputs {
-            FuzzyInputs::ForceOnly => self.engine.evaluate1(&[f.abs()]),
-            FuzzyInputs::ForceAndVelocity => self.engine.evaluate1(&[f.abs(), input.zdot.abs()]),
+            // Memoised centroid: bit-identical to `evaluate1`, skips the 100-sample centroid
+            // (~6000 instructions, 8 % of the step) while α is on a plateau.
+            FuzzyInputs::ForceOnly => self.engine.evaluate1_memo(&[f.abs()], &mut self.alpha_memo),
+            FuzzyInputs::ForceAndVelocity => self
+                .engine
+                .evaluate1_memo(&[f.abs(), input.zdot.abs()], &mut self.alpha_memo),
         }
         .map_err(OsifStepError::Fuzzy)?;
         let before = self.switch.mode();

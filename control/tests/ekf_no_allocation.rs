@@ -99,7 +99,7 @@ fn cycles_allocate_nothing(n: usize) {
                 twist_c: c.twist_c,
             })
             .unwrap();
-        let comp = if k % 2 == 0 {
+        let comp = if k.is_multiple_of(2) {
             comp_fci.torque(&model, &q, &dq)
         } else {
             comp_full.torque(&model, &q, &dq)

@@ -7,6 +7,7 @@ use nalgebra::{Rotation3, Vector3, Vector6};
 use osif_control::joint::{
     DynamicsCompensation, JointFriction, JointPid, JointReference, JointReferenceConfig,
     JointReferenceInput, JointSetpoint, PidConfig, PidStepError, damped_pseudo_inverse,
+    damped_pseudo_inverse_times,
 };
 use osif_hal::model::{ModelConfig, PandaModel};
 use osif_hal::{JointVector, TorqueConvention};
@@ -161,6 +162,35 @@ fn dls_inverse_is_a_right_inverse_away_from_singularities_and_bounded_at_them() 
     // ||J+|| <= 1 / (2 λ) = 50.
     let sv = jp0.singular_values();
     assert!(sv.max() <= 50.0 + 1e-9, "{}", sv.max());
+}
+
+/// The vector form the joint reference uses equals the explicit `J+` times the vector to
+/// rounding, at the ready pose, near the stretched-out singularity and at random poses.
+#[test]
+fn dls_inverse_times_a_vector_equals_the_explicit_inverse() {
+    let model = panda();
+    let x = Vector6::new(0.3, -0.2, 0.1, 0.05, -0.4, 0.2);
+    let mut poses = vec![ready(), JointVector::zeros()];
+    for k in 0..20 {
+        poses.push(JointVector::from_fn(|i, _| {
+            ((k * 7 + i) as f64 * 0.91).sin()
+        }));
+    }
+    for q in poses {
+        let jac = model.tcp_jacobian(&model.forward_kinematics(&q));
+        for damping in [0.0, 0.01, 0.05] {
+            let Ok(jp) = damped_pseudo_inverse(&jac, damping) else {
+                continue;
+            };
+            let want = jp * x;
+            let got = damped_pseudo_inverse_times(&jac, damping, &x).unwrap();
+            let err = (got - want).norm();
+            assert!(
+                err <= 1e-12 * want.norm().max(1.0),
+                "q {q:?}: error {err:e}"
+            );
+        }
+    }
 }
 
 fn reference_input(

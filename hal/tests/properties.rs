@@ -413,7 +413,7 @@ fn simulate(
     dt: f64,
     steps: usize,
 ) -> Trajectory {
-    assert!(steps % 2 == 0, "Simpson needs an even step count");
+    assert!(steps.is_multiple_of(2), "Simpson needs an even step count");
     let energy = |q: &Vec7, dq: &Vec7| (model.kinetic_energy(q, dq), model.potential_energy(q));
     let accel = |q: &Vec7, dq: &Vec7, t: f64| model.forward_dynamics(q, dq, &tau.at(t)).unwrap();
     let (mut q, mut dq) = (q0, dq0);
@@ -515,5 +515,23 @@ proptest! {
             drift < 1e-6 * run.scale,
             "loaded {loaded}: drift {drift:e} J over 0.5 s, scale {:.3} J", run.scale
         );
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+
+    /// The `*_with` dynamics, which reuse the sines and cosines of one forward kinematics, give
+    /// exactly (bit for bit) what the `q`-taking methods give.
+    #[test]
+    fn dynamics_from_shared_kinematics_are_bit_identical(
+        q in joint_positions(), dq in joint_velocities(), loaded in any::<bool>()
+    ) {
+        let model: &PandaModel = if loaded { &LOADED } else { &PANDA };
+        let kin = model.forward_kinematics(&q);
+        prop_assert_eq!(model.mass_matrix_with(&kin), model.mass_matrix(&q));
+        prop_assert_eq!(model.coriolis_torque_with(&kin, &dq), model.coriolis_torque(&q, &dq));
+        prop_assert_eq!(model.nonlinear_effects_with(&kin, &dq), model.nonlinear_effects(&q, &dq));
+        prop_assert_eq!(model.gravity_torque_with(&kin), model.gravity_torque(&q));
     }
 }

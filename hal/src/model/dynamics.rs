@@ -3,7 +3,7 @@
 //!
 //! All functions are RT-safe: fixed-size stack arrays, no allocation, no panics.
 
-use super::kinematics::joint_transform;
+use super::kinematics::{Kinematics, joint_transform};
 use super::{JointKind, Model, mat3};
 use nalgebra::{Cholesky, Matrix3, SMatrix, SVector, Vector3};
 
@@ -216,6 +216,38 @@ impl<const N: usize> Model<N> {
     /// `C(q,dq) dq + g(q)`. RT-safe.
     pub fn nonlinear_effects(&self, q: &SVector<f64, N>, dq: &SVector<f64, N>) -> SVector<f64, N> {
         self.rnea_impl(q, dq, &SVector::zeros(), &self.gravity)
+    }
+
+    /// [`Model::gravity_torque`] from this cycle's [`Kinematics`] (no sines and cosines
+    /// recomputed; bit-identical to `gravity_torque(q)` for the `q` of `kin`). RT-safe.
+    pub fn gravity_torque_with(&self, kin: &Kinematics<N>) -> SVector<f64, N> {
+        let zero = SVector::zeros();
+        self.rnea_with(&kin.joint_rot, &kin.joint_pos, &zero, &zero, &self.gravity)
+    }
+
+    /// [`Model::coriolis_torque`] from this cycle's [`Kinematics`] (bit-identical). RT-safe.
+    pub fn coriolis_torque_with(
+        &self,
+        kin: &Kinematics<N>,
+        dq: &SVector<f64, N>,
+    ) -> SVector<f64, N> {
+        let zero = SVector::zeros();
+        self.rnea_with(&kin.joint_rot, &kin.joint_pos, dq, &zero, &Vector3::zeros())
+    }
+
+    /// [`Model::nonlinear_effects`] from this cycle's [`Kinematics`] (bit-identical). RT-safe.
+    pub fn nonlinear_effects_with(
+        &self,
+        kin: &Kinematics<N>,
+        dq: &SVector<f64, N>,
+    ) -> SVector<f64, N> {
+        let zero = SVector::zeros();
+        self.rnea_with(&kin.joint_rot, &kin.joint_pos, dq, &zero, &self.gravity)
+    }
+
+    /// [`Model::mass_matrix`] (CRBA) from this cycle's [`Kinematics`] (bit-identical). RT-safe.
+    pub fn mass_matrix_with(&self, kin: &Kinematics<N>) -> SMatrix<f64, N, N> {
+        self.crba_with(&kin.joint_rot, &kin.joint_pos)
     }
 
     /// Joint-space inertia matrix M(q), armature on the diagonal (composite rigid-body

@@ -36,6 +36,11 @@ pub struct Kinematics<const N: usize> {
     pub(crate) rot: [Matrix3<f64>; N],
     /// Origin of body i in the base.
     pub(crate) pos: [Vector3<f64>; N],
+    /// The joint transforms themselves (rotation parent <- body i, body origin in the parent):
+    /// kept so the dynamics can reuse this cycle's sines and cosines instead of recomputing
+    /// them (`*_with` methods of [`Model`]; the results are bit-identical).
+    pub(crate) joint_rot: [Matrix3<f64>; N],
+    pub(crate) joint_pos: [Vector3<f64>; N],
     /// Flange pose in the base.
     pub flange: IsometryMatrix3<f64>,
     /// TCP pose in the base.
@@ -61,6 +66,8 @@ impl<const N: usize> Model<N> {
     pub fn forward_kinematics(&self, q: &SVector<f64, N>) -> Kinematics<N> {
         let mut rot = [Matrix3::identity(); N];
         let mut pos = [Vector3::zeros(); N];
+        let mut joint_rot = [Matrix3::identity(); N];
+        let mut joint_pos = [Vector3::zeros(); N];
         let mut r_prev = Matrix3::identity();
         let mut p_prev = Vector3::zeros();
         for i in 0..N {
@@ -69,11 +76,15 @@ impl<const N: usize> Model<N> {
             r_prev = mat3::mul(&r_prev, &r);
             rot[i] = r_prev;
             pos[i] = p_prev;
+            joint_rot[i] = r;
+            joint_pos[i] = p;
         }
         let last = iso(rot[N - 1], pos[N - 1]);
         Kinematics {
             rot,
             pos,
+            joint_rot,
+            joint_pos,
             flange: last * self.flange,
             tcp: last * self.tcp,
         }

@@ -125,6 +125,7 @@ pub fn run(
     }
 
     let ports = svc::Ports::open(&cfg.ipc.node_name, &opts.prefix)?;
+    let rt_core = cfg.rt.cpu.or_else(rt::last_core);
     let (non_rt, rt_end) = channels::channels();
     let (state_tx, state_rx) = channels::state_channel(rt_end.shared.clone());
     let pub_thread = {
@@ -133,7 +134,12 @@ pub fn run(
         let shared = rt_end.shared.clone();
         std::thread::Builder::new()
             .name("osif-pub".into())
-            .spawn(move || publisher_thread_main(state_rx, shared, &prefix, &node_name))
+            .spawn(move || {
+                if let Some(core) = rt_core {
+                    rt::keep_off_core(core);
+                }
+                publisher_thread_main(state_rx, shared, &prefix, &node_name)
+            })
             .map_err(|e| DaemonError::Thread(e.to_string()))?
     };
     let settings = RtSettings {
@@ -173,6 +179,10 @@ pub fn run(
             return Err(DaemonError::Thread(e));
         }
         Err(_) => return Err(DaemonError::Thread("the RT thread did not start".into())),
+    }
+    // This thread becomes the service thread: off the RT core too.
+    if let Some(core) = rt_core {
+        rt::keep_off_core(core);
     }
     let non_rt_dropped_shared = non_rt.shared.clone();
     let non_rt_dropped = &non_rt_dropped_shared.states_dropped;

@@ -65,6 +65,30 @@ pub struct RtGranted {
 #[error("real-time setup failed (realtime = \"enforce\"): {0}")]
 pub struct RtSetupError(pub String);
 
+/// Keeps the calling (non-RT) thread off `rt_core`, on every other online core, so the service
+/// and publisher threads never compete with the RT thread for its core (setup; best effort:
+/// returns whether the kernel accepted it).
+pub fn keep_off_core(rt_core: usize) -> bool {
+    let Some(ids) = core_affinity::get_core_ids() else {
+        return false;
+    };
+    // SAFETY: a zeroed cpu_set_t is a valid empty set; CPU_SET writes within it for ids below
+    // CPU_SETSIZE; sched_setaffinity reads it for the calling thread (pid 0).
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        let mut any = false;
+        for c in ids
+            .iter()
+            .map(|c| c.id)
+            .filter(|&c| c != rt_core && c < 1024)
+        {
+            libc::CPU_SET(c, &mut set);
+            any = true;
+        }
+        any && libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) == 0
+    }
+}
+
 /// The last core (the default RT core: the kernel and other work keep core 0).
 pub fn last_core() -> Option<usize> {
     core_affinity::get_core_ids().and_then(|ids| ids.iter().map(|c| c.id).max())

@@ -458,7 +458,9 @@ pub fn run(mut svc: Service, ports: Ports, stop: Arc<AtomicBool>) -> Result<(), 
             last_cycles = c;
             last_watchdog = Instant::now();
         }
-        std::thread::sleep(Duration::from_micros(500));
+        // 200 µs: a setpoint or command reaches the RT queue within ~0.2 ms (the next cycle
+        // at 1 kHz in most cases) without spinning a core.
+        std::thread::sleep(Duration::from_micros(200));
     }
     let _ = sd_notify::notify(false, &[sd_notify::NotifyState::Stopping]);
     svc.shutdown(Duration::from_secs(2));

@@ -1,0 +1,611 @@
+//! 1 kHz jitter of the real osifd RT cycle beside cyclictest, in one run.
+//!
+//! `cargo run --release -p osif-bench --bin jitter -- --seconds N [--load] [--clients K] --json OUT.json [--svg OUT.svg]`
+//!
+//! 1. Optional load (`--load`: a busy arithmetic thread pinned to core 0) and `K` churning
+//!    client processes (this binary in `--churn-client` mode: each opens a node and a state
+//!    subscriber, drains samples for 50 ms, drops both, 10 times a second). Both run for the
+//!    whole measurement, cyclictest included.
+//! 2. cyclictest for N/2 s (1 kHz, SCHED_FIFO 80, the RT core, `-m -q -h 2000`).
+//! 3. osifd for N s: `Cycle<SimHal>` (probe-10n, `SimPacing::Caller`, default controller and
+//!    guard) on a 1 MiB-stack thread, `setup_current_thread` (last core, SCHED_FIFO 80,
+//!    `Realtime::Ignore`), `run_loop` with 1 ms absolute-deadline nanosleep pacing, states
+//!    through the daemon's SPSC ring to a publisher thread on iceoryx2; a probe is started
+//!    through the command queue before the first cycle (it ends in a hold).
+//! 4. cyclictest for N/2 s again; both cyclictest runs are merged (N s in all, as osifd).
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use clap::Parser;
+use osif_bench::cyclictest::{self, CyclictestHistogram, CyclictestRun};
+use osif_bench::rt_run::{self, PublisherLive, round3};
+use osif_control::task::TaskParams;
+use osif_daemon::channels::{RtCommand, RtCommandKind, RtEvent, channels, state_channel};
+use osif_daemon::rt::timing::{Histogram, TimingStats};
+use serde_json::{Value, json};
+use std::io::{BufRead, Write};
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::time::{Duration, Instant};
+
+#[derive(Parser, Debug)]
+#[command(about = "1 kHz jitter of the osifd RT cycle beside cyclictest")]
+struct Args {
+    /// Seconds of osifd (cyclictest runs N/2 s before and N/2 s after).
+    #[arg(long, default_value_t = 10)]
+    seconds: u64,
+    /// Load the other core (core 0) with a busy arithmetic thread.
+    #[arg(long)]
+    load: bool,
+    /// Client processes that subscribe to state and connect/disconnect at 10 Hz.
+    #[arg(long, default_value_t = 0)]
+    clients: usize,
+    /// Write the figures as JSON.
+    #[arg(long)]
+    json: Option<PathBuf>,
+    /// Write a latency histogram plot (SVG) of both.
+    #[arg(long)]
+    svg: Option<PathBuf>,
+    /// Scenario of the simulated Panda.
+    #[arg(long)]
+    scenario: Option<PathBuf>,
+    /// Internal: run as a churning state client on this service prefix.
+    #[arg(long, hide = true)]
+    churn_client: Option<String>,
+}
+
+fn main() {
+    let args = Args::parse();
+    iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
+    if let Some(prefix) = &args.churn_client {
+        churn_client(prefix);
+        return;
+    }
+    if let Err(e) = run(&args) {
+        eprintln!("error: {e}");
+        std::process::exit(2);
+    }
+}
+
+/// Churn mode: until stdin closes, 10 times a second: node + state subscriber, drain for
+/// 50 ms (every 2 ms), drop both. Prints `{"connects":..,"samples":..,"errors":..}` at the end.
+fn churn_client(prefix: &str) {
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        std::thread::spawn(move || {
+            let mut line = String::new();
+            let _ = std::io::stdin().lock().read_line(&mut line);
+            stop.store(true, Ordering::Relaxed);
+        });
+    }
+    let (mut connects, mut samples, mut errors) = (0u64, 0u64, 0u64);
+    let mut tick = Instant::now();
+    let name = format!("osif-bench-churn-{}", std::process::id());
+    while !stop.load(Ordering::Relaxed) {
+        match osif_daemon::ipc::node(&name) {
+            Ok(node) => match rt_run::state_subscriber(&node, prefix) {
+                Ok(sub) => {
+                    connects += 1;
+                    let until = Instant::now() + Duration::from_millis(50);
+                    while Instant::now() < until && !stop.load(Ordering::Relaxed) {
+                        loop {
+                            match sub.receive() {
+                                Ok(Some(_)) => samples += 1,
+                                Ok(None) => break,
+                                Err(_) => {
+                                    errors += 1;
+                                    break;
+                                }
+                            }
+                        }
+                        std::thread::sleep(Duration::from_millis(2));
+                    }
+                }
+                Err(_) => errors += 1,
+            },
+            Err(_) => errors += 1,
+        }
+        tick += Duration::from_millis(100);
+        if let Some(d) = tick.checked_duration_since(Instant::now()) {
+            std::thread::sleep(d);
+        } else {
+            tick = Instant::now();
+        }
+    }
+    println!(
+        "{}",
+        json!({"connects": connects, "samples": samples, "errors": errors})
+    );
+}
+
+fn lat_json(min: f64, p50: f64, p99: f64, p999: f64, max: f64) -> Value {
+    json!({"min": round3(min), "p50": round3(p50), "p99": round3(p99), "p999": round3(p999), "max": round3(max)})
+}
+
+fn osifd_wake(h: &Histogram) -> Value {
+    lat_json(
+        h.min_us(),
+        h.quantile_us(0.5),
+        h.quantile_us(0.99),
+        h.quantile_us(0.999),
+        h.max_us(),
+    )
+}
+
+fn ct_wake(h: &CyclictestHistogram) -> Value {
+    lat_json(
+        h.min_us,
+        h.quantile_us(0.5),
+        h.quantile_us(0.99),
+        h.quantile_us(0.999),
+        h.max_us,
+    )
+}
+
+fn null_wake() -> Value {
+    json!({"min": null, "p50": null, "p99": null, "p999": null, "max": null})
+}
+
+/// Wake-ups of at least 1 ms in the daemon's histogram (1 µs buckets; the overflow is > 2 ms).
+/// The histogram exposes quantiles only: the first sample (in rank) of bucket 1000 or above
+/// is found by bisection on the rank.
+fn osifd_over_1ms(h: &Histogram) -> u64 {
+    let n = h.count();
+    if n == 0 || h.max_us() < 1000.0 {
+        return 0;
+    }
+    // The k-th smallest sample (1-based) is >= 1000 µs iff its bucket's upper edge > 1000.
+    let late = |k: u64| h.quantile_us((k as f64 - 0.5) / n as f64) > 1000.0;
+    let (mut lo, mut hi) = (1u64, n);
+    if !late(hi) {
+        return 0;
+    }
+    while lo < hi {
+        let mid = (lo + hi) / 2;
+        if late(mid) {
+            hi = mid;
+        } else {
+            lo = mid + 1;
+        }
+    }
+    n - lo + 1
+}
+
+struct Clients {
+    children: Vec<Child>,
+}
+
+fn spawn_clients(k: usize, prefix: &str) -> Result<Clients, String> {
+    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
+    let mut children = Vec::new();
+    for _ in 0..k {
+        let c = Command::new(&exe)
+            .args(["--churn-client", prefix])
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .map_err(|e| format!("client process: {e}"))?;
+        children.push(c);
+    }
+    Ok(Clients { children })
+}
+
+impl Clients {
+    /// Closes their stdin (they stop) and collects their reports.
+    fn finish(self) -> Vec<Value> {
+        let mut out = Vec::new();
+        for mut c in self.children {
+            if let Some(mut stdin) = c.stdin.take() {
+                let _ = stdin.write_all(b"\n");
+            }
+            match c.wait_with_output() {
+                Ok(o) => out.push(
+                    serde_json::from_slice::<Value>(&o.stdout)
+                        .unwrap_or_else(|_| json!({"error": format!("exit {}", o.status)})),
+                ),
+                Err(e) => out.push(json!({"error": e.to_string()})),
+            }
+        }
+        out
+    }
+}
+
+fn run_cyclictest(
+    label: &str,
+    seconds_x1000: u64,
+    cpu: usize,
+) -> (Option<CyclictestHistogram>, Option<String>) {
+    let run = CyclictestRun {
+        loops: seconds_x1000.max(1),
+        period_us: rt_run::PERIOD_NS / 1000,
+        priority: rt_run::RT_PRIORITY,
+        cpu,
+        buckets: cyclictest::BUCKETS,
+    };
+    if cyclictest::find().is_some() {
+        eprintln!(
+            "cyclictest ({label}): {:.1} s, cyclictest {}",
+            run.loops as f64 / 1000.0,
+            run.args().join(" ")
+        );
+    }
+    match run.run() {
+        Ok(Some(h)) => {
+            eprintln!(
+                "  {} wake-ups, p50 {} µs, p99 {} µs, max {} µs",
+                h.samples(),
+                h.quantile_us(0.5),
+                h.quantile_us(0.99),
+                h.max_us
+            );
+            (Some(h), None)
+        }
+        Ok(None) => {
+            eprintln!("{}", cyclictest::NOT_FOUND);
+            (None, Some(cyclictest::NOT_FOUND.to_string()))
+        }
+        Err(e) => {
+            eprintln!("cyclictest failed: {e}");
+            (None, Some(e))
+        }
+    }
+}
+
+struct OsifdRun {
+    timing: TimingStats,
+    realtime: bool,
+    failures: Vec<String>,
+    cpu: Option<usize>,
+    cycles: u64,
+    states_sent: u64,
+    states_dropped: u64,
+    events_dropped: u64,
+    task_finished_cycle: Option<u64>,
+    robot_state: u32,
+    faults: Vec<u64>,
+}
+
+fn run_osifd(args: &Args, prefix: &str) -> Result<OsifdRun, String> {
+    let scenario = args
+        .scenario
+        .clone()
+        .unwrap_or_else(rt_run::default_scenario);
+    let (hal, initial) = rt_run::sim_hal(&scenario)?;
+    let model = hal.nominal_model().clone();
+    let cycle = rt_run::build_cycle(hal, model, initial)?;
+    let (mut non_rt, rt_end) = channels();
+    let (states, rx) = state_channel(rt_end.shared.clone());
+    let shared = rt_end.shared.clone();
+    let live = Arc::new(PublisherLive::default());
+    let publisher = rt_run::spawn_publisher(
+        rx,
+        shared.clone(),
+        prefix.to_string(),
+        1,
+        Arc::new(AtomicUsize::new(0)),
+        live.clone(),
+    )?;
+    // The probe, queued before the first cycle: the RT thread applies it in cycle 1.
+    assert!(non_rt.write_from_non_rt(RtCommand {
+        id: 1,
+        kind: RtCommandKind::StartTask(TaskParams::probe()),
+    }));
+    let max_cycles = args.seconds * 1000;
+    // The daemon's publish: `StateTx::write_from_rt` into the ring.
+    let (granted, rt) = rt_run::spawn_rt(cycle, rt_end, rt_run::rt_settings(), max_cycles, states)?;
+    let realtime = granted.sched_fifo;
+    if granted.failures.is_empty() {
+        eprintln!(
+            "osifd: {} s on core {:?}, SCHED_FIFO {} (real time granted)",
+            args.seconds,
+            granted.cpu,
+            rt_run::RT_PRIORITY
+        );
+    } else {
+        eprintln!(
+            "osifd: {} s on core {:?}; real time NOT fully granted, running best-effort (realtime: {}): {}",
+            args.seconds,
+            granted.cpu,
+            realtime,
+            granted.failures.join("; ")
+        );
+    }
+    let mut task_finished_cycle = None;
+    let mut faults = Vec::new();
+    let mut last_progress = Instant::now();
+    let start = Instant::now();
+    loop {
+        while let Some(e) = non_rt.event_from_rt() {
+            match e {
+                RtEvent::TaskFinished { cycle, .. } => task_finished_cycle = Some(cycle),
+                RtEvent::Fault { cycle, code } => {
+                    eprintln!("  fault {code} at cycle {cycle}");
+                    faults.push(cycle);
+                }
+                _ => {}
+            }
+        }
+        while non_rt.ack_from_rt().is_some() {}
+        if shared.stopped.load(Ordering::Acquire) {
+            break;
+        }
+        if last_progress.elapsed() >= Duration::from_secs(3) {
+            last_progress = Instant::now();
+            eprintln!(
+                "  osifd {:5.1} s: {} / {} cycles, missed {}, worst wake {:.0} µs, robot state {}",
+                start.elapsed().as_secs_f64(),
+                live.last_cycles.load(Ordering::Relaxed),
+                max_cycles,
+                live.missed_deadlines.load(Ordering::Relaxed),
+                live.max_wake_ns.load(Ordering::Relaxed) as f64 / 1e3,
+                shared.robot_state_from_non_rt()
+            );
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let out = rt.join().map_err(|_| "the RT thread panicked")?;
+    let report = publisher
+        .join()
+        .map_err(|_| "the publisher thread panicked")??;
+    while let Some(e) = non_rt.event_from_rt() {
+        if let RtEvent::TaskFinished { cycle, .. } = e {
+            task_finished_cycle = Some(cycle);
+        }
+    }
+    Ok(OsifdRun {
+        timing: out.cycle.timing.clone(),
+        realtime,
+        failures: granted.failures.clone(),
+        cpu: granted.cpu,
+        cycles: out.cycle.cycles(),
+        states_sent: report.sent,
+        states_dropped: shared.states_dropped.load(Ordering::Relaxed),
+        events_dropped: shared.events_dropped.load(Ordering::Relaxed),
+        task_finished_cycle,
+        robot_state: out.cycle.robot_state().code() as u32,
+        faults,
+    })
+}
+
+fn ratio(a: f64, b: Option<f64>) -> Value {
+    match b {
+        Some(b) if b > 0.0 => json!(round3(a / b)),
+        _ => Value::Null,
+    }
+}
+
+fn run(args: &Args) -> Result<(), String> {
+    if args.seconds == 0 {
+        return Err("--seconds must be at least 1".into());
+    }
+    let date = rt_run::utc_now_iso();
+    let prefix = rt_run::unique_prefix("jitter");
+    let cpu = osif_daemon::rt::last_core().unwrap_or(0);
+    let load_stop = Arc::new(AtomicBool::new(false));
+    let load = args.load.then(|| {
+        eprintln!("load: a busy arithmetic thread on core 0");
+        rt_run::spawn_load(0, load_stop.clone())
+    });
+    let clients = spawn_clients(args.clients, &prefix)?;
+    if args.clients > 0 {
+        eprintln!(
+            "clients: {} processes churning state subscribers at 10 Hz",
+            args.clients
+        );
+        std::thread::sleep(Duration::from_millis(300));
+    }
+    let half = args.seconds * 500;
+    let (before, before_err) = run_cyclictest("before", half, cpu);
+    let osifd = run_osifd(args, &prefix);
+    let (after, after_err) = if osifd.is_ok() {
+        run_cyclictest("after", half, cpu)
+    } else {
+        (None, None)
+    };
+    load_stop.store(true, Ordering::Relaxed);
+    let load_iterations = load.map(|h| h.join().unwrap_or(0));
+    let client_reports = clients.finish();
+    let o = osifd?;
+
+    let ct = match (&before, &after) {
+        (Some(b), Some(a)) => Some(b.merge(a)),
+        (Some(b), None) => Some(b.clone()),
+        (None, Some(a)) => Some(a.clone()),
+        (None, None) => None,
+    };
+    let w = &o.timing.wake;
+    let c = &o.timing.compute;
+    let ct_q = |p: f64| ct.as_ref().map(|h| h.quantile_us(p));
+    let report = json!({
+        "schema": "osif-jitter/1",
+        "date": date,
+        "seconds": args.seconds,
+        "realtime": o.realtime,
+        "realtime_failures": o.failures,
+        "load": args.load,
+        "clients": args.clients,
+        "cpu": o.cpu,
+        "priority": rt_run::RT_PRIORITY,
+        "period_us": rt_run::PERIOD_NS / 1000,
+        "osifd": {
+            "cycles": o.cycles,
+            "wake_latency_us": osifd_wake(w),
+            "wake_mean_us": round3(w.mean_us()),
+            "wake_over_1ms": osifd_over_1ms(w),
+            "compute_us": {
+                "p50": round3(c.quantile_us(0.5)),
+                "p99": round3(c.quantile_us(0.99)),
+                "p999": round3(c.quantile_us(0.999)),
+                "max": round3(c.max_us()),
+            },
+            "missed_deadlines": o.timing.missed_deadlines,
+            "longest_miss_run": o.timing.longest_miss_run,
+            "worst_success_rate_100": o.timing.worst_success_rate_100,
+            "states_published": o.states_sent,
+            "states_dropped": o.states_dropped,
+            "events_dropped": o.events_dropped,
+            "probe_finished_cycle": o.task_finished_cycle,
+            "robot_state_at_end": o.robot_state,
+            "faults": o.faults.len(),
+        },
+        "cyclictest": {
+            "available": ct.is_some(),
+            "error": before_err.or(after_err),
+            "samples": ct.as_ref().map(CyclictestHistogram::samples),
+            "wake_latency_us": ct.as_ref().map_or_else(null_wake, ct_wake),
+            "wake_mean_us": ct.as_ref().map(|h| round3(h.avg_us)),
+            "over_1ms": ct.as_ref().map(|h| h.at_least_us(1000)),
+            "before_max_us": before.as_ref().map(|h| h.max_us),
+            "after_max_us": after.as_ref().map(|h| h.max_us),
+        },
+        "ratio_p50": ratio(w.quantile_us(0.5), ct_q(0.5)),
+        "ratio_p99": ratio(w.quantile_us(0.99), ct_q(0.99)),
+        "ratio_p999": ratio(w.quantile_us(0.999), ct_q(0.999)),
+        "load_iterations": load_iterations,
+        "client_reports": client_reports,
+    });
+    print_report(&report);
+    if let Some(path) = &args.json {
+        std::fs::write(path, serde_json::to_string_pretty(&report).unwrap() + "\n")
+            .map_err(|e| format!("{}: {e}", path.display()))?;
+        eprintln!("wrote {}", path.display());
+    }
+    if let Some(path) = &args.svg {
+        plot(path, w, ct.as_ref()).map_err(|e| format!("{}: {e}", path.display()))?;
+        eprintln!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
+fn print_report(r: &Value) {
+    let f = |v: &Value| match v {
+        Value::Null => "-".to_string(),
+        Value::Number(n) => n.to_string(),
+        other => other.to_string(),
+    };
+    println!(
+        "jitter, {} s at 1 kHz on core {}, load {}, clients {}, realtime {}{}",
+        r["seconds"],
+        f(&r["cpu"]),
+        r["load"],
+        r["clients"],
+        r["realtime"],
+        if r["realtime"] == json!(true) {
+            ""
+        } else {
+            " (SCHED_FIFO not granted: best-effort scheduling)"
+        }
+    );
+    println!("wake-up latency, µs      min      p50      p99    p99.9      max");
+    for (name, key) in [("osifd", "osifd"), ("cyclictest", "cyclictest")] {
+        let w = &r[key]["wake_latency_us"];
+        println!(
+            "  {name:<18} {:>8} {:>8} {:>8} {:>8} {:>8}",
+            f(&w["min"]),
+            f(&w["p50"]),
+            f(&w["p99"]),
+            f(&w["p999"]),
+            f(&w["max"])
+        );
+    }
+    println!(
+        "  ratio osifd/cyclictest  p50 {}  p99 {}  p99.9 {}",
+        f(&r["ratio_p50"]),
+        f(&r["ratio_p99"]),
+        f(&r["ratio_p999"])
+    );
+    let o = &r["osifd"];
+    println!(
+        "osifd compute per cycle, µs: p50 {}  p99.9 {}  max {}",
+        f(&o["compute_us"]["p50"]),
+        f(&o["compute_us"]["p999"]),
+        f(&o["compute_us"]["max"])
+    );
+    println!(
+        "osifd missed deadlines {}  longest run {}  worst success rate /100 cycles {}   cyclictest wake-ups > 1 ms {}",
+        o["missed_deadlines"],
+        o["longest_miss_run"],
+        o["worst_success_rate_100"],
+        f(&r["cyclictest"]["over_1ms"])
+    );
+    println!(
+        "(osifd histograms: 1 µs buckets to 2 ms, quantiles at the bucket's upper edge; cyclictest read the same way)"
+    );
+}
+
+fn plot(
+    path: &std::path::Path,
+    w: &Histogram,
+    ct: Option<&CyclictestHistogram>,
+) -> Result<(), Box<dyn std::error::Error>> {
+    use plotters::prelude::*;
+    // Log-spaced bins from 1 µs to the larger maximum; fraction of wake-ups per bin (log y).
+    let max = w.max_us().max(ct.map_or(0.0, |h| h.max_us)).max(10.0);
+    let edges: Vec<f64> = (0..=60)
+        .map(|i| 10f64.powf(max.log10() * f64::from(i) / 60.0))
+        .collect();
+    // Counts per bin from a quantile function (both histograms are 1 µs resolution).
+    let bins = |cdf: &dyn Fn(f64) -> f64| -> Vec<(f64, f64)> {
+        edges
+            .windows(2)
+            .map(|e| ((e[0] * e[1]).sqrt(), (cdf(e[1]) - cdf(e[0])).max(0.0)))
+            .filter(|(_, f)| *f > 0.0)
+            .collect()
+    };
+    // CDF by bisection over the quantile function.
+    let cdf_of = |q: &dyn Fn(f64) -> f64, x: f64| -> f64 {
+        let (mut lo, mut hi) = (0.0f64, 1.0f64);
+        for _ in 0..30 {
+            let mid = 0.5 * (lo + hi);
+            if q(mid) <= x {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        lo
+    };
+    let osif_q = |p: f64| w.quantile_us(p);
+    let osif = bins(&|x| cdf_of(&osif_q, x));
+    let ct_pts = ct.map(|h| {
+        let q = |p: f64| h.quantile_us(p);
+        bins(&|x| cdf_of(&q, x))
+    });
+    let root = SVGBackend::new(path, (900, 540)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            "wake-up latency at 1 kHz: osifd vs cyclictest",
+            ("sans-serif", 20),
+        )
+        .margin(15)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d((1f64..max * 1.2).log_scale(), (1e-6f64..1.0).log_scale())?;
+    chart
+        .configure_mesh()
+        .x_desc("latency, µs (log)")
+        .y_desc("fraction of wake-ups per bin")
+        .draw()?;
+    chart
+        .draw_series(LineSeries::new(osif, &RED))?
+        .label("osifd")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED));
+    if let Some(pts) = ct_pts {
+        chart
+            .draw_series(LineSeries::new(pts, &BLUE))?
+            .label("cyclictest")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
+    }
+    chart
+        .configure_series_labels()
+        .border_style(BLACK)
+        .background_style(WHITE.mix(0.8))
+        .draw()?;
+    root.present()?;
+    Ok(())
+}

@@ -1,0 +1,473 @@
+//! The pieces the `jitter` and `ipc-latency` benchmarks share: the real osifd RT cycle
+//! (`Cycle` over the simulated Panda, run by `osif_daemon::rt::run_loop` on a thread set up by
+//! `setup_current_thread`, exactly as `osif_daemon::daemon` does), the state publisher thread
+//! (the daemon's, optionally timing each iceoryx2 publish), the client-side ports with the
+//! shared QoS numbers, a nanosecond histogram, CPU load, and small helpers.
+
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use osif_control::controller::{Controller, ControllerConfig};
+use osif_control::safety::{Guard, SafetyLimits};
+use osif_daemon::channels::{RtEnd, RtShared, StateRx, StateTx};
+use osif_daemon::ipc as dipc;
+use osif_daemon::rt::{self, LoopPacing, Realtime, RtGranted, RtSettings, cycle::Cycle};
+use osif_hal::Hal;
+use osif_msgs::*;
+use osif_sim::{SimHal, SimPacing, scenario::Scenario};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+/// The RT thread's stack, as the daemon's default (`rt.stack_kib`).
+pub const RT_STACK_BYTES: usize = 1024 * 1024;
+/// SCHED_FIFO priority of the RT thread and of cyclictest.
+pub const RT_PRIORITY: i32 = 80;
+/// The control period.
+pub const PERIOD_NS: u64 = 1_000_000;
+
+/// CLOCK_MONOTONIC in ns (the clock the RT loop paces by).
+pub fn now_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: a valid timespec out-pointer.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    (ts.tv_sec as u64).wrapping_mul(1_000_000_000) + ts.tv_nsec as u64
+}
+
+/// Pins the calling thread to one core; `false` when refused.
+pub fn pin_current_thread(cpu: usize) -> bool {
+    // SAFETY: a zeroed cpu_set_t filled with CPU_SET for the calling thread (pid 0).
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_SET(cpu, &mut set);
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) == 0
+    }
+}
+
+/// The default scenario, `config/scenarios/probe-10n.toml` of this workspace.
+pub fn default_scenario() -> PathBuf {
+    let bench = Path::new(env!("CARGO_MANIFEST_DIR"));
+    bench
+        .parent()
+        .unwrap_or(bench)
+        .join("config")
+        .join("scenarios")
+        .join("probe-10n.toml")
+}
+
+/// The RT settings of both benchmarks: last core, SCHED_FIFO 80, `Realtime::Ignore` (runs
+/// without permission), timer slack 1 ns, the daemon's 1 MiB stack.
+pub fn rt_settings() -> RtSettings {
+    RtSettings {
+        cpu: rt::last_core(),
+        priority: RT_PRIORITY,
+        realtime: Realtime::Ignore,
+        stack_kib: RT_STACK_BYTES / 1024,
+        timer_slack_ns: 1,
+    }
+}
+
+/// The simulated Panda of `scenario` with `SimPacing::Caller`, and its initial state.
+pub fn sim_hal(scenario: &Path) -> Result<(SimHal, osif_hal::JointState), String> {
+    let sc = Scenario::from_file(scenario).map_err(|e| format!("{}: {e}", scenario.display()))?;
+    let mut hal = SimHal::from_scenario(&sc, SimPacing::Caller).map_err(|e| e.to_string())?;
+    let initial = hal.read().map_err(|e| e.to_string())?;
+    Ok((hal, initial))
+}
+
+/// The daemon's cycle around `hal`: `ControllerConfig::default()`, `SafetyLimits::default()`.
+pub fn build_cycle<H: Hal>(
+    hal: H,
+    model: osif_hal::model::PandaModel,
+    initial: osif_hal::JointState,
+) -> Result<Cycle<H>, String> {
+    let ctrl = Controller::new(
+        ControllerConfig::default(),
+        model,
+        &hal.capabilities(),
+        &initial,
+    )
+    .map_err(|e| e.to_string())?;
+    let guard = Guard::new(SafetyLimits::default()).map_err(|e| e.to_string())?;
+    Cycle::new(
+        hal,
+        ctrl,
+        guard,
+        osif_daemon::daemon::instance_id(),
+        initial,
+    )
+    .map_err(|e| e.to_string())
+}
+
+/// Where the RT thread puts each cycle's state (called on the RT thread: must be RT-safe).
+pub trait StateSink: Send + 'static {
+    fn publish(&mut self, s: &StateV1);
+}
+
+/// The daemon's path: the SPSC ring to the publisher thread.
+impl StateSink for StateTx {
+    fn publish(&mut self, s: &StateV1) {
+        self.write_from_rt(s);
+    }
+}
+
+/// What the RT thread hands back.
+#[derive(Debug)]
+pub struct RtOutcome<H: Hal, S> {
+    pub cycle: Cycle<H>,
+    pub end: RtEnd,
+    pub sink: S,
+}
+
+/// Starts the RT thread as `osif_daemon::daemon` does: a named thread with the RT stack,
+/// `setup_current_thread` first, then `run_loop` (nanosleep pacing, 1 ms) for `max_cycles`,
+/// every state to `sink`. Returns once the setup is done, with what the OS granted.
+pub fn spawn_rt<H, S>(
+    mut cycle: Cycle<H>,
+    mut end: RtEnd,
+    settings: RtSettings,
+    max_cycles: u64,
+    mut sink: S,
+) -> Result<(RtGranted, JoinHandle<RtOutcome<H, S>>), String>
+where
+    H: Hal + Send + 'static,
+    S: StateSink,
+{
+    let (tx, rx) = std::sync::mpsc::channel::<Result<RtGranted, String>>();
+    let join = std::thread::Builder::new()
+        .name("osif-rt".into())
+        .stack_size(RT_STACK_BYTES)
+        .spawn(move || {
+            match rt::setup_current_thread(&settings) {
+                Ok(g) => {
+                    let _ = tx.send(Ok(g));
+                }
+                Err(e) => {
+                    let _ = tx.send(Err(e.to_string()));
+                    end.shared.stopped.store(true, Ordering::Release);
+                    return RtOutcome { cycle, end, sink };
+                }
+            }
+            let mut publish = |s: &StateV1| sink.publish(s);
+            rt::run_loop(
+                &mut cycle,
+                &mut end,
+                LoopPacing::Nanosleep {
+                    period_ns: PERIOD_NS,
+                },
+                Some(max_cycles),
+                &mut publish,
+            );
+            RtOutcome { cycle, end, sink }
+        })
+        .map_err(|e| e.to_string())?;
+    match rx.recv_timeout(Duration::from_secs(10)) {
+        Ok(Ok(g)) => Ok((g, join)),
+        Ok(Err(e)) => Err(e),
+        Err(_) => Err("the RT thread did not start".into()),
+    }
+}
+
+/// What the publisher thread did.
+#[derive(Debug)]
+pub struct PublisherReport {
+    pub sent: u64,
+    pub failed: u64,
+    /// Time of each `ipc::publish_state`, per phase (see [`spawn_publisher`]).
+    pub publish_ns: Vec<NsHistogram>,
+}
+
+/// Live figures of the publisher thread, for progress output.
+#[derive(Debug, Default)]
+pub struct PublisherLive {
+    pub last_cycles: AtomicU64,
+    pub missed_deadlines: AtomicU64,
+    pub max_wake_ns: AtomicU64,
+}
+
+/// The daemon's state publisher thread (`daemon::publisher_thread_main`: drain the ring,
+/// `ipc::publish_state` each sample, poll every 200 µs), timing each publish into
+/// `publish_ns[phase]` (`phase` set by the caller, e.g. the number of subscribers).
+pub fn spawn_publisher(
+    mut rx: StateRx,
+    shared: Arc<RtShared>,
+    prefix: String,
+    phases: usize,
+    phase: Arc<AtomicUsize>,
+    live: Arc<PublisherLive>,
+) -> Result<JoinHandle<Result<PublisherReport, String>>, String> {
+    std::thread::Builder::new()
+        .name("osif-pub".into())
+        .spawn(move || {
+            let node = dipc::node("osif-bench-pub").map_err(|e| e.to_string())?;
+            let publisher = dipc::state_publisher(&node, &prefix).map_err(|e| e.to_string())?;
+            let mut report = PublisherReport {
+                sent: 0,
+                failed: 0,
+                publish_ns: (0..phases.max(1)).map(|_| NsHistogram::new()).collect(),
+            };
+            loop {
+                let mut any = false;
+                while let Some(s) = rx.read_from_non_rt() {
+                    any = true;
+                    let t0 = now_ns();
+                    let ok = dipc::publish_state(&publisher, &s);
+                    let dt = now_ns() - t0;
+                    let p = phase
+                        .load(Ordering::Relaxed)
+                        .min(report.publish_ns.len() - 1);
+                    report.publish_ns[p].record(dt);
+                    if ok {
+                        report.sent += 1;
+                    } else {
+                        report.failed += 1;
+                    }
+                    live.last_cycles.store(s.cycles, Ordering::Relaxed);
+                    live.missed_deadlines
+                        .store(s.missed_deadlines, Ordering::Relaxed);
+                    live.max_wake_ns
+                        .fetch_max(u64::from(s.last_wake_latency_ns), Ordering::Relaxed);
+                }
+                if !any && shared.stopped.load(Ordering::Acquire) {
+                    return Ok(report);
+                }
+                std::thread::sleep(Duration::from_micros(200));
+            }
+        })
+        .map_err(|e| e.to_string())
+}
+
+/// A state subscriber with the daemon's QoS (what a client opens).
+pub fn state_subscriber(
+    node: &Node<ipc::Service>,
+    prefix: &str,
+) -> Result<Subscriber<ipc::Service, StateV1, ()>, String> {
+    let service = node
+        .service_builder(&dipc::service_name(prefix, STATE_SERVICE).map_err(|e| e.to_string())?)
+        .publish_subscribe::<StateV1>()
+        .max_publishers(STATE_MAX_PUBLISHERS)
+        .max_subscribers(STATE_MAX_SUBSCRIBERS)
+        .history_size(STATE_HISTORY_SIZE)
+        .subscriber_max_buffer_size(STATE_SUBSCRIBER_BUFFER_SIZE)
+        .subscriber_max_borrowed_samples(STATE_SUBSCRIBER_MAX_BORROWED_SAMPLES)
+        .enable_safe_overflow(STATE_SAFE_OVERFLOW)
+        .max_nodes(MAX_NODES)
+        .open_or_create()
+        .map_err(|e| format!("state service: {e:?}"))?;
+    service
+        .subscriber_builder()
+        .create()
+        .map_err(|e| format!("state subscriber: {e:?}"))
+}
+
+/// A setpoint publisher with the daemon's QoS (what a lease holder opens).
+pub fn setpoint_publisher(
+    node: &Node<ipc::Service>,
+    prefix: &str,
+) -> Result<Publisher<ipc::Service, SetpointV1, ()>, String> {
+    let service = node
+        .service_builder(&dipc::service_name(prefix, SETPOINT_SERVICE).map_err(|e| e.to_string())?)
+        .publish_subscribe::<SetpointV1>()
+        .max_publishers(SETPOINT_MAX_PUBLISHERS)
+        .max_subscribers(SETPOINT_MAX_SUBSCRIBERS)
+        .history_size(SETPOINT_HISTORY_SIZE)
+        .subscriber_max_buffer_size(SETPOINT_SUBSCRIBER_BUFFER_SIZE)
+        .subscriber_max_borrowed_samples(SETPOINT_SUBSCRIBER_MAX_BORROWED_SAMPLES)
+        .enable_safe_overflow(SETPOINT_SAFE_OVERFLOW)
+        .max_nodes(MAX_NODES)
+        .open_or_create()
+        .map_err(|e| format!("setpoint service: {e:?}"))?;
+    service
+        .publisher_builder()
+        .create()
+        .map_err(|e| format!("setpoint publisher: {e:?}"))
+}
+
+/// A histogram in nanoseconds: 10 ns buckets up to 200 µs, then one overflow bucket.
+/// Allocates once (setup); `record` is RT-safe.
+#[derive(Debug, Clone)]
+pub struct NsHistogram {
+    buckets: Vec<u64>,
+    count: u64,
+    max_ns: u64,
+}
+
+impl Default for NsHistogram {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl NsHistogram {
+    pub const BUCKET_NS: u64 = 10;
+    pub const LINEAR: usize = 20_000;
+
+    pub fn new() -> Self {
+        Self {
+            buckets: vec![0; Self::LINEAR + 1],
+            count: 0,
+            max_ns: 0,
+        }
+    }
+
+    /// One sample. RT-safe.
+    pub fn record(&mut self, ns: u64) {
+        let i = usize::try_from(ns / Self::BUCKET_NS)
+            .unwrap_or(Self::LINEAR)
+            .min(Self::LINEAR);
+        if let Some(b) = self.buckets.get_mut(i) {
+            *b += 1;
+        }
+        self.count += 1;
+        self.max_ns = self.max_ns.max(ns);
+    }
+
+    pub fn count(&self) -> u64 {
+        self.count
+    }
+
+    pub fn max_ns(&self) -> u64 {
+        self.max_ns
+    }
+
+    /// The `p`-quantile in ns, to the bucket's upper edge (capped at the maximum).
+    pub fn quantile_ns(&self, p: f64) -> f64 {
+        if self.count == 0 {
+            return 0.0;
+        }
+        let target = ((self.count as f64) * p).ceil().max(1.0) as u64;
+        let mut acc = 0;
+        for (i, n) in self.buckets.iter().enumerate() {
+            acc += n;
+            if acc >= target {
+                if i == Self::LINEAR {
+                    return self.max_ns as f64;
+                }
+                return (((i as u64) + 1) * Self::BUCKET_NS).min(self.max_ns) as f64;
+            }
+        }
+        self.max_ns as f64
+    }
+
+    /// `{p50, p99, max, samples}` in µs (3 decimals).
+    pub fn summary_us(&self) -> serde_json::Value {
+        serde_json::json!({
+            "p50": round3(self.quantile_ns(0.5) / 1e3),
+            "p99": round3(self.quantile_ns(0.99) / 1e3),
+            "max": round3(self.max_ns as f64 / 1e3),
+            "samples": self.count,
+        })
+    }
+}
+
+/// Rounds to 3 decimals (JSON readability).
+pub fn round3(v: f64) -> f64 {
+    (v * 1000.0).round() / 1000.0
+}
+
+/// The `p`-quantile of sorted samples (nearest rank).
+pub fn quantile_sorted(sorted: &[u64], p: f64) -> Option<u64> {
+    if sorted.is_empty() {
+        return None;
+    }
+    let i = (((sorted.len() as f64) * p).ceil() as usize).clamp(1, sorted.len()) - 1;
+    sorted.get(i).copied()
+}
+
+/// A busy thread doing arithmetic on `cpu` until `stop` (bounded load: one core, SCHED_OTHER).
+/// Returns the iterations done.
+pub fn spawn_load(cpu: usize, stop: Arc<AtomicBool>) -> JoinHandle<u64> {
+    std::thread::spawn(move || {
+        let _ = pin_current_thread(cpu);
+        let mut x = 0x9E37_79B9_7F4A_7C15u64;
+        let mut v = [1.0f64; 64];
+        let mut n = 0u64;
+        while !stop.load(Ordering::Relaxed) {
+            for _ in 0..1000 {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                let k = (x % 64) as usize;
+                v[k] = v[k] * 1.000_000_1 + (x & 0xff) as f64 * 1e-9;
+            }
+            n += 1;
+        }
+        std::hint::black_box(&v);
+        n
+    })
+}
+
+/// Now as `YYYY-MM-DDTHH:MM:SSZ` (UTC).
+pub fn utc_now_iso() -> String {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs()) as i64;
+    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
+    // Civil from days (H. Hinnant).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let y = yoe + era * 400;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = if m <= 2 { y + 1 } else { y };
+    format!(
+        "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}Z",
+        rem / 3600,
+        (rem / 60) % 60,
+        rem % 60
+    )
+}
+
+/// A unique service prefix for this process and benchmark.
+pub fn unique_prefix(what: &str) -> String {
+    format!(
+        "osif-bench/{}-{}/{what}/",
+        std::process::id(),
+        now_ns() % 1_000_000
+    )
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ns_histogram_quantiles() {
+        let mut h = NsHistogram::new();
+        for ns in [15, 25, 35, 45, 1_000_000] {
+            h.record(ns);
+        }
+        assert_eq!(h.count(), 5);
+        assert_eq!(h.quantile_ns(0.2), 20.0);
+        assert_eq!(h.quantile_ns(0.5), 40.0);
+        assert_eq!(h.quantile_ns(1.0), 1_000_000.0);
+        assert_eq!(h.max_ns(), 1_000_000);
+    }
+
+    #[test]
+    fn sorted_quantiles() {
+        let v: Vec<u64> = (1..=100).collect();
+        assert_eq!(quantile_sorted(&v, 0.5), Some(50));
+        assert_eq!(quantile_sorted(&v, 0.99), Some(99));
+        assert_eq!(quantile_sorted(&v, 1.0), Some(100));
+        assert_eq!(quantile_sorted(&[], 0.5), None);
+    }
+
+    #[test]
+    fn date_format() {
+        let d = utc_now_iso();
+        assert_eq!(d.len(), 20);
+        assert!(d.starts_with("20"));
+        assert!(d.ends_with('Z'));
+    }
+}

@@ -125,7 +125,6 @@ pub fn run(
     }
 
     let ports = svc::Ports::open(&cfg.ipc.node_name, &opts.prefix)?;
-    let rt_core = cfg.rt.cpu.or_else(rt::last_core);
     let (non_rt, rt_end) = channels::channels();
     let (state_tx, state_rx) = channels::state_channel(rt_end.shared.clone());
     let pub_thread = {
@@ -134,12 +133,7 @@ pub fn run(
         let shared = rt_end.shared.clone();
         std::thread::Builder::new()
             .name("osif-pub".into())
-            .spawn(move || {
-                if let Some(core) = rt_core {
-                    rt::keep_off_core(core);
-                }
-                publisher_thread_main(state_rx, shared, &prefix, &node_name)
-            })
+            .spawn(move || publisher_thread_main(state_rx, shared, &prefix, &node_name))
             .map_err(|e| DaemonError::Thread(e.to_string()))?
     };
     let settings = RtSettings {
@@ -180,10 +174,10 @@ pub fn run(
         }
         Err(_) => return Err(DaemonError::Thread("the RT thread did not start".into())),
     }
-    // This thread becomes the service thread: off the RT core too.
-    if let Some(core) = rt_core {
-        rt::keep_off_core(core);
-    }
+    // The non-RT threads are not pinned: on a 2-core machine keeping them off the RT core
+    // (`rt::keep_off_core`) halves the CPU they have under load, which made command replies
+    // miss the client's 500 ms timeout in a loaded CI run; whether it improves the RT tail is
+    // to be measured (issue 6).
     let non_rt_dropped_shared = non_rt.shared.clone();
     let non_rt_dropped = &non_rt_dropped_shared.states_dropped;
     let service = Service::new(

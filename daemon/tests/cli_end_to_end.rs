@@ -58,26 +58,41 @@ fn the_lease_holder_killed_mid_task_leaves_the_arm_holding() {
     let mut d = Daemon::start(&prefix, "probe-10n", 1.0);
     let mut observer = RawClient::connect(&prefix, 99);
     assert!(observer.wait_for_state(Duration::from_secs(30)).is_some());
-    let mut probe = Command::new(osif_bin())
-        .current_dir(repo())
-        .args(["--service-prefix", &prefix, "probe", "--timeout", "120"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    // Wait until the task runs, then kill the client without a chance to clean up.
-    let start = Instant::now();
-    loop {
-        let s = observer.wait_for_state(Duration::from_secs(5)).unwrap();
-        if s.robot_state == RobotStateCode::Running as u32 && s.time_s > 1.0 {
-            break;
+    // `osif probe` as the lease holder. On a loaded machine a command reply can miss the CLI's
+    // 500 ms timeout (exit 7); then it is started again (at most 3 times), its output shown.
+    let mut probe = None;
+    'attempts: for attempt in 1..=3 {
+        let mut child = Command::new(osif_bin())
+            .current_dir(repo())
+            .args(["--service-prefix", &prefix, "probe", "--timeout", "120"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let start = Instant::now();
+        loop {
+            if let Ok(Some(status)) = child.try_wait() {
+                let mut err = String::new();
+                use std::io::Read;
+                let _ = child.stderr.take().unwrap().read_to_string(&mut err);
+                eprintln!("attempt {attempt}: osif probe exited early ({status}): {err}");
+                continue 'attempts;
+            }
+            let s = observer.wait_for_state(Duration::from_secs(5)).unwrap();
+            if s.robot_state == RobotStateCode::Running as u32 && s.lease_holder_id != 0 {
+                probe = Some(child);
+                break 'attempts;
+            }
+            assert!(
+                start.elapsed() < Duration::from_secs(60),
+                "the probe starts"
+            );
+            std::thread::sleep(Duration::from_millis(5));
         }
-        assert!(
-            start.elapsed() < Duration::from_secs(60),
-            "the probe starts"
-        );
-        std::thread::sleep(Duration::from_millis(5));
     }
+    let mut probe = probe.expect("osif probe started a task");
+    // Let it run a little, then kill the client without a chance to clean up.
+    std::thread::sleep(Duration::from_millis(300));
     probe.kill().unwrap();
     let _ = probe.wait();
     let killed = Instant::now();

@@ -45,14 +45,12 @@ pub fn cleanup_dead_nodes(node: &Node<ipc::Service>) -> (u64, u64) {
 }
 
 pub type StatePublisher = Publisher<ipc::Service, StateV1, ()>;
+pub type StateService =
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, StateV1, ()>;
 
-/// The state publisher (created on the RT thread: ports are `!Send`).
-pub fn state_publisher(
-    node: &Node<ipc::Service>,
-    prefix: &str,
-) -> Result<StatePublisher, IpcError> {
-    let service = node
-        .service_builder(&service_name(prefix, STATE_SERVICE)?)
+/// The state service with the msgs QoS (both sides of it open it this way).
+pub fn state_service(node: &Node<ipc::Service>, prefix: &str) -> Result<StateService, IpcError> {
+    node.service_builder(&service_name(prefix, STATE_SERVICE)?)
         .publish_subscribe::<StateV1>()
         .max_publishers(STATE_MAX_PUBLISHERS)
         .max_subscribers(STATE_MAX_SUBSCRIBERS)
@@ -62,8 +60,15 @@ pub fn state_publisher(
         .enable_safe_overflow(STATE_SAFE_OVERFLOW)
         .max_nodes(MAX_NODES)
         .open_or_create()
-        .map_err(|e| err("state service")(&e))?;
-    service
+        .map_err(|e| err("state service")(&e))
+}
+
+/// The state publisher (created on the publisher thread: ports are `!Send`).
+pub fn state_publisher(
+    node: &Node<ipc::Service>,
+    prefix: &str,
+) -> Result<StatePublisher, IpcError> {
+    state_service(node, prefix)?
         .publisher_builder()
         .max_loaned_samples(STATE_PUBLISHER_MAX_LOANED_SAMPLES)
         .backpressure_strategy(BackpressureStrategy::DiscardData)
@@ -81,11 +86,20 @@ pub fn publish_state(publisher: &StatePublisher, state: &StateV1) -> bool {
 }
 
 pub type CommandServer = iceoryx2::port::server::Server<ipc::Service, CommandV1, (), ReplyV1, ()>;
+pub type CommandService = iceoryx2::service::port_factory::request_response::PortFactory<
+    ipc::Service,
+    CommandV1,
+    (),
+    ReplyV1,
+    (),
+>;
 
-/// The command server.
-pub fn command_server(node: &Node<ipc::Service>, prefix: &str) -> Result<CommandServer, IpcError> {
-    let service = node
-        .service_builder(&service_name(prefix, COMMAND_SERVICE)?)
+/// The command service with the msgs QoS (both sides of it open it this way).
+pub fn command_service(
+    node: &Node<ipc::Service>,
+    prefix: &str,
+) -> Result<CommandService, IpcError> {
+    node.service_builder(&service_name(prefix, COMMAND_SERVICE)?)
         .request_response::<CommandV1, ReplyV1>()
         .max_servers(COMMAND_MAX_SERVERS)
         .max_clients(COMMAND_MAX_CLIENTS)
@@ -100,8 +114,12 @@ pub fn command_server(node: &Node<ipc::Service>, prefix: &str) -> Result<Command
         .enable_fire_and_forget_requests(COMMAND_FIRE_AND_FORGET)
         .max_nodes(MAX_NODES)
         .open_or_create()
-        .map_err(|e| err("command service")(&e))?;
-    service
+        .map_err(|e| err("command service")(&e))
+}
+
+/// The command server.
+pub fn command_server(node: &Node<ipc::Service>, prefix: &str) -> Result<CommandServer, IpcError> {
+    command_service(node, prefix)?
         .server_builder()
         .backpressure_strategy(BackpressureStrategy::DiscardData)
         .create()

@@ -5,6 +5,7 @@
 #![allow(dead_code, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use iceoryx2::prelude::*;
+use osif_daemon::ipc as osif_ipc;
 use osif_msgs::*;
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -113,38 +114,16 @@ impl RawClient {
             .config(&Config::default())
             .create::<ipc::Service>()
             .unwrap();
-        let name = |b: &str| ServiceName::new(&format!("{prefix}{b}")).unwrap();
-        let cmd = node
-            .service_builder(&name(COMMAND_SERVICE))
-            .request_response::<CommandV1, ReplyV1>()
-            .max_servers(COMMAND_MAX_SERVERS)
-            .max_clients(COMMAND_MAX_CLIENTS)
-            .max_active_requests_per_client(COMMAND_MAX_ACTIVE_REQUESTS_PER_CLIENT)
-            .max_loaned_requests(COMMAND_MAX_LOANED_REQUESTS)
-            .max_response_buffer_size(COMMAND_MAX_RESPONSE_BUFFER_SIZE)
-            .max_borrowed_responses_per_pending_response(
-                COMMAND_MAX_BORROWED_RESPONSES_PER_PENDING_RESPONSE,
-            )
-            .enable_safe_overflow_for_requests(COMMAND_SAFE_OVERFLOW_FOR_REQUESTS)
-            .enable_safe_overflow_for_responses(COMMAND_SAFE_OVERFLOW_FOR_RESPONSES)
-            .enable_fire_and_forget_requests(COMMAND_FIRE_AND_FORGET)
-            .max_nodes(MAX_NODES)
-            .open_or_create()
+        let client = osif_ipc::command_service(&node, prefix)
+            .unwrap()
+            .client_builder()
+            .create()
             .unwrap();
-        let client = cmd.client_builder().create().unwrap();
-        let st = node
-            .service_builder(&name(STATE_SERVICE))
-            .publish_subscribe::<StateV1>()
-            .max_publishers(STATE_MAX_PUBLISHERS)
-            .max_subscribers(STATE_MAX_SUBSCRIBERS)
-            .history_size(STATE_HISTORY_SIZE)
-            .subscriber_max_buffer_size(STATE_SUBSCRIBER_BUFFER_SIZE)
-            .subscriber_max_borrowed_samples(STATE_SUBSCRIBER_MAX_BORROWED_SAMPLES)
-            .enable_safe_overflow(STATE_SAFE_OVERFLOW)
-            .max_nodes(MAX_NODES)
-            .open_or_create()
+        let state = osif_ipc::state_service(&node, prefix)
+            .unwrap()
+            .subscriber_builder()
+            .create()
             .unwrap();
-        let state = st.subscriber_builder().create().unwrap();
         Self {
             node,
             client,

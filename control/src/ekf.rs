@@ -550,13 +550,55 @@ fn scale_cols(m: &Mat7, d: &JointVector) -> Mat7 {
     out
 }
 
-// The 28-state variant is 2.8 KiB larger; both live inside the `Ekf`, built once at setup, and
+/// The state in two buffers: a step reads the current one and writes the other, which becomes
+/// current only when the step succeeded. A failed step leaves the current state untouched
+/// without the two ~3.5 KiB copies (in, and back) a scratch copy would need (measured: they
+/// were most of the step's `memmove`).
+#[derive(Debug, Clone, Copy)]
+struct DoubleBuffer<T> {
+    bufs: [T; 2],
+    current: usize,
+}
+
+impl<T: Copy> DoubleBuffer<T> {
+    fn new(v: T) -> Self {
+        Self {
+            bufs: [v, v],
+            current: 0,
+        }
+    }
+
+    fn current(&self) -> &T {
+        &self.bufs[self.current & 1]
+    }
+
+    fn current_mut(&mut self) -> &mut T {
+        &mut self.bufs[self.current & 1]
+    }
+
+    /// (current, the other buffer to write the next state into).
+    fn split(&mut self) -> (&T, &mut T) {
+        let [a, b] = &mut self.bufs;
+        if self.current & 1 == 0 {
+            (a, b)
+        } else {
+            (b, a)
+        }
+    }
+
+    /// Makes the other buffer current.
+    fn commit(&mut self) {
+        self.current ^= 1;
+    }
+}
+
+// The 28-state variant is 5.6 KiB larger; both live inside the `Ekf`, built once at setup, and
 // a `Box` would only add an indirection to the RT path.
 #[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, Copy)]
 enum FormState {
-    Observable(Blocks<3>),
-    Paper(Blocks<4>),
+    Observable(DoubleBuffer<Blocks<3>>),
+    Paper(DoubleBuffer<Blocks<4>>),
 }
 
 /// The EKF of Sec. IV. Build it with [`Ekf::new`] (setup), initialise it with [`Ekf::reset`],
@@ -590,10 +632,16 @@ impl Ekf {
         let dq_noise_diag = cfg.kd.component_mul(&cfg.kd) * (cfg.sigma_dq * cfg.sigma_dq)
             + cfg.kp.component_mul(&cfg.kp) * (cfg.sigma_q * cfg.sigma_q);
         let state = match cfg.form {
-            EkfForm::Observable => {
-                FormState::Observable(Blocks::new(&r_v, &r_q, cfg.initial_tau_variance))
-            }
-            EkfForm::Paper => FormState::Paper(Blocks::new(&r_v, &r_q, cfg.initial_tau_variance)),
+            EkfForm::Observable => FormState::Observable(DoubleBuffer::new(Blocks::new(
+                &r_v,
+                &r_q,
+                cfg.initial_tau_variance,
+            ))),
+            EkfForm::Paper => FormState::Paper(DoubleBuffer::new(Blocks::new(
+                &r_v,
+                &r_q,
+                cfg.initial_tau_variance,
+            ))),
         };
         let mut ekf = Self {
             cfg,
@@ -630,12 +678,14 @@ impl Ekf {
     pub fn reset(&mut self, q: &JointVector, dq: &JointVector, int_q: &JointVector) {
         let tau_var = self.cfg.initial_tau_variance;
         match &mut self.state {
-            FormState::Observable(s) => {
+            FormState::Observable(b) => {
+                let s = b.current_mut();
                 *s = Blocks::new(&self.r_v, &self.r_q, tau_var);
                 s.x[0] = *dq;
                 s.x[1] = *q;
             }
-            FormState::Paper(s) => {
+            FormState::Paper(b) => {
+                let s = b.current_mut();
                 *s = Blocks::new(&self.r_v, &self.r_q, tau_var);
                 s.x[0] = *dq;
                 s.x[1] = *q;
@@ -683,8 +733,8 @@ impl Ekf {
             Some(m)
         }
         match &self.state {
-            FormState::Observable(b) => dense(b),
-            FormState::Paper(b) => dense(b),
+            FormState::Observable(b) => dense(b.current()),
+            FormState::Paper(b) => dense(b.current()),
         }
     }
 
@@ -692,7 +742,7 @@ impl Ekf {
     pub fn integral_of_q(&self) -> Option<JointVector> {
         match &self.state {
             FormState::Observable(_) => None,
-            FormState::Paper(s) => Some(s.x[2]),
+            FormState::Paper(b) => Some(b.current().x[2]),
         }
     }
 
@@ -728,27 +778,27 @@ impl Ekf {
         for i in 0..DOF {
             q_tau[(i, i)] += cfg.tau_floor;
         }
-        let (nis, est) = match &self.state {
-            FormState::Observable(s) => {
-                let mut n = *s;
-                predict_observable(&mut n, model, cfg, &self.dq_noise_diag, &q_tau, input)?;
+        let (nis, est) = match &mut self.state {
+            FormState::Observable(b) => {
+                let (s, n) = b.split();
+                predict_observable(s, n, model, cfg, &self.dq_noise_diag, &q_tau, input)?;
                 let nis = n.update(&input.dq, &input.q, &self.r_v, &self.r_q)?;
                 if !n.is_finite() || !nis.is_finite() {
                     return Err(EkfStepError::NonFiniteResult);
                 }
                 let est = (n.x[0], n.x[1], n.x[2]);
-                self.state = FormState::Observable(n);
+                b.commit();
                 (nis, est)
             }
-            FormState::Paper(s) => {
-                let mut n = *s;
-                predict_paper(&mut n, model, cfg, &self.dq_noise_diag, &q_tau, input)?;
+            FormState::Paper(b) => {
+                let (s, n) = b.split();
+                predict_paper(s, n, model, cfg, &self.dq_noise_diag, &q_tau, input)?;
                 let nis = n.update(&input.dq, &input.q, &self.r_v, &self.r_q)?;
                 if !n.is_finite() || !nis.is_finite() {
                     return Err(EkfStepError::NonFiniteResult);
                 }
                 let est = (n.x[0], n.x[1], n.x[3]);
-                self.state = FormState::Paper(n);
+                b.commit();
                 (nis, est)
             }
         };
@@ -790,7 +840,8 @@ fn gain_and_q_dq(
 
 /// Observable-form prediction, blocks (v, q, t): `F = [[I, 0, G], [dt I, I, 0], [0, 0, I]]`.
 fn predict_observable(
-    s: &mut Blocks<3>,
+    s: &Blocks<3>,
+    n: &mut Blocks<3>,
     model: &PandaModel,
     cfg: &EkfConfig,
     dq_noise_diag: &JointVector,
@@ -801,21 +852,23 @@ fn predict_observable(
     let (g, q_dq) = gain_and_q_dq(model, cfg, dq_noise_diag, &s.x[1])?;
     // Mean, explicit Euler (same discrete model as F).
     let v = s.x[0];
-    s.x[0] = v + g * (input.tau_pid + s.x[2]);
-    s.x[1] += v * dt;
-    // Covariance F P F^T + Q, from the old blocks (only the six read are copied, not all of P).
+    n.x[0] = v + g * (input.tau_pid + s.x[2]);
+    n.x[1] = s.x[1] + v * dt;
+    n.x[2] = s.x[2];
+    // Covariance F P F^T + Q, from the old blocks into the new buffer (every block written).
     let p = &s.p;
-    let (pvv, pvq, pvt, pqq, pqt, ptt) = (p[0][0], p[0][1], p[0][2], p[1][1], p[1][2], p[2][2]);
-    let at = pvt + k7::mul(&g, &ptt); // (FP)_vt
+    let (pvv, pvq, pvt, pqq, pqt, ptt) =
+        (&p[0][0], &p[0][1], &p[0][2], &p[1][1], &p[1][2], &p[2][2]);
+    let at = pvt + k7::mul(&g, ptt); // (FP)_vt
     let av = pvv + k7::mul(&g, &pvt.transpose()); // (FP)_vv
     let aq = pvq + k7::mul(&g, &pqt.transpose()); // (FP)_vq
-    s.p[0][0] = av + k7::mul(&at, &g) + q_dq;
-    s.p[0][1] = av * dt + aq;
-    s.p[0][2] = at;
-    s.p[1][1] = pvv * (dt * dt) + (pvq + pvq.transpose()) * dt + pqq;
-    s.p[1][2] = pvt * dt + pqt;
-    s.p[2][2] = ptt + q_tau;
-    s.symmetrise();
+    n.p[0][0] = av + k7::mul(&at, &g) + q_dq;
+    n.p[0][1] = av * dt + aq;
+    n.p[0][2] = at;
+    n.p[1][1] = pvv * (dt * dt) + (pvq + pvq.transpose()) * dt + pqq;
+    n.p[1][2] = pvt * dt + pqt;
+    n.p[2][2] = ptt + q_tau;
+    n.symmetrise();
     Ok(())
 }
 
@@ -823,7 +876,8 @@ fn predict_observable(
 /// `F_v = [I - G K_d, -G K_p, -G K_i, G]`, `F_q = [dt I, I, 0, 0]`, `F_s = [0, dt I, I, 0]`,
 /// `F_t = [0, 0, 0, I]`.
 fn predict_paper(
-    s: &mut Blocks<4>,
+    s: &Blocks<4>,
+    n: &mut Blocks<4>,
     model: &PandaModel,
     cfg: &EkfConfig,
     dq_noise_diag: &JointVector,
@@ -838,11 +892,12 @@ fn predict_paper(
     let tau_pid_model = kd.component_mul(&(input.dq_d - v))
         + kp.component_mul(&(input.q_d - q))
         + ki.component_mul(&(input.int_q_d - sq));
-    s.x[0] = v + g * (tau_pid_model + t);
-    s.x[1] = q + v * dt;
-    s.x[2] = sq + q * dt;
-    // X = F P.
-    let p = s.p;
+    n.x[0] = v + g * (tau_pid_model + t);
+    n.x[1] = q + v * dt;
+    n.x[2] = sq + q * dt;
+    n.x[3] = t;
+    // X = F P, from the old blocks; every block of the new buffer is written below.
+    let p = &s.p;
     let mut x = [[Mat7::zeros(); 4]; 4];
     for b in 0..4 {
         let m = p[3][b]
@@ -858,17 +913,17 @@ fn predict_paper(
     // needed only for a = v (the rest mirrors).
     let xv = &x[0];
     let mcol = xv[3] - scale_cols(&xv[0], kd) - scale_cols(&xv[1], kp) - scale_cols(&xv[2], ki);
-    s.p[0][0] = xv[0] + k7::mul(&mcol, &g) + q_dq;
+    n.p[0][0] = xv[0] + k7::mul(&mcol, &g) + q_dq;
     for (a, xa) in x.iter().enumerate() {
         for b in a.max(1)..4 {
-            s.p[a][b] = match b {
+            n.p[a][b] = match b {
                 1 => xa[0] * dt + xa[1],
                 2 => xa[1] * dt + xa[2],
                 _ => xa[3],
             };
         }
     }
-    s.p[3][3] += q_tau;
-    s.symmetrise();
+    n.p[3][3] += q_tau;
+    n.symmetrise();
     Ok(())
 }

@@ -84,7 +84,6 @@ fn shipped_probes() -> Vec<Inputs> {
 }
 
 #[test]
-#[ignore = "goal not reached yet: steady-state error 0.85-1.50 N (probe-10n 1.28 N, probe-stiff 1.50 N), overshoot 4.2-6.3 % (probe-stiff 6.28 %)"]
 fn force_tracking_at_30_n_has_steady_state_error_within_0_3_n_and_overshoot_within_5_pct() {
     let cases = shipped_probes();
     let ms = measure(&cases);
@@ -95,6 +94,7 @@ fn force_tracking_at_30_n_has_steady_state_error_within_0_3_n_and_overshoot_with
         assert_eq!(m.f_ref_n, 30.0);
         let e = m.steady_state_force_error_n.unwrap();
         let o = m.force_overshoot_pct.unwrap();
+        assert_eq!(m.faults, 0, "{}: faults", i.name);
         assert!(e <= GOAL_SS_ERROR_N, "{}: steady-state error {e} N", i.name);
         assert!(o <= GOAL_OVERSHOOT_PCT, "{}: overshoot {o} %", i.name);
     }
@@ -119,7 +119,6 @@ fn sensorless_contact_detection_delay_is_within_10_ms() {
 }
 
 #[test]
-#[ignore = "goal not reached yet: probe-10n, probe-20n, probe-stiff, probe-soft each switch 3 times"]
 fn a_probe_switches_once_from_impact_to_force() {
     let cases = shipped_probes();
     let ms = measure(&cases);
@@ -128,12 +127,12 @@ fn a_probe_switches_once_from_impact_to_force() {
     }
     for (i, m) in cases.iter().zip(&ms) {
         assert!(m.task_completed, "{}", i.name);
+        assert_eq!(m.faults, 0, "{}: faults", i.name);
         assert_eq!(m.phase_switches, 1, "{}: switches", i.name);
     }
 }
 
 #[test]
-#[ignore = "goal not reached yet: assemble-aligned switches 3 times"]
 fn the_aligned_assembly_switches_once() {
     let m = &measure(&[assemble("assemble-aligned")])[0];
     show("assemble-aligned", m);

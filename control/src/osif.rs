@@ -15,14 +15,28 @@
 //! 1. Integrators are never reset at a switch: the impact integrals (`t_imp`, `∫f̂_imp`)
 //!    advance only in impact mode, the force integral only in force mode; [`OsifAxis::start`]
 //!    resets all.
-//! 2. Force mode is left only when `α <= α_min - hysteresis` (0.02).
+//! 2. Force mode is left only when `α <= α_min - hysteresis` (0.02) and, with
+//!    [`Handoff::Bumpless`], the estimate is below the exit band (see below).
 //! 3. Impact mode: `x_d = x`, `ẋ_d = u_impact`; force mode: `x_d = x + u_force`, `ẋ_d = 0`.
 //! 4. Below `K_t = kt_floor` (1 N/m) the SDRE is not called.
 //! 5. The impact gains use D_min only and are designed once ([`OsifAxis::new`]).
 //! 6. (Ours) Force mode, once entered, is kept for at least `min_force_dwell_s` (50 ms): the
 //!    sensorless estimate's ~0.35 N RMS noise is larger than the 0.02 hysteresis (~0.2 N at
 //!    α_min), and without a debounce the first contact chatters (9 switches measured on the
-//!    simulated Panda, 1-2 with it).
+//!    simulated Panda, 3 with it).
+//! 7. (Ours, Bumpless) **Exit band sized from the estimate's noise.** Force mode is left only
+//!    when also `|f̂| <= f_switch - 4 σ̂` ([`OsifAxis::exit_force`]), σ̂ the standard deviation
+//!    of f̂ measured over the first second of the task's first approach (free space, after the
+//!    tare; Welford, shrunk towards a 0.5 N prior while few samples are in), the band capped at
+//!    `f_switch / 2` so a lost contact (f̂ → 0) always leaves force mode. Why: after the switch
+//!    the force rises through the switching band at only ~10-20 N/s (K_t starts at ~0), so it
+//!    lingers ~0.2 s near f_switch; the 0.02 hysteresis is ~0.2 N there, the EKF's noise
+//!    0.37 N RMS: 3 switches per contact on every shipped scenario. 4 σ makes a false exit a
+//!    < 1e-3 event per contact (the constants' docs), and sizing it from the measured noise
+//!    keeps it right for another estimator (observer 0.5 N, joint torque sensors ~0.1 N) or
+//!    sensor noise. The α-only rule of the spec can no longer express this: α is flat at its
+//!    floor (0.186) below f_l2 = 4 N. The entry (α > α_min, eq. 20) is unchanged, so the
+//!    detection delay is too.
 //!
 //! ## The impact → force handoff ([`Handoff`])
 //! With the paper's laws alone ([`Handoff::Paper`]) the only push in impact mode once the surface
@@ -47,14 +61,32 @@
 //!   `x_d = x - P / K_t`; below the K_t floor the SDRE is not called (rule 4) and `P` is held
 //!   through a stiffness equal to the floor. Anti-windup keeps `P` in `[0, 2 f_ref]`: the law
 //!   never pulls on the surface and never pushes more than twice the reference.
+//! * **The deformation x once f_ref is reached** (2-DOF in effect: the position term shapes the
+//!   rise, the integral alone sets the steady state). On the Panda the robot follows the
+//!   compliant reference through the inner loop's finite stiffness (~4.8 kN/m on z at the ready
+//!   pose: 7 mm behind it at 33 N) and catches up only slowly (K_pc = 0.25 1/s, eq. 4, and
+//!   the joint integrators): for seconds the reference keeps rising while the force stays. The
+//!   SDRE's `K_t G2 x` (x = reference − latched surface) reads that as a deformation and
+//!   pushes against it; the integral balances it only with a steady error `(G2/G3) ẋ`
+//!   (1087 s·N/m × ~1 mm/s: the 0.85-1.5 N measured, creeping up through the hold). So from the
+//!   first cycle f̂ ≥ f_ref of each contact, x is the force model's own deformation
+//!   `x = -f̂/K_e` (eq. 40; offset so it is continuous, through a 20 ms complementary filter
+//!   that keeps the reference's x above 50 rad/s and only removes noise). Before that, while
+//!   the force rises, the reference's travel *is* the deformation (environment plus inner
+//!   loop) and its position feedback is what damps the rise (ζ ≈ 1 for series stiffnesses of
+//!   2.5-4.4 kN/m; the force-model x alone would give ζ ≈ 0.45 there and ~20 % overshoot).
+//!   Measured on the simulated Panda: steady-state error 0.85-1.5 N → 0.09-0.19 N, overshoot
+//!   4.2-6.3 % → 1.9-3.4 %.
 //! * Optionally the force reference is ramped from the switch ([`OsifConfig::force_ramp_rate`],
 //!   off by default: on stiff surfaces a ramp lets the force sag back across α_min).
 //!
 //! Measured on the 1-DoF plant of spec §4 (`control/tests/osif_axis.rs`: surface 1 cm below,
 //! K_e 5-50 kN/m, 10 and 20 N limits, f_ref 30 N, 5 ms estimate lag): Paper switches 3-7 times,
-//! Bumpless once; both land at 30.000 N; Bumpless overshoots by 0-1.25 N (≤ 4.2 %) and settles
-//! in 0.24-0.99 s (Paper 0.29-1.04 s); the force before the first switch is the same for both
-//! (5.0-6.1 N, under either limit).
+//! Bumpless once; both land at 30.000 N; Bumpless overshoots by 0-1.0 N (≤ 3.4 %) and settles
+//! in 0.20-0.99 s (Paper 0.27-1.29 s); the force before the first switch is the same for both
+//! (5.0-6.1 N, under either limit). On the same test's Panda-like plant (inner-loop lag and
+//! creep, 0.37 N estimate noise): one switch, ≤ 0.08 N steady-state error, ≤ 4.1 % overshoot
+//! (without the two measures above: 1.02 N and 5 switches).
 //!
 //! ## Surface latch
 //! `z_c = z + f̂ / K_e` (spec §1) is latched at each entry into force mode (a decision; the
@@ -69,6 +101,29 @@ use crate::fuzzy::{BuildError, CentroidMemo, Engine, EvalError, SwitchingParams}
 use crate::impact::{ImpactError, ImpactLqr, ImpactParams};
 use nalgebra::Vector2;
 use serde::Deserialize;
+
+/// Bumpless force law, once the force has reached f_ref: time constant of the complementary
+/// estimate of the deformation x (the compliant reference above 1/τ, the force model
+/// `x = -f̂/K_e` of eq. 40 below), s. 20 ms puts the crossover at 50 rad/s, above the force
+/// loop's closed-loop poles (2.5-25 rad/s for K_e 5-50 kN/m on the Panda), so it only filters
+/// the estimate's noise out of the position term.
+const DEFORMATION_FILTER_S: f64 = 0.02;
+
+/// Exit band of force mode in standard deviations of the force estimate's free-space noise
+/// (Bumpless): a Gaussian estimate dips 4 σ below its mean with probability 3e-5 per
+/// independent sample, i.e. < 1e-3 over the ~20 independent samples (EKF correlation ~10 ms)
+/// of the ~0.2 s the force needs to rise clear of the switching force.
+const EXIT_BAND_SIGMAS: f64 = 4.0;
+/// The exit band never exceeds this fraction of the switching force, so a real loss of
+/// contact (the force falls to ~0) always leaves force mode.
+const EXIT_BAND_MAX_FRAC: f64 = 0.5;
+/// Samples of the first approach (impact mode, free space) the noise is measured over (1 s).
+const NOISE_WINDOW: u32 = 1000;
+/// Prior of the noise estimate, N, weighted as `NOISE_PRIOR_SAMPLES` samples: the momentum
+/// observer's measured free-space noise (0.51 N, the noisiest shipped estimator), for a contact
+/// that comes before the window has filled.
+const NOISE_PRIOR_N: f64 = 0.5;
+const NOISE_PRIOR_SAMPLES: f64 = 50.0;
 
 /// The impact set-point law (spec §4: `u_pi` by default).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
@@ -271,6 +326,14 @@ pub struct OsifAxis {
     int_f_hat: f64,
     int_f_ref: f64,
     push_integral: f64,
+    /// Low-frequency mismatch between the reference deformation and the force model's, m.
+    x_bias: f64,
+    /// The mismatch when the force first reached f_ref in this contact (NaN before).
+    x_bias0: f64,
+    /// Welford statistics of f̂ over the first approach: count, mean, sum of squares.
+    noise_n: u32,
+    noise_mean: f64,
+    noise_m2: f64,
     f_shaped: f64,
     t_force: f64,
     prev_x: f64,
@@ -334,6 +397,11 @@ impl OsifAxis {
             int_f_hat: 0.0,
             int_f_ref: 0.0,
             push_integral: 0.0,
+            x_bias: 0.0,
+            x_bias0: f64::NAN,
+            noise_n: 0,
+            noise_mean: 0.0,
+            noise_m2: 0.0,
             f_shaped: 0.0,
             t_force: 0.0,
             prev_x: 0.0,
@@ -358,6 +426,22 @@ impl OsifAxis {
         self.f_switch
     }
 
+    /// The free-space standard deviation of the force estimate measured over the first
+    /// approach (shrunk towards a 0.5 N prior while few samples are in), N.
+    pub fn noise_sigma(&self) -> f64 {
+        let n = f64::from(self.noise_n.saturating_sub(1));
+        let var = (self.noise_m2 + NOISE_PRIOR_SAMPLES * NOISE_PRIOR_N * NOISE_PRIOR_N)
+            / (n + NOISE_PRIOR_SAMPLES);
+        var.max(0.0).sqrt()
+    }
+
+    /// Force mode is left only when `|f̂|` is at or below this (and α at or below
+    /// α_min - hysteresis, rule 2): `f_switch - 4 σ̂`, at least `f_switch / 2` (Bumpless), N.
+    pub fn exit_force(&self) -> f64 {
+        let band = (EXIT_BAND_SIGMAS * self.noise_sigma()).min(EXIT_BAND_MAX_FRAC * self.f_switch);
+        self.f_switch - band
+    }
+
     /// The impact limit and the force reference in use, N.
     pub fn references(&self) -> (f64, f64) {
         (self.f_ref_imp, self.f_ref)
@@ -378,6 +462,11 @@ impl OsifAxis {
         self.int_f_hat = 0.0;
         self.int_f_ref = 0.0;
         self.push_integral = 0.0;
+        self.x_bias = 0.0;
+        self.x_bias0 = f64::NAN;
+        self.noise_n = 0;
+        self.noise_mean = 0.0;
+        self.noise_m2 = 0.0;
         self.f_shaped = 0.0;
         self.t_force = 0.0;
         self.z_c = f64::NAN;
@@ -438,9 +527,24 @@ impl OsifAxis {
         }
         .map_err(OsifStepError::Fuzzy)?;
         let before = self.switch.mode();
+        if before == Mode::Impact
+            && self.counters.phase_switches == 0
+            && self.noise_n < NOISE_WINDOW
+        {
+            // Free-space noise of the estimate, over the first approach (Welford).
+            self.noise_n += 1;
+            let d = f - self.noise_mean;
+            self.noise_mean += d / f64::from(self.noise_n);
+            self.noise_m2 += d * (f - self.noise_mean);
+        }
         let dwelling = before == Mode::Force && self.t_force < self.cfg.min_force_dwell_s;
-        let mode = if dwelling {
-            // Debounce: force mode is kept for `min_force_dwell_s` after entering it.
+        // Bumpless: force mode is left only below the noise-sized exit band as well.
+        let in_band = self.cfg.handoff == Handoff::Bumpless
+            && before == Mode::Force
+            && f.abs() > self.exit_force();
+        let mode = if dwelling || in_band {
+            // Debounce: force mode is kept for `min_force_dwell_s` after entering it, and
+            // while the force is above the exit band.
             Mode::Force
         } else {
             self.switch.update(alpha)
@@ -609,6 +713,29 @@ impl OsifAxis {
                 if out.sdre_fallback.is_some() {
                     self.counters.sdre_fallbacks = self.counters.sdre_fallbacks.saturating_add(1);
                 }
+                // The deformation x of eq. (40). Until the force first reaches f_ref it is the
+                // compliant reference from the latched surface (the reference's travel is the
+                // deformation of the environment and of the inner loop: the position term is
+                // the loop's damping). From then on the reference keeps moving only because the
+                // inner loop converges on it (K_pc and the joint integrators, τ ~ 3-4 s on the
+                // Panda, several mm at 30 N): that travel is no deformation, and a position
+                // term fighting it holds a steady error of (G2/G3) ẋ (1.3 N measured). So x is
+                // then the force model's x = -f̂/K_e (eq. 40, offset to be continuous), through
+                // a complementary filter that keeps the reference above 1/DEFORMATION_FILTER_S.
+                // Velocity form: only increments enter the push, so nothing jumps.
+                let mismatch = x + f / self.cfg.sdre.k_e;
+                if switched {
+                    self.x_bias = 0.0;
+                    self.x_bias0 = f64::NAN;
+                }
+                if self.x_bias0.is_nan() && f >= self.f_ref {
+                    self.x_bias0 = mismatch;
+                }
+                if !self.x_bias0.is_nan() {
+                    let target = mismatch - self.x_bias0;
+                    self.x_bias += dt / DEFORMATION_FILTER_S * (target - self.x_bias);
+                }
+                let x = x - self.x_bias;
                 if switched {
                     // Bumpless transfer: the push continues where the impact law left it.
                     self.push_integral = self.last_push;

@@ -4,6 +4,11 @@
 //! a force estimate that lags the true force by a first-order 5 ms filter (the EKF's lag, spec
 //! §3). These are the conditions of spec §4's 1-DoF study; the full Panda is in
 //! `control/tests/tasks_on_sim.rs`.
+//!
+//! The second plant ([`simulate_panda_like`]) adds what the simulated Panda shows and spec §4's
+//! study leaves out: the robot follows the compliant reference through the inner loop's finite
+//! stiffness (4.8 kN/m on z at the ready pose: 7 mm behind the reference at 33 N) that converges
+//! only slowly (K_pc = 0.25 1/s), and the estimate carries 0.37 N RMS of noise.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
@@ -100,6 +105,140 @@ fn simulate(cfg: OsifConfig, k_e_true: f64, f_ref_imp: f64, f_ref: f64, seconds:
 }
 
 const STIFFNESSES: [f64; 4] = [5e3, 10e3, 30e3, 50e3];
+
+/// A deterministic standard normal sequence (xorshift64* + Box-Muller), no dependency.
+struct Gauss(u64);
+
+impl Gauss {
+    fn uniform(&mut self) -> f64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        let v = self.0.wrapping_mul(0x2545_f491_4f6c_dd1d);
+        ((v >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+    }
+    fn next(&mut self) -> f64 {
+        let (u1, u2) = (self.uniform(), self.uniform());
+        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct PandaLike {
+    switches: u32,
+    /// Mean |f - f_ref| over [2.5 s, 3.5 s] after the first switch (the last second of a 2 s
+    /// hold that starts ~1 s after the switch), N.
+    ss_error: f64,
+    /// Peak true force after the first switch, N.
+    peak: f64,
+    exit_force: f64,
+}
+
+/// The admittance driven by the axis, a robot that lags the compliant reference through the
+/// inner loop (`x_r = y + f/K_r`, `ẏ = ż_c + K_pc (z_c - x_r)`, eq. 4), the surface 1 cm
+/// below, and an estimate = true force through a 5 ms lag plus white noise (`sigma`, N).
+fn simulate_panda_like(cfg: OsifConfig, k_e: f64, sigma: f64, seed: u64) -> PandaLike {
+    let (k_r, k_pc) = (4800.0, 0.25);
+    let mut axis = OsifAxis::new(cfg).unwrap();
+    axis.start(10.0, 30.0).unwrap();
+    let surface = -0.01;
+    let (mut z, mut zd, mut y) = (0.0_f64, 0.0_f64, 0.0_f64);
+    let mut x_r: f64;
+    let (mut f_lag, mut noise) = (0.0, Gauss(seed));
+    let mut first_switch = None;
+    let (mut err, mut n, mut peak) = (0.0, 0usize, 0.0_f64);
+    for k in 0..8000 {
+        let t = k as f64 * DT;
+        // Quasi-static contact: robot and surface springs in series with the inner loop.
+        let free = y;
+        let f_true = if free < surface {
+            k_e * k_r / (k_e + k_r) * (surface - free)
+        } else {
+            0.0
+        };
+        x_r = y + f_true / k_r;
+        f_lag += DT / 0.005 * (f_true - f_lag);
+        let f_hat = f_lag + sigma * noise.next();
+        let out = axis.step(&AxisInput { f_hat, z, zdot: zd }).unwrap();
+        let acc = (f_hat - out.d_t * (zd - out.zdot_d) - out.k_t * (z - out.z_d)) / M;
+        zd += DT * acc;
+        z += DT * zd;
+        y += DT * (zd + k_pc * (z - x_r));
+        if first_switch.is_none() && out.mode == Mode::Force {
+            first_switch = Some(t);
+        }
+        if let Some(ts) = first_switch {
+            peak = peak.max(f_true);
+            if (2.5..3.5).contains(&(t - ts)) {
+                err += (f_true - 30.0).abs();
+                n += 1;
+            }
+        }
+    }
+    PandaLike {
+        switches: axis.counters().phase_switches,
+        ss_error: err / n.max(1) as f64,
+        peak,
+        exit_force: axis.exit_force(),
+    }
+}
+
+#[test]
+fn force_law_rejects_the_inner_loop_creep_and_the_exit_band_stops_noise_chatter() {
+    for k_e in STIFFNESSES {
+        for seed in [1, 2, 3] {
+            let r = simulate_panda_like(OsifConfig::default(), k_e, 0.37, seed);
+            println!("panda-like K_e {k_e:>6} seed {seed}: {r:?}");
+            // The goals of issue 7 on the Panda: ≤ 0.3 N steady-state error, ≤ 5 % overshoot,
+            // one switch. (With the reference-only position term: ~1 N; with the α
+            // hysteresis alone: 2-5 switches.)
+            assert!(r.ss_error <= 0.3, "K_e {k_e} seed {seed}: {r:?}");
+            assert!(r.peak <= 30.0 * 1.05, "K_e {k_e} seed {seed}: {r:?}");
+            assert_eq!(r.switches, 1, "K_e {k_e} seed {seed}: {r:?}");
+            // The band is sized from the measured noise: 4 σ below the switching force.
+            assert!(
+                (r.exit_force - (4.9157 - 4.0 * 0.37)).abs() < 0.15,
+                "exit band: {r:?}"
+            );
+        }
+    }
+}
+
+#[test]
+fn the_exit_band_is_capped_so_a_lost_contact_always_leaves_force_mode() {
+    let mut axis = OsifAxis::new(OsifConfig::default()).unwrap();
+    axis.start(10.0, 30.0).unwrap();
+    let mut noise = Gauss(7);
+    // A very noisy estimate in free space (3 N RMS) for the first approach ...
+    for _ in 0..1000 {
+        let f_hat = 3.0 * noise.next();
+        axis.step(&AxisInput {
+            f_hat: f_hat.clamp(-4.0, 4.0),
+            z: 0.0,
+            zdot: -0.004,
+        })
+        .unwrap();
+    }
+    let f_switch = axis.switching_force();
+    assert!((axis.exit_force() - 0.5 * f_switch).abs() < 1e-12);
+    // ... then a contact and its loss: force mode is left once the force is gone.
+    let mut left = false;
+    for k in 0..400 {
+        let f_hat = if k < 100 { 8.0 } else { 0.0 };
+        let out = axis
+            .step(&AxisInput {
+                f_hat,
+                z: -0.001,
+                zdot: 0.0,
+            })
+            .unwrap();
+        if k >= 100 && out.mode == Mode::Impact {
+            left = true;
+        }
+    }
+    assert!(left, "force mode kept after the contact was lost");
+    assert_eq!(axis.counters().phase_switches, 2);
+}
 
 #[test]
 fn bumpless_handoff_switches_once_and_lands_at_f_ref_without_overshoot() {

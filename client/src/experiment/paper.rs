@@ -335,7 +335,9 @@ means early, bias-driven detection rather than zero lag.\n"
         "\n## 6. The impact → force handoff: the paper's laws vs osif's (`handoff`)\n\n\
 `probe-10n` with the surface stiffness changed in memory, EKF, f_ref = 30 N. `paper`: the \
 paper's laws with the spec's runtime rules only; `bumpless` (default): bounded blocked push \
-carried across the switch, velocity-form SDRE, 50 ms force-mode dwell.\n\n\
+carried across the switch, velocity-form SDRE, 50 ms force-mode dwell, force-mode exit band \
+4 σ of the measured estimate noise below the switching force, and the force model's \
+deformation (x = -f̂/K_e) in the position term once f_ref is reached.\n\n\
 | K_e (kN/m) | limit (N) | handoff | outcome | peak impact (N) | switches | overshoot (%) | ss error (N) | all goals |\n|---|---|---|---|---|---|---|---|---|"
     );
     for ((f_imp, k, h, _), run) in handoff_cases.iter().zip(handoff_runs) {
@@ -364,8 +366,8 @@ carried across the switch, velocity-form SDRE, 50 ms force-mode dwell.\n\n\
         "\n## 7. Tuning record: EKF detection delay vs estimate noise\n\n\
 The EKF's process noise (`wrench_walk` and `tau_floor`: how fast `tau_ext` may move per step) \
 scaled in memory on the sensorless `probe-10n` probe. More process noise: a faster estimate \
-(shorter delay) and more noise in free space (the noise feeds α and, through the hysteresis, \
-chatter). The default (×1) is the knee.\n\n{tuning_md}\n![EKF tuning](ekf-tuning.svg)\n"
+(shorter delay) and more noise in free space (the noise feeds α; the force-mode exit band is \
+sized from it, 4 σ, so it no longer makes the switch chatter). The default (×1) is the knee.\n\n{tuning_md}\n![EKF tuning](ekf-tuning.svg)\n"
     );
 
     // ---- summary table

@@ -4,7 +4,6 @@
 //! (the daemon's, optionally timing each iceoryx2 publish), the client-side ports with the
 //! shared QoS numbers, a nanosecond histogram, CPU load, and small helpers.
 
-use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use osif_control::controller::{Controller, ControllerConfig};
@@ -269,23 +268,8 @@ pub fn state_subscriber(
 pub fn setpoint_publisher(
     node: &Node<ipc::Service>,
     prefix: &str,
-) -> Result<Publisher<ipc::Service, SetpointV1, ()>, String> {
-    let service = node
-        .service_builder(&dipc::service_name(prefix, SETPOINT_SERVICE).map_err(|e| e.to_string())?)
-        .publish_subscribe::<SetpointV1>()
-        .max_publishers(SETPOINT_MAX_PUBLISHERS)
-        .max_subscribers(SETPOINT_MAX_SUBSCRIBERS)
-        .history_size(SETPOINT_HISTORY_SIZE)
-        .subscriber_max_buffer_size(SETPOINT_SUBSCRIBER_BUFFER_SIZE)
-        .subscriber_max_borrowed_samples(SETPOINT_SUBSCRIBER_MAX_BORROWED_SAMPLES)
-        .enable_safe_overflow(SETPOINT_SAFE_OVERFLOW)
-        .max_nodes(MAX_NODES)
-        .open_or_create()
-        .map_err(|e| format!("setpoint service: {e:?}"))?;
-    service
-        .publisher_builder()
-        .create()
-        .map_err(|e| format!("setpoint publisher: {e:?}"))
+) -> Result<dipc::SetpointPublisher, String> {
+    dipc::setpoint_publisher(node, prefix).map_err(|e| e.to_string())
 }
 
 /// A histogram in nanoseconds: 10 ns buckets up to 200 µs, then one overflow bucket.

@@ -103,6 +103,7 @@ pub struct Client {
     node: Node<ipc::Service>,
     names: ServiceNames,
     command: CommandPort,
+    wake: Option<osif_daemon::ipc::WakeNotifier>,
     state: PubSubFactory<ipc::Service, StateV1, ()>,
     client_id: u64,
     next_seq: u64,
@@ -191,10 +192,15 @@ impl Client {
             .create()
             .map_err(Error::ipc("create the command client"))?;
         let state = open_state_service(&node, &names)?;
+        // The daemon's wake event: notified after each command so its service thread handles
+        // it at once instead of at its next poll. Optional: an older daemon without it still
+        // answers within its poll interval.
+        let wake = osif_daemon::ipc::wake_notifier(&node, names.prefix()).ok();
         Ok(Self {
             node,
             names,
             command,
+            wake,
             state,
             client_id: random_id(),
             next_seq: 1,
@@ -264,6 +270,10 @@ impl Client {
                 "no server on {} (osifd is not running)",
                 self.names.command()
             )));
+        }
+        if let Some(w) = &self.wake {
+            // A failed notify only costs the daemon's poll interval: not an error.
+            let _ = w.notify();
         }
         Ok(pending)
     }

@@ -193,7 +193,7 @@ pub enum HalKind {
     /// The simulated Panda (`osif-sim`) in the world of `hal.scenario`.
     #[default]
     Sim,
-    /// A real Franka Panda through libfranka (`[hal.franka]`; the HAL arrives later).
+    /// A real Franka arm (FR3 or Panda) over the FCI (`[hal.franka]`, `osif-franka`).
     Franka,
 }
 
@@ -463,6 +463,12 @@ pub struct RtConfig {
     /// Timer slack of the RT thread, ns (1 = the smallest; 0 would mean the kernel's 50 µs
     /// default); must be below the period.
     pub timer_slack_ns: u64,
+    /// SCHED_FIFO priority of the service thread (commands, setpoints, lease), 0..=98
+    /// (0 = normal scheduling; always kept below `priority`, see the method `service_priority()`). 10: below the RT thread and the IRQ threads, above every normal
+    /// process, so a setpoint is forwarded one event wake-up after it was published even when
+    /// the other core is loaded. The thread sleeps between events (it never spins), so it
+    /// cannot starve the machine. Refused without permission: a warning, never fatal.
+    pub service_priority: u8,
 }
 
 impl Default for RtConfig {
@@ -476,6 +482,7 @@ impl Default for RtConfig {
             period_us: 1000,
             max_missed_run: SafetyLimits::default().max_missed_run,
             timer_slack_ns: 1,
+            service_priority: 10,
         }
     }
 }
@@ -489,6 +496,12 @@ impl RtConfig {
     /// The control period, s.
     pub fn dt(&self) -> f64 {
         f64::from(self.period_us) / 1e6
+    }
+
+    /// The service thread's SCHED_FIFO priority in effect: `service_priority`, kept below the
+    /// RT thread's (`priority - 1` at most), so it can never preempt the control loop.
+    pub fn service_priority(&self) -> u8 {
+        self.service_priority.min(self.priority.saturating_sub(1))
     }
 
     /// The CPU to pin to: `cpu`, or the last of `online` cores (`online` >= 1).
@@ -525,15 +538,35 @@ impl Default for HalConfig {
     }
 }
 
-/// `[hal.franka]`: the real Panda (parsed and checked now; the HAL arrives later).
+/// `[hal.franka]`: a real Franka arm (FR3 or Panda) over the FCI (`osif-franka`).
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
 pub struct FrankaConfig {
-    /// Host name or IP address of the robot's control box (FCI); required for "franka".
+    /// Host name or IP address of the robot's control box (FCI), optionally `:port` (1337);
+    /// required for "franka".
     pub host: String,
     /// libfranka's realtime_config: "enforce" refuses to run without a real-time kernel
     /// (libfranka's default), "ignore" lets it try.
     pub realtime: RealtimePolicy,
+    /// FCI version: "auto" (FR3's 10, then the Panda's 5), "5" or "10".
+    pub fci_version: String,
+    /// The controller's model: "robot" (the URDF the robot serves, FCI v10) or a URDF path.
+    pub model: String,
+    /// The TCP in the flange frame, m.
+    pub tcp_offset: [f64; 3],
+    /// Collision thresholds sent to the robot (absent: the robot keeps its own). Joint torques,
+    /// N m: contact flagged above lower, reflex above upper.
+    pub lower_torque_thresholds: Option<[f64; DOF]>,
+    pub upper_torque_thresholds: Option<[f64; DOF]>,
+    /// Cartesian force/torque thresholds (x, y, z N; roll, pitch, yaw N m).
+    pub lower_force_thresholds: Option<[f64; 6]>,
+    pub upper_force_thresholds: Option<[f64; 6]>,
+    /// Payload the robot compensates, kg (0: none sent; the robot keeps its own).
+    pub load_mass: f64,
+    /// Payload centre of mass in the flange frame, m.
+    pub load_com: [f64; 3],
+    /// Payload inertia about its centre of mass, flange axes, kg m², row-major 3x3.
+    pub load_inertia: [f64; 9],
 }
 
 impl Default for FrankaConfig {
@@ -541,6 +574,57 @@ impl Default for FrankaConfig {
         Self {
             host: String::new(),
             realtime: RealtimePolicy::Enforce,
+            fci_version: "auto".into(),
+            model: "robot".into(),
+            tcp_offset: [0.0; 3],
+            lower_torque_thresholds: None,
+            upper_torque_thresholds: None,
+            lower_force_thresholds: None,
+            upper_force_thresholds: None,
+            load_mass: 0.0,
+            load_com: [0.0; 3],
+            load_inertia: [0.0; 9],
+        }
+    }
+}
+
+impl FrankaConfig {
+    /// The HAL's configuration (after [`DaemonConfig::validate`]).
+    pub fn hal_config(&self) -> osif_franka::FrankaConfig {
+        let collision = match (
+            self.lower_torque_thresholds,
+            self.upper_torque_thresholds,
+            self.lower_force_thresholds,
+            self.upper_force_thresholds,
+        ) {
+            (Some(lt), Some(ut), Some(lf), Some(uf)) => Some(osif_franka::CollisionThresholds {
+                lower_torque: lt,
+                upper_torque: ut,
+                lower_force: lf,
+                upper_force: uf,
+            }),
+            _ => None,
+        };
+        osif_franka::FrankaConfig {
+            host: self.host.trim().to_owned(),
+            realtime_enforce: self.realtime == RealtimePolicy::Enforce,
+            fci: match self.fci_version.as_str() {
+                "5" => osif_franka::FciChoice::V5,
+                "10" => osif_franka::FciChoice::V10,
+                _ => osif_franka::FciChoice::Auto,
+            },
+            collision,
+            load: (self.load_mass > 0.0).then_some(osif_franka::Load {
+                mass: self.load_mass,
+                com: self.load_com,
+                inertia: self.load_inertia,
+            }),
+            model: if self.model == "robot" {
+                osif_franka::ModelSource::Robot
+            } else {
+                osif_franka::ModelSource::File(PathBuf::from(&self.model))
+            },
+            tcp_offset: self.tcp_offset,
         }
     }
 }
@@ -1334,6 +1418,7 @@ impl DaemonConfig {
             cx.int("rt.cpu", cpu, 0, MAX_CPU - 1)?;
         }
         cx.int("rt.priority", rt.priority, 1, 99)?;
+        cx.int("rt.service-priority", rt.service_priority, 0, 98)?;
         cx.int("rt.stack-kib", rt.stack_kib, STACK_KIB.0, STACK_KIB.1)?;
         cx.int("rt.period-us", rt.period_us, PERIOD_US.0, PERIOD_US.1)?;
         cx.int("rt.max-missed-run", rt.max_missed_run, 1, u32::MAX)?;
@@ -1375,6 +1460,83 @@ impl DaemonConfig {
                         format!("{:?}", hal.franka.host),
                         "the robot's host name or IP address (required for hal.kind = \"franka\")",
                     ));
+                }
+                let f = &hal.franka;
+                if !["auto", "5", "10"].contains(&f.fci_version.as_str()) {
+                    return Err(cx.invalid(
+                        "hal.franka.fci-version",
+                        format!("{:?}", f.fci_version),
+                        "\"auto\", \"5\" or \"10\"",
+                    ));
+                }
+                if f.model.trim().is_empty() {
+                    return Err(cx.invalid(
+                        "hal.franka.model",
+                        "\"\"",
+                        "\"robot\" or the path of a URDF file",
+                    ));
+                }
+                for (i, v) in f.tcp_offset.iter().enumerate() {
+                    cx.range(&format!("hal.franka.tcp-offset[{i}]"), *v, -1.0, 1.0)?;
+                }
+                let set = [
+                    f.lower_torque_thresholds.is_some(),
+                    f.upper_torque_thresholds.is_some(),
+                    f.lower_force_thresholds.is_some(),
+                    f.upper_force_thresholds.is_some(),
+                ];
+                if set.iter().any(|&b| b) && !set.iter().all(|&b| b) {
+                    return Err(cx.invalid(
+                        "hal.franka.lower-torque-thresholds",
+                        "(some thresholds set)",
+                        "all four threshold keys (lower/upper torque and force) or none",
+                    ));
+                }
+                let pairs: [(&str, &[f64], &[f64]); 2] = [
+                    (
+                        "torque",
+                        f.lower_torque_thresholds
+                            .as_ref()
+                            .map_or(&[][..], |a| &a[..]),
+                        f.upper_torque_thresholds
+                            .as_ref()
+                            .map_or(&[][..], |a| &a[..]),
+                    ),
+                    (
+                        "force",
+                        f.lower_force_thresholds
+                            .as_ref()
+                            .map_or(&[][..], |a| &a[..]),
+                        f.upper_force_thresholds
+                            .as_ref()
+                            .map_or(&[][..], |a| &a[..]),
+                    ),
+                ];
+                for (what, lo, up) in pairs {
+                    for (i, (l, u)) in lo.iter().zip(up.iter()).enumerate() {
+                        let key = format!("hal.franka.lower-{what}-thresholds[{i}]");
+                        cx.non_negative(&key, *l)?;
+                        if !(u.is_finite() && u >= l) {
+                            return Err(cx.invalid(
+                                &format!("hal.franka.upper-{what}-thresholds[{i}]"),
+                                u,
+                                format!("a finite value >= the lower threshold {l}"),
+                            ));
+                        }
+                    }
+                }
+                cx.range("hal.franka.load-mass", f.load_mass, 0.0, 10.0)?;
+                for (i, v) in f.load_com.iter().enumerate() {
+                    cx.range(&format!("hal.franka.load-com[{i}]"), *v, -1.0, 1.0)?;
+                }
+                for (i, v) in f.load_inertia.iter().enumerate() {
+                    if !v.is_finite() {
+                        return Err(cx.invalid(
+                            &format!("hal.franka.load-inertia[{i}]"),
+                            v,
+                            "a finite number",
+                        ));
+                    }
                 }
             }
         }

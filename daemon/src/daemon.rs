@@ -9,6 +9,7 @@ use crate::rt::{self, LoopPacing, Realtime, RtSettings, cycle::Cycle};
 use crate::svc::{self, Service, SvcSettings};
 use osif_control::controller::Controller;
 use osif_control::safety::Guard;
+use osif_franka::FrankaHal;
 use osif_hal::Hal;
 use osif_sim::{SimHal, SimPacing, scenario::Scenario};
 use std::sync::Arc;
@@ -73,12 +74,17 @@ pub fn run(
     opts: &RunOptions,
     stop: Arc<AtomicBool>,
 ) -> Result<(), DaemonError> {
-    if cfg.hal.kind == HalKind::Franka {
-        return Err(DaemonError::Unsupported(
-            "hal.kind = \"franka\" is not available yet (the Franka HAL is issue 9); use \"sim\""
-                .into(),
-        ));
+    match cfg.hal.kind {
+        HalKind::Sim => run_sim(cfg, opts, stop),
+        HalKind::Franka => run_franka(cfg, opts, stop),
     }
+}
+
+fn run_sim(
+    cfg: &DaemonConfig,
+    opts: &RunOptions,
+    stop: Arc<AtomicBool>,
+) -> Result<(), DaemonError> {
     let scenario = Scenario::from_file(&cfg.hal.scenario)
         .map_err(|e| DaemonError::Scenario(format!("{}: {e}", cfg.hal.scenario.display())))?;
     let (sim_pacing, pacing) = match cfg.rt.clock {
@@ -114,7 +120,77 @@ pub fn run(
         instance = format!("{id:016x}"),
         "osifd starting"
     );
+    serve(cfg, opts, stop, id, pacing, move || Ok(cycle))
+}
 
+/// A real Franka arm: connect here (typed errors reported; the daemon still starts, faulted,
+/// when the model does not need the robot), build the HAL and the cycle on the RT thread
+/// (franka-rs's control handle is `!Send`), pace the loop by the robot's packets.
+fn run_franka(
+    cfg: &DaemonConfig,
+    opts: &RunOptions,
+    stop: Arc<AtomicBool>,
+) -> Result<(), DaemonError> {
+    if cfg.rt.clock == ClockKind::Nanosleep {
+        return Err(DaemonError::Unsupported(
+            "rt.clock = \"nanosleep\" with hal.kind = \"franka\": the robot paces the loop; use \"auto\"".into(),
+        ));
+    }
+    let fcfg = cfg.hal.franka.hal_config();
+    let connection = osif_franka::connect(&fcfg);
+    match &connection {
+        Ok(c) => {
+            tracing::info!(host = %fcfg.host, fci_version = c.fci_version(), "robot connected")
+        }
+        Err(e) => tracing::error!(
+            "{e}; osifd starts in Fault and reconnects in the background (then `osif recover`)"
+        ),
+    }
+    let model =
+        osif_franka::load_model(&fcfg, connection.as_ref().ok()).map_err(
+            |e| match &connection {
+                Err(c) => DaemonError::Hal(format!("{c}; and {e}")),
+                Ok(_) => DaemonError::Hal(e.to_string()),
+            },
+        )?;
+    let placeholder = {
+        let l = model.limits();
+        (l.lower + l.upper) * 0.5
+    };
+    let ctl_cfg = cfg.controller_config();
+    let guard = Guard::new(cfg.safety_limits()).map_err(|e| DaemonError::Safety(e.to_string()))?;
+    let id = instance_id();
+    tracing::info!(
+        host = %fcfg.host,
+        model = %cfg.hal.franka.model,
+        estimator = ?cfg.controller.estimator,
+        instance = format!("{id:016x}"),
+        "osifd starting (hal franka)"
+    );
+    serve(cfg, opts, stop, id, LoopPacing::Hal, move || {
+        let mut hal = FrankaHal::start(fcfg, connection).with_placeholder_q(placeholder);
+        let caps = hal.capabilities();
+        let initial = hal.read().map_err(|e| e.to_string())?;
+        let controller =
+            Controller::new(ctl_cfg, model, &caps, &initial).map_err(|e| e.to_string())?;
+        Cycle::new(hal, controller, guard, id, initial).map_err(|e| e.to_string())
+    })
+}
+
+/// The services, the publisher and the RT thread around a cycle built by `make` on the RT
+/// thread (after its real-time setup).
+fn serve<H, F>(
+    cfg: &DaemonConfig,
+    opts: &RunOptions,
+    stop: Arc<AtomicBool>,
+    id: u64,
+    pacing: LoopPacing,
+    make: F,
+) -> Result<(), DaemonError>
+where
+    H: Hal,
+    F: FnOnce() -> Result<Cycle<H>, String> + Send + 'static,
+{
     // Stale shared memory of a daemon killed with SIGKILL must not block this start.
     {
         let node = ipc::node(&format!("{}-cleanup", cfg.ipc.node_name))?;
@@ -153,7 +229,7 @@ pub fn run(
         .stack_size(cfg.rt.stack_bytes())
         .spawn(move || {
             rt_thread_main(
-                cycle, rt_end, state_tx, settings, pacing, max_cycles, ready_tx,
+                make, rt_end, state_tx, settings, pacing, max_cycles, ready_tx,
             )
         })
         .map_err(|e| DaemonError::Thread(e.to_string()))?;
@@ -192,6 +268,11 @@ pub fn run(
         non_rt,
         id,
     );
+    // This (the main) thread becomes the service thread; the RT and publisher threads are
+    // already running with their own scheduling.
+    if let Err(e) = rt::set_service_thread_priority(cfg.rt.service_priority()) {
+        tracing::warn!("{e} (commands and setpoints are forwarded at normal priority)");
+    }
     let result = svc::run(service, ports, stop);
     rt_thread
         .join()
@@ -212,8 +293,8 @@ pub fn run(
     result.map_err(DaemonError::from)
 }
 
-fn rt_thread_main<H: Hal>(
-    mut cycle: Cycle<H>,
+fn rt_thread_main<H: Hal, F: FnOnce() -> Result<Cycle<H>, String>>(
+    make: F,
     mut end: RtEnd,
     mut states: channels::StateTx,
     settings: RtSettings,
@@ -226,6 +307,18 @@ fn rt_thread_main<H: Hal>(
         Ok(g) => g,
         Err(e) => {
             let _ = ready.send(Err(e.to_string()));
+            end.shared
+                .stopped
+                .store(true, std::sync::atomic::Ordering::Release);
+            return;
+        }
+    };
+    // The cycle is built here, after the RT setup: a HAL that must live on the loop's thread
+    // (franka-rs's control handle) is created on it.
+    let mut cycle = match make() {
+        Ok(c) => c,
+        Err(e) => {
+            let _ = ready.send(Err(e));
             end.shared
                 .stopped
                 .store(true, std::sync::atomic::Ordering::Release);

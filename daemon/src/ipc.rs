@@ -128,13 +128,18 @@ pub fn command_server(node: &Node<ipc::Service>, prefix: &str) -> Result<Command
 
 pub type SetpointSubscriber = iceoryx2::port::subscriber::Subscriber<ipc::Service, SetpointV1, ()>;
 
-/// The setpoint subscriber.
-pub fn setpoint_subscriber(
+pub type SetpointPublisher = Publisher<ipc::Service, SetpointV1, ()>;
+
+/// The setpoint service with the msgs QoS (the daemon's subscriber and every client's
+/// publisher open it this way).
+fn setpoint_service(
     node: &Node<ipc::Service>,
     prefix: &str,
-) -> Result<SetpointSubscriber, IpcError> {
-    let service = node
-        .service_builder(&service_name(prefix, SETPOINT_SERVICE)?)
+) -> Result<
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, SetpointV1, ()>,
+    IpcError,
+> {
+    node.service_builder(&service_name(prefix, SETPOINT_SERVICE)?)
         .publish_subscribe::<SetpointV1>()
         .max_publishers(SETPOINT_MAX_PUBLISHERS)
         .max_subscribers(SETPOINT_MAX_SUBSCRIBERS)
@@ -144,11 +149,30 @@ pub fn setpoint_subscriber(
         .enable_safe_overflow(SETPOINT_SAFE_OVERFLOW)
         .max_nodes(MAX_NODES)
         .open_or_create()
-        .map_err(|e| err("setpoint service")(&e))?;
-    service
+        .map_err(|e| err("setpoint service")(&e))
+}
+
+/// The setpoint subscriber (the daemon's service thread).
+pub fn setpoint_subscriber(
+    node: &Node<ipc::Service>,
+    prefix: &str,
+) -> Result<SetpointSubscriber, IpcError> {
+    setpoint_service(node, prefix)?
         .subscriber_builder()
         .create()
         .map_err(|e| err("setpoint subscriber")(&e))
+}
+
+/// A client's setpoint publisher (only the lease holder's samples are applied). After each
+/// `send`, notify the [`wake_notifier`] so the daemon forwards the setpoint at once.
+pub fn setpoint_publisher(
+    node: &Node<ipc::Service>,
+    prefix: &str,
+) -> Result<SetpointPublisher, IpcError> {
+    setpoint_service(node, prefix)?
+        .publisher_builder()
+        .create()
+        .map_err(|e| err("setpoint publisher")(&e))
 }
 
 pub type StateNotifier = iceoryx2::port::notifier::Notifier<ipc::Service>;
@@ -170,4 +194,39 @@ pub fn state_notifier(node: &Node<ipc::Service>, prefix: &str) -> Result<StateNo
         .default_event_id(EventId::new(STATE_EVENT_NEW_STATE))
         .create()
         .map_err(|e| err("state-event notifier")(&e))
+}
+
+pub type WakeListener = iceoryx2::port::listener::Listener<ipc::Service>;
+pub type WakeNotifier = iceoryx2::port::notifier::Notifier<ipc::Service>;
+
+fn wake_service(
+    node: &Node<ipc::Service>,
+    prefix: &str,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, IpcError> {
+    node.service_builder(&service_name(prefix, WAKE_SERVICE)?)
+        .event()
+        .max_notifiers(WAKE_MAX_NOTIFIERS)
+        .max_listeners(WAKE_MAX_LISTENERS)
+        .event_id_max_value(WAKE_EVENT_ID_MAX_VALUE)
+        .max_nodes(MAX_NODES)
+        .open_or_create()
+        .map_err(|e| err("wake service")(&e))
+}
+
+/// The daemon's side of the wake service: its service thread waits on it.
+pub fn wake_listener(node: &Node<ipc::Service>, prefix: &str) -> Result<WakeListener, IpcError> {
+    wake_service(node, prefix)?
+        .listener_builder()
+        .create()
+        .map_err(|e| err("wake listener")(&e))
+}
+
+/// A client's side of the wake service: `notify()` after publishing a setpoint or sending a
+/// command, so the daemon forwards it at once.
+pub fn wake_notifier(node: &Node<ipc::Service>, prefix: &str) -> Result<WakeNotifier, IpcError> {
+    wake_service(node, prefix)?
+        .notifier_builder()
+        .default_event_id(EventId::new(WAKE_EVENT_INPUT))
+        .create()
+        .map_err(|e| err("wake notifier")(&e))
 }

@@ -440,6 +440,7 @@ fn integers_out_of_range_are_refused_naming_the_key() {
     assert_names("[rt]\nmax-missed-run = 0\n", "rt.max-missed-run");
     assert_names("[rt]\ntimer-slack-ns = 0\n", "rt.timer-slack-ns");
     assert_names("[rt]\ntimer-slack-ns = 1000000\n", "rt.timer-slack-ns");
+    assert_names("[rt]\nservice-priority = 99\n", "rt.service-priority");
     assert_names("[lease]\ntimeout-ms = 0\n", "lease.timeout-ms");
     assert_names("[ipc]\nstate-event-hz = 0\n", "ipc.state-event-hz");
     assert_names("[ipc]\nstate-event-hz = 2000\n", "ipc.state-event-hz");
@@ -452,13 +453,10 @@ fn integers_out_of_range_are_refused_naming_the_key() {
         "controller.tare-average-ms",
     );
     for p in [1, 99] {
-        assert_eq!(
-            parse(&format!("[rt]\npriority = {p}\n"))
-                .unwrap()
-                .rt
-                .priority,
-            p
-        );
+        let rt = parse(&format!("[rt]\npriority = {p}\n")).unwrap().rt;
+        assert_eq!(rt.priority, p);
+        // The service thread always stays below the control loop.
+        assert!(rt.service_priority() < rt.priority, "{rt:?}");
     }
 }
 

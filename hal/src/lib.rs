@@ -119,6 +119,19 @@ pub enum RobotFault {
     CommunicationConstraintsViolation,
     /// The state became non-finite (a simulator guard; a real robot never reports it).
     NonFiniteState,
+    /// The robot cannot be reached, or the connection to it was lost.
+    Disconnected,
+    /// The robot speaks another version of its control protocol.
+    IncompatibleVersion,
+    /// The robot is controlled by another client, or not in a mode that accepts control
+    /// (e.g. the brakes are closed or a motion is running).
+    Busy,
+    /// The robot's client requires a real-time kernel or priority this machine does not give.
+    RealtimeRequired,
+    /// The user stop (enabling device) is pressed.
+    UserStop,
+    /// The robot rejected a command or reported an error none of the above covers.
+    Rejected,
 }
 
 impl std::fmt::Display for RobotFault {
@@ -131,8 +144,50 @@ impl std::fmt::Display for RobotFault {
                 write!(f, "communication constraints violation")
             }
             Self::NonFiniteState => write!(f, "non-finite state"),
+            Self::Disconnected => write!(f, "robot unreachable or disconnected"),
+            Self::IncompatibleVersion => write!(f, "incompatible robot protocol version"),
+            Self::Busy => write!(
+                f,
+                "robot busy (another client or a mode that refuses control)"
+            ),
+            Self::RealtimeRequired => write!(f, "real-time kernel or priority required"),
+            Self::UserStop => write!(f, "user stop pressed"),
+            Self::Rejected => write!(f, "command rejected by the robot"),
         }
     }
+}
+
+/// The mode of the robot's own controller, for robots that report one (libfranka's
+/// `RobotMode`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RobotMode {
+    /// A mode the HAL does not model.
+    Other,
+    /// Ready; no motion or external controller running.
+    Idle,
+    /// A motion or an external controller (osif) is running.
+    Move,
+    /// Hand guiding.
+    Guiding,
+    /// A reflex stopped the robot; it needs an error recovery.
+    Reflex,
+    /// The user stop is pressed.
+    UserStopped,
+    /// An error recovery is running.
+    AutomaticErrorRecovery,
+}
+
+/// What a real robot reports about itself beyond the joint state (status and telemetry only;
+/// the controller never uses it).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RobotStatus {
+    /// The robot controller's mode.
+    pub mode: RobotMode,
+    /// Version of the robot's control protocol (the Franka FCI: 10 for an FR3, 5 for a Panda).
+    pub protocol_version: u16,
+    /// Fraction of the last 100 commands the robot received in time, 0..=1 (libfranka's
+    /// `control_command_success_rate`).
+    pub command_success_rate: f64,
 }
 
 /// Why a HAL call failed.
@@ -176,6 +231,12 @@ pub trait Hal {
 
     /// The robot's own fault, if it reports one (reflexes, a simulated stall, …). RT-safe.
     fn robot_fault(&self) -> Option<RobotFault> {
+        None
+    }
+
+    /// The robot's own status (mode, protocol version, command success rate), for HALs over
+    /// a real robot controller; `None` otherwise. RT-safe.
+    fn robot_status(&self) -> Option<RobotStatus> {
         None
     }
 

@@ -601,3 +601,56 @@ mod task_and_fault_code_tests {
         );
     }
 }
+
+/// The name of a [`StateV1::robot_mode`](crate::StateV1::robot_mode) code (libfranka's robot
+/// modes); `None` for 0 (not reported) and unknown codes.
+pub const fn robot_mode_name(code: u8) -> Option<&'static str> {
+    Some(match code {
+        1 => "other",
+        2 => "idle",
+        3 => "move",
+        4 => "guiding",
+        5 => "reflex",
+        6 => "user-stopped",
+        7 => "automatic-error-recovery",
+        _ => return None,
+    })
+}
+
+/// The name of a [`StateV1::robot_fault`](crate::StateV1::robot_fault) code (the HAL's
+/// `RobotFault`); `None` for 0 (none) and unknown codes.
+pub const fn robot_fault_name(code: u8) -> Option<&'static str> {
+    Some(match code {
+        1 => "joint position limit",
+        2 => "joint velocity limit",
+        3 => "collision/torque reflex",
+        4 => "communication constraints violation",
+        5 => "non-finite state",
+        6 => "robot unreachable or disconnected",
+        7 => "incompatible robot protocol version",
+        8 => "robot busy (another client, or a mode that refuses control)",
+        9 => "real-time kernel or priority required",
+        10 => "user stop pressed",
+        11 => "command rejected by the robot",
+        _ => return None,
+    })
+}
+
+#[cfg(test)]
+mod robot_code_tests {
+    use super::*;
+
+    #[test]
+    fn robot_mode_and_fault_codes_have_names_and_zero_means_none() {
+        assert_eq!(robot_mode_name(0), None);
+        assert_eq!(robot_mode_name(5), Some("reflex"));
+        assert_eq!(robot_mode_name(8), None);
+        assert_eq!(robot_fault_name(0), None);
+        assert_eq!(
+            robot_fault_name(4),
+            Some("communication constraints violation")
+        );
+        assert!((1..=11).all(|c| robot_fault_name(c).is_some()));
+        assert_eq!(robot_fault_name(12), None);
+    }
+}

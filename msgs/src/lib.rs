@@ -12,6 +12,12 @@
 //! | [`COMMAND_SERVICE`] `osif/command` | request-response | [`CommandV1`] → [`ReplyV1`] | client → daemon (non-RT thread) → client | on demand |
 //! | [`SETPOINT_SERVICE`] `osif/setpoint` | publish-subscribe, last value wins | [`SetpointV1`] | lease holder → daemon | while a task runs |
 //! | [`STATE_EVENT_SERVICE`] `osif/state-event` | event | — | daemon non-RT thread → clients | [`STATE_EVENT_RATE_HZ`] |
+//! | [`WAKE_SERVICE`] `osif/wake` | event | — | clients → daemon non-RT thread | after each setpoint or command |
+//!
+//! A client that publishes a setpoint or sends a command then notifies [`WAKE_SERVICE`]: the
+//! daemon's service thread waits on it and forwards the setpoint to the RT thread at once (event
+//! wake-up, ~60 µs here) instead of at its next poll ([`WAKE_POLL_INTERVAL_US`], the bound for a
+//! client that does not notify). The RT thread applies it at the start of its next cycle.
 //!
 //! A client that wants to *wait* for new state (instead of busy polling the subscriber) waits on a
 //! listener of [`STATE_EVENT_SERVICE`] (`timed_wait`, never an unbounded wait) and then drains the
@@ -55,6 +61,10 @@
 //! [`STATE_EVENT_MAX_LISTENERS`] = 16, [`STATE_EVENT_ID_MAX_VALUE`] = 3, event ids
 //! [`STATE_EVENT_NEW_STATE`], [`STATE_EVENT_CHANGED`] and [`STATE_EVENT_NOTIFIER_DEAD`] (set as
 //! the service's `notifier_dead_event`, emitted when a dead daemon is cleaned up).
+//!
+//! **Wake** ([`WAKE_SERVICE`]): [`WAKE_MAX_NOTIFIERS`] = [`STATE_MAX_SUBSCRIBERS`],
+//! [`WAKE_MAX_LISTENERS`] = 2, [`WAKE_EVENT_ID_MAX_VALUE`] = 1, clients notify
+//! [`WAKE_EVENT_INPUT`].
 //!
 //! Every service: `max_nodes` = [`MAX_NODES`].
 //!
@@ -100,6 +110,7 @@ pub use codes::{
     CommandKind, DecodeError, FieldId, ModeCode, RefusalReason, RobotStateCode, TaskId,
 };
 pub use codes::{FaultKind, TaskOutcomeCode, TaskPhaseCode, fault_description};
+pub use codes::{robot_fault_name, robot_mode_name};
 pub use payloads::{CommandV1, ReplyV1, SetpointV1, StateV1, TaskParamsV1};
 pub use validate::{Refusal, TaskLimits};
 
@@ -117,6 +128,9 @@ pub const COMMAND_SERVICE: &str = "osif/command";
 pub const SETPOINT_SERVICE: &str = "osif/setpoint";
 /// Event service to wait for new state without busy polling.
 pub const STATE_EVENT_SERVICE: &str = "osif/state-event";
+/// Event service clients notify after a setpoint or a command, to wake the daemon's service
+/// thread at once.
+pub const WAKE_SERVICE: &str = "osif/wake";
 
 /// `max_nodes` of every osif service: the daemon plus up to [`STATE_MAX_SUBSCRIBERS`] client
 /// processes, with room for a process that is being cleaned up.
@@ -186,3 +200,17 @@ pub const STATE_EVENT_CHANGED: usize = 1;
 pub const STATE_EVENT_NOTIFIER_DEAD: usize = 2;
 /// State event: rate at which the daemon notifies [`STATE_EVENT_NEW_STATE`], Hz.
 pub const STATE_EVENT_RATE_HZ: u32 = 100;
+
+/// Wake: notifiers (one per client process: a client that finds none free still works, at the
+/// daemon's poll interval).
+pub const WAKE_MAX_NOTIFIERS: usize = STATE_MAX_SUBSCRIBERS;
+/// Wake: listeners (the daemon, and one spare so a restarting daemon can open it while the old
+/// one is being cleaned up).
+pub const WAKE_MAX_LISTENERS: usize = 2;
+/// Wake: largest event id (clients use [`WAKE_EVENT_INPUT`]).
+pub const WAKE_EVENT_ID_MAX_VALUE: usize = 1;
+/// Wake event id: a setpoint was published or a command sent.
+pub const WAKE_EVENT_INPUT: usize = 0;
+/// Wake: the longest the daemon's service thread goes without polling commands and setpoints
+/// (for clients that do not notify), µs.
+pub const WAKE_POLL_INTERVAL_US: u64 = 1000;

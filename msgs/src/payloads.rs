@@ -119,8 +119,22 @@ pub struct StateV1 {
     pub phase_switches: u32,
     /// Whether `f_ext_true_o` carries a ground truth (simulation HAL).
     pub has_ground_truth: bool,
+    /// The mode of the robot's own controller, for a HAL over a real robot (Franka): 0 = not
+    /// reported, 1 other, 2 idle, 3 move, 4 guiding, 5 reflex, 6 user stopped, 7 automatic
+    /// error recovery (libfranka's `RobotMode` + 1; [`robot_mode_name`](crate::robot_mode_name)).
+    /// These four bytes were `reserved` (zero) before: an older daemon reports "not reported".
+    pub robot_mode: u8,
+    /// The robot's control-protocol version (Franka FCI: 10 FR3, 5 Panda); 0 = not reported.
+    pub fci_version: u8,
+    /// The robot's command success rate over its last 100 cycles, percent (0..=100; libfranka's
+    /// `control_command_success_rate`); meaningful only when `robot_mode` != 0.
+    pub command_success_pct: u8,
+    /// What the robot (HAL) reported with fault code 7: 0 none, else
+    /// [`robot_fault_name`](crate::robot_fault_name) (e.g. 4 communication constraints
+    /// violation, 3 reflex, 6 disconnected).
+    pub robot_fault: u8,
     /// Always zero; keeps the size a multiple of 8 without implicit padding.
-    pub reserved: [u8; 7],
+    pub reserved: [u8; 3],
 }
 
 impl StateV1 {
@@ -164,7 +178,11 @@ impl StateV1 {
             max_compute_ns: 0,
             phase_switches: 0,
             has_ground_truth: false,
-            reserved: [0; 7],
+            robot_mode: 0,
+            fci_version: 0,
+            command_success_pct: 0,
+            robot_fault: 0,
+            reserved: [0; 3],
         }
     }
 

@@ -98,6 +98,10 @@ fn state_has_no_padding() {
             max_compute_ns,
             phase_switches,
             has_ground_truth,
+            robot_mode,
+            fci_version,
+            command_success_pct,
+            robot_fault,
             reserved,
         ]
     );

@@ -45,6 +45,10 @@ struct Args {
     /// Seconds of the RT loop (the ping-pong anchor runs max(1, N/4) s more).
     #[arg(long, default_value_t = 10)]
     seconds: u64,
+    /// The client does not notify the daemon's wake event after a setpoint (the daemon then
+    /// picks it up at its next poll, within `WAKE_POLL_INTERVAL_US`).
+    #[arg(long)]
+    no_wake: bool,
     /// Write the figures as JSON.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -168,6 +172,14 @@ fn service_thread(
     let node = osif_daemon::ipc::node("osif-bench-svc").map_err(|e| e.to_string())?;
     let setpoints =
         osif_daemon::ipc::setpoint_subscriber(&node, &prefix).map_err(|e| e.to_string())?;
+    let wake = osif_daemon::ipc::wake_listener(&node, &prefix).map_err(|e| e.to_string())?;
+    let poll = osif_daemon::svc::poll_interval();
+    // As osifd does for its service thread (failure: the same warning, best effort).
+    if let Err(e) = osif_daemon::rt::set_service_thread_priority(
+        osif_daemon::config::RtConfig::default().service_priority(),
+    ) {
+        eprintln!("warning: {e}");
+    }
     let mut seq = 1;
     let lease = svc.handle(&CommandV1::new(
         CommandKind::AcquireLease,
@@ -231,7 +243,7 @@ fn service_thread(
         }
         svc.check_lease();
         svc.drain_events();
-        std::thread::sleep(Duration::from_micros(500));
+        osif_daemon::svc::wait_for_input(&wake, poll);
     }
     Ok((out, starts))
 }
@@ -242,9 +254,11 @@ fn client_thread(
     prefix: String,
     token_rx: mpsc::Receiver<u64>,
     stop: Arc<AtomicBool>,
+    wake: bool,
 ) -> Result<Vec<(u64, u64)>, String> {
     let node = osif_daemon::ipc::node("osif-bench-client").map_err(|e| e.to_string())?;
     let publisher = rt_run::setpoint_publisher(&node, &prefix)?;
+    let notifier = osif_daemon::ipc::wake_notifier(&node, &prefix).map_err(|e| e.to_string())?;
     let token = token_rx
         .recv_timeout(Duration::from_secs(20))
         .map_err(|_| "no lease token from the service thread".to_string())?;
@@ -260,6 +274,11 @@ fn client_thread(
             .write_payload(SetpointV1::new(token, seq, Some(10.0), Some(f_ref)));
         let t = now_ns();
         sample.send().map_err(|e| format!("setpoint send: {e:?}"))?;
+        if wake {
+            notifier
+                .notify()
+                .map_err(|e| format!("wake notify: {e:?}"))?;
+        }
         out.push((seq, t));
         x ^= x << 13;
         x ^= x >> 7;
@@ -381,7 +400,8 @@ fn run(args: &Args) -> Result<(), String> {
     };
     let client = {
         let (prefix, stop) = (prefix.clone(), stop.clone());
-        std::thread::spawn(move || client_thread(prefix, token_rx, stop))
+        let wake = !args.no_wake;
+        std::thread::spawn(move || client_thread(prefix, token_rx, stop, wake))
     };
 
     // The three subscriber phases of (b).
@@ -470,6 +490,7 @@ fn run(args: &Args) -> Result<(), String> {
     let within_1 = cycles_lat.iter().filter(|&&c| c <= 1).count();
     let n_set = cycles_lat.len();
     let setpoint = json!({
+        "wake_event": !args.no_wake,
         "samples": n_set,
         "published": published.len(),
         "not_running": not_running,

@@ -422,6 +422,11 @@ fn status(client: &mut Client, json: bool) -> Result<i32, Error> {
             "f_hat_n": s.f_hat,
             "alpha": s.alpha,
             "o_p_tcp_m": s.o_p_tcp,
+            "robot_mode": osif_msgs::robot_mode_name(s.robot_mode),
+            "fci_version": (s.fci_version != 0).then_some(s.fci_version),
+            "command_success_rate": (s.robot_mode != 0)
+                .then_some(f64::from(s.command_success_pct) / 100.0),
+            "robot_fault": osif_msgs::robot_fault_name(s.robot_fault),
         });
         println!("{v:#}");
         return Ok(exit::OK);
@@ -440,7 +445,17 @@ fn status(client: &mut Client, json: bool) -> Result<i32, Error> {
         phase_name(s.task_phase),
         mode_name(s.mode)
     );
-    println!("fault       {fault}");
+    match osif_msgs::robot_fault_name(s.robot_fault) {
+        Some(why) => println!("fault       {fault} ({why})"),
+        None => println!("fault       {fault}"),
+    }
+    if let Some(mode) = osif_msgs::robot_mode_name(s.robot_mode) {
+        println!(
+            "arm         mode {mode}, FCI version {}, command success rate {:.2}",
+            s.fci_version,
+            f64::from(s.command_success_pct) / 100.0
+        );
+    }
     match s.lease_holder() {
         Some(id) => println!("lease       held by client {id:#018x}"),
         None => println!("lease       free"),

@@ -1,8 +1,9 @@
 //! `osifd`: the osif real-time daemon.
 //!
 //! ```text
-//! osifd [--config FILE] [--hal sim] [--scenario FILE] [--clock auto|nanosleep|lockstep]
-//!       [--speed X] [--realtime enforce|ignore] [--check-config]
+//! osifd [--config FILE] [--hal sim|franka] [--host ADDR] [--scenario FILE]
+//!       [--clock auto|nanosleep|lockstep] [--speed X] [--realtime enforce|ignore]
+//!       [--check-config]
 //! ```
 //! Command-line flags override the config file. Exit codes: 0 clean shutdown (SIGINT/SIGTERM),
 //! 1 runtime error, 2 bad configuration or arguments.
@@ -24,9 +25,12 @@ struct Args {
     /// Configuration file (TOML; see config/osifd.toml). Without it: the defaults.
     #[arg(long)]
     config: Option<PathBuf>,
-    /// HAL: "sim" (the simulated Panda).
+    /// HAL: "sim" (the simulated Panda) or "franka" (a Franka arm over the FCI).
     #[arg(long, value_parser = ["sim", "franka"])]
     hal: Option<String>,
+    /// The Franka control box's address, optionally ADDR:PORT (hal.franka.host).
+    #[arg(long)]
+    host: Option<String>,
     /// Scenario of the simulated world (sim only).
     #[arg(long)]
     scenario: Option<PathBuf>,
@@ -72,6 +76,9 @@ fn main() {
         } else {
             HalKind::Sim
         };
+    }
+    if let Some(h) = &args.host {
+        cfg.hal.franka.host = h.clone();
     }
     if let Some(s) = &args.scenario {
         cfg.hal.scenario = s.clone();

@@ -56,6 +56,38 @@ pub fn fault_code(f: FaultCode) -> u32 {
 /// Wire code of a fault the robot (HAL) reported.
 pub const FAULT_ROBOT: u32 = 7;
 
+/// Wire code of a robot mode ([`StateV1::robot_mode`]; 0 = not reported).
+pub fn robot_mode_code(m: osif_hal::RobotMode) -> u8 {
+    use osif_hal::RobotMode as M;
+    match m {
+        M::Other => 1,
+        M::Idle => 2,
+        M::Move => 3,
+        M::Guiding => 4,
+        M::Reflex => 5,
+        M::UserStopped => 6,
+        M::AutomaticErrorRecovery => 7,
+    }
+}
+
+/// Wire code of the HAL's fault ([`StateV1::robot_fault`]; `osif_msgs::robot_fault_name`).
+pub fn robot_fault_code(f: osif_hal::RobotFault) -> u8 {
+    use osif_hal::RobotFault as F;
+    match f {
+        F::JointPositionLimit { .. } => 1,
+        F::JointVelocityLimit { .. } => 2,
+        F::Reflex => 3,
+        F::CommunicationConstraintsViolation => 4,
+        F::NonFiniteState => 5,
+        F::Disconnected => 6,
+        F::IncompatibleVersion => 7,
+        F::Busy => 8,
+        F::RealtimeRequired => 9,
+        F::UserStop => 10,
+        F::Rejected => 11,
+    }
+}
+
 /// Wire code of a task phase (the control crate's ids; 0 = no task).
 pub fn phase_code(p: Option<TaskPhase>) -> u32 {
     p.map_or(0, TaskPhase::as_u32)
@@ -143,6 +175,11 @@ impl<H: Hal> Cycle<H> {
 
     pub fn fault(&self) -> u32 {
         self.fault
+    }
+
+    /// The joint state of the last successful read.
+    pub fn last_state(&self) -> &JointState {
+        &self.state
     }
 
     /// The lease holder shown in the state message (the lease lives on the non-RT side).
@@ -346,6 +383,24 @@ impl<H: Hal> Cycle<H> {
             }
             None => m.has_ground_truth = false,
         }
+        match self.hal.robot_status() {
+            Some(st) => {
+                m.robot_mode = robot_mode_code(st.mode);
+                m.fci_version = u8::try_from(st.protocol_version).unwrap_or(u8::MAX);
+                let pct = (st.command_success_rate * 100.0).round();
+                m.command_success_pct = if pct.is_finite() {
+                    pct.clamp(0.0, 100.0) as u8
+                } else {
+                    0
+                };
+            }
+            None => {
+                m.robot_mode = 0;
+                m.fci_version = 0;
+                m.command_success_pct = 0;
+            }
+        }
+        m.robot_fault = self.hal.robot_fault().map_or(0, robot_fault_code);
         m.lease_holder_id = self.lease_holder;
         m.cycles = self.cycles;
         m.missed_deadlines = self.timing.missed_deadlines;

@@ -241,6 +241,7 @@ pub fn run_loop<H: Hal>(
     };
     let mut next = now_ns() + period;
     let mut shutdown_at: Option<u64> = None;
+    let mut last_seq: Option<u64> = None;
     end.event_from_rt(RtEvent::Started {
         cycle_s: period as f64 / 1e9,
     });
@@ -259,9 +260,26 @@ pub fn run_loop<H: Hal>(
                 cycle: cycle.cycles(),
             });
         }
+        // A robot-paced loop: the cycle starts when the packet arrives (the read blocked for
+        // it), and the robot's own counter tells the cycles lost (libfranka's metric).
+        let mut robot_missed = 0;
+        let wake = if matches!(pacing, LoopPacing::Hal) {
+            let seq = cycle.last_state().seq;
+            if let Some(prev) = last_seq {
+                robot_missed = seq.saturating_sub(prev).saturating_sub(1);
+            }
+            last_seq = Some(seq);
+            now_ns()
+        } else {
+            wake
+        };
         while let Some(cmd) = end.read_from_rt() {
             let mut events = |e: RtEvent| end.event_from_rt(e);
             let ack = cycle.apply(&cmd, &mut events);
+            if cmd.kind == RtCommandKind::Recover {
+                // A robot's error recovery blocks for a while: that gap is not lost cycles.
+                last_seq = None;
+            }
             if cmd.kind == RtCommandKind::Shutdown && shutdown_at.is_none() {
                 shutdown_at = Some(cycle.cycles());
             }
@@ -279,7 +297,7 @@ pub fn run_loop<H: Hal>(
         let done = now_ns();
         cycle.timing.last_compute_ns = done.saturating_sub(wake);
         cycle.timing.compute.record(cycle.timing.last_compute_ns);
-        let mut missed = 0;
+        let mut missed = robot_missed;
         // Deadlines exist only for a wall-clock-paced loop; lockstep throttling is not one.
         if period > 0 && matches!(pacing, LoopPacing::Nanosleep { .. }) {
             next += period;
@@ -326,4 +344,27 @@ pub fn run_loop<H: Hal>(
 /// A relative pause for non-RT code.
 pub fn pause(d: Duration) {
     std::thread::sleep(d);
+}
+
+/// Gives the calling (non-RT) thread SCHED_FIFO `priority` (0: leaves it alone) and a 1 ns
+/// timer slack, for the service thread: it sleeps between events, so a real-time priority only
+/// makes its wake-ups prompt under load. Not for the RT thread ([`setup_current_thread`]).
+pub fn set_service_thread_priority(priority: u8) -> Result<(), String> {
+    // SAFETY: PR_SET_TIMERSLACK takes an integer argument.
+    unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong) };
+    if priority == 0 {
+        return Ok(());
+    }
+    let param = libc::sched_param {
+        sched_priority: i32::from(priority),
+    };
+    // SAFETY: a valid sched_param for the calling thread (pid 0).
+    if unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) } == 0 {
+        Ok(())
+    } else {
+        Err(format!(
+            "SCHED_FIFO priority {priority} for the service thread: {}",
+            std::io::Error::last_os_error()
+        ))
+    }
 }

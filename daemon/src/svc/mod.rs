@@ -388,6 +388,7 @@ pub struct Ports {
     server: ipc::CommandServer,
     setpoints: ipc::SetpointSubscriber,
     notifier: ipc::StateNotifier,
+    wake: ipc::WakeListener,
 }
 
 impl std::fmt::Debug for Ports {
@@ -397,13 +398,15 @@ impl std::fmt::Debug for Ports {
 }
 
 impl Ports {
-    /// Opens the command server, the setpoint subscriber and the state notifier.
+    /// Opens the command server, the setpoint subscriber, the state notifier and the wake
+    /// listener.
     pub fn open(node_name: &str, prefix: &str) -> Result<Self, SvcError> {
         let node = ipc::node(&format!("{node_name}-svc"))?;
         Ok(Self {
             server: ipc::command_server(&node, prefix)?,
             setpoints: ipc::setpoint_subscriber(&node, prefix)?,
             notifier: ipc::state_notifier(&node, prefix)?,
+            wake: ipc::wake_listener(&node, prefix)?,
             _node: node,
         })
     }
@@ -415,8 +418,10 @@ pub fn run(mut svc: Service, ports: Ports, stop: Arc<AtomicBool>) -> Result<(), 
         server,
         setpoints,
         notifier,
+        wake,
         ..
     } = &ports;
+    let poll = poll_interval();
     let notify_every = if svc.settings.state_event_hz > 0.0 {
         Duration::from_secs_f64(1.0 / svc.settings.state_event_hz)
     } else {
@@ -458,13 +463,47 @@ pub fn run(mut svc: Service, ports: Ports, stop: Arc<AtomicBool>) -> Result<(), 
             last_cycles = c;
             last_watchdog = Instant::now();
         }
-        // 200 µs: a setpoint or command reaches the RT queue within ~0.2 ms (the next cycle
-        // at 1 kHz in most cases) without spinning a core.
-        std::thread::sleep(Duration::from_micros(200));
+        wait_for_input(wake, poll);
     }
     let _ = sd_notify::notify(false, &[sd_notify::NotifyState::Stopping]);
     svc.shutdown(Duration::from_secs(2));
     Ok(())
+}
+
+/// The service thread's longest wait between polls ([`osif_msgs::WAKE_POLL_INTERVAL_US`]).
+pub fn poll_interval() -> Duration {
+    Duration::from_micros(osif_msgs::WAKE_POLL_INTERVAL_US)
+}
+
+/// The service thread's pacing: waits for a client's wake event (a setpoint or a command just
+/// arrived: it reaches the RT queue one event wake-up after it was published, measured by
+/// `ipc-latency`) or `poll`, whichever is first, so the housekeeping (lease, RT events, state
+/// notifications, watchdog) runs at least every `poll` without spinning a core.
+///
+/// Written with `poll(2)` on the listener's socket, not `Listener::timed_wait`: iceoryx2's
+/// datagram-socket listener waits with `SO_RCVTIMEO`, which the kernel rounds up to whole
+/// scheduler ticks (measured: a 1 ms timeout took 2.9 ms median, 8.5 ms p99 here), while
+/// `poll`'s timeout is a high-resolution timer.
+pub fn wait_for_input(wake: &ipc::WakeListener, poll: Duration) {
+    use iceoryx2::prelude::FileDescriptorBased;
+    // SAFETY: the descriptor belongs to `wake`, which outlives this call; it is only polled.
+    let fd = unsafe { wake.file_descriptor().native_handle() };
+    let mut pfd = libc::pollfd {
+        fd,
+        events: libc::POLLIN,
+        revents: 0,
+    };
+    let ms = i32::try_from(poll.as_millis().max(1)).unwrap_or(i32::MAX);
+    // SAFETY: one valid, initialised pollfd for the duration of the call.
+    let n = unsafe { libc::poll(&mut pfd, 1, ms) };
+    if n > 0 {
+        // Consume the notifications (the samples and requests themselves are drained by the
+        // loop), so the next poll blocks again.
+        let _ = wake.try_wait(|_| {});
+    } else if n < 0 {
+        // EINTR (a signal: the loop checks its stop flag) or a broken descriptor: never spin.
+        std::thread::sleep(poll);
+    }
 }
 
 /// Half the systemd watchdog period, when systemd asked for one.

@@ -1,0 +1,298 @@
+//! osifd with `--hal franka` against franka-sim 1.1.7 on 127.0.0.1 (one server per test,
+//! every test with a watchdog): the arm held with the controller running for 10 s (drift
+//! bound, loop rate and success rate reported); a probe in free space ends at max travel with
+//! "no contact" (franka-sim has no contacts); a 50 ms stall of osifd (SIGSTOP/SIGCONT) with
+//! enforcement on gives the communication-constraints reflex, osifd goes to Fault and
+//! `osif recover` brings it back.
+//!
+//! Without franka-sim: a loud SKIPPED banner (and a failure when `CI=true`).
+
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+mod common;
+
+use common::*;
+use osif_franka::testing::{SimServer, sim_env_or_skip, watchdog as sim_watchdog};
+use osif_msgs::{RobotStateCode, StateV1};
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+macro_rules! sim_or_skip {
+    ($name:expr) => {
+        match sim_env_or_skip($name).unwrap() {
+            Some(env) => env,
+            None => return,
+        }
+    };
+}
+
+fn osif_bin() -> PathBuf {
+    let osifd = PathBuf::from(env!("CARGO_BIN_EXE_osifd"));
+    let osif = osifd.with_file_name("osif");
+    if !osif.exists() {
+        let mut c = Command::new(env!("CARGO"));
+        c.args(["build", "-p", "osif-client", "--bin", "osif"]);
+        if osifd.to_string_lossy().contains("/release/") {
+            c.arg("--release");
+        }
+        assert!(c.status().unwrap().success(), "building the osif CLI");
+    }
+    osif
+}
+
+/// osifd on the franka HAL at `host` (realtime of the FCI client ignored: no PREEMPT_RT here).
+struct Osifd {
+    child: Child,
+    log: PathBuf,
+}
+
+impl Osifd {
+    fn start(prefix: &str, host: &str, test: &str) -> Self {
+        let dir = std::env::temp_dir();
+        let config = dir.join(format!("osif-franka-{test}-{}.toml", std::process::id()));
+        std::fs::write(
+            &config,
+            format!(
+                "[hal]\nkind = \"franka\"\n[hal.franka]\nhost = \"{host}\"\nrealtime = \"ignore\"\n"
+            ),
+        )
+        .unwrap();
+        let log = dir.join(format!("osif-franka-{test}-{}.log", std::process::id()));
+        let out = std::fs::File::create(&log).unwrap();
+        let child = Command::new(env!("CARGO_BIN_EXE_osifd"))
+            .current_dir(repo())
+            .arg("--config")
+            .arg(&config)
+            .args(["--prefix", prefix])
+            .stdin(Stdio::null())
+            .stdout(out.try_clone().unwrap())
+            .stderr(out)
+            .spawn()
+            .unwrap();
+        Self { child, log }
+    }
+
+    fn signal(&self, sig: &str) {
+        let ok = Command::new("kill")
+            .args([sig, &self.child.id().to_string()])
+            .status()
+            .unwrap();
+        assert!(ok.success());
+    }
+
+    fn log(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+}
+
+impl Drop for Osifd {
+    fn drop(&mut self) {
+        self.signal("-CONT");
+        self.signal("-TERM");
+        let t0 = Instant::now();
+        while t0.elapsed() < Duration::from_secs(10) {
+            if let Ok(Some(_)) = self.child.try_wait() {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// Waits for a state matching `f`.
+fn wait_for(c: &mut RawClient, limit: Duration, f: impl Fn(&StateV1) -> bool) -> Option<StateV1> {
+    let t0 = Instant::now();
+    while t0.elapsed() < limit {
+        if let Some(s) = c.latest()
+            && f(&s)
+        {
+            return Some(s);
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    None
+}
+
+fn osif(prefix: &str, args: &[&str]) -> (Option<i32>, String) {
+    let o = Command::new(osif_bin())
+        .current_dir(repo())
+        .args(["--service-prefix", prefix])
+        .args(args)
+        .output()
+        .unwrap();
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    (o.status.code(), text)
+}
+
+#[test]
+fn osifd_holds_the_arm_for_10_s_paced_by_the_robot() {
+    let _w = sim_watchdog("hold", Duration::from_secs(180));
+    let env = sim_or_skip!("osifd_holds_the_arm_for_10_s_paced_by_the_robot");
+    let sim = SimServer::start(&env, true).unwrap();
+    let prefix = unique_prefix("franka-hold");
+    let d = Osifd::start(&prefix, &sim.address(), "hold");
+    let mut c = RawClient::connect(&prefix, 7);
+    let first = c.wait_for_state(Duration::from_secs(30));
+    assert!(first.is_some(), "osifd publishes state; log:\n{}", d.log());
+    // Let the controller settle, then measure 10 s.
+    std::thread::sleep(Duration::from_millis(500));
+    let s0 = c.wait_for_state(Duration::from_secs(5)).unwrap();
+    let t0 = Instant::now();
+    let (mut max_dp, mut min_pct) = (0.0f64, 100u8);
+    while t0.elapsed() < Duration::from_secs(10) {
+        c.drain(|s| {
+            let dp = (0..3)
+                .map(|i| (s.o_p_tcp[i] - s0.o_p_tcp[i]).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            max_dp = max_dp.max(dp);
+            min_pct = min_pct.min(s.command_success_pct);
+        });
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let s1 = c.wait_for_state(Duration::from_secs(5)).unwrap();
+    let secs = s1.time_s - s0.time_s;
+    let wall = t0.elapsed().as_secs_f64();
+    let rate = (s1.cycles - s0.cycles) as f64 / wall;
+    let robot_ms = secs * 1e3;
+    let lost = s1.missed_deadlines - s0.missed_deadlines;
+    println!(
+        "hold 10 s: loop {rate:.0} Hz ({} cycles in {wall:.2} s wall, {robot_ms:.0} ms robot time), \
+         robot-counted lost cycles {lost} (longest run {}), success rate now {:.2}, worst {:.2}, \
+         TCP drift max {:.3} mm, mode {:?}, FCI {}",
+        s1.cycles - s0.cycles,
+        s1.longest_miss_run,
+        f64::from(s1.command_success_pct) / 100.0,
+        f64::from(min_pct) / 100.0,
+        max_dp * 1e3,
+        osif_msgs::robot_mode_name(s1.robot_mode),
+        s1.fci_version
+    );
+    assert_eq!(
+        s1.robot_state().ok(),
+        Some(RobotStateCode::Idle),
+        "{}",
+        d.log()
+    );
+    assert_eq!(osif_msgs::robot_mode_name(s1.robot_mode), Some("move"));
+    assert_eq!(s1.fci_version, 10);
+    assert!(
+        rate > 300.0,
+        "the robot paces osifd near 1 kHz ({rate:.0} Hz)"
+    );
+    assert!(
+        max_dp < 2e-3,
+        "the hold drifts {:.3} mm (< 2 mm)",
+        max_dp * 1e3
+    );
+    let (code, text) = osif(&prefix, &["status"]);
+    println!("{text}");
+    assert_eq!(code, Some(0));
+    assert!(text.contains("mode move, FCI version 10"), "{text}");
+}
+
+#[test]
+fn a_probe_in_free_space_ends_at_max_travel_with_no_contact() {
+    let _w = sim_watchdog("probe", Duration::from_secs(240));
+    let env = sim_or_skip!("a_probe_in_free_space_ends_at_max_travel_with_no_contact");
+    let sim = SimServer::start(&env, true).unwrap();
+    let prefix = unique_prefix("franka-probe");
+    let d = Osifd::start(&prefix, &sim.address(), "probe");
+    let mut c = RawClient::connect(&prefix, 8);
+    assert!(
+        c.wait_for_state(Duration::from_secs(30)).is_some(),
+        "{}",
+        d.log()
+    );
+    let z0 = c.wait_for_state(Duration::from_secs(5)).unwrap().o_p_tcp[2];
+    let (code, text) = osif(
+        &prefix,
+        &["probe", "--max-travel", "0.03", "--timeout", "60"],
+    );
+    println!("{text}");
+    let s = c.wait_for_state(Duration::from_secs(5)).unwrap();
+    println!(
+        "probe: TCP z {z0:.4} -> {:.4} m, robot {:?}",
+        s.o_p_tcp[2],
+        s.robot_state()
+    );
+    assert_eq!(code, Some(4), "aborted (exit 4); daemon log:\n{}", d.log());
+    assert!(text.contains("no contact"), "{text}");
+    assert!(
+        z0 - s.o_p_tcp[2] > 0.02,
+        "the TCP went down by about max travel"
+    );
+}
+
+#[test]
+fn a_50_ms_stall_faults_osifd_and_recover_brings_it_back() {
+    let _w = sim_watchdog("stall", Duration::from_secs(180));
+    let env = sim_or_skip!("a_50_ms_stall_faults_osifd_and_recover_brings_it_back");
+    let sim = SimServer::start(&env, true).unwrap();
+    let prefix = unique_prefix("franka-stall");
+    let d = Osifd::start(&prefix, &sim.address(), "stall");
+    let mut c = RawClient::connect(&prefix, 9);
+    assert!(
+        c.wait_for_state(Duration::from_secs(30)).is_some(),
+        "{}",
+        d.log()
+    );
+    std::thread::sleep(Duration::from_millis(500));
+    d.signal("-STOP");
+    std::thread::sleep(Duration::from_millis(50));
+    let t_cont = Instant::now();
+    d.signal("-CONT");
+    let faulted = wait_for(&mut c, Duration::from_secs(10), |s| {
+        s.robot_state().ok() == Some(RobotStateCode::Fault)
+    });
+    let fault_ms = t_cont.elapsed().as_secs_f64() * 1e3;
+    let s = faulted.unwrap_or_else(|| panic!("osifd goes to Fault; log:\n{}", d.log()));
+    println!(
+        "stall: Fault seen by a client {fault_ms:.0} ms after SIGCONT, fault code {}, robot fault {:?}, mode {:?}",
+        s.fault_code,
+        osif_msgs::robot_fault_name(s.robot_fault),
+        osif_msgs::robot_mode_name(s.robot_mode)
+    );
+    assert_eq!(
+        osif_msgs::robot_fault_name(s.robot_fault),
+        Some("communication constraints violation"),
+        "{}",
+        d.log()
+    );
+    let (code, text) = osif(&prefix, &["status"]);
+    println!("{text}");
+    assert_eq!(code, Some(0));
+    assert!(
+        text.contains("communication constraints violation"),
+        "{text}"
+    );
+    // osifd survives: it still publishes, and recover brings control back.
+    let t_rec = Instant::now();
+    let (code, text) = osif(&prefix, &["recover"]);
+    let recover_ms = t_rec.elapsed().as_secs_f64() * 1e3;
+    println!("{text}");
+    assert_eq!(code, Some(0), "recover: {text}\n{}", d.log());
+    let back = wait_for(&mut c, Duration::from_secs(10), |s| {
+        s.robot_state().ok() == Some(RobotStateCode::Idle)
+            && s.robot_fault == 0
+            && osif_msgs::robot_mode_name(s.robot_mode) == Some("move")
+    });
+    assert!(
+        back.is_some(),
+        "back to idle under control; log:\n{}",
+        d.log()
+    );
+    let cycles = back.unwrap().cycles;
+    std::thread::sleep(Duration::from_secs(1));
+    let later = c.wait_for_state(Duration::from_secs(5)).unwrap();
+    assert!(later.cycles > cycles + 300, "the loop runs again");
+    assert_eq!(later.robot_state().ok(), Some(RobotStateCode::Idle));
+    println!("recover: `osif recover` returned after {recover_ms:.0} ms");
+}

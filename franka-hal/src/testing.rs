@@ -1,0 +1,273 @@
+//! Test support: a `franka-sim` 1.1.7 server on 127.0.0.1 for the end-to-end tests of this
+//! crate and of osifd. Not used by the daemon.
+//!
+//! `.ci/run` installs franka-sim into a venv under `$HOME/.cache/osif/franka-sim-1.1.7`
+//! (`OSIF_FRANKA_SIM` overrides the directory) and writes the offline MuJoCo model
+//! `fr3.xml` there with `franka-hal/tests/sim/make_fr3_mjcf.py`; [`sim_env`] finds both (and
+//! writes the model itself when only the venv is there). [`SimServer`] runs
+//! `franka-hal/tests/sim/serve.py` on a free port and stops it with SIGTERM when dropped.
+//!
+//! When franka-sim is missing, [`sim_env_or_skip`] prints a loud SKIPPED banner and the test
+//! returns early; with `CI=true` it is an error instead, so CI never passes without running
+//! the tests.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// The franka-sim version the tests are written against.
+pub const FRANKA_SIM_VERSION: &str = "1.1.7";
+
+/// Where franka-sim lives.
+#[derive(Debug, Clone)]
+pub struct SimEnv {
+    /// The venv's Python.
+    pub python: PathBuf,
+    /// The offline FR3 model (`FR3_MJCF`).
+    pub mjcf: PathBuf,
+    /// `franka-hal/tests/sim/` (the launcher and the model script).
+    pub scripts: PathBuf,
+}
+
+/// The cache directory of franka-sim (`OSIF_FRANKA_SIM`, else
+/// `$HOME/.cache/osif/franka-sim-1.1.7`).
+pub fn sim_dir() -> PathBuf {
+    if let Some(d) = std::env::var_os("OSIF_FRANKA_SIM") {
+        return PathBuf::from(d);
+    }
+    let home = std::env::var_os("HOME").map_or_else(|| PathBuf::from("/tmp"), PathBuf::from);
+    home.join(".cache")
+        .join("osif")
+        .join(format!("franka-sim-{FRANKA_SIM_VERSION}"))
+}
+
+fn scripts_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests")
+        .join("sim")
+}
+
+/// Finds the franka-sim venv and its model (writing the model when it is missing).
+pub fn sim_env() -> Result<SimEnv, String> {
+    let dir = sim_dir();
+    let python = dir.join("venv").join("bin").join("python");
+    if !python.is_file() {
+        return Err(format!(
+            "franka-sim {FRANKA_SIM_VERSION} is not installed: no {} (`.ci/run` installs it)",
+            python.display()
+        ));
+    }
+    let ok = Command::new(&python)
+        .args(["-c", "import franka_sim, mujoco"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .map_err(|e| format!("cannot run {}: {e}", python.display()))?;
+    if !ok.success() {
+        return Err(format!(
+            "{} cannot import franka_sim and mujoco",
+            python.display()
+        ));
+    }
+    let scripts = scripts_dir();
+    let mjcf = dir.join("fr3.xml");
+    if !mjcf.is_file() {
+        let o = Command::new(&python)
+            .arg(scripts.join("make_fr3_mjcf.py"))
+            .arg(&mjcf)
+            .output()
+            .map_err(|e| format!("cannot run make_fr3_mjcf.py: {e}"))?;
+        if !o.status.success() {
+            return Err(format!(
+                "make_fr3_mjcf.py failed: {}",
+                String::from_utf8_lossy(&o.stderr)
+            ));
+        }
+    }
+    Ok(SimEnv {
+        python,
+        mjcf,
+        scripts,
+    })
+}
+
+/// [`sim_env`], or `Ok(None)` after a loud SKIPPED banner when franka-sim is missing; an
+/// error instead of the skip when `CI=true` (CI must run these tests).
+pub fn sim_env_or_skip(test: &str) -> Result<Option<SimEnv>, String> {
+    match sim_env() {
+        Ok(env) => Ok(Some(env)),
+        Err(why) => {
+            let ci = std::env::var("CI").is_ok_and(|v| v == "true");
+            let banner = "!".repeat(78);
+            // Straight to the process's stderr: libtest captures `eprintln!` of passing
+            // tests, and a skip must be seen.
+            let text = format!(
+                "\n{banner}\n!! SKIPPED {test}: {why}\n!! Install it: python3 -m venv {dir}/venv && \
+                 {dir}/venv/bin/pip install franka-sim=={FRANKA_SIM_VERSION}\n{banner}\n",
+                dir = sim_dir().display()
+            );
+            use std::io::Write;
+            let _ = std::io::stderr().write_all(text.as_bytes());
+            if ci {
+                Err(format!(
+                    "{test}: franka-sim is required when CI=true, and {why}"
+                ))
+            } else {
+                Ok(None)
+            }
+        }
+    }
+}
+
+/// A free TCP port on 127.0.0.1 (bound and released; good enough for tests).
+pub fn free_port() -> Result<u16, String> {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .map_err(|e| format!("no free port: {e}"))
+}
+
+/// A running franka-sim server. Dropping it stops it (SIGTERM, SIGKILL after 5 s).
+#[derive(Debug)]
+pub struct SimServer {
+    child: Option<Child>,
+    /// The TCP command port on 127.0.0.1.
+    pub port: u16,
+    /// The server's stderr (its log).
+    pub log: PathBuf,
+}
+
+impl SimServer {
+    /// Starts a server on a free port; `enforce` = franka-sim's `enforce_comm_constraints`
+    /// (20 consecutive missed cycles abort the motion). Waits until it accepts connections.
+    pub fn start(env: &SimEnv, enforce: bool) -> Result<Self, String> {
+        let port = free_port()?;
+        let log =
+            std::env::temp_dir().join(format!("osif-franka-sim-{}-{port}.log", std::process::id()));
+        let err = std::fs::File::create(&log).map_err(|e| format!("{}: {e}", log.display()))?;
+        let mut cmd = Command::new(&env.python);
+        cmd.arg(env.scripts.join("serve.py"))
+            .arg(port.to_string())
+            .env("FR3_MJCF", &env.mjcf)
+            .env("PYTHONUNBUFFERED", "1")
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(err);
+        if !enforce {
+            cmd.arg("--no-enforce");
+        }
+        let mut child = cmd
+            .spawn()
+            .map_err(|e| format!("cannot start franka-sim: {e}"))?;
+        let stdout = child.stdout.take();
+        if let Ok(mut pids) = LIVE.lock() {
+            pids.push(child.id());
+        }
+        let mut server = Self {
+            child: Some(child),
+            port,
+            log,
+        };
+        let (tx, rx) = std::sync::mpsc::channel();
+        if let Some(out) = stdout {
+            std::thread::spawn(move || {
+                for line in BufReader::new(out).lines().map_while(Result::ok) {
+                    if line.starts_with("READY") || line.starts_with("NOT READY") {
+                        let _ = tx.send(line.starts_with("READY"));
+                    }
+                }
+            });
+        }
+        match rx.recv_timeout(Duration::from_secs(90)) {
+            Ok(true) => Ok(server),
+            _ => {
+                server.stop();
+                Err(format!(
+                    "franka-sim did not start; its log:\n{}",
+                    std::fs::read_to_string(&server.log).unwrap_or_default()
+                ))
+            }
+        }
+    }
+
+    /// `127.0.0.1:PORT`, the `host` to give the HAL.
+    pub fn address(&self) -> String {
+        format!("127.0.0.1:{}", self.port)
+    }
+
+    /// The server's process id.
+    pub fn pid(&self) -> Option<u32> {
+        self.child.as_ref().map(Child::id)
+    }
+
+    /// Stops the server (SIGTERM, then SIGKILL after 5 s).
+    pub fn stop(&mut self) {
+        let Some(mut child) = self.child.take() else {
+            return;
+        };
+        if let Ok(mut pids) = LIVE.lock() {
+            pids.retain(|&p| p != child.id());
+        }
+        let _ = Command::new("kill")
+            .args(["-TERM", &child.id().to_string()])
+            .status();
+        let t0 = Instant::now();
+        while t0.elapsed() < Duration::from_secs(5) {
+            if let Ok(Some(_)) = child.try_wait() {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let _ = child.kill();
+        let _ = child.wait();
+    }
+}
+
+impl Drop for SimServer {
+    fn drop(&mut self) {
+        self.stop();
+    }
+}
+
+/// Servers alive in this process (killed by the watchdog before it aborts).
+static LIVE: std::sync::Mutex<Vec<u32>> = std::sync::Mutex::new(Vec::new());
+
+/// Aborts the whole test process when the returned guard is not dropped within `limit` (a
+/// hung robot connection must not hang CI), killing the franka-sim servers it started first.
+/// Keep the guard alive for the whole test: `let _w = watchdog(...)`.
+pub fn watchdog(test: &'static str, limit: Duration) -> Watchdog {
+    let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let flag = done.clone();
+    std::thread::spawn(move || {
+        let t0 = Instant::now();
+        while t0.elapsed() < limit {
+            if flag.load(std::sync::atomic::Ordering::Relaxed) {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        eprintln!("watchdog: {test} exceeded {limit:?}; aborting");
+        if let Ok(pids) = LIVE.lock() {
+            for p in pids.iter() {
+                let _ = Command::new("kill")
+                    .args(["-KILL", &p.to_string()])
+                    .status();
+            }
+        }
+        std::process::abort();
+    });
+    Watchdog { done }
+}
+
+/// Disarms its watchdog when dropped.
+#[derive(Debug)]
+pub struct Watchdog {
+    done: std::sync::Arc<std::sync::atomic::AtomicBool>,
+}
+
+impl Drop for Watchdog {
+    fn drop(&mut self) {
+        self.done.store(true, std::sync::atomic::Ordering::Relaxed);
+    }
+}

@@ -197,14 +197,61 @@ impl Error {
     }
 
     pub(crate) fn ipc<E: fmt::Debug>(what: &'static str) -> impl FnOnce(E) -> Self {
-        move |e| Self::Ipc {
-            what,
-            detail: format!("{e:?}"),
+        move |e| {
+            let detail = format!("{e:?}");
+            if is_permission_failure(&detail) {
+                Self::Ipc {
+                    what,
+                    detail: format!("{detail}: {PERMISSION_HINT}"),
+                }
+            } else {
+                Self::Ipc { what, detail }
+            }
         }
     }
 
     pub(crate) fn io(what: impl Into<String>) -> impl FnOnce(std::io::Error) -> Self {
         let what = what.into();
         move |source| Self::Io { what, source }
+    }
+}
+
+/// What a permission failure of iceoryx2 means for an osif client.
+pub const PERMISSION_HINT: &str = "permission denied: osifd's iceoryx2 shared memory and service \
+files (/dev/shm/iox2_*, /tmp/iceoryx2) belong to the Unix user osifd runs as, and iceoryx2 has \
+no other access control; run osif as that user (e.g. `sudo -u osif osif status`), or remove \
+another user's leftovers as that user";
+
+/// Whether an iceoryx2 error (its `Debug` text) is a permission failure.
+fn is_permission_failure(detail: &str) -> bool {
+    detail.contains("InsufficientPermissions") || detail.contains("PermissionDenied")
+}
+
+#[cfg(test)]
+mod permission_tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    #[test]
+    fn a_permission_failure_is_explained() {
+        let e =
+            Error::ipc("create node")(iceoryx2::node::NodeCreationFailure::InsufficientPermissions);
+        let msg = e.to_string();
+        assert!(
+            msg.starts_with("Ipc: create node: InsufficientPermissions"),
+            "{msg}"
+        );
+        assert!(msg.contains("run osif as that user"), "{msg}");
+        assert_eq!(e.exit_code(), exit::OTHER);
+        let e = Error::ipc("open the command service")(std::io::Error::from(
+            std::io::ErrorKind::PermissionDenied,
+        ));
+        assert!(
+            e.to_string()
+                .contains("belong to the Unix user osifd runs as")
+        );
+        // Other failures are unchanged.
+        let e = Error::ipc("create node")(iceoryx2::node::NodeCreationFailure::InternalError);
+        assert_eq!(e.to_string(), "Ipc: create node: InternalError");
     }
 }

@@ -425,10 +425,20 @@ impl Controller {
     pub fn start_task(&mut self, params: TaskParams) -> Result<(), CommandError> {
         self.axis.start(params.f_imp_max, params.f_ref)?;
         let r = *self.impedance.reference();
+        // After a task (or a hold) the arm rests at its commanded hold height, which the
+        // compliant reference may still be settling towards (the retract ends within 1 mm):
+        // starting the next task from the reference instead walked repeated probes down by
+        // ~0.6 mm each, into the surface after ~28 (found by the soak test).
+        let z_start = if self.compliant_hold {
+            self.p_hold.z
+        } else {
+            r.p_c.z
+        };
         self.p_hold = r.p_c;
+        self.p_hold.z = z_start;
         self.r_hold = r.r_c;
         self.tare.reset();
-        self.task = Some(TaskRunner::new(params, r.p_c.z));
+        self.task = Some(TaskRunner::new(params, z_start));
         Ok(())
     }
 
@@ -624,8 +634,13 @@ impl Controller {
             out.task_outcome = Some(task.outcome());
             if directive.phase == TaskPhase::Finished {
                 if !self.compliant_hold {
-                    // The task just finished: hold where it ended, compliantly.
+                    // The task just finished: hold where it ended, compliantly; after a
+                    // retract, at the start height itself (`TaskRunner::hold_z`), so repeated
+                    // tasks do not walk down.
                     self.p_hold = reference.p_c;
+                    if let Some(z) = task.hold_z() {
+                        self.p_hold.z = z;
+                    }
                     self.r_hold = reference.r_c;
                     self.compliant_hold = true;
                 }

@@ -13,7 +13,9 @@
 //!   sensorless estimate has ~0.35 N RMS noise: a 2 % band would never hold still).
 //! * **Force abort**: `f̂ > max(2 f_ref, f_ref + 20 N)` → abort and retract.
 //! * **No contact**: `max_travel_m` travelled below the start without a switch → abort and hold
-//!   (nothing is pressed, so there is nothing to release).
+//!   (nothing is pressed, so there is nothing to release). After a contact was lost (the part
+//!   slid, or the surface went away) the approach resumes with the same budget, counted from
+//!   the height where the contact was lost.
 //! * **Timeout**: the whole task (not counting the retract) exceeds `timeout_s` → abort; in
 //!   contact the arm retracts first.
 //! * **Retract**: the z target returns to the start height at 20 mm/s; done within 1 mm.
@@ -353,10 +355,14 @@ pub struct TaskRunner {
     t: f64,
     t_phase: f64,
     z_start: f64,
+    /// Reference height where the last contact was lost (the approach resumed).
+    z_lost: f64,
     settled_for: f64,
     hold_sum: f64,
     hold_n: u64,
     retract_z: f64,
+    /// The task ended by completing its retract (the arm is meant to be back at `z_start`).
+    retracted: bool,
     report: TaskReport,
 }
 
@@ -371,10 +377,12 @@ impl TaskRunner {
             t: 0.0,
             t_phase: 0.0,
             z_start,
+            z_lost: z_start,
             settled_for: 0.0,
             hold_sum: 0.0,
             hold_n: 0,
             retract_z: z_start,
+            retracted: false,
             report: TaskReport {
                 elapsed_s: 0.0,
                 detection_time_s: None,
@@ -392,6 +400,15 @@ impl TaskRunner {
 
     pub fn phase(&self) -> TaskPhase {
         self.phase
+    }
+
+    /// The height to hold after the task finished: the start height when it ended by
+    /// retracting (`None` otherwise: hold where it stopped). The retract ends once the
+    /// reference is within `RETRACT_TOL` (1 mm) of the start; holding that last position would
+    /// leave each task up to 1 mm below the one before, and repeated probes walk down into the
+    /// surface (found by the soak test: 28 probes, then a tare in contact).
+    pub fn hold_z(&self) -> Option<f64> {
+        (self.phase == TaskPhase::Finished && self.retracted).then_some(self.z_start)
     }
 
     pub fn outcome(&self) -> TaskOutcome {
@@ -494,15 +511,20 @@ impl TaskRunner {
                     }
                     self.settled_for = 0.0;
                     self.enter(TaskPhase::Contact);
-                } else if self.report.first_contact_z.is_none()
-                    && self.z_start - input.z > p.max_travel_m
-                {
-                    self.finish(TaskOutcome::Aborted(AbortReason::NoContact));
+                } else {
+                    let travel = match self.report.first_contact_z {
+                        None => self.z_start - input.z,
+                        Some(_) => self.z_lost - input.z,
+                    };
+                    if travel > p.max_travel_m {
+                        self.finish(TaskOutcome::Aborted(AbortReason::NoContact));
+                    }
                 }
             }
             TaskPhase::Contact => {
                 if input.mode == Mode::Impact {
                     // The part slid (assemble) or the contact was lost: approach again.
+                    self.z_lost = input.z;
                     self.enter(TaskPhase::Approach);
                 } else {
                     self.settled_for = if self.settled(f) {
@@ -522,6 +544,7 @@ impl TaskRunner {
             }
             TaskPhase::Hold => {
                 if input.mode == Mode::Impact {
+                    self.z_lost = input.z;
                     self.enter(TaskPhase::Approach);
                 } else {
                     self.hold_sum += f;
@@ -546,6 +569,7 @@ impl TaskRunner {
                 if (input.z - self.z_start).abs() <= RETRACT_TOL
                     && (self.retract_z - self.z_start).abs() <= f64::EPSILON
                 {
+                    self.retracted = true;
                     let outcome = match self.pending_abort {
                         None => TaskOutcome::Completed,
                         Some(r) => TaskOutcome::Aborted(r),

@@ -49,6 +49,8 @@ pub enum DaemonError {
     #[error("safety: {0}")]
     Safety(String),
     #[error(transparent)]
+    Access(#[from] crate::access::AccessError),
+    #[error(transparent)]
     Rt(#[from] rt::RtSetupError),
     #[error(transparent)]
     Ipc(#[from] ipc::IpcError),
@@ -191,6 +193,8 @@ where
     H: Hal,
     F: FnOnce() -> Result<Cycle<H>, String> + Send + 'static,
 {
+    // Who may command: only osifd's user may be able to change iceoryx2's root (crate::access).
+    crate::access::check_ipc_root(&crate::access::ipc_root(), crate::access::effective_uid())?;
     // Stale shared memory of a daemon killed with SIGKILL must not block this start.
     {
         let node = ipc::node(&format!("{}-cleanup", cfg.ipc.node_name))?;

@@ -9,6 +9,7 @@
 //!   events, the log of RT events, the systemd notifications.
 //! * [`daemon`]: setup glue: config → HAL, model, controller, guard → threads.
 
+pub mod access;
 pub mod channels;
 pub mod config;
 pub mod daemon;

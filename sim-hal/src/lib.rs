@@ -30,8 +30,12 @@
 //!   low-pass), `tau_J` and the torque-sensor external torque (`tau_ext_sensor`, ground truth +
 //!   noise). Seeded: same scenario, seed and commands give bit-identical streams.
 //! * **Ground truth** for evaluation: [`SimHal::ground_truth`].
+//! * **Fault injection** for tests: [`faults::FaultyHal`] wraps any HAL (NaN, stale, dropped,
+//!   noisy or jumping state; every write recorded); [`SimHal::set_environment`] changes the world
+//!   mid-run.
 
 pub mod contact;
+pub mod faults;
 pub mod friction;
 pub mod plant;
 pub mod scenario;
@@ -231,6 +235,13 @@ impl SimHal {
     /// physics steps (see [`Plant::set_free_space_macro_step`]; on by default). Setup.
     pub fn set_free_space_macro_step(&mut self, on: bool) {
         self.plant.set_free_space_macro_step(on);
+    }
+
+    /// Replaces the simulated world mid-run (fault-injection tests: remove the surface with
+    /// [`EnvironmentKind::None`], or give it another stiffness). The contact latches start
+    /// afresh; the arm and the command are untouched. RT-safe.
+    pub fn set_environment(&mut self, kind: EnvironmentKind) {
+        self.plant.set_environment(kind);
     }
 
     /// Physics steps per control cycle.

@@ -28,7 +28,7 @@
 //! ([`RobotFault::JointVelocityLimit`]). A non-finite result keeps the last good state
 //! ([`RobotFault::NonFiniteState`]). The state is therefore always finite.
 
-use crate::contact::{ContactSample, Environment};
+use crate::contact::{ContactSample, Environment, EnvironmentKind};
 use crate::friction::GazFriction;
 use nalgebra::{SMatrix, Vector3};
 use osif_hal::model::PandaModel;
@@ -162,6 +162,12 @@ impl Plant {
     /// The environment (with its latches).
     pub fn environment(&self) -> &Environment {
         &self.env
+    }
+
+    /// Replaces the environment mid-run (fault-injection tests: the surface vanishes, the
+    /// material changes). Its contact latches start afresh. RT-safe.
+    pub fn set_environment(&mut self, kind: EnvironmentKind) {
+        self.env = Environment::new(kind);
     }
 
     /// Physics step, s.

@@ -118,6 +118,8 @@ pub struct Cycle<H: Hal> {
     last_mode: Mode,
     fault: u32,
     hal_errors: u64,
+    /// Consecutive reads that repeated the previous sample's `seq` (a frozen state packet).
+    stale_run: u32,
     pub timing: TimingStats,
 }
 
@@ -149,6 +151,7 @@ impl<H: Hal> Cycle<H> {
             last_mode: Mode::Impact,
             fault: 0,
             hal_errors: 0,
+            stale_run: 0,
             timing: TimingStats::new(),
         })
     }
@@ -191,6 +194,14 @@ impl<H: Hal> Cycle<H> {
     pub fn read(&mut self) -> Result<(), CycleError> {
         match self.hal.read() {
             Ok(s) => {
+                // A sample with the last one's seq carries no new measurement (a frozen state
+                // packet): it counts as a lost cycle for the guard's deadline policy, so 20 in
+                // a row stop the robot instead of the controller acting on a stale state.
+                self.stale_run = if s.seq == self.state.seq {
+                    self.stale_run.saturating_add(1)
+                } else {
+                    0
+                };
                 self.state = s;
                 Ok(())
             }
@@ -251,6 +262,7 @@ impl<H: Hal> Cycle<H> {
                     return RefusalReason::Faulted;
                 }
                 self.guard.recover();
+                self.stale_run = 0;
                 self.controller.reset_to(&self.state);
                 self.robot_state = S::Idle;
                 self.fault = 0;
@@ -269,7 +281,8 @@ impl<H: Hal> Cycle<H> {
     }
 
     /// Controller → guard → write → state message. `missed_run` is the current run of missed
-    /// deadlines (the guard's deadline policy). RT-safe.
+    /// deadlines (the guard's deadline policy; the run of stale samples, see [`Cycle::read`],
+    /// is added to it). RT-safe.
     pub fn compute_and_write(&mut self, missed_run: u32, events: &mut impl FnMut(RtEvent)) {
         self.cycles += 1;
         let input = ControllerInput {
@@ -292,7 +305,7 @@ impl<H: Hal> Cycle<H> {
             tcp_speed: out.tcp_twist.fixed_rows::<3>(0).norm(),
             contact_force: out.f_hat.abs(),
             estimator_healthy: out.estimator_healthy,
-            missed_run,
+            missed_run: missed_run.saturating_add(self.stale_run),
         });
         // The state machine follows the guard, the robot and the task.
         let robot_fault = self.hal.robot_fault();

@@ -292,7 +292,7 @@ impl Service {
         if s.lease_token != lease.token || s.seq <= self.last_setpoint_seq {
             return;
         }
-        if s.check_version().is_err() {
+        if s.check_version().is_err() || s.valid_mask & !SetpointV1::KNOWN_BITS != 0 {
             return;
         }
         let (Some(fi), Some(fr)) = (s.f_ref_imp(), s.f_ref()) else {
@@ -351,6 +351,21 @@ impl Service {
 
     pub fn shared(&self) -> &crate::channels::RtShared {
         &self.rt.shared
+    }
+
+    /// The lease as (client id, token), if one is held (expired or not). For tests.
+    pub fn lease(&self) -> Option<(u64, u64)> {
+        self.lease.map(|l| (l.client, l.token))
+    }
+
+    /// Commands handed to the RT thread so far (none for a refused command). For tests.
+    pub fn commands_forwarded(&self) -> u64 {
+        self.next_cmd - 1
+    }
+
+    /// The `seq` of the last applied setpoint. For tests.
+    pub fn last_setpoint_seq(&self) -> u64 {
+        self.last_setpoint_seq
     }
 }
 

@@ -1,0 +1,578 @@
+//! Hostile input through the daemon's own command handling (issue 8, items 5 and 6): a real
+//! `Service` with the real RT loop (`rt::run_loop` around a `Cycle` on the simulated Panda,
+//! 1 kHz lockstep) on a thread, a probe running under client A's lease.
+//!
+//! * `Service::handle` gets hostile commands (any kind code, version, client id, token and
+//!   parameter bits): every one the rules refuse is refused with exactly the reason (and field)
+//!   the rules give, and the daemon's state is unchanged: nothing reaches the RT thread, the
+//!   lease (holder and token) and the RT side's robot state, running task and lease holder are
+//!   as before. Commands without the lease (another client, a wrong token) are refused.
+//! * `Service::handle_setpoint` gets hostile setpoints: none that is invalid, stale or without
+//!   the lease is applied.
+//! * One lease holder at a time: a second client cannot take, renew, release or use the lease
+//!   while it is held, and can once it is released.
+//! * `TaskParams::validate` (the daemon's parameter check, with its config limits) on 1e5
+//!   hostile parameter sets against the same rules.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use osif_control::controller::{Controller, ControllerConfig};
+use osif_control::safety::{Guard, SafetyLimits};
+use osif_control::task::{TaskField, TaskKind, TaskLimits, TaskParamError, TaskParams};
+use osif_daemon::channels::channels;
+use osif_daemon::rt::{LoopPacing, cycle::Cycle, run_loop};
+use osif_daemon::svc::{Service, SvcSettings};
+use osif_hal::Hal;
+use osif_msgs::{
+    CommandKind, CommandV1, FieldId, RefusalReason, RobotStateCode, SetpointV1, TaskParamsV1,
+    WIRE_VERSION,
+};
+use osif_sim::{SimHal, SimPacing, scenario::Scenario};
+use proptest::prelude::*;
+use proptest::test_runner::{Config, TestRunner};
+use std::cell::RefCell;
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+const A: u64 = 0xA11CE;
+const B: u64 = 0xB0B;
+/// Hostile commands through `Service::handle`.
+const SERVICE_CASES: u32 = 5_000;
+/// Hostile setpoints through `Service::handle_setpoint`.
+const SETPOINT_CASES: u32 = 5_000;
+/// Hostile parameter sets through `TaskParams::validate`.
+const PARAM_CASES: u32 = 100_000;
+
+fn runner(cases: u32) -> TestRunner {
+    TestRunner::new(Config {
+        failure_persistence: None,
+        ..Config::with_cases(cases)
+    })
+}
+
+/// A Service whose RT loop runs the simulated Panda at 1 kHz on its own thread.
+fn start_daemon() -> (Service, std::thread::JoinHandle<()>) {
+    iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
+    let (non_rt, mut rt_end) = channels();
+    let rt = std::thread::spawn(move || {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../config/scenarios/probe-20n.toml"
+        );
+        let scenario = Scenario::from_file(path).unwrap();
+        let mut hal = SimHal::from_scenario(&scenario, SimPacing::Lockstep).unwrap();
+        let initial = hal.read().unwrap();
+        let ctrl = Controller::new(
+            ControllerConfig::default(),
+            hal.nominal_model().clone(),
+            &hal.capabilities(),
+            &initial,
+        )
+        .unwrap();
+        let guard = Guard::new(SafetyLimits::default()).unwrap();
+        let mut cycle = Cycle::new(hal, ctrl, guard, 7, initial).unwrap();
+        let pacing = LoopPacing::Lockstep {
+            period_ns: 1_000_000,
+            speed: 1.0,
+        };
+        run_loop(&mut cycle, &mut rt_end, pacing, None, &mut |_| {});
+    });
+    let svc = Service::new(
+        SvcSettings {
+            prefix: String::new(),
+            node_name: "hostile".into(),
+            // Long enough that the lease never expires during the test.
+            lease_timeout: Duration::from_secs(600),
+            state_event_hz: 0.0,
+            task_limits: TaskLimits::default(),
+            ack_timeout: Duration::from_secs(5),
+        },
+        non_rt,
+        7,
+    );
+    let t0 = Instant::now();
+    while svc.shared().cycles_from_non_rt() < 10 {
+        assert!(
+            t0.elapsed() < Duration::from_secs(20),
+            "the RT loop does not run"
+        );
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    (svc, rt)
+}
+
+fn cmd(kind: CommandKind, client: u64, token: u64, params: TaskParamsV1) -> CommandV1 {
+    CommandV1::new(kind, client, token, 1).with_params(params)
+}
+
+/// A valid probe that keeps the robot Running for the whole test (60 s hold).
+fn long_probe() -> TaskParamsV1 {
+    TaskParamsV1 {
+        f_imp_max: 10.0,
+        f_ref: 20.0,
+        hold_s: 60.0,
+        max_travel_m: 0.3,
+        timeout_s: 300.0,
+        depth_m: 0.0,
+    }
+}
+
+/// Everything a command may not change when it is refused.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Snapshot {
+    forwarded: u64,
+    lease: Option<(u64, u64)>,
+    lease_holder: u64,
+    robot_state: u32,
+    task_running: bool,
+    last_setpoint_seq: u64,
+}
+
+fn snapshot(svc: &Service) -> Snapshot {
+    let s = svc.shared();
+    Snapshot {
+        forwarded: svc.commands_forwarded(),
+        lease: svc.lease(),
+        lease_holder: s.lease_holder.load(Ordering::Relaxed),
+        robot_state: s.robot_state_from_non_rt(),
+        task_running: s.task_running.load(Ordering::Relaxed),
+        last_setpoint_seq: svc.last_setpoint_seq(),
+    }
+}
+
+// ---- the rules, written from the docs (svc/mod.rs, msgs CommandKind::needs_lease) ----
+
+fn rule_params(p: &TaskParams, l: &TaskLimits) -> Result<(), (RefusalReason, FieldId)> {
+    let mut fields = vec![
+        (p.f_imp_max, l.f_imp_max, FieldId::FImpMax),
+        (p.f_ref, l.f_ref, FieldId::FRef),
+        (p.hold_s, l.hold_s, FieldId::HoldS),
+        (p.max_travel_m, l.max_travel_m, FieldId::MaxTravelM),
+        (p.timeout_s, l.timeout_s, FieldId::TimeoutS),
+    ];
+    if p.kind == TaskKind::Assemble {
+        fields.push((p.depth_m, l.depth_m, FieldId::DepthM));
+    }
+    for (v, [lo, hi], f) in fields {
+        if v.is_nan() || v.is_infinite() {
+            return Err((RefusalReason::NotFinite, f));
+        }
+        if v < lo || v > hi {
+            return Err((RefusalReason::OutOfRange, f));
+        }
+    }
+    Ok(())
+}
+
+fn task_params(kind: TaskKind, p: &TaskParamsV1) -> TaskParams {
+    TaskParams {
+        kind,
+        f_imp_max: p.f_imp_max,
+        f_ref: p.f_ref,
+        hold_s: p.hold_s,
+        max_travel_m: p.max_travel_m,
+        timeout_s: p.timeout_s,
+        depth_m: p.depth_m,
+    }
+}
+
+#[derive(Debug, PartialEq)]
+enum Expect {
+    Refused(RefusalReason, FieldId),
+    /// Accepted without touching the RT side or the lease (`Status`).
+    AcceptedNoChange,
+    /// A valid command that legitimately changes state: not sent.
+    Skip,
+}
+
+fn rule_command(c: &CommandV1, token: u64, l: &TaskLimits) -> Expect {
+    use Expect::*;
+    if c.wire_version != WIRE_VERSION {
+        return Refused(RefusalReason::VersionMismatch, FieldId::None);
+    }
+    let Some(kind) = CommandKind::from_u32(c.kind) else {
+        return Refused(RefusalReason::UnknownCommand, FieldId::None);
+    };
+    let anyone = matches!(
+        kind,
+        CommandKind::AcquireLease | CommandKind::Stop | CommandKind::Hold | CommandKind::Status
+    );
+    if !anyone {
+        if c.client_id != A {
+            return Refused(RefusalReason::LeaseHeldByOther, FieldId::None);
+        }
+        if c.lease_token != token {
+            return Refused(RefusalReason::BadLeaseToken, FieldId::None);
+        }
+    }
+    match kind {
+        CommandKind::AcquireLease if c.client_id != A => {
+            Refused(RefusalReason::LeaseHeldByOther, FieldId::None)
+        }
+        CommandKind::Status => AcceptedNoChange,
+        CommandKind::StartProbe | CommandKind::StartAssemble => {
+            let k = if kind == CommandKind::StartProbe {
+                TaskKind::Probe
+            } else {
+                TaskKind::Assemble
+            };
+            match rule_params(&task_params(k, &c.params), l) {
+                Err((r, f)) => Refused(r, f),
+                Ok(()) => Skip,
+            }
+        }
+        CommandKind::SetSetpoint => {
+            let mut p = task_params(TaskKind::Probe, &probe_v1());
+            p.f_imp_max = c.params.f_imp_max;
+            p.f_ref = c.params.f_ref;
+            match rule_params(&p, l) {
+                Err((r, f)) => Refused(r, f),
+                Ok(()) => Skip,
+            }
+        }
+        _ => Skip,
+    }
+}
+
+/// In-range values for the fields `SetSetpoint` ignores.
+fn probe_v1() -> TaskParamsV1 {
+    let p = TaskParams::probe();
+    TaskParamsV1 {
+        f_imp_max: p.f_imp_max,
+        f_ref: p.f_ref,
+        hold_s: p.hold_s,
+        max_travel_m: p.max_travel_m,
+        timeout_s: p.timeout_s,
+        depth_m: p.depth_m,
+    }
+}
+
+/// A setpoint the daemon must not apply (the same rules as `SetpointV1::validate`, with the
+/// daemon's config limits, plus the lease token and a newer seq; the daemon also needs both
+/// fields).
+fn setpoint_would_apply(s: &SetpointV1, token: u64, last_seq: u64, l: &TaskLimits) -> bool {
+    let in_range = |v: f64, [lo, hi]: [f64; 2]| v.is_finite() && v >= lo && v <= hi;
+    s.lease_token == token
+        && s.seq > last_seq
+        && s.wire_version == WIRE_VERSION
+        && s.valid_mask == SetpointV1::KNOWN_BITS
+        && in_range(s.f_ref_imp, l.f_imp_max)
+        && in_range(s.f_ref, l.f_ref)
+}
+
+// ---- hostile values ----
+
+fn hostile_f64() -> impl Strategy<Value = f64> {
+    let l = TaskLimits::default();
+    let mut edges = vec![
+        f64::NAN,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        0.0,
+        -0.0,
+        f64::MAX,
+    ];
+    for [lo, hi] in [
+        l.f_imp_max,
+        l.f_ref,
+        l.hold_s,
+        l.max_travel_m,
+        l.timeout_s,
+        l.depth_m,
+    ] {
+        for x in [lo, hi] {
+            edges.extend([
+                x,
+                -x,
+                f64::from_bits(x.to_bits().wrapping_add(1)),
+                f64::from_bits(x.to_bits().wrapping_sub(1)),
+            ]);
+        }
+    }
+    prop_oneof![
+        2 => prop::sample::select(edges),
+        1 => any::<u64>().prop_map(f64::from_bits),
+        1 => -10.0..700.0f64,
+    ]
+}
+
+fn hostile_params() -> impl Strategy<Value = TaskParamsV1> {
+    prop::array::uniform6(hostile_f64()).prop_map(|p| TaskParamsV1 {
+        f_imp_max: p[0],
+        f_ref: p[1],
+        hold_s: p[2],
+        max_travel_m: p[3],
+        timeout_s: p[4],
+        depth_m: p[5],
+    })
+}
+
+fn hostile_command(token: u64) -> impl Strategy<Value = CommandV1> {
+    (
+        prop_oneof![2 => Just(A), 2 => Just(B), 1 => any::<u64>()],
+        prop_oneof![2 => Just(token), 1 => Just(0u64), 1 => Just(token ^ 1), 1 => any::<u64>()],
+        any::<u64>(),
+        hostile_params(),
+        prop_oneof![6 => 0u32..=11, 1 => any::<u32>()],
+        prop_oneof![8 => Just(WIRE_VERSION), 1 => any::<u32>()],
+    )
+        .prop_map(
+            |(client_id, lease_token, request_seq, params, kind, wire_version)| CommandV1 {
+                client_id,
+                lease_token,
+                request_seq,
+                params,
+                kind,
+                wire_version,
+            },
+        )
+}
+
+fn hostile_setpoint(token: u64) -> impl Strategy<Value = SetpointV1> {
+    (
+        prop_oneof![2 => Just(token), 1 => Just(0u64), 1 => any::<u64>()],
+        prop_oneof![1 => Just(0u64), 2 => any::<u64>()],
+        hostile_f64(),
+        hostile_f64(),
+        prop_oneof![4 => 0u32..=7, 1 => any::<u32>()],
+        prop_oneof![8 => Just(WIRE_VERSION), 1 => any::<u32>()],
+    )
+        .prop_map(
+            |(lease_token, seq, f_ref_imp, f_ref, valid_mask, wire_version)| SetpointV1 {
+                lease_token,
+                seq,
+                f_ref_imp,
+                f_ref,
+                valid_mask,
+                wire_version,
+            },
+        )
+}
+
+#[test]
+fn hostile_commands_and_setpoints_change_nothing_and_one_lease_holder_at_a_time() {
+    let (mut svc, rt) = start_daemon();
+    let limits = TaskLimits::default();
+
+    // One lease holder at a time.
+    let r = svc.handle(&cmd(
+        CommandKind::AcquireLease,
+        A,
+        0,
+        TaskParamsV1::zeroed(),
+    ));
+    assert!(r.accepted, "{r:?}");
+    let token = r.lease_token;
+    assert_ne!(token, 0);
+    for kind in [
+        CommandKind::AcquireLease,
+        CommandKind::RenewLease,
+        CommandKind::ReleaseLease,
+        CommandKind::StartProbe,
+        CommandKind::Recover,
+        CommandKind::SetSetpoint,
+    ] {
+        let before = snapshot(&svc);
+        // B, with no token and with A's token (stolen): refused, nothing changes.
+        for t in [0, token] {
+            let r = svc.handle(&cmd(kind, B, t, long_probe()));
+            assert!(!r.accepted, "{kind:?} from B accepted");
+            assert_eq!(
+                r.reason().unwrap(),
+                RefusalReason::LeaseHeldByOther,
+                "{kind:?}"
+            );
+            assert_eq!(r.lease_token, 0, "B was told the token");
+            assert_eq!(snapshot(&svc), before, "{kind:?} from B changed state");
+        }
+    }
+    // A with a wrong token is refused too.
+    let r = svc.handle(&cmd(CommandKind::RenewLease, A, token ^ 1, long_probe()));
+    assert_eq!(r.reason().unwrap(), RefusalReason::BadLeaseToken);
+
+    // The probe A runs during the hostile phase.
+    let r = svc.handle(&cmd(CommandKind::StartProbe, A, token, long_probe()));
+    assert!(r.accepted, "{r:?}");
+    let t0 = Instant::now();
+    while !svc.shared().task_running.load(Ordering::Relaxed) {
+        assert!(t0.elapsed() < Duration::from_secs(5));
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let start = snapshot(&svc);
+    assert_eq!(start.robot_state, RobotStateCode::Running.as_u32());
+    assert_eq!(start.lease, Some((A, token)));
+    assert_eq!(start.lease_holder, A);
+
+    // Hostile commands.
+    let t = Instant::now();
+    let svc_cell = RefCell::new(&mut svc);
+    let counts = RefCell::new([0u32; 3]);
+    runner(SERVICE_CASES)
+        .run(&hostile_command(token), |c| {
+            let mut svc = svc_cell.borrow_mut();
+            let expect = rule_command(&c, token, &limits);
+            let mut n = counts.borrow_mut();
+            if expect == Expect::Skip {
+                n[2] += 1;
+                return Ok(());
+            }
+            let before = snapshot(&svc);
+            let r = svc.handle(&c);
+            prop_assert_eq!(r.request_seq, c.request_seq);
+            prop_assert_eq!(r.wire_version, WIRE_VERSION);
+            prop_assert_eq!(r.daemon_instance_id, 7);
+            match expect {
+                Expect::Refused(reason, field) => {
+                    n[0] += 1;
+                    prop_assert!(!r.accepted, "accepted: {:?}", c);
+                    prop_assert_eq!(r.reason(), Ok(reason), "{:?}", c);
+                    prop_assert_eq!(r.field(), Ok(field), "{:?}", c);
+                }
+                _ => {
+                    n[1] += 1;
+                    prop_assert!(r.accepted, "{:?}", c);
+                }
+            }
+            // Only the holder is told the token.
+            if c.client_id != A {
+                prop_assert_eq!(r.lease_token, 0);
+            }
+            let after = snapshot(&svc);
+            prop_assert_eq!(after, before, "state changed by {:?}", c);
+            Ok(())
+        })
+        .unwrap();
+    let n = *counts.borrow();
+    eprintln!(
+        "{SERVICE_CASES} hostile commands in {:.1} s: {} refused, {} status, {} valid (not sent)",
+        t.elapsed().as_secs_f64(),
+        n[0],
+        n[1],
+        n[2]
+    );
+    assert!(
+        n[0] > SERVICE_CASES / 2,
+        "too few refusals exercised: {n:?}"
+    );
+
+    // Hostile setpoints.
+    let t = Instant::now();
+    let skipped = RefCell::new(0u32);
+    runner(SETPOINT_CASES)
+        .run(&hostile_setpoint(token), |s| {
+            let mut svc = svc_cell.borrow_mut();
+            let before = snapshot(&svc);
+            if setpoint_would_apply(&s, token, before.last_setpoint_seq, &limits) {
+                *skipped.borrow_mut() += 1;
+                return Ok(());
+            }
+            svc.handle_setpoint(&s);
+            prop_assert_eq!(snapshot(&svc), before, "applied: {:?}", s);
+            Ok(())
+        })
+        .unwrap();
+    eprintln!(
+        "{SETPOINT_CASES} hostile setpoints in {:.1} s ({} valid, not sent)",
+        t.elapsed().as_secs_f64(),
+        skipped.borrow()
+    );
+    let svc = svc_cell.into_inner();
+
+    // A valid setpoint is still applied (the check above is not vacuous), then a replay of it
+    // (same seq) is not.
+    let s = SetpointV1::new(token, 5, Some(12.0), Some(25.0));
+    let before = snapshot(svc);
+    svc.handle_setpoint(&s);
+    assert_eq!(svc.commands_forwarded(), before.forwarded + 1);
+    assert_eq!(svc.last_setpoint_seq(), 5);
+    let before = snapshot(svc);
+    svc.handle_setpoint(&s);
+    assert_eq!(snapshot(svc), before);
+    // A mask with an unknown bit is not applied, even with valid values.
+    let mut s = SetpointV1::new(token, 6, Some(12.0), Some(25.0));
+    s.valid_mask |= 1 << 7;
+    svc.handle_setpoint(&s);
+    assert_eq!(snapshot(svc), before);
+
+    // Still running, still A's.
+    let end = snapshot(svc);
+    assert_eq!(end.robot_state, RobotStateCode::Running.as_u32());
+    assert!(end.task_running);
+    assert_eq!(end.lease, Some((A, token)));
+
+    // Released: now B may take it, and A's old token is worthless.
+    let r = svc.handle(&cmd(
+        CommandKind::ReleaseLease,
+        A,
+        token,
+        TaskParamsV1::zeroed(),
+    ));
+    assert!(r.accepted);
+    let r = svc.handle(&cmd(
+        CommandKind::AcquireLease,
+        B,
+        0,
+        TaskParamsV1::zeroed(),
+    ));
+    assert!(r.accepted, "{r:?}");
+    let tb = r.lease_token;
+    assert_ne!(tb, token);
+    assert_eq!(svc.shared().lease_holder.load(Ordering::Relaxed), B);
+    let r = svc.handle(&cmd(CommandKind::StartProbe, A, token, long_probe()));
+    assert_eq!(r.reason().unwrap(), RefusalReason::LeaseHeldByOther);
+    let r = svc.handle(&cmd(
+        CommandKind::AcquireLease,
+        A,
+        token,
+        TaskParamsV1::zeroed(),
+    ));
+    assert_eq!(r.reason().unwrap(), RefusalReason::LeaseHeldByOther);
+
+    svc.shutdown(Duration::from_secs(5));
+    rt.join().unwrap();
+}
+
+#[test]
+fn the_daemons_parameter_check_refuses_every_hostile_set_with_its_field() {
+    let limits = TaskLimits::default();
+    let t = Instant::now();
+    runner(PARAM_CASES)
+        .run(&(hostile_params(), any::<bool>()), |(p, assemble)| {
+            let kind = if assemble {
+                TaskKind::Assemble
+            } else {
+                TaskKind::Probe
+            };
+            let tp = task_params(kind, &p);
+            let got = match tp.validate(&limits) {
+                Ok(()) => Ok(()),
+                Err(TaskParamError::NotFinite(f)) => Err((RefusalReason::NotFinite, field(f))),
+                Err(TaskParamError::OutOfRange {
+                    field: f,
+                    value,
+                    min,
+                    max,
+                }) => {
+                    prop_assert!(value < min || value > max);
+                    Err((RefusalReason::OutOfRange, field(f)))
+                }
+            };
+            prop_assert_eq!(got, rule_params(&tp, &limits), "{:?}", tp);
+            Ok(())
+        })
+        .unwrap();
+    eprintln!(
+        "{PARAM_CASES} hostile parameter sets in {:.1} s",
+        t.elapsed().as_secs_f64()
+    );
+}
+
+fn field(f: TaskField) -> FieldId {
+    match f {
+        TaskField::FImpMax => FieldId::FImpMax,
+        TaskField::FRef => FieldId::FRef,
+        TaskField::HoldS => FieldId::HoldS,
+        TaskField::MaxTravelM => FieldId::MaxTravelM,
+        TaskField::TimeoutS => FieldId::TimeoutS,
+        TaskField::DepthM => FieldId::DepthM,
+    }
+}

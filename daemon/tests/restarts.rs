@@ -1,0 +1,80 @@
+//! Process faults (issue 8): osifd killed with SIGKILL and restarted 20 times comes up every
+//! time (its start-up removes what the dead daemon left in shared memory), no stale iceoryx2
+//! resources accumulate, and a client sees the restart (a new `daemon_instance_id`) and is
+//! served by the new daemon (its lease request accepted).
+
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+mod common;
+
+use common::*;
+use osif_msgs::*;
+use std::time::Duration;
+
+/// iceoryx2's resources on this machine: shared-memory segments (`/dev/shm/iox2_*`) and the
+/// files under its root directory (`/tmp/iceoryx2`: nodes, services).
+fn iceoryx2_resources() -> usize {
+    fn files(dir: &std::path::Path) -> usize {
+        let Ok(entries) = std::fs::read_dir(dir) else {
+            return 0;
+        };
+        entries
+            .flatten()
+            .map(|e| {
+                let p = e.path();
+                if p.is_dir() { files(&p) } else { 1 }
+            })
+            .sum()
+    }
+    let shm = std::fs::read_dir("/dev/shm")
+        .map(|d| {
+            d.flatten()
+                .filter(|e| e.file_name().to_string_lossy().starts_with("iox2_"))
+                .count()
+        })
+        .unwrap_or(0);
+    shm + files(std::path::Path::new("/tmp/iceoryx2"))
+}
+
+#[test]
+fn twenty_sigkill_restarts_leave_no_stale_shared_memory() {
+    watchdog(Duration::from_secs(300));
+    let prefix = unique_prefix("restarts");
+    let mut d = Daemon::start(&prefix, "probe-10n", 1.0);
+    let mut c = RawClient::connect(&prefix, 51);
+    let mut last = c.wait_for_state(Duration::from_secs(30)).unwrap();
+    let baseline = iceoryx2_resources();
+    let mut counts = Vec::new();
+    for i in 0..20u64 {
+        d.kill9();
+        drop(c);
+        d = Daemon::start(&prefix, "probe-10n", 1.0);
+        c = RawClient::connect(&prefix, 52 + i);
+        let start = std::time::Instant::now();
+        let s = loop {
+            let s = c.wait_for_state(Duration::from_secs(30)).unwrap();
+            if s.daemon_instance_id != last.daemon_instance_id {
+                break s;
+            }
+            assert!(
+                start.elapsed() < Duration::from_secs(30),
+                "restart {i}: the new daemon publishes"
+            );
+            std::thread::sleep(Duration::from_millis(5));
+        };
+        // The client tells the restart from the instance id, and the new daemon serves it.
+        let r = c.simple(CommandKind::AcquireLease).unwrap();
+        assert!(r.accepted, "restart {i}: {r:?}");
+        assert_eq!(r.daemon_instance_id, s.daemon_instance_id);
+        assert!(c.simple(CommandKind::ReleaseLease).unwrap().accepted);
+        last = s;
+        counts.push(iceoryx2_resources());
+    }
+    eprintln!("iceoryx2 resources: {baseline} with the first daemon, then {counts:?}");
+    let worst = *counts.iter().max().unwrap();
+    assert!(
+        worst <= baseline,
+        "stale iceoryx2 resources accumulate over restarts: {baseline} -> {counts:?}"
+    );
+    assert_eq!(d.terminate(), Some(0));
+}

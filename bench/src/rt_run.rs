@@ -6,8 +6,6 @@
 
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use osif_control::controller::{Controller, ControllerConfig};
-use osif_control::safety::{Guard, SafetyLimits};
 use osif_daemon::channels::{RtEnd, RtShared, StateRx, StateTx};
 use osif_daemon::ipc as dipc;
 use osif_daemon::rt::{self, LoopPacing, Realtime, RtGranted, RtSettings, cycle::Cycle};
@@ -85,22 +83,7 @@ pub fn build_cycle<H: Hal>(
     model: osif_hal::model::PandaModel,
     initial: osif_hal::JointState,
 ) -> Result<Cycle<H>, String> {
-    let ctrl = Controller::new(
-        ControllerConfig::default(),
-        model,
-        &hal.capabilities(),
-        &initial,
-    )
-    .map_err(|e| e.to_string())?;
-    let guard = Guard::new(SafetyLimits::default()).map_err(|e| e.to_string())?;
-    Cycle::new(
-        hal,
-        ctrl,
-        guard,
-        osif_daemon::daemon::instance_id(),
-        initial,
-    )
-    .map_err(|e| e.to_string())
+    Cycle::with_defaults(hal, model, initial, osif_daemon::daemon::instance_id())
 }
 
 /// Where the RT thread puts each cycle's state (called on the RT thread: must be RT-safe).

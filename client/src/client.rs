@@ -15,14 +15,8 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 use osif_msgs::{
-    COMMAND_FIRE_AND_FORGET, COMMAND_MAX_ACTIVE_REQUESTS_PER_CLIENT,
-    COMMAND_MAX_BORROWED_RESPONSES_PER_PENDING_RESPONSE, COMMAND_MAX_CLIENTS,
-    COMMAND_MAX_LOANED_REQUESTS, COMMAND_MAX_RESPONSE_BUFFER_SIZE, COMMAND_MAX_SERVERS,
-    COMMAND_REPLY_TIMEOUT_MS, COMMAND_SAFE_OVERFLOW_FOR_REQUESTS,
-    COMMAND_SAFE_OVERFLOW_FOR_RESPONSES, COMMAND_SERVICE, CommandKind, CommandV1, FieldId,
-    MAX_NODES, RefusalReason, ReplyV1, SETPOINT_SERVICE, STATE_EVENT_SERVICE, STATE_HISTORY_SIZE,
-    STATE_MAX_PUBLISHERS, STATE_MAX_SUBSCRIBERS, STATE_SAFE_OVERFLOW, STATE_SERVICE,
-    STATE_SUBSCRIBER_BUFFER_SIZE, STATE_SUBSCRIBER_MAX_BORROWED_SAMPLES, StateV1, TaskParamsV1,
+    COMMAND_REPLY_TIMEOUT_MS, COMMAND_SERVICE, CommandKind, CommandV1, FieldId, RefusalReason,
+    ReplyV1, SETPOINT_SERVICE, STATE_EVENT_SERVICE, STATE_SERVICE, StateV1, TaskParamsV1,
 };
 
 use crate::error::Error;
@@ -170,22 +164,8 @@ impl Client {
                 names.command()
             )));
         }
-        let command_service = node
-            .service_builder(&command_name)
-            .request_response::<CommandV1, ReplyV1>()
-            .max_servers(COMMAND_MAX_SERVERS)
-            .max_clients(COMMAND_MAX_CLIENTS)
-            .max_nodes(MAX_NODES)
-            .max_active_requests_per_client(COMMAND_MAX_ACTIVE_REQUESTS_PER_CLIENT)
-            .max_loaned_requests(COMMAND_MAX_LOANED_REQUESTS)
-            .max_response_buffer_size(COMMAND_MAX_RESPONSE_BUFFER_SIZE)
-            .max_borrowed_responses_per_pending_response(
-                COMMAND_MAX_BORROWED_RESPONSES_PER_PENDING_RESPONSE,
-            )
-            .enable_safe_overflow_for_requests(COMMAND_SAFE_OVERFLOW_FOR_REQUESTS)
-            .enable_safe_overflow_for_responses(COMMAND_SAFE_OVERFLOW_FOR_RESPONSES)
-            .enable_fire_and_forget_requests(COMMAND_FIRE_AND_FORGET)
-            .open_or_create()
+        // The daemon's own opener: the same QoS on both sides by construction.
+        let command_service = osif_daemon::ipc::command_service(&node, names.prefix())
             .map_err(Error::ipc("open the command service"))?;
         let command = command_service
             .client_builder()
@@ -440,16 +420,7 @@ fn open_state_service(
     node: &Node<ipc::Service>,
     names: &ServiceNames,
 ) -> Result<PubSubFactory<ipc::Service, StateV1, ()>, Error> {
-    node.service_builder(&service_name(&names.state())?)
-        .publish_subscribe::<StateV1>()
-        .max_publishers(STATE_MAX_PUBLISHERS)
-        .max_subscribers(STATE_MAX_SUBSCRIBERS)
-        .history_size(STATE_HISTORY_SIZE)
-        .subscriber_max_buffer_size(STATE_SUBSCRIBER_BUFFER_SIZE)
-        .subscriber_max_borrowed_samples(STATE_SUBSCRIBER_MAX_BORROWED_SAMPLES)
-        .enable_safe_overflow(STATE_SAFE_OVERFLOW)
-        .max_nodes(MAX_NODES)
-        .open_or_create()
+    osif_daemon::ipc::state_service(node, names.prefix())
         .map_err(Error::ipc("open the state service"))
 }
 

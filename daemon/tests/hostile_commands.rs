@@ -15,8 +15,6 @@
 //!   hostile parameter sets against the same rules.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use osif_control::controller::{Controller, ControllerConfig};
-use osif_control::safety::{Guard, SafetyLimits};
 use osif_control::task::{TaskField, TaskKind, TaskLimits, TaskParamError, TaskParams};
 use osif_daemon::channels::channels;
 use osif_daemon::rt::{LoopPacing, cycle::Cycle, run_loop};
@@ -61,15 +59,8 @@ fn start_daemon() -> (Service, std::thread::JoinHandle<()>) {
         let scenario = Scenario::from_file(path).unwrap();
         let mut hal = SimHal::from_scenario(&scenario, SimPacing::Lockstep).unwrap();
         let initial = hal.read().unwrap();
-        let ctrl = Controller::new(
-            ControllerConfig::default(),
-            hal.nominal_model().clone(),
-            &hal.capabilities(),
-            &initial,
-        )
-        .unwrap();
-        let guard = Guard::new(SafetyLimits::default()).unwrap();
-        let mut cycle = Cycle::new(hal, ctrl, guard, 7, initial).unwrap();
+        let model = hal.nominal_model().clone();
+        let mut cycle = Cycle::with_defaults(hal, model, initial, 7).unwrap();
         let pacing = LoopPacing::Lockstep {
             period_ns: 1_000_000,
             speed: 1.0,

@@ -4,8 +4,6 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use osif_control::controller::{Controller, ControllerConfig};
-use osif_control::safety::{Guard, SafetyLimits};
 use osif_control::task::TaskParams;
 use osif_daemon::channels::{RtCommand, RtCommandKind, channels, state_channel};
 use osif_daemon::ipc;
@@ -27,15 +25,8 @@ fn the_rt_loop_allocates_nothing_through_a_probe() {
     let scenario = Scenario::from_file(path).unwrap();
     let mut hal = SimHal::from_scenario(&scenario, SimPacing::Lockstep).unwrap();
     let initial = hal.read().unwrap();
-    let ctrl = Controller::new(
-        ControllerConfig::default(),
-        hal.nominal_model().clone(),
-        &hal.capabilities(),
-        &initial,
-    )
-    .unwrap();
-    let guard = Guard::new(SafetyLimits::default()).unwrap();
-    let mut cycle = Cycle::new(hal, ctrl, guard, 7, initial).unwrap();
+    let model = hal.nominal_model().clone();
+    let mut cycle = Cycle::with_defaults(hal, model, initial, 7).unwrap();
     let (mut non_rt, mut rt_end) = channels();
     let (mut states, mut rx) = state_channel(rt_end.shared.clone());
     // The publisher thread, as in the daemon: iceoryx2 on its own thread (its allocations are

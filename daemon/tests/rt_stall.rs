@@ -16,8 +16,6 @@
 
 use std::time::Duration;
 
-use osif_control::controller::{Controller, ControllerConfig};
-use osif_control::safety::{Guard, SafetyLimits};
 use osif_daemon::channels::{channels, state_channel};
 use osif_daemon::rt::{self, LoopPacing, Realtime, RtSettings, cycle::Cycle, run_loop};
 use osif_hal::{Capabilities, Hal, HalError, JointState, RobotFault, TorqueCommand};
@@ -78,21 +76,14 @@ fn run_with_stall(stall_ms: u64) -> Trace {
     let scenario = Scenario::from_file(path).unwrap();
     let mut sim = SimHal::from_scenario(&scenario, SimPacing::Caller).unwrap();
     let initial = sim.read().unwrap();
-    let ctrl = Controller::new(
-        ControllerConfig::default(),
-        sim.nominal_model().clone(),
-        &sim.capabilities(),
-        &initial,
-    )
-    .unwrap();
-    let guard = Guard::new(SafetyLimits::default()).unwrap();
+    let model = sim.nominal_model().clone();
     let hal = StallingHal {
         inner: sim,
         reads: 0,
         stall_at: STALL_AT,
         stall: Duration::from_millis(stall_ms),
     };
-    let mut cycle = Cycle::new(hal, ctrl, guard, 1, initial).unwrap();
+    let mut cycle = Cycle::with_defaults(hal, model, initial, 1).unwrap();
     let (_non_rt, mut rt_end) = channels();
     let (_states, _rx) = state_channel(rt_end.shared.clone());
     let mut trace: Trace = Vec::with_capacity(CYCLES as usize + 1);

@@ -15,8 +15,6 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
-use osif_control::controller::{Controller, ControllerConfig};
-use osif_control::safety::{Guard, SafetyLimits};
 use osif_control::task::TaskParams;
 use osif_daemon::channels::{RtCommand, RtCommandKind, RtEvent, channels, state_channel};
 use osif_daemon::ipc;
@@ -53,15 +51,8 @@ fn repeated_probes_keep_memory_counters_and_the_estimate_steady() {
     let scenario = Scenario::from_file(path).unwrap();
     let mut hal = SimHal::from_scenario(&scenario, SimPacing::Lockstep).unwrap();
     let initial = hal.read().unwrap();
-    let ctrl = Controller::new(
-        ControllerConfig::default(),
-        hal.nominal_model().clone(),
-        &hal.capabilities(),
-        &initial,
-    )
-    .unwrap();
-    let guard = Guard::new(SafetyLimits::default()).unwrap();
-    let mut cycle = Cycle::new(hal, ctrl, guard, 9, initial).unwrap();
+    let model = hal.nominal_model().clone();
+    let mut cycle = Cycle::with_defaults(hal, model, initial, 9).unwrap();
     let (mut non_rt, mut rt_end) = channels();
     let (mut states, mut rx) = state_channel(rt_end.shared.clone());
     let prefix = format!("osif-test/{}/soak/", std::process::id());

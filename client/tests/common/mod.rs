@@ -367,38 +367,10 @@ fn run(
     ready: mpsc::Sender<()>,
 ) -> FakeReport {
     let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
-    let command_name: ServiceName = names.command().as_str().try_into().unwrap();
-    let command = node
-        .service_builder(&command_name)
-        .request_response::<CommandV1, ReplyV1>()
-        .max_servers(COMMAND_MAX_SERVERS)
-        .max_clients(COMMAND_MAX_CLIENTS)
-        .max_nodes(MAX_NODES)
-        .max_active_requests_per_client(COMMAND_MAX_ACTIVE_REQUESTS_PER_CLIENT)
-        .max_loaned_requests(COMMAND_MAX_LOANED_REQUESTS)
-        .max_response_buffer_size(COMMAND_MAX_RESPONSE_BUFFER_SIZE)
-        .max_borrowed_responses_per_pending_response(
-            COMMAND_MAX_BORROWED_RESPONSES_PER_PENDING_RESPONSE,
-        )
-        .enable_safe_overflow_for_requests(COMMAND_SAFE_OVERFLOW_FOR_REQUESTS)
-        .enable_safe_overflow_for_responses(COMMAND_SAFE_OVERFLOW_FOR_RESPONSES)
-        .enable_fire_and_forget_requests(COMMAND_FIRE_AND_FORGET)
-        .open_or_create()
-        .unwrap();
+    // The daemon's own openers: the fake serves with exactly the daemon's QoS.
+    let command = osif_daemon::ipc::command_service(&node, names.prefix()).unwrap();
     let server = command.server_builder().create().unwrap();
-    let state_name: ServiceName = names.state().as_str().try_into().unwrap();
-    let state = node
-        .service_builder(&state_name)
-        .publish_subscribe::<StateV1>()
-        .max_publishers(STATE_MAX_PUBLISHERS)
-        .max_subscribers(STATE_MAX_SUBSCRIBERS)
-        .history_size(STATE_HISTORY_SIZE)
-        .subscriber_max_buffer_size(STATE_SUBSCRIBER_BUFFER_SIZE)
-        .subscriber_max_borrowed_samples(STATE_SUBSCRIBER_MAX_BORROWED_SAMPLES)
-        .enable_safe_overflow(STATE_SAFE_OVERFLOW)
-        .max_nodes(MAX_NODES)
-        .open_or_create()
-        .unwrap();
+    let state = osif_daemon::ipc::state_service(&node, names.prefix()).unwrap();
     let publisher = state
         .publisher_builder()
         .max_loaned_samples(STATE_PUBLISHER_MAX_LOANED_SAMPLES)

@@ -125,6 +125,27 @@ pub struct Cycle<H: Hal> {
 
 impl<H: Hal> Cycle<H> {
     /// Setup, from the state the controller was built at (allocates nothing after this).
+    /// The cycle with the default controller (`ControllerConfig::default()`) on `model` and
+    /// the default safety limits, `initial` being the first state `hal` read: what the tests
+    /// and benches run (osifd builds its own from the configuration).
+    pub fn with_defaults(
+        hal: H,
+        model: osif_hal::model::PandaModel,
+        initial: JointState,
+        instance_id: u64,
+    ) -> Result<Self, String> {
+        let controller = Controller::new(
+            osif_control::controller::ControllerConfig::default(),
+            model,
+            &hal.capabilities(),
+            &initial,
+        )
+        .map_err(|e| e.to_string())?;
+        let guard =
+            Guard::new(osif_control::safety::SafetyLimits::default()).map_err(|e| e.to_string())?;
+        Self::new(hal, controller, guard, instance_id, initial).map_err(|e| e.to_string())
+    }
+
     pub fn new(
         hal: H,
         controller: Controller,

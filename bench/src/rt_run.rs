@@ -61,6 +61,7 @@ pub fn default_scenario() -> PathBuf {
 /// without permission), timer slack 1 ns, the daemon's 1 MiB stack.
 pub fn rt_settings() -> RtSettings {
     RtSettings {
+        sched_fifo: true,
         cpu: rt::last_core(),
         priority: RT_PRIORITY,
         realtime: Realtime::Ignore,
@@ -88,12 +89,12 @@ pub fn build_cycle<H: Hal>(
 
 /// Where the RT thread puts each cycle's state (called on the RT thread: must be RT-safe).
 pub trait StateSink: Send + 'static {
-    fn publish(&mut self, s: &StateV1);
+    fn publish(&mut self, s: &StateV2);
 }
 
 /// The daemon's path: the SPSC ring to the publisher thread.
 impl StateSink for StateTx {
-    fn publish(&mut self, s: &StateV1) {
+    fn publish(&mut self, s: &StateV2) {
         self.write_from_rt(s);
     }
 }
@@ -135,7 +136,7 @@ where
                     return RtOutcome { cycle, end, sink };
                 }
             }
-            let mut publish = |s: &StateV1| sink.publish(s);
+            let mut publish = |s: &StateV2| sink.publish(s);
             rt::run_loop(
                 &mut cycle,
                 &mut end,
@@ -228,10 +229,10 @@ pub fn spawn_publisher(
 pub fn state_subscriber(
     node: &Node<ipc::Service>,
     prefix: &str,
-) -> Result<Subscriber<ipc::Service, StateV1, ()>, String> {
+) -> Result<Subscriber<ipc::Service, StateV2, ()>, String> {
     let service = node
         .service_builder(&dipc::service_name(prefix, STATE_SERVICE).map_err(|e| e.to_string())?)
-        .publish_subscribe::<StateV1>()
+        .publish_subscribe::<StateV2>()
         .max_publishers(STATE_MAX_PUBLISHERS)
         .max_subscribers(STATE_MAX_SUBSCRIBERS)
         .history_size(STATE_HISTORY_SIZE)

@@ -16,7 +16,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 use osif_msgs::{
     COMMAND_REPLY_TIMEOUT_MS, COMMAND_SERVICE, CommandKind, CommandV1, FieldId, RefusalReason,
-    ReplyV1, SETPOINT_SERVICE, STATE_EVENT_SERVICE, STATE_SERVICE, StateV1, TaskParamsV1,
+    ReplyV1, SETPOINT_SERVICE, STATE_EVENT_SERVICE, STATE_SERVICE, StateV2, TaskParamsV1,
 };
 
 use crate::error::Error;
@@ -98,7 +98,7 @@ pub struct Client {
     names: ServiceNames,
     command: CommandPort,
     wake: Option<osif_daemon::ipc::WakeNotifier>,
-    state: PubSubFactory<ipc::Service, StateV1, ()>,
+    state: PubSubFactory<ipc::Service, StateV2, ()>,
     client_id: u64,
     next_seq: u64,
     lease: Option<Lease>,
@@ -385,7 +385,7 @@ impl Client {
     }
 
     /// A status reply and one state sample (waits at most [`STATE_SILENCE_LIMIT`] for it).
-    pub fn snapshot(&mut self) -> Result<(ReplyV1, StateV1), Error> {
+    pub fn snapshot(&mut self) -> Result<(ReplyV1, StateV2), Error> {
         let reply = self.status()?;
         let mut stream = self.state_stream()?;
         let state = stream.wait_for_sample(self, STATE_SILENCE_LIMIT)?;
@@ -419,7 +419,7 @@ pub fn check_accepted(kind: CommandKind, reply: &ReplyV1) -> Result<(), Error> {
 fn open_state_service(
     node: &Node<ipc::Service>,
     names: &ServiceNames,
-) -> Result<PubSubFactory<ipc::Service, StateV1, ()>, Error> {
+) -> Result<PubSubFactory<ipc::Service, StateV2, ()>, Error> {
     osif_daemon::ipc::state_service(node, names.prefix())
         .map_err(Error::ipc("open the state service"))
 }
@@ -506,7 +506,7 @@ impl LeaseKeeper {
 /// A state subscriber that keeps count: samples received, gaps in `seq` (samples overwritten
 /// before they were read), daemon restarts (instance id changes), time since the last sample.
 pub struct StateStream {
-    subscriber: Subscriber<ipc::Service, StateV1, ()>,
+    subscriber: Subscriber<ipc::Service, StateV2, ()>,
     last_seq: Option<u64>,
     instance_id: Option<u64>,
     received: u64,
@@ -529,7 +529,7 @@ impl std::fmt::Debug for StateStream {
 }
 
 impl StateStream {
-    fn new(subscriber: Subscriber<ipc::Service, StateV1, ()>) -> Self {
+    fn new(subscriber: Subscriber<ipc::Service, StateV2, ()>) -> Self {
         Self {
             subscriber,
             last_seq: None,
@@ -543,7 +543,7 @@ impl StateStream {
     }
 
     /// The next sample, if one is waiting (never blocks). Checks the wire version.
-    pub fn try_next(&mut self) -> Result<Option<StateV1>, Error> {
+    pub fn try_next(&mut self) -> Result<Option<StateV2>, Error> {
         let Some(sample) = self
             .subscriber
             .receive()
@@ -558,7 +558,7 @@ impl StateStream {
         Ok(Some(s))
     }
 
-    fn account(&mut self, s: &StateV1) {
+    fn account(&mut self, s: &StateV2) {
         self.received += 1;
         self.last_arrival = Instant::now();
         if self
@@ -582,7 +582,7 @@ impl StateStream {
     /// of `f`.
     pub fn drain(
         &mut self,
-        mut f: impl FnMut(&StateV1) -> Result<(), Error>,
+        mut f: impl FnMut(&StateV2) -> Result<(), Error>,
     ) -> Result<usize, Error> {
         let mut n = 0;
         while let Some(s) = self.try_next()? {
@@ -598,7 +598,7 @@ impl StateStream {
         &mut self,
         client: &mut Client,
         timeout: Duration,
-    ) -> Result<StateV1, Error> {
+    ) -> Result<StateV2, Error> {
         let start = Instant::now();
         loop {
             if let Some(s) = self.try_next()? {

@@ -4,14 +4,14 @@
 use std::io::{BufRead, BufReader, BufWriter, Write};
 use std::path::Path;
 
-use osif_msgs::{DOF, StateV1};
+use osif_msgs::{DOF, StateV2};
 
 use crate::client::{Client, POLL_INTERVAL, StateStream};
 use crate::error::Error;
 
 /// The columns every file has, in order. Units: `_s` seconds, `_n` newtons, `_m` metres,
 /// `_n_per_m` N/m, `_n_s_per_m` N s/m, `_m_per_s` m/s, `_rad`, `_rad_per_s`, `_nm` N m, `_ns`
-/// nanoseconds; codes are the raw wire `u32`s (osif-msgs). Forces follow `StateV1`: the wrench
+/// nanoseconds; codes are the raw wire `u32`s (osif-msgs). Forces follow `StateV2`: the wrench
 /// the environment exerts on the robot, in the base frame O; `f_hat_n` is the scalar contact
 /// force (>= 0 pressing).
 pub const BASE_COLUMNS: &[&str] = &[
@@ -125,11 +125,11 @@ impl<W: Write> CsvWriter<W> {
     }
 
     /// Appends one sample.
-    pub fn write_state(&mut self, s: &StateV1) -> Result<(), Error> {
+    pub fn write_state(&mut self, s: &StateV2) -> Result<(), Error> {
         self.write_inner(s).map_err(Error::io(self.what.clone()))
     }
 
-    fn write_inner(&mut self, s: &StateV1) -> std::io::Result<()> {
+    fn write_inner(&mut self, s: &StateV2) -> std::io::Result<()> {
         let with_truth = match self.with_truth {
             Some(t) => t,
             None => {
@@ -252,7 +252,7 @@ pub fn record<W: Write>(
     stream: &mut StateStream,
     csv: &mut CsvWriter<W>,
     limits: RecordLimits,
-    mut on_sample: impl FnMut(&StateV1),
+    mut on_sample: impl FnMut(&StateV2),
 ) -> Result<RecordSummary, Error> {
     let mut t0: Option<f64> = None;
     let mut last_t = 0.0;
@@ -408,7 +408,7 @@ pub fn read_rows_from(reader: impl BufRead, name: &str) -> Result<Vec<Row>, Erro
 
 /// Converts a state to the [`Row`] a recorder would read back.
 #[must_use]
-pub fn row_of(s: &StateV1) -> Row {
+pub fn row_of(s: &StateV2) -> Row {
     Row {
         time_s: s.time_s,
         seq: s.seq,

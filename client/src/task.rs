@@ -4,7 +4,7 @@
 use std::time::{Duration, Instant};
 
 use osif_msgs::{
-    CommandKind, ModeCode, RobotStateCode, StateV1, TaskId, TaskOutcomeCode, TaskParamsV1,
+    CommandKind, ModeCode, RobotStateCode, StateV2, TaskId, TaskOutcomeCode, TaskParamsV1,
     TaskPhaseCode,
 };
 
@@ -144,7 +144,7 @@ struct Tracker {
 }
 
 impl Tracker {
-    fn progress(&self, s: &StateV1) -> Progress {
+    fn progress(&self, s: &StateV2) -> Progress {
         let (t0, z0) = if self.started {
             (self.t0, self.z0)
         } else {
@@ -164,7 +164,7 @@ impl Tracker {
     }
 
     /// Feeds one sample; `true` once the task has ended.
-    fn feed(&mut self, s: &StateV1, start_wall: Instant) -> bool {
+    fn feed(&mut self, s: &StateV2, start_wall: Instant) -> bool {
         let ours = s.task_id == self.task.as_u32();
         if !self.started {
             let running = s.robot_state == RobotStateCode::Running.as_u32()
@@ -214,7 +214,7 @@ impl Tracker {
 pub fn run_task(
     client: &mut Client,
     request: &TaskRequest,
-    mut on_sample: impl FnMut(&StateV1, &Progress) -> Result<(), Error>,
+    mut on_sample: impl FnMut(&StateV2, &Progress) -> Result<(), Error>,
 ) -> Result<TaskSummary, Error> {
     let mut stream = client.state_stream()?;
     let first = stream.wait_for_sample(client, STATE_SILENCE_LIMIT)?;

@@ -306,12 +306,12 @@ fn the_recording_has_the_header_and_one_row_per_published_sample() {
     assert_eq!(fake.finish().published, N);
 }
 
-fn synthetic_states() -> Vec<StateV1> {
+fn synthetic_states() -> Vec<StateV2> {
     // 2 s: free space, contact at 0.5 s (true force ramps), force mode from 0.52 s, hold at 30 N
     (0..2000u64)
         .map(|i| {
             let t = i as f64 * 1e-3;
-            let mut s = StateV1::new();
+            let mut s = StateV2::new();
             s.seq = i;
             s.daemon_instance_id = 7;
             s.time_s = 10.0 + t;

@@ -18,7 +18,19 @@
 //!   feed the untared wrench estimate into the impedance (its model-error bias of a few newtons
 //!   would make the arm drift). After a task (or on [`Controller::hold`]) the hold is compliant:
 //!   the tared wrench moves the reference, so a hold entered in contact releases the pressed
-//!   force smoothly instead of keeping it.
+//!   force smoothly instead of keeping it. Only with an accepted tare: after a task that ended
+//!   before its tare was done (or whose tare was rejected) the hold stays stiff, for the same
+//!   reason as the idle hold.
+//! * **Tare in contact** (defence in depth, [`crate::wrench::TareLimits`]): a task start
+//!   re-anchors the compliant reference at the measured TCP and the tare phase holds it (the
+//!   target rises to the start height, never below the arm). The hold before may be pressing
+//!   on something with its reference inside it: a stiff hold's eq. (4) feedback
+//!   `K_pc (x_c - x)` keeps pushing the arm towards it (20 → 33 N in 6 s on 10 kN/m), and a
+//!   compliant hold's reference sits `f/K` above its target, which holding the target would
+//!   push into the surface. A rejected tare ends the task with [`AbortReason::TareInContact`]
+//!   in the same cycle and the stiff hold keeps the arm there (the joint PID's integral still
+//!   creeps towards the joint setpoint: < 0.1 mm in 10 s, pulled back by eq. 4).
+//!   [`Controller::reset_to`] forgets the last accepted tare.
 //! * **Axis state** for the high-level laws is the compliant reference `x_c` on z (see
 //!   [`crate::osif`]); x, y run at K_max, D_max towards the start pose, rotation at 100 N m/rad,
 //!   ζ = 1 (spec §2).
@@ -38,7 +50,10 @@ use crate::observer::{
 };
 use crate::osif::{AxisInput, AxisOutput, OsifAxis, OsifConfig, OsifConfigError};
 use crate::task::{AbortReason, TaskInput, TaskOutcome, TaskParams, TaskPhase, TaskRunner};
-use crate::wrench::{TarePhase, WrenchConfig, WrenchConfigError, WrenchEstimator, WrenchTare};
+use crate::wrench::{
+    DEFAULT_TARE_MAX_FORCE_N, DEFAULT_TARE_MAX_SHIFT_N, TareLimits, TarePhase, WrenchConfig,
+    WrenchConfigError, WrenchEstimator, WrenchTare,
+};
 use nalgebra::{Rotation3, Vector3, Vector6};
 use osif_hal::model::PandaModel;
 use osif_hal::{Capabilities, JointState, JointVector, TorqueConvention};
@@ -77,6 +92,11 @@ pub struct ControllerConfig {
     /// Tare: estimator settling, then averaging, in cycles (100 + 100 = 200 ms at 1 kHz).
     pub tare_settle_steps: u32,
     pub tare_average_steps: u32,
+    /// Tare contact checks, N (> 0; inf disables): the averaged force's norm (absolute), and
+    /// its change from the last accepted tare (relative). Defaults and their measurements:
+    /// [`crate::wrench::TareLimits`].
+    pub tare_max_force_n: f64,
+    pub tare_max_shift_n: f64,
     pub impedance: ImpedanceConfig,
     pub joint_reference: JointReferenceConfig,
     pub pid: PidConfig,
@@ -94,6 +114,8 @@ impl Default for ControllerConfig {
             wrench: WrenchConfig::default(),
             tare_settle_steps: 100,
             tare_average_steps: 100,
+            tare_max_force_n: DEFAULT_TARE_MAX_FORCE_N,
+            tare_max_shift_n: DEFAULT_TARE_MAX_SHIFT_N,
             impedance: ImpedanceConfig::default(),
             joint_reference: JointReferenceConfig::default(),
             pid: PidConfig::default(),
@@ -370,7 +392,12 @@ impl Controller {
             comp,
             estimator,
             wrench: WrenchEstimator::new(cfg.wrench)?,
-            tare: WrenchTare::new(cfg.tare_settle_steps, cfg.tare_average_steps)?,
+            tare: WrenchTare::new(cfg.tare_settle_steps, cfg.tare_average_steps)?.with_limits(
+                TareLimits {
+                    max_force_n: cfg.tare_max_force_n,
+                    max_shift_n: cfg.tare_max_shift_n,
+                },
+            )?,
             axis,
             impedance: CartesianImpedance::new(cfg.impedance, &p0, &r0)?,
             joint_ref: JointReference::new(cfg.joint_reference, &q0)?,
@@ -409,6 +436,18 @@ impl Controller {
         &self.axis
     }
 
+    /// The wrench tare (phase, rejection, the last accepted force).
+    pub fn wrench_tare(&self) -> &WrenchTare {
+        &self.tare
+    }
+
+    /// Forgets the last accepted tare, so the next task's tare is judged by the absolute check
+    /// alone (after a deliberate payload change, which the relative check would refuse).
+    /// RT-safe.
+    pub fn forget_tare(&mut self) {
+        self.tare.clear_history();
+    }
+
     /// The last output.
     pub fn last_output(&self) -> &ControllerOutput {
         &self.last
@@ -434,9 +473,14 @@ impl Controller {
         } else {
             r.p_c.z
         };
-        self.p_hold = r.p_c;
-        self.p_hold.z = z_start;
-        self.r_hold = r.r_c;
+        // The tare phase holds the arm where it is (module docs): the compliant reference is
+        // re-anchored at the measured TCP (in free space they differ by the tracking error),
+        // and the hold target is the start height, but never below the arm.
+        let (p, rot) = (self.last.tcp_position, self.last.tcp_rotation);
+        self.impedance.reset(&p, &rot);
+        self.p_hold = p;
+        self.p_hold.z = z_start.max(p.z);
+        self.r_hold = rot;
         self.tare.reset();
         self.task = Some(TaskRunner::new(params, z_start));
         Ok(())
@@ -463,8 +507,8 @@ impl Controller {
         }
     }
 
-    /// Holds the current compliant pose (compliant: a pressed force is released). Aborts a
-    /// running task. RT-safe.
+    /// Holds the current compliant pose (compliant: a pressed force is released; stiff when
+    /// no tare was accepted, see the module docs). Aborts a running task. RT-safe.
     pub fn hold(&mut self) {
         if let Some(t) = self.task.as_mut() {
             t.stop_now(AbortReason::Stopped);
@@ -476,7 +520,8 @@ impl Controller {
     }
 
     /// Re-initialises the estimator, the references and the integrators at the measured state
-    /// (after a fault is recovered). RT-safe.
+    /// (after a fault is recovered), and forgets the last accepted tare (the relative tare
+    /// check starts afresh). RT-safe.
     pub fn reset_to(&mut self, state: &JointState) {
         let kin = self.model.forward_kinematics(&state.q);
         let p = kin.tcp.translation.vector;
@@ -485,6 +530,7 @@ impl Controller {
         self.joint_ref.reset(&state.q);
         self.pid.reset();
         self.tare.reset();
+        self.tare.clear_history();
         self.task = None;
         self.p_hold = p;
         self.r_hold = r;
@@ -608,6 +654,8 @@ impl Controller {
         };
         out.tare = *self.tare.tare();
         out.wrench = wrench;
+        // Only an accepted tare makes the wrench fit to move a hold (module docs).
+        let tare_accepted = self.tare.phase() == TarePhase::Done;
         // Contact force along the surface normal (+z): see `osif` for the sign.
         let f_hat = wrench[2];
         out.f_hat = f_hat;
@@ -618,17 +666,21 @@ impl Controller {
         let mut damping = Vector3::repeat(self.cfg.osif.adapt.d_max);
         let mut p_d = self.p_hold;
         let mut twist_d = Vector6::zeros();
-        let mut feed_wrench = self.compliant_hold;
+        let mut feed_wrench = self.compliant_hold && tare_accepted;
         out.activity = ControlActivity::Hold;
         out.task_phase = None;
         out.task_outcome = None;
         if let Some(task) = self.task.as_mut() {
+            if self.tare.phase() == TarePhase::Rejected {
+                // Finishes the task this cycle, before any approach.
+                task.reject_tare();
+            }
             let directive = task.step(&TaskInput {
                 dt,
                 z: reference.p_c.z,
                 f_hat,
                 mode: self.axis.mode(),
-                tare_done: self.tare.phase() == TarePhase::Done,
+                tare_done: tare_accepted,
             });
             out.task_phase = Some(directive.phase);
             out.task_outcome = Some(task.outcome());
@@ -645,7 +697,7 @@ impl Controller {
                     self.compliant_hold = true;
                 }
                 p_d = self.p_hold;
-                feed_wrench = true;
+                feed_wrench = tare_accepted;
             } else {
                 out.activity = ControlActivity::Task;
                 self.compliant_hold = false;

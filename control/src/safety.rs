@@ -14,7 +14,11 @@
 //! Decision (the spec is silent on what a tripped guard commands): a joint-space damping torque
 //! `-D dq`, rate-limited from the last command like everything else. With the FCI convention the
 //! robot keeps compensating gravity, so the arm comes to rest where it is without a torque
-//! step; a HAL with a brake (a real Panda) stops on its own fault as well.
+//! step — as far as the robot's gravity model matches the load: a load it does not know sinks
+//! slowly against the damping (the simulator's 2 % mass error: ~12 mm/s 1 s after a trip,
+//! bounded at 20 mm/s by `daemon/tests/hal_faults.rs`). A HAL with brakes (a real Panda)
+//! stops on its own fault as well; `osif recover` re-initialises the controller at the
+//! measured pose.
 
 use osif_hal::{DOF, JointVector};
 

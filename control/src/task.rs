@@ -21,6 +21,9 @@
 //! * **Retract**: the z target returns to the start height at 20 mm/s; done within 1 mm.
 //! * **Release** (assemble): the force reference ramps to zero over 0.3 s before the retract
 //!   (a HAL with a gripper would open it here; the simulated one has none).
+//! * **Tare in contact**: when the controller rejects the tare (the average looked like
+//!   contact, see [`crate::wrench::TareLimits`]) the task finishes at once with
+//!   [`AbortReason::TareInContact`], without an approach: the arm holds where it is.
 
 use crate::adapt::Mode;
 use serde::Deserialize;
@@ -249,6 +252,8 @@ pub enum AbortReason {
     Fault,
     /// A stop command (or a lost lease).
     Stopped,
+    /// The tare at the task start looked like contact (rejected): nothing moved.
+    TareInContact,
 }
 
 impl AbortReason {
@@ -259,6 +264,7 @@ impl AbortReason {
             Self::Timeout => 3,
             Self::Fault => 4,
             Self::Stopped => 5,
+            Self::TareInContact => 6,
         }
     }
 
@@ -269,6 +275,7 @@ impl AbortReason {
             Self::Timeout => "timeout",
             Self::Fault => "fault",
             Self::Stopped => "stopped",
+            Self::TareInContact => "the tare measured a contact force",
         }
     }
 }
@@ -438,6 +445,15 @@ impl TaskRunner {
                 self.start_retract(Some(reason), z)
             }
             _ => self.finish(TaskOutcome::Aborted(reason)),
+        }
+    }
+
+    /// The tare was rejected (it looked like contact): in the tare phase the task finishes at
+    /// once with [`AbortReason::TareInContact`], before any approach; in any other phase
+    /// (no tare runs there) nothing changes. RT-safe.
+    pub fn reject_tare(&mut self) {
+        if self.phase == TaskPhase::Tare {
+            self.finish(TaskOutcome::Aborted(AbortReason::TareInContact));
         }
     }
 

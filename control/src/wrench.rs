@@ -13,7 +13,7 @@
 //! the wrench component along the singular direction (which the joints cannot feel) is
 //! attenuated as `σ / (σ² + λ²)` instead of blowing up as `1/σ`; the output stays finite.
 
-use nalgebra::{Cholesky, SMatrix, Vector6};
+use nalgebra::{Cholesky, SMatrix, Vector3, Vector6};
 use osif_hal::{DOF, JointVector};
 
 /// The TCP Jacobian (linear rows first, base frame).
@@ -43,6 +43,9 @@ pub enum WrenchConfigError {
     /// A parameter is NaN, infinite or not > 0.
     #[error("NotPositive: wrench parameter {0} must be finite and > 0")]
     NotPositive(&'static str),
+    /// A limit is NaN or not > 0 (infinity is allowed: it disables the check).
+    #[error("NotPositive: wrench parameter {0} must be > 0 (inf disables the check)")]
+    NotPositiveLimit(&'static str),
 }
 
 /// Why a wrench step failed (the last good wrench is held).
@@ -191,23 +194,96 @@ pub enum TarePhase {
     Averaging,
     /// Tare fixed; output = input - tare.
     Done,
+    /// The average looked like contact ([`TareRejection`]): the tare stays zero and the output
+    /// is the raw wrench until the next [`WrenchTare::reset`].
+    Rejected,
+}
+
+/// Why a tare was rejected (forces in N, the first three components of the averaged wrench).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum TareRejection {
+    /// `|f| > max_force_n`: the absolute check.
+    Force { force_n: f64 },
+    /// `|f - f_accepted| > max_shift_n`: the relative check against the last accepted tare.
+    Shift { shift_n: f64 },
+    /// The average is not finite (the sum overflowed).
+    NonFinite,
+}
+
+/// The tare's contact checks, N. Both are `> 0`; infinity disables a check.
+///
+/// ## Defaults (a decision, from measurements on the simulated Panda)
+/// Free-space tares (`|f|` of the 100-cycle average of the raw wrench after the 100-cycle
+/// settling) with the sim's model errors (2 % link masses, 2 mm COMs, 1.1× friction), from
+/// `control/tests/tare_in_contact.rs` (`measure_free_space_tares`, ignored, prints them):
+/// * the 7 shipped scenarios at the ready pose, EKF, momentum observer and torque sensors, 5
+///   tares each (105): `|f|` 1.0-1.39 N without payload (EKF, observer), 5.9-6.05 N with the
+///   undeclared 0.5 kg part of `assemble-*` (its weight alone is 4.9 N), ≤ 0.06 N from the
+///   sensors; tare to tare ≤ 0.14 N, also across a completed probe or assembly;
+/// * 150 random reachable poses (seeded; joints 0.3 rad inside their limits, TCP 0.15-0.9 m
+///   high, σ_min(J) ≥ 0.1), 4 tares each: `|f|` ≤ 2.23 N without payload, ≤ 6.79 N with the
+///   0.5 kg part; tare to tare ≤ 0.93 N, the largest after the arm went 10 cm down (a probe
+///   that found nothing), ≤ 0.28 N at the same pose.
+///
+/// The task side: contact is detected at the switching force (α crosses α_min at ~4.9 N);
+/// f_ref is 6..60 N. A tare that absorbs a contact force F leaves the task pressing f_ref + F.
+/// * `max_force_n` = 10 N: 1.5× the largest free-space `|f|` (6.8 N), so an undeclared part up
+///   to ~0.8 kg still tares; a push above ~2× the switching force (and the default impact
+///   limit) is refused even on the first task after start-up, when there is nothing to compare
+///   with. It cannot see a smaller contact: without history a tare absorbs a push up to
+///   `max_force_n` plus the downward free-space bias (~11 N on the probe scenarios, ~16 N with
+///   the 0.5 kg part).
+/// * `max_shift_n` = 2 N: 2× the largest free-space change (0.93 N), so the arm may move
+///   between tasks; a contact that appeared since the last accepted tare is refused from 2 N,
+///   40 % of the switching force: what it can absorb (< 2 N) is a third of the smallest f_ref.
+///   A payload really changed since (the arm picked up a part) is refused too, until
+///   [`WrenchTare::clear_history`] (the controller's `reset_to`) or with `max_shift_n = inf`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TareLimits {
+    pub max_force_n: f64,
+    pub max_shift_n: f64,
+}
+
+/// See [`TareLimits`].
+pub const DEFAULT_TARE_MAX_FORCE_N: f64 = 10.0;
+/// See [`TareLimits`].
+pub const DEFAULT_TARE_MAX_SHIFT_N: f64 = 2.0;
+
+impl Default for TareLimits {
+    fn default() -> Self {
+        Self {
+            max_force_n: DEFAULT_TARE_MAX_FORCE_N,
+            max_shift_n: DEFAULT_TARE_MAX_SHIFT_N,
+        }
+    }
 }
 
 /// The free-space tare of spec §3: after `settle_steps` (estimator start-up, default 100 =
 /// 100 ms) average the whole wrench over `average_steps` (default 100) and subtract it from
 /// then on. Until it is done the output is the raw wrench (a decision: the task should not
 /// start its contact logic before [`WrenchTare::phase`] is `Done`).
+///
+/// The tare assumes free space; a tare taken in contact would absorb the contact force and the
+/// task would press `f_ref` on top of it. So the average is checked when it completes (a
+/// decision, see [`TareLimits`]) and [`TarePhase::Rejected`] when `|f| > max_force_n`, or when
+/// a tare was accepted since [`WrenchTare::clear_history`] and `|f - f_accepted| >
+/// max_shift_n` (f_accepted: the last accepted tare's force, kept across [`WrenchTare::reset`]).
+/// NaN never passes a check.
 #[derive(Debug, Clone)]
 pub struct WrenchTare {
     settle_steps: u32,
     average_steps: u32,
+    limits: TareLimits,
     count: u32,
     sum: Vector6<f64>,
     tare: Vector6<f64>,
+    rejection: Option<TareRejection>,
+    /// Force of the last accepted tare (the relative check's reference).
+    accepted: Option<Vector3<f64>>,
 }
 
 impl WrenchTare {
-    /// Setup. `average_steps` must be at least 1.
+    /// Setup, with the default [`TareLimits`]. `average_steps` must be at least 1.
     pub fn new(settle_steps: u32, average_steps: u32) -> Result<Self, WrenchConfigError> {
         if average_steps == 0 {
             return Err(WrenchConfigError::NotPositive("average_steps"));
@@ -215,33 +291,75 @@ impl WrenchTare {
         Ok(Self {
             settle_steps,
             average_steps,
+            limits: TareLimits::default(),
             count: 0,
             sum: Vector6::zeros(),
             tare: Vector6::zeros(),
+            rejection: None,
+            accepted: None,
         })
     }
 
-    /// Restarts the tare (task start). RT-safe.
+    /// Replaces the contact checks: each limit must be `> 0` (infinity disables it). Setup.
+    pub fn with_limits(mut self, limits: TareLimits) -> Result<Self, WrenchConfigError> {
+        for (name, v) in [
+            ("tare_max_force_n", limits.max_force_n),
+            ("tare_max_shift_n", limits.max_shift_n),
+        ] {
+            if v.is_nan() || v <= 0.0 {
+                return Err(WrenchConfigError::NotPositiveLimit(name));
+            }
+        }
+        self.limits = limits;
+        Ok(self)
+    }
+
+    /// The contact checks.
+    pub fn limits(&self) -> &TareLimits {
+        &self.limits
+    }
+
+    /// Restarts the tare (task start); the last accepted force is kept for the relative check.
+    /// RT-safe.
     pub fn reset(&mut self) {
         self.count = 0;
         self.sum = Vector6::zeros();
         self.tare = Vector6::zeros();
+        self.rejection = None;
+    }
+
+    /// Forgets the last accepted tare: the next one gets the absolute check only (after a
+    /// recover: the estimator restarts, the arm may have been moved). RT-safe.
+    pub fn clear_history(&mut self) {
+        self.accepted = None;
     }
 
     /// Where the tare is.
     pub fn phase(&self) -> TarePhase {
-        if self.count < self.settle_steps {
+        if self.rejection.is_some() {
+            TarePhase::Rejected
+        } else if self.count < self.settle_steps {
             TarePhase::Settling
-        } else if self.count < self.settle_steps + self.average_steps {
+        } else if self.count < self.settle_steps.saturating_add(self.average_steps) {
             TarePhase::Averaging
         } else {
             TarePhase::Done
         }
     }
 
-    /// The tare (zero until done), for telemetry.
+    /// The tare (zero until done, and when rejected), for telemetry.
     pub fn tare(&self) -> &Vector6<f64> {
         &self.tare
+    }
+
+    /// Why the current tare was rejected.
+    pub fn rejection(&self) -> Option<TareRejection> {
+        self.rejection
+    }
+
+    /// The force of the last accepted tare since [`WrenchTare::clear_history`].
+    pub fn accepted_force(&self) -> Option<&Vector3<f64>> {
+        self.accepted.as_ref()
     }
 
     /// Feeds one raw wrench, returns the tared one. A non-finite wrench is not accumulated.
@@ -257,15 +375,43 @@ impl WrenchTare {
                     self.sum += wrench;
                     self.count += 1;
                     if self.phase() == TarePhase::Done {
-                        self.tare = self.sum / f64::from(self.average_steps);
-                        // Tared from the cycle it completes on: the caller switches its logic
-                        // on `phase() == Done` after this call.
-                        return wrench - self.tare;
+                        let tare = self.sum / f64::from(self.average_steps);
+                        match self.check(&tare) {
+                            Ok(force) => {
+                                self.tare = tare;
+                                self.accepted = Some(force);
+                                // Tared from the cycle it completes on: the caller switches
+                                // its logic on `phase() == Done` after this call.
+                                return wrench - self.tare;
+                            }
+                            Err(r) => self.rejection = Some(r),
+                        }
                     }
                 }
                 *wrench
             }
             TarePhase::Done => wrench - self.tare,
+            TarePhase::Rejected => *wrench,
         }
+    }
+
+    /// The contact checks on a completed average; the accepted force on success.
+    fn check(&self, tare: &Vector6<f64>) -> Result<Vector3<f64>, TareRejection> {
+        if !tare.iter().all(|v| v.is_finite()) {
+            return Err(TareRejection::NonFinite);
+        }
+        let force = Vector3::new(tare[0], tare[1], tare[2]);
+        let force_n = force.norm();
+        // NaN rejects explicitly (it cannot come from a finite average; defence in depth).
+        if force_n.is_nan() || force_n > self.limits.max_force_n {
+            return Err(TareRejection::Force { force_n });
+        }
+        if let Some(previous) = &self.accepted {
+            let shift_n = (force - previous).norm();
+            if shift_n.is_nan() || shift_n > self.limits.max_shift_n {
+                return Err(TareRejection::Shift { shift_n });
+            }
+        }
+        Ok(force)
     }
 }

@@ -6,7 +6,7 @@
 //! * RT → non-RT: one [`RtAck`] per command (the verdict the service thread replies with), and
 //!   [`RtEvent`]s for logging, in two more SPSC queues; the non-RT side drains them and logs with
 //!   `tracing` (the RT thread never logs).
-//! * RT → publisher thread: every cycle's [`StateV1`] in an SPSC ring ([`StateTx`] /
+//! * RT → publisher thread: every cycle's [`StateV2`] in an SPSC ring ([`StateTx`] /
 //!   [`StateRx`]). The RT thread does not call iceoryx2 itself: iceoryx2 0.10 allocates a
 //!   reference-counted cell per loaned sample (measured: one allocation per publish), and a
 //!   subscriber joining makes `send` update connections; both stay off the RT thread. A full
@@ -15,7 +15,7 @@
 //!   thread reads to pre-check commands and to feed the systemd watchdog.
 
 use osif_control::task::TaskParams;
-use osif_msgs::{RefusalReason, StateV1};
+use osif_msgs::{RefusalReason, StateV2};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
 
@@ -37,10 +37,21 @@ pub enum RtCommandKind {
     Hold,
     /// Clear a latched fault and re-initialise the controller at the measured state.
     Recover,
-    /// Live references for the running task.
+    /// Live references for the running task (the `SetSetpoint` command: both fields).
     SetReferences {
         f_imp_max: f64,
         f_ref: f64,
+    },
+    /// A setpoint sample from the setpoint service, validated by the service thread: `None`
+    /// keeps the running task's current value. Not acknowledged: its verdict goes into
+    /// [`RtShared::setpoints`] (the service thread never waits for it). At most one is in the
+    /// queue at a time ([`SetpointStats::rt_has_taken`]), so a flood can neither crowd the
+    /// queue nor make the RT thread apply more than one per cycle.
+    Setpoint {
+        /// The publisher's `seq` (for the refusal record).
+        seq: u64,
+        f_ref_imp: Option<f64>,
+        f_ref: Option<f64>,
     },
     /// The lease holder vanished: safe hold at the current pose.
     LeaseLost,
@@ -128,6 +139,76 @@ pub struct RtShared {
     pub lease_holder: AtomicU64,
     /// State samples dropped because the publisher thread fell behind.
     pub states_dropped: AtomicU64,
+    /// Setpoint accounting, written by both sides.
+    pub setpoints: SetpointStats,
+}
+
+/// What happened to the setpoint samples (`StateV2`'s setpoint fields). Counters wrap.
+#[derive(Debug, Default)]
+pub struct SetpointStats {
+    received: AtomicU32,
+    applied: AtomicU32,
+    refused: AtomicU32,
+    /// The latest refusal: reason code << 56 | field code << 48 | low 48 bits of the seq.
+    last_refusal: AtomicU64,
+    /// Id of the last `Setpoint` command the RT thread took from the queue.
+    taken_id: AtomicU64,
+}
+
+/// A snapshot of [`SetpointStats`] for the state message.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct SetpointCounts {
+    pub received: u32,
+    pub applied: u32,
+    pub refused: u32,
+    /// (reason, field, seq) of the latest refusal; reason `Accepted` (0) while none.
+    pub last_refusal: (u32, u32, u64),
+}
+
+const SEQ_BITS: u64 = (1 << 48) - 1;
+
+impl SetpointStats {
+    /// A sample arrived (service thread).
+    pub fn received_from_non_rt(&self) {
+        self.received.fetch_add(1, Ordering::Relaxed);
+    }
+
+    /// A sample was refused, by either side. RT-safe (two atomic operations).
+    pub fn refused(&self, seq: u64, reason: RefusalReason, field: osif_msgs::FieldId) {
+        self.refused.fetch_add(1, Ordering::Relaxed);
+        let packed = (u64::from(reason.as_u32() & 0xff) << 56)
+            | (u64::from(field.as_u32() & 0xff) << 48)
+            | (seq & SEQ_BITS);
+        self.last_refusal.store(packed, Ordering::Relaxed);
+    }
+
+    /// The RT thread took the `Setpoint` command `id` and applied it (or not). RT-safe.
+    pub fn taken_from_rt(&self, id: u64, applied: bool) {
+        if applied {
+            self.applied.fetch_add(1, Ordering::Relaxed);
+        }
+        self.taken_id.store(id, Ordering::Release);
+    }
+
+    /// Whether the RT thread has taken the `Setpoint` command `id` (service thread).
+    pub fn rt_has_taken(&self, id: u64) -> bool {
+        self.taken_id.load(Ordering::Acquire) >= id
+    }
+
+    /// The counters now. RT-safe (four relaxed loads).
+    pub fn counts(&self) -> SetpointCounts {
+        let last = self.last_refusal.load(Ordering::Relaxed);
+        SetpointCounts {
+            received: self.received.load(Ordering::Relaxed),
+            applied: self.applied.load(Ordering::Relaxed),
+            refused: self.refused.load(Ordering::Relaxed),
+            last_refusal: (
+                (last >> 56) as u32,
+                ((last >> 48) & 0xff) as u32,
+                last & SEQ_BITS,
+            ),
+        }
+    }
 }
 
 impl RtShared {
@@ -174,19 +255,19 @@ pub struct NonRtEnd {
 /// The RT side of the state ring.
 #[derive(Debug)]
 pub struct StateTx {
-    tx: rtrb::Producer<StateV1>,
+    tx: rtrb::Producer<StateV2>,
     shared: Arc<RtShared>,
 }
 
 /// The publisher thread's side of the state ring.
 #[derive(Debug)]
 pub struct StateRx {
-    rx: rtrb::Consumer<StateV1>,
+    rx: rtrb::Consumer<StateV2>,
 }
 
 impl StateTx {
     /// Hands one sample to the publisher thread. RT-safe (wait-free); a full ring drops it.
-    pub fn write_from_rt(&mut self, s: &StateV1) {
+    pub fn write_from_rt(&mut self, s: &StateV2) {
         if self.tx.push(*s).is_err() {
             self.shared.states_dropped.fetch_add(1, Ordering::Relaxed);
         }
@@ -195,7 +276,7 @@ impl StateTx {
 
 impl StateRx {
     /// The next sample, oldest first.
-    pub fn read_from_non_rt(&mut self) -> Option<StateV1> {
+    pub fn read_from_non_rt(&mut self) -> Option<StateV2> {
         self.rx.pop().ok()
     }
 }

@@ -37,7 +37,9 @@ use osif_control::osif::{
 };
 use osif_control::safety::{Guard, SafetyLimits};
 use osif_control::task::{TaskKind, TaskLimits, TaskParams};
-use osif_control::wrench::{WrenchConfig, WrenchEstimator, WrenchTare};
+use osif_control::wrench::{
+    TareLimits, WrenchConfig, WrenchConfigError, WrenchEstimator, WrenchTare,
+};
 use osif_hal::{DOF, JointVector};
 use serde::Deserialize;
 use std::fmt;
@@ -656,6 +658,12 @@ pub struct ControllerSection {
     pub tare_settle_ms: u32,
     /// Tare: averaging time of the wrench offset, ms (at least one period).
     pub tare_average_ms: u32,
+    /// Tare contact check: a tare whose averaged force exceeds this is rejected (the task
+    /// aborts with "tare-in-contact" without moving), N (> 0; inf disables).
+    pub tare_max_force_n: f64,
+    /// Tare contact check: a tare whose force differs from the last accepted one (since the
+    /// start or the last recover) by more than this is rejected, N (> 0; inf disables).
+    pub tare_max_shift_n: f64,
     /// `[controller.impedance]`: the Cartesian impedance, eqs. (1)-(2).
     pub impedance: ImpedanceSection,
     /// `[controller.joint]`: joint reference (eq. 4) and joint PID (eq. 5).
@@ -685,6 +693,8 @@ impl Default for ControllerSection {
             // One cycle is 1 ms at the default period.
             tare_settle_ms: c.tare_settle_steps,
             tare_average_ms: c.tare_average_steps,
+            tare_max_force_n: c.tare_max_force_n,
+            tare_max_shift_n: c.tare_max_shift_n,
             impedance: ImpedanceSection::default(),
             joint: JointSection::default(),
             switching: SwitchingSection::default(),
@@ -1281,6 +1291,8 @@ impl DaemonConfig {
             wrench: WrenchConfig::default(),
             tare_settle_steps: self.ms_to_steps(c.tare_settle_ms),
             tare_average_steps: self.ms_to_steps(c.tare_average_ms),
+            tare_max_force_n: c.tare_max_force_n,
+            tare_max_shift_n: c.tare_max_shift_n,
             impedance: ImpedanceConfig {
                 mass_t: m,
                 mass_r: c.impedance.mass_r,
@@ -1569,6 +1581,15 @@ impl DaemonConfig {
                 "at least one control period",
             ));
         }
+        for (key, v) in [
+            ("controller.tare-max-force-n", c.tare_max_force_n),
+            ("controller.tare-max-shift-n", c.tare_max_shift_n),
+        ] {
+            // NaN is refused; inf is allowed (it disables the check).
+            if v.is_nan() || v <= 0.0 {
+                return Err(cx.invalid(key, v, "a number > 0 (inf disables the check)"));
+            }
+        }
 
         let i = &c.impedance;
         cx.range("controller.impedance.mass-t", i.mass_t, MASS.0, MASS.1)?;
@@ -1722,7 +1743,20 @@ impl DaemonConfig {
         .map_err(|e| rejected("controller.impedance".into(), &e))?;
         WrenchEstimator::new(cc.wrench).map_err(|e| rejected("controller".into(), &e))?;
         WrenchTare::new(cc.tare_settle_steps, cc.tare_average_steps)
-            .map_err(|e| rejected("controller.tare-average-ms".into(), &e))?;
+            .map_err(|e| rejected("controller.tare-average-ms".into(), &e))?
+            .with_limits(TareLimits {
+                max_force_n: cc.tare_max_force_n,
+                max_shift_n: cc.tare_max_shift_n,
+            })
+            .map_err(|e| {
+                let key = match e {
+                    WrenchConfigError::NotPositiveLimit("tare_max_shift_n") => {
+                        "controller.tare-max-shift-n"
+                    }
+                    _ => "controller.tare-max-force-n",
+                };
+                rejected(key.into(), &e)
+            })?;
         Ok(axis.switching_force())
     }
 

@@ -216,9 +216,17 @@ where
             .spawn(move || publisher_thread_main(state_rx, shared, &prefix, &node_name))
             .map_err(|e| DaemonError::Thread(e.to_string()))?
     };
+    // Lockstep at full speed never sleeps: SCHED_FIFO would let it own its core.
+    let never_sleeps = matches!(pacing, LoopPacing::Lockstep { speed, .. } if speed <= 0.0);
+    if never_sleeps {
+        tracing::info!(
+            "lockstep at full speed never sleeps: the RT thread keeps normal scheduling"
+        );
+    }
     let settings = RtSettings {
         cpu: cfg.rt.cpu,
         priority: i32::from(cfg.rt.priority),
+        sched_fifo: !never_sleeps,
         realtime: match cfg.rt.realtime {
             RealtimePolicy::Enforce => Realtime::Enforce,
             RealtimePolicy::Ignore => Realtime::Ignore,
@@ -330,7 +338,7 @@ fn rt_thread_main<H: Hal, F: FnOnce() -> Result<Cycle<H>, String>>(
         }
     };
     let _ = ready.send(Ok(granted));
-    let mut publish = |s: &osif_msgs::StateV1| states.write_from_rt(s);
+    let mut publish = |s: &osif_msgs::StateV2| states.write_from_rt(s);
     rt::run_loop(&mut cycle, &mut end, pacing, max_cycles, &mut publish);
 }
 

@@ -44,14 +44,14 @@ pub fn cleanup_dead_nodes(node: &Node<ipc::Service>) -> (u64, u64) {
     (s.cleanups, s.failed_cleanups)
 }
 
-pub type StatePublisher = Publisher<ipc::Service, StateV1, ()>;
+pub type StatePublisher = Publisher<ipc::Service, StateV2, ()>;
 pub type StateService =
-    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, StateV1, ()>;
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, StateV2, ()>;
 
 /// The state service with the msgs QoS (both sides of it open it this way).
 pub fn state_service(node: &Node<ipc::Service>, prefix: &str) -> Result<StateService, IpcError> {
     node.service_builder(&service_name(prefix, STATE_SERVICE)?)
-        .publish_subscribe::<StateV1>()
+        .publish_subscribe::<StateV2>()
         .max_publishers(STATE_MAX_PUBLISHERS)
         .max_subscribers(STATE_MAX_SUBSCRIBERS)
         .history_size(STATE_HISTORY_SIZE)
@@ -78,7 +78,7 @@ pub fn state_publisher(
 
 /// Publishes one state sample in place. RT-safe (iceoryx2 `loan_uninit` + `send`: no
 /// allocation, no syscall on the hot path); a failure is counted by the caller.
-pub fn publish_state(publisher: &StatePublisher, state: &StateV1) -> bool {
+pub fn publish_state(publisher: &StatePublisher, state: &StateV2) -> bool {
     match publisher.loan_uninit() {
         Ok(sample) => sample.write_payload(*state).send().is_ok(),
         Err(_) => false,

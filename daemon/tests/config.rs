@@ -72,6 +72,8 @@ fn the_reference_file_writes_every_key() {
         "observer-k-o",
         "tare-settle-ms",
         "tare-average-ms",
+        "tare-max-force-n",
+        "tare-max-shift-n",
         "mass-t",
         "mass-r",
         "stiffness-r",
@@ -289,6 +291,34 @@ default-f-ref = 25.0
     assert_eq!(s.force_abort_n, 70.0);
     assert_eq!(s.max_missed_run, 5);
     assert_eq!(s.dt, 5e-4);
+}
+
+#[test]
+fn the_tare_contact_limits_reach_the_controller_and_are_checked() {
+    let d = ControllerConfig::default();
+    assert_eq!(d.tare_max_force_n, 10.0);
+    assert_eq!(d.tare_max_shift_n, 2.0);
+    let c = parse("[controller]\ntare-max-force-n = 12.5\ntare-max-shift-n = 1.5\n")
+        .unwrap()
+        .controller_config();
+    assert_eq!((c.tare_max_force_n, c.tare_max_shift_n), (12.5, 1.5));
+    // inf disables a check: accepted.
+    let c = parse("[controller]\ntare-max-force-n = inf\ntare-max-shift-n = inf\n")
+        .unwrap()
+        .controller_config();
+    assert!(c.tare_max_force_n.is_infinite() && c.tare_max_shift_n.is_infinite());
+    for key in ["tare-max-force-n", "tare-max-shift-n"] {
+        for bad in ["0.0", "-1.0", "nan", "-inf"] {
+            let e = assert_names(
+                &format!("[controller]\n{key} = {bad}\n"),
+                &format!("controller.{key}"),
+            );
+            assert!(e.to_string().contains("> 0"), "{e}");
+        }
+    }
+    // A number, not a string.
+    let (e, shown) = refused("[controller]\ntare-max-shift-n = \"2\"\n");
+    assert!(matches!(e, ConfigError::Schema { .. }), "{shown}");
 }
 
 #[test]

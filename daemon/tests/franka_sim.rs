@@ -13,7 +13,7 @@ mod common;
 
 use common::*;
 use osif_franka::testing::{SimServer, sim_env_or_skip, watchdog as sim_watchdog};
-use osif_msgs::{RobotStateCode, StateV1};
+use osif_msgs::{RobotStateCode, StateV2};
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -103,7 +103,7 @@ impl Drop for Osifd {
 }
 
 /// Waits for a state matching `f`.
-fn wait_for(c: &mut RawClient, limit: Duration, f: impl Fn(&StateV1) -> bool) -> Option<StateV1> {
+fn wait_for(c: &mut RawClient, limit: Duration, f: impl Fn(&StateV2) -> bool) -> Option<StateV2> {
     let t0 = Instant::now();
     while t0.elapsed() < limit {
         if let Some(s) = c.latest()

@@ -8,11 +8,14 @@
 //!   lease (holder and token) and the RT side's robot state, running task and lease holder are
 //!   as before. Commands without the lease (another client, a wrong token) are refused.
 //! * `Service::handle_setpoint` gets hostile setpoints: none that is invalid, stale or without
-//!   the lease is applied.
+//!   the lease is applied, and each is counted as refused with exactly the reason, field and
+//!   seq the rules give (the state stream's `setpoints_*` fields). A burst of valid setpoints
+//!   puts at most one per RT cycle into the RT queue.
 //! * One lease holder at a time: a second client cannot take, renew, release or use the lease
 //!   while it is held, and can once it is released.
-//! * `TaskParams::validate` (the daemon's parameter check, with its config limits) on 1e5
-//!   hostile parameter sets against the same rules.
+//! * The daemon's parameter check (osif-msgs' validators with the config's limits) on 1e5
+//!   hostile parameter sets against the same rules, and the controller's own check
+//!   (`TaskParams::validate`) consistent with it.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use osif_control::task::{TaskField, TaskKind, TaskLimits, TaskParamError, TaskParams};
@@ -91,6 +94,15 @@ fn start_daemon() -> (Service, std::thread::JoinHandle<()>) {
     (svc, rt)
 }
 
+/// Polls `cond` every millisecond for at most 5 s.
+fn wait_for(mut cond: impl FnMut() -> bool, what: &str) {
+    let t0 = Instant::now();
+    while !cond() {
+        assert!(t0.elapsed() < Duration::from_secs(5), "{what}");
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
 fn cmd(kind: CommandKind, client: u64, token: u64, params: TaskParamsV1) -> CommandV1 {
     CommandV1::new(kind, client, token, 1).with_params(params)
 }
@@ -140,9 +152,16 @@ fn rule_params(p: &TaskParams, l: &TaskLimits) -> Result<(), (RefusalReason, Fie
         (p.max_travel_m, l.max_travel_m, FieldId::MaxTravelM),
         (p.timeout_s, l.timeout_s, FieldId::TimeoutS),
     ];
-    if p.kind == TaskKind::Assemble {
-        fields.push((p.depth_m, l.depth_m, FieldId::DepthM));
-    }
+    // A probe has no depth: exactly 0 (a non-zero one means the client mixed up the tasks).
+    fields.push((
+        p.depth_m,
+        if p.kind == TaskKind::Assemble {
+            l.depth_m
+        } else {
+            [0.0, 0.0]
+        },
+        FieldId::DepthM,
+    ));
     for (v, [lo, hi], f) in fields {
         if v.is_nan() || v.is_infinite() {
             return Err((RefusalReason::NotFinite, f));
@@ -237,17 +256,47 @@ fn probe_v1() -> TaskParamsV1 {
     }
 }
 
-/// A setpoint the daemon must not apply (the same rules as `SetpointV1::validate`, with the
-/// daemon's config limits, plus the lease token and a newer seq; the daemon also needs both
-/// fields).
-fn setpoint_would_apply(s: &SetpointV1, token: u64, last_seq: u64, l: &TaskLimits) -> bool {
-    let in_range = |v: f64, [lo, hi]: [f64; 2]| v.is_finite() && v >= lo && v <= hi;
-    s.lease_token == token
-        && s.seq > last_seq
-        && s.wire_version == WIRE_VERSION
-        && s.valid_mask == SetpointV1::KNOWN_BITS
-        && in_range(s.f_ref_imp, l.f_imp_max)
-        && in_range(s.f_ref, l.f_ref)
+/// The daemon's verdict on a setpoint sample, from the docs (svc/mod.rs, `SetpointV1`): the
+/// lease first (no lease, wrong token), then the content (wire version, a non-empty mask of
+/// known bits, each masked field finite and in the config's range), then a newer `seq`.
+fn setpoint_rule(
+    s: &SetpointV1,
+    token: u64,
+    last_seq: u64,
+    l: &TaskLimits,
+) -> Result<(), (RefusalReason, FieldId)> {
+    if s.lease_token != token {
+        return Err((RefusalReason::BadLeaseToken, FieldId::None));
+    }
+    if s.wire_version != WIRE_VERSION {
+        return Err((RefusalReason::VersionMismatch, FieldId::None));
+    }
+    if s.valid_mask == 0 || s.valid_mask & !SetpointV1::KNOWN_BITS != 0 {
+        return Err((RefusalReason::OutOfRange, FieldId::ValidMask));
+    }
+    for (bit, v, [lo, hi], f) in [
+        (
+            SetpointV1::F_REF_IMP_VALID,
+            s.f_ref_imp,
+            l.f_imp_max,
+            FieldId::FRefImp,
+        ),
+        (SetpointV1::F_REF_VALID, s.f_ref, l.f_ref, FieldId::FRef),
+    ] {
+        if s.valid_mask & bit == 0 {
+            continue;
+        }
+        if !v.is_finite() {
+            return Err((RefusalReason::NotFinite, f));
+        }
+        if v < lo || v > hi {
+            return Err((RefusalReason::OutOfRange, f));
+        }
+    }
+    if s.seq <= last_seq {
+        return Err((RefusalReason::StaleSequence, FieldId::None));
+    }
+    Ok(())
 }
 
 // ---- hostile values ----
@@ -452,12 +501,26 @@ fn hostile_commands_and_setpoints_change_nothing_and_one_lease_holder_at_a_time(
         .run(&hostile_setpoint(token), |s| {
             let mut svc = svc_cell.borrow_mut();
             let before = snapshot(&svc);
-            if setpoint_would_apply(&s, token, before.last_setpoint_seq, &limits) {
+            let Err((reason, field)) = setpoint_rule(&s, token, before.last_setpoint_seq, &limits)
+            else {
                 *skipped.borrow_mut() += 1;
                 return Ok(());
-            }
+            };
+            let counts = svc.shared().setpoints.counts();
             svc.handle_setpoint(&s);
+            svc.forward_setpoint();
             prop_assert_eq!(snapshot(&svc), before, "applied: {:?}", s);
+            // Refused with the reason code the rules give, and counted.
+            let after = svc.shared().setpoints.counts();
+            prop_assert_eq!(after.received, counts.received + 1);
+            prop_assert_eq!(after.refused, counts.refused + 1);
+            prop_assert_eq!(after.applied, counts.applied);
+            prop_assert_eq!(
+                after.last_refusal,
+                (reason.as_u32(), field.as_u32(), s.seq & ((1 << 48) - 1)),
+                "{:?}",
+                s
+            );
             Ok(())
         })
         .unwrap();
@@ -473,6 +536,7 @@ fn hostile_commands_and_setpoints_change_nothing_and_one_lease_holder_at_a_time(
     let s = SetpointV1::new(token, 5, Some(12.0), Some(25.0));
     let before = snapshot(svc);
     svc.handle_setpoint(&s);
+    svc.forward_setpoint();
     assert_eq!(svc.commands_forwarded(), before.forwarded + 1);
     assert_eq!(svc.last_setpoint_seq(), 5);
     let before = snapshot(svc);
@@ -483,6 +547,46 @@ fn hostile_commands_and_setpoints_change_nothing_and_one_lease_holder_at_a_time(
     s.valid_mask |= 1 << 7;
     svc.handle_setpoint(&s);
     assert_eq!(snapshot(svc), before);
+    // The RT thread applies the valid one; a one-field setpoint is applied too (the other
+    // field keeps the task's value).
+    let applied = |svc: &Service| svc.shared().setpoints.counts().applied;
+    wait_for(|| applied(svc) >= 1, "the valid setpoint was not applied");
+    svc.handle_setpoint(&SetpointV1::new(token, 7, None, Some(22.0)));
+    svc.forward_setpoint();
+    wait_for(
+        || applied(svc) >= 2,
+        "the one-field setpoint was not applied",
+    );
+
+    // A burst of valid setpoints (a flood, far faster than 1 kHz): at most one is in the RT
+    // queue at a time, so the RT thread takes at most one per cycle, and the last one lands.
+    let (forwarded0, cycles0, applied0) = (
+        svc.commands_forwarded(),
+        svc.shared().cycles_from_non_rt(),
+        applied(svc),
+    );
+    for i in 0..5_000u64 {
+        let f = 10.0 + (i % 40) as f64;
+        svc.handle_setpoint(&SetpointV1::new(token, 100 + i, Some(12.0), Some(f)));
+        svc.forward_setpoint();
+    }
+    let sent = svc.commands_forwarded() - forwarded0;
+    let cycles = svc.shared().cycles_from_non_rt() - cycles0;
+    assert!(sent >= 1, "nothing forwarded");
+    assert!(
+        sent <= cycles + 1,
+        "{sent} setpoints forwarded in {cycles} RT cycles"
+    );
+    let last = svc.commands_forwarded();
+    wait_for(
+        || {
+            svc.forward_setpoint();
+            svc.commands_forwarded() > last || svc.shared().setpoints.counts().applied > applied0
+        },
+        "the pending setpoint was never forwarded",
+    );
+    let c = svc.shared().setpoints.counts();
+    assert!(c.received >= c.applied + c.refused, "{c:?}");
 
     // Still running, still A's.
     let end = snapshot(svc);
@@ -534,6 +638,17 @@ fn the_daemons_parameter_check_refuses_every_hostile_set_with_its_field() {
                 TaskKind::Probe
             };
             let tp = task_params(kind, &p);
+            // What the service checks: the wire validator with the config's ranges.
+            let wire = osif_daemon::svc::wire_limits(&limits);
+            let got_wire = if assemble {
+                p.validate_assemble(&wire)
+            } else {
+                p.validate_probe(&wire)
+            };
+            prop_assert_eq!(got_wire, rule_params(&tp, &limits), "{:?}", tp);
+            // The controller's own check (defence in depth) checks the same fields in the same
+            // order, except a probe's depth: it never refuses what the service accepted, and
+            // when it refuses, the service refused the same field for the same reason.
             let got = match tp.validate(&limits) {
                 Ok(()) => Ok(()),
                 Err(TaskParamError::NotFinite(f)) => Err((RefusalReason::NotFinite, field(f))),
@@ -547,7 +662,12 @@ fn the_daemons_parameter_check_refuses_every_hostile_set_with_its_field() {
                     Err((RefusalReason::OutOfRange, field(f)))
                 }
             };
-            prop_assert_eq!(got, rule_params(&tp, &limits), "{:?}", tp);
+            if got_wire.is_ok() {
+                prop_assert_eq!(got, Ok(()), "{:?}", tp);
+            }
+            if got.is_err() {
+                prop_assert_eq!(got, got_wire, "{:?}", tp);
+            }
             Ok(())
         })
         .unwrap();

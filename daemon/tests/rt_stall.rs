@@ -9,8 +9,10 @@
 //!
 //! This machine is a VM whose host stalls the vCPU now and then (see README "Performance"): a
 //! host stall next to the injected one would change the count. Each case therefore checks
-//! that no deadline was missed anywhere else in its run; if the machine did interfere, the
-//! case is repeated (at most 5 times) instead of passing or failing on the machine's noise.
+//! that no deadline was missed in the 3 cycles either side of the stall (a cycle on time ends
+//! a run, so misses farther away cannot join the stall's) and judges the run up to there; if
+//! the machine did interfere there, the case is repeated (at most 10 times) instead of passing
+//! or failing on the machine's noise.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
@@ -19,7 +21,7 @@ use std::time::Duration;
 use osif_daemon::channels::{channels, state_channel};
 use osif_daemon::rt::{self, LoopPacing, Realtime, RtSettings, cycle::Cycle, run_loop};
 use osif_hal::{Capabilities, Hal, HalError, JointState, RobotFault, TorqueCommand};
-use osif_msgs::{RobotStateCode, StateV1};
+use osif_msgs::{RobotStateCode, StateV2};
 use osif_sim::{SimHal, SimPacing, scenario::Scenario};
 
 /// The stall hook: delegates to the simulated Panda, and sleeps `stall` inside the read of
@@ -87,7 +89,7 @@ fn run_with_stall(stall_ms: u64) -> Trace {
     let (_non_rt, mut rt_end) = channels();
     let (_states, _rx) = state_channel(rt_end.shared.clone());
     let mut trace: Trace = Vec::with_capacity(CYCLES as usize + 1);
-    let mut publish = |s: &StateV1| trace.push((s.missed_deadlines, s.robot_state, s.fault_code));
+    let mut publish = |s: &StateV2| trace.push((s.missed_deadlines, s.robot_state, s.fault_code));
     run_loop(
         &mut cycle,
         &mut rt_end,
@@ -106,30 +108,39 @@ fn first_after_stall() -> usize {
     STALL_AT as usize + 1
 }
 
-/// Runs `stall_ms` until the machine left the run alone (no miss outside the stall), returns
-/// (misses counted at the stall, the trace).
+/// Cycles either side of the stall that must be free of other misses for a run to be judged:
+/// a cycle that makes its deadline ends a run, so a miss farther away cannot join the stall's.
+const QUIET: usize = 3;
+
+/// Runs `stall_ms` until the machine left the stall's neighbourhood alone (no miss in the
+/// `QUIET` cycles before and after it, no fault before it), returns (misses counted at the
+/// stall, the trace up to `QUIET` cycles after it). Misses far from the stall are the host's
+/// and do not touch the property (a run of misses only adds up with adjacent ones).
 fn measured(stall_ms: u64) -> (u64, Trace) {
-    for attempt in 1..=5 {
-        let trace = run_with_stall(stall_ms);
+    for attempt in 1..=10 {
+        let mut trace = run_with_stall(stall_ms);
         let k = first_after_stall();
-        let before = trace[k - 1].0;
-        let at = trace[k].0 - before;
-        let total = trace.last().unwrap().0;
-        if total == at {
+        let at = trace[k].0 - trace[k - 1].0;
+        let before = trace[k - 1].0 - trace[k - QUIET].0;
+        let after = trace[k + QUIET].0 - trace[k].0;
+        let faulted_before = trace[..k].iter().any(|c| c.2 != 0);
+        if before == 0 && after == 0 && !faulted_before {
+            trace.truncate(k + QUIET + 1);
             return (at, trace);
         }
         eprintln!(
-            "attempt {attempt}: the machine missed {} deadline(s) outside the {stall_ms} ms stall; repeating",
-            total - at
+            "attempt {attempt}: the machine missed {before} deadline(s) just before and {after} \
+             just after the {stall_ms} ms stall (fault before it: {faulted_before}); repeating"
         );
     }
-    panic!("the machine kept stalling this test's RT thread: 5 attempts");
+    panic!("the machine kept stalling this test's RT thread next to the stall: 10 attempts");
 }
 
 #[test]
 fn a_stall_is_counted_exactly_and_only_twenty_consecutive_misses_stop_the_robot() {
     // As osifd's RT thread, when permitted (SCHED_FIFO on the last core; best effort otherwise).
     let granted = rt::setup_current_thread(&RtSettings {
+        sched_fifo: true,
         cpu: None,
         priority: 80,
         realtime: Realtime::Ignore,

@@ -21,7 +21,7 @@ use osif_daemon::ipc;
 use osif_daemon::rt::{LoopPacing, cycle::Cycle, run_loop};
 use osif_hal::Hal;
 use osif_hal::testing::{CountingAllocator, allocations_in};
-use osif_msgs::{RobotStateCode, StateV1, TaskOutcomeCode};
+use osif_msgs::{RobotStateCode, StateV2, TaskOutcomeCode};
 use osif_sim::{SimHal, SimPacing, scenario::Scenario};
 
 #[global_allocator]
@@ -104,7 +104,7 @@ fn repeated_probes_keep_memory_counters_and_the_estimate_steady() {
         })
         .collect();
 
-    let mut publish = |s: &StateV1| states.write_from_rt(s);
+    let mut publish = |s: &StateV2| states.write_from_rt(s);
     let pacing = LoopPacing::Lockstep {
         period_ns: 1_000_000,
         speed: 0.0,

@@ -116,6 +116,9 @@ wire_code! {
         UnknownCommand = 8, "unknown-command", "the command kind is unknown to the daemon";
         /// The client's wire version differs from the daemon's.
         VersionMismatch = 9, "version-mismatch", "the client's wire version differs from the daemon's";
+        /// A setpoint's `seq` is not newer than the last one applied under this lease (a
+        /// duplicate or a reordered sample).
+        StaleSequence = 10, "stale-sequence", "the setpoint's seq is not newer than the last applied one";
     }
 }
 
@@ -152,7 +155,7 @@ wire_code! {
 }
 
 wire_code! {
-    /// The daemon's robot state, carried in [`StateV1::robot_state`](crate::StateV1::robot_state)
+    /// The daemon's robot state, carried in [`StateV2::robot_state`](crate::StateV2::robot_state)
     /// and [`ReplyV1::robot_state`](crate::ReplyV1::robot_state).
     RobotStateCode {
         /// Not commanded by a task; the controller holds no task (the arm rests under the
@@ -169,7 +172,7 @@ wire_code! {
 
 wire_code! {
     /// Which task is (or was last) running, carried in
-    /// [`StateV1::task_id`](crate::StateV1::task_id).
+    /// [`StateV2::task_id`](crate::StateV2::task_id).
     TaskId {
         /// No task.
         None = 0, "none", "no task";
@@ -181,7 +184,7 @@ wire_code! {
 }
 
 wire_code! {
-    /// The high-level control mode, carried in [`StateV1::mode`](crate::StateV1::mode).
+    /// The high-level control mode, carried in [`StateV2::mode`](crate::StateV2::mode).
     ModeCode {
         /// Impact (motion) control: approach until contact.
         Impact = 0, "impact", "impact (approach) control";
@@ -290,7 +293,7 @@ impl fmt::Display for DecodeError {
 impl core::error::Error for DecodeError {}
 
 wire_code! {
-    /// Phase of the current task, carried in [`StateV1::task_phase`](crate::StateV1::task_phase)
+    /// Phase of the current task, carried in [`StateV2::task_phase`](crate::StateV2::task_phase)
     /// (the numbers of osif-control's `TaskPhase::as_u32`).
     TaskPhaseCode {
         /// No task runs.
@@ -314,7 +317,7 @@ wire_code! {
 
 wire_code! {
     /// Outcome or abort reason of the current/last task, carried in
-    /// [`StateV1::task_outcome`](crate::StateV1::task_outcome) (osif-control's
+    /// [`StateV2::task_outcome`](crate::StateV2::task_outcome) (osif-control's
     /// `TaskOutcome::as_u32`: 0 running, 1 completed, 100 + the abort reason).
     TaskOutcomeCode {
         /// The task is running (or no task ran).
@@ -331,6 +334,9 @@ wire_code! {
         Fault = 104, "fault", "the controller or the safety guard faulted";
         /// Aborted: a stop command (or a lost lease).
         Stopped = 105, "stopped", "stopped by a stop command or a lost lease";
+        /// Aborted before the approach: the free-space tare measured a force that looks like
+        /// contact (the arm already touched something when the task started).
+        TareInContact = 106, "tare-in-contact", "the tare measured a contact force: move the arm clear of the surface (after a payload change, send recover)";
     }
 }
 
@@ -348,7 +354,7 @@ impl TaskOutcomeCode {
     }
 }
 
-/// A latched safety fault, decoded from [`StateV1::fault_code`](crate::StateV1::fault_code).
+/// A latched safety fault, decoded from [`StateV2::fault_code`](crate::StateV2::fault_code).
 ///
 /// The wire codes: `None` 0, `NonFiniteState` 2, `TcpSpeedLimit` 3, `ContactForceLimit` 4,
 /// `EstimatorUnhealthy` 5, `DeadlineMissed` 6, `RobotFault` 7, `ControllerFault` 8,
@@ -541,6 +547,7 @@ mod task_and_fault_code_tests {
             (TaskOutcomeCode::Timeout, 103),
             (TaskOutcomeCode::Fault, 104),
             (TaskOutcomeCode::Stopped, 105),
+            (TaskOutcomeCode::TareInContact, 106),
         ];
         assert_eq!(outcomes.len(), TaskOutcomeCode::ALL.len());
         for (o, c) in outcomes {
@@ -559,7 +566,7 @@ mod task_and_fault_code_tests {
         );
         assert_eq!(TaskOutcomeCode::from_u32(2), None);
         assert_eq!(TaskOutcomeCode::from_u32(100), None);
-        assert_eq!(TaskOutcomeCode::from_u32(106), None);
+        assert_eq!(TaskOutcomeCode::from_u32(107), None);
     }
 
     #[test]
@@ -602,7 +609,7 @@ mod task_and_fault_code_tests {
     }
 }
 
-/// The name of a [`StateV1::robot_mode`](crate::StateV1::robot_mode) code (libfranka's robot
+/// The name of a [`StateV2::robot_mode`](crate::StateV2::robot_mode) code (libfranka's robot
 /// modes); `None` for 0 (not reported) and unknown codes.
 pub const fn robot_mode_name(code: u8) -> Option<&'static str> {
     Some(match code {
@@ -617,7 +624,7 @@ pub const fn robot_mode_name(code: u8) -> Option<&'static str> {
     })
 }
 
-/// The name of a [`StateV1::robot_fault`](crate::StateV1::robot_fault) code (the HAL's
+/// The name of a [`StateV2::robot_fault`](crate::StateV2::robot_fault) code (the HAL's
 /// `RobotFault`); `None` for 0 (none) and unknown codes.
 pub const fn robot_fault_name(code: u8) -> Option<&'static str> {
     Some(match code {

@@ -8,7 +8,7 @@
 //!
 //! | service | pattern | payload | writer → reader | rate |
 //! |---|---|---|---|---|
-//! | [`STATE_SERVICE`] `osif/state` | publish-subscribe | [`StateV1`] | daemon RT thread → clients | every 1 ms cycle |
+//! | [`STATE_SERVICE`] `osif/state` | publish-subscribe | [`StateV2`] | daemon RT thread → clients | every 1 ms cycle |
 //! | [`COMMAND_SERVICE`] `osif/command` | request-response | [`CommandV1`] → [`ReplyV1`] | client → daemon (non-RT thread) → client | on demand |
 //! | [`SETPOINT_SERVICE`] `osif/setpoint` | publish-subscribe, last value wins | [`SetpointV1`] | lease holder → daemon | while a task runs |
 //! | [`STATE_EVENT_SERVICE`] `osif/state-event` | event | — | daemon non-RT thread → clients | [`STATE_EVENT_RATE_HZ`] |
@@ -36,7 +36,7 @@
 //! [`STATE_MAX_SUBSCRIBERS`] = 16 (CLI, plotters, recorders, tests at once),
 //! [`STATE_HISTORY_SIZE`] = 1 (a subscriber that joins gets the latest state at once),
 //! [`STATE_SUBSCRIBER_BUFFER_SIZE`] = 64 (64 ms of samples: a recorder polling every few ms
-//! loses none; a slower one just sees gaps in [`StateV1::seq`]), [`STATE_SUBSCRIBER_MAX_BORROWED_SAMPLES`] = 2,
+//! loses none; a slower one just sees gaps in [`StateV2::seq`]), [`STATE_SUBSCRIBER_MAX_BORROWED_SAMPLES`] = 2,
 //! [`STATE_PUBLISHER_MAX_LOANED_SAMPLES`] = 1 (the RT thread loans, writes and sends one sample per
 //! cycle), [`STATE_SAFE_OVERFLOW`] = true (a full subscriber buffer drops its oldest sample; the RT
 //! publisher never blocks on a slow client). Publisher side, additionally: backpressure
@@ -81,14 +81,15 @@
 //!
 //! # Versioning
 //!
-//! Each payload has a versioned iceoryx2 type name (`osif::StateV1`, …) which iceoryx2 compares
+//! Each payload has a versioned iceoryx2 type name (`osif::StateV2`, …) which iceoryx2 compares
 //! when a port opens a service, together with size and alignment. Rules:
 //! - a change of layout (a field added, removed, reordered, resized or retyped) makes a new type
-//!   (`StateV2`, type name `osif::StateV2`), and bumps [`WIRE_VERSION`];
+//!   (`StateV1` became [`StateV2`], type name `osif::StateV2`, when the setpoint accounting was
+//!   added), and bumps [`WIRE_VERSION`];
 //! - a change of meaning without a layout change (a new code, a changed unit or range) bumps
 //!   [`WIRE_VERSION`] only. Every payload carries `wire_version`; the daemon refuses a command of
 //!   another version with [`RefusalReason::VersionMismatch`], and clients check
-//!   [`StateV1::check_version`].
+//!   [`StateV2::check_version`].
 //!
 //! Codes are raw `u32` on the wire and decoded with `from_u32` (an unknown code is a
 //! [`DecodeError`], never undefined behaviour).
@@ -111,16 +112,19 @@ pub use codes::{
 };
 pub use codes::{FaultKind, TaskOutcomeCode, TaskPhaseCode, fault_description};
 pub use codes::{robot_fault_name, robot_mode_name};
-pub use payloads::{CommandV1, ReplyV1, SetpointV1, StateV1, TaskParamsV1};
+pub use payloads::{CommandV1, ReplyV1, SetpointV1, StateV2, TaskParamsV1};
 pub use validate::{Refusal, TaskLimits};
 
 /// Version of the wire protocol (layouts and code meanings). See the crate docs, "Versioning".
-pub const WIRE_VERSION: u32 = 1;
+///
+/// 2: `StateV2` (setpoint accounting), [`RefusalReason::StaleSequence`], task outcome
+/// `tare-in-contact`, closed parameter ranges in [`TaskLimits`].
+pub const WIRE_VERSION: u32 = 2;
 
 /// Joints of the arm (Franka Panda).
 pub const DOF: usize = 7;
 
-/// Publish-subscribe service of [`StateV1`], published every control cycle.
+/// Publish-subscribe service of [`StateV2`], published every control cycle.
 pub const STATE_SERVICE: &str = "osif/state";
 /// Request-response service of [`CommandV1`] / [`ReplyV1`].
 pub const COMMAND_SERVICE: &str = "osif/command";

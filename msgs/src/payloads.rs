@@ -5,7 +5,7 @@
 //! implicit padding anywhere and every size is a multiple of 8. Every bit pattern of the
 //! daemon-bound payloads ([`CommandV1`], [`TaskParamsV1`], [`SetpointV1`]) is a valid value (they
 //! hold no `bool` and no Rust enum), so a misbehaving client can write anything into them without
-//! undefined behaviour on the daemon side. The daemon-written payloads ([`StateV1`], [`ReplyV1`])
+//! undefined behaviour on the daemon side. The daemon-written payloads ([`StateV2`], [`ReplyV1`])
 //! carry a `bool` or two; only the daemon writes them.
 
 use iceoryx2::prelude::ZeroCopySend;
@@ -35,8 +35,8 @@ const fn check_version(found: u32) -> Result<(), DecodeError> {
 /// the TCP, expressed in O. Code fields are raw `u32`s: decode them with the accessor methods.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("osif::StateV1")]
-pub struct StateV1 {
+#[type_name("osif::StateV2")]
+pub struct StateV2 {
     /// Sequence number of this sample: 0 for the first sample a daemon instance publishes, +1 per
     /// sample. A gap means samples were overwritten before this subscriber read them.
     pub seq: u64,
@@ -77,7 +77,7 @@ pub struct StateV1 {
     pub d_t: f64,
     /// Estimated undeformed surface height z_c in O (z coordinate), m, latched at the first switch
     /// to force mode of the current task; NaN when not latched. Read it with
-    /// [`StateV1::z_c_latched`].
+    /// [`StateV2::z_c_latched`].
     pub z_c_latched: f64,
     /// Ground-truth external wrench at the TCP in O (simulation only), N and N m; meaningful only
     /// when `has_ground_truth` is true (all zero otherwise).
@@ -91,11 +91,14 @@ pub struct StateV1 {
     /// Times the force law fell back from the SDRE solution (unsolvable or guarded out) since the
     /// daemon started.
     pub sdre_fallbacks: u64,
+    /// `seq` of the most recently refused setpoint sample (0: none refused since the daemon
+    /// started); its reason is `last_setpoint_refusal`, its field `last_setpoint_refusal_field`.
+    pub last_setpoint_refused_seq: u64,
     /// [`WIRE_VERSION`] of the daemon that wrote this sample.
     pub wire_version: u32,
-    /// Robot state, a [`RobotStateCode`] code; read it with [`StateV1::robot_state`].
+    /// Robot state, a [`RobotStateCode`] code; read it with [`StateV2::robot_state`].
     pub robot_state: u32,
-    /// Current (or last) task, a [`TaskId`] code; read it with [`StateV1::task`].
+    /// Current (or last) task, a [`TaskId`] code; read it with [`StateV2::task`].
     pub task_id: u32,
     /// Phase of the current task; the codes are defined by osif-control's task module (0 when no
     /// task runs).
@@ -105,7 +108,7 @@ pub struct StateV1 {
     pub task_outcome: u32,
     /// Latched safety fault, 0 for none; the codes are defined by osif-control's safety guard.
     pub fault_code: u32,
-    /// High-level control mode, a [`ModeCode`] code; read it with [`StateV1::mode`].
+    /// High-level control mode, a [`ModeCode`] code; read it with [`StateV2::mode`].
     pub mode: u32,
     /// Longest run of consecutive missed deadlines since the daemon started, cycles.
     pub longest_miss_run: u32,
@@ -117,6 +120,18 @@ pub struct StateV1 {
     pub max_compute_ns: u32,
     /// Impact↔force mode switches in the current task.
     pub phase_switches: u32,
+    /// Setpoint samples the daemon received on the setpoint service since it started (any
+    /// publisher, valid or not). `received - applied - refused` were superseded by a newer valid
+    /// sample before the RT thread took them (last value wins).
+    pub setpoints_received: u32,
+    /// Setpoint samples applied to the running task.
+    pub setpoints_applied: u32,
+    /// Setpoint samples refused (bad content, no or wrong lease, old `seq`, no task running).
+    pub setpoints_refused: u32,
+    /// Why the most recent refused setpoint was refused, a [`RefusalReason`] code
+    /// (`Accepted` = 0 while none was refused); read it with
+    /// [`StateV2::last_setpoint_refusal`].
+    pub last_setpoint_refusal: u32,
     /// Whether `f_ext_true_o` carries a ground truth (simulation HAL).
     pub has_ground_truth: bool,
     /// The mode of the robot's own controller, for a HAL over a real robot (Franka): 0 = not
@@ -133,13 +148,15 @@ pub struct StateV1 {
     /// [`robot_fault_name`](crate::robot_fault_name) (e.g. 4 communication constraints
     /// violation, 3 reflex, 6 disconnected).
     pub robot_fault: u8,
+    /// The field at fault in the most recent refused setpoint, a [`FieldId`] code (0: none).
+    pub last_setpoint_refusal_field: u8,
     /// Always zero; keeps the size a multiple of 8 without implicit padding.
-    pub reserved: [u8; 3],
+    pub reserved: [u8; 2],
 }
 
-impl StateV1 {
+impl StateV2 {
     /// All fields zero (`z_c_latched` = 0.0, quaternion all zero): a placeholder, not a
-    /// meaningful state. Prefer [`StateV1::default`].
+    /// meaningful state. Prefer [`StateV2::default`].
     #[must_use]
     pub const fn zeroed() -> Self {
         Self {
@@ -165,6 +182,7 @@ impl StateV1 {
             cycles: 0,
             missed_deadlines: 0,
             sdre_fallbacks: 0,
+            last_setpoint_refused_seq: 0,
             wire_version: 0,
             robot_state: 0,
             task_id: 0,
@@ -177,12 +195,17 @@ impl StateV1 {
             last_compute_ns: 0,
             max_compute_ns: 0,
             phase_switches: 0,
+            setpoints_received: 0,
+            setpoints_applied: 0,
+            setpoints_refused: 0,
+            last_setpoint_refusal: 0,
             has_ground_truth: false,
             robot_mode: 0,
             fci_version: 0,
             command_success_pct: 0,
             robot_fault: 0,
-            reserved: [0; 3],
+            last_setpoint_refusal_field: 0,
+            reserved: [0; 2],
         }
     }
 
@@ -202,7 +225,7 @@ impl StateV1 {
         check_version(self.wire_version)
     }
 
-    /// Decodes [`StateV1::robot_state`].
+    /// Decodes [`StateV2::robot_state`].
     pub const fn robot_state(&self) -> Result<RobotStateCode, DecodeError> {
         match RobotStateCode::from_u32(self.robot_state) {
             Some(v) => Ok(v),
@@ -210,7 +233,7 @@ impl StateV1 {
         }
     }
 
-    /// Decodes [`StateV1::task_id`].
+    /// Decodes [`StateV2::task_id`].
     pub const fn task(&self) -> Result<TaskId, DecodeError> {
         match TaskId::from_u32(self.task_id) {
             Some(v) => Ok(v),
@@ -218,7 +241,7 @@ impl StateV1 {
         }
     }
 
-    /// Decodes [`StateV1::mode`].
+    /// Decodes [`StateV2::mode`].
     pub const fn mode(&self) -> Result<ModeCode, DecodeError> {
         match ModeCode::from_u32(self.mode) {
             Some(v) => Ok(v),
@@ -247,6 +270,19 @@ impl StateV1 {
         }
     }
 
+    /// Why the most recent refused setpoint was refused and which field, `None` while none was
+    /// refused (or the reason code is unknown to this build).
+    #[must_use]
+    pub const fn last_setpoint_refusal(&self) -> Option<(RefusalReason, FieldId)> {
+        match (
+            RefusalReason::from_u32(self.last_setpoint_refusal),
+            FieldId::from_u32(self.last_setpoint_refusal_field as u32),
+        ) {
+            (Some(r), Some(f)) if !r.is_accepted() => Some((r, f)),
+            _ => None,
+        }
+    }
+
     /// The lease holder's client id, `None` when nobody holds the lease.
     #[must_use]
     pub const fn lease_holder(&self) -> Option<u64> {
@@ -258,8 +294,8 @@ impl StateV1 {
     }
 }
 
-impl Default for StateV1 {
-    /// Same as [`StateV1::new`].
+impl Default for StateV2 {
+    /// Same as [`StateV2::new`].
     fn default() -> Self {
         Self::new()
     }
@@ -284,7 +320,7 @@ pub struct SetpointV1 {
     /// New impact force limit f_ref_imp (eq. 30), N; applied when
     /// [`SetpointV1::F_REF_IMP_VALID`] is set.
     pub f_ref_imp: f64,
-    /// New force-control reference f_ref, N (pressing, >= 0 convention of `StateV1::f_hat`);
+    /// New force-control reference f_ref, N (pressing, >= 0 convention of `StateV2::f_hat`);
     /// applied when [`SetpointV1::F_REF_VALID`] is set.
     pub f_ref: f64,
     /// Which fields are meant: a bit set of [`SetpointV1::F_REF_IMP_VALID`] and
@@ -385,7 +421,7 @@ pub struct TaskParamsV1 {
     /// Impact force limit f_ref_imp of the impact law (eq. 30), N; > 0. (For `SetSetpoint`: the
     /// new f_ref_imp.)
     pub f_imp_max: f64,
-    /// Force-control reference f_ref along the task axis, N (pressing >= 0, as `StateV1::f_hat`).
+    /// Force-control reference f_ref along the task axis, N (pressing >= 0, as `StateV2::f_hat`).
     pub f_ref: f64,
     /// Time to hold f_ref after the force has settled, s; >= 0.
     pub hold_s: f64,
@@ -427,7 +463,7 @@ impl Default for TaskParamsV1 {
 #[type_name("osif::CommandV1")]
 pub struct CommandV1 {
     /// The client's id: random per client process, never 0 (0 means "nobody" in
-    /// [`StateV1::lease_holder_id`]).
+    /// [`StateV2::lease_holder_id`]).
     pub client_id: u64,
     /// The client's lease token (0 when it holds none); required by every kind for which
     /// [`CommandKind::needs_lease`] is true.
@@ -525,7 +561,7 @@ pub struct ReplyV1 {
     /// Remaining lifetime of the client's lease when the reply was sent, ms (0 when no lease).
     /// Renew well before it elapses.
     pub lease_expires_in_ms: u64,
-    /// The daemon's instance id (as [`StateV1::daemon_instance_id`]).
+    /// The daemon's instance id (as [`StateV2::daemon_instance_id`]).
     pub daemon_instance_id: u64,
     /// Why the command was refused, a [`RefusalReason`] code (0 = accepted); read it with
     /// [`ReplyV1::reason`].

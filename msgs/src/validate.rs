@@ -13,46 +13,41 @@ use crate::payloads::{CommandV1, SetpointV1, TaskParamsV1};
 /// [`ReplyV1::refuse`]: crate::ReplyV1::refuse
 pub type Refusal = (RefusalReason, FieldId);
 
-/// The ranges task parameters and setpoints must lie in. The lower bounds that follow from the
-/// meaning of a field (a time or travel is positive) are fixed; the others are here. The daemon
-/// may tighten them from its config; [`TaskLimits::DEFAULT`] is the reference.
+/// The closed ranges `[min, max]` task parameters and setpoints must lie in. The daemon builds
+/// them from its config (`[tasks]`, the same numbers its controller checks) and validates every
+/// command and setpoint with this module, so a client that validates with the daemon's limits
+/// before sending gets the daemon's verdict. [`TaskLimits::DEFAULT`] is the daemon's default
+/// config (a test in osif-daemon pins the two together).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TaskLimits {
-    /// Upper bound of the impact force limit f_imp_max / f_ref_imp, N (range `(0, max]`).
-    /// Default 30 N: the paper uses 10 or 20 N; 30 N leaves room without letting an approach hit
-    /// hard enough to trip the contact-force abort.
-    pub f_imp_max_max: f64,
-    /// Lower bound of f_ref, N (inclusive). Default 6 N: the fuzzy switch hands over to force
-    /// control at a contact force of about 5 N (α crosses α_min at 4.92 N with the default
-    /// tuning); a reference below that would drop the robot back into impact mode and chatter.
-    pub f_ref_min: f64,
-    /// Upper bound of f_ref, N (inclusive). Default 60 N: twice the paper's 30 N, well inside what
-    /// the Panda can press continuously.
-    pub f_ref_max: f64,
-    /// Upper bound of hold_s, s (range `[0, max]`). Default 60 s: a probe or insertion holds for
-    /// seconds; a minute is generous.
-    pub hold_s_max: f64,
-    /// Upper bound of max_travel_m, m (range `(0, max]`). Default 0.5 m: more than any approach
+    /// Impact force limit f_imp_max / f_ref_imp, N. Default [1, 30]: the paper uses 10 or 20 N;
+    /// the approach speed is proportional (eq. 30), so 1 N is a crawl and 30 N (12.5 mm/s) still
+    /// hits softer than the contact-force abort.
+    pub f_imp_max: [f64; 2],
+    /// Force-control reference f_ref, N. Default [6, 60]: the fuzzy switch hands over to force
+    /// control at about 5 N (α crosses α_min at 4.92 N with the default tuning), a reference
+    /// below that would chatter back into impact mode; 60 N is twice the paper's 30 N.
+    pub f_ref: [f64; 2],
+    /// Hold time hold_s, s. Default [0, 60].
+    pub hold_s: [f64; 2],
+    /// Travel without contact max_travel_m, m. Default [0.001, 0.5]: more than any approach
     /// from the ready pose to the table needs, well inside the Panda's reach.
-    pub max_travel_m_max: f64,
-    /// Upper bound of timeout_s, s (range `(0, max]`). Default 300 s: five minutes bounds any task
-    /// a client forgets about.
-    pub timeout_s_max: f64,
-    /// Upper bound of the assemble insertion depth depth_m, m (range `(0, max]`; a probe requires
-    /// exactly 0). Default 0.2 m: longer than any shaft the gripper can carry a part onto.
-    pub depth_m_max: f64,
+    pub max_travel_m: [f64; 2],
+    /// Task timeout timeout_s, s. Default [0.1, 600].
+    pub timeout_s: [f64; 2],
+    /// Assemble insertion depth depth_m, m (a probe requires exactly 0). Default [0.0005, 0.2].
+    pub depth_m: [f64; 2],
 }
 
 impl TaskLimits {
-    /// The reference limits (see each field).
+    /// The daemon's default limits (see each field).
     pub const DEFAULT: Self = Self {
-        f_imp_max_max: 30.0,
-        f_ref_min: 6.0,
-        f_ref_max: 60.0,
-        hold_s_max: 60.0,
-        max_travel_m_max: 0.5,
-        timeout_s_max: 300.0,
-        depth_m_max: 0.2,
+        f_imp_max: [1.0, 30.0],
+        f_ref: [6.0, 60.0],
+        hold_s: [0.0, 60.0],
+        max_travel_m: [0.001, 0.5],
+        timeout_s: [0.1, 600.0],
+        depth_m: [0.0005, 0.2],
     };
 }
 
@@ -63,24 +58,12 @@ impl Default for TaskLimits {
     }
 }
 
-/// `v` in `(0, max]`.
-const fn positive_up_to(v: f64, max: f64, field: FieldId) -> Result<(), Refusal> {
+/// `v` in `[range[0], range[1]]` (a NaN bound refuses).
+const fn within(v: f64, range: [f64; 2], field: FieldId) -> Result<(), Refusal> {
     if !v.is_finite() {
         return Err((RefusalReason::NotFinite, field));
     }
-    if v > 0.0 && v <= max {
-        Ok(())
-    } else {
-        Err((RefusalReason::OutOfRange, field))
-    }
-}
-
-/// `v` in `[min, max]`.
-const fn within(v: f64, min: f64, max: f64, field: FieldId) -> Result<(), Refusal> {
-    if !v.is_finite() {
-        return Err((RefusalReason::NotFinite, field));
-    }
-    if v >= min && v <= max {
+    if v >= range[0] && v <= range[1] {
         Ok(())
     } else {
         Err((RefusalReason::OutOfRange, field))
@@ -99,66 +82,39 @@ macro_rules! check {
 impl TaskParamsV1 {
     /// The fields both tasks share, in declaration order (f_imp_max .. timeout_s).
     const fn validate_common(&self, limits: &TaskLimits) -> Result<(), Refusal> {
-        check!(positive_up_to(
-            self.f_imp_max,
-            limits.f_imp_max_max,
-            FieldId::FImpMax
-        ));
+        check!(within(self.f_imp_max, limits.f_imp_max, FieldId::FImpMax));
+        check!(within(self.f_ref, limits.f_ref, FieldId::FRef));
+        check!(within(self.hold_s, limits.hold_s, FieldId::HoldS));
         check!(within(
-            self.f_ref,
-            limits.f_ref_min,
-            limits.f_ref_max,
-            FieldId::FRef
-        ));
-        check!(within(self.hold_s, 0.0, limits.hold_s_max, FieldId::HoldS));
-        check!(positive_up_to(
             self.max_travel_m,
-            limits.max_travel_m_max,
+            limits.max_travel_m,
             FieldId::MaxTravelM
         ));
-        check!(positive_up_to(
-            self.timeout_s,
-            limits.timeout_s_max,
-            FieldId::TimeoutS
-        ));
+        check!(within(self.timeout_s, limits.timeout_s, FieldId::TimeoutS));
         Ok(())
     }
 
-    /// Validates the parameters of a probe: f_imp_max in (0, max], f_ref in [min, max], hold_s
-    /// in [0, max], max_travel_m in (0, max], timeout_s in (0, max], depth_m exactly 0 (a probe
+    /// Validates the parameters of a probe: each field in its range, depth_m exactly 0 (a probe
     /// has no depth; a non-zero one means the client mixed up the tasks).
     pub const fn validate_probe(&self, limits: &TaskLimits) -> Result<(), Refusal> {
         check!(self.validate_common(limits));
-        check!(within(self.depth_m, 0.0, 0.0, FieldId::DepthM));
+        check!(within(self.depth_m, [0.0, 0.0], FieldId::DepthM));
         Ok(())
     }
 
     /// Validates the parameters of an assembly: as [`TaskParamsV1::validate_probe`], but depth_m
-    /// in (0, max].
+    /// in its range.
     pub const fn validate_assemble(&self, limits: &TaskLimits) -> Result<(), Refusal> {
         check!(self.validate_common(limits));
-        check!(positive_up_to(
-            self.depth_m,
-            limits.depth_m_max,
-            FieldId::DepthM
-        ));
+        check!(within(self.depth_m, limits.depth_m, FieldId::DepthM));
         Ok(())
     }
 
-    /// Validates the parameters of `SetSetpoint`: f_imp_max (the new f_ref_imp) in (0, max] and
-    /// f_ref in [min, max]; the other fields are ignored.
+    /// Validates the parameters of `SetSetpoint`: f_imp_max (the new f_ref_imp) and f_ref in
+    /// their ranges; the other fields are ignored.
     pub const fn validate_setpoint(&self, limits: &TaskLimits) -> Result<(), Refusal> {
-        check!(positive_up_to(
-            self.f_imp_max,
-            limits.f_imp_max_max,
-            FieldId::FImpMax
-        ));
-        check!(within(
-            self.f_ref,
-            limits.f_ref_min,
-            limits.f_ref_max,
-            FieldId::FRef
-        ));
+        check!(within(self.f_imp_max, limits.f_imp_max, FieldId::FImpMax));
+        check!(within(self.f_ref, limits.f_ref, FieldId::FRef));
         Ok(())
     }
 }
@@ -166,7 +122,7 @@ impl TaskParamsV1 {
 impl SetpointV1 {
     /// Validates the setpoint's content (not its lease token or seq, which are the daemon's to
     /// check): wire version; `valid_mask` non-empty with no unknown bit; each valid field finite
-    /// and in range (f_ref_imp in (0, f_imp_max_max], f_ref in [f_ref_min, f_ref_max]). Fields
+    /// and in range (f_ref_imp in `f_imp_max`, f_ref in `f_ref`). Fields
     /// whose bit is clear are not looked at.
     pub const fn validate(&self, limits: &TaskLimits) -> Result<(), Refusal> {
         if self.check_version().is_err() {
@@ -176,10 +132,10 @@ impl SetpointV1 {
             return Err((RefusalReason::OutOfRange, FieldId::ValidMask));
         }
         if let Some(v) = self.f_ref_imp() {
-            check!(positive_up_to(v, limits.f_imp_max_max, FieldId::FRefImp));
+            check!(within(v, limits.f_imp_max, FieldId::FRefImp));
         }
         if let Some(v) = self.f_ref() {
-            check!(within(v, limits.f_ref_min, limits.f_ref_max, FieldId::FRef));
+            check!(within(v, limits.f_ref, FieldId::FRef));
         }
         Ok(())
     }

@@ -51,6 +51,7 @@ fn codes_have_the_documented_numbers() {
         (R::Faulted, 7, "faulted"),
         (R::UnknownCommand, 8, "unknown-command"),
         (R::VersionMismatch, 9, "version-mismatch"),
+        (R::StaleSequence, 10, "stale-sequence"),
     ];
     assert_eq!(reasons.len(), R::ALL.len());
     for (r, code, name) in reasons {
@@ -75,7 +76,7 @@ fn codes_have_the_documented_numbers() {
 
 #[test]
 fn unknown_codes_decode_to_none() {
-    assert_eq!(RefusalReason::from_u32(10), None);
+    assert_eq!(RefusalReason::from_u32(11), None);
     assert_eq!(FieldId::from_u32(9), None);
     assert_eq!(RobotStateCode::from_u32(4), None);
     assert_eq!(TaskId::from_u32(3), None);

@@ -52,13 +52,17 @@ fn bits<T: Copy>(v: &T) -> Vec<u8> {
 fn hostile_f64() -> impl Strategy<Value = f64> {
     let edges: Vec<f64> = [
         0.0,
-        L.f_imp_max_max,
-        L.f_ref_min,
-        L.f_ref_max,
-        L.hold_s_max,
-        L.max_travel_m_max,
-        L.timeout_s_max,
-        L.depth_m_max,
+        L.f_imp_max[0],
+        L.f_imp_max[1],
+        L.f_ref[0],
+        L.f_ref[1],
+        L.hold_s[1],
+        L.max_travel_m[0],
+        L.max_travel_m[1],
+        L.timeout_s[0],
+        L.timeout_s[1],
+        L.depth_m[0],
+        L.depth_m[1],
     ]
     .iter()
     .flat_map(|&x| {
@@ -165,19 +169,8 @@ fn hostile_setpoint() -> impl Strategy<Value = SetpointV1> {
 
 // ---- the oracle: the documented rules, written independently of validate.rs ----
 
-/// `(0, hi]`
-fn open_closed(v: f64, hi: f64, f: FieldId) -> Result<(), Refusal> {
-    if v.is_nan() || v.is_infinite() {
-        Err((RefusalReason::NotFinite, f))
-    } else if 0.0 < v && v <= hi {
-        Ok(())
-    } else {
-        Err((RefusalReason::OutOfRange, f))
-    }
-}
-
 /// `[lo, hi]`
-fn closed(v: f64, lo: f64, hi: f64, f: FieldId) -> Result<(), Refusal> {
+fn closed(v: f64, [lo, hi]: [f64; 2], f: FieldId) -> Result<(), Refusal> {
     if v.is_nan() || v.is_infinite() {
         Err((RefusalReason::NotFinite, f))
     } else if lo <= v && v <= hi {
@@ -188,18 +181,18 @@ fn closed(v: f64, lo: f64, hi: f64, f: FieldId) -> Result<(), Refusal> {
 }
 
 fn oracle_params(p: &TaskParamsV1, kind: CommandKind) -> Result<(), Refusal> {
-    open_closed(p.f_imp_max, L.f_imp_max_max, FieldId::FImpMax)?;
-    closed(p.f_ref, L.f_ref_min, L.f_ref_max, FieldId::FRef)?;
+    closed(p.f_imp_max, L.f_imp_max, FieldId::FImpMax)?;
+    closed(p.f_ref, L.f_ref, FieldId::FRef)?;
     if kind == CommandKind::SetSetpoint {
         return Ok(());
     }
-    closed(p.hold_s, 0.0, L.hold_s_max, FieldId::HoldS)?;
-    open_closed(p.max_travel_m, L.max_travel_m_max, FieldId::MaxTravelM)?;
-    open_closed(p.timeout_s, L.timeout_s_max, FieldId::TimeoutS)?;
+    closed(p.hold_s, L.hold_s, FieldId::HoldS)?;
+    closed(p.max_travel_m, L.max_travel_m, FieldId::MaxTravelM)?;
+    closed(p.timeout_s, L.timeout_s, FieldId::TimeoutS)?;
     if kind == CommandKind::StartAssemble {
-        open_closed(p.depth_m, L.depth_m_max, FieldId::DepthM)
+        closed(p.depth_m, L.depth_m, FieldId::DepthM)
     } else {
-        closed(p.depth_m, 0.0, 0.0, FieldId::DepthM)
+        closed(p.depth_m, [0.0, 0.0], FieldId::DepthM)
     }
 }
 
@@ -236,10 +229,10 @@ fn oracle_setpoint(s: &SetpointV1) -> Result<(), Refusal> {
         return Err((RefusalReason::OutOfRange, FieldId::ValidMask));
     }
     if s.valid_mask & 1 != 0 {
-        open_closed(s.f_ref_imp, L.f_imp_max_max, FieldId::FRefImp)?;
+        closed(s.f_ref_imp, L.f_imp_max, FieldId::FRefImp)?;
     }
     if s.valid_mask & 2 != 0 {
-        closed(s.f_ref, L.f_ref_min, L.f_ref_max, FieldId::FRef)?;
+        closed(s.f_ref, L.f_ref, FieldId::FRef)?;
     }
     Ok(())
 }
@@ -298,8 +291,8 @@ proptest! {
                 // Accepted parameters are finite and in range (the oracle agreed; restate the
                 // safety-relevant part directly).
                 if matches!(k, CommandKind::StartProbe | CommandKind::StartAssemble | CommandKind::SetSetpoint) {
-                    prop_assert!(c.params.f_imp_max.is_finite() && c.params.f_imp_max > 0.0);
-                    prop_assert!(c.params.f_ref.is_finite() && c.params.f_ref >= L.f_ref_min);
+                    prop_assert!(c.params.f_imp_max.is_finite() && c.params.f_imp_max >= L.f_imp_max[0]);
+                    prop_assert!(c.params.f_ref.is_finite() && c.params.f_ref >= L.f_ref[0]);
                 }
             }
         }

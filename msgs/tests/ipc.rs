@@ -39,8 +39,8 @@ fn poll<T>(
     }
 }
 
-fn sample_state(seq: u64) -> StateV1 {
-    let mut s = StateV1::new();
+fn sample_state(seq: u64) -> StateV2 {
+    let mut s = StateV2::new();
     s.seq = seq;
     s.daemon_instance_id = 0xDEAD_BEEF;
     s.time_s = seq as f64 * 1e-3;
@@ -65,7 +65,7 @@ fn state_round_trips_over_publish_subscribe() -> TestResult {
     let node = NodeBuilder::new().create::<ipc::Service>()?;
     let service = node
         .service_builder(&unique(STATE_SERVICE, "state")?)
-        .publish_subscribe::<StateV1>()
+        .publish_subscribe::<StateV2>()
         .max_publishers(STATE_MAX_PUBLISHERS)
         .max_subscribers(STATE_MAX_SUBSCRIBERS)
         .history_size(STATE_HISTORY_SIZE)

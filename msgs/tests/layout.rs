@@ -6,7 +6,7 @@
 use core::mem::{align_of, offset_of, size_of};
 
 use iceoryx2::prelude::ZeroCopySend;
-use osif_msgs::{CommandV1, ReplyV1, SetpointV1, StateV1, TaskParamsV1};
+use osif_msgs::{CommandV1, ReplyV1, SetpointV1, StateV2, TaskParamsV1};
 
 /// Asserts that the listed fields (all of them, in declaration order) tile the struct exactly.
 macro_rules! assert_no_padding {
@@ -28,13 +28,13 @@ macro_rules! assert_no_padding {
 
 #[test]
 fn sizes_and_alignments_are_pinned() {
-    assert_eq!(size_of::<StateV1>(), 568);
+    assert_eq!(size_of::<StateV2>(), 592);
     assert_eq!(size_of::<SetpointV1>(), 40);
     assert_eq!(size_of::<TaskParamsV1>(), 48);
     assert_eq!(size_of::<CommandV1>(), 80);
     assert_eq!(size_of::<ReplyV1>(), 56);
     for align in [
-        align_of::<StateV1>(),
+        align_of::<StateV2>(),
         align_of::<SetpointV1>(),
         align_of::<TaskParamsV1>(),
         align_of::<CommandV1>(),
@@ -47,7 +47,7 @@ fn sizes_and_alignments_are_pinned() {
 #[test]
 fn every_size_is_a_multiple_of_8() {
     for size in [
-        size_of::<StateV1>(),
+        size_of::<StateV2>(),
         size_of::<SetpointV1>(),
         size_of::<TaskParamsV1>(),
         size_of::<CommandV1>(),
@@ -60,8 +60,8 @@ fn every_size_is_a_multiple_of_8() {
 #[test]
 fn state_has_no_padding() {
     assert_no_padding!(
-        StateV1,
-        StateV1::zeroed(),
+        StateV2,
+        StateV2::zeroed(),
         [
             seq,
             daemon_instance_id,
@@ -85,6 +85,7 @@ fn state_has_no_padding() {
             cycles,
             missed_deadlines,
             sdre_fallbacks,
+            last_setpoint_refused_seq,
             wire_version,
             robot_state,
             task_id,
@@ -97,11 +98,16 @@ fn state_has_no_padding() {
             last_compute_ns,
             max_compute_ns,
             phase_switches,
+            setpoints_received,
+            setpoints_applied,
+            setpoints_refused,
+            last_setpoint_refusal,
             has_ground_truth,
             robot_mode,
             fci_version,
             command_success_pct,
             robot_fault,
+            last_setpoint_refusal_field,
             reserved,
         ]
     );
@@ -166,7 +172,7 @@ fn type_names_are_versioned() {
     // SAFETY: `type_name` is an `unsafe fn` only because implementing it wrongly is unsafe;
     // calling it has no precondition.
     unsafe {
-        assert_eq!(<StateV1 as ZeroCopySend>::type_name(), "osif::StateV1");
+        assert_eq!(<StateV2 as ZeroCopySend>::type_name(), "osif::StateV2");
         assert_eq!(
             <SetpointV1 as ZeroCopySend>::type_name(),
             "osif::SetpointV1"
@@ -182,7 +188,7 @@ fn type_names_are_versioned() {
 
 #[test]
 fn constructors_give_well_formed_values() {
-    let s = StateV1::default();
+    let s = StateV2::default();
     assert_eq!(s.wire_version, osif_msgs::WIRE_VERSION);
     assert!(s.check_version().is_ok());
     assert_eq!(s.o_q_tcp, [0.0, 0.0, 0.0, 1.0]);
@@ -194,7 +200,7 @@ fn constructors_give_well_formed_values() {
     assert_eq!(s.task(), Ok(osif_msgs::TaskId::None));
     assert_eq!(s.mode(), Ok(osif_msgs::ModeCode::Impact));
     // zeroed is all-zero bytes, padding-free, so it compares equal to itself
-    assert_eq!(StateV1::zeroed(), StateV1::zeroed());
+    assert_eq!(StateV2::zeroed(), StateV2::zeroed());
     assert_eq!(CommandV1::default(), CommandV1::zeroed());
     assert!(CommandV1::zeroed().kind().is_err());
     assert_eq!(SetpointV1::default(), SetpointV1::zeroed());

@@ -7,7 +7,7 @@ use core::mem::{offset_of, size_of};
 
 use osif_msgs::{
     CommandKind, CommandV1, FieldId, ModeCode, RefusalReason, ReplyV1, RobotStateCode, SetpointV1,
-    StateV1, TaskId, TaskLimits, TaskParamsV1, WIRE_VERSION,
+    StateV2, TaskId, TaskLimits, TaskParamsV1, WIRE_VERSION,
 };
 use proptest::prelude::*;
 
@@ -104,13 +104,18 @@ const fn spec(id: FieldId, lo: f64, lo_inclusive: bool, hi: f64) -> Spec {
 /// The specs of the six parameters in field order, with the default limits.
 fn specs(assemble: bool) -> [Spec; 6] {
     [
-        spec(FieldId::FImpMax, 0.0, false, L.f_imp_max_max),
-        spec(FieldId::FRef, L.f_ref_min, true, L.f_ref_max),
-        spec(FieldId::HoldS, 0.0, true, L.hold_s_max),
-        spec(FieldId::MaxTravelM, 0.0, false, L.max_travel_m_max),
-        spec(FieldId::TimeoutS, 0.0, false, L.timeout_s_max),
+        spec(FieldId::FImpMax, L.f_imp_max[0], true, L.f_imp_max[1]),
+        spec(FieldId::FRef, L.f_ref[0], true, L.f_ref[1]),
+        spec(FieldId::HoldS, L.hold_s[0], true, L.hold_s[1]),
+        spec(
+            FieldId::MaxTravelM,
+            L.max_travel_m[0],
+            true,
+            L.max_travel_m[1],
+        ),
+        spec(FieldId::TimeoutS, L.timeout_s[0], true, L.timeout_s[1]),
         if assemble {
-            spec(FieldId::DepthM, 0.0, false, L.depth_m_max)
+            spec(FieldId::DepthM, L.depth_m[0], true, L.depth_m[1])
         } else {
             spec(FieldId::DepthM, 0.0, true, 0.0)
         },
@@ -260,23 +265,23 @@ proptest! {
         if s.validate(&L).is_ok() {
             prop_assert_eq!(s.wire_version, WIRE_VERSION);
             prop_assert!(s.valid_mask != 0 && s.valid_mask & !SetpointV1::KNOWN_BITS == 0);
-            prop_assert!(s.f_ref_imp().is_none_or(|v| v > 0.0 && v <= L.f_imp_max_max));
-            prop_assert!(s.f_ref().is_none_or(|v| (L.f_ref_min..=L.f_ref_max).contains(&v)));
+            prop_assert!(s.f_ref_imp().is_none_or(|v| (L.f_imp_max[0]..=L.f_imp_max[1]).contains(&v)));
+            prop_assert!(s.f_ref().is_none_or(|v| (L.f_ref[0]..=L.f_ref[1]).contains(&v)));
         }
     }
 
     #[test]
     fn state_and_reply_decoders_never_panic_on_arbitrary_bytes(
-        state_bytes in bytes_of::<StateV1>(),
+        state_bytes in bytes_of::<StateV2>(),
         reply_bytes in bytes_of::<ReplyV1>(),
     ) {
         let mut state_bytes = state_bytes;
         let mut reply_bytes = reply_bytes;
         // the bools are the only fields with invalid bit patterns; the daemon writes them
-        state_bytes[offset_of!(StateV1, has_ground_truth)] &= 1;
+        state_bytes[offset_of!(StateV2, has_ground_truth)] &= 1;
         reply_bytes[offset_of!(ReplyV1, accepted)] &= 1;
         // SAFETY: after masking the bool bytes every field holds a valid bit pattern.
-        let s: StateV1 = unsafe { from_bytes(&state_bytes) };
+        let s: StateV2 = unsafe { from_bytes(&state_bytes) };
         // SAFETY: as above.
         let r: ReplyV1 = unsafe { from_bytes(&reply_bytes) };
         prop_assert_eq!(s.robot_state().ok(), RobotStateCode::from_u32(s.robot_state));
@@ -339,7 +344,7 @@ proptest! {
     }
 
     #[test]
-    fn valid_params_are_accepted(assemble in any::<bool>(), p in valid_params(false), d in 1e-9..=L.depth_m_max) {
+    fn valid_params_are_accepted(assemble in any::<bool>(), p in valid_params(false), d in L.depth_m[0]..=L.depth_m[1]) {
         let mut p = p;
         if assemble {
             p[5] = d;
@@ -423,7 +428,7 @@ proptest! {
 #[test]
 fn limits_that_are_nan_refuse_everything() {
     let nan = TaskLimits {
-        f_imp_max_max: f64::NAN,
+        f_imp_max: [1.0, f64::NAN],
         ..TaskLimits::DEFAULT
     };
     let p = TaskParamsV1 {

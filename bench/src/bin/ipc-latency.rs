@@ -6,9 +6,9 @@
 //!     permitted, 1 ms nanosleep pacing) runs a probe (60 s hold). A client thread publishes
 //!     `SetpointV1` over iceoryx2 with the daemon's QoS every 3–12 ms; a service thread runs
 //!     the body of `osif_daemon::svc::run`'s loop (drain the setpoint subscriber into
-//!     `Service::handle_setpoint`, lease check, event drain, 500 µs sleep) with a real
-//!     `osif_daemon::svc::Service`, which forwards through the command queue and waits for the
-//!     RT thread's verdict. The RT cycle that applies it is found from the time each cycle's
+//!     `Service::handle_setpoint`, `Service::forward_setpoint`, lease check, event drain, wait
+//!     for the wake event) with a real `osif_daemon::svc::Service`, which pushes the newest
+//!     valid setpoint into the command queue without waiting for the RT thread. The RT cycle that applies it is found from the time each cycle's
 //!     HAL read ended (a pass-through HAL wrapper stamps it; the commands are drained right
 //!     after the read): the first cycle whose read ended after the service pushed the command.
 //!     Latency in cycles = that cycle − the last cycle that had started before publishing (1 =
@@ -29,7 +29,7 @@ use osif_control::task::TaskLimits;
 use osif_daemon::channels::{StateTx, channels, state_channel};
 use osif_daemon::svc::{Service, SvcSettings};
 use osif_hal::{Capabilities, Hal, HalError, JointState, RobotFault, TorqueCommand};
-use osif_msgs::{CommandKind, CommandV1, SetpointV1, StateV1, TaskParamsV1};
+use osif_msgs::{CommandKind, CommandV1, SetpointV1, StateV2, TaskParamsV1};
 use osif_sim::SimHal;
 use serde_json::{Value, json};
 use std::path::PathBuf;
@@ -131,7 +131,7 @@ struct TimedPush {
 }
 
 impl StateSink for TimedPush {
-    fn publish(&mut self, s: &StateV1) {
+    fn publish(&mut self, s: &StateV2) {
         let t0 = now_ns();
         self.tx.write_from_rt(s);
         let dt = now_ns() - t0;
@@ -147,7 +147,6 @@ impl StateSink for TimedPush {
 struct Forwarded {
     seq: u64,
     push_ns: u64,
-    ack_ns: u64,
     running: bool,
 }
 
@@ -213,16 +212,22 @@ fn service_thread(
         while let Ok(Some(sample)) = setpoints.receive() {
             let s = *sample.payload();
             drop(sample);
-            let running = svc.shared().task_running.load(Ordering::Relaxed);
-            let push_ns = now_ns();
             svc.handle_setpoint(&s);
-            let ack_ns = now_ns();
-            out.push(Forwarded {
-                seq: s.seq,
-                push_ns,
-                ack_ns,
-                running: running && svc.shared().task_running.load(Ordering::Relaxed),
-            });
+        }
+        // As `svc::run`: the newest valid setpoint is forwarded (never waiting for the RT
+        // thread); it is pushed now unless the previous one is still in the queue.
+        if let Some(seq) = svc.pending_setpoint_seq() {
+            let running = svc.shared().task_running.load(Ordering::Relaxed);
+            let before = svc.commands_forwarded();
+            let push_ns = now_ns();
+            svc.forward_setpoint();
+            if svc.commands_forwarded() > before {
+                out.push(Forwarded {
+                    seq,
+                    push_ns,
+                    running: running && svc.shared().task_running.load(Ordering::Relaxed),
+                });
+            }
         }
         if last_renew.elapsed() >= Duration::from_millis(200) {
             last_renew = Instant::now();
@@ -478,7 +483,7 @@ fn run(args: &Args) -> Result<(), String> {
         let k = stamps.partition_point(|&s| s < f.push_ns);
         let c_pub = stamps.partition_point(|&s| s < t_pub);
         match stamps.get(k) {
-            Some(&applied) if applied <= f.ack_ns => {
+            Some(&applied) => {
                 cycles_lat.push((k + 1 - c_pub) as u64);
                 us_lat.push(applied - t_pub);
                 pickup.push(f.push_ns - t_pub);

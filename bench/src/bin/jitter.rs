@@ -13,6 +13,14 @@
 //!    through the daemon's SPSC ring to a publisher thread on iceoryx2; a probe is started
 //!    through the command queue before the first cycle (it ends in a hold).
 //! 4. cyclictest for N/2 s again; both cyclictest runs are merged (N s in all, as osifd).
+//!
+//! `--flood-hz F` (issue 8: a setpoint flood must not disturb the RT loop) replaces 3 with two
+//! osifd runs of N s each, both with the daemon's real service thread (`osif_daemon::svc::run`
+//! with its iceoryx2 ports, SCHED_FIFO `service-priority`) and a probe holding for the whole
+//! run: first quiet, then with a client thread (the lease holder) publishing valid setpoints
+//! (f_ref 30 / 31 N alternating, so each applied one rebuilds the SDRE) at F Hz, each followed
+//! by a wake notification. The report gives both runs' wake-up latency and misses side by side
+//! and the daemon's setpoint accounting (received / applied / refused).
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -51,6 +59,11 @@ struct Args {
     /// Scenario of the simulated Panda.
     #[arg(long)]
     scenario: Option<PathBuf>,
+    /// Setpoint flood mode: osifd runs twice with the real service thread (`svc::run`) and a
+    /// long probe, first quiet, then with a lease holder publishing valid setpoints at this
+    /// rate (each followed by a wake notification); the report compares the two runs.
+    #[arg(long)]
+    flood_hz: Option<f64>,
     /// Internal: run as a churning state client on this service prefix.
     #[arg(long, hide = true)]
     churn_client: Option<String>,
@@ -63,7 +76,12 @@ fn main() {
         churn_client(prefix);
         return;
     }
-    if let Err(e) = run(&args) {
+    let result = if args.flood_hz.is_some() {
+        run_flood(&args)
+    } else {
+        run(&args)
+    };
+    if let Err(e) = result {
         eprintln!("error: {e}");
         std::process::exit(2);
     }
@@ -607,5 +625,331 @@ fn plot(
         .background_style(WHITE.mix(0.8))
         .draw()?;
     root.present()?;
+    Ok(())
+}
+
+/// The client id of the flood's lease holder.
+const FLOOD_CLIENT: u64 = 0xF100D;
+
+/// A probe that holds for longer than any run (setpoints need a running task).
+fn long_probe() -> osif_msgs::TaskParamsV1 {
+    osif_msgs::TaskParamsV1 {
+        f_imp_max: 10.0,
+        f_ref: 30.0,
+        hold_s: 60.0,
+        max_travel_m: 0.3,
+        timeout_s: 600.0,
+        depth_m: 0.0,
+    }
+}
+
+/// One osifd run of the flood comparison.
+struct FloodRun {
+    timing: TimingStats,
+    realtime: bool,
+    cycles: u64,
+    robot_state: u32,
+    fault: u32,
+    setpoints_sent: u64,
+    counts: osif_daemon::channels::SetpointCounts,
+    states_dropped: u64,
+}
+
+/// The service thread of `osifd`: takes the lease, starts the probe, then runs `svc::run`.
+fn flood_service(
+    non_rt: osif_daemon::channels::NonRtEnd,
+    prefix: String,
+    token_tx: std::sync::mpsc::Sender<Result<u64, String>>,
+    stop: Arc<AtomicBool>,
+) {
+    use osif_daemon::svc::{Ports, Service, SvcSettings};
+    use osif_msgs::{CommandKind, CommandV1};
+    let fail = |e: String| {
+        let _ = token_tx.send(Err(e));
+    };
+    let ports = match Ports::open("osif-bench-jitter", &prefix) {
+        Ok(p) => p,
+        Err(e) => return fail(format!("service ports: {e}")),
+    };
+    if let Err(e) = osif_daemon::rt::set_service_thread_priority(
+        osif_daemon::config::RtConfig::default().service_priority(),
+    ) {
+        eprintln!("warning: {e}");
+    }
+    let mut svc = Service::new(
+        SvcSettings {
+            prefix: prefix.clone(),
+            node_name: "osif-bench-jitter".into(),
+            // The flood client does not renew: the lease outlives the run.
+            lease_timeout: Duration::from_secs(3600),
+            state_event_hz: 0.0,
+            task_limits: osif_control::task::TaskLimits::default(),
+            ack_timeout: Duration::from_secs(5),
+        },
+        non_rt,
+        1,
+    );
+    let lease = svc.handle(&CommandV1::new(
+        CommandKind::AcquireLease,
+        FLOOD_CLIENT,
+        0,
+        1,
+    ));
+    if !lease.accepted {
+        return fail(format!("lease refused (reason {})", lease.reason));
+    }
+    let token = lease.lease_token;
+    let start = svc.handle(
+        &CommandV1::new(CommandKind::StartProbe, FLOOD_CLIENT, token, 2).with_params(long_probe()),
+    );
+    if !start.accepted {
+        return fail(format!("probe refused (reason {})", start.reason));
+    }
+    let _ = token_tx.send(Ok(token));
+    if let Err(e) = osif_daemon::svc::run(svc, ports, stop) {
+        eprintln!("service thread: {e}");
+    }
+}
+
+/// The flood: valid setpoints at `hz` (absolute schedule; a late thread catches up in a
+/// burst, so the average rate is exact), each followed by a wake notification. Returns the
+/// number sent.
+fn flood_client(prefix: &str, token: u64, hz: f64, stop: &AtomicBool) -> Result<u64, String> {
+    let node = osif_daemon::ipc::node("osif-bench-flood").map_err(|e| e.to_string())?;
+    let publisher = rt_run::setpoint_publisher(&node, prefix)?;
+    let notifier = osif_daemon::ipc::wake_notifier(&node, prefix).map_err(|e| e.to_string())?;
+    let period = Duration::from_secs_f64(1.0 / hz);
+    let start = Instant::now();
+    let mut sent = 0u64;
+    while !stop.load(Ordering::Relaxed) {
+        let due = (start.elapsed().as_secs_f64() * hz) as u64;
+        while sent < due {
+            sent += 1;
+            let f_ref = if sent.is_multiple_of(2) { 30.0 } else { 31.0 };
+            let sample = publisher
+                .loan_uninit()
+                .map_err(|e| format!("setpoint loan: {e:?}"))?
+                .write_payload(osif_msgs::SetpointV1::new(
+                    token,
+                    sent,
+                    Some(10.0),
+                    Some(f_ref),
+                ));
+            sample.send().map_err(|e| format!("setpoint send: {e:?}"))?;
+            notifier
+                .notify()
+                .map_err(|e| format!("wake notify: {e:?}"))?;
+        }
+        std::thread::sleep(period);
+    }
+    Ok(sent)
+}
+
+fn run_flood_once(args: &Args, prefix: &str, hz: Option<f64>) -> Result<FloodRun, String> {
+    let scenario = args
+        .scenario
+        .clone()
+        .unwrap_or_else(rt_run::default_scenario);
+    let (hal, initial) = rt_run::sim_hal(&scenario)?;
+    let model = hal.nominal_model().clone();
+    let cycle = rt_run::build_cycle(hal, model, initial)?;
+    let (non_rt, rt_end) = channels();
+    let (states, rx) = state_channel(rt_end.shared.clone());
+    let shared = rt_end.shared.clone();
+    let live = Arc::new(PublisherLive::default());
+    let publisher = rt_run::spawn_publisher(
+        rx,
+        shared.clone(),
+        prefix.to_string(),
+        1,
+        Arc::new(AtomicUsize::new(0)),
+        live.clone(),
+    )?;
+    let max_cycles = args.seconds * 1000;
+    let (granted, rt) = rt_run::spawn_rt(cycle, rt_end, rt_run::rt_settings(), max_cycles, states)?;
+    let stop = Arc::new(AtomicBool::new(false));
+    let (token_tx, token_rx) = std::sync::mpsc::channel();
+    let svc = {
+        let (prefix, stop) = (prefix.to_string(), stop.clone());
+        std::thread::Builder::new()
+            .name("osif-svc".into())
+            .spawn(move || flood_service(non_rt, prefix, token_tx, stop))
+            .map_err(|e| e.to_string())?
+    };
+    let token = token_rx
+        .recv_timeout(Duration::from_secs(20))
+        .map_err(|_| "the service thread did not start".to_string())??;
+    let flood_stop = Arc::new(AtomicBool::new(false));
+    let flood = hz.map(|hz| {
+        let (prefix, stop) = (prefix.to_string(), flood_stop.clone());
+        std::thread::spawn(move || flood_client(&prefix, token, hz, &stop))
+    });
+    eprintln!(
+        "osifd {}: {} s on core {:?}, realtime {}",
+        hz.map_or("quiet".to_string(), |hz| format!(
+            "with a {hz} Hz setpoint flood"
+        )),
+        args.seconds,
+        granted.cpu,
+        granted.sched_fifo
+    );
+    let start = Instant::now();
+    let mut last_progress = Instant::now();
+    while !shared.stopped.load(Ordering::Acquire) {
+        if last_progress.elapsed() >= Duration::from_secs(3) {
+            last_progress = Instant::now();
+            let c = shared.setpoints.counts();
+            eprintln!(
+                "  {:5.1} s: {} cycles, missed {}, worst wake {:.0} µs, setpoints received {} applied {} refused {}",
+                start.elapsed().as_secs_f64(),
+                live.last_cycles.load(Ordering::Relaxed),
+                live.missed_deadlines.load(Ordering::Relaxed),
+                live.max_wake_ns.load(Ordering::Relaxed) as f64 / 1e3,
+                c.received,
+                c.applied,
+                c.refused
+            );
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    flood_stop.store(true, Ordering::Relaxed);
+    let setpoints_sent = match flood {
+        Some(h) => h.join().map_err(|_| "the flood thread panicked")??,
+        None => 0,
+    };
+    stop.store(true, Ordering::Relaxed);
+    svc.join().map_err(|_| "the service thread panicked")?;
+    let out = rt.join().map_err(|_| "the RT thread panicked")?;
+    publisher
+        .join()
+        .map_err(|_| "the publisher thread panicked")??;
+    Ok(FloodRun {
+        timing: out.cycle.timing.clone(),
+        realtime: granted.sched_fifo,
+        cycles: out.cycle.cycles(),
+        robot_state: out.cycle.robot_state().code() as u32,
+        fault: out.cycle.message().fault_code,
+        setpoints_sent,
+        counts: shared.setpoints.counts(),
+        states_dropped: shared.states_dropped.load(Ordering::Relaxed),
+    })
+}
+
+fn flood_json(r: &FloodRun) -> Value {
+    let w = &r.timing.wake;
+    let c = &r.timing.compute;
+    json!({
+        "cycles": r.cycles,
+        "realtime": r.realtime,
+        "wake_latency_us": osifd_wake(w),
+        "wake_mean_us": round3(w.mean_us()),
+        "wake_over_1ms": osifd_over_1ms(w),
+        "compute_us": {
+            "p50": round3(c.quantile_us(0.5)),
+            "p99": round3(c.quantile_us(0.99)),
+            "p999": round3(c.quantile_us(0.999)),
+            "max": round3(c.max_us()),
+        },
+        "missed_deadlines": r.timing.missed_deadlines,
+        "longest_miss_run": r.timing.longest_miss_run,
+        "robot_state_at_end": r.robot_state,
+        "fault_code": r.fault,
+        "states_dropped": r.states_dropped,
+        "setpoints": {
+            "sent": r.setpoints_sent,
+            "received": r.counts.received,
+            "applied": r.counts.applied,
+            "refused": r.counts.refused,
+        },
+    })
+}
+
+fn run_flood(args: &Args) -> Result<(), String> {
+    let hz = args.flood_hz.unwrap_or(0.0);
+    if !(hz.is_finite() && hz > 0.0 && hz <= 1e6) {
+        return Err("--flood-hz must be in (0, 1e6]".into());
+    }
+    if args.seconds == 0 {
+        return Err("--seconds must be at least 1".into());
+    }
+    let date = rt_run::utc_now_iso();
+    let cpu = osif_daemon::rt::last_core().unwrap_or(0);
+    let load_stop = Arc::new(AtomicBool::new(false));
+    let load = args.load.then(|| {
+        eprintln!("load: a busy arithmetic thread on core 0");
+        rt_run::spawn_load(0, load_stop.clone())
+    });
+    let (ct, ct_err) = run_cyclictest("before", args.seconds * 1000, cpu);
+    let quiet = run_flood_once(args, &rt_run::unique_prefix("flood-q"), None);
+    let flooded = run_flood_once(args, &rt_run::unique_prefix("flood-f"), Some(hz));
+    load_stop.store(true, Ordering::Relaxed);
+    let _ = load.map(|h| h.join());
+    let (quiet, flooded) = (quiet?, flooded?);
+    let q = |r: &FloodRun, p: f64| r.timing.wake.quantile_us(p);
+    let report = json!({
+        "schema": "osif-jitter-flood/1",
+        "date": date,
+        "seconds": args.seconds,
+        "load": args.load,
+        "flood_hz": hz,
+        "cpu": cpu,
+        "quiet": flood_json(&quiet),
+        "flooded": flood_json(&flooded),
+        "ratio_flooded_quiet_p50": ratio(q(&flooded, 0.5), Some(q(&quiet, 0.5))),
+        "ratio_flooded_quiet_p99": ratio(q(&flooded, 0.99), Some(q(&quiet, 0.99))),
+        "ratio_flooded_quiet_p999": ratio(q(&flooded, 0.999), Some(q(&quiet, 0.999))),
+        "cyclictest": {
+            "error": ct_err,
+            "wake_latency_us": ct.as_ref().map_or_else(null_wake, ct_wake),
+            "over_1ms": ct.as_ref().map(|h| h.at_least_us(1000)),
+        },
+    });
+    let f = |v: &Value| match v {
+        Value::Null => "-".to_string(),
+        other => other.to_string(),
+    };
+    println!(
+        "setpoint flood {hz} Hz vs quiet, {} s each at 1 kHz on core {cpu}, load {}",
+        args.seconds, args.load
+    );
+    println!("wake-up latency, µs      min      p50      p99    p99.9      max   missed");
+    for (name, key) in [("osifd quiet", "quiet"), ("osifd flooded", "flooded")] {
+        let w = &report[key]["wake_latency_us"];
+        println!(
+            "  {name:<18} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}",
+            f(&w["min"]),
+            f(&w["p50"]),
+            f(&w["p99"]),
+            f(&w["p999"]),
+            f(&w["max"]),
+            report[key]["missed_deadlines"]
+        );
+    }
+    let w = &report["cyclictest"]["wake_latency_us"];
+    println!(
+        "  {:<18} {:>8} {:>8} {:>8} {:>8} {:>8}",
+        "cyclictest",
+        f(&w["min"]),
+        f(&w["p50"]),
+        f(&w["p99"]),
+        f(&w["p999"]),
+        f(&w["max"])
+    );
+    println!(
+        "  ratio flooded/quiet  p50 {}  p99 {}  p99.9 {}",
+        f(&report["ratio_flooded_quiet_p50"]),
+        f(&report["ratio_flooded_quiet_p99"]),
+        f(&report["ratio_flooded_quiet_p999"])
+    );
+    let s = &report["flooded"]["setpoints"];
+    println!(
+        "setpoints: sent {}  received {}  applied {}  refused {}  (applied ≤ 1 per cycle: {} cycles)",
+        s["sent"], s["received"], s["applied"], s["refused"], report["flooded"]["cycles"]
+    );
+    if let Some(path) = &args.json {
+        std::fs::write(path, serde_json::to_string_pretty(&report).unwrap() + "\n")
+            .map_err(|e| format!("{}: {e}", path.display()))?;
+        eprintln!("wrote {}", path.display());
+    }
     Ok(())
 }

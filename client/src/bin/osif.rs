@@ -18,7 +18,7 @@ use osif_client::plot::{PlotRefs, plot_svg};
 use osif_client::{Client, Error, Progress, TaskRequest, TaskSummary, exit, run_task};
 use osif_control::task::TaskKind;
 use osif_msgs::{
-    FaultKind, ModeCode, RobotStateCode, StateV1, TaskId, TaskOutcomeCode, TaskParamsV1,
+    FaultKind, ModeCode, RobotStateCode, StateV2, TaskId, TaskOutcomeCode, TaskParamsV1,
     TaskPhaseCode,
 };
 
@@ -35,7 +35,7 @@ Exit codes:
   8    daemon restarted (instance id changed) or lost (no state for 1 s, lease dropped)
   130  interrupted (Ctrl-C / SIGTERM: the task was stopped and the lease released)
 
-Every duration the client reports is daemon time (StateV1::time_s), which in lockstep
+Every duration the client reports is daemon time (StateV2::time_s), which in lockstep
 simulation runs faster than the wall clock.";
 
 /// The osif command-line client: run probes and assemblies on osifd, watch, record and plot.
@@ -371,7 +371,7 @@ fn print_summary(s: &TaskSummary) {
 fn run_task_printing(
     client: &mut Client,
     request: &TaskRequest,
-    mut also: impl FnMut(&StateV1, &Progress) -> Result<(), Error>,
+    mut also: impl FnMut(&StateV2, &Progress) -> Result<(), Error>,
 ) -> Result<TaskSummary, Error> {
     let mut printer = ProgressPrinter::new();
     let result = run_task(client, request, |s, p| {
@@ -427,6 +427,16 @@ fn status(client: &mut Client, json: bool) -> Result<i32, Error> {
             "command_success_rate": (s.robot_mode != 0)
                 .then_some(f64::from(s.command_success_pct) / 100.0),
             "robot_fault": osif_msgs::robot_fault_name(s.robot_fault),
+            "setpoints": {
+                "received": s.setpoints_received,
+                "applied": s.setpoints_applied,
+                "refused": s.setpoints_refused,
+                "last_refusal": s.last_setpoint_refusal().map(|(r, f)| serde_json::json!({
+                    "reason": r.as_str(),
+                    "field": f.as_str(),
+                    "seq": s.last_setpoint_refused_seq,
+                })),
+            },
         });
         println!("{v:#}");
         return Ok(exit::OK);
@@ -463,6 +473,21 @@ fn status(client: &mut Client, json: bool) -> Result<i32, Error> {
     println!(
         "cycles      {}, missed deadlines {} (longest run {}), SDRE fallbacks {}",
         s.cycles, s.missed_deadlines, s.longest_miss_run, s.sdre_fallbacks
+    );
+    let last_refusal = s.last_setpoint_refusal().map_or(String::new(), |(r, f)| {
+        format!(
+            "; last refused: seq {} {r}{}",
+            s.last_setpoint_refused_seq,
+            if f == osif_msgs::FieldId::None {
+                String::new()
+            } else {
+                format!(" ({f})")
+            }
+        )
+    });
+    println!(
+        "setpoints   received {}, applied {}, refused {}{last_refusal}",
+        s.setpoints_received, s.setpoints_applied, s.setpoints_refused
     );
     println!(
         "latency     compute {:.1} us (max {:.1} us), wake {:.1} us",

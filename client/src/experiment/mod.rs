@@ -30,7 +30,7 @@ use osif_daemon::channels::{RtCommand, RtCommandKind, RtEvent};
 use osif_daemon::config::{DaemonConfig, Estimator, Handoff};
 use osif_daemon::rt::cycle::Cycle;
 use osif_hal::Hal;
-use osif_msgs::{RefusalReason, StateV1};
+use osif_msgs::{RefusalReason, StateV2};
 use osif_sim::scenario::{EnvironmentConfig, Scenario};
 use osif_sim::{ContactMaterial, SimHal, SimPacing};
 use serde::{Deserialize, Serialize};
@@ -436,7 +436,7 @@ pub fn run(inputs: &Inputs, record: bool) -> Result<Run, ExperimentError> {
             }
         }
         cycle.compute_and_write(0, &mut events);
-        let m: &StateV1 = cycle.message();
+        let m: &StateV2 = cycle.message();
         let gt = cycle.hal.ground_truth();
         let s = Sample {
             t: m.time_s,

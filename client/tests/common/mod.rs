@@ -273,8 +273,8 @@ impl Fake {
     }
 
     /// Advances the task one sample and returns the state to publish.
-    fn state(&mut self) -> StateV1 {
-        let mut s = StateV1::new();
+    fn state(&mut self) -> StateV2 {
+        let mut s = StateV2::new();
         s.daemon_instance_id = self.instance;
         s.seq = self.seq;
         s.time_s = self.cycles as f64 * 1e-3;

@@ -8,7 +8,7 @@
 //! (the task ended, or hold/stop/lease loss) → Running …; any guard trip or robot fault →
 //! Fault, latched until `Recover` (which re-initialises the controller at the measured state).
 
-use crate::channels::{RtAck, RtCommand, RtCommandKind, RtEvent};
+use crate::channels::{RtAck, RtCommand, RtCommandKind, RtEvent, SetpointCounts};
 use crate::rt::timing::TimingStats;
 use nalgebra::UnitQuaternion;
 use osif_control::adapt::Mode;
@@ -16,7 +16,7 @@ use osif_control::controller::{Controller, ControllerInput, ControllerOutput};
 use osif_control::safety::{FaultCode, Guard, GuardInput};
 use osif_control::task::{AbortReason, TaskKind, TaskOutcome, TaskPhase};
 use osif_hal::{Hal, JointState, JointVector, TorqueCommand};
-use osif_msgs::{ModeCode, RefusalReason, RobotStateCode, StateV1, TaskId};
+use osif_msgs::{ModeCode, RefusalReason, RobotStateCode, StateV2, TaskId};
 
 /// The robot state (wire codes of [`RobotStateCode`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -56,7 +56,7 @@ pub fn fault_code(f: FaultCode) -> u32 {
 /// Wire code of a fault the robot (HAL) reported.
 pub const FAULT_ROBOT: u32 = 7;
 
-/// Wire code of a robot mode ([`StateV1::robot_mode`]; 0 = not reported).
+/// Wire code of a robot mode ([`StateV2::robot_mode`]; 0 = not reported).
 pub fn robot_mode_code(m: osif_hal::RobotMode) -> u8 {
     use osif_hal::RobotMode as M;
     match m {
@@ -70,7 +70,7 @@ pub fn robot_mode_code(m: osif_hal::RobotMode) -> u8 {
     }
 }
 
-/// Wire code of the HAL's fault ([`StateV1::robot_fault`]; `osif_msgs::robot_fault_name`).
+/// Wire code of the HAL's fault ([`StateV2::robot_fault`]; `osif_msgs::robot_fault_name`).
 pub fn robot_fault_code(f: osif_hal::RobotFault) -> u8 {
     use osif_hal::RobotFault as F;
     match f {
@@ -110,10 +110,11 @@ pub struct Cycle<H: Hal> {
     state: JointState,
     out: ControllerOutput,
     written: JointVector,
-    msg: StateV1,
+    msg: StateV2,
     cycles: u64,
     instance_id: u64,
     lease_holder: u64,
+    setpoints: SetpointCounts,
     last_phase: u32,
     last_mode: Mode,
     fault: u32,
@@ -154,7 +155,7 @@ impl<H: Hal> Cycle<H> {
         state: JointState,
     ) -> Result<Self, CycleError> {
         let out = *controller.last_output();
-        let mut msg = StateV1::zeroed();
+        let mut msg = StateV2::zeroed();
         msg.daemon_instance_id = instance_id;
         Ok(Self {
             hal,
@@ -168,6 +169,7 @@ impl<H: Hal> Cycle<H> {
             cycles: 0,
             instance_id,
             lease_holder: 0,
+            setpoints: SetpointCounts::default(),
             last_phase: 0,
             last_mode: Mode::Impact,
             fault: 0,
@@ -209,6 +211,11 @@ impl<H: Hal> Cycle<H> {
     /// The lease holder shown in the state message (the lease lives on the non-RT side).
     pub fn set_lease_holder(&mut self, id: u64) {
         self.lease_holder = id;
+    }
+
+    /// The setpoint accounting the next state message carries (from `RtShared`). RT-safe.
+    pub fn set_setpoint_counts(&mut self, c: SetpointCounts) {
+        self.setpoints = c;
     }
 
     /// Reads this cycle's state (blocks only for a HAL that paces the loop). RT-safe.
@@ -290,7 +297,14 @@ impl<H: Hal> Cycle<H> {
                 events(RtEvent::Recovered { cycle: self.cycles });
                 RefusalReason::Accepted
             }
-            (RtCommandKind::Recover, _) => RefusalReason::Accepted,
+            // Not faulted: `recover` forgets the remembered free-space tare (a deliberate
+            // payload change would otherwise be refused as tare-in-contact); a running task's
+            // tare is left alone.
+            (RtCommandKind::Recover, S::Running) => RefusalReason::Accepted,
+            (RtCommandKind::Recover, _) => {
+                self.controller.forget_tare();
+                RefusalReason::Accepted
+            }
             (RtCommandKind::SetReferences { f_imp_max, f_ref }, S::Running) => {
                 match self.controller.set_references(f_imp_max, f_ref) {
                     Ok(()) => RefusalReason::Accepted,
@@ -298,6 +312,24 @@ impl<H: Hal> Cycle<H> {
                 }
             }
             (RtCommandKind::SetReferences { .. }, _) => RefusalReason::WrongState,
+            (
+                RtCommandKind::Setpoint {
+                    f_ref_imp, f_ref, ..
+                },
+                S::Running,
+            ) => {
+                // A one-field setpoint keeps the task's current value of the other field.
+                let Some(current) = self.controller.task().map(|t| *t.params()) else {
+                    return RefusalReason::WrongState;
+                };
+                let f_imp = f_ref_imp.unwrap_or(current.f_imp_max);
+                let f_ref = f_ref.unwrap_or(current.f_ref);
+                match self.controller.set_references(f_imp, f_ref) {
+                    Ok(()) => RefusalReason::Accepted,
+                    Err(_) => RefusalReason::WrongState,
+                }
+            }
+            (RtCommandKind::Setpoint { .. }, _) => RefusalReason::WrongState,
         }
     }
 
@@ -384,7 +416,7 @@ impl<H: Hal> Cycle<H> {
     }
 
     /// The state message of the last cycle.
-    pub fn message(&self) -> &StateV1 {
+    pub fn message(&self) -> &StateV2 {
         &self.msg
     }
 
@@ -455,6 +487,14 @@ impl<H: Hal> Cycle<H> {
         m.max_compute_ns =
             u32::try_from(self.timing.compute.max_us() as u64 * 1000).unwrap_or(u32::MAX);
         m.phase_switches = self.controller.axis().counters().phase_switches;
+        let sp = &self.setpoints;
+        m.setpoints_received = sp.received;
+        m.setpoints_applied = sp.applied;
+        m.setpoints_refused = sp.refused;
+        let (reason, field, seq) = sp.last_refusal;
+        m.last_setpoint_refusal = reason;
+        m.last_setpoint_refusal_field = u8::try_from(field).unwrap_or(0);
+        m.last_setpoint_refused_seq = seq;
     }
 }
 

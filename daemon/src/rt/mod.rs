@@ -16,7 +16,7 @@ pub mod timing;
 use crate::channels::{RtCommandKind, RtEnd, RtEvent};
 use cycle::Cycle;
 use osif_hal::Hal;
-use osif_msgs::StateV1;
+use osif_msgs::{RefusalReason, StateV2};
 use std::time::Duration;
 
 /// What to do when a real-time setting cannot be applied.
@@ -44,6 +44,11 @@ pub enum LoopPacing {
 pub struct RtSettings {
     pub cpu: Option<usize>,
     pub priority: i32,
+    /// Ask for SCHED_FIFO `priority`. `false` for a loop that never sleeps (lockstep at full
+    /// speed): a SCHED_FIFO thread that never blocks owns its core, starving every other
+    /// thread pinned there (another daemon's RT thread included) up to the kernel's RT
+    /// throttling.
+    pub sched_fifo: bool,
     pub realtime: Realtime,
     pub stack_kib: usize,
     pub timer_slack_ns: u64,
@@ -115,8 +120,13 @@ pub fn setup_current_thread(s: &RtSettings) -> Result<RtGranted, RtSetupError> {
     let param = libc::sched_param {
         sched_priority: s.priority,
     };
-    // SAFETY: a valid sched_param for the calling thread (pid 0).
-    if unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) } == 0 {
+    if !s.sched_fifo {
+        // Not asked for (a loop that never sleeps): normal scheduling, not a failure.
+    } else if unsafe {
+        // SAFETY: a valid sched_param for the calling thread (pid 0).
+        libc::sched_setscheduler(0, libc::SCHED_FIFO, &param)
+    } == 0
+    {
         g.sched_fifo = true;
     } else {
         g.failures.push(format!(
@@ -226,7 +236,7 @@ pub fn run_loop<H: Hal>(
     end: &mut RtEnd,
     pacing: LoopPacing,
     max_cycles: Option<u64>,
-    publish: &mut impl FnMut(&StateV1),
+    publish: &mut impl FnMut(&StateV2),
 ) -> LoopExit {
     let period = match pacing {
         LoopPacing::Hal => 0,
@@ -283,8 +293,18 @@ pub fn run_loop<H: Hal>(
             if cmd.kind == RtCommandKind::Shutdown && shutdown_at.is_none() {
                 shutdown_at = Some(cycle.cycles());
             }
-            end.ack_from_rt(ack);
+            if let RtCommandKind::Setpoint { seq, .. } = cmd.kind {
+                // Not acknowledged: the verdict goes into the shared accounting.
+                let stats = &end.shared.setpoints;
+                if ack.reason != RefusalReason::Accepted {
+                    stats.refused(seq, ack.reason, osif_msgs::FieldId::None);
+                }
+                stats.taken_from_rt(cmd.id, ack.reason == RefusalReason::Accepted);
+            } else {
+                end.ack_from_rt(ack);
+            }
         }
+        cycle.set_setpoint_counts(end.shared.setpoints.counts());
         let lease = end
             .shared
             .lease_holder

@@ -3,7 +3,16 @@
 //!
 //! Every command is checked here first (wire version, kind, lease, every parameter finite and
 //! in range) and then handed to the RT thread, whose verdict (it alone knows the robot state at
-//! that cycle) is the reply: either the whole command takes effect or nothing changes.
+//! that cycle) is the reply: either the whole command takes effect or nothing changes. The
+//! parameters are checked by osif-msgs' validators ([`CommandV1::validate`],
+//! [`SetpointV1::validate`]) with the config's ranges, so a client that validates with the same
+//! limits gets the daemon's verdict.
+//!
+//! Setpoint samples (the setpoint service, last value wins) have no reply: each one is counted
+//! as received, and as refused (with reason, field and seq) or applied in the state stream
+//! (`StateV2::setpoints_*`). They are a mailbox: the newest valid one is forwarded, at most one
+//! is in the RT queue at a time, so a flood costs the RT thread at most one setpoint per cycle
+//! and never fills the queue a `Stop` must get through.
 //!
 //! Who may command (iceoryx2 has no access control: only the daemon's Unix user can open its
 //! shared memory at all): one lease holder at a time for everything that moves the robot;
@@ -12,9 +21,9 @@
 
 use crate::channels::{NonRtEnd, RtCommand, RtCommandKind, RtEvent};
 use crate::ipc;
-use osif_control::task::{TaskField, TaskKind, TaskLimits, TaskParamError, TaskParams};
+use osif_control::task::{TaskKind, TaskLimits, TaskParams};
 use osif_msgs::{
-    CommandKind, CommandV1, FieldId, RefusalReason, ReplyV1, SetpointV1, StateV1, WIRE_VERSION,
+    CommandKind, CommandV1, FieldId, RefusalReason, ReplyV1, SetpointV1, StateV2, WIRE_VERSION,
 };
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -56,7 +65,26 @@ pub struct Service {
     lease: Option<Lease>,
     next_token: u64,
     next_cmd: u64,
+    /// The wire validators' ranges, from `settings.task_limits`.
+    wire_limits: osif_msgs::TaskLimits,
+    /// `seq` of the last setpoint accepted under the current lease (reset with a new lease).
     last_setpoint_seq: u64,
+    /// The newest valid setpoint not yet handed to the RT thread: (seq, f_ref_imp, f_ref).
+    pending_setpoint: Option<(u64, Option<f64>, Option<f64>)>,
+    /// Id of the `Setpoint` command in the RT queue, until the RT thread takes it.
+    setpoint_in_flight: Option<u64>,
+}
+
+/// The wire validators' ranges for the daemon's task limits (the same numbers).
+pub fn wire_limits(l: &TaskLimits) -> osif_msgs::TaskLimits {
+    osif_msgs::TaskLimits {
+        f_imp_max: l.f_imp_max,
+        f_ref: l.f_ref,
+        hold_s: l.hold_s,
+        max_travel_m: l.max_travel_m,
+        timeout_s: l.timeout_s,
+        depth_m: l.depth_m,
+    }
 }
 
 impl std::fmt::Debug for Service {
@@ -68,27 +96,19 @@ impl std::fmt::Debug for Service {
     }
 }
 
-fn field_id(f: TaskField) -> FieldId {
-    match f {
-        TaskField::FImpMax => FieldId::FImpMax,
-        TaskField::FRef => FieldId::FRef,
-        TaskField::HoldS => FieldId::HoldS,
-        TaskField::MaxTravelM => FieldId::MaxTravelM,
-        TaskField::TimeoutS => FieldId::TimeoutS,
-        TaskField::DepthM => FieldId::DepthM,
-    }
-}
-
 impl Service {
     pub fn new(settings: SvcSettings, rt: NonRtEnd, instance_id: u64) -> Self {
         Self {
-            settings,
             rt,
             instance_id,
             lease: None,
             next_token: instance_id.rotate_left(17) | 1,
             next_cmd: 1,
+            wire_limits: wire_limits(&settings.task_limits),
             last_setpoint_seq: 0,
+            pending_setpoint: None,
+            setpoint_in_flight: None,
+            settings,
         }
     }
 
@@ -180,6 +200,10 @@ impl Service {
                         token: self.next_token,
                         expires: now + self.settings.lease_timeout,
                     });
+                    // A new lease starts a new setpoint sequence (and drops the old holder's
+                    // pending setpoint).
+                    self.last_setpoint_seq = 0;
+                    self.pending_setpoint = None;
                     self.rt
                         .shared
                         .lease_holder
@@ -196,6 +220,7 @@ impl Service {
             }
             CommandKind::ReleaseLease => {
                 self.lease = None;
+                self.pending_setpoint = None;
                 self.rt.shared.lease_holder.store(0, Ordering::Relaxed);
                 tracing::info!(client = cmd.client_id, "lease released");
                 // No task runs without a lease holder: releasing it mid-task holds the arm.
@@ -206,44 +231,40 @@ impl Service {
                 (RefusalReason::Accepted, FieldId::None)
             }
             CommandKind::StartProbe | CommandKind::StartAssemble => {
-                let p = &cmd.params;
-                let params = TaskParams {
-                    kind: if kind == CommandKind::StartProbe {
-                        TaskKind::Probe
-                    } else {
-                        TaskKind::Assemble
-                    },
-                    f_imp_max: p.f_imp_max,
-                    f_ref: p.f_ref,
-                    hold_s: p.hold_s,
-                    max_travel_m: p.max_travel_m,
-                    timeout_s: p.timeout_s,
-                    depth_m: p.depth_m,
-                };
-                match params.validate(&self.settings.task_limits) {
-                    Err(TaskParamError::NotFinite(f)) => (RefusalReason::NotFinite, field_id(f)),
-                    Err(TaskParamError::OutOfRange { field, .. }) => {
-                        (RefusalReason::OutOfRange, field_id(field))
-                    }
-                    Ok(()) => (
-                        self.send_to_rt(RtCommandKind::StartTask(params)),
-                        FieldId::None,
-                    ),
-                }
-            }
-            CommandKind::SetSetpoint => {
-                let (fi, fr) = (cmd.params.f_imp_max, cmd.params.f_ref);
-                match self.check_references(fi, fr) {
+                match cmd.validate(&self.wire_limits) {
                     Err((r, f)) => (r, f),
-                    Ok(()) => (
-                        self.send_to_rt(RtCommandKind::SetReferences {
-                            f_imp_max: fi,
-                            f_ref: fr,
-                        }),
-                        FieldId::None,
-                    ),
+                    Ok(_) => {
+                        let p = &cmd.params;
+                        let params = TaskParams {
+                            kind: if kind == CommandKind::StartProbe {
+                                TaskKind::Probe
+                            } else {
+                                TaskKind::Assemble
+                            },
+                            f_imp_max: p.f_imp_max,
+                            f_ref: p.f_ref,
+                            hold_s: p.hold_s,
+                            max_travel_m: p.max_travel_m,
+                            timeout_s: p.timeout_s,
+                            depth_m: p.depth_m,
+                        };
+                        (
+                            self.send_to_rt(RtCommandKind::StartTask(params)),
+                            FieldId::None,
+                        )
+                    }
                 }
             }
+            CommandKind::SetSetpoint => match cmd.validate(&self.wire_limits) {
+                Err((r, f)) => (r, f),
+                Ok(_) => (
+                    self.send_to_rt(RtCommandKind::SetReferences {
+                        f_imp_max: cmd.params.f_imp_max,
+                        f_ref: cmd.params.f_ref,
+                    }),
+                    FieldId::None,
+                ),
+            },
             CommandKind::Stop => (self.send_to_rt(RtCommandKind::Stop), FieldId::None),
             CommandKind::Hold => (self.send_to_rt(RtCommandKind::Hold), FieldId::None),
             CommandKind::Recover => (self.send_to_rt(RtCommandKind::Recover), FieldId::None),
@@ -267,52 +288,73 @@ impl Service {
         self.reply(cmd, reason, field)
     }
 
-    fn check_references(&self, f_imp: f64, f_ref: f64) -> Result<(), (RefusalReason, FieldId)> {
-        let l = &self.settings.task_limits;
-        for (v, [lo, hi], field) in [
-            (f_imp, l.f_imp_max, FieldId::FImpMax),
-            (f_ref, l.f_ref, FieldId::FRef),
-        ] {
-            if !v.is_finite() {
-                return Err((RefusalReason::NotFinite, field));
-            }
-            if !(v >= lo && v <= hi) {
-                return Err((RefusalReason::OutOfRange, field));
-            }
-        }
-        Ok(())
-    }
-
-    /// A setpoint sample: applied if it carries the lease and is newer.
+    /// One setpoint sample from the setpoint service: counted, checked (lease token, newer
+    /// `seq`, [`SetpointV1::validate`] with the config's ranges) and either refused (reason,
+    /// field and seq into the state stream) or kept as the pending setpoint, merged field by
+    /// field with an older pending one (the newest value of each field wins). Call
+    /// [`Service::forward_setpoint`] after draining the samples.
     pub fn handle_setpoint(&mut self, s: &SetpointV1) {
+        let stats = &self.rt.shared.setpoints;
+        stats.received_from_non_rt();
         let now = Instant::now();
-        let Some(lease) = self.lease.filter(|l| l.expires > now) else {
-            return;
+        let verdict = match self.lease.filter(|l| l.expires > now) {
+            None => Err((RefusalReason::NoLease, FieldId::None)),
+            Some(l) if s.lease_token != l.token => {
+                Err((RefusalReason::BadLeaseToken, FieldId::None))
+            }
+            Some(_) if s.seq > self.last_setpoint_seq => s.validate(&self.wire_limits),
+            // Content first, then the sequence (a malformed sample is reported as such).
+            Some(_) => s
+                .validate(&self.wire_limits)
+                .and(Err((RefusalReason::StaleSequence, FieldId::None))),
         };
-        if s.lease_token != lease.token || s.seq <= self.last_setpoint_seq {
-            return;
-        }
-        if s.check_version().is_err() || s.valid_mask & !SetpointV1::KNOWN_BITS != 0 {
-            return;
-        }
-        let (Some(fi), Some(fr)) = (s.f_ref_imp(), s.f_ref()) else {
-            return;
-        };
-        if self.check_references(fi, fr).is_err() {
-            tracing::warn!("setpoint refused: out of range");
+        if let Err((reason, field)) = verdict {
+            stats.refused(s.seq, reason, field);
             return;
         }
         self.last_setpoint_seq = s.seq;
-        let _ = self.send_to_rt(RtCommandKind::SetReferences {
-            f_imp_max: fi,
-            f_ref: fr,
-        });
+        let (old_imp, old_ref) = self.pending_setpoint.map_or((None, None), |p| (p.1, p.2));
+        self.pending_setpoint = Some((s.seq, s.f_ref_imp().or(old_imp), s.f_ref().or(old_ref)));
+    }
+
+    /// Hands the pending setpoint to the RT thread unless the previous one is still in its
+    /// queue (then it stays pending for the next call: last value wins). Never waits.
+    pub fn forward_setpoint(&mut self) {
+        if self
+            .setpoint_in_flight
+            .is_some_and(|id| !self.rt.shared.setpoints.rt_has_taken(id))
+        {
+            return;
+        }
+        self.setpoint_in_flight = None;
+        let Some((seq, f_ref_imp, f_ref)) = self.pending_setpoint.take() else {
+            return;
+        };
+        let id = self.next_cmd;
+        let cmd = RtCommand {
+            id,
+            kind: RtCommandKind::Setpoint {
+                seq,
+                f_ref_imp,
+                f_ref,
+            },
+        };
+        if self.rt.write_from_non_rt(cmd) {
+            self.next_cmd += 1;
+            self.setpoint_in_flight = Some(id);
+        } else {
+            // The queue is full: the RT thread is not draining it (commands are refused the
+            // same way); the setpoint is refused, not kept, so it cannot apply much later.
+            let stats = &self.rt.shared.setpoints;
+            stats.refused(seq, RefusalReason::WrongState, FieldId::None);
+        }
     }
 
     /// Expires the lease; a task running under it is stopped into a safe hold.
     pub fn check_lease(&mut self) {
         if let Some(l) = self.lease.filter(|l| l.expires <= Instant::now()) {
             self.lease = None;
+            self.pending_setpoint = None;
             self.rt.shared.lease_holder.store(0, Ordering::Relaxed);
             let running = self.rt.shared.task_running.load(Ordering::Relaxed);
             tracing::warn!(client = l.client, running, "lease expired");
@@ -363,9 +405,14 @@ impl Service {
         self.next_cmd - 1
     }
 
-    /// The `seq` of the last applied setpoint. For tests.
+    /// The `seq` of the last setpoint accepted under the current lease. For tests.
     pub fn last_setpoint_seq(&self) -> u64 {
         self.last_setpoint_seq
+    }
+
+    /// The `seq` of the setpoint waiting to be forwarded, if any. For tests and benchmarks.
+    pub fn pending_setpoint_seq(&self) -> Option<u64> {
+        self.pending_setpoint.map(|p| p.0)
     }
 }
 
@@ -459,6 +506,7 @@ pub fn run(mut svc: Service, ports: Ports, stop: Arc<AtomicBool>) -> Result<(), 
             let s = *sample.payload();
             svc.handle_setpoint(&s);
         }
+        svc.forward_setpoint();
         svc.check_lease();
         if svc.drain_events() {
             let _ = notifier.notify_with_custom_event_id(iceoryx2::prelude::EventId::new(
@@ -532,6 +580,6 @@ fn watchdog_interval() -> Option<Duration> {
 }
 
 /// The state a client would see (for tests of the service logic).
-pub fn empty_state() -> StateV1 {
-    StateV1::zeroed()
+pub fn empty_state() -> StateV2 {
+    StateV2::zeroed()
 }

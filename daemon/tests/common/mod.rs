@@ -101,7 +101,7 @@ impl Drop for Daemon {
 pub struct RawClient {
     pub node: Node<ipc::Service>,
     pub client: iceoryx2::port::client::Client<ipc::Service, CommandV1, (), ReplyV1, ()>,
-    pub state: iceoryx2::port::subscriber::Subscriber<ipc::Service, StateV1, ()>,
+    pub state: iceoryx2::port::subscriber::Subscriber<ipc::Service, StateV2, ()>,
     pub id: u64,
     pub token: u64,
     seq: u64,
@@ -174,7 +174,7 @@ impl RawClient {
     }
 
     /// Waits for the daemon to publish (bounded).
-    pub fn wait_for_state(&mut self, limit: Duration) -> Option<StateV1> {
+    pub fn wait_for_state(&mut self, limit: Duration) -> Option<StateV2> {
         let start = Instant::now();
         while start.elapsed() < limit {
             if let Some(s) = self.latest() {
@@ -186,7 +186,7 @@ impl RawClient {
     }
 
     /// Drains the subscriber, returns the newest sample.
-    pub fn latest(&mut self) -> Option<StateV1> {
+    pub fn latest(&mut self) -> Option<StateV2> {
         let mut last = None;
         while let Ok(Some(s)) = self.state.receive() {
             last = Some(*s.payload());
@@ -195,7 +195,7 @@ impl RawClient {
     }
 
     /// Drains every available sample into `f`.
-    pub fn drain(&mut self, mut f: impl FnMut(&StateV1)) {
+    pub fn drain(&mut self, mut f: impl FnMut(&StateV2)) {
         while let Ok(Some(s)) = self.state.receive() {
             f(s.payload());
         }
@@ -222,7 +222,7 @@ pub struct Watched {
     pub peak_true_before_switch: f64,
     pub hold_true_mean: f64,
     pub switched: bool,
-    pub last: Option<StateV1>,
+    pub last: Option<StateV2>,
 }
 
 /// Renews the lease and watches the state until the task ends (bounded by `limit`).

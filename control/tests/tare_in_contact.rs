@@ -1,0 +1,868 @@
+//! A tare taken in contact (defence in depth): the free-space tare of spec §3 absorbs whatever
+//! force the arm carries when a task starts; started while the arm already presses on the
+//! surface, the task would believe it is in free space and press `f_ref` on top (a soak once
+//! ended at a guard stop at 86 N this way). [`WrenchTare`] rejects an average that looks like
+//! contact (the absolute check `|f| > max_force_n`, the relative check against the last
+//! accepted tare `|f - f_accepted| > max_shift_n`) and the task aborts with
+//! [`AbortReason::TareInContact`] without moving towards the surface.
+//!
+//! On the simulated Panda (lockstep, through the safety guard, as the daemon runs it), with the
+//! simulator's ground truth: the surface is raised under the TCP until it presses with a
+//! chosen force, then a probe starts. And the other side: free-space tares at the shipped
+//! scenarios and at random reachable poses, with the sim's model errors, are never rejected.
+//! `measure_free_space_tares` (ignored) prints the measurements behind the defaults.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+mod closed_loop;
+
+use closed_loop::scenario;
+use nalgebra::{Vector3, Vector6};
+use osif_control::controller::{
+    Controller, ControllerConfig, ControllerInput, ControllerOutput, EstimatorKind,
+};
+use osif_control::safety::{Guard, GuardInput, SafetyLimits};
+use osif_control::task::{AbortReason, TaskInput, TaskOutcome, TaskParams, TaskPhase, TaskRunner};
+use osif_control::wrench::{
+    DEFAULT_TARE_MAX_FORCE_N, DEFAULT_TARE_MAX_SHIFT_N, TareLimits, TarePhase, TareRejection,
+    WrenchTare,
+};
+use osif_hal::testing::{CountingAllocator, allocations_in};
+use osif_hal::{Hal, JointState, JointVector, TorqueCommand};
+use osif_sim::scenario::{EnvironmentConfig, Scenario};
+use osif_sim::{ContactMaterial, EnvironmentKind, GroundTruth, SimHal, SimPacing, Surface};
+
+#[global_allocator]
+static GLOBAL: CountingAllocator = CountingAllocator;
+
+// =============================================================================================
+// The closed loop
+// =============================================================================================
+
+/// The daemon's cycle in-process: read → controller → guard → write.
+struct Rig {
+    sim: SimHal,
+    ctrl: Controller,
+    guard: Guard,
+    state: JointState,
+    written: JointVector,
+    out: ControllerOutput,
+    /// The controller or the guard faulted (the random-pose sweep skips such poses).
+    faulted: bool,
+    /// Allocations inside `Controller::step`.
+    allocations: usize,
+}
+
+impl Rig {
+    fn new(sc: &Scenario, cfg: ControllerConfig) -> Self {
+        let mut sim = SimHal::from_scenario(sc, SimPacing::Lockstep).unwrap();
+        let caps = sim.capabilities();
+        let state = sim.read().unwrap();
+        let ctrl = Controller::new(cfg, sim.nominal_model().clone(), &caps, &state).unwrap();
+        let out = *ctrl.last_output();
+        Self {
+            sim,
+            ctrl,
+            guard: Guard::new(SafetyLimits::default()).unwrap(),
+            state,
+            written: JointVector::zeros(),
+            out,
+            faulted: false,
+            allocations: 0,
+        }
+    }
+
+    fn with_estimator(sc: &Scenario, estimator: EstimatorKind) -> Self {
+        Self::new(
+            sc,
+            ControllerConfig {
+                estimator,
+                ..ControllerConfig::default()
+            },
+        )
+    }
+
+    /// One cycle; the ground truth at its end.
+    fn step(&mut self) -> GroundTruth {
+        let input = ControllerInput {
+            state: self.state,
+            tau_written_prev: self.written,
+        };
+        let (ctrl, out) = (&mut self.ctrl, &mut self.out);
+        self.allocations += allocations_in(|| ctrl.step(&input, out));
+        let g = self.guard.step(&GuardInput {
+            q: self.state.q,
+            dq: self.state.dq,
+            tau: self.out.tau_cmd,
+            tcp_speed: self.out.tcp_twist.fixed_rows::<3>(0).norm(),
+            contact_force: self.out.f_hat.abs(),
+            estimator_healthy: self.out.estimator_healthy,
+            missed_run: 0,
+        });
+        self.faulted |= self.out.fault.is_some() || self.guard.fault().is_some();
+        self.written = g.tau;
+        self.sim
+            .write(&TorqueCommand {
+                seq: self.state.seq,
+                tau: g.tau,
+            })
+            .unwrap();
+        let truth = self.sim.ground_truth();
+        self.state = self.sim.read().unwrap();
+        truth
+    }
+
+    fn run(&mut self, n: usize) -> GroundTruth {
+        let mut t = self.sim.ground_truth();
+        for _ in 0..n {
+            t = self.step();
+        }
+        t
+    }
+
+    /// A tare-only task: starts a probe, runs until its tare phase ends, then stops it (in the
+    /// first approach cycle: the arm has not moved). The tare's force when accepted, `None`
+    /// when rejected.
+    fn tare(&mut self) -> Option<Vector3<f64>> {
+        self.ctrl.start_task(TaskParams::probe()).unwrap();
+        for _ in 0..1000 {
+            self.step();
+            if self.out.task_phase != Some(TaskPhase::Tare) {
+                break;
+            }
+        }
+        let accepted = self.out.task_phase == Some(TaskPhase::Approach);
+        let f = self.out.tare.fixed_rows::<3>(0).into_owned();
+        self.ctrl.abort_task(AbortReason::Stopped);
+        self.step();
+        accepted.then_some(f)
+    }
+
+    /// Runs a whole task; its outcome, and whether its tare was accepted.
+    fn task(&mut self, p: TaskParams, max_cycles: usize) -> (TaskOutcome, bool) {
+        self.ctrl.start_task(p).unwrap();
+        let mut approached = false;
+        for _ in 0..max_cycles {
+            self.step();
+            approached |= self.out.task_phase == Some(TaskPhase::Approach);
+            if self.out.task_phase == Some(TaskPhase::Finished) {
+                break;
+            }
+        }
+        (self.ctrl.task().unwrap().outcome(), approached)
+    }
+
+    /// Raises a 10 kN/m surface under the TCP at 2 mm/s until it presses with `target_n`
+    /// (true force), keeps it there and lets the arm settle for 2 s; again while the settled
+    /// force is below 93 % of the target (a compliant hold yields, the force relaxes). The
+    /// settled true force.
+    fn press(&mut self, target_n: f64) -> f64 {
+        let material = ContactMaterial::new(1e4, 0.5, 0.3);
+        let mut height = self.sim.ground_truth().tcp_position.z - 1e-3;
+        for _ in 0..5 {
+            let mut reached = false;
+            for _ in 0..20_000 {
+                self.sim.set_environment(EnvironmentKind::Surface(Surface {
+                    normal: Vector3::z(),
+                    height,
+                    material,
+                }));
+                if self.step().contact_wrench[2] >= target_n {
+                    reached = true;
+                    break;
+                }
+                height += 2e-6;
+            }
+            assert!(reached, "the surface never pressed with {target_n} N");
+            let f = self.run(2000).contact_wrench[2];
+            if f >= 0.93 * target_n {
+                return f;
+            }
+        }
+        panic!("the force never settled near {target_n} N");
+    }
+}
+
+/// The ready-pose scenario `name` with the environment removed (the tests place their own).
+fn free_scenario(name: &str) -> Scenario {
+    Scenario {
+        environment: EnvironmentConfig::None,
+        ..scenario(name)
+    }
+}
+
+// =============================================================================================
+// In contact: rejected, and nothing presses harder
+// =============================================================================================
+
+/// How the pressing case is set up.
+#[derive(Debug, Clone, Copy)]
+struct PressCase {
+    scenario: &'static str,
+    estimator: EstimatorKind,
+    /// True force the surface presses with at the task start (about), N.
+    press_n: f64,
+    /// A free-space tare was accepted before the surface came (the relative check is armed).
+    history: bool,
+    /// Which check must catch it: true = the absolute one.
+    expect_force_check: bool,
+}
+
+/// Runs one case: press, start a probe, follow it until 2 s after it finished, twice (a
+/// second task started in the same contact is rejected too).
+fn pressing_probe_is_rejected(case: PressCase) {
+    let mut r = Rig::with_estimator(&free_scenario(case.scenario), case.estimator);
+    r.run(50);
+    if case.history {
+        assert!(
+            r.tare().is_some(),
+            "{case:?}: the free-space tare was rejected"
+        );
+        r.run(300);
+    }
+    r.press(case.press_n);
+    for attempt in 0..2 {
+        let truth = r.sim.ground_truth();
+        let (f_start, z_start) = (truth.contact_wrench[2], truth.tcp_position.z);
+        let f_allowed = f_start + (0.1 * f_start).max(0.5);
+        r.allocations = 0;
+        r.ctrl.start_task(TaskParams::probe()).unwrap();
+        let (mut f_max, mut z_min) = (f_start, z_start);
+        let mut finished_at = None;
+        for k in 0..3000 {
+            let t = r.step();
+            f_max = f_max.max(t.contact_wrench[2]);
+            z_min = z_min.min(t.tcp_position.z);
+            assert!(
+                !matches!(
+                    r.out.task_phase,
+                    Some(TaskPhase::Approach | TaskPhase::Contact | TaskPhase::Hold)
+                ),
+                "{case:?}: the task approached (phase {:?})",
+                r.out.task_phase
+            );
+            if finished_at.is_none() && r.out.task_phase == Some(TaskPhase::Finished) {
+                finished_at = Some(k);
+            }
+            if finished_at.is_some_and(|f| k >= f + 2000) {
+                break;
+            }
+        }
+        let outcome = r.ctrl.task().unwrap().outcome();
+        let rejection = r.ctrl.wrench_tare().rejection();
+        println!(
+            "{} {} {:.1} N, history {}, attempt {attempt}: {outcome:?} ({rejection:?}) after \
+             {:?} cycles; true force at start {f_start:.2} N, max {f_max:.2} N (allowed \
+             {f_allowed:.2}); z min {:+.3} mm from the start",
+            case.scenario,
+            case.estimator.as_str(),
+            case.press_n,
+            case.history,
+            finished_at,
+            (z_min - z_start) * 1e3
+        );
+        assert_eq!(
+            outcome,
+            TaskOutcome::Aborted(AbortReason::TareInContact),
+            "{case:?}"
+        );
+        assert_eq!(outcome.as_u32(), 106);
+        // The tare completes after the 100 + 100 cycles and the task ends in that cycle.
+        assert_eq!(finished_at, Some(199), "{case:?}");
+        match (case.expect_force_check, rejection) {
+            (true, Some(TareRejection::Force { force_n })) => {
+                assert!(force_n > DEFAULT_TARE_MAX_FORCE_N)
+            }
+            // The relative check runs after the absolute one passed: |f| <= max_force_n.
+            (false, Some(TareRejection::Shift { shift_n })) => {
+                assert!(shift_n > DEFAULT_TARE_MAX_SHIFT_N)
+            }
+            (_, other) => panic!("{case:?}: rejected by {other:?}"),
+        }
+        assert_eq!(r.ctrl.wrench_tare().phase(), TarePhase::Rejected);
+        assert_eq!(r.out.tare, Vector6::zeros(), "a rejected tare stays zero");
+        assert!(
+            f_max <= f_allowed,
+            "{case:?}: the true force rose from {f_start:.2} N to {f_max:.2} N"
+        );
+        assert!(
+            z_min >= z_start - 1e-3,
+            "{case:?}: the TCP went {:.3} mm below its start",
+            (z_start - z_min) * 1e3
+        );
+        assert!(!r.faulted, "{case:?}: fault {:?}", r.guard.fault());
+        assert_eq!(r.allocations, 0, "{case:?}: the controller allocated");
+    }
+}
+
+#[test]
+fn a_probe_started_pressing_20n_is_rejected_by_the_absolute_check() {
+    // Without history (the first task after start-up) and with.
+    for history in [false, true] {
+        pressing_probe_is_rejected(PressCase {
+            scenario: "probe-10n",
+            estimator: EstimatorKind::Ekf,
+            press_n: 20.0,
+            history,
+            expect_force_check: true,
+        });
+    }
+}
+
+#[test]
+fn a_probe_started_pressing_3n_or_8n_is_rejected_by_the_relative_check() {
+    // |f| stays below max_force_n (the absolute check alone would accept both and press f_ref
+    // on top); the change from the free-space tare before gives them away.
+    for (scenario, estimator, press_n) in [
+        ("probe-10n", EstimatorKind::Ekf, 3.0),
+        ("probe-10n", EstimatorKind::Ekf, 8.0),
+        ("probe-10n", EstimatorKind::Observer, 8.0),
+        // The undeclared 0.5 kg part biases f_z by -6 N: 8 N of contact leaves |f| ~2 N.
+        ("assemble-aligned", EstimatorKind::Ekf, 8.0),
+    ] {
+        pressing_probe_is_rejected(PressCase {
+            scenario,
+            estimator,
+            press_n,
+            history: true,
+            expect_force_check: false,
+        });
+    }
+}
+
+#[test]
+fn reset_to_and_forget_tare_clear_the_relative_check_and_an_infinite_max_shift_disables_it() {
+    let press = |cfg: ControllerConfig| {
+        let mut r = Rig::new(&free_scenario("probe-10n"), cfg);
+        r.run(50);
+        assert!(r.tare().is_some());
+        assert!(r.ctrl.wrench_tare().accepted_force().is_some());
+        r.run(300);
+        r.press(3.0);
+        r
+    };
+    // Armed: rejected; after a recover (reset_to) the history is gone and the 3 N, below the
+    // absolute limit, is accepted.
+    let mut r = press(ControllerConfig::default());
+    assert_eq!(r.tare(), None);
+    assert!(matches!(
+        r.ctrl.wrench_tare().rejection(),
+        Some(TareRejection::Shift { .. })
+    ));
+    assert_eq!(
+        r.ctrl.task().unwrap().outcome(),
+        TaskOutcome::Aborted(AbortReason::TareInContact)
+    );
+    let state = r.state;
+    r.ctrl.reset_to(&state);
+    assert_eq!(r.ctrl.wrench_tare().accepted_force(), None);
+    assert_eq!(r.ctrl.wrench_tare().phase(), TarePhase::Settling);
+    r.run(50);
+    let absorbed = r.tare().expect("accepted after reset_to");
+    println!("after reset_to: accepted {absorbed:?} (what the arm carries after the recover)");
+    assert!(absorbed.norm() < DEFAULT_TARE_MAX_FORCE_N);
+    // `recover` while not faulted (`Controller::forget_tare`: a deliberate payload change)
+    // forgets the history the same way, without a reset.
+    let mut r = press(ControllerConfig::default());
+    assert_eq!(r.tare(), None);
+    r.ctrl.forget_tare();
+    assert_eq!(r.ctrl.wrench_tare().accepted_force(), None);
+    assert!(r.tare().is_some(), "still rejected after forget_tare");
+    // With max_shift_n = inf the same contact is accepted.
+    let mut r = press(ControllerConfig {
+        tare_max_shift_n: f64::INFINITY,
+        ..ControllerConfig::default()
+    });
+    assert!(r.tare().is_some(), "max_shift_n = inf still rejected");
+}
+
+#[test]
+fn the_limits_are_validated_when_the_controller_is_built() {
+    let sc = free_scenario("free");
+    let sim = SimHal::from_scenario(&sc, SimPacing::Lockstep).unwrap();
+    let state = JointState::at_rest(sc.q0);
+    for (force, shift, ok) in [
+        (10.0, 2.0, true),
+        (f64::INFINITY, f64::INFINITY, true),
+        (0.0, 2.0, false),
+        (10.0, -1.0, false),
+        (f64::NAN, 2.0, false),
+        (10.0, f64::NAN, false),
+        (f64::NEG_INFINITY, 2.0, false),
+    ] {
+        let cfg = ControllerConfig {
+            tare_max_force_n: force,
+            tare_max_shift_n: shift,
+            ..ControllerConfig::default()
+        };
+        let built = Controller::new(
+            cfg,
+            sim.nominal_model().clone(),
+            &sim.capabilities(),
+            &state,
+        );
+        assert_eq!(built.is_ok(), ok, "({force}, {shift}): {:?}", built.err());
+    }
+}
+
+// =============================================================================================
+// Free space: never rejected
+// =============================================================================================
+
+/// The free-space tare forces and tare-to-tare changes seen.
+#[derive(Debug, Clone, Copy)]
+struct Seen {
+    min_force_n: f64,
+    force_n: f64,
+    shift_n: f64,
+    tares: usize,
+}
+
+impl Default for Seen {
+    fn default() -> Self {
+        Self {
+            min_force_n: f64::INFINITY,
+            force_n: 0.0,
+            shift_n: 0.0,
+            tares: 0,
+        }
+    }
+}
+
+impl Seen {
+    fn add(&mut self, f: &Vector3<f64>, previous: Option<&Vector3<f64>>) {
+        self.min_force_n = self.min_force_n.min(f.norm());
+        self.force_n = self.force_n.max(f.norm());
+        if let Some(p) = previous {
+            self.shift_n = self.shift_n.max((f - p).norm());
+        }
+        self.tares += 1;
+    }
+
+    fn merge(&mut self, o: &Seen) {
+        self.min_force_n = self.min_force_n.min(o.min_force_n);
+        self.force_n = self.force_n.max(o.force_n);
+        self.shift_n = self.shift_n.max(o.shift_n);
+        self.tares += o.tares;
+    }
+
+    /// Fails when the margins to the defaults erode (before a real rejection would).
+    fn assert_margins(&self, what: &str) {
+        println!(
+            "{what}: {} tares, max |f| {:.3} N (limit {DEFAULT_TARE_MAX_FORCE_N}), max change \
+             {:.3} N (limit {DEFAULT_TARE_MAX_SHIFT_N})",
+            self.tares, self.force_n, self.shift_n
+        );
+        assert!(self.force_n <= 0.8 * DEFAULT_TARE_MAX_FORCE_N, "{what}");
+        assert!(self.shift_n <= 0.75 * DEFAULT_TARE_MAX_SHIFT_N, "{what}");
+    }
+}
+
+const ESTIMATORS: [EstimatorKind; 3] = [
+    EstimatorKind::Ekf,
+    EstimatorKind::Observer,
+    EstimatorKind::Sensor,
+];
+
+/// Every shipped scenario and estimator at the ready pose: three tares 0.3 s apart, the
+/// scenario's own whole task (its tare included), and two tares after it.
+fn sweep_shipped_scenarios() -> Seen {
+    let mut seen = Seen::default();
+    for name in [
+        "free",
+        "probe-10n",
+        "probe-20n",
+        "probe-soft",
+        "probe-stiff",
+        "assemble-aligned",
+        "assemble-precollision",
+    ] {
+        let sc = scenario(name);
+        for est in ESTIMATORS {
+            let what = format!("{name} {}", est.as_str());
+            let mut r = Rig::with_estimator(&sc, est);
+            r.run(50);
+            let mut run_seen = Seen::default();
+            let mut last: Option<Vector3<f64>> = None;
+            let mut tare = |r: &mut Rig, last: &mut Option<Vector3<f64>>| {
+                let f = r.tare().unwrap_or_else(|| {
+                    panic!(
+                        "{what}: free-space tare rejected: {:?}",
+                        r.ctrl.wrench_tare().rejection()
+                    )
+                });
+                run_seen.add(&f, last.as_ref());
+                *last = Some(f);
+            };
+            for _ in 0..3 {
+                tare(&mut r, &mut last);
+                r.run(300);
+            }
+            let (params, max_cycles) = match name {
+                "free" => (
+                    TaskParams {
+                        max_travel_m: 0.05,
+                        f_imp_max: 30.0,
+                        ..TaskParams::probe()
+                    },
+                    20_000,
+                ),
+                n if n.starts_with("probe") => (
+                    TaskParams {
+                        hold_s: 0.5,
+                        ..TaskParams::probe()
+                    },
+                    20_000,
+                ),
+                _ => (
+                    TaskParams {
+                        hold_s: 0.5,
+                        timeout_s: 30.0,
+                        ..TaskParams::assemble()
+                    },
+                    40_000,
+                ),
+            };
+            let (outcome, approached) = r.task(params, max_cycles);
+            assert!(approached, "{what}: the task's tare was rejected");
+            assert_ne!(
+                outcome,
+                TaskOutcome::Aborted(AbortReason::TareInContact),
+                "{what}"
+            );
+            // Right after the task (the arm still settling), and 1 s later.
+            tare(&mut r, &mut last);
+            r.run(1000);
+            tare(&mut r, &mut last);
+            assert!(!r.faulted, "{what}: fault {:?}", r.guard.fault());
+            println!(
+                "{what:30} (task {outcome:?}): |f| {:.3}..{:.3} N, change <= {:.3} N",
+                run_seen.min_force_n, run_seen.force_n, run_seen.shift_n
+            );
+            seen.merge(&run_seen);
+        }
+    }
+    seen
+}
+
+/// A seeded generator for the random poses (SplitMix64).
+struct Rng(u64);
+
+impl Rng {
+    fn uniform(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^= z >> 31;
+        (z >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+/// `poses` random reachable poses per payload and estimator (joints 0.3 rad inside their
+/// limits, TCP 0.15-0.9 m high, σ_min(J) ≥ 0.1, seeded) with the sim's model errors of
+/// `assemble-aligned`, without and with its undeclared 0.5 kg part: three tares 0.3 s apart,
+/// a probe that finds nothing within `travel_m` (the arm ends that far down), a tare there.
+/// Poses where the descent runs into a joint limit (the guard trips) are skipped.
+fn sweep_random_poses(poses: usize, estimators: &[EstimatorKind], travel_m: f64) -> Seen {
+    let base = free_scenario("assemble-aligned");
+    let limits = *SimHal::from_scenario(&base, SimPacing::Lockstep)
+        .unwrap()
+        .nominal_model()
+        .limits();
+    let mut rng = Rng(42);
+    let mut all = Seen::default();
+    for payload in [0.0, 0.5] {
+        for &est in estimators {
+            let mut seen = Seen::default();
+            // The change at the same pose, and across the descent alone.
+            let (mut same_n, mut moved_n): (f64, f64) = (0.0, 0.0);
+            let (mut done, mut tries, mut skipped) = (0, 0u64, 0);
+            while done < poses {
+                tries += 1;
+                assert!(tries < 50 * poses as u64, "no reachable poses");
+                let q = JointVector::from_fn(|i, _| {
+                    let (lo, hi) = (limits.lower[i] + 0.3, limits.upper[i] - 0.3);
+                    lo + (hi - lo) * rng.uniform()
+                });
+                let sc = Scenario {
+                    q0: q,
+                    payload_mass: payload,
+                    seed: 100 + tries,
+                    ..base.clone()
+                };
+                let sim = SimHal::from_scenario(&sc, SimPacing::Lockstep).unwrap();
+                let kin = sim.nominal_model().forward_kinematics(&q);
+                let z = kin.tcp.translation.vector.z;
+                let jac = sim.nominal_model().tcp_jacobian(&kin);
+                let sigma_min = jac.svd(false, false).singular_values.min();
+                if !(0.15..=0.9).contains(&z) || sigma_min < 0.1 {
+                    continue;
+                }
+                let what = format!("pose {q:?} payload {payload} kg {}", est.as_str());
+                let mut r = Rig::with_estimator(&sc, est);
+                r.run(50);
+                let mut pose_seen = Seen::default();
+                let mut last: Option<Vector3<f64>> = None;
+                let mut tare = |r: &mut Rig, last: &mut Option<Vector3<f64>>| {
+                    let f = r.tare().unwrap_or_else(|| {
+                        panic!(
+                            "{what}: free-space tare rejected: {:?}",
+                            r.ctrl.wrench_tare().rejection()
+                        )
+                    });
+                    pose_seen.add(&f, last.as_ref());
+                    *last = Some(f);
+                };
+                for _ in 0..3 {
+                    tare(&mut r, &mut last);
+                    r.run(300);
+                }
+                let (outcome, approached) = r.task(
+                    TaskParams {
+                        max_travel_m: travel_m,
+                        f_imp_max: 30.0,
+                        ..TaskParams::probe()
+                    },
+                    30_000,
+                );
+                r.run(500);
+                if r.faulted {
+                    skipped += 1;
+                    continue;
+                }
+                assert!(approached, "{what}: the probe's tare was rejected");
+                assert_eq!(
+                    outcome,
+                    TaskOutcome::Aborted(AbortReason::NoContact),
+                    "{what}"
+                );
+                same_n = same_n.max(pose_seen.shift_n);
+                let f = r.tare().unwrap_or_else(|| {
+                    panic!(
+                        "{what}: free-space tare rejected after the descent: {:?}",
+                        r.ctrl.wrench_tare().rejection()
+                    )
+                });
+                if let Some(before) = &last {
+                    moved_n = moved_n.max((f - before).norm());
+                }
+                pose_seen.add(&f, last.as_ref());
+                seen.merge(&pose_seen);
+                done += 1;
+            }
+            println!(
+                "random poses, payload {payload} kg, {}: {done} poses ({skipped} skipped: a \
+                 joint limit on the way down), |f| {:.3}..{:.3} N, change at the same pose <= \
+                 {same_n:.3} N, across the {} cm descent <= {moved_n:.3} N",
+                est.as_str(),
+                seen.min_force_n,
+                seen.force_n,
+                travel_m * 100.0
+            );
+            all.merge(&seen);
+        }
+    }
+    all
+}
+
+#[test]
+fn free_space_tares_at_the_shipped_scenarios_are_never_rejected() {
+    sweep_shipped_scenarios().assert_margins("shipped scenarios");
+}
+
+#[test]
+fn free_space_tares_at_random_reachable_poses_are_never_rejected() {
+    sweep_random_poses(6, &[EstimatorKind::Ekf, EstimatorKind::Observer], 0.05)
+        .assert_margins("random poses");
+}
+
+#[test]
+#[ignore = "prints the measurements behind the default limits (~2 min)"]
+fn measure_free_space_tares() {
+    sweep_shipped_scenarios().assert_margins("shipped scenarios");
+    sweep_random_poses(25, &ESTIMATORS, 0.1).assert_margins("25 random poses, 10 cm down");
+}
+
+// =============================================================================================
+// WrenchTare and TaskRunner alone
+// =============================================================================================
+
+fn wrench(f: [f64; 3]) -> Vector6<f64> {
+    Vector6::new(f[0], f[1], f[2], 0.0, 0.0, 0.0)
+}
+
+/// A one-sample tare (no settling, average of one: no rounding in the mean).
+fn one_sample(limits: TareLimits) -> WrenchTare {
+    WrenchTare::new(0, 1).unwrap().with_limits(limits).unwrap()
+}
+
+fn tare_once(t: &mut WrenchTare, f: [f64; 3]) -> TarePhase {
+    t.reset();
+    t.step(&wrench(f));
+    t.phase()
+}
+
+#[test]
+fn the_absolute_check_accepts_exactly_max_force_and_rejects_above() {
+    let mut t = one_sample(TareLimits {
+        max_force_n: 5.0,
+        max_shift_n: f64::INFINITY,
+    });
+    // |(3, 4, 0)| is exactly 5.
+    assert_eq!(tare_once(&mut t, [3.0, 4.0, 0.0]), TarePhase::Done);
+    assert_eq!(t.tare(), &wrench([3.0, 4.0, 0.0]));
+    assert_eq!(
+        tare_once(&mut t, [3.0, 4.0_f64.next_up(), 0.0]),
+        TarePhase::Rejected
+    );
+    assert!(matches!(
+        t.rejection(),
+        Some(TareRejection::Force { force_n }) if force_n > 5.0
+    ));
+    // Rejected: zero tare, the raw wrench passes through, until the next reset.
+    assert_eq!(t.tare(), &Vector6::zeros());
+    let raw = wrench([1.0, 2.0, 3.0]);
+    assert_eq!(t.step(&raw), raw);
+    assert_eq!(t.phase(), TarePhase::Rejected);
+    // The moments are not checked.
+    let mut w = wrench([0.0, 0.0, 1.0]);
+    w.fixed_rows_mut::<3>(3).fill(1e3);
+    t.reset();
+    t.step(&w);
+    assert_eq!(t.phase(), TarePhase::Done);
+}
+
+#[test]
+fn the_relative_check_accepts_exactly_max_shift_and_rejects_above() {
+    let mut t = one_sample(TareLimits {
+        max_force_n: f64::INFINITY,
+        max_shift_n: 5.0,
+    });
+    // No history: anything finite goes.
+    assert_eq!(tare_once(&mut t, [1.0, 1.0, -6.0]), TarePhase::Done);
+    // A change of exactly (3, 4, 0): accepted, and it becomes the reference.
+    assert_eq!(tare_once(&mut t, [4.0, 5.0, -6.0]), TarePhase::Done);
+    assert_eq!(t.accepted_force(), Some(&Vector3::new(4.0, 5.0, -6.0)));
+    assert_eq!(
+        tare_once(&mut t, [7.0, 9.0_f64.next_up(), -6.0]),
+        TarePhase::Rejected
+    );
+    assert!(matches!(
+        t.rejection(),
+        Some(TareRejection::Shift { shift_n }) if shift_n > 5.0
+    ));
+    // A rejected tare does not move the reference; reset keeps it, clear_history drops it.
+    assert_eq!(t.accepted_force(), Some(&Vector3::new(4.0, 5.0, -6.0)));
+    assert_eq!(tare_once(&mut t, [20.0, 0.0, 0.0]), TarePhase::Rejected);
+    t.clear_history();
+    assert_eq!(tare_once(&mut t, [20.0, 0.0, 0.0]), TarePhase::Done);
+    // Infinity disables the check.
+    let mut t = one_sample(TareLimits {
+        max_force_n: f64::INFINITY,
+        max_shift_n: f64::INFINITY,
+    });
+    tare_once(&mut t, [0.0; 3]);
+    assert_eq!(tare_once(&mut t, [1e6, 0.0, 0.0]), TarePhase::Done);
+}
+
+#[test]
+fn a_non_finite_wrench_never_leads_to_acceptance() {
+    let limits = TareLimits {
+        max_force_n: f64::INFINITY,
+        max_shift_n: f64::INFINITY,
+    };
+    let mut t = WrenchTare::new(2, 3).unwrap().with_limits(limits).unwrap();
+    let nan = wrench([f64::NAN, 0.0, 0.0]);
+    let inf = wrench([0.0, f64::INFINITY, 0.0]);
+    // Settling passes anything through.
+    assert!(t.step(&nan)[0].is_nan());
+    t.step(&nan);
+    assert_eq!(t.phase(), TarePhase::Averaging);
+    // Non-finite samples are never averaged: the tare waits, forever if need be.
+    for _ in 0..10_000 {
+        t.step(&nan);
+        t.step(&inf);
+        t.step(&-inf);
+    }
+    assert_eq!(t.phase(), TarePhase::Averaging);
+    assert_eq!(t.tare(), &Vector6::zeros());
+    assert_eq!(t.accepted_force(), None);
+    // Finite samples among them: the tare is their mean alone.
+    let f = wrench([1.0, 2.0, 3.0]);
+    for _ in 0..3 {
+        t.step(&f);
+        t.step(&nan);
+    }
+    assert_eq!(t.phase(), TarePhase::Done);
+    assert!((t.tare() - f).norm() < 1e-12);
+    // Finite samples whose sum overflows: rejected, never an infinite tare.
+    let mut t = WrenchTare::new(0, 2).unwrap().with_limits(limits).unwrap();
+    t.step(&wrench([f64::MAX, 0.0, 0.0]));
+    t.step(&wrench([f64::MAX, 0.0, 0.0]));
+    assert_eq!(t.phase(), TarePhase::Rejected);
+    assert_eq!(t.rejection(), Some(TareRejection::NonFinite));
+    assert_eq!(t.tare(), &Vector6::zeros());
+    // NaN, zero, negative limits are refused; infinity is allowed.
+    for bad in [f64::NAN, 0.0, -1.0, f64::NEG_INFINITY] {
+        for limits in [
+            TareLimits {
+                max_force_n: bad,
+                max_shift_n: 1.0,
+            },
+            TareLimits {
+                max_force_n: 1.0,
+                max_shift_n: bad,
+            },
+        ] {
+            assert!(WrenchTare::new(1, 1).unwrap().with_limits(limits).is_err());
+        }
+    }
+    // The defaults.
+    let d = WrenchTare::new(1, 1).unwrap();
+    assert_eq!(d.limits(), &TareLimits::default());
+    assert_eq!(
+        (d.limits().max_force_n, d.limits().max_shift_n),
+        (10.0, 2.0)
+    );
+}
+
+#[test]
+fn a_rejected_tare_finishes_the_task_in_its_tare_phase_only() {
+    let input = |tare_done| TaskInput {
+        dt: 1e-3,
+        z: 0.0,
+        f_hat: 0.0,
+        mode: osif_control::adapt::Mode::Impact,
+        tare_done,
+    };
+    let mut t = TaskRunner::new(TaskParams::probe(), 0.0);
+    t.step(&input(false));
+    assert_eq!(t.phase(), TaskPhase::Tare);
+    t.reject_tare();
+    assert_eq!(t.phase(), TaskPhase::Finished);
+    assert_eq!(
+        t.outcome(),
+        TaskOutcome::Aborted(AbortReason::TareInContact)
+    );
+    // Not retracted: the arm holds where it is.
+    assert_eq!(t.hold_z(), None);
+    let d = t.step(&input(true));
+    assert!(!d.axis_active && d.retract_z.is_none());
+    // Past the tare it changes nothing.
+    let mut t = TaskRunner::new(TaskParams::probe(), 0.0);
+    t.step(&input(true));
+    assert_eq!(t.phase(), TaskPhase::Approach);
+    t.reject_tare();
+    assert_eq!(t.phase(), TaskPhase::Approach);
+    assert_eq!(t.outcome(), TaskOutcome::Running);
+    assert_eq!(AbortReason::TareInContact.as_u32(), 6);
+    assert_eq!(
+        AbortReason::TareInContact.as_str(),
+        "the tare measured a contact force"
+    );
+    assert_eq!(
+        TaskOutcome::Aborted(AbortReason::TareInContact).as_u32(),
+        106
+    );
+}

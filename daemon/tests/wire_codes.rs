@@ -1,0 +1,50 @@
+//! The controller's task codes are what the wire says they are: osifd copies
+//! `TaskPhase::as_u32` and `TaskOutcome::as_u32` into `StateV2` unchanged, and clients decode
+//! them with osif-msgs. A code added on one side only (as `tare-in-contact` once was) fails here.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use osif_control::task::{AbortReason, TaskOutcome, TaskPhase};
+use osif_msgs::{TaskOutcomeCode, TaskPhaseCode};
+
+#[test]
+fn every_task_outcome_decodes_to_the_same_outcome_on_the_wire() {
+    use AbortReason as A;
+    use TaskOutcomeCode as W;
+    let pairs = [
+        (TaskOutcome::Running, W::Running),
+        (TaskOutcome::Completed, W::Completed),
+        (TaskOutcome::Aborted(A::NoContact), W::NoContact),
+        (TaskOutcome::Aborted(A::ForceLimit), W::ForceLimit),
+        (TaskOutcome::Aborted(A::Timeout), W::Timeout),
+        (TaskOutcome::Aborted(A::Fault), W::Fault),
+        (TaskOutcome::Aborted(A::Stopped), W::Stopped),
+        (TaskOutcome::Aborted(A::TareInContact), W::TareInContact),
+    ];
+    // Every wire outcome is produced by exactly one controller outcome.
+    assert_eq!(pairs.len(), W::ALL.len());
+    for (ctl, wire) in pairs {
+        assert_eq!(
+            TaskOutcomeCode::from_u32(ctl.as_u32()),
+            Some(wire),
+            "{ctl:?}"
+        );
+    }
+}
+
+#[test]
+fn every_task_phase_decodes_to_the_same_phase_on_the_wire() {
+    let phases = [
+        (TaskPhase::Tare, TaskPhaseCode::Tare),
+        (TaskPhase::Approach, TaskPhaseCode::Approach),
+        (TaskPhase::Contact, TaskPhaseCode::Contact),
+        (TaskPhase::Hold, TaskPhaseCode::Hold),
+        (TaskPhase::Release, TaskPhaseCode::Release),
+        (TaskPhase::Retract, TaskPhaseCode::Retract),
+        (TaskPhase::Finished, TaskPhaseCode::Finished),
+    ];
+    assert_eq!(phases.len() + 1, TaskPhaseCode::ALL.len(), "+ None");
+    for (ctl, wire) in phases {
+        assert_eq!(TaskPhaseCode::from_u32(ctl.as_u32()), Some(wire), "{ctl:?}");
+    }
+}

@@ -1,6 +1,7 @@
 //! The RT path allocates nothing: the real loop (`rt::run_loop`: commands from the SPSC queue,
 //! controller, guard, HAL write, state handed to the publisher thread, timing, events) runs a whole
-//! probe on the simulated Panda under a counting global allocator.
+//! probe on the simulated Panda under a counting global allocator, with live setpoints (each
+//! applied one rebuilds the SDRE) during the approach, the contact and the hold.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
@@ -59,7 +60,7 @@ fn the_rt_loop_allocates_nothing_through_a_probe() {
     assert!(non_rt.write_from_non_rt(RtCommand {
         id: 1,
         kind: RtCommandKind::StartTask(TaskParams {
-            hold_s: 1.0,
+            hold_s: 5.0,
             ..TaskParams::probe()
         }),
     }));
@@ -67,10 +68,36 @@ fn the_rt_loop_allocates_nothing_through_a_probe() {
         .shared
         .stopped
         .store(false, std::sync::atomic::Ordering::Relaxed);
+    let stopped = rt_end.shared.clone();
     let n = allocations_in(|| {
-        run_loop(&mut cycle, &mut rt_end, pacing, Some(9_000), &mut publish);
+        // `max_cycles` counts from the loop's first cycle (the warm-up's 100 included).
+        run_loop(&mut cycle, &mut rt_end, pacing, Some(1_100), &mut publish);
+        // 80 setpoints, one every 100 cycles, alternately one field and both.
+        for i in 0..80u64 {
+            stopped
+                .stopped
+                .store(false, std::sync::atomic::Ordering::Relaxed);
+            let f_ref = if i % 2 == 0 { 25.0 } else { 30.0 };
+            assert!(non_rt.write_from_non_rt(RtCommand {
+                id: 100 + i,
+                kind: RtCommandKind::Setpoint {
+                    seq: i + 1,
+                    f_ref_imp: (i % 4 == 1).then_some(12.0),
+                    f_ref: Some(f_ref),
+                },
+            }));
+            run_loop(
+                &mut cycle,
+                &mut rt_end,
+                pacing,
+                Some(1_100 + 100 * (i + 1)),
+                &mut publish,
+            );
+        }
     });
     assert_eq!(n, 0, "allocations on the RT path");
+    let sp = rt_end.shared.setpoints.counts();
+    assert!(sp.applied >= 60, "setpoints applied: {sp:?}");
     assert!(non_rt.ack_from_rt().is_some(), "the start was acknowledged");
     assert!(
         cycle.controller().axis().counters().phase_switches >= 1,

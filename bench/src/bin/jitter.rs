@@ -14,13 +14,15 @@
 //!    through the command queue before the first cycle (it ends in a hold).
 //! 4. cyclictest for N/2 s again; both cyclictest runs are merged (N s in all, as osifd).
 //!
-//! `--flood-hz F` (issue 8: a setpoint flood must not disturb the RT loop) replaces 3 with two
-//! osifd runs of N s each, both with the daemon's real service thread (`osif_daemon::svc::run`
-//! with its iceoryx2 ports, SCHED_FIFO `service-priority`) and a probe holding for the whole
-//! run: first quiet, then with a client thread (the lease holder) publishing valid setpoints
-//! (f_ref 30 / 31 N alternating, so each applied one rebuilds the SDRE) at F Hz, each followed
-//! by a wake notification. The report gives both runs' wake-up latency and misses side by side
-//! and the daemon's setpoint accounting (received / applied / refused).
+//! `--flood-hz F` (issue 8: a setpoint flood must not disturb the RT loop) replaces 3 with
+//! osifd runs with the daemon's real service thread (`osif_daemon::svc::run` with its iceoryx2
+//! ports, SCHED_FIFO `service-priority`) and a probe holding for the whole run, quiet or with a
+//! client thread (the lease holder) publishing valid setpoints (f_ref 30 / 31 N alternating,
+//! so each applied one rebuilds the SDRE) at F Hz, each followed by a wake notification: N s
+//! per condition in `--segments` runs each, alternating quiet, flood, flood, quiet, … so that
+//! the host's slow drifts fall on both alike, pooled per condition. The report gives both
+//! conditions' wake-up latency and misses side by side and the daemon's setpoint accounting
+//! (received / applied / refused); cyclictest runs N s before.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -64,6 +66,10 @@ struct Args {
     /// rate (each followed by a wake notification); the report compares the two runs.
     #[arg(long)]
     flood_hz: Option<f64>,
+    /// Flood mode: the N s per condition are split into this many quiet and flooded runs,
+    /// alternating (quiet, flood, flood, quiet, …), pooled per condition.
+    #[arg(long, default_value_t = 3)]
+    segments: u64,
     /// Internal: run as a churning state client on this service prefix.
     #[arg(long, hide = true)]
     churn_client: Option<String>,
@@ -653,6 +659,8 @@ struct FloodRun {
     setpoints_sent: u64,
     counts: osif_daemon::channels::SetpointCounts,
     states_dropped: u64,
+    /// Runs pooled into this one.
+    runs: u32,
 }
 
 /// The service thread of `osifd`: takes the lease, starts the probe, then runs `svc::run`.
@@ -832,13 +840,36 @@ fn run_flood_once(args: &Args, prefix: &str, hz: Option<f64>) -> Result<FloodRun
         setpoints_sent,
         counts: shared.setpoints.counts(),
         states_dropped: shared.states_dropped.load(Ordering::Relaxed),
+        runs: 1,
     })
+}
+
+impl FloodRun {
+    /// Pools another run of the same condition: histograms and counters add, the longest run
+    /// and the worst end state are kept.
+    fn merge(&mut self, o: &FloodRun) {
+        self.timing.wake.merge(&o.timing.wake);
+        self.timing.compute.merge(&o.timing.compute);
+        self.timing.missed_deadlines += o.timing.missed_deadlines;
+        self.timing.longest_miss_run = self.timing.longest_miss_run.max(o.timing.longest_miss_run);
+        self.realtime &= o.realtime;
+        self.cycles += o.cycles;
+        self.robot_state = self.robot_state.max(o.robot_state);
+        self.fault = self.fault.max(o.fault);
+        self.setpoints_sent += o.setpoints_sent;
+        self.counts.received = self.counts.received.wrapping_add(o.counts.received);
+        self.counts.applied = self.counts.applied.wrapping_add(o.counts.applied);
+        self.counts.refused = self.counts.refused.wrapping_add(o.counts.refused);
+        self.states_dropped += o.states_dropped;
+        self.runs += 1;
+    }
 }
 
 fn flood_json(r: &FloodRun) -> Value {
     let w = &r.timing.wake;
     let c = &r.timing.compute;
     json!({
+        "runs": r.runs,
         "cycles": r.cycles,
         "realtime": r.realtime,
         "wake_latency_us": osifd_wake(w),
@@ -880,11 +911,46 @@ fn run_flood(args: &Args) -> Result<(), String> {
         rt_run::spawn_load(0, load_stop.clone())
     });
     let (ct, ct_err) = run_cyclictest("before", args.seconds * 1000, cpu);
-    let quiet = run_flood_once(args, &rt_run::unique_prefix("flood-q"), None);
-    let flooded = run_flood_once(args, &rt_run::unique_prefix("flood-f"), Some(hz));
+    let segments = args.segments.clamp(1, args.seconds.max(1));
+    let seg_args = Args {
+        seconds: (args.seconds / segments).max(1),
+        scenario: args.scenario.clone(),
+        ..Args::parse_from(["jitter"])
+    };
+    let mut quiet: Option<FloodRun> = None;
+    let mut flooded: Option<FloodRun> = None;
+    let mut failure = None;
+    for i in 0..2 * segments {
+        // Q F F Q Q F …: pair j is (Q, F) for even j, (F, Q) for odd j.
+        let flood = (i % 2 == 1) != (i / 2 % 2 == 1);
+        let r = run_flood_once(
+            &seg_args,
+            &rt_run::unique_prefix(if flood { "flood-f" } else { "flood-q" }),
+            flood.then_some(hz),
+        );
+        match r {
+            Ok(r) => {
+                let pool = if flood { &mut flooded } else { &mut quiet };
+                match pool {
+                    Some(p) => p.merge(&r),
+                    None => *pool = Some(r),
+                }
+            }
+            Err(e) => {
+                failure = Some(e);
+                break;
+            }
+        }
+    }
     load_stop.store(true, Ordering::Relaxed);
     let _ = load.map(|h| h.join());
-    let (quiet, flooded) = (quiet?, flooded?);
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    let (quiet, flooded) = (
+        quiet.ok_or("no quiet run")?,
+        flooded.ok_or("no flooded run")?,
+    );
     let q = |r: &FloodRun, p: f64| r.timing.wake.quantile_us(p);
     let report = json!({
         "schema": "osif-jitter-flood/1",
@@ -892,6 +958,7 @@ fn run_flood(args: &Args) -> Result<(), String> {
         "seconds": args.seconds,
         "load": args.load,
         "flood_hz": hz,
+        "segments": segments,
         "cpu": cpu,
         "quiet": flood_json(&quiet),
         "flooded": flood_json(&flooded),
@@ -909,7 +976,7 @@ fn run_flood(args: &Args) -> Result<(), String> {
         other => other.to_string(),
     };
     println!(
-        "setpoint flood {hz} Hz vs quiet, {} s each at 1 kHz on core {cpu}, load {}",
+        "setpoint flood {hz} Hz vs quiet, {} s each ({segments} alternating runs) at 1 kHz on core {cpu}, load {}",
         args.seconds, args.load
     );
     println!("wake-up latency, µs      min      p50      p99    p99.9      max   missed");

@@ -69,6 +69,18 @@ impl Histogram {
         }
     }
 
+    /// Adds `other`'s samples (for reports that pool several runs; not for the RT thread's
+    /// own use, though it does not allocate either).
+    pub fn merge(&mut self, other: &Histogram) {
+        for (a, b) in self.buckets.iter_mut().zip(other.buckets.iter()) {
+            *a += b;
+        }
+        self.count += other.count;
+        self.min_ns = self.min_ns.min(other.min_ns);
+        self.max_ns = self.max_ns.max(other.max_ns);
+        self.sum_ns += other.sum_ns;
+    }
+
     /// The `p`-quantile (0..1) in µs, to the bucket's upper edge (the max for the last one).
     pub fn quantile_us(&self, p: f64) -> f64 {
         if self.count == 0 {

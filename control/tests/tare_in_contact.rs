@@ -466,6 +466,36 @@ const ESTIMATORS: [EstimatorKind; 3] = [
 
 /// Every shipped scenario and estimator at the ready pose: three tares 0.3 s apart, the
 /// scenario's own whole task (its tare included), and two tares after it.
+/// A rig that settled 50 cycles, then three free-space tares 300 cycles apart (each must be
+/// accepted): the rig, what they measured, and the last one's force.
+fn three_free_tares(
+    sc: &Scenario,
+    est: EstimatorKind,
+    what: &str,
+) -> (Rig, Seen, Option<Vector3<f64>>) {
+    let mut r = Rig::with_estimator(sc, est);
+    r.run(50);
+    let mut seen = Seen::default();
+    let mut last: Option<Vector3<f64>> = None;
+    for _ in 0..3 {
+        accept_tare(&mut r, what, &mut seen, &mut last);
+        r.run(300);
+    }
+    (r, seen, last)
+}
+
+/// One free-space tare, which must be accepted: added to `seen` (its change from `last`).
+fn accept_tare(r: &mut Rig, what: &str, seen: &mut Seen, last: &mut Option<Vector3<f64>>) {
+    let f = r.tare().unwrap_or_else(|| {
+        panic!(
+            "{what}: free-space tare rejected: {:?}",
+            r.ctrl.wrench_tare().rejection()
+        )
+    });
+    seen.add(&f, last.as_ref());
+    *last = Some(f);
+}
+
 fn sweep_shipped_scenarios() -> Seen {
     let mut seen = Seen::default();
     for name in [
@@ -480,24 +510,7 @@ fn sweep_shipped_scenarios() -> Seen {
         let sc = scenario(name);
         for est in ESTIMATORS {
             let what = format!("{name} {}", est.as_str());
-            let mut r = Rig::with_estimator(&sc, est);
-            r.run(50);
-            let mut run_seen = Seen::default();
-            let mut last: Option<Vector3<f64>> = None;
-            let mut tare = |r: &mut Rig, last: &mut Option<Vector3<f64>>| {
-                let f = r.tare().unwrap_or_else(|| {
-                    panic!(
-                        "{what}: free-space tare rejected: {:?}",
-                        r.ctrl.wrench_tare().rejection()
-                    )
-                });
-                run_seen.add(&f, last.as_ref());
-                *last = Some(f);
-            };
-            for _ in 0..3 {
-                tare(&mut r, &mut last);
-                r.run(300);
-            }
+            let (mut r, mut run_seen, mut last) = three_free_tares(&sc, est, &what);
             let (params, max_cycles) = match name {
                 "free" => (
                     TaskParams {
@@ -531,9 +544,9 @@ fn sweep_shipped_scenarios() -> Seen {
                 "{what}"
             );
             // Right after the task (the arm still settling), and 1 s later.
-            tare(&mut r, &mut last);
+            accept_tare(&mut r, &what, &mut run_seen, &mut last);
             r.run(1000);
-            tare(&mut r, &mut last);
+            accept_tare(&mut r, &what, &mut run_seen, &mut last);
             assert!(!r.faulted, "{what}: fault {:?}", r.guard.fault());
             println!(
                 "{what:30} (task {outcome:?}): |f| {:.3}..{:.3} N, change <= {:.3} N",
@@ -600,24 +613,7 @@ fn sweep_random_poses(poses: usize, estimators: &[EstimatorKind], travel_m: f64)
                     continue;
                 }
                 let what = format!("pose {q:?} payload {payload} kg {}", est.as_str());
-                let mut r = Rig::with_estimator(&sc, est);
-                r.run(50);
-                let mut pose_seen = Seen::default();
-                let mut last: Option<Vector3<f64>> = None;
-                let mut tare = |r: &mut Rig, last: &mut Option<Vector3<f64>>| {
-                    let f = r.tare().unwrap_or_else(|| {
-                        panic!(
-                            "{what}: free-space tare rejected: {:?}",
-                            r.ctrl.wrench_tare().rejection()
-                        )
-                    });
-                    pose_seen.add(&f, last.as_ref());
-                    *last = Some(f);
-                };
-                for _ in 0..3 {
-                    tare(&mut r, &mut last);
-                    r.run(300);
-                }
+                let (mut r, mut pose_seen, last) = three_free_tares(&sc, est, &what);
                 let (outcome, approached) = r.task(
                     TaskParams {
                         max_travel_m: travel_m,

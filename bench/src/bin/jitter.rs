@@ -169,6 +169,16 @@ fn ct_wake(h: &CyclictestHistogram) -> Value {
     )
 }
 
+/// The work-per-cycle quantiles, µs.
+fn compute_json(c: &Histogram) -> Value {
+    json!({
+        "p50": round3(c.quantile_us(0.5)),
+        "p99": round3(c.quantile_us(0.99)),
+        "p999": round3(c.quantile_us(0.999)),
+        "max": round3(c.max_us()),
+    })
+}
+
 fn null_wake() -> Value {
     json!({"min": null, "p50": null, "p99": null, "p999": null, "max": null})
 }
@@ -460,12 +470,7 @@ fn run(args: &Args) -> Result<(), String> {
             "wake_latency_us": osifd_wake(w),
             "wake_mean_us": round3(w.mean_us()),
             "wake_over_1ms": osifd_over_1ms(w),
-            "compute_us": {
-                "p50": round3(c.quantile_us(0.5)),
-                "p99": round3(c.quantile_us(0.99)),
-                "p999": round3(c.quantile_us(0.999)),
-                "max": round3(c.max_us()),
-            },
+            "compute_us": compute_json(c),
             "missed_deadlines": o.timing.missed_deadlines,
             "longest_miss_run": o.timing.longest_miss_run,
             "worst_success_rate_100": o.timing.worst_success_rate_100,
@@ -875,12 +880,7 @@ fn flood_json(r: &FloodRun) -> Value {
         "wake_latency_us": osifd_wake(w),
         "wake_mean_us": round3(w.mean_us()),
         "wake_over_1ms": osifd_over_1ms(w),
-        "compute_us": {
-            "p50": round3(c.quantile_us(0.5)),
-            "p99": round3(c.quantile_us(0.99)),
-            "p999": round3(c.quantile_us(0.999)),
-            "max": round3(c.max_us()),
-        },
+        "compute_us": compute_json(c),
         "missed_deadlines": r.timing.missed_deadlines,
         "longest_miss_run": r.timing.longest_miss_run,
         "robot_state_at_end": r.robot_state,

@@ -22,8 +22,8 @@
 //!   before its tare was done (or whose tare was rejected) the hold stays stiff, for the same
 //!   reason as the idle hold.
 //! * **Tare in contact** (defence in depth, [`crate::wrench::TareLimits`]): a task start
-//!   re-anchors the compliant reference at the measured TCP and the tare phase holds it (the
-//!   target rises to the start height, never below the arm). The hold before may be pressing
+//!   raises the compliant reference to the measured TCP if it was below it, and the tare
+//!   phase holds it (the target rises to the start height, never below the reference). The hold before may be pressing
 //!   on something with its reference inside it: a stiff hold's eq. (4) feedback
 //!   `K_pc (x_c - x)` keeps pushing the arm towards it (20 → 33 N in 6 s on 10 kN/m), and a
 //!   compliant hold's reference sits `f/K` above its target, which holding the target would
@@ -474,13 +474,19 @@ impl Controller {
             r.p_c.z
         };
         // The tare phase holds the arm where it is (module docs): the compliant reference is
-        // re-anchored at the measured TCP (in free space they differ by the tracking error),
-        // and the hold target is the start height, but never below the arm.
-        let (p, rot) = (self.last.tcp_position, self.last.tcp_rotation);
-        self.impedance.reset(&p, &rot);
-        self.p_hold = p;
-        self.p_hold.z = z_start.max(p.z);
-        self.r_hold = rot;
+        // never below the arm (a reference inside a surface the arm rests on would press it
+        // harder), and otherwise stays where it was — in free space the arm sits below its
+        // reference by the static tracking error, and re-anchoring the reference at the arm
+        // would move it during the tare and bias the tare (found by the 1-hour soak: the hold
+        // after each task settled up to 0.9 mm low). The hold target is the start height, but
+        // never below the reference.
+        let arm_z = self.last.tcp_position.z;
+        let mut anchor = r.p_c;
+        anchor.z = r.p_c.z.max(arm_z);
+        self.impedance.reset(&anchor, &r.r_c);
+        self.p_hold = anchor;
+        self.p_hold.z = z_start.max(anchor.z);
+        self.r_hold = r.r_c;
         self.tare.reset();
         self.task = Some(TaskRunner::new(params, z_start));
         Ok(())

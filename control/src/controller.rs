@@ -23,11 +23,11 @@
 //!   reason as the idle hold.
 //! * **Tare in contact** (defence in depth, [`crate::wrench::TareLimits`]): a task start
 //!   raises the compliant reference to the measured TCP if it was below it, and the tare
-//!   phase holds it (the target rises to the start height, never below the reference). The hold before may be pressing
-//!   on something with its reference inside it: a stiff hold's eq. (4) feedback
-//!   `K_pc (x_c - x)` keeps pushing the arm towards it (20 → 33 N in 6 s on 10 kN/m), and a
-//!   compliant hold's reference sits `f/K` above its target, which holding the target would
-//!   push into the surface. A rejected tare ends the task with [`AbortReason::TareInContact`]
+//!   phase holds it (the target rises to the start height, never below the reference). The
+//!   hold before may be pressing on something with its reference inside it: a stiff hold's
+//!   eq. (4) feedback `K_pc (x_c - x)` keeps pushing the arm towards it (20 → 33 N in 6 s on
+//!   10 kN/m), and a compliant hold's reference sits `f/K` above its target, which holding
+//!   the target would push into the surface. A rejected tare ends the task with [`AbortReason::TareInContact`]
 //!   in the same cycle and the stiff hold keeps the arm there (the joint PID's integral still
 //!   creeps towards the joint setpoint: < 0.1 mm in 10 s, pulled back by eq. 4).
 //!   [`Controller::reset_to`] forgets the last accepted tare.

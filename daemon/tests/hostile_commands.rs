@@ -21,7 +21,7 @@
 use osif_control::task::{TaskField, TaskKind, TaskLimits, TaskParamError, TaskParams};
 use osif_daemon::channels::channels;
 use osif_daemon::rt::{LoopPacing, cycle::Cycle, run_loop};
-use osif_daemon::svc::{Service, SvcSettings};
+use osif_daemon::svc::{Service, SvcSettings, task_params};
 use osif_hal::Hal;
 use osif_msgs::{
     CommandKind, CommandV1, FieldId, RefusalReason, RobotStateCode, SetpointV1, TaskParamsV1,
@@ -171,18 +171,6 @@ fn rule_params(p: &TaskParams, l: &TaskLimits) -> Result<(), (RefusalReason, Fie
         }
     }
     Ok(())
-}
-
-fn task_params(kind: TaskKind, p: &TaskParamsV1) -> TaskParams {
-    TaskParams {
-        kind,
-        f_imp_max: p.f_imp_max,
-        f_ref: p.f_ref,
-        hold_s: p.hold_s,
-        max_travel_m: p.max_travel_m,
-        timeout_s: p.timeout_s,
-        depth_m: p.depth_m,
-    }
 }
 
 #[derive(Debug, PartialEq)]

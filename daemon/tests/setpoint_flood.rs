@@ -67,18 +67,19 @@ fn flood(prefix: &str, token: u64, first_seq: u64, stop: &AtomicBool) -> Sent {
     sent
 }
 
-/// Renews the lease (at most 50 ms after the last renewal, across calls) and feeds every
-/// state sample to `f` for `d`.
-fn watch_for(c: &mut RawClient, d: Duration, mut f: impl FnMut(&StateV2)) {
-    static LAST_RENEW_MS: AtomicU64 = AtomicU64::new(0);
-    static EPOCH: std::sync::OnceLock<Instant> = std::sync::OnceLock::new();
-    let epoch = *EPOCH.get_or_init(Instant::now);
+/// Renews the lease (at most 50 ms after `last_renew`, which carries across calls) and feeds
+/// every state sample to `f` for `d`.
+fn watch_for(
+    c: &mut RawClient,
+    last_renew: &mut Instant,
+    d: Duration,
+    mut f: impl FnMut(&StateV2),
+) {
     let start = Instant::now();
     while start.elapsed() < d {
-        let now_ms = epoch.elapsed().as_millis() as u64;
-        if now_ms >= LAST_RENEW_MS.load(Ordering::Relaxed) + 50 {
+        if last_renew.elapsed() >= Duration::from_millis(50) {
             c.simple(CommandKind::RenewLease);
-            LAST_RENEW_MS.store(now_ms, Ordering::Relaxed);
+            *last_renew = Instant::now();
         }
         c.drain(&mut f);
         std::thread::sleep(Duration::from_millis(2));
@@ -93,6 +94,7 @@ fn a_10khz_setpoint_flood_costs_the_rt_loop_at_most_one_setpoint_per_cycle() {
     let mut c = RawClient::connect(&prefix, 0xF1);
     assert!(c.wait_for_state(Duration::from_secs(30)).is_some());
     assert!(c.simple(CommandKind::AcquireLease).unwrap().accepted);
+    let mut renewed = Instant::now();
     let mut params = probe_params(10.0, 30.0);
     params.hold_s = 30.0;
     assert!(c.command(CommandKind::StartProbe, params).unwrap().accepted);
@@ -105,7 +107,7 @@ fn a_10khz_setpoint_flood_costs_the_rt_loop_at_most_one_setpoint_per_cycle() {
             t0.elapsed() < Duration::from_secs(30),
             "no force hold: (robot state, phase, outcome) {seen:?}"
         );
-        watch_for(&mut c, Duration::from_millis(20), |s| {
+        watch_for(&mut c, &mut renewed, Duration::from_millis(20), |s| {
             in_hold |= s.task_phase == TaskPhaseCode::Hold as u32;
             seen = (s.robot_state, s.task_phase, s.task_outcome);
         });
@@ -123,7 +125,7 @@ fn a_10khz_setpoint_flood_costs_the_rt_loop_at_most_one_setpoint_per_cycle() {
     };
     let mut non_finite = 0u64;
     let mut samples = 0u64;
-    watch_for(&mut c, Duration::from_secs(2), |s| {
+    watch_for(&mut c, &mut renewed, Duration::from_secs(2), |s| {
         samples += 1;
         non_finite += u64::from(s.tau_cmd.iter().any(|t| !t.is_finite()));
     });
@@ -143,7 +145,7 @@ fn a_10khz_setpoint_flood_costs_the_rt_loop_at_most_one_setpoint_per_cycle() {
     // Settle at the last value.
     let mut tail = Vec::new();
     let settle = Instant::now();
-    watch_for(&mut c, Duration::from_millis(2500), |s| {
+    watch_for(&mut c, &mut renewed, Duration::from_millis(2500), |s| {
         if settle.elapsed() > Duration::from_millis(1500) {
             tail.push(s.f_ext_true_o[2]);
         }
@@ -209,7 +211,7 @@ fn a_10khz_setpoint_flood_costs_the_rt_loop_at_most_one_setpoint_per_cycle() {
         let (prefix, stop) = (prefix.clone(), stop.clone());
         std::thread::spawn(move || flood(&prefix, token, last.seq, &stop))
     };
-    watch_for(&mut c, Duration::from_millis(300), |_| {});
+    watch_for(&mut c, &mut renewed, Duration::from_millis(300), |_| {});
     let mut other = RawClient::connect(&prefix, 0xB2);
     let t = Instant::now();
     let r = other

@@ -8,9 +8,10 @@
 //!     the body of `osif_daemon::svc::run`'s loop (drain the setpoint subscriber into
 //!     `Service::handle_setpoint`, `Service::forward_setpoint`, lease check, event drain, wait
 //!     for the wake event) with a real `osif_daemon::svc::Service`, which pushes the newest
-//!     valid setpoint into the command queue without waiting for the RT thread. The RT cycle that applies it is found from the time each cycle's
-//!     HAL read ended (a pass-through HAL wrapper stamps it; the commands are drained right
-//!     after the read): the first cycle whose read ended after the service pushed the command.
+//!     valid setpoint into the command queue without waiting for the RT thread. The RT cycle
+//!     that applies it is found from the time each cycle's HAL read ended (a pass-through HAL
+//!     wrapper stamps it; the commands are drained right after the read): the first cycle
+//!     whose read ended after the service pushed the command.
 //!     Latency in cycles = that cycle − the last cycle that had started before publishing (1 =
 //!     the next cycle); in µs = the end of that cycle's read − the publish time.
 //! (b) **State publish cost**: on the RT thread, `StateTx::write_from_rt` (the ring push) per

@@ -30,14 +30,19 @@ use clap::Parser;
 use osif_bench::cyclictest::{self, CyclictestHistogram, CyclictestRun};
 use osif_bench::rt_run::{self, PublisherLive, round3};
 use osif_control::task::TaskParams;
-use osif_daemon::channels::{RtCommand, RtCommandKind, RtEvent, channels, state_channel};
+use osif_daemon::channels::{
+    NonRtEnd, RtCommand, RtCommandKind, RtEvent, RtShared, StateTx, channels, state_channel,
+};
+use osif_daemon::rt::RtGranted;
 use osif_daemon::rt::timing::{Histogram, TimingStats};
+use osif_sim::SimHal;
 use serde_json::{Value, json};
 use std::io::{BufRead, Write};
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 #[derive(Parser, Debug)]
@@ -61,9 +66,10 @@ struct Args {
     /// Scenario of the simulated Panda.
     #[arg(long)]
     scenario: Option<PathBuf>,
-    /// Setpoint flood mode: osifd runs twice with the real service thread (`svc::run`) and a
-    /// long probe, first quiet, then with a lease holder publishing valid setpoints at this
-    /// rate (each followed by a wake notification); the report compares the two runs.
+    /// Setpoint flood mode: quiet and flooded osifd runs with the real service thread
+    /// (`svc::run`) and a long probe; in the flooded ones a lease holder publishes valid
+    /// setpoints at this rate (each followed by a wake notification); the report compares the
+    /// two conditions.
     #[arg(long)]
     flood_hz: Option<f64>,
     /// Flood mode: the N s per condition are split into this many quiet and flooded runs,
@@ -303,7 +309,23 @@ struct OsifdRun {
     faults: Vec<u64>,
 }
 
-fn run_osifd(args: &Args, prefix: &str) -> Result<OsifdRun, String> {
+/// osifd's RT side, started: the RT thread on the simulated Panda (`args.scenario`) for
+/// `args.seconds`, its states through the daemon's ring to a publisher thread on `prefix`.
+struct Osifd {
+    non_rt: NonRtEnd,
+    shared: Arc<RtShared>,
+    live: Arc<PublisherLive>,
+    publisher: JoinHandle<Result<rt_run::PublisherReport, String>>,
+    granted: RtGranted,
+    rt: JoinHandle<rt_run::RtOutcome<SimHal, StateTx>>,
+}
+
+/// Starts [`Osifd`]; `before_first_cycle` may queue commands the RT thread applies in cycle 1.
+fn start_osifd(
+    args: &Args,
+    prefix: &str,
+    before_first_cycle: impl FnOnce(&mut NonRtEnd),
+) -> Result<Osifd, String> {
     let scenario = args
         .scenario
         .clone()
@@ -323,14 +345,41 @@ fn run_osifd(args: &Args, prefix: &str) -> Result<OsifdRun, String> {
         Arc::new(AtomicUsize::new(0)),
         live.clone(),
     )?;
-    // The probe, queued before the first cycle: the RT thread applies it in cycle 1.
-    assert!(non_rt.write_from_non_rt(RtCommand {
-        id: 1,
-        kind: RtCommandKind::StartTask(TaskParams::probe()),
-    }));
-    let max_cycles = args.seconds * 1000;
+    before_first_cycle(&mut non_rt);
     // The daemon's publish: `StateTx::write_from_rt` into the ring.
-    let (granted, rt) = rt_run::spawn_rt(cycle, rt_end, rt_run::rt_settings(), max_cycles, states)?;
+    let (granted, rt) = rt_run::spawn_rt(
+        cycle,
+        rt_end,
+        rt_run::rt_settings(),
+        args.seconds * 1000,
+        states,
+    )?;
+    Ok(Osifd {
+        non_rt,
+        shared,
+        live,
+        publisher,
+        granted,
+        rt,
+    })
+}
+
+fn run_osifd(args: &Args, prefix: &str) -> Result<OsifdRun, String> {
+    let Osifd {
+        mut non_rt,
+        shared,
+        live,
+        publisher,
+        granted,
+        rt,
+    } = start_osifd(args, prefix, |non_rt| {
+        // The probe, queued before the first cycle: the RT thread applies it in cycle 1.
+        assert!(non_rt.write_from_non_rt(RtCommand {
+            id: 1,
+            kind: RtCommandKind::StartTask(TaskParams::probe()),
+        }));
+    })?;
+    let max_cycles = args.seconds * 1000;
     let realtime = granted.sched_fifo;
     if granted.failures.is_empty() {
         eprintln!(
@@ -510,16 +559,31 @@ fn run(args: &Args) -> Result<(), String> {
     Ok(())
 }
 
-fn print_report(r: &Value) {
-    let f = |v: &Value| match v {
+/// `null` as "-", numbers as they are.
+fn cell(v: &Value) -> String {
+    match v {
         Value::Null => "-".to_string(),
-        Value::Number(n) => n.to_string(),
         other => other.to_string(),
-    };
+    }
+}
+
+/// One row of the wake-up latency table: min, p50, p99, p99.9, max (µs).
+fn wake_row(name: &str, w: &Value) -> String {
+    format!(
+        "  {name:<18} {:>8} {:>8} {:>8} {:>8} {:>8}",
+        cell(&w["min"]),
+        cell(&w["p50"]),
+        cell(&w["p99"]),
+        cell(&w["p999"]),
+        cell(&w["max"])
+    )
+}
+
+fn print_report(r: &Value) {
     println!(
         "jitter, {} s at 1 kHz on core {}, load {}, clients {}, realtime {}{}",
         r["seconds"],
-        f(&r["cpu"]),
+        cell(&r["cpu"]),
         r["load"],
         r["clients"],
         r["realtime"],
@@ -531,35 +595,27 @@ fn print_report(r: &Value) {
     );
     println!("wake-up latency, µs      min      p50      p99    p99.9      max");
     for (name, key) in [("osifd", "osifd"), ("cyclictest", "cyclictest")] {
-        let w = &r[key]["wake_latency_us"];
-        println!(
-            "  {name:<18} {:>8} {:>8} {:>8} {:>8} {:>8}",
-            f(&w["min"]),
-            f(&w["p50"]),
-            f(&w["p99"]),
-            f(&w["p999"]),
-            f(&w["max"])
-        );
+        println!("{}", wake_row(name, &r[key]["wake_latency_us"]));
     }
     println!(
         "  ratio osifd/cyclictest  p50 {}  p99 {}  p99.9 {}",
-        f(&r["ratio_p50"]),
-        f(&r["ratio_p99"]),
-        f(&r["ratio_p999"])
+        cell(&r["ratio_p50"]),
+        cell(&r["ratio_p99"]),
+        cell(&r["ratio_p999"])
     );
     let o = &r["osifd"];
     println!(
         "osifd compute per cycle, µs: p50 {}  p99.9 {}  max {}",
-        f(&o["compute_us"]["p50"]),
-        f(&o["compute_us"]["p999"]),
-        f(&o["compute_us"]["max"])
+        cell(&o["compute_us"]["p50"]),
+        cell(&o["compute_us"]["p999"]),
+        cell(&o["compute_us"]["max"])
     );
     println!(
         "osifd missed deadlines {}  longest run {}  worst success rate /100 cycles {}   cyclictest wake-ups > 1 ms {}",
         o["missed_deadlines"],
         o["longest_miss_run"],
         o["worst_success_rate_100"],
-        f(&r["cyclictest"]["over_1ms"])
+        cell(&r["cyclictest"]["over_1ms"])
     );
     println!(
         "(osifd histograms: 1 µs buckets to 2 ms, quantiles at the bucket's upper edge; cyclictest read the same way)"
@@ -670,7 +726,7 @@ struct FloodRun {
 
 /// The service thread of `osifd`: takes the lease, starts the probe, then runs `svc::run`.
 fn flood_service(
-    non_rt: osif_daemon::channels::NonRtEnd,
+    non_rt: NonRtEnd,
     prefix: String,
     token_tx: std::sync::mpsc::Sender<Result<u64, String>>,
     stop: Arc<AtomicBool>,
@@ -759,27 +815,14 @@ fn flood_client(prefix: &str, token: u64, hz: f64, stop: &AtomicBool) -> Result<
 }
 
 fn run_flood_once(args: &Args, prefix: &str, hz: Option<f64>) -> Result<FloodRun, String> {
-    let scenario = args
-        .scenario
-        .clone()
-        .unwrap_or_else(rt_run::default_scenario);
-    let (hal, initial) = rt_run::sim_hal(&scenario)?;
-    let model = hal.nominal_model().clone();
-    let cycle = rt_run::build_cycle(hal, model, initial)?;
-    let (non_rt, rt_end) = channels();
-    let (states, rx) = state_channel(rt_end.shared.clone());
-    let shared = rt_end.shared.clone();
-    let live = Arc::new(PublisherLive::default());
-    let publisher = rt_run::spawn_publisher(
-        rx,
-        shared.clone(),
-        prefix.to_string(),
-        1,
-        Arc::new(AtomicUsize::new(0)),
-        live.clone(),
-    )?;
-    let max_cycles = args.seconds * 1000;
-    let (granted, rt) = rt_run::spawn_rt(cycle, rt_end, rt_run::rt_settings(), max_cycles, states)?;
+    let Osifd {
+        non_rt,
+        shared,
+        live,
+        publisher,
+        granted,
+        rt,
+    } = start_osifd(args, prefix, |_| {})?;
     let stop = Arc::new(AtomicBool::new(false));
     let (token_tx, token_rx) = std::sync::mpsc::channel();
     let svc = {
@@ -971,42 +1014,24 @@ fn run_flood(args: &Args) -> Result<(), String> {
             "over_1ms": ct.as_ref().map(|h| h.at_least_us(1000)),
         },
     });
-    let f = |v: &Value| match v {
-        Value::Null => "-".to_string(),
-        other => other.to_string(),
-    };
     println!(
         "setpoint flood {hz} Hz vs quiet, {} s each ({segments} alternating runs) at 1 kHz on core {cpu}, load {}",
         args.seconds, args.load
     );
     println!("wake-up latency, µs      min      p50      p99    p99.9      max   missed");
     for (name, key) in [("osifd quiet", "quiet"), ("osifd flooded", "flooded")] {
-        let w = &report[key]["wake_latency_us"];
-        println!(
-            "  {name:<18} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}",
-            f(&w["min"]),
-            f(&w["p50"]),
-            f(&w["p99"]),
-            f(&w["p999"]),
-            f(&w["max"]),
-            report[key]["missed_deadlines"]
-        );
+        let row = wake_row(name, &report[key]["wake_latency_us"]);
+        println!("{row} {:>8}", report[key]["missed_deadlines"]);
     }
-    let w = &report["cyclictest"]["wake_latency_us"];
     println!(
-        "  {:<18} {:>8} {:>8} {:>8} {:>8} {:>8}",
-        "cyclictest",
-        f(&w["min"]),
-        f(&w["p50"]),
-        f(&w["p99"]),
-        f(&w["p999"]),
-        f(&w["max"])
+        "{}",
+        wake_row("cyclictest", &report["cyclictest"]["wake_latency_us"])
     );
     println!(
         "  ratio flooded/quiet  p50 {}  p99 {}  p99.9 {}",
-        f(&report["ratio_flooded_quiet_p50"]),
-        f(&report["ratio_flooded_quiet_p99"]),
-        f(&report["ratio_flooded_quiet_p999"])
+        cell(&report["ratio_flooded_quiet_p50"]),
+        cell(&report["ratio_flooded_quiet_p99"]),
+        cell(&report["ratio_flooded_quiet_p999"])
     );
     let s = &report["flooded"]["setpoints"];
     println!(

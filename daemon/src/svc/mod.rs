@@ -23,7 +23,8 @@ use crate::channels::{NonRtEnd, RtCommand, RtCommandKind, RtEvent};
 use crate::ipc;
 use osif_control::task::{TaskKind, TaskLimits, TaskParams};
 use osif_msgs::{
-    CommandKind, CommandV1, FieldId, RefusalReason, ReplyV1, SetpointV1, StateV2, WIRE_VERSION,
+    CommandKind, CommandV1, FieldId, RefusalReason, ReplyV1, SetpointV1, StateV2, TaskParamsV1,
+    WIRE_VERSION,
 };
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -84,6 +85,19 @@ pub fn wire_limits(l: &TaskLimits) -> osif_msgs::TaskLimits {
         max_travel_m: l.max_travel_m,
         timeout_s: l.timeout_s,
         depth_m: l.depth_m,
+    }
+}
+
+/// The controller's task parameters from the wire's (field by field, no checks).
+pub fn task_params(kind: TaskKind, p: &TaskParamsV1) -> TaskParams {
+    TaskParams {
+        kind,
+        f_imp_max: p.f_imp_max,
+        f_ref: p.f_ref,
+        hold_s: p.hold_s,
+        max_travel_m: p.max_travel_m,
+        timeout_s: p.timeout_s,
+        depth_m: p.depth_m,
     }
 }
 
@@ -219,9 +233,7 @@ impl Service {
                 (RefusalReason::Accepted, FieldId::None)
             }
             CommandKind::ReleaseLease => {
-                self.lease = None;
-                self.pending_setpoint = None;
-                self.rt.shared.lease_holder.store(0, Ordering::Relaxed);
+                self.clear_lease();
                 tracing::info!(client = cmd.client_id, "lease released");
                 // No task runs without a lease holder: releasing it mid-task holds the arm.
                 if self.rt.shared.task_running.load(Ordering::Relaxed) {
@@ -234,20 +246,12 @@ impl Service {
                 match cmd.validate(&self.wire_limits) {
                     Err((r, f)) => (r, f),
                     Ok(_) => {
-                        let p = &cmd.params;
-                        let params = TaskParams {
-                            kind: if kind == CommandKind::StartProbe {
-                                TaskKind::Probe
-                            } else {
-                                TaskKind::Assemble
-                            },
-                            f_imp_max: p.f_imp_max,
-                            f_ref: p.f_ref,
-                            hold_s: p.hold_s,
-                            max_travel_m: p.max_travel_m,
-                            timeout_s: p.timeout_s,
-                            depth_m: p.depth_m,
+                        let task = if kind == CommandKind::StartProbe {
+                            TaskKind::Probe
+                        } else {
+                            TaskKind::Assemble
                         };
+                        let params = task_params(task, &cmd.params);
                         (
                             self.send_to_rt(RtCommandKind::StartTask(params)),
                             FieldId::None,
@@ -345,17 +349,25 @@ impl Service {
         } else {
             // The queue is full: the RT thread is not draining it (commands are refused the
             // same way); the setpoint is refused, not kept, so it cannot apply much later.
-            let stats = &self.rt.shared.setpoints;
-            stats.refused(seq, RefusalReason::WrongState, FieldId::None);
+            self.rt
+                .shared
+                .setpoints
+                .refused(seq, RefusalReason::WrongState, FieldId::None);
         }
+    }
+
+    /// No lease any more (released or expired): nobody holds it, and its pending setpoint is
+    /// dropped.
+    fn clear_lease(&mut self) {
+        self.lease = None;
+        self.pending_setpoint = None;
+        self.rt.shared.lease_holder.store(0, Ordering::Relaxed);
     }
 
     /// Expires the lease; a task running under it is stopped into a safe hold.
     pub fn check_lease(&mut self) {
         if let Some(l) = self.lease.filter(|l| l.expires <= Instant::now()) {
-            self.lease = None;
-            self.pending_setpoint = None;
-            self.rt.shared.lease_holder.store(0, Ordering::Relaxed);
+            self.clear_lease();
             let running = self.rt.shared.task_running.load(Ordering::Relaxed);
             tracing::warn!(client = l.client, running, "lease expired");
             if running {

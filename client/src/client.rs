@@ -25,6 +25,9 @@ use crate::error::Error;
 pub const STATE_SILENCE_LIMIT: Duration = Duration::from_secs(1);
 /// The poll interval of every client loop (drain the state subscriber, poll replies).
 pub const POLL_INTERVAL: Duration = Duration::from_millis(1);
+/// The longest one [`StateStream::drain`] runs: well inside the lease's 250 ms, so a loop that
+/// drains and then renews (every 50 ms) keeps its lease however fast the daemon publishes.
+pub const DRAIN_BUDGET: Duration = Duration::from_millis(20);
 /// [`COMMAND_REPLY_TIMEOUT_MS`] as a `Duration`.
 pub const COMMAND_REPLY_TIMEOUT: Duration = Duration::from_millis(COMMAND_REPLY_TIMEOUT_MS);
 
@@ -578,16 +581,24 @@ impl StateStream {
         self.last_seq = Some(s.seq);
     }
 
-    /// Hands every waiting sample to `f` in order; returns how many. Stops at the first error
-    /// of `f`.
+    /// Hands the waiting samples to `f` in order; returns how many. Stops at the first error
+    /// of `f`, and after [`DRAIN_BUDGET`] of wall time even if samples are still waiting: a
+    /// consumer slower than the daemon (a debug build following a lockstep daemon at full
+    /// speed) would otherwise never return to its loop, and a lease renewed there would
+    /// expire mid-task. The samples left wait for the next call (or are overwritten: counted
+    /// as gaps).
     pub fn drain(
         &mut self,
         mut f: impl FnMut(&StateV2) -> Result<(), Error>,
     ) -> Result<usize, Error> {
+        let start = Instant::now();
         let mut n = 0;
         while let Some(s) = self.try_next()? {
             n += 1;
             f(&s)?;
+            if start.elapsed() >= DRAIN_BUDGET {
+                break;
+            }
         }
         Ok(n)
     }

@@ -3,10 +3,11 @@
 
 use std::io::{BufRead, BufReader, BufWriter, Write};
 use std::path::Path;
+use std::time::Instant;
 
 use osif_msgs::{DOF, StateV2};
 
-use crate::client::{Client, POLL_INTERVAL, StateStream};
+use crate::client::{Client, DRAIN_BUDGET, POLL_INTERVAL, StateStream};
 use crate::error::Error;
 
 /// The columns every file has, in order. Units: `_s` seconds, `_n` newtons, `_m` metres,
@@ -260,7 +261,12 @@ pub fn record<W: Write>(
     let gaps0 = stream.gaps();
     let lost0 = stream.lost();
     let result = (|| loop {
-        while let Some(s) = stream.try_next()? {
+        // A bounded batch (as `StateStream::drain`): a recorder slower than the daemon still
+        // gets to its liveness and Ctrl-C checks.
+        let batch = Instant::now();
+        while batch.elapsed() < DRAIN_BUDGET
+            && let Some(s) = stream.try_next()?
+        {
             if let Some(id) = instance
                 && id != s.daemon_instance_id
             {

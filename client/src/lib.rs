@@ -27,8 +27,8 @@ pub mod plot;
 pub mod task;
 
 pub use client::{
-    COMMAND_REPLY_TIMEOUT, Client, Lease, LeaseKeeper, POLL_INTERVAL, STATE_SILENCE_LIMIT,
-    ServiceNames, StateStream,
+    COMMAND_REPLY_TIMEOUT, Client, DRAIN_BUDGET, Lease, LeaseKeeper, POLL_INTERVAL,
+    STATE_SILENCE_LIMIT, ServiceNames, StateStream,
 };
 pub use error::{Error, exit};
 pub use task::{Progress, TaskRequest, TaskSummary, run_task};

@@ -87,6 +87,30 @@ fn a_probe_that_completes_returns_its_summary_and_releases_the_lease() {
     }
 }
 
+/// A consumer slower than the daemon's publishing (here 3 ms per sample against ~1 kHz, as a
+/// debug build following a lockstep daemon at full speed) never finds the subscriber empty: the
+/// task loop must still get back to renewing the lease (CI once lost a demo probe this way).
+#[test]
+fn a_consumer_slower_than_the_daemon_still_keeps_its_lease() {
+    let _w = watchdog("slow_consumer");
+    let fake = FakeDaemon::start(
+        &prefix("slow-consumer"),
+        Publishing::Continuous(Script::Complete),
+    );
+    let mut client = Client::connect_with_prefix(&fake.prefix).unwrap();
+    let summary = run_task(&mut client, &TaskRequest::probe(probe_params()), |_, _| {
+        std::thread::sleep(Duration::from_millis(3));
+        Ok(())
+    })
+    .unwrap();
+    assert_eq!(summary.outcome, Some(TaskOutcomeCode::Completed));
+    assert!(summary.lease_released, "{summary:?}");
+    assert!(summary.gaps > 0, "the consumer fell behind: {summary:?}");
+    drop(client);
+    let report = fake.finish();
+    assert!(!report.lease_expired_in_task, "the lease expired mid-task");
+}
+
 #[test]
 fn a_refused_start_names_the_reason_and_the_field() {
     let _w = watchdog("refused");

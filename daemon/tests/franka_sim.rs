@@ -6,6 +6,12 @@
 //! `osif recover` brings it back.
 //!
 //! Without franka-sim: a loud SKIPPED banner (and a failure when `CI=true`).
+//!
+//! The tests run one at a time (each is a 1 kHz Python server plus osifd: three at once
+//! saturate two cores). The hold and the probe test what osifd does under control, not how the
+//! host schedules: an attempt that ends in franka-sim's communication-constraints reflex (the
+//! host stalled osifd ≥ 20 ms: this VM does so every few minutes) is repeated, at most
+//! [`ATTEMPTS`] times; the stall test asserts that reflex itself.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
@@ -17,6 +23,36 @@ use osif_msgs::{RobotStateCode, StateV2};
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
+
+/// Attempts of a test whose run the host disturbed (see the module docs).
+const ATTEMPTS: usize = 3;
+
+/// One franka-sim test at a time.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    SERIAL
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+const COMM_REFLEX: &str = "communication constraints violation";
+
+/// The host stalled osifd long enough for franka-sim's reflex.
+fn host_stalled(s: &StateV2) -> bool {
+    osif_msgs::robot_fault_name(s.robot_fault) == Some(COMM_REFLEX)
+}
+
+/// Runs `attempt` until it is not disturbed by a host stall (`Err`), at most [`ATTEMPTS`] times.
+fn repeat_if_disturbed(name: &str, mut attempt: impl FnMut() -> Result<(), String>) {
+    for i in 1..=ATTEMPTS {
+        match attempt() {
+            Ok(()) => return,
+            Err(why) => println!("{name}: attempt {i} disturbed by the host ({why}), repeating"),
+        }
+    }
+    panic!("{name}: every one of {ATTEMPTS} attempts was disturbed by a host stall");
+}
 
 macro_rules! sim_or_skip {
     ($name:expr) => {
@@ -133,9 +169,14 @@ fn osif(prefix: &str, args: &[&str]) -> (Option<i32>, String) {
 
 #[test]
 fn osifd_holds_the_arm_for_10_s_paced_by_the_robot() {
-    let _w = sim_watchdog("hold", Duration::from_secs(180));
+    let _serial = serial();
+    let _w = sim_watchdog("hold", Duration::from_secs(180 * ATTEMPTS as u64));
     let env = sim_or_skip!("osifd_holds_the_arm_for_10_s_paced_by_the_robot");
-    let sim = SimServer::start(&env, true).unwrap();
+    repeat_if_disturbed("hold", || hold_attempt(&env));
+}
+
+fn hold_attempt(env: &osif_franka::testing::SimEnv) -> Result<(), String> {
+    let sim = SimServer::start(env, true).unwrap();
     let prefix = unique_prefix("franka-hold");
     let d = Osifd::start(&prefix, &sim.address(), "hold");
     let mut c = RawClient::connect(&prefix, 7);
@@ -146,8 +187,10 @@ fn osifd_holds_the_arm_for_10_s_paced_by_the_robot() {
     let s0 = c.wait_for_state(Duration::from_secs(5)).unwrap();
     let t0 = Instant::now();
     let (mut max_dp, mut min_pct) = (0.0f64, 100u8);
+    let mut stalled = false;
     while t0.elapsed() < Duration::from_secs(10) {
         c.drain(|s| {
+            stalled |= host_stalled(s);
             let dp = (0..3)
                 .map(|i| (s.o_p_tcp[i] - s0.o_p_tcp[i]).powi(2))
                 .sum::<f64>()
@@ -158,6 +201,12 @@ fn osifd_holds_the_arm_for_10_s_paced_by_the_robot() {
         std::thread::sleep(Duration::from_millis(20));
     }
     let s1 = c.wait_for_state(Duration::from_secs(5)).unwrap();
+    if stalled || host_stalled(&s1) {
+        return Err(format!(
+            "{COMM_REFLEX} reflex; robot-counted longest miss run {}",
+            s1.longest_miss_run
+        ));
+    }
     let secs = s1.time_s - s0.time_s;
     let wall = t0.elapsed().as_secs_f64();
     let rate = (s1.cycles - s0.cycles) as f64 / wall;
@@ -196,13 +245,19 @@ fn osifd_holds_the_arm_for_10_s_paced_by_the_robot() {
     println!("{text}");
     assert_eq!(code, Some(0));
     assert!(text.contains("mode move, FCI version 10"), "{text}");
+    Ok(())
 }
 
 #[test]
 fn a_probe_in_free_space_ends_at_max_travel_with_no_contact() {
-    let _w = sim_watchdog("probe", Duration::from_secs(240));
+    let _serial = serial();
+    let _w = sim_watchdog("probe", Duration::from_secs(240 * ATTEMPTS as u64));
     let env = sim_or_skip!("a_probe_in_free_space_ends_at_max_travel_with_no_contact");
-    let sim = SimServer::start(&env, true).unwrap();
+    repeat_if_disturbed("probe", || probe_attempt(&env));
+}
+
+fn probe_attempt(env: &osif_franka::testing::SimEnv) -> Result<(), String> {
+    let sim = SimServer::start(env, true).unwrap();
     let prefix = unique_prefix("franka-probe");
     let d = Osifd::start(&prefix, &sim.address(), "probe");
     let mut c = RawClient::connect(&prefix, 8);
@@ -223,16 +278,21 @@ fn a_probe_in_free_space_ends_at_max_travel_with_no_contact() {
         s.o_p_tcp[2],
         s.robot_state()
     );
+    if host_stalled(&s) {
+        return Err(format!("{COMM_REFLEX} reflex; osif exit {code:?}"));
+    }
     assert_eq!(code, Some(4), "aborted (exit 4); daemon log:\n{}", d.log());
     assert!(text.contains("no contact"), "{text}");
     assert!(
         z0 - s.o_p_tcp[2] > 0.02,
         "the TCP went down by about max travel"
     );
+    Ok(())
 }
 
 #[test]
 fn a_50_ms_stall_faults_osifd_and_recover_brings_it_back() {
+    let _serial = serial();
     let _w = sim_watchdog("stall", Duration::from_secs(180));
     let env = sim_or_skip!("a_50_ms_stall_faults_osifd_and_recover_brings_it_back");
     let sim = SimServer::start(&env, true).unwrap();

@@ -28,8 +28,11 @@
 //!   eq. (4) feedback `K_pc (x_c - x)` keeps pushing the arm towards it (20 → 33 N in 6 s on
 //!   10 kN/m), and a compliant hold's reference sits `f/K` above its target, which holding
 //!   the target would push into the surface. A rejected tare ends the task with [`AbortReason::TareInContact`]
-//!   in the same cycle and the stiff hold keeps the arm there (the joint PID's integral still
-//!   creeps towards the joint setpoint: < 0.1 mm in 10 s, pulled back by eq. 4).
+//!   in the same cycle and the stiff hold keeps the arm there. It presses a little harder for
+//!   a while: the joint setpoint follows the raised reference at `K_pc` (eq. 4, 4 s), and
+//!   until it arrives the PID integral winds towards the old setpoint (7.5 N start: peak
+//!   +19 % at 15-25 s, +14 % at most after 50 s; bounded at 25 % by
+//!   `the_hold_after_a_rejected_tare_presses_at_most_25_percent_harder`).
 //!   [`Controller::reset_to`] forgets the last accepted tare.
 //! * **Axis state** for the high-level laws is the compliant reference `x_c` on z (see
 //!   [`crate::osif`]); x, y run at K_max, D_max towards the start pose, rotation at 100 N m/rad,

@@ -862,3 +862,46 @@ fn a_rejected_tare_finishes_the_task_in_its_tare_phase_only() {
         106
     );
 }
+
+/// After a rejected tare the arm holds stiffly where it was pushed, and the hold presses a
+/// little harder for a while: the compliant reference was raised to the arm, but the joint
+/// setpoint follows it at `K_pc` = 0.25 1/s (eq. 4), and until it arrives the PID integral
+/// keeps winding towards the old setpoint inside the surface. Measured at 7.5 N (EKF): peak
+/// 8.9 N (+19 %) at 15-25 s, 8.6 N at most over the last 10 s (+14 %), ~8.2 N at 60 s. This
+/// bounds it: never above 125 % of the start force, below 120 % over the last 10 s (it does
+/// not keep rising). 60 s of simulated time, 11 s in the dev profile.
+#[test]
+fn the_hold_after_a_rejected_tare_presses_at_most_25_percent_harder() {
+    let mut r = Rig::with_estimator(&free_scenario("probe-10n"), EstimatorKind::Ekf);
+    r.run(50);
+    assert!(r.tare().is_some(), "the free-space tare was rejected");
+    r.run(300);
+    let f0 = r.press(8.0);
+    r.ctrl.start_task(TaskParams::probe()).unwrap();
+    let (mut f_max, mut f_max_late) = (f0, 0.0f64);
+    for k in 0..60_000 {
+        let f = r.step().contact_wrench[2];
+        f_max = f_max.max(f);
+        if k >= 50_000 {
+            f_max_late = f_max_late.max(f);
+        }
+    }
+    assert_eq!(
+        r.ctrl.task().unwrap().outcome(),
+        TaskOutcome::Aborted(AbortReason::TareInContact)
+    );
+    println!(
+        "rejected tare at {f0:.2} N: max over 60 s {f_max:.2} N ({:+.0} %), max over the last \
+         10 s {f_max_late:.2} N ({:+.0} %)",
+        100.0 * (f_max / f0 - 1.0),
+        100.0 * (f_max_late / f0 - 1.0)
+    );
+    assert!(
+        f_max <= 1.25 * f0,
+        "the hold pressed {f_max:.2} N (start {f0:.2} N)"
+    );
+    assert!(
+        f_max_late <= 1.2 * f0,
+        "the hold still pressed {f_max_late:.2} N after 50 s (start {f0:.2} N)"
+    );
+}

@@ -1,7 +1,8 @@
 //! osifd with `--hal franka` against franka-sim 1.1.7 on 127.0.0.1 (one server per test,
 //! every test with a watchdog): the arm held with the controller running for 10 s (drift
 //! bound, loop rate and success rate reported); a probe in free space ends at max travel with
-//! "no contact" (franka-sim has no contacts); a 50 ms stall of osifd (SIGSTOP/SIGCONT) with
+//! "no contact" (franka-sim has no contacts); a stall of osifd (SIGSTOP/SIGCONT, 50 ms, or 40 of
+//! franka-sim's cycles when it runs slower than real time) with
 //! enforcement on gives the communication-constraints reflex, osifd goes to Fault and
 //! `osif recover` brings it back.
 //!
@@ -291,10 +292,10 @@ fn probe_attempt(env: &osif_franka::testing::SimEnv) -> Result<(), String> {
 }
 
 #[test]
-fn a_50_ms_stall_faults_osifd_and_recover_brings_it_back() {
+fn a_stall_faults_osifd_and_recover_brings_it_back() {
     let _serial = serial();
     let _w = sim_watchdog("stall", Duration::from_secs(180));
-    let env = sim_or_skip!("a_50_ms_stall_faults_osifd_and_recover_brings_it_back");
+    let env = sim_or_skip!("a_stall_faults_osifd_and_recover_brings_it_back");
     let sim = SimServer::start(&env, true).unwrap();
     let prefix = unique_prefix("franka-stall");
     let d = Osifd::start(&prefix, &sim.address(), "stall");
@@ -304,9 +305,23 @@ fn a_50_ms_stall_faults_osifd_and_recover_brings_it_back() {
         "{}",
         d.log()
     );
+    // franka-sim counts the missed commands in its own cycles and runs slower than real time
+    // on a loaded machine (~320 Hz with one core busy: 50 ms were 16 cycles, below its 20, and
+    // no reflex came). Stall for 40 of its cycles, at least 50 ms.
+    let (a, t_a) = (
+        c.wait_for_state(Duration::from_secs(5)).unwrap(),
+        Instant::now(),
+    );
     std::thread::sleep(Duration::from_millis(500));
+    let b = c.wait_for_state(Duration::from_secs(5)).unwrap();
+    let rate = (b.cycles - a.cycles) as f64 / t_a.elapsed().as_secs_f64();
+    let stall = Duration::from_secs_f64((40.0 / rate.max(50.0)).clamp(0.05, 0.8));
+    println!(
+        "stall: franka-sim paces osifd at {rate:.0} Hz: stopping osifd {:.0} ms",
+        stall.as_secs_f64() * 1e3
+    );
     d.signal("-STOP");
-    std::thread::sleep(Duration::from_millis(50));
+    std::thread::sleep(stall);
     let t_cont = Instant::now();
     d.signal("-CONT");
     let faulted = wait_for(&mut c, Duration::from_secs(10), |s| {

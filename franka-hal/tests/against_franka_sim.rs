@@ -1,7 +1,8 @@
 //! `FrankaHal` against a real FCI peer: franka-sim 1.1.7 on 127.0.0.1 (spawned per test, each
 //! test with a watchdog). Connect and read; hold with zero torque; the typed errors for an
 //! unreachable host, a wrong protocol version and a robot already controlled by another
-//! client; a 50 ms client-side stall with enforcement gives the
+//! client; a client-side stall (50 ms, or 40 of franka-sim's cycles when it runs slower than
+//! real time) with enforcement gives the
 //! communication-constraints reflex, and `recover` brings torque control back.
 //!
 //! Without franka-sim these tests print a loud SKIPPED banner and pass; with `CI=true` they
@@ -201,17 +202,26 @@ fn a_robot_controlled_by_another_client_is_busy() {
 }
 
 #[test]
-fn a_50_ms_stall_gives_the_reflex_and_recover_brings_control_back() {
+fn a_stall_gives_the_reflex_and_recover_brings_control_back() {
     let _w = watchdog("stall", Duration::from_secs(120));
-    let env = sim_or_skip!("a_50_ms_stall_gives_the_reflex_and_recover_brings_control_back");
+    let env = sim_or_skip!("a_stall_gives_the_reflex_and_recover_brings_control_back");
     let sim = SimServer::start(&env, true).unwrap();
     let mut hal = FrankaHal::connect(cfg(&sim.address()));
     assert!(hal.is_controlling(), "{:?}", hal.last_error());
+    let t_run = Instant::now();
     for _ in 0..200 {
         let s = hal.read().unwrap();
         hal.write(&zero(s.seq)).unwrap();
     }
-    std::thread::sleep(Duration::from_millis(50));
+    // franka-sim counts missed commands in its own cycles, and runs slower than real time on
+    // a loaded machine: stall for 40 of them (its limit is 20), at least 50 ms.
+    let rate = 200.0 / t_run.elapsed().as_secs_f64();
+    let stall = Duration::from_secs_f64((40.0 / rate.max(50.0)).clamp(0.05, 0.8));
+    println!(
+        "franka-sim paces the loop at {rate:.0} Hz: stalling {:.0} ms",
+        stall.as_secs_f64() * 1e3
+    );
+    std::thread::sleep(stall);
     let t0 = Instant::now();
     let mut detected = None;
     for _ in 0..2000 {

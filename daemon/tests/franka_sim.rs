@@ -19,7 +19,7 @@
 mod common;
 
 use common::*;
-use osif_franka::testing::{SimServer, sim_env_or_skip, watchdog as sim_watchdog};
+use osif_franka::testing::{SimServer, reflex_stall, sim_env_or_skip, watchdog as sim_watchdog};
 use osif_msgs::{RobotStateCode, StateV2};
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
@@ -305,9 +305,7 @@ fn a_stall_faults_osifd_and_recover_brings_it_back() {
         "{}",
         d.log()
     );
-    // franka-sim counts the missed commands in its own cycles and runs slower than real time
-    // on a loaded machine (~320 Hz with one core busy: 50 ms were 16 cycles, below its 20, and
-    // no reflex came). Stall for 40 of its cycles, at least 50 ms.
+    // Long enough in franka-sim's own cycles (`reflex_stall`).
     let (a, t_a) = (
         c.wait_for_state(Duration::from_secs(5)).unwrap(),
         Instant::now(),
@@ -315,7 +313,7 @@ fn a_stall_faults_osifd_and_recover_brings_it_back() {
     std::thread::sleep(Duration::from_millis(500));
     let b = c.wait_for_state(Duration::from_secs(5)).unwrap();
     let rate = (b.cycles - a.cycles) as f64 / t_a.elapsed().as_secs_f64();
-    let stall = Duration::from_secs_f64((40.0 / rate.max(50.0)).clamp(0.05, 0.8));
+    let stall = reflex_stall(rate);
     println!(
         "stall: franka-sim paces osifd at {rate:.0} Hz: stopping osifd {:.0} ms",
         stall.as_secs_f64() * 1e3

@@ -230,6 +230,16 @@ impl Drop for SimServer {
     }
 }
 
+/// How long a client must stall for franka-sim's communication-constraints reflex, given the
+/// rate `loop_hz` at which the server has been pacing it: 40 of its cycles (it aborts after 20
+/// missed ones, counted in its own cycles), at least 50 ms, at most 800 ms. On a loaded machine
+/// franka-sim runs slower than real time (~320-400 Hz with one core busy), where a fixed 50 ms
+/// was 16 of its cycles and gave no reflex.
+#[must_use]
+pub fn reflex_stall(loop_hz: f64) -> Duration {
+    Duration::from_secs_f64((40.0 / loop_hz.max(50.0)).clamp(0.05, 0.8))
+}
+
 /// Servers alive in this process (killed by the watchdog before it aborts).
 static LIVE: std::sync::Mutex<Vec<u32>> = std::sync::Mutex::new(Vec::new());
 
@@ -269,5 +279,26 @@ pub struct Watchdog {
 impl Drop for Watchdog {
     fn drop(&mut self) {
         self.done.store(true, std::sync::atomic::Ordering::Relaxed);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::reflex_stall;
+    use std::time::Duration;
+
+    #[test]
+    fn the_reflex_stall_covers_40_server_cycles_within_its_bounds() {
+        let ms = |hz| reflex_stall(hz).as_secs_f64() * 1e3;
+        // Real time (1 kHz) and faster: the 50 ms floor (50 cycles at 1 kHz).
+        assert!((ms(1000.0) - 50.0).abs() < 1e-9);
+        assert!((ms(2000.0) - 50.0).abs() < 1e-9);
+        // A loaded machine: 40 of the server's cycles (to the nanosecond of a Duration).
+        for hz in [320.0, 400.0, 600.0] {
+            assert!((ms(hz) * hz / 1e3 - 40.0).abs() < 1e-6, "{hz} Hz");
+        }
+        // A stalled or absurd rate: bounded.
+        assert_eq!(reflex_stall(0.0), Duration::from_millis(800));
+        assert_eq!(reflex_stall(f64::NAN), Duration::from_millis(800));
     }
 }

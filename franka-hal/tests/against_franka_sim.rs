@@ -10,7 +10,7 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use osif_franka::testing::{SimServer, free_port, sim_env_or_skip, watchdog};
+use osif_franka::testing::{SimServer, free_port, reflex_stall, sim_env_or_skip, watchdog};
 use osif_franka::{Connection, FciChoice, FrankaConfig, FrankaHal, FrankaHalError};
 use osif_hal::{Hal, JointVector, Pacing, RobotFault, RobotMode, TorqueCommand};
 use std::time::{Duration, Instant};
@@ -213,10 +213,8 @@ fn a_stall_gives_the_reflex_and_recover_brings_control_back() {
         let s = hal.read().unwrap();
         hal.write(&zero(s.seq)).unwrap();
     }
-    // franka-sim counts missed commands in its own cycles, and runs slower than real time on
-    // a loaded machine: stall for 40 of them (its limit is 20), at least 50 ms.
     let rate = 200.0 / t_run.elapsed().as_secs_f64();
-    let stall = Duration::from_secs_f64((40.0 / rate.max(50.0)).clamp(0.05, 0.8));
+    let stall = reflex_stall(rate);
     println!(
         "franka-sim paces the loop at {rate:.0} Hz: stalling {:.0} ms",
         stall.as_secs_f64() * 1e3

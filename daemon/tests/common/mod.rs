@@ -11,6 +11,10 @@ use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
+/// The longest one [`RawClient::drain`] runs (the client's `osif_client::DRAIN_BUDGET`; this
+/// crate cannot depend on the client, which depends on it).
+pub const DRAIN_BUDGET: Duration = Duration::from_millis(20);
+
 /// Aborts the test process if a test hangs.
 pub fn watchdog(limit: Duration) {
     std::thread::spawn(move || {
@@ -194,10 +198,16 @@ impl RawClient {
         last
     }
 
-    /// Drains every available sample into `f`.
+    /// Drains the available samples into `f`, for at most [`DRAIN_BUDGET`] (as the client's
+    /// `StateStream::drain`: a caller that renews a lease between drains keeps it even when the
+    /// daemon publishes faster than `f` consumes).
     pub fn drain(&mut self, mut f: impl FnMut(&StateV2)) {
+        let start = Instant::now();
         while let Ok(Some(s)) = self.state.receive() {
             f(s.payload());
+            if start.elapsed() >= DRAIN_BUDGET {
+                break;
+            }
         }
     }
 }

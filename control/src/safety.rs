@@ -8,7 +8,8 @@
 //!   mode change or bad command turns into a torque step;
 //! * trips on joint position (with a margin) and velocity limits, the Cartesian TCP speed, the
 //!   contact-force abort limit, an unhealthy estimator, a non-finite state, and a run of
-//!   consecutive missed deadlines (20, as libfranka);
+//!   consecutive lost cycles (20, as libfranka: late cycles and samples without a new
+//!   measurement; a run of the latter alone is reported as a stale state);
 //! * latches the first fault until [`Guard::recover`].
 //!
 //! Decision (the spec is silent on what a tripped guard commands): a joint-space damping torque
@@ -39,8 +40,12 @@ pub enum FaultCode {
     ContactForceLimit,
     /// The external-torque estimator reported itself unhealthy (innovation bound).
     EstimatorUnhealthy,
-    /// This many consecutive cycles missed their deadline.
+    /// This many consecutive cycles missed their deadline (late cycles and samples without a
+    /// new measurement together).
     DeadlineMissed { run: u32 },
+    /// The robot's state did not update: this many samples in a row without a new measurement
+    /// (a frozen state packet; the HAL or the robot's link is at fault, not the RT loop).
+    StaleState { run: u32 },
 }
 
 impl std::fmt::Display for FaultCode {
@@ -65,6 +70,12 @@ impl std::fmt::Display for FaultCode {
             Self::EstimatorUnhealthy => write!(f, "EstimatorUnhealthy: innovation out of bounds"),
             Self::DeadlineMissed { run } => {
                 write!(f, "DeadlineMissed: {run} consecutive cycles late")
+            }
+            Self::StaleState { run } => {
+                write!(
+                    f,
+                    "StaleState: {run} samples in a row without a new measurement"
+                )
             }
         }
     }
@@ -144,6 +155,9 @@ pub struct GuardInput {
     pub estimator_healthy: bool,
     /// Consecutive missed deadlines up to this cycle (0 when this one was on time).
     pub missed_run: u32,
+    /// Consecutive samples without a new measurement up to this one (0 when this one is
+    /// new). Each is a lost cycle too: `missed_run + stale_run` is the deadline policy's run.
+    pub stale_run: u32,
 }
 
 /// What the guard lets through.
@@ -252,10 +266,16 @@ impl Guard {
         if !input.estimator_healthy {
             return Some(FaultCode::EstimatorUnhealthy);
         }
-        if input.missed_run >= l.max_missed_run {
-            return Some(FaultCode::DeadlineMissed {
-                run: input.missed_run,
+        // Both are lost cycles for libfranka's 20-in-a-row rule; a run made of stale samples
+        // alone gets its own code, since its cause is the robot's link, not the scheduling.
+        if input.stale_run >= l.max_missed_run {
+            return Some(FaultCode::StaleState {
+                run: input.stale_run,
             });
+        }
+        let lost = input.missed_run.saturating_add(input.stale_run);
+        if lost >= l.max_missed_run {
+            return Some(FaultCode::DeadlineMissed { run: lost });
         }
         None
     }

@@ -18,6 +18,7 @@ fn calm(tau: JointVector) -> GuardInput {
         contact_force: 10.0,
         estimator_healthy: true,
         missed_run: 0,
+        stale_run: 0,
     }
 }
 
@@ -127,6 +128,32 @@ fn nineteen_missed_deadlines_in_a_row_do_not_stop_the_robot_twenty_do() {
 }
 
 #[test]
+fn twenty_stale_samples_stop_the_robot_as_stale_state_and_a_mixed_run_as_a_deadline() {
+    let at = |missed_run, stale_run| GuardInput {
+        missed_run,
+        stale_run,
+        ..calm(JointVector::zeros())
+    };
+    // Stale samples alone: 19 run on, the 20th trips with its own code.
+    let mut g = guard();
+    for run in 1..=19 {
+        assert_eq!(g.step(&at(0, run)).fault, None, "stale run {run}");
+    }
+    assert_eq!(
+        g.step(&at(0, 20)).fault,
+        Some(FaultCode::StaleState { run: 20 })
+    );
+    // Late cycles and stale samples are both lost cycles: 12 + 8 stop the robot at 20, as a
+    // missed deadline (neither alone reached the limit); 12 + 7 do not.
+    let mut g = guard();
+    assert_eq!(g.step(&at(12, 7)).fault, None);
+    assert_eq!(
+        g.step(&at(12, 8)).fault,
+        Some(FaultCode::DeadlineMissed { run: 20 })
+    );
+}
+
+#[test]
 fn a_tripped_guard_damps_motion_without_a_torque_step() {
     let mut g = guard();
     let push = JointVector::from_element(3.0);
@@ -186,17 +213,17 @@ proptest! {
     #[test]
     fn the_output_is_always_finite_within_limits_and_rate_limited(
         steps in proptest::collection::vec(
-            (any_vector(), any_vector(), any_vector(), any_f64(), any_f64(), any::<bool>(), 0u32..40),
+            (any_vector(), any_vector(), any_vector(), any_f64(), any_f64(), any::<bool>(), (0u32..40, 0u32..40)),
             1..30,
         )
     ) {
         let mut g = guard();
         let limits = *g.limits();
         let mut last = JointVector::zeros();
-        for (q, dq, tau, speed, force, healthy, missed) in steps {
+        for (q, dq, tau, speed, force, healthy, (missed, stale)) in steps {
             let out = g.step(&GuardInput {
                 q, dq, tau, tcp_speed: speed, contact_force: force,
-                estimator_healthy: healthy, missed_run: missed,
+                estimator_healthy: healthy, missed_run: missed, stale_run: stale,
             });
             for i in 0..7 {
                 prop_assert!(out.tau[i].is_finite());

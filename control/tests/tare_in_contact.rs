@@ -98,6 +98,7 @@ impl Rig {
             contact_force: self.out.f_hat.abs(),
             estimator_healthy: self.out.estimator_healthy,
             missed_run: 0,
+            stale_run: 0,
         });
         self.faulted |= self.out.fault.is_some() || self.guard.fault().is_some();
         self.written = g.tau;

@@ -61,6 +61,7 @@ fn the_tare_removes_the_model_error_bias_over_the_free_space_approach() {
             contact_force: out.f_hat.abs(),
             estimator_healthy: out.estimator_healthy,
             missed_run: 0,
+            stale_run: 0,
         });
         written = g.tau;
         sim.write(&TorqueCommand {

@@ -127,11 +127,12 @@ fn a_frozen_state_packet_trips() {
     let seen = run_daemon_loop(&mut c, 2000);
     // Before the fix in `Cycle::read` nothing tripped: the controller acted on the frozen
     // state for 505 cycles until the robot's own velocity limit (joint 6) stopped it.
-    // Now 20 stale samples in a row count as 20 lost cycles: the deadline guard (code 6).
+    // Now 20 stale samples in a row stop the robot with their own code (9, stale state).
     let (at, code) = assert_tripped(&c, &seen, AT..=AT + 20);
+    assert_eq!(code, 9, "stale state");
     assert_eq!(
-        code, 6,
-        "deadline missed (stale samples count as lost cycles)"
+        osif_msgs::FaultKind::from_u32(code),
+        Some(osif_msgs::FaultKind::StaleState)
     );
     assert_eq!(
         c.hal.inner().fault(),

@@ -59,3 +59,44 @@ fn the_wire_default_limits_are_the_daemons_default_config_limits() {
         osif_msgs::TaskLimits::DEFAULT
     );
 }
+
+#[test]
+fn every_guard_fault_decodes_to_the_same_fault_on_the_wire() {
+    use osif_control::safety::FaultCode as G;
+    use osif_msgs::FaultKind as W;
+    // Exhaustive: a new guard fault does not compile here until it is given its wire meaning.
+    let meaning = |g: G| match g {
+        G::NonFiniteState => W::NonFiniteState,
+        G::TcpSpeedLimit => W::TcpSpeedLimit,
+        G::ContactForceLimit => W::ContactForceLimit,
+        G::EstimatorUnhealthy => W::EstimatorUnhealthy,
+        G::DeadlineMissed { .. } => W::DeadlineMissed,
+        G::StaleState { .. } => W::StaleState,
+        G::NonFiniteCommand { joint } => W::NonFiniteCommand { joint },
+        G::JointPositionLimit { joint } => W::JointPositionLimit { joint },
+        G::JointVelocityLimit { joint } => W::JointVelocityLimit { joint },
+    };
+    let mut faults = vec![
+        G::NonFiniteState,
+        G::TcpSpeedLimit,
+        G::ContactForceLimit,
+        G::EstimatorUnhealthy,
+        G::DeadlineMissed { run: 20 },
+        G::StaleState { run: 20 },
+    ];
+    for joint in 0..7 {
+        faults.push(G::NonFiniteCommand { joint });
+        faults.push(G::JointPositionLimit { joint });
+        faults.push(G::JointVelocityLimit { joint });
+    }
+    let mut codes = std::collections::HashSet::new();
+    for g in faults {
+        let code = osif_daemon::rt::cycle::fault_code(g);
+        assert_eq!(W::from_u32(code), Some(meaning(g)), "{g:?} -> {code}");
+        assert!(codes.insert(code), "{g:?}: code {code} used twice");
+    }
+    assert_eq!(
+        W::from_u32(osif_daemon::rt::cycle::FAULT_ROBOT),
+        Some(W::RobotFault)
+    );
+}

@@ -358,9 +358,9 @@ impl TaskOutcomeCode {
 ///
 /// The wire codes: `None` 0, `NonFiniteState` 2, `TcpSpeedLimit` 3, `ContactForceLimit` 4,
 /// `EstimatorUnhealthy` 5, `DeadlineMissed` 6, `RobotFault` 7, `ControllerFault` 8,
-/// `NonFiniteCommand` 10 + joint, `JointPositionLimit` 20 + joint, `JointVelocityLimit` 30 +
-/// joint, with the joint 0-based (0..=6). Every other code is unknown ([`FaultKind::from_u32`]
-/// returns `None`).
+/// `StaleState` 9, `NonFiniteCommand` 10 + joint, `JointPositionLimit` 20 + joint,
+/// `JointVelocityLimit` 30 + joint, with the joint 0-based (0..=6). Every other code is
+/// unknown ([`FaultKind::from_u32`] returns `None`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum FaultKind {
     /// No fault.
@@ -379,6 +379,9 @@ pub enum FaultKind {
     RobotFault,
     /// The controller failed (a numerical failure it could not hold through).
     ControllerFault,
+    /// The robot's state stopped updating: too many samples in a row carried no new
+    /// measurement (a frozen state packet).
+    StaleState,
     /// The controller produced a NaN or infinite torque on this joint (0-based).
     NonFiniteCommand {
         /// Joint, 0-based.
@@ -410,6 +413,7 @@ impl FaultKind {
             6 => Some(Self::DeadlineMissed),
             7 => Some(Self::RobotFault),
             8 => Some(Self::ControllerFault),
+            9 => Some(Self::StaleState),
             10..=16 if code - 10 <= LAST_JOINT => Some(Self::NonFiniteCommand {
                 joint: (code - 10) as u8,
             }),
@@ -435,6 +439,7 @@ impl FaultKind {
             Self::DeadlineMissed => 6,
             Self::RobotFault => 7,
             Self::ControllerFault => 8,
+            Self::StaleState => 9,
             Self::NonFiniteCommand { joint } => 10 + joint as u32,
             Self::JointPositionLimit { joint } => 20 + joint as u32,
             Self::JointVelocityLimit { joint } => 30 + joint as u32,
@@ -464,6 +469,7 @@ impl FaultKind {
             Self::DeadlineMissed => "deadline-missed",
             Self::RobotFault => "robot-fault",
             Self::ControllerFault => "controller-fault",
+            Self::StaleState => "stale-state",
             Self::NonFiniteCommand { .. } => "non-finite-command",
             Self::JointPositionLimit { .. } => "joint-position-limit",
             Self::JointVelocityLimit { .. } => "joint-velocity-limit",
@@ -482,6 +488,9 @@ impl FaultKind {
             Self::DeadlineMissed => "too many consecutive control cycles missed their deadline",
             Self::RobotFault => "the robot (HAL) reported a fault",
             Self::ControllerFault => "the controller failed",
+            Self::StaleState => {
+                "the robot's state stopped updating (too many samples in a row without a new one)"
+            }
             Self::NonFiniteCommand { .. } => "the commanded joint torque was not finite",
             Self::JointPositionLimit { .. } => "a joint reached its position limit margin",
             Self::JointVelocityLimit { .. } => "a joint exceeded its velocity limit",
@@ -584,9 +593,10 @@ mod task_and_fault_code_tests {
                 None => assert_eq!(fault_description(code), None),
             }
         }
-        assert_eq!(known, 8 + 3 * 7);
+        assert_eq!(known, 9 + 3 * 7);
         assert_eq!(FaultKind::from_u32(1), None);
-        assert_eq!(FaultKind::from_u32(9), None);
+        assert_eq!(FaultKind::from_u32(9), Some(FaultKind::StaleState));
+        assert_eq!(FaultKind::from_u32(19), None);
         assert_eq!(FaultKind::from_u32(17), None);
         assert_eq!(FaultKind::from_u32(37), None);
         assert_eq!(FaultKind::from_u32(u32::MAX), None);

@@ -133,6 +133,7 @@ pub fn run_task(
             contact_force: out.f_hat.abs(),
             estimator_healthy: out.estimator_healthy,
             missed_run: 0,
+            stale_run: 0,
         });
         written = g.tau;
         sim.write(&TorqueCommand {

@@ -39,8 +39,8 @@ impl RobotState {
 }
 
 /// Wire code of a guard fault (see `osif_msgs` fault codes): 2 non-finite state, 3 TCP speed,
-/// 4 contact force, 5 estimator, 6 deadline, 10+j non-finite command, 20+j position limit,
-/// 30+j velocity limit.
+/// 4 contact force, 5 estimator, 6 deadline, 9 stale state, 10+j non-finite command, 20+j
+/// position limit, 30+j velocity limit.
 pub fn fault_code(f: FaultCode) -> u32 {
     match f {
         FaultCode::NonFiniteCommand { joint } => 10 + u32::from(joint),
@@ -51,6 +51,7 @@ pub fn fault_code(f: FaultCode) -> u32 {
         FaultCode::ContactForceLimit => 4,
         FaultCode::EstimatorUnhealthy => 5,
         FaultCode::DeadlineMissed { .. } => 6,
+        FaultCode::StaleState { .. } => 9,
     }
 }
 /// Wire code of a fault the robot (HAL) reported.
@@ -223,8 +224,9 @@ impl<H: Hal> Cycle<H> {
         match self.hal.read() {
             Ok(s) => {
                 // A sample with the last one's seq carries no new measurement (a frozen state
-                // packet): it counts as a lost cycle for the guard's deadline policy, so 20 in
-                // a row stop the robot instead of the controller acting on a stale state.
+                // packet): it counts as a lost cycle for the guard's deadline policy, and 20 in
+                // a row stop the robot (stale state, code 9) instead of the controller acting on
+                // a stale state.
                 self.stale_run = if s.seq == self.state.seq {
                     self.stale_run.saturating_add(1)
                 } else {
@@ -334,8 +336,8 @@ impl<H: Hal> Cycle<H> {
     }
 
     /// Controller → guard → write → state message. `missed_run` is the current run of missed
-    /// deadlines (the guard's deadline policy; the run of stale samples, see [`Cycle::read`],
-    /// is added to it). RT-safe.
+    /// deadlines (the guard's deadline policy; the guard adds the run of stale samples, see
+    /// [`Cycle::read`]). RT-safe.
     pub fn compute_and_write(&mut self, missed_run: u32, events: &mut impl FnMut(RtEvent)) {
         self.cycles += 1;
         let input = ControllerInput {
@@ -358,7 +360,8 @@ impl<H: Hal> Cycle<H> {
             tcp_speed: out.tcp_twist.fixed_rows::<3>(0).norm(),
             contact_force: out.f_hat.abs(),
             estimator_healthy: out.estimator_healthy,
-            missed_run: missed_run.saturating_add(self.stale_run),
+            missed_run,
+            stale_run: self.stale_run,
         });
         // The state machine follows the guard, the robot and the task.
         let robot_fault = self.hal.robot_fault();

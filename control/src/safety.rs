@@ -99,7 +99,7 @@ pub struct SafetyLimits {
     pub tcp_speed_max: f64,
     /// Contact-force abort limit, N.
     pub force_abort_n: f64,
-    /// Consecutive missed deadlines that stop the robot.
+    /// Consecutive lost cycles (missed deadlines plus stale samples) that stop the robot.
     pub max_missed_run: u32,
     /// Damping of the tripped guard's hold torque `-D dq`, N m s/rad.
     pub hold_damping: JointVector,

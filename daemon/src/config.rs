@@ -460,7 +460,8 @@ pub struct RtConfig {
     pub clock: ClockKind,
     /// Control period, µs (100..=10000; the spec's 1 kHz = 1000). Every block's dt.
     pub period_us: u32,
-    /// Consecutive missed deadlines that stop the robot (>= 1; libfranka's 20).
+    /// Consecutive lost cycles (late, or without a new state sample) that stop the robot (>= 1;
+    /// libfranka's 20).
     pub max_missed_run: u32,
     /// Timer slack of the RT thread, ns (1 = the smallest; 0 would mean the kernel's 50 µs
     /// default); must be below the period.

@@ -199,7 +199,7 @@ impl Error {
     pub(crate) fn ipc<E: fmt::Debug>(what: &'static str) -> impl FnOnce(E) -> Self {
         move |e| {
             let detail = format!("{e:?}");
-            if is_permission_failure(&detail) {
+            if is_permission_failure(&detail) || ipc_root_denied() {
                 Self::Ipc {
                     what,
                     detail: format!("{detail}: {PERMISSION_HINT}"),
@@ -225,6 +225,28 @@ another user's leftovers as that user";
 /// Whether an iceoryx2 error (its `Debug` text) is a permission failure.
 fn is_permission_failure(detail: &str) -> bool {
     detail.contains("InsufficientPermissions") || detail.contains("PermissionDenied")
+}
+
+/// Whether this user may not create files in iceoryx2's root directory or its `nodes` and
+/// `services` subdirectories (those that exist or cannot even be looked at). iceoryx2 0.10
+/// reports that as `NodeCreationFailure::InternalError` (seen: `osif status` as another user
+/// against osifd's 0700 root, `daemon/tests/who_may_command.rs`), so the error text alone
+/// does not tell.
+fn ipc_root_denied() -> bool {
+    use std::os::unix::ffi::OsStrExt;
+    let root = osif_daemon::access::ipc_root();
+    [root.clone(), root.join("nodes"), root.join("services")]
+        .iter()
+        .any(|dir| match std::fs::metadata(dir) {
+            Ok(_) => {
+                let Ok(path) = std::ffi::CString::new(dir.as_os_str().as_bytes()) else {
+                    return false;
+                };
+                // SAFETY: a NUL-terminated path that outlives the call; access(2) only reads it.
+                unsafe { libc::access(path.as_ptr(), libc::W_OK | libc::X_OK) != 0 }
+            }
+            Err(e) => e.kind() == std::io::ErrorKind::PermissionDenied,
+        })
 }
 
 #[cfg(test)]

@@ -8,26 +8,8 @@ mod common;
 
 use common::*;
 use osif_msgs::RobotStateCode;
-use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-
-/// The `osif` binary of this build (cargo builds every bin of the workspace before the tests of
-/// `cargo test --workspace`; a narrower invocation builds it here).
-fn osif_bin() -> PathBuf {
-    let osifd = PathBuf::from(env!("CARGO_BIN_EXE_osifd"));
-    let osif = osifd.with_file_name("osif");
-    if !osif.exists() {
-        let release = osifd.to_string_lossy().contains("/release/");
-        let mut c = Command::new(env!("CARGO"));
-        c.args(["build", "-p", "osif-client", "--bin", "osif"]);
-        if release {
-            c.arg("--release");
-        }
-        assert!(c.status().unwrap().success(), "building the osif CLI");
-    }
-    osif
-}
 
 #[test]
 fn osif_demo_runs_a_probe_and_an_assembly_end_to_end() {

@@ -35,6 +35,23 @@ pub fn unique_prefix(test: &str) -> String {
     )
 }
 
+/// The `osif` binary of this build (cargo builds every bin of the workspace before the tests of
+/// `cargo test --workspace`; a narrower invocation builds it here).
+pub fn osif_bin() -> std::path::PathBuf {
+    let osifd = std::path::PathBuf::from(env!("CARGO_BIN_EXE_osifd"));
+    let osif = osifd.with_file_name("osif");
+    if !osif.exists() {
+        let release = osifd.to_string_lossy().contains("/release/");
+        let mut c = Command::new(env!("CARGO"));
+        c.args(["build", "-p", "osif-client", "--bin", "osif"]);
+        if release {
+            c.arg("--release");
+        }
+        assert!(c.status().unwrap().success(), "building the osif CLI");
+    }
+    osif
+}
+
 pub fn repo() -> std::path::PathBuf {
     std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
 }

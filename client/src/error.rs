@@ -81,7 +81,9 @@ pub enum Error {
         timeout_s: f64,
     },
     /// The daemon's instance id changed: it restarted, and its lease and task are gone.
-    #[error("DaemonRestarted: instance id {old:#018x} became {new:#018x}")]
+    #[error(
+        "DaemonRestarted: osifd restarted (instance id {old:#018x} became {new:#018x}): any task and lease of this client are gone; `osif status` shows the new daemon"
+    )]
     DaemonRestarted {
         /// The instance id the client started with.
         old: u64,
@@ -89,7 +91,9 @@ pub enum Error {
         new: u64,
     },
     /// The daemon stopped publishing state.
-    #[error("DaemonLost: {0}")]
+    #[error(
+        "DaemonLost: {0}: osifd stopped, restarted or stalled; any task and lease of this client are gone (a live osifd holds the arm once the lease expires)"
+    )]
     DaemonLost(String),
     /// The daemon no longer accepts this client's lease (it expired or was taken over).
     #[error("LeaseLost: the daemon refused to renew the lease: {} ({})", .0.describe(), .0.as_str())]

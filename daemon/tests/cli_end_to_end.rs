@@ -1,13 +1,14 @@
 //! The `osif` CLI against a real osifd, as users run them: `osif demo` (probe and assembly with
-//! pre-collision, through osifd as a child process), and the lease holder (`osif probe`) killed
-//! with SIGKILL mid-task → the arm holds.
+//! pre-collision, through osifd as a child process), the lease holder (`osif probe`) killed
+//! with SIGKILL mid-task → the arm holds, and osifd killed with SIGKILL and restarted under a
+//! running `osif probe` → the CLI says so (exit 8) and `osif status` shows the new daemon.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod common;
 
 use common::*;
-use osif_msgs::RobotStateCode;
+use osif_msgs::{RobotStateCode, TaskPhaseCode};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -89,5 +90,59 @@ fn the_lease_holder_killed_mid_task_leaves_the_arm_holding() {
     };
     assert_eq!(s.robot_state, RobotStateCode::Holding as u32, "{s:?}");
     assert_eq!(s.lease_holder_id, 0);
+    assert_eq!(d.terminate(), Some(0));
+}
+
+#[test]
+fn the_cli_mid_probe_reports_the_restart_and_status_shows_the_new_daemon() {
+    watchdog(Duration::from_secs(300));
+    let prefix = unique_prefix("restart-cli");
+    let mut d = Daemon::start(&prefix, "probe-10n", 1.0);
+    let mut watcher = RawClient::connect(&prefix, 61);
+    let old = watcher.wait_for_state(Duration::from_secs(30)).unwrap();
+    let probe = Command::new(osif_bin())
+        .args(["--service-prefix", &prefix, "probe", "--timeout", "120"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Kill osifd once the CLI's probe is approaching, and start a new one at once.
+    let start = Instant::now();
+    loop {
+        let mut approaching = false;
+        watcher.drain(|s| approaching |= s.task_phase == TaskPhaseCode::Approach.as_u32());
+        if approaching {
+            break;
+        }
+        assert!(start.elapsed() < Duration::from_secs(60), "no approach");
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    d.kill9();
+    let mut d = Daemon::start(&prefix, "probe-10n", 1.0);
+    let out = probe.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    eprintln!("osif probe: {}", stderr.trim());
+    assert_eq!(out.status.code(), Some(8), "exit code; stderr: {stderr}");
+    // Restarted (a new instance id) or lost (no state for 1 s), depending on how fast the new
+    // daemon came up; either way the CLI says what happened to the task.
+    assert!(
+        stderr.contains("osifd restarted") || stderr.contains("DaemonLost"),
+        "{stderr}"
+    );
+    assert!(
+        stderr.contains("any task and lease of this client are gone"),
+        "{stderr}"
+    );
+    let status = Command::new(osif_bin())
+        .args(["--service-prefix", &prefix, "status"])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&status.stdout);
+    assert!(status.status.success(), "{text}");
+    assert!(
+        !text.contains(&format!("{:#018x}", old.daemon_instance_id)),
+        "status shows the old daemon: {text}"
+    );
+    assert!(text.contains("lease       free"), "{text}");
     assert_eq!(d.terminate(), Some(0));
 }

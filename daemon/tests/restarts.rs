@@ -1,7 +1,9 @@
-//! Process faults (issue 8): osifd killed with SIGKILL and restarted 20 times comes up every
-//! time (its start-up removes what the dead daemon left in shared memory), no stale iceoryx2
-//! resources accumulate, and a client sees the restart (a new `daemon_instance_id`) and is
-//! served by the new daemon (its lease request accepted).
+//! Process faults (issue 8): osifd killed with SIGKILL under load (a probe running under a
+//! client's lease, the client streaming state) and restarted 20 times comes up every time (its
+//! start-up removes what the dead daemon left in shared memory), no stale iceoryx2 resources
+//! accumulate, and a client sees the restart (a new `daemon_instance_id`) and is served by the
+//! new daemon (its lease request accepted, its probe started). (The `osif` CLI's side of a
+//! restart: `cli_end_to_end.rs`; not here, where a second daemon would disturb the count.)
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
@@ -9,7 +11,7 @@ mod common;
 
 use common::*;
 use osif_msgs::*;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 /// iceoryx2's resources on this machine: shared-memory segments (`/dev/shm/iox2_*`) and the
 /// files under its root directory (`/tmp/iceoryx2`: nodes, services).
@@ -36,6 +38,33 @@ fn iceoryx2_resources() -> usize {
     shm + files(std::path::Path::new("/tmp/iceoryx2"))
 }
 
+/// Starts a probe under `c`'s lease and follows the state stream until the approach runs.
+fn start_probe_under_load(c: &mut RawClient, what: &str) {
+    if c.token == 0 {
+        assert!(
+            c.simple(CommandKind::AcquireLease).unwrap().accepted,
+            "{what}"
+        );
+    }
+    let r = c
+        .command(CommandKind::StartProbe, probe_params(10.0, 20.0))
+        .unwrap();
+    assert!(r.accepted, "{what}: probe refused: {r:?}");
+    let start = Instant::now();
+    loop {
+        let mut approaching = false;
+        c.drain(|s| approaching |= s.task_phase == TaskPhaseCode::Approach.as_u32());
+        if approaching {
+            return;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "{what}: the probe does not reach its approach"
+        );
+        std::thread::sleep(Duration::from_millis(2));
+    }
+}
+
 #[test]
 fn twenty_sigkill_restarts_leave_no_stale_shared_memory() {
     watchdog(Duration::from_secs(300));
@@ -43,6 +72,7 @@ fn twenty_sigkill_restarts_leave_no_stale_shared_memory() {
     let mut d = Daemon::start(&prefix, "probe-10n", 1.0);
     let mut c = RawClient::connect(&prefix, 51);
     let mut last = c.wait_for_state(Duration::from_secs(30)).unwrap();
+    start_probe_under_load(&mut c, "the first daemon");
     let baseline = iceoryx2_resources();
     let mut counts = Vec::new();
     for i in 0..20u64 {
@@ -50,7 +80,7 @@ fn twenty_sigkill_restarts_leave_no_stale_shared_memory() {
         drop(c);
         d = Daemon::start(&prefix, "probe-10n", 1.0);
         c = RawClient::connect(&prefix, 52 + i);
-        let start = std::time::Instant::now();
+        let start = Instant::now();
         let s = loop {
             let s = c.wait_for_state(Duration::from_secs(30)).unwrap();
             if s.daemon_instance_id != last.daemon_instance_id {
@@ -66,7 +96,8 @@ fn twenty_sigkill_restarts_leave_no_stale_shared_memory() {
         let r = c.simple(CommandKind::AcquireLease).unwrap();
         assert!(r.accepted, "restart {i}: {r:?}");
         assert_eq!(r.daemon_instance_id, s.daemon_instance_id);
-        assert!(c.simple(CommandKind::ReleaseLease).unwrap().accepted);
+        // The next SIGKILL hits it mid-probe.
+        start_probe_under_load(&mut c, &format!("restart {i}"));
         last = s;
         counts.push(iceoryx2_resources());
     }

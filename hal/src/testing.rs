@@ -9,9 +9,27 @@
 //! ```
 //! Only allocations made by the calling thread inside `allocations_in` count, so the test
 //! harness's own threads cannot make the result flaky.
+//!
+//! It also keeps the process's live heap, every thread's ([`live_heap_bytes`]): a long run
+//! whose live heap grows leaks, whatever its resident memory says.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
+use std::sync::atomic::{AtomicIsize, Ordering};
+
+/// Bytes allocated and not yet freed, all threads.
+static LIVE_BYTES: AtomicIsize = AtomicIsize::new(0);
+
+/// The live heap of the process, bytes (allocated through [`CountingAllocator`] and not freed;
+/// all threads). Meaningful only when it is the global allocator.
+pub fn live_heap_bytes() -> isize {
+    LIVE_BYTES.load(Ordering::Relaxed)
+}
+
+/// `size` as a signed byte count (a layout's size never exceeds `isize::MAX`).
+fn signed(size: usize) -> isize {
+    isize::try_from(size).unwrap_or(isize::MAX)
+}
 
 /// The system allocator, counting allocations of threads inside [`allocations_in`].
 #[derive(Debug)]
@@ -37,14 +55,23 @@ fn count() {
 unsafe impl GlobalAlloc for CountingAllocator {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
         count();
-        unsafe { System.alloc(layout) }
+        let p = unsafe { System.alloc(layout) };
+        if !p.is_null() {
+            LIVE_BYTES.fetch_add(signed(layout.size()), Ordering::Relaxed);
+        }
+        p
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        LIVE_BYTES.fetch_sub(signed(layout.size()), Ordering::Relaxed);
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
         count();
-        unsafe { System.realloc(ptr, layout, new_size) }
+        let p = unsafe { System.realloc(ptr, layout, new_size) };
+        if !p.is_null() {
+            LIVE_BYTES.fetch_add(signed(new_size) - signed(layout.size()), Ordering::Relaxed);
+        }
+        p
     }
 }
 

@@ -469,8 +469,8 @@ impl LeaseKeeper {
     }
 
     /// Collects a renewal reply if one arrived, and sends the next renewal when due. Errors:
-    /// [`Error::LeaseLost`] when the daemon refuses the renewal, [`Error::NoDaemon`] when its
-    /// reply does not come within [`COMMAND_REPLY_TIMEOUT`].
+    /// [`Error::LeaseLost`] when the daemon refuses the renewal, [`Error::DaemonLost`] when its
+    /// reply does not come within [`COMMAND_REPLY_TIMEOUT`] or its server is gone.
     pub fn tick(&mut self, client: &mut Client) -> Result<(), Error> {
         if client.lease.is_none() {
             return Ok(());
@@ -484,7 +484,7 @@ impl LeaseKeeper {
                 }
                 None if sent.elapsed() >= COMMAND_REPLY_TIMEOUT => {
                     self.pending = None;
-                    return Err(Error::NoDaemon(format!(
+                    return Err(Error::DaemonLost(format!(
                         "no reply to renew-lease within {COMMAND_REPLY_TIMEOUT_MS} ms"
                     )));
                 }
@@ -492,7 +492,14 @@ impl LeaseKeeper {
             }
         }
         if self.last_sent.elapsed() >= self.period {
-            let pending = client.send(CommandKind::RenewLease, TaskParamsV1::zeroed())?;
+            // The daemon that granted the lease is gone (killed, restarting): it was there, so
+            // this is a lost daemon (exit 8), not a missing one.
+            let pending = client
+                .send(CommandKind::RenewLease, TaskParamsV1::zeroed())
+                .map_err(|e| match e {
+                    Error::NoDaemon(detail) => Error::DaemonLost(detail),
+                    e => e,
+                })?;
             let now = Instant::now();
             self.last_sent = now;
             self.pending = Some((pending, now));

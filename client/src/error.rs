@@ -24,8 +24,8 @@ pub mod exit {
     pub const TIMEOUT: i32 = 6;
     /// No daemon: the command service does not exist, has no server, or did not reply in time.
     pub const NO_DAEMON: i32 = 7;
-    /// The daemon restarted (instance id changed), stopped publishing state for 1 s, or
-    /// dropped this client's lease.
+    /// The daemon restarted (instance id changed), stopped publishing state for 1 s, stopped
+    /// answering lease renewals, or dropped this client's lease.
     pub const DAEMON_LOST: i32 = 8;
     /// Interrupted by Ctrl-C / SIGTERM (the task was stopped and the lease released).
     pub const INTERRUPTED: i32 = 130;

@@ -12,6 +12,45 @@ use osif_msgs::{RobotStateCode, TaskPhaseCode};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+/// Starts `osif probe` (the lease holder) and returns it once the state `observer` sees
+/// satisfies `started`. On a loaded machine a command reply can miss the CLI's 500 ms timeout
+/// (exit 7); then it is started again (at most 3 times), its output shown.
+fn start_cli_probe(
+    prefix: &str,
+    observer: &mut RawClient,
+    started: impl Fn(&osif_msgs::StateV2) -> bool,
+) -> std::process::Child {
+    for attempt in 1..=3 {
+        let mut child = Command::new(osif_bin())
+            .current_dir(repo())
+            .args(["--service-prefix", prefix, "probe", "--timeout", "120"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let start = Instant::now();
+        loop {
+            if let Ok(Some(status)) = child.try_wait() {
+                let mut err = String::new();
+                use std::io::Read;
+                let _ = child.stderr.take().unwrap().read_to_string(&mut err);
+                eprintln!("attempt {attempt}: osif probe exited early ({status}): {err}");
+                break;
+            }
+            let s = observer.wait_for_state(Duration::from_secs(5)).unwrap();
+            if started(&s) {
+                return child;
+            }
+            assert!(
+                start.elapsed() < Duration::from_secs(60),
+                "the probe starts"
+            );
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+    panic!("osif probe did not start its task in 3 attempts");
+}
+
 #[test]
 fn osif_demo_runs_a_probe_and_an_assembly_end_to_end() {
     watchdog(Duration::from_secs(600));
@@ -41,39 +80,9 @@ fn the_lease_holder_killed_mid_task_leaves_the_arm_holding() {
     let mut d = Daemon::start(&prefix, "probe-10n", 1.0);
     let mut observer = RawClient::connect(&prefix, 99);
     assert!(observer.wait_for_state(Duration::from_secs(30)).is_some());
-    // `osif probe` as the lease holder. On a loaded machine a command reply can miss the CLI's
-    // 500 ms timeout (exit 7); then it is started again (at most 3 times), its output shown.
-    let mut probe = None;
-    'attempts: for attempt in 1..=3 {
-        let mut child = Command::new(osif_bin())
-            .current_dir(repo())
-            .args(["--service-prefix", &prefix, "probe", "--timeout", "120"])
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap();
-        let start = Instant::now();
-        loop {
-            if let Ok(Some(status)) = child.try_wait() {
-                let mut err = String::new();
-                use std::io::Read;
-                let _ = child.stderr.take().unwrap().read_to_string(&mut err);
-                eprintln!("attempt {attempt}: osif probe exited early ({status}): {err}");
-                continue 'attempts;
-            }
-            let s = observer.wait_for_state(Duration::from_secs(5)).unwrap();
-            if s.robot_state == RobotStateCode::Running as u32 && s.lease_holder_id != 0 {
-                probe = Some(child);
-                break 'attempts;
-            }
-            assert!(
-                start.elapsed() < Duration::from_secs(60),
-                "the probe starts"
-            );
-            std::thread::sleep(Duration::from_millis(5));
-        }
-    }
-    let mut probe = probe.expect("osif probe started a task");
+    let mut probe = start_cli_probe(&prefix, &mut observer, |s| {
+        s.robot_state == RobotStateCode::Running as u32 && s.lease_holder_id != 0
+    });
     // Let it run a little, then kill the client without a chance to clean up.
     std::thread::sleep(Duration::from_millis(300));
     probe.kill().unwrap();
@@ -100,23 +109,10 @@ fn the_cli_mid_probe_reports_the_restart_and_status_shows_the_new_daemon() {
     let mut d = Daemon::start(&prefix, "probe-10n", 1.0);
     let mut watcher = RawClient::connect(&prefix, 61);
     let old = watcher.wait_for_state(Duration::from_secs(30)).unwrap();
-    let probe = Command::new(osif_bin())
-        .args(["--service-prefix", &prefix, "probe", "--timeout", "120"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
     // Kill osifd once the CLI's probe is approaching, and start a new one at once.
-    let start = Instant::now();
-    loop {
-        let mut approaching = false;
-        watcher.drain(|s| approaching |= s.task_phase == TaskPhaseCode::Approach.as_u32());
-        if approaching {
-            break;
-        }
-        assert!(start.elapsed() < Duration::from_secs(60), "no approach");
-        std::thread::sleep(Duration::from_millis(2));
-    }
+    let probe = start_cli_probe(&prefix, &mut watcher, |s| {
+        s.task_phase == TaskPhaseCode::Approach.as_u32()
+    });
     d.kill9();
     let mut d = Daemon::start(&prefix, "probe-10n", 1.0);
     let out = probe.wait_with_output().unwrap();
@@ -133,12 +129,26 @@ fn the_cli_mid_probe_reports_the_restart_and_status_shows_the_new_daemon() {
         stderr.contains("any task and lease of this client are gone"),
         "{stderr}"
     );
-    let status = Command::new(osif_bin())
-        .args(["--service-prefix", &prefix, "status"])
-        .output()
-        .unwrap();
-    let text = String::from_utf8_lossy(&status.stdout);
-    assert!(status.status.success(), "{text}");
+    // `osif status` (again, up to 3 times, if the new daemon is not serving yet or a reply
+    // missed the CLI's timeout on a loaded machine).
+    let mut text = String::new();
+    for attempt in 1..=3 {
+        let status = Command::new(osif_bin())
+            .args(["--service-prefix", &prefix, "status"])
+            .output()
+            .unwrap();
+        text = String::from_utf8_lossy(&status.stdout).into_owned();
+        if status.status.success() {
+            break;
+        }
+        eprintln!(
+            "attempt {attempt}: osif status: {}{}",
+            text,
+            String::from_utf8_lossy(&status.stderr)
+        );
+        assert!(attempt < 3, "osif status failed 3 times");
+        std::thread::sleep(Duration::from_millis(500));
+    }
     assert!(
         !text.contains(&format!("{:#018x}", old.daemon_instance_id)),
         "status shows the old daemon: {text}"

@@ -32,7 +32,8 @@ Exit codes:
   5    fault (the latched fault is printed)
   6    timeout: the client waited longer than the task's timeout + 5 s (daemon time)
   7    no daemon (service absent, no server, no reply within 500 ms; demo: osifd could not start)
-  8    daemon restarted (instance id changed) or lost (no state for 1 s, lease dropped)
+  8    daemon restarted (instance id changed) or lost (no state for 1 s, no reply to a lease
+       renewal, lease dropped)
   130  interrupted (Ctrl-C / SIGTERM: the task was stopped and the lease released)
 
 Every duration the client reports is daemon time (StateV2::time_s), which in lockstep

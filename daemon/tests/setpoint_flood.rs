@@ -166,7 +166,14 @@ fn a_10khz_setpoint_flood_costs_the_rt_loop_at_most_one_setpoint_per_cycle() {
         sent.valid + sent.invalid > 15_000,
         "the flood did not flood: {sent:?}"
     );
-    assert!(received > 10_000, "the daemon saw only {received} samples");
+    // The flood reached the daemon faster than the RT loop could take it (more samples than
+    // cycles), so the mailbox had to supersede. Not more: how many of the 10 kHz survive
+    // iceoryx2's subscriber buffer depends on how often the loaded service thread runs (18 914
+    // quiet, 9 241 with a core busy: last value wins either way).
+    assert!(
+        received > cycles,
+        "the daemon saw only {received} samples in {cycles} cycles"
+    );
     assert!(applied >= 100, "hardly any setpoint applied: {applied}");
     assert!(
         applied <= cycles + 1,

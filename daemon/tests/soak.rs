@@ -232,7 +232,7 @@ fn repeated_probes_and_assemblies_keep_memory_counters_and_the_estimate_steady()
     );
     done.store(true, Ordering::Release);
     publisher.join().unwrap();
-    let connects: Vec<(u64, u64)> = churners.into_iter().map(|c| c.join().unwrap()).collect();
+    let client_runs: Vec<(u64, u64)> = churners.into_iter().map(|c| c.join().unwrap()).collect();
     let shared = &rt_end.shared;
     let dropped = shared.states_dropped.load(Ordering::Relaxed);
     let events_dropped = shared.events_dropped.load(Ordering::Relaxed);
@@ -240,7 +240,7 @@ fn repeated_probes_and_assemblies_keep_memory_counters_and_the_estimate_steady()
     eprintln!(
         "soak: {sim_seconds} s simulated in {:.1} s wall; {started} tasks started, {finished} finished, {completed} completed ({} probes, {} assemblies); \
          RT allocations {rt_allocations}; RSS {first_rss} -> {rss_end} bytes ({:+} KiB); live heap {heap_after_first} -> {heap_end} bytes; states published {}, dropped {dropped}; \
-         events {events_seen} (dropped {events_dropped}); client runs (clean, failed) {connects:?}; f_hat at rest {rest_force:?}; start heights {start_heights:?}",
+         events {events_seen} (dropped {events_dropped}); client runs (clean, failed) {client_runs:?}; f_hat at rest {rest_force:?}; start heights {start_heights:?}",
         wall.elapsed().as_secs_f64(),
         completed_by_kind[0],
         completed_by_kind[1],
@@ -284,13 +284,13 @@ fn repeated_probes_and_assemblies_keep_memory_counters_and_the_estimate_steady()
         "the live heap grew: {heap_after_first} -> {heap_end} bytes"
     );
     assert!(
-        connects.iter().all(|&(clean, _)| clean >= 2),
-        "the clients churned: {connects:?}"
+        client_runs.iter().all(|&(clean, _)| clean >= 2),
+        "the clients churned: {client_runs:?}"
     );
     // A client that starts while the publisher runs always gets its state.
     assert!(
-        connects.iter().all(|&(_, failed)| failed <= 1),
-        "client runs failed: {connects:?}"
+        client_runs.iter().all(|&(_, failed)| failed <= 1),
+        "client runs failed: {client_runs:?}"
     );
     // Repeated tasks do not walk: every task after the first starts within 0.5 mm of the
     // second's start (the first starts from the initial pose, before any compliant hold).

@@ -61,8 +61,10 @@ fn root_after(out: &Output) -> String {
         .to_string()
 }
 
-fn osifd(prefix: &str) -> Vec<String> {
-    [
+/// osifd on the simulated Panda in that namespace; its stderr as text.
+fn run_osifd(setup: &str, seconds: u32) -> Option<(Output, String)> {
+    let prefix = unique_prefix("who-may-command");
+    let args = [
         "--hal",
         "sim",
         "--scenario",
@@ -72,16 +74,8 @@ fn osifd(prefix: &str) -> Vec<String> {
         "--speed",
         "1",
         "--prefix",
-        prefix,
-    ]
-    .map(String::from)
-    .to_vec()
-}
-
-fn run_osifd(setup: &str, seconds: u32) -> Option<(Output, String)> {
-    let prefix = unique_prefix("who-may-command");
-    let args = osifd(&prefix);
-    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        &prefix,
+    ];
     let out = isolated(
         setup,
         seconds,

@@ -5,8 +5,6 @@
 //! `solve_continuous_are` ~482 us (2x2) / ~513 us (3x3); Python closed forms ~1.8 us (impact)
 //! and ~130 us (SDRE quartic). Goal (issue): SDRE gains <= 1 us.
 
-#![allow(clippy::unwrap_used, clippy::expect_used)]
-
 use criterion::{Criterion, criterion_group, criterion_main};
 use osif_control::adapt::AdaptParams;
 use osif_control::force::{Sdre, SdreInput, SdreOptions, SdreParams, quartic_real_roots};

@@ -9,8 +9,6 @@
 //! painting on a fresh thread and printed. The machine is shared, so the dense baseline and a
 //! CRBA run in the same session as calibration: compare ratios, not absolute times.
 
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
 use criterion::{Criterion, criterion_group};
 use nalgebra::{Cholesky, SMatrix, SVector};
 use osif_control::ekf::{Ekf, EkfConfig, EkfForm, EkfInput};

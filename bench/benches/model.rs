@@ -3,8 +3,6 @@
 //! Anchor (from the issue): Pinocchio 4.1, C++ -O3, on this 2-core machine, same URDF:
 //! RNEA 0.81-0.85 us, CRBA 0.38-0.43 us, ABA 1.85-1.92 us.
 
-#![allow(clippy::unwrap_used, clippy::expect_used)]
-
 use criterion::{Criterion, criterion_group, criterion_main};
 use osif_hal::JointVector;
 use osif_hal::model::{ModelConfig, PandaModel};

@@ -1,3 +1,6 @@
+// The RT path and every library never panic: errors are typed values (architecture rule 4).
+// Tests, benches and tool binaries may unwrap (clippy.toml allows it in unit tests).
+#![deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 pub mod cyclictest;
 pub mod math_check;
 pub mod model_check;

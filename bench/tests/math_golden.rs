@@ -1,8 +1,6 @@
 //! `math-check` judges bench/data/osif_math.json as within tolerance, catches and names a
 //! perturbed value, names the key path of a malformed file, and exits 0/1/2 accordingly.
 
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
 use osif_bench::math_check::{self, LoadError};
 use std::path::PathBuf;
 use std::process::Command;

@@ -2,8 +2,6 @@
 //! from the reference set) at the reference README's tolerances, and `model-check` judges and
 //! exits as documented.
 
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
 use osif_bench::model_check::{self, LoadError};
 use std::path::PathBuf;
 use std::process::Command;

@@ -2,8 +2,6 @@
 //! documented key with the right type (null allowed for cyclictest's figures when it is not
 //! installed). Structure only, never speed. Each run has a watchdog.
 
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};

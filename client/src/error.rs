@@ -255,7 +255,6 @@ fn ipc_root_denied() -> bool {
 
 #[cfg(test)]
 mod permission_tests {
-    #![allow(clippy::unwrap_used)]
     use super::*;
 
     #[test]

@@ -17,6 +17,10 @@
 //!
 //! Every error has a process exit code ([`Error::exit_code`], table in [`error::exit`]).
 
+// The RT path and every library never panic: errors are typed values (architecture rule 4).
+// Tests, benches and tool binaries may unwrap (clippy.toml allows it in unit tests).
+#![deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 pub mod client;
 pub mod csv;
 pub mod daemon_proc;

@@ -1,7 +1,6 @@
 //! The client against a fake daemon (tests/common): the task paths, refusals, aborts, a
 //! missing daemon, a daemon restart, recording and plotting. Each test has a watchdog and
 //! services under its own prefix.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod common;
 

@@ -6,8 +6,6 @@
 //! them with `cargo test -p osif-client --test experiment -- --ignored`); they are listed in
 //! client/EXPERIMENTS.md.
 
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
 use osif_client::experiment::sweep::{self, GOAL_DELAY_S, GOAL_OVERSHOOT_PCT, GOAL_SS_ERROR_N};
 use osif_client::experiment::{self, Inputs, Metrics, metrics, shipped};
 use osif_control::task::TaskKind;

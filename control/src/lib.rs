@@ -14,6 +14,10 @@
 //! * [`controller`]: [`controller::Controller::step`], the whole Figure-2 chain.
 //! * [`safety`]: the guard of osif-spec §6, the single choke point before the HAL.
 
+// The RT path and every library never panic: errors are typed values (architecture rule 4).
+// Tests, benches and tool binaries may unwrap (clippy.toml allows it in unit tests).
+#![deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 pub mod adapt;
 pub mod controller;
 pub mod ekf;

@@ -224,7 +224,6 @@ impl SensorPassthrough {
 
 #[cfg(test)]
 mod tests {
-    #![allow(clippy::unwrap_used, clippy::expect_used)]
     use super::*;
     use nalgebra::SMatrix;
     use osif_hal::DOF;

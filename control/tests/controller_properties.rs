@@ -2,8 +2,6 @@
 //! probe on the simulated Panda (counting global allocator), and a finite command for any
 //! finite input (proptest), with bad input reported as a fault and the last good command held.
 
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
 use osif_control::controller::{
     Controller, ControllerConfig, ControllerFault, ControllerInput, EstimatorKind,
 };

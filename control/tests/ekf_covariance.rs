@@ -2,8 +2,6 @@
 //! runs (both forms), non-finite inputs refused with the last estimate held, and the
 //! innovation-based health flag.
 
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
 mod ekf_sim;
 
 use ekf_sim::{Rng, panda, ready};

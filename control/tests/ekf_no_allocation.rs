@@ -3,8 +3,6 @@
 //! hal/tests/no_allocation.rs), counting only on the thread that opted in, so the test
 //! harness's own allocations (progress reports, other tests) do not count.
 
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
 mod ekf_sim;
 
 use ekf_sim::{Rng, panda, ready};

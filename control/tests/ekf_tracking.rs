@@ -4,8 +4,6 @@
 //! step and the free-space noise beside the spec's figures
 //! (`cargo test -p osif-control --test ekf_tracking -- --nocapture`).
 
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
 mod ekf_sim;
 
 use ekf_sim::{DT, SIGMA_DQ, SIGMA_Q, Sample, crossing, mean_rms, run};

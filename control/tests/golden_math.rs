@@ -6,8 +6,6 @@
 //! The judge is bench/src/math_check.rs, compiled here as a module so that these tests and the
 //! `math-check` tool judge the same way (osif-bench depends on osif-control, not the reverse).
 
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
 #[path = "../../bench/src/math_check.rs"]
 #[allow(dead_code)]
 mod math_check;

@@ -1,8 +1,6 @@
 //! Cartesian impedance, eqs. (1)-(2): step responses against the analytic second-order
 //! solutions, rest without force, and bad input.
 
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
 use nalgebra::{Rotation3, Vector3, Vector6};
 use osif_control::impedance::{
     CartesianImpedance, ImpedanceConfig, ImpedanceInput, ImpedanceStepError, euler_xyz,

@@ -1,8 +1,6 @@
 //! The inner joint loop: eq. (4) joint reference with the damped pseudo-inverse, eq. (5) PID
 //! with anti-windup and saturation, eq. (7) compensation per torque convention.
 
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
 use nalgebra::{Rotation3, Vector3, Vector6};
 use osif_control::joint::{
     DynamicsCompensation, JointFriction, JointPid, JointReference, JointReferenceConfig,

@@ -1,7 +1,5 @@
 //! eq. (3): the wrench from the external joint torques, its singularity guard, and the tare.
 
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
 use nalgebra::Vector6;
 use osif_control::wrench::{TarePhase, WrenchConfig, WrenchEstimator, WrenchStepError, WrenchTare};
 use osif_hal::JointVector;

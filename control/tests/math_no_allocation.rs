@@ -1,8 +1,6 @@
 //! The high-level laws evaluate without allocating: fuzzy α, the SDRE solve, the impact laws and
 //! the adaptation, over 1e4 evaluations after construction (counting global allocator).
 
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
 use nalgebra::Vector2;
 use osif_control::adapt::AdaptParams;
 use osif_control::force::{Sdre, SdreInput, SdreOptions, SdreParams};

@@ -2,8 +2,6 @@
 //! continuous in α; every solvable SDRE state has a Hurwitz closed loop and solves its CARE;
 //! the impact gains stabilise for any damping in [1, 1e5] N s/m.
 
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
 use nalgebra::Matrix3;
 use osif_control::adapt::AdaptParams;
 use osif_control::force::{QLayout, Sdre, SdreInput, SdreOptions, SdreParams};

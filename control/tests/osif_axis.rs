@@ -10,8 +10,6 @@
 //! stiffness (4.8 kN/m on z at the ready pose: 7 mm behind the reference at 33 N) that converges
 //! only slowly (K_pc = 0.25 1/s), and the estimate carries 0.37 N RMS of noise.
 
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
 use osif_control::adapt::Mode;
 use osif_control::osif::{AxisInput, Handoff, OsifAxis, OsifConfig};
 

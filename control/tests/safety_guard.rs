@@ -2,8 +2,6 @@
 //! within the limits and rate-limited; each limit trips with its own code, latched until
 //! recover; 19 missed deadlines in a row do not stop the robot, 20 do.
 
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
 use osif_control::safety::{FaultCode, Guard, GuardInput, SafetyLimits};
 use osif_hal::JointVector;
 use osif_hal::panda::ready_q;

@@ -12,8 +12,6 @@
 //! scenarios and at random reachable poses, with the sim's model errors, are never rejected.
 //! `measure_free_space_tares` (ignored) prints the measurements behind the defaults.
 
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
 mod closed_loop;
 
 use closed_loop::scenario;

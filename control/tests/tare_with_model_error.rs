@@ -4,8 +4,6 @@
 //! the tare the estimate the task logic uses must be unbiased over the whole approach, while
 //! the raw estimate keeps the bias (otherwise the test would prove nothing).
 
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
 mod closed_loop;
 
 use closed_loop::scenario;

@@ -2,8 +2,6 @@
 //! guard, as the daemon runs it: probe and assembly tasks end to end, with the simulator's
 //! ground truth.
 
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
 mod closed_loop;
 
 use closed_loop::*;

@@ -195,7 +195,6 @@ fn check_ancestors_from(start: &Path, uid: u32) -> Result<(), AccessError> {
 
 #[cfg(test)]
 mod tests {
-    #![allow(clippy::unwrap_used, clippy::expect_used)]
     use super::*;
     use std::os::unix::fs::PermissionsExt;
 

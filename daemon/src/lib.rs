@@ -9,6 +9,10 @@
 //!   events, the log of RT events, the systemd notifications.
 //! * [`daemon`]: setup glue: config → HAL, model, controller, guard → threads.
 
+// The RT path and every library never panic: errors are typed values (architecture rule 4).
+// Tests, benches and tool binaries may unwrap (clippy.toml allows it in unit tests).
+#![deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 pub mod access;
 pub mod channels;
 pub mod config;

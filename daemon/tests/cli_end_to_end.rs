@@ -3,8 +3,6 @@
 //! with SIGKILL mid-task → the arm holds, and osifd killed with SIGKILL and restarted under a
 //! running `osif probe` → the CLI says so (exit 8) and `osif status` shows the new daemon.
 
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
 mod common;
 
 use common::*;

@@ -1,6 +1,5 @@
 //! The daemon configuration: the reference file, defaults, refusals that name the key, the
 //! built control-crate configurations.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use osif_control::controller::{ControllerConfig, EstimatorKind};
 use osif_control::osif::{Handoff, ImpactLaw};

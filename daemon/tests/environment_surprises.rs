@@ -8,7 +8,6 @@
 //!   times out with the reason "timeout", after retracting.
 //!
 //! No test may end in a guard fault, and no write may be non-finite or over the limits.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod fault_harness;
 

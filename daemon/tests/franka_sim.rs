@@ -14,8 +14,6 @@
 //! host stalled osifd ≥ 20 ms: this VM does so every few minutes) is repeated, at most
 //! [`ATTEMPTS`] times; the stall test asserts that reflex itself.
 
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
 mod common;
 
 use common::*;

@@ -6,7 +6,6 @@
 //! user-visible outcome: the guard latches a fault code that has a name, the robot state is
 //! Fault from that cycle on, and no write ever reached the HAL non-finite, above the torque
 //! limits or faster than the rate limit (every write is recorded by the wrapper).
-#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod fault_harness;
 

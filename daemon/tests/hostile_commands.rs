@@ -16,7 +16,6 @@
 //! * The daemon's parameter check (osif-msgs' validators with the config's limits) on 1e5
 //!   hostile parameter sets against the same rules, and the controller's own check
 //!   (`TaskParams::validate`) consistent with it.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use osif_control::task::{TaskField, TaskKind, TaskLimits, TaskParamError, TaskParams};
 use osif_daemon::channels::channels;

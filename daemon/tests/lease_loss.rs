@@ -5,8 +5,6 @@
 //! (10 ms) of the expiry, and the true contact force never rises more than 10 % (at least
 //! 0.5 N, the force estimate's noise) above its value at the expiry.
 
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
 mod common;
 
 use common::*;

@@ -2,8 +2,6 @@
 //! limit, bad commands are refused with their reason and change nothing, a lost lease holds
 //! the arm, and a daemon killed with SIGKILL comes back up.
 
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
 mod common;
 
 use common::*;

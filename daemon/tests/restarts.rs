@@ -5,8 +5,6 @@
 //! new daemon (its lease request accepted, its probe started). (The `osif` CLI's side of a
 //! restart: `cli_end_to_end.rs`; not here, where a second daemon would disturb the count.)
 
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
 mod common;
 
 use common::*;

@@ -3,8 +3,6 @@
 //! probe on the simulated Panda under a counting global allocator, with live setpoints (each
 //! applied one rebuilds the SDRE) during the approach, the contact and the hold.
 
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
 use osif_control::task::TaskParams;
 use osif_daemon::channels::{RtCommand, RtCommandKind, channels, state_channel};
 use osif_daemon::ipc;

@@ -14,8 +14,6 @@
 //! the machine did interfere there, the case is repeated (at most 10 times) instead of passing
 //! or failing on the machine's noise.
 
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
 use std::time::Duration;
 
 use osif_daemon::channels::{channels, state_channel};

@@ -12,8 +12,6 @@
 //! * a `Stop` from another client gets through during the flood (the queue is never full);
 //! * every torque the daemon reports is finite; the state stream keeps flowing.
 
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
 mod common;
 
 use common::*;

@@ -12,8 +12,6 @@
 //! Length: `OSIF_SOAK_SECONDS` of simulated time (default 60, the CI version; the soak
 //! is `OSIF_SOAK_SECONDS=3600 cargo test --release -p osif-daemon --test soak -- --nocapture`).
 
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};

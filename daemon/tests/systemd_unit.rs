@@ -1,7 +1,5 @@
 //! The shipped systemd unit is valid and sets what osifd relies on.
 
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
 const UNIT: &str = include_str!("../../deploy/osifd.service");
 
 #[test]

@@ -8,8 +8,6 @@
 //! Creating the namespace needs root: as another user the test says so and passes (the check
 //! itself is unit-tested in `daemon/src/access.rs`).
 
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
 mod common;
 
 use common::*;

@@ -3,8 +3,6 @@
 //! them with osif-msgs. A code added on one side only (as `tare-in-contact` once was) fails here.
 //! And the wire validators' default ranges are the daemon's default config ranges.
 
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
 use osif_control::task::{AbortReason, TaskOutcome, TaskPhase};
 use osif_msgs::{TaskOutcomeCode, TaskPhaseCode};
 

@@ -34,6 +34,10 @@
 //! the connecting thread to the highest SCHED_FIFO priority, which must not happen to osifd's
 //! RT thread (it runs at its configured priority).
 
+// The RT path and every library never panic: errors are typed values (architecture rule 4).
+// Tests, benches and tool binaries may unwrap (clippy.toml allows it in unit tests).
+#![deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 pub mod testing;
 
 use franka::{

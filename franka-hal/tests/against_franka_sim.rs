@@ -8,8 +8,6 @@
 //! Without franka-sim these tests print a loud SKIPPED banner and pass; with `CI=true` they
 //! fail instead (see `osif_franka::testing`).
 
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
 use osif_franka::testing::{SimServer, free_port, reflex_stall, sim_env_or_skip, watchdog};
 use osif_franka::{Connection, FciChoice, FrankaConfig, FrankaHal, FrankaHalError};
 use osif_hal::{Hal, JointVector, Pacing, RobotFault, RobotMode, TorqueCommand};

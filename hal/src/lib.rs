@@ -13,6 +13,10 @@
 //! panic; they may be called from the 1 kHz control thread. Everything else (construction,
 //! URDF loading, validation) is setup and runs before the loop starts.
 
+// The RT path and every library never panic: errors are typed values (architecture rule 4).
+// Tests, benches and tool binaries may unwrap (clippy.toml allows it in unit tests).
+#![deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 pub mod model;
 pub mod panda;
 pub mod testing;

@@ -2,8 +2,6 @@
 //! fault, and never a panic (nor a hang). The bad URDFs are the Panda file with one edit, or small
 //! inline documents. A fuzz test feeds garbage and damaged Panda text to the loader.
 
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
 use nalgebra::{IsometryMatrix3, Matrix3, SVector, Translation3, Vector3};
 use osif_hal::model::{InertiaProblem, Model, ModelConfig, ModelError, PandaModel, RigidInertia};
 use proptest::prelude::*;

@@ -3,8 +3,6 @@
 //! between URDFs that describe the same mechanism in different words (joint axes, fixed links,
 //! rotated inertial frames). The Panda file is used only for its frames and ready pose.
 
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
 use nalgebra::{
     IsometryMatrix3, Matrix2, Matrix3, Rotation3, SMatrix, SVector, Translation3, Vector2, Vector3,
 };

@@ -1,8 +1,6 @@
 //! After construction the model allocates nothing: every per-cycle call is RT-safe.
 //! A counting global allocator proves it (the pattern of copper's allocation tests).
 
-#![allow(clippy::unwrap_used, clippy::expect_used)]
-
 use nalgebra::{Matrix3, Vector3};
 use osif_hal::JointVector;
 use osif_hal::model::{ModelConfig, PandaModel, RigidInertia};

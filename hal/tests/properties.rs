@@ -6,8 +6,6 @@
 //! Random states: q uniform within the URDF position limits, dq within the velocity limits,
 //! ddq within ±15 rad/s².
 
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
 use nalgebra::{
     Cholesky, IsometryMatrix3, Matrix3, Rotation3, SMatrix, SVector, SymmetricEigen, Translation3,
     Vector3,

@@ -100,6 +100,10 @@
 //! created with the daemon's user and only processes of the same Unix user can open them. Run the
 //! daemon and its clients as one user (and with systemd, `RemoveIPC=no`, or systemd deletes the
 //! shared memory when that user's last session ends).
+
+// The RT path and every library never panic: errors are typed values (architecture rule 4).
+// Tests, benches and tool binaries may unwrap (clippy.toml allows it in unit tests).
+#![deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 #![deny(missing_docs)]
 #![no_std]
 

@@ -1,5 +1,4 @@
 //! The code enums: stable numbers, stable names, round trips, and the documented numbering.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use osif_msgs::{
     CommandKind, DecodeError, FieldId, ModeCode, RefusalReason, RobotStateCode, TaskId,

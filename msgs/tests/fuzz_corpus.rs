@@ -1,7 +1,6 @@
 //! The committed cargo-fuzz corpus (`fuzz/corpus/<target>/`), replayed on stable through the
 //! same checks as the fuzz targets: every input a fuzzing run kept (it reached new code) or
 //! crashed on (copied in after the fix) stays a regression test without a nightly toolchain.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod oracle;
 

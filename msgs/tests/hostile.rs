@@ -9,7 +9,6 @@
 //!   number, names the field for `NotFinite` / `OutOfRange` (and the oracle's first bad field),
 //!   and becomes a `ReplyV1` with `accepted == false`;
 //! * validation is pure: the payload is bit-identical afterwards and a second call agrees.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod oracle;
 

@@ -1,7 +1,6 @@
 //! Real iceoryx2 round trips in one process, with the QoS constants of the crate: state over
 //! publish-subscribe, a command and its reply over request-response, and a state event. Every
 //! wait is a bounded loop (watchdog), and every service name is unique to this process and test.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use core::time::Duration;
 use std::time::Instant;

@@ -1,7 +1,6 @@
 //! The wire layouts are stable: sizes, alignments and field offsets are pinned, every size is a
 //! multiple of 8, and no struct has implicit padding (each field starts where the previous one
 //! ends and the last one ends at the size).
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use core::mem::{align_of, offset_of, size_of};
 

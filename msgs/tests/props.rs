@@ -1,7 +1,6 @@
 //! Property tests of the decoders and validators: they never panic on any input, they refuse a
 //! NaN/inf/negative/too-large/too-small field with that field's id (the first failing field when
 //! several fail), and they accept every valid parameter set.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use core::mem::{offset_of, size_of};
 

@@ -274,7 +274,6 @@ impl<H: Hal> Hal for FaultyHal<H> {
 
 #[cfg(test)]
 mod tests {
-    #![allow(clippy::unwrap_used, clippy::expect_used)]
     use super::*;
     use crate::{SimHal, SimPacing};
 

@@ -34,6 +34,10 @@
 //!   noisy or jumping state; every write recorded); [`SimHal::set_environment`] changes the world
 //!   mid-run.
 
+// The RT path and every library never panic: errors are typed values (architecture rule 4).
+// Tests, benches and tool binaries may unwrap (clippy.toml allows it in unit tests).
+#![deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 pub mod contact;
 pub mod faults;
 pub mod friction;

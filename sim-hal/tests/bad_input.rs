@@ -1,5 +1,4 @@
 //! Bad commands and bad scenarios are refused with typed errors that name the culprit.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod common;
 

@@ -1,5 +1,4 @@
 //! Contact with a surface: statics, restitution, Coulomb friction.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod common;
 

@@ -1,5 +1,4 @@
 //! Same scenario, seed and commands: bit-identical streams.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod common;
 

@@ -1,5 +1,4 @@
 //! Energy conservation of the physics integrator.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod common;
 

@@ -1,5 +1,4 @@
 //! Joint friction (Gaz model) in the plant.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod common;
 

@@ -1,5 +1,4 @@
 //! The torque convention: the firmware compensates gravity and friction.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod common;
 

@@ -1,5 +1,4 @@
 //! Joint limits: the robot stops with a fault code, the state stays finite.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod common;
 

@@ -1,6 +1,5 @@
 //! read() and write() are RT-safe: after construction a cycle allocates nothing, in free
 //! space, in contact, and when a command is refused. A counting global allocator proves it.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod common;
 

@@ -1,5 +1,4 @@
 //! Pacing: lockstep, caller-paced and real time give the same simulation; the HAL says which.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod common;
 

@@ -1,5 +1,4 @@
 //! Sensor noise statistics and quantisation.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod common;
 

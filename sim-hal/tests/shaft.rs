@@ -1,5 +1,4 @@
 //! Gear on shaft: aligned it slides in, misaligned it lands on the chamfer first.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod common;
 

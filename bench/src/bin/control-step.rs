@@ -5,8 +5,6 @@
 //!
 //! `cargo run --release -p osif-bench --bin control-step -- [--steps N] [--estimator ekf|observer|sensor] [--json FILE]`
 
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
 use clap::Parser;
 use osif_bench::probe_recording::record_probe;
 use osif_control::controller::EstimatorKind;

@@ -21,8 +21,6 @@
 //! (c) **Anchor**: a plain iceoryx2 publish-subscribe ping-pong between this process and a
 //!     child (`--pong`), both busy-polling on different cores, 256-byte payload.
 
-#![allow(clippy::unwrap_used, clippy::expect_used)]
-
 use clap::Parser;
 use iceoryx2::prelude::*;
 use osif_bench::rt_run::{self, NsHistogram, PublisherLive, StateSink, now_ns, round3};

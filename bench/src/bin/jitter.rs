@@ -24,8 +24,6 @@
 //! conditions' wake-up latency and misses side by side and the daemon's setpoint accounting
 //! (received / applied / refused); cyclictest runs N s before.
 
-#![allow(clippy::unwrap_used, clippy::expect_used)]
-
 use clap::Parser;
 use osif_bench::cyclictest::{self, CyclictestHistogram, CyclictestRun};
 use osif_bench::rt_run::{self, PublisherLive, round3};

@@ -4,7 +4,6 @@
 //! pose with a simple joint PD (the command excludes gravity and friction, as the FCI's does),
 //! runs `S` simulated seconds in lockstep with the scenario's physics step, and prints simulated
 //! seconds per wall-clock second. `--fixed-step` turns off the free-space macro step.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use clap::Parser;
 use osif_hal::{Hal, JointVector, TorqueCommand};

@@ -1,5 +1,4 @@
 //! `osif`: the command-line client of osifd.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use std::ffi::OsString;
 use std::io::{IsTerminal, Write};

@@ -1,7 +1,7 @@
 //! A fake osifd for the client tests: its own iceoryx2 node, command server and state
 //! publisher (services under a prefix unique to the test), answering commands with the
 //! protocol's lease rules and publishing a scripted task at ~1 kHz. Every wait is bounded.
-#![allow(dead_code, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+#![allow(dead_code)]
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};

@@ -1,7 +1,7 @@
 //! The daemon's cycle in-process, in lockstep, on the simulated Panda: read → controller step →
 //! safety guard → write, with the simulator's ground truth logged beside the estimates.
 
-#![allow(dead_code, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+#![allow(dead_code)]
 
 use osif_control::adapt::Mode;
 use osif_control::controller::{

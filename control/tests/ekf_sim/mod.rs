@@ -5,7 +5,7 @@
 //! adds its own, here exact, gravity at every substep), Gaussian sensor noise from a seeded
 //! xorshift PRNG, and an external force at the TCP.
 
-#![allow(dead_code, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+#![allow(dead_code)]
 
 use nalgebra::Vector6;
 use osif_control::ekf::{Ekf, EkfConfig, EkfForm, EkfInput};

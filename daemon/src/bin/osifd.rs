@@ -8,6 +8,9 @@
 //! Command-line flags override the config file. Exit codes: 0 clean shutdown (SIGINT/SIGTERM),
 //! 1 runtime error, 2 bad configuration or arguments.
 
+// osifd never panics on a bad input: errors are reported with an exit code.
+#![deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use clap::Parser;
 use osif_daemon::config::{ClockKind, DaemonConfig, HalKind, RealtimePolicy};
 use osif_daemon::daemon::{RunOptions, run};

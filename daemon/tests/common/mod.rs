@@ -2,7 +2,7 @@
 //! of the `osif` CLI), for the daemon's process tests. Every wait is bounded; every test has a
 //! watchdog.
 
-#![allow(dead_code, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+#![allow(dead_code)]
 
 use iceoryx2::prelude::*;
 use osif_daemon::ipc as osif_ipc;

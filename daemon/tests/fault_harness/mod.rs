@@ -2,7 +2,7 @@
 //! (`osif_daemon::rt::cycle::Cycle`, built as osifd builds it: `DaemonConfig::default()`'s
 //! controller and safety limits) over `FaultyHal<SimHal>` (lockstep), and a lockstep driver
 //! that records per-cycle facts.
-#![allow(dead_code, clippy::unwrap_used, clippy::expect_used)]
+#![allow(dead_code)]
 
 use osif_control::controller::Controller;
 use osif_control::safety::Guard;

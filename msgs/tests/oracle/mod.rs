@@ -5,7 +5,7 @@
 //! committed fuzz corpus, replayed on stable) and the cargo-fuzz targets in `fuzz/`
 //! (coverage-guided, nightly), which include this file by path: one oracle, three drivers.
 //! Each `check_*` panics with a message on the first broken rule.
-#![allow(dead_code, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+#![allow(dead_code)]
 
 use core::mem::size_of;
 

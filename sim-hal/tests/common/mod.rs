@@ -1,5 +1,5 @@
 //! Helpers shared by the physics tests.
-#![allow(dead_code, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+#![allow(dead_code)]
 
 use osif_hal::{Hal, JointState, JointVector, TorqueCommand};
 use osif_sim::{Scenario, SimHal, SimPacing};

@@ -3,7 +3,7 @@
 //! (`-m -q -h <buckets>`).
 //!
 //! The histogram has 1 µs buckets `[i, i+1)` from 0 to `buckets - 1` plus an overflow count;
-//! quantiles are given, like the daemon's [`osif_daemon::rt::timing::Histogram::quantile_us`],
+//! quantiles are given, like the daemon's [`osif_rt::timing::Histogram::quantile_us`],
 //! as the bucket's upper edge (capped at the maximum), and as the maximum for samples in the
 //! overflow, so both sides are read the same way.
 

@@ -1,22 +1,22 @@
 //! The pieces the `jitter` and `ipc-latency` benchmarks share: the real osifd RT cycle
-//! (`Cycle` over the simulated Panda, run by `osif_daemon::rt::run_loop` on a thread set up by
+//! (`Cycle` over the simulated Panda, run by `osif_rt::run_loop` on a thread set up by
 //! `setup_current_thread`, exactly as `osif_daemon::daemon` does), the state publisher thread
 //! (the daemon's, optionally timing each iceoryx2 publish), the client-side ports with the
 //! shared QoS numbers, a nanosecond histogram, CPU load, and small helpers.
 
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use osif_daemon::channels::{RtEnd, RtShared, StateRx, StateTx};
-use osif_daemon::ipc as dipc;
-use osif_daemon::rt::{self, LoopPacing, Realtime, RtGranted, RtSettings, cycle::Cycle};
 use osif_hal::Hal;
+use osif_msgs::ipc as dipc;
 use osif_msgs::*;
+use osif_rt::channels::{RtEnd, RtShared, StateRx};
+use osif_rt::thread::{RtThreadConfig, drain_states, spawn_rt_thread};
+use osif_rt::{LoopPacing, Realtime, RtGranted, RtSettings, cycle::Cycle};
 use osif_sim::{SimHal, SimPacing, scenario::Scenario};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::thread::JoinHandle;
-use std::time::Duration;
 
 /// The RT thread's stack, as the daemon's default (`rt.stack_kib`).
 pub const RT_STACK_BYTES: usize = 1024 * 1024;
@@ -62,7 +62,7 @@ pub fn default_scenario() -> PathBuf {
 pub fn rt_settings() -> RtSettings {
     RtSettings {
         sched_fifo: true,
-        cpu: rt::last_core(),
+        cpu: osif_rt::last_core(),
         priority: RT_PRIORITY,
         realtime: Realtime::Ignore,
         stack_kib: RT_STACK_BYTES / 1024,
@@ -87,73 +87,34 @@ pub fn build_cycle<H: Hal>(
     Cycle::with_defaults(hal, model, initial, osif_daemon::daemon::instance_id())
 }
 
-/// Where the RT thread puts each cycle's state (called on the RT thread: must be RT-safe).
-pub trait StateSink: Send + 'static {
-    fn publish(&mut self, s: &StateV2);
-}
+pub use osif_rt::thread::{RtOutcome, StateSink};
 
-/// The daemon's path: the SPSC ring to the publisher thread.
-impl StateSink for StateTx {
-    fn publish(&mut self, s: &StateV2) {
-        self.write_from_rt(s);
-    }
-}
+/// The RT thread's handle: its outcome, `None` only when its start failed.
+pub type RtJoin<H, S> = JoinHandle<Option<RtOutcome<H, S>>>;
 
-/// What the RT thread hands back.
-#[derive(Debug)]
-pub struct RtOutcome<H: Hal, S> {
-    pub cycle: Cycle<H>,
-    pub end: RtEnd,
-    pub sink: S,
-}
-
-/// Starts the RT thread as `osif_daemon::daemon` does: a named thread with the RT stack,
-/// `setup_current_thread` first, then `run_loop` (nanosleep pacing, 1 ms) for `max_cycles`,
-/// every state to `sink`. Returns once the setup is done, with what the OS granted.
+/// Starts the RT thread as osifd does ([`osif_rt::thread::spawn_rt_thread`]: setup first,
+/// then `run_loop`), with nanosleep pacing at 1 ms for `max_cycles`, every state to `sink`.
+/// Returns once the setup is done, with what the OS granted.
 pub fn spawn_rt<H, S>(
-    mut cycle: Cycle<H>,
-    mut end: RtEnd,
+    cycle: Cycle<H>,
+    end: RtEnd,
     settings: RtSettings,
     max_cycles: u64,
-    mut sink: S,
-) -> Result<(RtGranted, JoinHandle<RtOutcome<H, S>>), String>
+    sink: S,
+) -> Result<(RtGranted, RtJoin<H, S>), String>
 where
     H: Hal + Send + 'static,
     S: StateSink,
 {
-    let (tx, rx) = std::sync::mpsc::channel::<Result<RtGranted, String>>();
-    let join = std::thread::Builder::new()
-        .name("osif-rt".into())
-        .stack_size(RT_STACK_BYTES)
-        .spawn(move || {
-            match rt::setup_current_thread(&settings) {
-                Ok(g) => {
-                    let _ = tx.send(Ok(g));
-                }
-                Err(e) => {
-                    let _ = tx.send(Err(e.to_string()));
-                    end.shared.stopped.store(true, Ordering::Release);
-                    return RtOutcome { cycle, end, sink };
-                }
-            }
-            let mut publish = |s: &StateV2| sink.publish(s);
-            rt::run_loop(
-                &mut cycle,
-                &mut end,
-                LoopPacing::Nanosleep {
-                    period_ns: PERIOD_NS,
-                },
-                Some(max_cycles),
-                &mut publish,
-            );
-            RtOutcome { cycle, end, sink }
-        })
-        .map_err(|e| e.to_string())?;
-    match rx.recv_timeout(Duration::from_secs(10)) {
-        Ok(Ok(g)) => Ok((g, join)),
-        Ok(Err(e)) => Err(e),
-        Err(_) => Err("the RT thread did not start".into()),
-    }
+    let config = RtThreadConfig {
+        settings,
+        pacing: LoopPacing::Nanosleep {
+            period_ns: PERIOD_NS,
+        },
+        max_cycles: Some(max_cycles),
+    };
+    spawn_rt_thread(move || Ok(cycle), end, sink, config, |outcome| outcome)
+        .map_err(|e| e.to_string())
 }
 
 /// What the publisher thread did.
@@ -173,7 +134,7 @@ pub struct PublisherLive {
     pub max_wake_ns: AtomicU64,
 }
 
-/// The daemon's state publisher thread (`daemon::publisher_thread_main`: drain the ring,
+/// The daemon's state publisher thread (`osif_rt::thread::drain_states`: drain the ring,
 /// `ipc::publish_state` each sample, poll every 200 µs), timing each publish into
 /// `publish_ns[phase]` (`phase` set by the caller, e.g. the number of subscribers).
 pub fn spawn_publisher(
@@ -194,54 +155,36 @@ pub fn spawn_publisher(
                 failed: 0,
                 publish_ns: (0..phases.max(1)).map(|_| NsHistogram::new()).collect(),
             };
-            loop {
-                let mut any = false;
-                while let Some(s) = rx.read_from_non_rt() {
-                    any = true;
-                    let t0 = now_ns();
-                    let ok = dipc::publish_state(&publisher, &s);
-                    let dt = now_ns() - t0;
-                    let p = phase
-                        .load(Ordering::Relaxed)
-                        .min(report.publish_ns.len() - 1);
-                    report.publish_ns[p].record(dt);
-                    if ok {
-                        report.sent += 1;
-                    } else {
-                        report.failed += 1;
-                    }
-                    live.last_cycles.store(s.cycles, Ordering::Relaxed);
-                    live.missed_deadlines
-                        .store(s.missed_deadlines, Ordering::Relaxed);
-                    live.max_wake_ns
-                        .fetch_max(u64::from(s.last_wake_latency_ns), Ordering::Relaxed);
+            drain_states(&mut rx, &shared, |s| {
+                let t0 = now_ns();
+                let ok = dipc::publish_state(&publisher, s);
+                let dt = now_ns() - t0;
+                let p = phase
+                    .load(Ordering::Relaxed)
+                    .min(report.publish_ns.len() - 1);
+                report.publish_ns[p].record(dt);
+                if ok {
+                    report.sent += 1;
+                } else {
+                    report.failed += 1;
                 }
-                if !any && shared.stopped.load(Ordering::Acquire) {
-                    return Ok(report);
-                }
-                std::thread::sleep(Duration::from_micros(200));
-            }
+                live.last_cycles.store(s.cycles, Ordering::Relaxed);
+                live.missed_deadlines
+                    .store(s.missed_deadlines, Ordering::Relaxed);
+                live.max_wake_ns
+                    .fetch_max(u64::from(s.last_wake_latency_ns), Ordering::Relaxed);
+            });
+            Ok(report)
         })
         .map_err(|e| e.to_string())
 }
 
 /// A state subscriber with the daemon's QoS (what a client opens).
 pub fn state_subscriber(
-    node: &Node<ipc::Service>,
+    node: &Node<dipc::Ipc>,
     prefix: &str,
-) -> Result<Subscriber<ipc::Service, StateV2, ()>, String> {
-    let service = node
-        .service_builder(&dipc::service_name(prefix, STATE_SERVICE).map_err(|e| e.to_string())?)
-        .publish_subscribe::<StateV2>()
-        .max_publishers(STATE_MAX_PUBLISHERS)
-        .max_subscribers(STATE_MAX_SUBSCRIBERS)
-        .history_size(STATE_HISTORY_SIZE)
-        .subscriber_max_buffer_size(STATE_SUBSCRIBER_BUFFER_SIZE)
-        .subscriber_max_borrowed_samples(STATE_SUBSCRIBER_MAX_BORROWED_SAMPLES)
-        .enable_safe_overflow(STATE_SAFE_OVERFLOW)
-        .max_nodes(MAX_NODES)
-        .open_or_create()
-        .map_err(|e| format!("state service: {e:?}"))?;
+) -> Result<Subscriber<dipc::Ipc, StateV2, ()>, String> {
+    let service = dipc::state_service(node, prefix).map_err(|e| e.to_string())?;
     service
         .subscriber_builder()
         .create()
@@ -250,7 +193,7 @@ pub fn state_subscriber(
 
 /// A setpoint publisher with the daemon's QoS (what a lease holder opens).
 pub fn setpoint_publisher(
-    node: &Node<ipc::Service>,
+    node: &Node<dipc::Ipc>,
     prefix: &str,
 ) -> Result<dipc::SetpointPublisher, String> {
     dipc::setpoint_publisher(node, prefix).map_err(|e| e.to_string())

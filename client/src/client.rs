@@ -100,7 +100,7 @@ pub struct Client {
     node: Node<ipc::Service>,
     names: ServiceNames,
     command: CommandPort,
-    wake: Option<osif_daemon::ipc::WakeNotifier>,
+    wake: Option<osif_msgs::ipc::WakeNotifier>,
     state: PubSubFactory<ipc::Service, StateV2, ()>,
     client_id: u64,
     next_seq: u64,
@@ -168,7 +168,7 @@ impl Client {
             )));
         }
         // The daemon's own opener: the same QoS on both sides by construction.
-        let command_service = osif_daemon::ipc::command_service(&node, names.prefix())
+        let command_service = osif_msgs::ipc::command_service(&node, names.prefix())
             .map_err(Error::ipc("open the command service"))?;
         let command = command_service
             .client_builder()
@@ -178,7 +178,7 @@ impl Client {
         // The daemon's wake event: notified after each command so its service thread handles
         // it at once instead of at its next poll. Optional: an older daemon without it still
         // answers within its poll interval.
-        let wake = osif_daemon::ipc::wake_notifier(&node, names.prefix()).ok();
+        let wake = osif_msgs::ipc::wake_notifier(&node, names.prefix()).ok();
         Ok(Self {
             node,
             names,
@@ -423,7 +423,7 @@ fn open_state_service(
     node: &Node<ipc::Service>,
     names: &ServiceNames,
 ) -> Result<PubSubFactory<ipc::Service, StateV2, ()>, Error> {
-    osif_daemon::ipc::state_service(node, names.prefix())
+    osif_msgs::ipc::state_service(node, names.prefix())
         .map_err(Error::ipc("open the state service"))
 }
 

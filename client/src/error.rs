@@ -238,7 +238,7 @@ fn is_permission_failure(detail: &str) -> bool {
 /// does not tell.
 fn ipc_root_denied() -> bool {
     use std::os::unix::ffi::OsStrExt;
-    let root = osif_daemon::access::ipc_root();
+    let root = osif_msgs::ipc::access::ipc_root();
     [root.clone(), root.join("nodes"), root.join("services")]
         .iter()
         .any(|dir| match std::fs::metadata(dir) {

@@ -1,4 +1,5 @@
-//! osif-client: the typed client of `osifd` over iceoryx2, and the pieces of the `osif` CLI.
+//! osif-client: the typed client of `osifd` over iceoryx2 (the `osif` CLI, `osif-cli`, is built
+//! on it). It depends on the wire types and iceoryx2 only.
 //!
 //! - [`Client`] — one connection per process: commands with a bounded reply wait
 //!   (`COMMAND_REPLY_TIMEOUT_MS`), the lease ([`Client::acquire_lease`], [`LeaseKeeper`] renewing
@@ -6,9 +7,7 @@
 //!   ([`StateStream`], drained every 1 ms, counting `seq` gaps and daemon restarts).
 //! - [`task::run_task`] — a probe or assembly from start to outcome, mapped onto [`Error`].
 //! - [`csv`] — PlotJuggler-readable recording of every state sample, and reading it back.
-//! - [`plot`] — the paper's force / α / K_t figure as SVG.
 //! - [`metrics`] — peak impact force, final force error, detection delay, switches.
-//! - [`daemon_proc`] — `osifd` as a child process (the demo).
 //!
 //! iceoryx2 `ipc` ports are `!Send`: everything of one [`Client`] runs on one thread. Ctrl-C and
 //! SIGTERM are caught by iceoryx2's signal handler (installed with the node); the client's
@@ -23,11 +22,8 @@
 
 pub mod client;
 pub mod csv;
-pub mod daemon_proc;
 pub mod error;
-pub mod experiment;
 pub mod metrics;
-pub mod plot;
 pub mod task;
 
 pub use client::{

@@ -11,7 +11,6 @@ use std::time::{Duration, Instant};
 use common::{FakeDaemon, Publishing, Script, prefix, watchdog};
 use osif_client::csv::{CsvWriter, RecordEnd, RecordLimits, header, read_rows, record};
 use osif_client::metrics::task_metrics;
-use osif_client::plot::{PlotRefs, plot_svg};
 use osif_client::{Client, Error, TaskRequest, exit, run_task};
 use osif_msgs::*;
 
@@ -365,31 +364,6 @@ fn synthetic_states() -> Vec<StateV2> {
             s
         })
         .collect()
-}
-
-#[test]
-fn the_plot_is_a_non_empty_svg_with_three_panels() {
-    let _w = watchdog("plot");
-    let csv_path = temp_path("plot.csv");
-    let mut csv = CsvWriter::create(&csv_path).unwrap();
-    for s in synthetic_states() {
-        csv.write_state(&s).unwrap();
-    }
-    csv.finish().unwrap();
-    let rows = read_rows(&csv_path).unwrap();
-    assert_eq!(rows.len(), 2000);
-    let svg = temp_path("plot.svg");
-    let refs = PlotRefs {
-        f_imp: Some(10.0),
-        f_ref: Some(30.0),
-    };
-    plot_svg(&rows, &svg, refs, "test probe").unwrap();
-    let text = std::fs::read_to_string(&svg).unwrap();
-    assert!(text.contains("<svg"), "not an svg");
-    assert!(text.len() > 5_000, "{} bytes", text.len());
-    for label in ["alpha", "K_t", "f_ref 30 N", "impact limit 10 N", "f_true"] {
-        assert!(text.contains(label), "{label} missing");
-    }
 }
 
 #[test]

@@ -2,15 +2,15 @@
 //! guard, cycle → RT thread (OS setup, state publisher, loop) → service thread (this one) →
 //! shutdown. Nothing here runs per cycle.
 
-use crate::channels::{self, RtEnd};
 use crate::config::{ClockKind, DaemonConfig, HalKind, RealtimePolicy};
-use crate::ipc;
-use crate::rt::{self, LoopPacing, Realtime, RtSettings, cycle::Cycle};
 use crate::svc::{self, Service, SvcSettings};
 use osif_control::controller::Controller;
 use osif_control::safety::Guard;
 use osif_franka::FrankaHal;
 use osif_hal::Hal;
+use osif_msgs::ipc::{self, access};
+use osif_rt::thread::{RtThreadConfig, spawn_publisher, spawn_rt_thread};
+use osif_rt::{Cycle, LoopPacing, Realtime, RtSettings, channels};
 use osif_sim::{SimHal, SimPacing, scenario::Scenario};
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
@@ -49,9 +49,9 @@ pub enum DaemonError {
     #[error("safety: {0}")]
     Safety(String),
     #[error(transparent)]
-    Access(#[from] crate::access::AccessError),
+    Access(#[from] access::AccessError),
     #[error(transparent)]
-    Rt(#[from] rt::RtSetupError),
+    Rt(#[from] osif_rt::thread::RtStartError),
     #[error(transparent)]
     Ipc(#[from] ipc::IpcError),
     #[error(transparent)]
@@ -193,8 +193,8 @@ where
     H: Hal,
     F: FnOnce() -> Result<Cycle<H>, String> + Send + 'static,
 {
-    // Who may command: only osifd's user may be able to change iceoryx2's root (crate::access).
-    crate::access::check_ipc_root(&crate::access::ipc_root(), crate::access::effective_uid())?;
+    // Who may command: only osifd's user may be able to change iceoryx2's root (ipc::access).
+    access::check_ipc_root(&access::ipc_root(), access::effective_uid())?;
     // Stale shared memory of a daemon killed with SIGKILL must not block this start.
     {
         let node = ipc::node(&format!("{}-cleanup", cfg.ipc.node_name))?;
@@ -207,15 +207,13 @@ where
     let ports = svc::Ports::open(&cfg.ipc.node_name, &opts.prefix)?;
     let (non_rt, rt_end) = channels::channels();
     let (state_tx, state_rx) = channels::state_channel(rt_end.shared.clone());
-    let pub_thread = {
-        let prefix = opts.prefix.clone();
-        let node_name = cfg.ipc.node_name.clone();
-        let shared = rt_end.shared.clone();
-        std::thread::Builder::new()
-            .name("osif-pub".into())
-            .spawn(move || publisher_thread_main(state_rx, shared, &prefix, &node_name))
-            .map_err(|e| DaemonError::Thread(e.to_string()))?
-    };
+    let pub_thread = spawn_publisher(
+        state_rx,
+        rt_end.shared.clone(),
+        opts.prefix.clone(),
+        cfg.ipc.node_name.clone(),
+    )
+    .map_err(|e| DaemonError::Thread(e.to_string()))?;
     // Lockstep at full speed never sleeps: SCHED_FIFO would let it own its core.
     let never_sleeps = matches!(pacing, LoopPacing::Lockstep { speed, .. } if speed <= 0.0);
     if never_sleeps {
@@ -234,33 +232,19 @@ where
         stack_kib: cfg.rt.stack_kib,
         timer_slack_ns: cfg.rt.timer_slack_ns,
     };
-    let (ready_tx, ready_rx) = std::sync::mpsc::channel::<Result<rt::RtGranted, String>>();
-    let max_cycles = opts.max_cycles;
-    let rt_thread = std::thread::Builder::new()
-        .name("osif-rt".into())
-        .stack_size(cfg.rt.stack_bytes())
-        .spawn(move || {
-            rt_thread_main(
-                make, rt_end, state_tx, settings, pacing, max_cycles, ready_tx,
-            )
-        })
-        .map_err(|e| DaemonError::Thread(e.to_string()))?;
-    match ready_rx.recv_timeout(Duration::from_secs(10)) {
-        Ok(Ok(g)) => {
-            if g.failures.is_empty() {
-                tracing::info!(cpu = ?g.cpu, "real-time: SCHED_FIFO, mlockall, pinned");
-            } else {
-                tracing::warn!(
-                    "real-time not fully granted (realtime = \"ignore\": running best-effort): {}",
-                    g.failures.join("; ")
-                );
-            }
-        }
-        Ok(Err(e)) => {
-            let _ = rt_thread.join();
-            return Err(DaemonError::Thread(e));
-        }
-        Err(_) => return Err(DaemonError::Thread("the RT thread did not start".into())),
+    let config = RtThreadConfig {
+        settings,
+        pacing,
+        max_cycles: opts.max_cycles,
+    };
+    let (granted, rt_thread) = spawn_rt_thread(make, rt_end, state_tx, config, |_| ())?;
+    if granted.failures.is_empty() {
+        tracing::info!(cpu = ?granted.cpu, "real-time: SCHED_FIFO, mlockall, pinned");
+    } else {
+        tracing::warn!(
+            "real-time not fully granted (realtime = \"ignore\": running best-effort): {}",
+            granted.failures.join("; ")
+        );
     }
     // The non-RT threads are not pinned: on a 2-core machine keeping them off the RT core
     // (`rt::keep_off_core`) halves the CPU they have under load, which made command replies
@@ -282,7 +266,7 @@ where
     );
     // This (the main) thread becomes the service thread; the RT and publisher threads are
     // already running with their own scheduling.
-    if let Err(e) = rt::set_service_thread_priority(cfg.rt.service_priority()) {
+    if let Err(e) = osif_rt::set_service_thread_priority(cfg.rt.service_priority()) {
         tracing::warn!("{e} (commands and setpoints are forwarded at normal priority)");
     }
     let result = svc::run(service, ports, stop);
@@ -303,65 +287,4 @@ where
     }
     tracing::info!("osifd stopped");
     result.map_err(DaemonError::from)
-}
-
-fn rt_thread_main<H: Hal, F: FnOnce() -> Result<Cycle<H>, String>>(
-    make: F,
-    mut end: RtEnd,
-    mut states: channels::StateTx,
-    settings: RtSettings,
-    pacing: LoopPacing,
-    max_cycles: Option<u64>,
-    ready: std::sync::mpsc::Sender<Result<rt::RtGranted, String>>,
-) {
-    // OS setup on this thread; then the loop, which only borrows.
-    let granted = match rt::setup_current_thread(&settings) {
-        Ok(g) => g,
-        Err(e) => {
-            let _ = ready.send(Err(e.to_string()));
-            end.shared
-                .stopped
-                .store(true, std::sync::atomic::Ordering::Release);
-            return;
-        }
-    };
-    // The cycle is built here, after the RT setup: a HAL that must live on the loop's thread
-    // (franka-rs's control handle) is created on it.
-    let mut cycle = match make() {
-        Ok(c) => c,
-        Err(e) => {
-            let _ = ready.send(Err(e));
-            end.shared
-                .stopped
-                .store(true, std::sync::atomic::Ordering::Release);
-            return;
-        }
-    };
-    let _ = ready.send(Ok(granted));
-    let mut publish = |s: &osif_msgs::StateV2| states.write_from_rt(s);
-    rt::run_loop(&mut cycle, &mut end, pacing, max_cycles, &mut publish);
-}
-
-/// Publishes the RT thread's state samples over iceoryx2 (non-RT; ports are created here).
-/// Polls the ring every 200 µs: at 1 kHz that delivers each sample within ~0.2 ms without
-/// spinning a core.
-fn publisher_thread_main(
-    mut rx: channels::StateRx,
-    shared: Arc<channels::RtShared>,
-    prefix: &str,
-    node_name: &str,
-) -> Result<(), ipc::IpcError> {
-    let node = ipc::node(&format!("{node_name}-pub"))?;
-    let publisher = ipc::state_publisher(&node, prefix)?;
-    loop {
-        let mut any = false;
-        while let Some(s) = rx.read_from_non_rt() {
-            any = true;
-            let _ = ipc::publish_state(&publisher, &s);
-        }
-        if !any && shared.stopped.load(std::sync::atomic::Ordering::Acquire) {
-            return Ok(());
-        }
-        std::thread::sleep(Duration::from_micros(200));
-    }
 }

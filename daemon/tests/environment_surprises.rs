@@ -13,7 +13,7 @@ mod fault_harness;
 
 use fault_harness::*;
 use osif_control::task::{AbortReason, TaskOutcome, TaskParams, TaskPhase};
-use osif_daemon::rt::cycle::{Cycle, RobotState};
+use osif_rt::cycle::{Cycle, RobotState};
 use osif_sim::{ContactMaterial, EnvironmentKind};
 
 fn outcome(c: &Cycle<Sim>) -> TaskOutcome {

@@ -67,7 +67,7 @@ fn osif_bin() -> PathBuf {
     let osif = osifd.with_file_name("osif");
     if !osif.exists() {
         let mut c = Command::new(env!("CARGO"));
-        c.args(["build", "-p", "osif-client", "--bin", "osif"]);
+        c.args(["build", "-p", "osif-cli", "--bin", "osif"]);
         if osifd.to_string_lossy().contains("/release/") {
             c.arg("--release");
         }

@@ -1,4 +1,4 @@
-//! Issue 8, item 3: HAL faults. osifd's RT loop (`osif_daemon::rt::run_loop`, robot-paced:
+//! Issue 8, item 3: HAL faults. osifd's RT loop (`osif_rt::run_loop`, robot-paced:
 //! `LoopPacing::Hal`, so the robot's `seq` counts lost cycles exactly as with a real arm) drives
 //! the daemon's `Cycle` over `FaultyHal<SimHal>` (lockstep: as fast as the CPU allows) through a
 //! probe of `probe-10n.toml`. From a given cycle the wrapper corrupts the state: NaN, a frozen
@@ -11,10 +11,10 @@ mod fault_harness;
 
 use fault_harness::*;
 use osif_control::task::TaskParams;
-use osif_daemon::channels::{self, RtCommand, RtCommandKind, RtEvent};
-use osif_daemon::rt::cycle::{Cycle, RobotState};
-use osif_daemon::rt::{self, LoopPacing};
 use osif_msgs::{RobotStateCode, fault_description};
+use osif_rt::LoopPacing;
+use osif_rt::channels::{self, RtCommand, RtCommandKind, RtEvent};
+use osif_rt::cycle::{Cycle, RobotState};
 use osif_sim::faults::Injection;
 
 /// The cycle the faults start: 0.8 s into the approach (the tare takes 0.2 s).
@@ -51,7 +51,7 @@ fn run_daemon_loop(cycle: &mut Cycle<Sim>, n: u64) -> Seen {
         }
         seen.final_code = m.fault_code;
     };
-    rt::run_loop(cycle, &mut end, LoopPacing::Hal, Some(n), &mut publish);
+    osif_rt::run_loop(cycle, &mut end, LoopPacing::Hal, Some(n), &mut publish);
     while let Some(e) = non_rt.event_from_rt() {
         match e {
             RtEvent::Fault { cycle, code } => seen.faults.push((cycle, code)),

@@ -1,5 +1,5 @@
 //! Hostile input through the daemon's own command handling (issue 8, items 5 and 6): a real
-//! `Service` with the real RT loop (`rt::run_loop` around a `Cycle` on the simulated Panda,
+//! `Service` with the real RT loop (`osif_rt::run_loop` around a `Cycle` on the simulated Panda,
 //! 1 kHz lockstep) on a thread, a probe running under client A's lease.
 //!
 //! * `Service::handle` gets hostile commands (any kind code, version, client id, token and
@@ -18,14 +18,14 @@
 //!   (`TaskParams::validate`) consistent with it.
 
 use osif_control::task::{TaskField, TaskKind, TaskLimits, TaskParamError, TaskParams};
-use osif_daemon::channels::channels;
-use osif_daemon::rt::{LoopPacing, cycle::Cycle, run_loop};
 use osif_daemon::svc::{Service, SvcSettings, task_params};
 use osif_hal::Hal;
 use osif_msgs::{
     CommandKind, CommandV1, FieldId, RefusalReason, RobotStateCode, SetpointV1, TaskParamsV1,
     WIRE_VERSION,
 };
+use osif_rt::channels::channels;
+use osif_rt::{LoopPacing, cycle::Cycle, run_loop};
 use osif_sim::{SimHal, SimPacing, scenario::Scenario};
 use proptest::prelude::*;
 use proptest::test_runner::{Config, TestRunner};

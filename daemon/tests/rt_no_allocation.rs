@@ -1,14 +1,14 @@
-//! The RT path allocates nothing: the real loop (`rt::run_loop`: commands from the SPSC queue,
+//! The RT path allocates nothing: the real loop (`osif_rt::run_loop`: commands from the SPSC queue,
 //! controller, guard, HAL write, state handed to the publisher thread, timing, events) runs a whole
 //! probe on the simulated Panda under a counting global allocator, with live setpoints (each
 //! applied one rebuilds the SDRE) during the approach, the contact and the hold.
 
 use osif_control::task::TaskParams;
-use osif_daemon::channels::{RtCommand, RtCommandKind, channels, state_channel};
-use osif_daemon::ipc;
-use osif_daemon::rt::{LoopPacing, cycle::Cycle, run_loop};
 use osif_hal::Hal;
 use osif_hal::testing::{CountingAllocator, allocations_in};
+use osif_msgs::ipc;
+use osif_rt::channels::{RtCommand, RtCommandKind, channels, state_channel};
+use osif_rt::{LoopPacing, cycle::Cycle, run_loop};
 use osif_sim::{SimHal, SimPacing, scenario::Scenario};
 
 #[global_allocator]

@@ -1,7 +1,7 @@
 //! RT faults (issue 8): a stall of the cycle is counted exactly, and only a run of
 //! `max_missed_run` (20, as libfranka) consecutive missed deadlines stops the robot.
 //!
-//! The real loop (`rt::run_loop`, absolute-deadline `clock_nanosleep` at 1 kHz) drives the
+//! The real loop (`osif_rt::run_loop`, absolute-deadline `clock_nanosleep` at 1 kHz) drives the
 //! simulated Panda through a HAL wrapper whose `read` sleeps N ms once, at a chosen cycle: the
 //! stall hook. With a stall of N ms inside cycle k, the loop finishes k at about
 //! `deadline_k + N ms`, so deadlines k+1 .. k+N have passed: exactly N are missed (the loop
@@ -16,10 +16,10 @@
 
 use std::time::Duration;
 
-use osif_daemon::channels::{channels, state_channel};
-use osif_daemon::rt::{self, LoopPacing, Realtime, RtSettings, cycle::Cycle, run_loop};
 use osif_hal::{Capabilities, Hal, HalError, JointState, RobotFault, TorqueCommand};
 use osif_msgs::{RobotStateCode, StateV2};
+use osif_rt::channels::{channels, state_channel};
+use osif_rt::{LoopPacing, Realtime, RtSettings, cycle::Cycle, run_loop};
 use osif_sim::{SimHal, SimPacing, scenario::Scenario};
 
 /// The stall hook: delegates to the simulated Panda, and sleeps `stall` inside the read of
@@ -137,7 +137,7 @@ fn measured(stall_ms: u64) -> (u64, Trace) {
 #[test]
 fn a_stall_is_counted_exactly_and_only_twenty_consecutive_misses_stop_the_robot() {
     // As osifd's RT thread, when permitted (SCHED_FIFO on the last core; best effort otherwise).
-    let granted = rt::setup_current_thread(&RtSettings {
+    let granted = osif_rt::setup_current_thread(&RtSettings {
         sched_fifo: true,
         cpu: None,
         priority: 80,

@@ -33,9 +33,9 @@ struct Sent {
 /// Publishes setpoints at `FLOOD_HZ` until `stop` (absolute schedule: a late thread catches
 /// up in a burst); every tenth has a NaN f_ref. Seqs start at `first_seq`.
 fn flood(prefix: &str, token: u64, first_seq: u64, stop: &AtomicBool) -> Sent {
-    let node = osif_daemon::ipc::node("osif-test-flood").unwrap();
-    let publisher = osif_daemon::ipc::setpoint_publisher(&node, prefix).unwrap();
-    let notifier = osif_daemon::ipc::wake_notifier(&node, prefix).unwrap();
+    let node = osif_msgs::ipc::node("osif-test-flood").unwrap();
+    let publisher = osif_msgs::ipc::setpoint_publisher(&node, prefix).unwrap();
+    let notifier = osif_msgs::ipc::wake_notifier(&node, prefix).unwrap();
     let start = Instant::now();
     let mut sent = Sent::default();
     let mut n = 0u64;
@@ -132,9 +132,9 @@ fn a_10khz_setpoint_flood_costs_the_rt_loop_at_most_one_setpoint_per_cycle() {
     // The last sample the flood sent may have been invalid: end on a known valid value.
     let last = SetpointV1::new(token, sent.last_seq + 1, None, Some(20.0));
     {
-        let node = osif_daemon::ipc::node("osif-test-flood-last").unwrap();
-        let p = osif_daemon::ipc::setpoint_publisher(&node, &prefix).unwrap();
-        let w = osif_daemon::ipc::wake_notifier(&node, &prefix).unwrap();
+        let node = osif_msgs::ipc::node("osif-test-flood-last").unwrap();
+        let p = osif_msgs::ipc::setpoint_publisher(&node, &prefix).unwrap();
+        let w = osif_msgs::ipc::wake_notifier(&node, &prefix).unwrap();
         p.send_copy(last).unwrap();
         let _ = w.notify();
         // Keep the ports until the daemon has taken the sample.

@@ -1,7 +1,7 @@
 //! Soak (issue 8): probes and assemblies, alternating, on the simulated Panda carrying its gear
 //! over the shaft (`assemble-aligned`: an assembly inserts it 2 cm; a probe slides it down the
 //! shaft onto the bottom stop, contact at ~50 mm, and holds there), through the real RT loop
-//! (`rt::run_loop`, lockstep, as fast as it runs), with the state published over iceoryx2 by a
+//! (`osif_rt::run_loop`, lockstep, as fast as it runs), with the state published over iceoryx2 by a
 //! publisher thread, and clients churning: two threads each run `osif monitor` processes of
 //! 100 ms (connect, stream, disconnect) one after another. Asserts what a long run must keep:
 //! zero allocations on the RT path (counting allocator, every chunk of 1000 cycles), resident
@@ -17,12 +17,12 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use osif_control::task::TaskParams;
-use osif_daemon::channels::{RtCommand, RtCommandKind, RtEvent, channels, state_channel};
-use osif_daemon::ipc;
-use osif_daemon::rt::{LoopPacing, cycle::Cycle, run_loop};
 use osif_hal::Hal;
 use osif_hal::testing::{CountingAllocator, allocations_in, live_heap_bytes};
+use osif_msgs::ipc;
 use osif_msgs::{RobotStateCode, StateV2, TaskOutcomeCode};
+use osif_rt::channels::{RtCommand, RtCommandKind, RtEvent, channels, state_channel};
+use osif_rt::{LoopPacing, cycle::Cycle, run_loop};
 use osif_sim::{SimHal, SimPacing, scenario::Scenario};
 
 mod common;

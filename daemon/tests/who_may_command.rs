@@ -14,7 +14,7 @@ use common::*;
 use std::path::Path;
 use std::process::{Command, Output};
 
-/// iceoryx2's root on Linux (`osif_daemon::access::ipc_root()`).
+/// iceoryx2's root on Linux (`osif_msgs::ipc::access::ipc_root()`).
 const ROOT: &str = "/tmp/iceoryx2";
 
 /// Runs `program args` for at most `seconds` (then SIGTERM) in a private mount namespace

@@ -89,12 +89,12 @@ fn every_guard_fault_decodes_to_the_same_fault_on_the_wire() {
     }
     let mut codes = std::collections::HashSet::new();
     for g in faults {
-        let code = osif_daemon::rt::cycle::fault_code(g);
+        let code = osif_rt::codes::fault_code(g);
         assert_eq!(W::from_u32(code), Some(meaning(g)), "{g:?} -> {code}");
         assert!(codes.insert(code), "{g:?}: code {code} used twice");
     }
     assert_eq!(
-        W::from_u32(osif_daemon::rt::cycle::FAULT_ROBOT),
+        W::from_u32(osif_rt::codes::FAULT_ROBOT),
         Some(W::RobotFault)
     );
 }

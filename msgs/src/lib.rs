@@ -105,7 +105,10 @@
 // Tests, benches and tool binaries may unwrap (clippy.toml allows it in unit tests).
 #![deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 #![deny(missing_docs)]
-#![no_std]
+#![cfg_attr(not(feature = "ipc"), no_std)]
+
+#[cfg(feature = "ipc")]
+pub mod ipc;
 
 mod codes;
 mod payloads;

@@ -61,7 +61,7 @@ fn sample_state(seq: u64) -> StateV2 {
 #[test]
 fn state_round_trips_over_publish_subscribe() -> TestResult {
     quiet();
-    let node = NodeBuilder::new().create::<ipc::Service>()?;
+    let node = NodeBuilder::new().create::<osif_msgs::ipc::Ipc>()?;
     let service = node
         .service_builder(&unique(STATE_SERVICE, "state")?)
         .publish_subscribe::<StateV2>()
@@ -127,7 +127,7 @@ fn state_round_trips_over_publish_subscribe() -> TestResult {
 #[test]
 fn a_command_is_answered_over_request_response() -> TestResult {
     quiet();
-    let node = NodeBuilder::new().create::<ipc::Service>()?;
+    let node = NodeBuilder::new().create::<osif_msgs::ipc::Ipc>()?;
     let service = node
         .service_builder(&unique(COMMAND_SERVICE, "command")?)
         .request_response::<CommandV1, ReplyV1>()
@@ -222,7 +222,7 @@ fn a_command_is_answered_over_request_response() -> TestResult {
 #[test]
 fn a_state_event_wakes_a_listener() -> TestResult {
     quiet();
-    let node = NodeBuilder::new().create::<ipc::Service>()?;
+    let node = NodeBuilder::new().create::<osif_msgs::ipc::Ipc>()?;
     let service = node
         .service_builder(&unique(STATE_EVENT_SERVICE, "event")?)
         .event()
@@ -254,9 +254,9 @@ fn a_state_event_wakes_a_listener() -> TestResult {
 #[test]
 fn dead_nodes_can_be_listed_and_cleaned_up() -> TestResult {
     quiet();
-    let node = NodeBuilder::new().create::<ipc::Service>()?;
+    let node = NodeBuilder::new().create::<osif_msgs::ipc::Ipc>()?;
     let mut found_self = false;
-    Node::<ipc::Service>::list(node.config(), |state| {
+    Node::<osif_msgs::ipc::Ipc>::list(node.config(), |state| {
         if state.node_id() == node.id() {
             found_self = matches!(state, NodeState::Alive(_));
         }

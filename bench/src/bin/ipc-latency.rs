@@ -25,10 +25,10 @@ use clap::Parser;
 use iceoryx2::prelude::*;
 use osif_bench::rt_run::{self, NsHistogram, PublisherLive, StateSink, now_ns, round3};
 use osif_control::task::TaskLimits;
-use osif_daemon::channels::{StateTx, channels, state_channel};
 use osif_daemon::svc::{Service, SvcSettings};
 use osif_hal::{Capabilities, Hal, HalError, JointState, RobotFault, TorqueCommand};
 use osif_msgs::{CommandKind, CommandV1, SetpointV1, StateV2, TaskParamsV1};
+use osif_rt::channels::{StateTx, channels, state_channel};
 use osif_sim::SimHal;
 use serde_json::{Value, json};
 use std::path::PathBuf;
@@ -167,13 +167,13 @@ fn service_thread(
     token_tx: mpsc::Sender<u64>,
     stop: Arc<AtomicBool>,
 ) -> Result<(Vec<Forwarded>, u32), String> {
-    let node = osif_daemon::ipc::node("osif-bench-svc").map_err(|e| e.to_string())?;
+    let node = osif_msgs::ipc::node("osif-bench-svc").map_err(|e| e.to_string())?;
     let setpoints =
-        osif_daemon::ipc::setpoint_subscriber(&node, &prefix).map_err(|e| e.to_string())?;
-    let wake = osif_daemon::ipc::wake_listener(&node, &prefix).map_err(|e| e.to_string())?;
+        osif_msgs::ipc::setpoint_subscriber(&node, &prefix).map_err(|e| e.to_string())?;
+    let wake = osif_msgs::ipc::wake_listener(&node, &prefix).map_err(|e| e.to_string())?;
     let poll = osif_daemon::svc::poll_interval();
     // As osifd does for its service thread (failure: the same warning, best effort).
-    if let Err(e) = osif_daemon::rt::set_service_thread_priority(
+    if let Err(e) = osif_rt::set_service_thread_priority(
         osif_daemon::config::RtConfig::default().service_priority(),
     ) {
         eprintln!("warning: {e}");
@@ -260,9 +260,9 @@ fn client_thread(
     stop: Arc<AtomicBool>,
     wake: bool,
 ) -> Result<Vec<(u64, u64)>, String> {
-    let node = osif_daemon::ipc::node("osif-bench-client").map_err(|e| e.to_string())?;
+    let node = osif_msgs::ipc::node("osif-bench-client").map_err(|e| e.to_string())?;
     let publisher = rt_run::setpoint_publisher(&node, &prefix)?;
-    let notifier = osif_daemon::ipc::wake_notifier(&node, &prefix).map_err(|e| e.to_string())?;
+    let notifier = osif_msgs::ipc::wake_notifier(&node, &prefix).map_err(|e| e.to_string())?;
     let token = token_rx
         .recv_timeout(Duration::from_secs(20))
         .map_err(|_| "no lease token from the service thread".to_string())?;
@@ -299,7 +299,7 @@ fn subscriber_thread(
     ready: mpsc::Sender<()>,
     stop: Arc<AtomicBool>,
 ) -> Result<u64, String> {
-    let node = osif_daemon::ipc::node(&format!("osif-bench-sub-{i}")).map_err(|e| e.to_string())?;
+    let node = osif_msgs::ipc::node(&format!("osif-bench-sub-{i}")).map_err(|e| e.to_string())?;
     let sub = rt_run::state_subscriber(&node, &prefix)?;
     let _ = ready.send(());
     let mut n = 0;
@@ -452,7 +452,10 @@ fn run(args: &Args) -> Result<(), String> {
             std::thread::sleep(Duration::from_millis(5));
         }
     }
-    let out = rt.join().map_err(|_| "the RT thread panicked")?;
+    let out = rt
+        .join()
+        .map_err(|_| "the RT thread panicked")?
+        .ok_or("the RT thread did not run")?;
     stop.store(true, Ordering::Relaxed);
     let (forwarded, probe_starts) = svc_thread.join().map_err(|_| "service thread panicked")??;
     let published = client.join().map_err(|_| "client thread panicked")??;
@@ -629,7 +632,7 @@ fn ping_ports(
     inp: &str,
 ) -> Result<(PingPub, PingSub), String> {
     let open = |name: &str| {
-        let sn = osif_daemon::ipc::service_name(prefix, name).map_err(|e| e.to_string())?;
+        let sn = osif_msgs::ipc::service_name(prefix, name).map_err(|e| e.to_string())?;
         node.service_builder(&sn)
             .publish_subscribe::<Ping256>()
             .max_publishers(1)
@@ -666,7 +669,7 @@ fn pong(prefix: &str, cpu: Option<usize>) -> Result<(), String> {
     if let Some(c) = cpu {
         let _ = rt_run::pin_current_thread(c);
     }
-    let node = osif_daemon::ipc::node("osif-bench-pong").map_err(|e| e.to_string())?;
+    let node = osif_msgs::ipc::node("osif-bench-pong").map_err(|e| e.to_string())?;
     let (p, s) = ping_ports(&node, prefix, "pong", "ping")?;
     let mut last = Instant::now();
     loop {
@@ -694,7 +697,7 @@ fn pong(prefix: &str, cpu: Option<usize>) -> Result<(), String> {
 /// The ping side: spawns the pong process, waits until it answers, then times round trips
 /// for `seconds`.
 fn ping(prefix: &str, seconds: u64) -> Result<Value, String> {
-    let last = osif_daemon::rt::last_core().unwrap_or(0);
+    let last = osif_rt::last_core().unwrap_or(0);
     let exe = std::env::current_exe().map_err(|e| e.to_string())?;
     let mut child = Command::new(exe)
         .args(["--pong", prefix, "--pong-cpu", &last.to_string()])
@@ -703,7 +706,7 @@ fn ping(prefix: &str, seconds: u64) -> Result<Value, String> {
         .map_err(|e| format!("pong process: {e}"))?;
     let result = (|| {
         let _ = rt_run::pin_current_thread(0);
-        let node = osif_daemon::ipc::node("osif-bench-ping").map_err(|e| e.to_string())?;
+        let node = osif_msgs::ipc::node("osif-bench-ping").map_err(|e| e.to_string())?;
         let (p, s) = ping_ports(&node, prefix, "ping", "pong")?;
         // Connect: ping until the first pong comes back.
         let deadline = Instant::now() + Duration::from_secs(20);

@@ -28,11 +28,11 @@ use clap::Parser;
 use osif_bench::cyclictest::{self, CyclictestHistogram, CyclictestRun};
 use osif_bench::rt_run::{self, PublisherLive, round3};
 use osif_control::task::TaskParams;
-use osif_daemon::channels::{
+use osif_rt::RtGranted;
+use osif_rt::channels::{
     NonRtEnd, RtCommand, RtCommandKind, RtEvent, RtShared, StateTx, channels, state_channel,
 };
-use osif_daemon::rt::RtGranted;
-use osif_daemon::rt::timing::{Histogram, TimingStats};
+use osif_rt::timing::{Histogram, TimingStats};
 use osif_sim::SimHal;
 use serde_json::{Value, json};
 use std::io::{BufRead, Write};
@@ -113,7 +113,7 @@ fn churn_client(prefix: &str) {
     let mut tick = Instant::now();
     let name = format!("osif-bench-churn-{}", std::process::id());
     while !stop.load(Ordering::Relaxed) {
-        match osif_daemon::ipc::node(&name) {
+        match osif_msgs::ipc::node(&name) {
             Ok(node) => match rt_run::state_subscriber(&node, prefix) {
                 Ok(sub) => {
                     connects += 1;
@@ -315,7 +315,7 @@ struct Osifd {
     live: Arc<PublisherLive>,
     publisher: JoinHandle<Result<rt_run::PublisherReport, String>>,
     granted: RtGranted,
-    rt: JoinHandle<rt_run::RtOutcome<SimHal, StateTx>>,
+    rt: rt_run::RtJoin<SimHal, StateTx>,
 }
 
 /// Starts [`Osifd`]; `before_first_cycle` may queue commands the RT thread applies in cycle 1.
@@ -428,7 +428,10 @@ fn run_osifd(args: &Args, prefix: &str) -> Result<OsifdRun, String> {
         }
         std::thread::sleep(Duration::from_millis(20));
     }
-    let out = rt.join().map_err(|_| "the RT thread panicked")?;
+    let out = rt
+        .join()
+        .map_err(|_| "the RT thread panicked")?
+        .ok_or("the RT thread did not run")?;
     let report = publisher
         .join()
         .map_err(|_| "the publisher thread panicked")??;
@@ -465,7 +468,7 @@ fn run(args: &Args) -> Result<(), String> {
     }
     let date = rt_run::utc_now_iso();
     let prefix = rt_run::unique_prefix("jitter");
-    let cpu = osif_daemon::rt::last_core().unwrap_or(0);
+    let cpu = osif_rt::last_core().unwrap_or(0);
     let load_stop = Arc::new(AtomicBool::new(false));
     let load = args.load.then(|| {
         eprintln!("load: a busy arithmetic thread on core 0");
@@ -716,7 +719,7 @@ struct FloodRun {
     robot_state: u32,
     fault: u32,
     setpoints_sent: u64,
-    counts: osif_daemon::channels::SetpointCounts,
+    counts: osif_rt::channels::SetpointCounts,
     states_dropped: u64,
     /// Runs pooled into this one.
     runs: u32,
@@ -738,7 +741,7 @@ fn flood_service(
         Ok(p) => p,
         Err(e) => return fail(format!("service ports: {e}")),
     };
-    if let Err(e) = osif_daemon::rt::set_service_thread_priority(
+    if let Err(e) = osif_rt::set_service_thread_priority(
         osif_daemon::config::RtConfig::default().service_priority(),
     ) {
         eprintln!("warning: {e}");
@@ -782,9 +785,9 @@ fn flood_service(
 /// burst, so the average rate is exact), each followed by a wake notification. Returns the
 /// number sent.
 fn flood_client(prefix: &str, token: u64, hz: f64, stop: &AtomicBool) -> Result<u64, String> {
-    let node = osif_daemon::ipc::node("osif-bench-flood").map_err(|e| e.to_string())?;
+    let node = osif_msgs::ipc::node("osif-bench-flood").map_err(|e| e.to_string())?;
     let publisher = rt_run::setpoint_publisher(&node, prefix)?;
-    let notifier = osif_daemon::ipc::wake_notifier(&node, prefix).map_err(|e| e.to_string())?;
+    let notifier = osif_msgs::ipc::wake_notifier(&node, prefix).map_err(|e| e.to_string())?;
     let period = Duration::from_secs_f64(1.0 / hz);
     let start = Instant::now();
     let mut sent = 0u64;
@@ -873,7 +876,10 @@ fn run_flood_once(args: &Args, prefix: &str, hz: Option<f64>) -> Result<FloodRun
     };
     stop.store(true, Ordering::Relaxed);
     svc.join().map_err(|_| "the service thread panicked")?;
-    let out = rt.join().map_err(|_| "the RT thread panicked")?;
+    let out = rt
+        .join()
+        .map_err(|_| "the RT thread panicked")?
+        .ok_or("the RT thread did not run")?;
     publisher
         .join()
         .map_err(|_| "the publisher thread panicked")??;
@@ -945,7 +951,7 @@ fn run_flood(args: &Args) -> Result<(), String> {
         return Err("--seconds must be at least 1".into());
     }
     let date = rt_run::utc_now_iso();
-    let cpu = osif_daemon::rt::last_core().unwrap_or(0);
+    let cpu = osif_rt::last_core().unwrap_or(0);
     let load_stop = Arc::new(AtomicBool::new(false));
     let load = args.load.then(|| {
         eprintln!("load: a busy arithmetic thread on core 0");

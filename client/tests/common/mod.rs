@@ -366,11 +366,11 @@ fn run(
     stop: Arc<AtomicBool>,
     ready: mpsc::Sender<()>,
 ) -> FakeReport {
-    let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
+    let node = NodeBuilder::new().create::<osif_msgs::ipc::Ipc>().unwrap();
     // The daemon's own openers: the fake serves with exactly the daemon's QoS.
-    let command = osif_daemon::ipc::command_service(&node, names.prefix()).unwrap();
+    let command = osif_msgs::ipc::command_service(&node, names.prefix()).unwrap();
     let server = command.server_builder().create().unwrap();
-    let state = osif_daemon::ipc::state_service(&node, names.prefix()).unwrap();
+    let state = osif_msgs::ipc::state_service(&node, names.prefix()).unwrap();
     let publisher = state
         .publisher_builder()
         .max_loaned_samples(STATE_PUBLISHER_MAX_LOANED_SAMPLES)

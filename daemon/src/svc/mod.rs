@@ -19,13 +19,13 @@
 //! `Stop` and `Hold` from any client (anyone may stop the arm); `Status` from anyone. A lease
 //! not renewed within `lease_timeout` expires; if a task was running the arm holds its pose.
 
-use crate::channels::{NonRtEnd, RtCommand, RtCommandKind, RtEvent};
-use crate::ipc;
 use osif_control::task::{TaskKind, TaskLimits, TaskParams};
+use osif_msgs::ipc;
 use osif_msgs::{
     CommandKind, CommandV1, FieldId, RefusalReason, ReplyV1, SetpointV1, StateV2, TaskParamsV1,
     WIRE_VERSION,
 };
+use osif_rt::channels::{NonRtEnd, RtCommand, RtCommandKind, RtEvent};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -403,7 +403,7 @@ impl Service {
         self.drain_events();
     }
 
-    pub fn shared(&self) -> &crate::channels::RtShared {
+    pub fn shared(&self) -> &osif_rt::channels::RtShared {
         &self.rt.shared
     }
 
@@ -458,7 +458,7 @@ fn log_event(e: &RtEvent) {
 /// client that sees state can always command (a request sent before the server exists reaches
 /// nobody).
 pub struct Ports {
-    _node: iceoryx2::prelude::Node<iceoryx2::prelude::ipc::Service>,
+    _node: iceoryx2::prelude::Node<ipc::Ipc>,
     server: ipc::CommandServer,
     setpoints: ipc::SetpointSubscriber,
     notifier: ipc::StateNotifier,

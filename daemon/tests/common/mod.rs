@@ -5,7 +5,7 @@
 #![allow(dead_code)]
 
 use iceoryx2::prelude::*;
-use osif_daemon::ipc as osif_ipc;
+use osif_msgs::ipc as osif_ipc;
 use osif_msgs::*;
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -43,7 +43,7 @@ pub fn osif_bin() -> std::path::PathBuf {
     if !osif.exists() {
         let release = osifd.to_string_lossy().contains("/release/");
         let mut c = Command::new(env!("CARGO"));
-        c.args(["build", "-p", "osif-client", "--bin", "osif"]);
+        c.args(["build", "-p", "osif-cli", "--bin", "osif"]);
         if release {
             c.arg("--release");
         }
@@ -120,9 +120,9 @@ impl Drop for Daemon {
 }
 
 pub struct RawClient {
-    pub node: Node<ipc::Service>,
-    pub client: iceoryx2::port::client::Client<ipc::Service, CommandV1, (), ReplyV1, ()>,
-    pub state: iceoryx2::port::subscriber::Subscriber<ipc::Service, StateV2, ()>,
+    pub node: Node<osif_msgs::ipc::Ipc>,
+    pub client: iceoryx2::port::client::Client<osif_msgs::ipc::Ipc, CommandV1, (), ReplyV1, ()>,
+    pub state: iceoryx2::port::subscriber::Subscriber<osif_msgs::ipc::Ipc, StateV2, ()>,
     pub id: u64,
     pub token: u64,
     seq: u64,
@@ -133,7 +133,7 @@ impl RawClient {
         set_log_level(LogLevel::Error);
         let node = NodeBuilder::new()
             .config(&Config::default())
-            .create::<ipc::Service>()
+            .create::<osif_msgs::ipc::Ipc>()
             .unwrap();
         let client = osif_ipc::command_service(&node, prefix)
             .unwrap()

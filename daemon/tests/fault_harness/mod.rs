@@ -1,5 +1,5 @@
 //! Shared by `hal_faults.rs` and `environment_surprises.rs`: the daemon's cycle
-//! (`osif_daemon::rt::cycle::Cycle`, built as osifd builds it: `DaemonConfig::default()`'s
+//! (`osif_rt::cycle::Cycle`, built as osifd builds it: `DaemonConfig::default()`'s
 //! controller and safety limits) over `FaultyHal<SimHal>` (lockstep), and a lockstep driver
 //! that records per-cycle facts.
 #![allow(dead_code)]
@@ -7,11 +7,11 @@
 use osif_control::controller::Controller;
 use osif_control::safety::Guard;
 use osif_control::task::TaskParams;
-use osif_daemon::channels::{RtCommand, RtCommandKind, RtEvent};
 use osif_daemon::config::DaemonConfig;
-use osif_daemon::rt::cycle::{Cycle, RobotState};
 use osif_hal::{Hal, JointVector};
 use osif_msgs::RefusalReason;
+use osif_rt::channels::{RtCommand, RtCommandKind, RtEvent};
+use osif_rt::cycle::{Cycle, RobotState};
 use osif_sim::faults::FaultyHal;
 use osif_sim::{Scenario, SimHal, SimPacing};
 use std::path::PathBuf;

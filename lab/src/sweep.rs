@@ -7,7 +7,7 @@ use std::path::Path;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use super::{ExperimentError, Inputs, Metrics, write_file};
+use crate::{ExperimentError, Inputs, Metrics, write_file};
 
 /// Environment stiffnesses of the sweep, N/m.
 pub const STIFFNESS: [f64; 4] = [5e3, 1e4, 3e4, 5e4];
@@ -140,7 +140,7 @@ pub fn run_parallel(
     inputs: &[Inputs],
     threads: usize,
     record: bool,
-) -> Result<Vec<super::Run>, ExperimentError> {
+) -> Result<Vec<crate::Run>, ExperimentError> {
     let threads = if threads == 0 {
         std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
     } else {
@@ -148,7 +148,7 @@ pub fn run_parallel(
     }
     .min(inputs.len().max(1));
     let next = AtomicUsize::new(0);
-    let out: Mutex<Vec<Option<Result<super::Run, ExperimentError>>>> =
+    let out: Mutex<Vec<Option<Result<crate::Run, ExperimentError>>>> =
         Mutex::new((0..inputs.len()).map(|_| None).collect());
     std::thread::scope(|sc| {
         for _ in 0..threads {
@@ -156,7 +156,7 @@ pub fn run_parallel(
                 loop {
                     let i = next.fetch_add(1, Ordering::Relaxed);
                     let Some(inp) = inputs.get(i) else { break };
-                    let r = super::run(inp, record);
+                    let r = crate::run(inp, record);
                     if let Ok(mut g) = out.lock() {
                         g[i] = Some(r);
                     }
@@ -181,8 +181,8 @@ pub fn run_cases(base: &Inputs, cases: &[Case]) -> Result<Vec<CaseResult>, Exper
         .zip(runs)
         .map(|(c, r)| CaseResult {
             case: c.clone(),
-            metrics: super::metrics::compute(&r),
-            outcome: super::outcome_text(r.outcome),
+            metrics: crate::metrics::compute(&r),
+            outcome: crate::outcome_text(r.outcome),
         })
         .collect())
 }

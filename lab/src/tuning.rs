@@ -5,8 +5,8 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use super::chart::{Series, xy_svg};
-use super::{ExperimentError, Inputs, Run, Sample};
+use crate::chart::{Series, xy_svg};
+use crate::{ExperimentError, Inputs, Run, Sample};
 use osif_msgs::TaskPhaseCode;
 
 /// The process-noise scalings tried (1 = the shipped default).
@@ -43,7 +43,7 @@ pub fn free_space_noise(s: &[Sample]) -> Option<f64> {
 /// A tuning point from a run.
 #[must_use]
 pub fn point_of(scale: f64, r: &Run) -> TuningPoint {
-    let m = super::metrics::compute(r);
+    let m = crate::metrics::compute(r);
     TuningPoint {
         scale,
         detection_delay_s: m.detection_delay_s,
@@ -66,7 +66,7 @@ pub fn run(base: &Inputs) -> Result<Vec<TuningPoint>, ExperimentError> {
             ..base.clone()
         })
         .collect();
-    let runs = super::sweep::run_parallel(&inputs, 0, false)?;
+    let runs = crate::sweep::run_parallel(&inputs, 0, false)?;
     Ok(SCALES
         .iter()
         .zip(&runs)

@@ -1,5 +1,7 @@
-//! In-process experiments on the simulated Panda (issue 7): one run of a task through the same
-//! RT cycle code as osifd ([`osif_daemon::rt::cycle::Cycle`]: read → command → controller →
+//! # osif-lab: in-process experiments on the simulated Panda
+//!
+//! One run of a task through the same
+//! RT cycle code as osifd ([`osif_rt::cycle::Cycle`]: read → command → controller →
 //! guard → write → state message), recorded with the simulator's ground truth, and the figures
 //! of merit computed from it.
 //!
@@ -17,6 +19,7 @@
 pub mod chart;
 pub mod metrics;
 pub mod paper;
+pub mod plot;
 pub mod sweep;
 pub mod tuning;
 
@@ -26,17 +29,17 @@ use std::path::{Path, PathBuf};
 use osif_control::controller::Controller;
 use osif_control::safety::Guard;
 use osif_control::task::{TaskKind, TaskOutcome, TaskParams};
-use osif_daemon::channels::{RtCommand, RtCommandKind, RtEvent};
 use osif_daemon::config::{DaemonConfig, Estimator, Handoff};
-use osif_daemon::rt::cycle::Cycle;
 use osif_hal::Hal;
 use osif_msgs::{RefusalReason, StateV2};
+use osif_rt::channels::{RtCommand, RtCommandKind, RtEvent};
+use osif_rt::cycle::Cycle;
 use osif_sim::scenario::{EnvironmentConfig, Scenario};
 use osif_sim::{ContactMaterial, SimHal, SimPacing};
 use serde::{Deserialize, Serialize};
 
-use crate::csv::{CsvWriter, Row, row_of};
 use crate::plot::{PlotRefs, plot_svg};
+use osif_client::csv::{CsvWriter, Row, row_of};
 
 pub use metrics::Metrics;
 
@@ -60,7 +63,7 @@ pub enum ExperimentError {
     },
     /// CSV or plot output of the client library failed.
     #[error(transparent)]
-    Client(#[from] crate::Error),
+    Client(#[from] osif_client::Error),
 }
 
 fn io_err(what: impl Into<String>) -> impl FnOnce(std::io::Error) -> ExperimentError {

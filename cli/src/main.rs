@@ -1,5 +1,7 @@
 //! `osif`: the command-line client of osifd.
 
+mod daemon_proc;
+
 use std::ffi::OsString;
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
@@ -7,15 +9,15 @@ use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 use clap::{Args, Parser, Subcommand};
+use daemon_proc::{DaemonChild, default_osifd_path};
 use iceoryx2::prelude::{LogLevel, set_log_level};
 use osif_client::csv::{CsvWriter, RecordEnd, RecordLimits, read_rows, record, row_of};
-use osif_client::daemon_proc::{DaemonChild, default_osifd_path};
 use osif_client::error::fault_text;
-use osif_client::experiment;
 use osif_client::metrics::{SWITCHING_FORCE_N, task_metrics};
-use osif_client::plot::{PlotRefs, plot_svg};
 use osif_client::{Client, Error, Progress, TaskRequest, TaskSummary, exit, run_task};
 use osif_control::task::TaskKind;
+use osif_lab as experiment;
+use osif_lab::plot::{PlotRefs, plot_svg};
 use osif_msgs::{
     FaultKind, ModeCode, RobotStateCode, StateV2, TaskId, TaskOutcomeCode, TaskParamsV1,
     TaskPhaseCode,

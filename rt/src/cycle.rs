@@ -9,12 +9,15 @@
 //! Fault, latched until `Recover` (which re-initialises the controller at the measured state).
 
 use crate::channels::{RtAck, RtCommand, RtCommandKind, RtEvent, SetpointCounts};
-use crate::rt::timing::TimingStats;
+use crate::codes::{
+    FAULT_ROBOT, fault_code, phase_code, robot_fault_code, robot_mode_code, task_id,
+};
+use crate::timing::TimingStats;
 use nalgebra::UnitQuaternion;
 use osif_control::adapt::Mode;
 use osif_control::controller::{Controller, ControllerInput, ControllerOutput};
-use osif_control::safety::{FaultCode, Guard, GuardInput};
-use osif_control::task::{AbortReason, TaskKind, TaskOutcome, TaskPhase};
+use osif_control::safety::{Guard, GuardInput};
+use osif_control::task::{AbortReason, TaskOutcome};
 use osif_hal::{Hal, JointState, JointVector, TorqueCommand};
 use osif_msgs::{ModeCode, RefusalReason, RobotStateCode, StateV2, TaskId};
 
@@ -36,62 +39,6 @@ impl RobotState {
             Self::Fault => RobotStateCode::Fault,
         }
     }
-}
-
-/// Wire code of a guard fault (see `osif_msgs` fault codes): 2 non-finite state, 3 TCP speed,
-/// 4 contact force, 5 estimator, 6 deadline, 9 stale state, 10+j non-finite command, 20+j
-/// position limit, 30+j velocity limit.
-pub fn fault_code(f: FaultCode) -> u32 {
-    match f {
-        FaultCode::NonFiniteCommand { joint } => 10 + u32::from(joint),
-        FaultCode::NonFiniteState => 2,
-        FaultCode::JointPositionLimit { joint } => 20 + u32::from(joint),
-        FaultCode::JointVelocityLimit { joint } => 30 + u32::from(joint),
-        FaultCode::TcpSpeedLimit => 3,
-        FaultCode::ContactForceLimit => 4,
-        FaultCode::EstimatorUnhealthy => 5,
-        FaultCode::DeadlineMissed { .. } => 6,
-        FaultCode::StaleState { .. } => 9,
-    }
-}
-/// Wire code of a fault the robot (HAL) reported.
-pub const FAULT_ROBOT: u32 = 7;
-
-/// Wire code of a robot mode ([`StateV2::robot_mode`]; 0 = not reported).
-pub fn robot_mode_code(m: osif_hal::RobotMode) -> u8 {
-    use osif_hal::RobotMode as M;
-    match m {
-        M::Other => 1,
-        M::Idle => 2,
-        M::Move => 3,
-        M::Guiding => 4,
-        M::Reflex => 5,
-        M::UserStopped => 6,
-        M::AutomaticErrorRecovery => 7,
-    }
-}
-
-/// Wire code of the HAL's fault ([`StateV2::robot_fault`]; `osif_msgs::robot_fault_name`).
-pub fn robot_fault_code(f: osif_hal::RobotFault) -> u8 {
-    use osif_hal::RobotFault as F;
-    match f {
-        F::JointPositionLimit { .. } => 1,
-        F::JointVelocityLimit { .. } => 2,
-        F::Reflex => 3,
-        F::CommunicationConstraintsViolation => 4,
-        F::NonFiniteState => 5,
-        F::Disconnected => 6,
-        F::IncompatibleVersion => 7,
-        F::Busy => 8,
-        F::RealtimeRequired => 9,
-        F::UserStop => 10,
-        F::Rejected => 11,
-    }
-}
-
-/// Wire code of a task phase (the control crate's ids; 0 = no task).
-pub fn phase_code(p: Option<TaskPhase>) -> u32 {
-    p.map_or(0, TaskPhase::as_u32)
 }
 
 /// Why a cycle could not run.
@@ -498,12 +445,5 @@ impl<H: Hal> Cycle<H> {
         m.last_setpoint_refusal = reason;
         m.last_setpoint_refusal_field = u8::try_from(field).unwrap_or(0);
         m.last_setpoint_refused_seq = seq;
-    }
-}
-
-fn task_id(kind: TaskKind) -> TaskId {
-    match kind {
-        TaskKind::Probe => TaskId::Probe,
-        TaskKind::Assemble => TaskId::Assemble,
     }
 }

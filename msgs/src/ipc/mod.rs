@@ -1,16 +1,26 @@
-//! The daemon's iceoryx2 services, opened with the QoS numbers of `osif_msgs` (both sides use
-//! the same constants, so start-up order does not matter). A name prefix lets tests run
-//! isolated daemons side by side.
+//! The iceoryx2 service openers (feature `ipc`): every osif service opened with the QoS numbers
+//! of this crate, the one place osifd, its clients, the benches and the tests open them (both
+//! sides use the same constants, so start-up order does not matter). A name prefix lets tests
+//! run isolated daemons side by side. Setup only: nothing here is RT-safe.
 
+pub mod access;
+
+use crate::*;
 use iceoryx2::port::publisher::Publisher;
-use iceoryx2::prelude::*;
-use osif_msgs::*;
+use iceoryx2::prelude::{
+    BackpressureStrategy, Config, EventId, Node, NodeBuilder, NodeName, ServiceName,
+};
+
+/// The iceoryx2 service variant osif uses (inter-process, shared memory).
+pub type Ipc = iceoryx2::service::ipc::Service;
 
 /// Why an iceoryx2 step failed (setup only).
 #[derive(Debug, thiserror::Error)]
 #[error("iceoryx2: {what}: {detail}")]
 pub struct IpcError {
+    /// The step that failed ("node", "state service", ...).
     pub what: &'static str,
+    /// iceoryx2's error, as it prints it.
     pub detail: String,
 }
 
@@ -28,28 +38,30 @@ pub fn service_name(prefix: &str, base: &str) -> Result<ServiceName, IpcError> {
 }
 
 /// A node without the "no config file" warning.
-pub fn node(name: &str) -> Result<Node<ipc::Service>, IpcError> {
+pub fn node(name: &str) -> Result<Node<Ipc>, IpcError> {
     let node_name = NodeName::new(name).map_err(|e| err("node name")(&e))?;
     NodeBuilder::new()
         .name(&node_name)
         .config(&Config::default())
-        .create::<ipc::Service>()
+        .create::<Ipc>()
         .map_err(|e| err("node")(&e))
 }
 
 /// Removes what dead nodes left behind (a daemon killed with SIGKILL), so a restart comes up.
 /// Returns (cleaned, failed).
-pub fn cleanup_dead_nodes(node: &Node<ipc::Service>) -> (u64, u64) {
+pub fn cleanup_dead_nodes(node: &Node<Ipc>) -> (u64, u64) {
     let s = node.try_cleanup_dead_nodes();
     (s.cleanups, s.failed_cleanups)
 }
 
-pub type StatePublisher = Publisher<ipc::Service, StateV2, ()>;
+/// The daemon's state publisher.
+pub type StatePublisher = Publisher<Ipc, StateV2, ()>;
+/// The opened `osif/state` service.
 pub type StateService =
-    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, StateV2, ()>;
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, StateV2, ()>;
 
 /// The state service with the msgs QoS (both sides of it open it this way).
-pub fn state_service(node: &Node<ipc::Service>, prefix: &str) -> Result<StateService, IpcError> {
+pub fn state_service(node: &Node<Ipc>, prefix: &str) -> Result<StateService, IpcError> {
     node.service_builder(&service_name(prefix, STATE_SERVICE)?)
         .publish_subscribe::<StateV2>()
         .max_publishers(STATE_MAX_PUBLISHERS)
@@ -64,10 +76,7 @@ pub fn state_service(node: &Node<ipc::Service>, prefix: &str) -> Result<StateSer
 }
 
 /// The state publisher (created on the publisher thread: ports are `!Send`).
-pub fn state_publisher(
-    node: &Node<ipc::Service>,
-    prefix: &str,
-) -> Result<StatePublisher, IpcError> {
+pub fn state_publisher(node: &Node<Ipc>, prefix: &str) -> Result<StatePublisher, IpcError> {
     state_service(node, prefix)?
         .publisher_builder()
         .max_loaned_samples(STATE_PUBLISHER_MAX_LOANED_SAMPLES)
@@ -85,20 +94,14 @@ pub fn publish_state(publisher: &StatePublisher, state: &StateV2) -> bool {
     }
 }
 
-pub type CommandServer = iceoryx2::port::server::Server<ipc::Service, CommandV1, (), ReplyV1, ()>;
-pub type CommandService = iceoryx2::service::port_factory::request_response::PortFactory<
-    ipc::Service,
-    CommandV1,
-    (),
-    ReplyV1,
-    (),
->;
+/// The daemon's command server.
+pub type CommandServer = iceoryx2::port::server::Server<Ipc, CommandV1, (), ReplyV1, ()>;
+/// The opened `osif/command` service.
+pub type CommandService =
+    iceoryx2::service::port_factory::request_response::PortFactory<Ipc, CommandV1, (), ReplyV1, ()>;
 
 /// The command service with the msgs QoS (both sides of it open it this way).
-pub fn command_service(
-    node: &Node<ipc::Service>,
-    prefix: &str,
-) -> Result<CommandService, IpcError> {
+pub fn command_service(node: &Node<Ipc>, prefix: &str) -> Result<CommandService, IpcError> {
     node.service_builder(&service_name(prefix, COMMAND_SERVICE)?)
         .request_response::<CommandV1, ReplyV1>()
         .max_servers(COMMAND_MAX_SERVERS)
@@ -118,7 +121,7 @@ pub fn command_service(
 }
 
 /// The command server.
-pub fn command_server(node: &Node<ipc::Service>, prefix: &str) -> Result<CommandServer, IpcError> {
+pub fn command_server(node: &Node<Ipc>, prefix: &str) -> Result<CommandServer, IpcError> {
     command_service(node, prefix)?
         .server_builder()
         .backpressure_strategy(BackpressureStrategy::DiscardData)
@@ -126,17 +129,19 @@ pub fn command_server(node: &Node<ipc::Service>, prefix: &str) -> Result<Command
         .map_err(|e| err("command server")(&e))
 }
 
-pub type SetpointSubscriber = iceoryx2::port::subscriber::Subscriber<ipc::Service, SetpointV1, ()>;
+/// The daemon's setpoint subscriber.
+pub type SetpointSubscriber = iceoryx2::port::subscriber::Subscriber<Ipc, SetpointV1, ()>;
 
-pub type SetpointPublisher = Publisher<ipc::Service, SetpointV1, ()>;
+/// A client's setpoint publisher.
+pub type SetpointPublisher = Publisher<Ipc, SetpointV1, ()>;
 
 /// The setpoint service with the msgs QoS (the daemon's subscriber and every client's
 /// publisher open it this way).
 fn setpoint_service(
-    node: &Node<ipc::Service>,
+    node: &Node<Ipc>,
     prefix: &str,
 ) -> Result<
-    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, SetpointV1, ()>,
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, SetpointV1, ()>,
     IpcError,
 > {
     node.service_builder(&service_name(prefix, SETPOINT_SERVICE)?)
@@ -153,10 +158,7 @@ fn setpoint_service(
 }
 
 /// The setpoint subscriber (the daemon's service thread).
-pub fn setpoint_subscriber(
-    node: &Node<ipc::Service>,
-    prefix: &str,
-) -> Result<SetpointSubscriber, IpcError> {
+pub fn setpoint_subscriber(node: &Node<Ipc>, prefix: &str) -> Result<SetpointSubscriber, IpcError> {
     setpoint_service(node, prefix)?
         .subscriber_builder()
         .create()
@@ -165,20 +167,18 @@ pub fn setpoint_subscriber(
 
 /// A client's setpoint publisher (only the lease holder's samples are applied). After each
 /// `send`, notify the [`wake_notifier`] so the daemon forwards the setpoint at once.
-pub fn setpoint_publisher(
-    node: &Node<ipc::Service>,
-    prefix: &str,
-) -> Result<SetpointPublisher, IpcError> {
+pub fn setpoint_publisher(node: &Node<Ipc>, prefix: &str) -> Result<SetpointPublisher, IpcError> {
     setpoint_service(node, prefix)?
         .publisher_builder()
         .create()
         .map_err(|e| err("setpoint publisher")(&e))
 }
 
-pub type StateNotifier = iceoryx2::port::notifier::Notifier<ipc::Service>;
+/// The daemon's state-event notifier.
+pub type StateNotifier = iceoryx2::port::notifier::Notifier<Ipc>;
 
 /// The state-event notifier.
-pub fn state_notifier(node: &Node<ipc::Service>, prefix: &str) -> Result<StateNotifier, IpcError> {
+pub fn state_notifier(node: &Node<Ipc>, prefix: &str) -> Result<StateNotifier, IpcError> {
     let service = node
         .service_builder(&service_name(prefix, STATE_EVENT_SERVICE)?)
         .event()
@@ -196,13 +196,15 @@ pub fn state_notifier(node: &Node<ipc::Service>, prefix: &str) -> Result<StateNo
         .map_err(|e| err("state-event notifier")(&e))
 }
 
-pub type WakeListener = iceoryx2::port::listener::Listener<ipc::Service>;
-pub type WakeNotifier = iceoryx2::port::notifier::Notifier<ipc::Service>;
+/// The daemon's wake listener.
+pub type WakeListener = iceoryx2::port::listener::Listener<Ipc>;
+/// A client's wake notifier.
+pub type WakeNotifier = iceoryx2::port::notifier::Notifier<Ipc>;
 
 fn wake_service(
-    node: &Node<ipc::Service>,
+    node: &Node<Ipc>,
     prefix: &str,
-) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, IpcError> {
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, IpcError> {
     node.service_builder(&service_name(prefix, WAKE_SERVICE)?)
         .event()
         .max_notifiers(WAKE_MAX_NOTIFIERS)
@@ -214,7 +216,7 @@ fn wake_service(
 }
 
 /// The daemon's side of the wake service: its service thread waits on it.
-pub fn wake_listener(node: &Node<ipc::Service>, prefix: &str) -> Result<WakeListener, IpcError> {
+pub fn wake_listener(node: &Node<Ipc>, prefix: &str) -> Result<WakeListener, IpcError> {
     wake_service(node, prefix)?
         .listener_builder()
         .create()
@@ -223,7 +225,7 @@ pub fn wake_listener(node: &Node<ipc::Service>, prefix: &str) -> Result<WakeList
 
 /// A client's side of the wake service: `notify()` after publishing a setpoint or sending a
 /// command, so the daemon forwards it at once.
-pub fn wake_notifier(node: &Node<ipc::Service>, prefix: &str) -> Result<WakeNotifier, IpcError> {
+pub fn wake_notifier(node: &Node<Ipc>, prefix: &str) -> Result<WakeNotifier, IpcError> {
     wake_service(node, prefix)?
         .notifier_builder()
         .default_event_id(EventId::new(WAKE_EVENT_INPUT))

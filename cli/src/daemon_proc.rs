@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
-use crate::error::Error;
+use osif_client::Error;
 
 /// A running `osifd` child. Dropping it terminates it (SIGTERM, then SIGKILL after 5 s).
 #[derive(Debug)]
@@ -22,11 +22,6 @@ pub fn default_osifd_path() -> Result<PathBuf, Error> {
 }
 
 impl DaemonChild {
-    /// Starts `program` with `args` (stdin closed, stdout and stderr inherited).
-    pub fn spawn(program: &Path, args: &[OsString]) -> Result<Self, Error> {
-        Self::spawn_logging(program, args, None)
-    }
-
     /// Starts `program` with `args`, its stdout and stderr (the daemon's log) appended to `log`
     /// when given, else inherited.
     pub fn spawn_logging(
@@ -58,12 +53,6 @@ impl DaemonChild {
             child: Some(child),
             program: program.to_owned(),
         })
-    }
-
-    /// The child's pid.
-    #[must_use]
-    pub fn pid(&self) -> Option<u32> {
-        self.child.as_ref().map(Child::id)
     }
 
     /// `Err` when the child has already exited (with its status).

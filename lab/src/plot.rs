@@ -8,8 +8,8 @@ use std::path::Path;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use crate::csv::Row;
-use crate::error::Error;
+use osif_client::Error;
+use osif_client::csv::Row;
 
 /// Horizontal reference lines of the force panel.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

@@ -3,12 +3,12 @@
 //! experiment runner (osifd's RT cycle), plus bit-identical replay.
 //!
 //! Goals the current controller does not reach are `#[ignore]`d with the measured value (run
-//! them with `cargo test -p osif-client --test experiment -- --ignored`); they are listed in
+//! them with `cargo test -p osif-lab --test experiment -- --ignored`); they are listed in
 //! client/EXPERIMENTS.md.
 
-use osif_client::experiment::sweep::{self, GOAL_DELAY_S, GOAL_OVERSHOOT_PCT, GOAL_SS_ERROR_N};
-use osif_client::experiment::{self, Inputs, Metrics, metrics, shipped};
 use osif_control::task::TaskKind;
+use osif_lab::sweep::{self, GOAL_DELAY_S, GOAL_OVERSHOOT_PCT, GOAL_SS_ERROR_N};
+use osif_lab::{self as experiment, Inputs, Metrics, metrics, shipped};
 use std::path::PathBuf;
 
 fn scen_dir() -> PathBuf {

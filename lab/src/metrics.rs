@@ -23,7 +23,7 @@
 use osif_msgs::{ModeCode, TaskPhaseCode};
 use serde::{Deserialize, Serialize};
 
-use super::{Run, Sample};
+use crate::{Run, Sample};
 use osif_control::task::TaskOutcome;
 
 /// `metrics.json`: exactly the keys of issue 7.

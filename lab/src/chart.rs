@@ -5,7 +5,7 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
-use super::ExperimentError;
+use crate::ExperimentError;
 use crate::plot::decimate;
 
 /// One labelled series.
@@ -27,7 +27,7 @@ const COLORS: [RGBColor; 6] = [
 ];
 
 fn perr(e: impl std::fmt::Display) -> ExperimentError {
-    ExperimentError::Client(crate::Error::Plot(e.to_string()))
+    ExperimentError::Client(osif_client::Error::Plot(e.to_string()))
 }
 
 fn span(vals: impl Iterator<Item = f64>) -> (f64, f64) {

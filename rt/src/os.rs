@@ -1,24 +1,8 @@
-//! The real-time thread: OS setup (mlockall, affinity, SCHED_FIFO, timer slack, stack
-//! prefault) and the paced loop around [`cycle::Cycle`].
-//!
-//! ```text
-//! ┌──────────────── RT thread (this module) ─────────────────┐   ┌── service thread (svc) ──┐
-//! │ wait (HAL clock | clock_nanosleep ABSTIME | lockstep)     │   │ iceoryx2 command server   │
-//! │ read → commands (SPSC) → controller → guard → write       │◄──│ lease, setpoints, events  │
-//! │ publish state (iceoryx2, send only) → timing → atomics    │──►│ acks, log (tracing)       │
-//! └───────────────────────────────────────────────────────────┘   └───────────────────────────┘
-//! ```
-//! Nothing is constructed inside the loop; overruns are counted, never caught up.
+//! The OS side of real time, for the RT thread's setup (mlockall, affinity, SCHED_FIFO, timer
+//! slack, stack prefault) and the two calls the loop makes per cycle (the monotonic clock and
+//! the absolute-deadline sleep). Everything here but [`now_ns`] and [`sleep_until_ns`] is setup.
 
-pub mod cycle;
-pub mod timing;
-
-use crate::channels::{RtCommandKind, RtEnd, RtEvent};
-use cycle::Cycle;
-use osif_hal::Hal;
-use osif_msgs::{RefusalReason, StateV2};
 use std::time::Duration;
-
 /// What to do when a real-time setting cannot be applied.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Realtime {
@@ -26,17 +10,6 @@ pub enum Realtime {
     Enforce,
     /// A failed step is a warning: osifd runs without it (laptops, CI).
     Ignore,
-}
-
-/// How the loop is paced.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum LoopPacing {
-    /// The HAL's `read` blocks until the robot's next packet: no second sleeping loop.
-    Hal,
-    /// Absolute-deadline `clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME)` every `period_ns`.
-    Nanosleep { period_ns: u64 },
-    /// Simulated time; the loop runs `speed` × faster than real time (0: as fast as it can).
-    Lockstep { period_ns: u64, speed: f64 },
 }
 
 /// The OS side of real time.
@@ -187,7 +160,7 @@ fn stack_low_address() -> Option<usize> {
     }
 }
 
-fn now_ns() -> u64 {
+pub(crate) fn now_ns() -> u64 {
     let mut ts = libc::timespec {
         tv_sec: 0,
         tv_nsec: 0,
@@ -197,7 +170,7 @@ fn now_ns() -> u64 {
     (ts.tv_sec as u64).wrapping_mul(1_000_000_000) + ts.tv_nsec as u64
 }
 
-fn sleep_until_ns(t: u64) {
+pub(crate) fn sleep_until_ns(t: u64) {
     let ts = libc::timespec {
         tv_sec: (t / 1_000_000_000) as libc::time_t,
         tv_nsec: (t % 1_000_000_000) as libc::c_long,
@@ -215,148 +188,6 @@ fn sleep_until_ns(t: u64) {
         };
         if r != libc::EINTR {
             break;
-        }
-    }
-}
-
-/// How the loop ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum LoopExit {
-    Shutdown,
-    /// `max_cycles` reached.
-    Cycles,
-}
-
-/// Cycles the arm is held (damped, compliant) after a shutdown request before the loop ends.
-pub const SHUTDOWN_HOLD_CYCLES: u64 = 200;
-
-/// The RT loop: paced, commands from `end`, every state to `publish`. RT-safe after setup.
-pub fn run_loop<H: Hal>(
-    cycle: &mut Cycle<H>,
-    end: &mut RtEnd,
-    pacing: LoopPacing,
-    max_cycles: Option<u64>,
-    publish: &mut impl FnMut(&StateV2),
-) -> LoopExit {
-    let period = match pacing {
-        LoopPacing::Hal => 0,
-        LoopPacing::Nanosleep { period_ns } => period_ns,
-        LoopPacing::Lockstep { period_ns, speed } => {
-            if speed > 0.0 {
-                (period_ns as f64 / speed) as u64
-            } else {
-                0
-            }
-        }
-    };
-    let mut next = now_ns() + period;
-    let mut shutdown_at: Option<u64> = None;
-    let mut last_seq: Option<u64> = None;
-    end.event_from_rt(RtEvent::Started {
-        cycle_s: period as f64 / 1e9,
-    });
-    loop {
-        if period > 0 {
-            sleep_until_ns(next);
-        }
-        let wake = now_ns();
-        if period > 0 && matches!(pacing, LoopPacing::Nanosleep { .. }) {
-            cycle.timing.last_wake_ns = wake.saturating_sub(next);
-            cycle.timing.wake.record(cycle.timing.last_wake_ns);
-        }
-        let mut events = |e: RtEvent| end.event_from_rt(e);
-        if cycle.read().is_err() {
-            events(RtEvent::HalError {
-                cycle: cycle.cycles(),
-            });
-        }
-        // A robot-paced loop: the cycle starts when the packet arrives (the read blocked for
-        // it), and the robot's own counter tells the cycles lost (libfranka's metric).
-        let mut robot_missed = 0;
-        let wake = if matches!(pacing, LoopPacing::Hal) {
-            let seq = cycle.last_state().seq;
-            if let Some(prev) = last_seq {
-                robot_missed = seq.saturating_sub(prev).saturating_sub(1);
-            }
-            last_seq = Some(seq);
-            now_ns()
-        } else {
-            wake
-        };
-        while let Some(cmd) = end.read_from_rt() {
-            let mut events = |e: RtEvent| end.event_from_rt(e);
-            let ack = cycle.apply(&cmd, &mut events);
-            if cmd.kind == RtCommandKind::Recover {
-                // A robot's error recovery blocks for a while: that gap is not lost cycles.
-                last_seq = None;
-            }
-            if cmd.kind == RtCommandKind::Shutdown && shutdown_at.is_none() {
-                shutdown_at = Some(cycle.cycles());
-            }
-            if let RtCommandKind::Setpoint { seq, .. } = cmd.kind {
-                // Not acknowledged: the verdict goes into the shared accounting.
-                let stats = &end.shared.setpoints;
-                if ack.reason != RefusalReason::Accepted {
-                    stats.refused(seq, ack.reason, osif_msgs::FieldId::None);
-                }
-                stats.taken_from_rt(cmd.id, ack.reason == RefusalReason::Accepted);
-            } else {
-                end.ack_from_rt(ack);
-            }
-        }
-        cycle.set_setpoint_counts(end.shared.setpoints.counts());
-        let lease = end
-            .shared
-            .lease_holder
-            .load(std::sync::atomic::Ordering::Relaxed);
-        cycle.set_lease_holder(lease);
-        let miss_run = cycle.timing.miss_run;
-        let mut events = |e: RtEvent| end.event_from_rt(e);
-        cycle.compute_and_write(miss_run, &mut events);
-        publish(cycle.message());
-        let done = now_ns();
-        cycle.timing.last_compute_ns = done.saturating_sub(wake);
-        cycle.timing.compute.record(cycle.timing.last_compute_ns);
-        let mut missed = robot_missed;
-        // Deadlines exist only for a wall-clock-paced loop; lockstep throttling is not one.
-        if period > 0 && matches!(pacing, LoopPacing::Nanosleep { .. }) {
-            next += period;
-            if done > next {
-                // Overrun: skip the deadlines that passed, never catch up.
-                missed = (done - next) / period + 1;
-                next += missed * period;
-            }
-        } else if period > 0 {
-            next = (next + period).max(done);
-        }
-        let before = cycle.timing.miss_run;
-        cycle.timing.cycle(missed);
-        if missed > 0 && before == 0 {
-            end.event_from_rt(RtEvent::DeadlineMissed {
-                cycle: cycle.cycles(),
-                run: cycle.timing.miss_run,
-            });
-        }
-        end.shared.write_from_rt(
-            cycle.robot_state().code() as u32,
-            cycle.cycles(),
-            cycle.fault(),
-            cycle.robot_state() == cycle::RobotState::Running,
-        );
-        if shutdown_at.is_some_and(|at| cycle.cycles() >= at + SHUTDOWN_HOLD_CYCLES) {
-            end.event_from_rt(RtEvent::Stopped {
-                cycle: cycle.cycles(),
-            });
-            end.shared
-                .stopped
-                .store(true, std::sync::atomic::Ordering::Release);
-            return LoopExit::Shutdown;
-        }
-        if max_cycles.is_some_and(|m| cycle.cycles() >= m) {
-            end.shared
-                .stopped
-                .store(true, std::sync::atomic::Ordering::Release);
-            return LoopExit::Cycles;
         }
     }
 }

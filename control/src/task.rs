@@ -128,35 +128,28 @@ pub enum TaskParamError {
     },
 }
 
-/// The accepted ranges. `Default`: the Panda's safe envelope for this controller.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct TaskLimits {
-    /// Impact limit range, N (the approach speed is proportional: 30 N is 12.5 mm/s).
-    pub f_imp_max: [f64; 2],
-    /// Contact force range, N: above the switching force (~4.9 N) with a margin, and below
-    /// the guard's force abort.
-    pub f_ref: [f64; 2],
-    pub hold_s: [f64; 2],
-    pub max_travel_m: [f64; 2],
-    pub timeout_s: [f64; 2],
-    pub depth_m: [f64; 2],
-}
-
-impl Default for TaskLimits {
-    fn default() -> Self {
-        Self {
-            f_imp_max: [1.0, 30.0],
-            f_ref: [6.0, 60.0],
-            hold_s: [0.0, 60.0],
-            max_travel_m: [0.001, 0.5],
-            timeout_s: [0.1, 600.0],
-            depth_m: [0.0005, 0.2],
-        }
-    }
-}
+/// The accepted ranges and the defaults inside them (the daemon's `[tasks]` table). One type
+/// with the wire validators of osif-msgs, which is why it is defined in osif-params.
+pub use osif_params::TaskLimits;
 
 impl TaskParams {
+    /// The default request of a task kind: the limits' `default_*` values (`depth_m` is 0 for
+    /// a probe).
+    pub fn defaults(kind: TaskKind, limits: &TaskLimits) -> Self {
+        Self {
+            kind,
+            f_imp_max: limits.default_f_imp_max,
+            f_ref: limits.default_f_ref,
+            hold_s: limits.default_hold_s,
+            max_travel_m: limits.default_max_travel_m,
+            timeout_s: limits.default_timeout_s,
+            depth_m: match kind {
+                TaskKind::Probe => 0.0,
+                TaskKind::Assemble => limits.default_depth_m,
+            },
+        }
+    }
+
     /// Every field finite and in range (the first failing field is named). `depth_m` is
     /// checked for assemble only.
     pub fn validate(&self, limits: &TaskLimits) -> Result<(), TaskParamError> {

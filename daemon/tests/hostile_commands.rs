@@ -626,11 +626,10 @@ fn the_daemons_parameter_check_refuses_every_hostile_set_with_its_field() {
             };
             let tp = task_params(kind, &p);
             // What the service checks: the wire validator with the config's ranges.
-            let wire = osif_daemon::svc::wire_limits(&limits);
             let got_wire = if assemble {
-                p.validate_assemble(&wire)
+                p.validate_assemble(&limits)
             } else {
-                p.validate_probe(&wire)
+                p.validate_probe(&limits)
             };
             prop_assert_eq!(got_wire, rule_params(&tp, &limits), "{:?}", tp);
             // The controller's own check (defence in depth) checks the same fields in the same

@@ -1,7 +1,6 @@
 //! The controller's task codes are what the wire says they are: osifd copies
 //! `TaskPhase::as_u32` and `TaskOutcome::as_u32` into `StateV2` unchanged, and clients decode
 //! them with osif-msgs. A code added on one side only (as `tare-in-contact` once was) fails here.
-//! And the wire validators' default ranges are the daemon's default config ranges.
 
 use osif_control::task::{AbortReason, TaskOutcome, TaskPhase};
 use osif_msgs::{TaskOutcomeCode, TaskPhaseCode};
@@ -46,16 +45,6 @@ fn every_task_phase_decodes_to_the_same_phase_on_the_wire() {
     for (ctl, wire) in phases {
         assert_eq!(TaskPhaseCode::from_u32(ctl.as_u32()), Some(wire), "{ctl:?}");
     }
-}
-
-#[test]
-fn the_wire_default_limits_are_the_daemons_default_config_limits() {
-    let daemon = osif_daemon::config::DaemonConfig::default().task_limits();
-    assert_eq!(daemon, osif_control::task::TaskLimits::default());
-    assert_eq!(
-        osif_daemon::svc::wire_limits(&daemon),
-        osif_msgs::TaskLimits::DEFAULT
-    );
 }
 
 #[test]

@@ -13,50 +13,9 @@ use crate::payloads::{CommandV1, SetpointV1, TaskParamsV1};
 /// [`ReplyV1::refuse`]: crate::ReplyV1::refuse
 pub type Refusal = (RefusalReason, FieldId);
 
-/// The closed ranges `[min, max]` task parameters and setpoints must lie in. The daemon builds
-/// them from its config (`[tasks]`, the same numbers its controller checks) and validates every
-/// command and setpoint with this module, so a client that validates with the daemon's limits
-/// before sending gets the daemon's verdict. [`TaskLimits::DEFAULT`] is the daemon's default
-/// config (a test in osif-daemon pins the two together).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct TaskLimits {
-    /// Impact force limit f_imp_max / f_ref_imp, N. Default [1, 30]: the paper uses 10 or 20 N;
-    /// the approach speed is proportional (eq. 30), so 1 N is a crawl and 30 N (12.5 mm/s) still
-    /// hits softer than the contact-force abort.
-    pub f_imp_max: [f64; 2],
-    /// Force-control reference f_ref, N. Default [6, 60]: the fuzzy switch hands over to force
-    /// control at about 5 N (α crosses α_min at 4.92 N with the default tuning), a reference
-    /// below that would chatter back into impact mode; 60 N is twice the paper's 30 N.
-    pub f_ref: [f64; 2],
-    /// Hold time hold_s, s. Default [0, 60].
-    pub hold_s: [f64; 2],
-    /// Travel without contact max_travel_m, m. Default [0.001, 0.5]: more than any approach
-    /// from the ready pose to the table needs, well inside the Panda's reach.
-    pub max_travel_m: [f64; 2],
-    /// Task timeout timeout_s, s. Default [0.1, 600].
-    pub timeout_s: [f64; 2],
-    /// Assemble insertion depth depth_m, m (a probe requires exactly 0). Default [0.0005, 0.2].
-    pub depth_m: [f64; 2],
-}
-
-impl TaskLimits {
-    /// The daemon's default limits (see each field).
-    pub const DEFAULT: Self = Self {
-        f_imp_max: [1.0, 30.0],
-        f_ref: [6.0, 60.0],
-        hold_s: [0.0, 60.0],
-        max_travel_m: [0.001, 0.5],
-        timeout_s: [0.1, 600.0],
-        depth_m: [0.0005, 0.2],
-    };
-}
-
-impl Default for TaskLimits {
-    /// [`TaskLimits::DEFAULT`].
-    fn default() -> Self {
-        Self::DEFAULT
-    }
-}
+/// The ranges these validators check against: the daemon's `[tasks]` table, one type shared
+/// with the controller's own task validation (defined in osif-params, below both crates).
+pub use osif_params::TaskLimits;
 
 /// `v` in `[range[0], range[1]]` (a NaN bound refuses).
 const fn within(v: f64, range: [f64; 2], field: FieldId) -> Result<(), Refusal> {

@@ -66,26 +66,12 @@ pub struct Service {
     lease: Option<Lease>,
     next_token: u64,
     next_cmd: u64,
-    /// The wire validators' ranges, from `settings.task_limits`.
-    wire_limits: osif_msgs::TaskLimits,
     /// `seq` of the last setpoint accepted under the current lease (reset with a new lease).
     last_setpoint_seq: u64,
     /// The newest valid setpoint not yet handed to the RT thread: (seq, f_ref_imp, f_ref).
     pending_setpoint: Option<(u64, Option<f64>, Option<f64>)>,
     /// Id of the `Setpoint` command in the RT queue, until the RT thread takes it.
     setpoint_in_flight: Option<u64>,
-}
-
-/// The wire validators' ranges for the daemon's task limits (the same numbers).
-pub fn wire_limits(l: &TaskLimits) -> osif_msgs::TaskLimits {
-    osif_msgs::TaskLimits {
-        f_imp_max: l.f_imp_max,
-        f_ref: l.f_ref,
-        hold_s: l.hold_s,
-        max_travel_m: l.max_travel_m,
-        timeout_s: l.timeout_s,
-        depth_m: l.depth_m,
-    }
 }
 
 /// The controller's task parameters from the wire's (field by field, no checks).
@@ -118,7 +104,6 @@ impl Service {
             lease: None,
             next_token: instance_id.rotate_left(17) | 1,
             next_cmd: 1,
-            wire_limits: wire_limits(&settings.task_limits),
             last_setpoint_seq: 0,
             pending_setpoint: None,
             setpoint_in_flight: None,
@@ -243,7 +228,7 @@ impl Service {
                 (RefusalReason::Accepted, FieldId::None)
             }
             CommandKind::StartProbe | CommandKind::StartAssemble => {
-                match cmd.validate(&self.wire_limits) {
+                match cmd.validate(&self.settings.task_limits) {
                     Err((r, f)) => (r, f),
                     Ok(_) => {
                         let task = if kind == CommandKind::StartProbe {
@@ -259,7 +244,7 @@ impl Service {
                     }
                 }
             }
-            CommandKind::SetSetpoint => match cmd.validate(&self.wire_limits) {
+            CommandKind::SetSetpoint => match cmd.validate(&self.settings.task_limits) {
                 Err((r, f)) => (r, f),
                 Ok(_) => (
                     self.send_to_rt(RtCommandKind::SetReferences {
@@ -306,10 +291,10 @@ impl Service {
             Some(l) if s.lease_token != l.token => {
                 Err((RefusalReason::BadLeaseToken, FieldId::None))
             }
-            Some(_) if s.seq > self.last_setpoint_seq => s.validate(&self.wire_limits),
+            Some(_) if s.seq > self.last_setpoint_seq => s.validate(&self.settings.task_limits),
             // Content first, then the sequence (a malformed sample is reported as such).
             Some(_) => s
-                .validate(&self.wire_limits)
+                .validate(&self.settings.task_limits)
                 .and(Err((RefusalReason::StaleSequence, FieldId::None))),
         };
         if let Err((reason, field)) = verdict {

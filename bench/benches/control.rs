@@ -7,7 +7,7 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use osif_control::adapt::AdaptParams;
-use osif_control::force::{Sdre, SdreInput, SdreOptions, SdreParams, quartic_real_roots};
+use osif_control::force::{Sdre, SdreInput, SdreParams, quartic_real_roots};
 use osif_control::fuzzy::{Engine, SwitchingParams};
 use osif_control::impact::{ImpactLqr, ImpactParams};
 use std::hint::black_box;
@@ -35,7 +35,7 @@ fn bench_control(c: &mut Criterion) {
     });
 
     // A typical in-contact state: 20 N of 30 N, pressing slowly, full contact impedance.
-    let sdre = Sdre::new(SdreParams::default(), SdreOptions::default()).unwrap();
+    let sdre = Sdre::new(SdreParams::default()).unwrap();
     let input = SdreInput {
         f_hat: 20.0,
         xdot: -0.01,

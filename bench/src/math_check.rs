@@ -28,11 +28,12 @@
 
 use nalgebra::{Matrix2, Matrix3, SMatrix, Vector2};
 use osif_control::adapt::{AdaptParams, Mode};
-use osif_control::force::{AclA, BInverse, FfWeight, QLayout, Sdre, SdreInput, SdreOptions};
+use osif_control::force::{AclA, BInverse, FfWeight, QLayout, Sdre, SdreInput};
 use osif_control::force::{SdreParams, SdreSolution};
 use osif_control::fuzzy::{Engine, SwitchingParams, Trace};
 use osif_control::impact::{ImpactLqr, ImpactParams};
-use serde::Deserialize;
+use serde::de::{DeserializeOwned, IntoDeserializer};
+use serde::{Deserialize, Deserializer};
 use serde_json::Value;
 use std::collections::BTreeMap;
 use std::fmt;
@@ -49,14 +50,6 @@ type Eigs = Vec<[f64; 2]>;
 #[derive(Debug, Clone, Deserialize)]
 pub struct Params {
     pub M_t: f64,
-    pub f_l1: f64,
-    pub f_l2: f64,
-    pub f_h1: f64,
-    pub f_h2: f64,
-    pub alpha_m1: f64,
-    pub alpha_m2: f64,
-    pub alpha_c1: f64,
-    pub alpha_c2: f64,
     pub dt_imp: f64,
     pub lambda: f64,
     pub q_v_imp: f64,
@@ -77,16 +70,40 @@ pub struct Params {
     pub K_e: f64,
     pub U_Ke_frac: f64,
     pub beta_f: f64,
-    #[serde(default)]
-    pub v_l1: Option<f64>,
-    #[serde(default)]
-    pub v_l2: Option<f64>,
-    #[serde(default)]
-    pub v_h1: Option<f64>,
-    #[serde(default)]
-    pub v_h2: Option<f64>,
-    #[serde(default)]
-    pub fuzzy_resolution: Option<usize>,
+    /// The LQR's input weight (1: App. A's closed form assumes it).
+    pub R: f64,
+    /// The switching engine's breakpoints and resolution: every other key (`f_l1` ..
+    /// `alpha_c2`, the optional `v_l1` .. `v_h2`, `fuzzy_resolution`), read into the
+    /// controller's own type.
+    #[serde(flatten, deserialize_with = "switching_params")]
+    pub switching: SwitchingParams,
+}
+
+/// The file spells the switching keys in snake case and the resolution `fuzzy_resolution`;
+/// the controller's type has its config's spelling (`f-l1`, `resolution`). An unknown key is
+/// refused, as in the config.
+fn switching_params<'de, D: Deserializer<'de>>(d: D) -> Result<SwitchingParams, D::Error> {
+    let file = serde_json::Map::<String, Value>::deserialize(d)?;
+    let config: serde_json::Map<String, Value> = file
+        .into_iter()
+        .map(|(k, v)| match k.as_str() {
+            "fuzzy_resolution" => ("resolution".to_owned(), v),
+            _ => (k.replace('_', "-"), v),
+        })
+        .collect();
+    SwitchingParams::deserialize(Value::Object(config)).map_err(serde::de::Error::custom)
+}
+
+/// An option's value in the file's spelling (`as_printed`, `Q_tot`, `A_U`: Python names)
+/// read into the controller's enum, which has its config's (`as-printed`, `q-tot`, `a-u`).
+fn option_value<'de, D: Deserializer<'de>, T: DeserializeOwned>(
+    d: D,
+) -> Result<Option<T>, D::Error> {
+    let Some(s) = Option::<String>::deserialize(d)? else {
+        return Ok(None);
+    };
+    let config = s.to_lowercase().replace('_', "-");
+    T::deserialize(config.as_str().into_deserializer()).map(Some)
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -171,15 +188,15 @@ pub struct ImpactSection {
 /// `options` of an sdre case (each may be omitted: `default_options` then applies).
 #[derive(Debug, Clone, Copy, Default, Deserialize)]
 pub struct OptionsRef {
-    #[serde(default)]
+    #[serde(default, deserialize_with = "option_value")]
     pub q_layout: Option<QLayout>,
     #[serde(default)]
     pub q_clamp: Option<bool>,
-    #[serde(default)]
+    #[serde(default, deserialize_with = "option_value")]
     pub ff_weight: Option<FfWeight>,
-    #[serde(default)]
+    #[serde(default, deserialize_with = "option_value")]
     pub b_inverse: Option<BInverse>,
-    #[serde(default, rename = "acl_A")]
+    #[serde(default, rename = "acl_A", deserialize_with = "option_value")]
     pub acl_a: Option<AclA>,
 }
 
@@ -452,21 +469,9 @@ fn tolerances(map: &BTreeMap<String, String>) -> Result<Tolerances, LoadError> {
 
 impl Params {
     fn switching(&self, resolution: usize) -> SwitchingParams {
-        let d = SwitchingParams::default();
         SwitchingParams {
-            f_l1: self.f_l1,
-            f_l2: self.f_l2,
-            f_h1: self.f_h1,
-            f_h2: self.f_h2,
-            alpha_m1: self.alpha_m1,
-            alpha_m2: self.alpha_m2,
-            alpha_c1: self.alpha_c1,
-            alpha_c2: self.alpha_c2,
-            v_l1: self.v_l1.unwrap_or(d.v_l1),
-            v_l2: self.v_l2.unwrap_or(d.v_l2),
-            v_h1: self.v_h1.unwrap_or(d.v_h1),
-            v_h2: self.v_h2.unwrap_or(d.v_h2),
             resolution,
+            ..self.switching
         }
     }
 
@@ -529,8 +534,7 @@ pub fn parse(text: &str) -> Result<Setup, LoadError> {
         .settings
         .as_ref()
         .and_then(|s| s.resolution)
-        .or(p.fuzzy_resolution)
-        .unwrap_or(100);
+        .unwrap_or(p.switching.resolution);
     let force_only = match &file.fuzzy.force_only.fll {
         Some(fll) => Engine::from_fll(fll).map_err(|e| malformed("fuzzy.force_only.fll", e))?,
         None => Engine::osif_force_only(&p.switching(res))
@@ -965,6 +969,7 @@ fn check_impact(setup: &Setup, report: &mut Report) {
             dt_imp: d.dt_imp.unwrap_or(p.dt_imp),
             q_v: d.q_v_imp.unwrap_or(p.q_v_imp),
             q_intf: d.q_intf_imp.unwrap_or(p.q_intf_imp),
+            ..ImpactParams::default()
         };
         let lqr = match ImpactLqr::new(&params) {
             Ok(l) => l,
@@ -1095,16 +1100,13 @@ pub fn sdre_for(setup: &Setup, c: &SdreCase) -> (Option<Sdre>, SdreInput) {
     } else {
         0.0
     };
-    let options = SdreOptions {
+    let params = SdreParams {
         q_layout: o.q_layout.or(d.q_layout).unwrap_or(QLayout::AsPrinted),
         q_clamp: o.q_clamp.or(d.q_clamp).unwrap_or(true),
         ff_weight: o.ff_weight.or(d.ff_weight).unwrap_or(FfWeight::QTot),
         b_inverse: o.b_inverse.or(d.b_inverse).unwrap_or(BInverse::Pinv),
         acl_a: o.acl_a.or(d.acl_a).unwrap_or(AclA::AU),
         kt_floor,
-        ..SdreOptions::default()
-    };
-    let params = SdreParams {
         m: c.M_t.unwrap_or(p.M_t),
         k_e,
         u: c.U_Ke.unwrap_or(p.U_Ke_frac * k_e),
@@ -1116,6 +1118,7 @@ pub fn sdre_for(setup: &Setup, c: &SdreCase) -> (Option<Sdre>, SdreInput) {
         g_intf: c.g_intf.unwrap_or(p.g_intf),
         xdot_max: c.xdot_max.unwrap_or(p.xdot_max),
         f_ref: c.f_ref.unwrap_or(p.f_ref),
+        ..SdreParams::default()
     };
     let i = &c.inputs;
     let input = SdreInput {
@@ -1127,7 +1130,7 @@ pub fn sdre_for(setup: &Setup, c: &SdreCase) -> (Option<Sdre>, SdreInput) {
         k_t: c.K_t,
         d_t: c.D_t,
     };
-    (Sdre::new(params, options).ok(), input)
+    (Sdre::new(params).ok(), input)
 }
 
 /// Sum of the magnitudes of the terms of each App. B coefficient (the scale it is judged on).

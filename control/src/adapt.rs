@@ -6,6 +6,7 @@
 //! `K_max +` in the middle branch of (52) (a jump at α_min) and `α_min` as the upper bound of the
 //! middle branch of both laws.
 
+use crate::param::{Field, ParamError, non_negative, ordered, positive, strictly_ordered, within};
 use serde::Deserialize;
 use std::fmt;
 
@@ -34,19 +35,21 @@ impl fmt::Display for Mode {
     }
 }
 
-/// Parameters of eqs. (20), (52), (53) (spec §7 defaults).
+/// Parameters of eqs. (20), (52), (53), the config's `[controller.adapt]` (spec §7 defaults).
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
 pub struct AdaptParams {
+    /// α_min: force mode above it (eq. 20).
     pub alpha_min: f64,
+    /// α_max: full stiffness and damping above it.
     pub alpha_max: f64,
-    /// N/m.
+    /// Task-axis stiffness in impact mode K_min, N/m.
     pub k_min: f64,
-    /// N/m.
+    /// Stiffness in full contact K_max (x, y always), N/m.
     pub k_max: f64,
-    /// N s/m.
+    /// Damping D_min, N s/m (also the impact design's D, spec §4 rule 5).
     pub d_min: f64,
-    /// N s/m.
+    /// Damping in full contact D_max (x, y always), N s/m.
     pub d_max: f64,
 }
 
@@ -63,15 +66,11 @@ impl Default for AdaptParams {
     }
 }
 
-/// Why adaptation parameters were refused.
+/// Why a mode switch was refused (its parameters are [`AdaptParams::validate`]'s).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum AdaptError {
-    /// A parameter is NaN or infinite.
+    /// α_min is NaN or infinite.
     NonFinite(&'static str),
-    /// `alpha_max <= alpha_min`: the adaptation range is empty.
-    EmptyAlphaRange { alpha_min: f64, alpha_max: f64 },
-    /// A stiffness or damping bound is negative or min > max.
-    BadBounds(&'static str),
     /// The hysteresis is negative or not finite.
     BadHysteresis(f64),
 }
@@ -80,14 +79,6 @@ impl fmt::Display for AdaptError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Self::NonFinite(p) => write!(f, "NonFinite: parameter `{p}` is not finite"),
-            Self::EmptyAlphaRange {
-                alpha_min,
-                alpha_max,
-            } => write!(
-                f,
-                "EmptyAlphaRange: alpha_max {alpha_max} must exceed alpha_min {alpha_min}"
-            ),
-            Self::BadBounds(p) => write!(f, "BadBounds: `{p}` must satisfy 0 <= min <= max"),
             Self::BadHysteresis(h) => {
                 write!(f, "BadHysteresis: {h} must be finite and >= 0")
             }
@@ -110,34 +101,21 @@ pub struct Impedance {
 }
 
 impl AdaptParams {
-    /// Checks the parameters (setup).
-    pub fn validate(&self) -> Result<(), AdaptError> {
-        let all = [
-            ("alpha_min", self.alpha_min),
-            ("alpha_max", self.alpha_max),
-            ("k_min", self.k_min),
-            ("k_max", self.k_max),
-            ("d_min", self.d_min),
-            ("d_max", self.d_max),
-        ];
-        for (name, v) in all {
-            if !v.is_finite() {
-                return Err(AdaptError::NonFinite(name));
-            }
-        }
-        if self.alpha_max <= self.alpha_min {
-            return Err(AdaptError::EmptyAlphaRange {
-                alpha_min: self.alpha_min,
-                alpha_max: self.alpha_max,
-            });
-        }
-        if self.k_min < 0.0 || self.k_max < self.k_min {
-            return Err(AdaptError::BadBounds("k_min/k_max"));
-        }
-        if self.d_min < 0.0 || self.d_max < self.d_min {
-            return Err(AdaptError::BadBounds("d_min/d_max"));
-        }
-        Ok(())
+    /// `0 <= α_min < α_max <= 1`, `0 <= K_min <= K_max`, `0 < D_min <= D_max` (setup).
+    pub fn validate(&self) -> Result<(), ParamError> {
+        let f = Field::new;
+        within(f("alpha_min"), self.alpha_min, 0.0, 1.0)?;
+        within(f("alpha_max"), self.alpha_max, 0.0, 1.0)?;
+        strictly_ordered(
+            (f("alpha_min"), self.alpha_min),
+            (f("alpha_max"), self.alpha_max),
+        )?;
+        non_negative(f("k_min"), self.k_min)?;
+        non_negative(f("k_max"), self.k_max)?;
+        ordered((f("k_min"), self.k_min), (f("k_max"), self.k_max))?;
+        positive(f("d_min"), self.d_min)?;
+        positive(f("d_max"), self.d_max)?;
+        ordered((f("d_min"), self.d_min), (f("d_max"), self.d_max))
     }
 
     /// Eq. (20): impact control if `α <= α_min`, force control otherwise. A NaN α selects

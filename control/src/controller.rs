@@ -42,16 +42,20 @@
 //!   then latches and damps).
 
 use crate::adapt::{AdaptParams, Mode};
-use crate::ekf::{Ekf, EkfConfig, EkfConfigError, EkfInput};
+use crate::ekf::{Ekf, EkfConfig, EkfConfigError, EkfForm, EkfInput};
+use crate::force::{SdreError, SdreParams};
+use crate::fuzzy::SwitchingParams;
+use crate::impact::{ImpactError, ImpactParams};
 use crate::impedance::{CartesianImpedance, ImpedanceConfig, ImpedanceConfigError, ImpedanceInput};
 use crate::joint::{
-    DynamicsCompensation, JointConfigError, JointFriction, JointPid, JointReference,
-    JointReferenceConfig, JointReferenceInput, PidConfig,
+    DynamicsCompensation, JointConfig, JointConfigError, JointFriction, JointPid, JointReference,
+    JointReferenceInput,
 };
 use crate::observer::{
     MomentumObserver, MomentumObserverConfig, ObserverConfigError, SensorPassthrough,
 };
 use crate::osif::{AxisInput, AxisOutput, OsifAxis, OsifConfig, OsifConfigError};
+use crate::param::{Expected, Field, ParamError, joint_vector, non_negative, positive, within};
 use crate::task::{AbortReason, TaskInput, TaskOutcome, TaskParams, TaskPhase, TaskRunner};
 use crate::wrench::{
     DEFAULT_TARE_MAX_FORCE_N, DEFAULT_TARE_MAX_SHIFT_N, TareLimits, TarePhase, WrenchConfig,
@@ -61,10 +65,11 @@ use nalgebra::{Rotation3, Vector3, Vector6};
 use osif_hal::model::PandaModel;
 use osif_hal::{Capabilities, JointState, JointVector, TorqueConvention};
 use serde::Deserialize;
+use std::time::Duration;
 
 /// Which external-torque estimate drives the controller (spec §3).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
-#[serde(rename_all = "snake_case")]
+#[serde(rename_all = "kebab-case")]
 pub enum EstimatorKind {
     /// The EKF (sensorless, the default).
     #[default]
@@ -85,52 +90,359 @@ impl EstimatorKind {
     }
 }
 
-/// Everything the controller needs at setup. `Default` is the spec's (§2-§4, §7).
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Everything the controller needs at setup, the config's `[controller]` table: its own keys
+/// (the estimator, the EKF's noise and health, the observer's gain, the tare) and one field per
+/// sub-table. The fields marked "not a key" are the blocks' configurations built from the
+/// keys, and the values that come from another table; [`ControllerConfig::resolved`] sets
+/// them. `Default` is the spec's (§2-§4, §7), resolved for 1 kHz.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
 pub struct ControllerConfig {
+    /// External-torque estimate.
     pub estimator: EstimatorKind,
-    pub ekf: EkfConfig,
-    pub observer: MomentumObserverConfig,
-    pub wrench: WrenchConfig,
-    /// Tare: estimator settling, then averaging, in cycles (100 + 100 = 200 ms at 1 kHz).
-    pub tare_settle_steps: u32,
-    pub tare_average_steps: u32,
+    /// EKF state-space form.
+    pub ekf_form: EkfForm,
+    /// EKF joint position measurement noise, standard deviation, rad (> 0).
+    pub sigma_q: f64,
+    /// EKF joint velocity measurement noise, standard deviation, rad/s (> 0).
+    pub sigma_dq: f64,
+    /// Encoder quantisation step, rad (>= 0; adds step²/12 to the position variance).
+    pub encoder_step: f64,
+    /// EKF health: bound on the averaged normalised innovation squared (> 0).
+    pub ekf_nis_bound: f64,
+    /// EKF health: length of the NIS average, cycles ([`NIS_WINDOW_RANGE`]).
+    pub ekf_nis_window: f64,
+    /// Momentum-observer gain K_o per joint, 1/s (> 0, K_o dt < 2).
+    #[serde(deserialize_with = "joint_vector")]
+    pub observer_k_o: JointVector,
+    /// Tare: estimator settling before averaging, ms.
+    pub tare_settle_ms: u32,
+    /// Tare: averaging time of the wrench offset, ms (at least one period).
+    pub tare_average_ms: u32,
     /// Tare contact checks, N (> 0; inf disables): the averaged force's norm (absolute), and
     /// its change from the last accepted tare (relative). Defaults and their measurements:
     /// [`crate::wrench::TareLimits`].
     pub tare_max_force_n: f64,
     pub tare_max_shift_n: f64,
+    /// `[controller.impedance]`: the Cartesian impedance, eqs. (1)-(2).
     pub impedance: ImpedanceConfig,
-    pub joint_reference: JointReferenceConfig,
-    pub pid: PidConfig,
-    pub osif: OsifConfig,
-    /// Control period, s (every block's `dt` must equal it).
+    /// `[controller.joint]`: joint reference (eq. 4) and PID (eq. 5).
+    pub joint: JointConfig,
+    /// `[controller.switching]`: fuzzy α (eq. 21) and the mode switch (eq. 20).
+    pub switching: SwitchingParams,
+    /// `[controller.impact]`: the optimal impact controller (Sec. VI).
+    pub impact: ImpactParams,
+    /// `[controller.force]`: the SDRE force controller (Sec. VII) and the handoff.
+    pub force: SdreParams,
+    /// `[controller.adapt]`: impedance adaptation, eqs. (20), (52), (53).
+    pub adapt: AdaptParams,
+    /// The EKF (not a key: its form, noise, health, PID model and dt come from the keys; the
+    /// rest is its own tuning, [`EkfConfig::default`]).
+    #[serde(skip)]
+    pub ekf: EkfConfig,
+    /// The momentum observer (not a key: `observer_k_o` and dt).
+    #[serde(skip)]
+    pub observer: MomentumObserverConfig,
+    /// The wrench mapping (not a key).
+    #[serde(skip)]
+    pub wrench: WrenchConfig,
+    /// Tare: settling, then averaging, in cycles (not keys: the `_ms` keys at the period).
+    #[serde(skip)]
+    pub tare_settle_steps: u32,
+    #[serde(skip)]
+    pub tare_average_steps: u32,
+    /// Control period, s (every block's `dt` must equal it; not a key here: the RT loop's).
+    #[serde(skip)]
     pub dt: f64,
 }
 
+/// The accepted lengths of the EKF's NIS average, cycles.
+pub const NIS_WINDOW_RANGE: (f64, f64) = (1.0, 1e9);
+
+/// The keys the impact design (Sec. VI, App. A) is computed from, in the order a failed
+/// design blames them.
+pub const IMPACT_DESIGN_INPUTS: [Field; 6] = [
+    Field::new("mass_t").in_table("impedance"),
+    Field::new("d_min").in_table("adapt"),
+    Field::new("lambda").in_table("impact"),
+    Field::new("dt_imp").in_table("impact"),
+    Field::new("q_v").in_table("impact"),
+    Field::new("q_intf").in_table("impact"),
+];
+
+/// The keys the switching force (where α first exceeds α_min) depends on, in the order a
+/// failed switch blames them.
+pub const SWITCHING_FORCE_INPUTS: [Field; 15] = [
+    Field::new("f_l1").in_table("switching"),
+    Field::new("f_l2").in_table("switching"),
+    Field::new("f_h1").in_table("switching"),
+    Field::new("f_h2").in_table("switching"),
+    Field::new("alpha_m1").in_table("switching"),
+    Field::new("alpha_m2").in_table("switching"),
+    Field::new("alpha_c1").in_table("switching"),
+    Field::new("alpha_c2").in_table("switching"),
+    Field::new("v_l1").in_table("switching"),
+    Field::new("v_l2").in_table("switching"),
+    Field::new("v_h1").in_table("switching"),
+    Field::new("v_h2").in_table("switching"),
+    Field::new("resolution").in_table("switching"),
+    Field::new("fuzzy_inputs").in_table("switching"),
+    Field::new("alpha_min").in_table("adapt"),
+];
+
 impl Default for ControllerConfig {
     fn default() -> Self {
+        let ekf = EkfConfig::default();
+        let observer = MomentumObserverConfig::default();
         Self {
             estimator: EstimatorKind::Ekf,
-            ekf: EkfConfig::default(),
-            observer: MomentumObserverConfig::default(),
-            wrench: WrenchConfig::default(),
-            tare_settle_steps: 100,
-            tare_average_steps: 100,
+            ekf_form: ekf.form,
+            sigma_q: ekf.sigma_q,
+            sigma_dq: ekf.sigma_dq,
+            encoder_step: ekf.encoder_step,
+            ekf_nis_bound: ekf.nis_bound,
+            ekf_nis_window: ekf.nis_window,
+            observer_k_o: observer.k_o,
+            tare_settle_ms: 100,
+            tare_average_ms: 100,
             tare_max_force_n: DEFAULT_TARE_MAX_FORCE_N,
             tare_max_shift_n: DEFAULT_TARE_MAX_SHIFT_N,
             impedance: ImpedanceConfig::default(),
-            joint_reference: JointReferenceConfig::default(),
-            pid: PidConfig::default(),
-            osif: OsifConfig::default(),
+            joint: JointConfig::default(),
+            switching: SwitchingParams::default(),
+            impact: ImpactParams::default(),
+            force: SdreParams::default(),
+            adapt: AdaptParams::default(),
+            ekf,
+            observer,
+            wrench: WrenchConfig::default(),
+            tare_settle_steps: 100,
+            tare_average_steps: 100,
             dt: 1e-3,
         }
     }
 }
 
+impl ControllerConfig {
+    /// This configuration with every value that comes from another key filled in: the one
+    /// place where that happens.
+    /// * Every block's `dt` is the control `period` (the RT loop's `period-us`).
+    /// * The impact and force laws' M is the impedance's `mass_t`; the impact design's D is
+    ///   the adaptation's `d_min` (spec §4 rule 5).
+    /// * The force law's `u = u_ke_frac k_e`; its initial reference is `f_ref` (the default
+    ///   task's, `tasks.default-f-ref`).
+    /// * The PID's saturation is the guard's torque limit `tau_max` (`safety.tau-max`).
+    /// * The EKF's form, noise and health are this table's keys, its PID model the joint
+    ///   gains; the observer's gain is `observer_k_o`.
+    /// * The tare's settling and averaging times in cycles: the `_ms` keys rounded to the
+    ///   nearest cycle.
+    ///
+    /// Call it again after changing a key in code.
+    pub fn resolved(self, period: Duration, tau_max: &JointVector, f_ref: f64) -> Self {
+        let dt = period.as_secs_f64();
+        let m = self.impedance.mass_t;
+        let j = &self.joint;
+        Self {
+            impedance: ImpedanceConfig {
+                dt,
+                ..self.impedance
+            },
+            joint: JointConfig {
+                tau_max: *tau_max,
+                dt,
+                ..self.joint
+            },
+            impact: ImpactParams {
+                m,
+                d: self.adapt.d_min,
+                ..self.impact
+            },
+            force: SdreParams {
+                m,
+                u: self.force.u_ke_frac * self.force.k_e,
+                f_ref,
+                ..self.force
+            },
+            ekf: EkfConfig {
+                form: self.ekf_form,
+                dt,
+                sigma_q: self.sigma_q,
+                sigma_dq: self.sigma_dq,
+                encoder_step: self.encoder_step,
+                kp: j.kp,
+                kd: j.kd,
+                ki: j.ki,
+                nis_bound: self.ekf_nis_bound,
+                nis_window: self.ekf_nis_window,
+                ..self.ekf
+            },
+            observer: MomentumObserverConfig {
+                k_o: self.observer_k_o,
+                dt,
+            },
+            tare_settle_steps: cycles(self.tare_settle_ms, period),
+            tare_average_steps: cycles(self.tare_average_ms, period),
+            dt,
+            ..self
+        }
+    }
+
+    /// The task axis's configuration (its four tables and the period).
+    pub fn osif(&self) -> OsifConfig {
+        OsifConfig {
+            impact: self.impact,
+            sdre: self.force,
+            adapt: self.adapt,
+            switching: self.switching,
+            dt: self.dt,
+        }
+    }
+
+    /// Checks every key of the table and of its sub-tables, the first failure named (setup;
+    /// on a resolved configuration: the observer's bound and the tare's cycles depend on the
+    /// period). Values from other tables are checked there.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        let f = Field::new;
+        positive(f("sigma_q"), self.sigma_q)?;
+        positive(f("sigma_dq"), self.sigma_dq)?;
+        non_negative(f("encoder_step"), self.encoder_step)?;
+        positive(f("ekf_nis_bound"), self.ekf_nis_bound)?;
+        let (lo, hi) = NIS_WINDOW_RANGE;
+        within(f("ekf_nis_window"), self.ekf_nis_window, lo, hi)?;
+        for (i, &k) in self.observer_k_o.iter().enumerate() {
+            let field = f("observer_k_o").at(i);
+            positive(field, k)?;
+            // The rectangle rule of the discrete observer is stable for K_o dt < 2.
+            if k * self.dt >= 2.0 {
+                let expected = Expected::Below {
+                    name: "K_o",
+                    bound: 2.0 / self.dt,
+                    unit: "1/s",
+                    why: "K_o dt < 2, else unstable",
+                };
+                return Err(ParamError::number(field, k, expected));
+            }
+        }
+        if self.tare_average_steps == 0 {
+            let expected = Expected::Text("at least one control period");
+            let ms = f64::from(self.tare_average_ms);
+            return Err(ParamError::number(f("tare_average_ms"), ms, expected));
+        }
+        for (name, v) in [
+            ("tare_max_force_n", self.tare_max_force_n),
+            ("tare_max_shift_n", self.tare_max_shift_n),
+        ] {
+            // NaN is refused; inf is allowed (it disables the check).
+            if v.is_nan() || v <= 0.0 {
+                let expected = Expected::Text("a number > 0 (inf disables the check)");
+                return Err(ParamError::number(f(name), v, expected));
+            }
+        }
+        let tables: [(&'static str, Result<(), ParamError>); 6] = [
+            ("impedance", self.impedance.validate()),
+            ("joint", self.joint.validate()),
+            ("switching", self.switching.validate()),
+            ("impact", self.impact.validate()),
+            ("force", self.force.validate()),
+            ("adapt", self.adapt.validate()),
+        ];
+        for (table, r) in tables {
+            r.map_err(|e| e.in_table(table))?;
+        }
+        Ok(())
+    }
+
+    /// Builds the blocks that need no robot model and runs their own validators: the
+    /// backstop for what only a design finds (a Riccati solution that does not stabilise, α
+    /// never exceeding α_min). Returns the switching force, N (where α first exceeds α_min).
+    /// Setup, on a resolved configuration that passed [`ControllerConfig::validate`].
+    pub fn check_design(&self) -> Result<f64, DesignError> {
+        let fail = |blame: Blame, e: &dyn std::fmt::Display| DesignError {
+            blame,
+            reason: e.to_string(),
+        };
+        let table = |t: &'static str| Blame::Inputs(&[], t);
+        self.ekf.validate().map_err(|e| fail(table(""), &e))?;
+        let axis = OsifAxis::new(self.osif()).map_err(|e| {
+            let blame = match e {
+                OsifConfigError::Impact(ImpactError::NotStabilizing) => {
+                    Blame::Inputs(&IMPACT_DESIGN_INPUTS, "impact")
+                }
+                OsifConfigError::NoSwitch | OsifConfigError::Fuzzy(_) => {
+                    Blame::Inputs(&SWITCHING_FORCE_INPUTS, "switching")
+                }
+                OsifConfigError::Impact(ImpactError::Param(p)) => {
+                    Blame::Param(p.in_table("impact"))
+                }
+                OsifConfigError::Sdre(SdreError::Param(p)) => Blame::Param(p.in_table("force")),
+                OsifConfigError::Param(p) => Blame::Param(p),
+                OsifConfigError::Adapt(_) => table("adapt"),
+                OsifConfigError::Inconsistent(_) | OsifConfigError::OutOfRange(_) => table(""),
+            };
+            fail(blame, &e)
+        })?;
+        JointPid::new(self.joint).map_err(|e| fail(table("joint"), &e))?;
+        JointReference::new(self.joint, &JointVector::zeros())
+            .map_err(|e| fail(table("joint"), &e))?;
+        CartesianImpedance::new(self.impedance, &Vector3::zeros(), &Rotation3::identity())
+            .map_err(|e| fail(table("impedance"), &e))?;
+        WrenchEstimator::new(self.wrench).map_err(|e| fail(table(""), &e))?;
+        let tare_average = Field::new("tare_average_ms");
+        WrenchTare::new(self.tare_settle_steps, self.tare_average_steps)
+            .map_err(|e| fail(Blame::Field(tare_average), &e))?
+            .with_limits(self.tare_limits())
+            .map_err(|e| {
+                let name = match e {
+                    WrenchConfigError::NotPositiveLimit("tare_max_shift_n") => "tare_max_shift_n",
+                    _ => "tare_max_force_n",
+                };
+                fail(Blame::Field(Field::new(name)), &e)
+            })?;
+        Ok(axis.switching_force())
+    }
+
+    fn tare_limits(&self) -> TareLimits {
+        TareLimits {
+            max_force_n: self.tare_max_force_n,
+            max_shift_n: self.tare_max_shift_n,
+        }
+    }
+}
+
+/// Milliseconds to control cycles, rounded to the nearest cycle (half a cycle up).
+fn cycles(ms: u32, period: Duration) -> u32 {
+    let period_ns = period.as_nanos().max(1);
+    let steps = (u128::from(ms) * 1_000_000 + period_ns / 2) / period_ns;
+    u32::try_from(steps).unwrap_or(u32::MAX)
+}
+
+/// Which keys a failed design is blamed on.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Blame {
+    /// The first of these the user set, else the sub-table (`""`: `[controller]` itself).
+    Inputs(&'static [Field], &'static str),
+    /// This key.
+    Field(Field),
+    /// A block's own parameter check (a key [`ControllerConfig::validate`] let through).
+    Param(ParamError),
+}
+
+/// A block refused a configuration whose keys passed [`ControllerConfig::validate`].
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{reason}")]
+pub struct DesignError {
+    /// The keys to blame.
+    pub blame: Blame,
+    /// The block's error, as it prints it.
+    pub reason: String,
+}
+
 /// Why a controller could not be built.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ControllerConfigError {
+    /// A key is out of range (see [`ControllerConfig::validate`]).
+    #[error("{0}")]
+    Param(#[from] ParamError),
     #[error("ekf: {0}")]
     Ekf(#[from] EkfConfigError),
     #[error("observer: {0}")]
@@ -336,6 +648,7 @@ impl Controller {
         initial: &JointState,
     ) -> Result<Self, ControllerConfigError> {
         let dt = cfg.dt;
+        cfg.validate()?;
         if !(dt.is_finite() && dt > 0.0) {
             return Err(ControllerConfigError::Inconsistent(
                 "dt must be finite and > 0",
@@ -345,15 +658,13 @@ impl Controller {
         if !(same(cfg.ekf.dt)
             && same(cfg.observer.dt)
             && same(cfg.impedance.dt)
-            && same(cfg.joint_reference.dt)
-            && same(cfg.pid.dt)
-            && same(cfg.osif.dt))
+            && same(cfg.joint.dt))
         {
             return Err(ControllerConfigError::Inconsistent(
                 "every block's dt must equal the control period",
             ));
         }
-        if (cfg.impedance.mass_t - cfg.osif.sdre.m).abs() > 1e-12 {
+        if (cfg.impedance.mass_t - cfg.force.m).abs() > 1e-12 {
             return Err(ControllerConfigError::Inconsistent(
                 "the impedance mass must equal the high-level laws' M",
             ));
@@ -388,23 +699,19 @@ impl Controller {
         let kin = model.forward_kinematics(&q0);
         let p0 = kin.tcp.translation.vector;
         let r0 = kin.tcp.rotation;
-        let axis = OsifAxis::new(cfg.osif)?;
-        let idle_axis = idle_axis_output(&cfg.osif.adapt, p0.z);
+        let axis = OsifAxis::new(cfg.osif())?;
+        let idle_axis = idle_axis_output(&cfg.adapt, p0.z);
         let mut c = Self {
             cfg,
             comp,
             estimator,
             wrench: WrenchEstimator::new(cfg.wrench)?,
-            tare: WrenchTare::new(cfg.tare_settle_steps, cfg.tare_average_steps)?.with_limits(
-                TareLimits {
-                    max_force_n: cfg.tare_max_force_n,
-                    max_shift_n: cfg.tare_max_shift_n,
-                },
-            )?,
+            tare: WrenchTare::new(cfg.tare_settle_steps, cfg.tare_average_steps)?
+                .with_limits(cfg.tare_limits())?,
             axis,
             impedance: CartesianImpedance::new(cfg.impedance, &p0, &r0)?,
-            joint_ref: JointReference::new(cfg.joint_reference, &q0)?,
-            pid: JointPid::new(cfg.pid)?,
+            joint_ref: JointReference::new(cfg.joint, &q0)?,
+            pid: JointPid::new(cfg.joint)?,
             task: None,
             p_hold: p0,
             r_hold: r0,
@@ -671,8 +978,8 @@ impl Controller {
 
         // 3. Task and task axis (Secs. V-VIII).
         let reference = *self.impedance.reference();
-        let mut stiffness = Vector3::repeat(self.cfg.osif.adapt.k_max);
-        let mut damping = Vector3::repeat(self.cfg.osif.adapt.d_max);
+        let mut stiffness = Vector3::repeat(self.cfg.adapt.k_max);
+        let mut damping = Vector3::repeat(self.cfg.adapt.d_max);
         let mut p_d = self.p_hold;
         let mut twist_d = Vector6::zeros();
         let mut feed_wrench = self.compliant_hold && tare_accepted;
@@ -740,7 +1047,7 @@ impl Controller {
             }
         }
         if self.task.is_none() || out.activity == ControlActivity::Hold {
-            out.axis = idle_axis_output(&self.cfg.osif.adapt, reference.p_c.z);
+            out.axis = idle_axis_output(&self.cfg.adapt, reference.p_c.z);
         }
 
         // 4. Cartesian impedance, eqs. (1)-(2).

@@ -32,13 +32,15 @@
 //! [`Sdre::solve`] is RT-safe: fixed-size nalgebra types, no allocation, no panic, bounded
 //! iterations.
 
+use crate::osif::{Handoff, SurfaceLatch};
+use crate::param::{Expected, Field, ParamError, non_negative, positive};
 use nalgebra::{Matrix3, RowVector3, Vector3};
 use serde::Deserialize;
 use std::fmt;
 
 /// Layout of the state weights in eq. (45).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "snake_case")]
+#[serde(rename_all = "kebab-case")]
 pub enum QLayout {
     /// The printed indices: `Q(1,1) = q_x(1 - g_x r²)` on ẋ, `Q(2,2) = q_ẋ (ẋ/ẋ_max)²` on x.
     AsPrinted,
@@ -48,18 +50,17 @@ pub enum QLayout {
 
 /// The weight W in eq. (51).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum FfWeight {
     /// `W = Q_tot` (spec default): exact integral action.
-    #[serde(rename = "Q_tot")]
     QTot,
-    /// `W = Q_f` as printed: a steady-state force error.
-    #[serde(rename = "Q_f")]
+    /// `W = Q_f` as printed: a steady-state force error (13.5 N for f_ref = 30 N).
     QF,
 }
 
 /// How `b⁻¹` of eq. (48) is read.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "snake_case")]
+#[serde(rename_all = "kebab-case")]
 pub enum BInverse {
     /// Moore-Penrose pseudo-inverse `bᵀ/(bᵀb)`.
     Pinv,
@@ -69,67 +70,77 @@ pub enum BInverse {
 
 /// Which A enters the closed-loop matrix of the feed-forward, eq. (51).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum AclA {
     /// `A_fU` (eq. 43), the matrix the CARE was solved for (default).
-    #[serde(rename = "A_U")]
     AU,
     /// `A_f(η)` (eq. 40), as printed in eq. (51).
-    #[serde(rename = "A_nominal")]
     ANominal,
 }
 
-/// The options the paper leaves open (defaults: spec §4).
+/// The force controller, the config's `[controller.force]`: the SDRE's parameters (spec §4,
+/// §7 defaults), the options the paper leaves open, and how the axis hands over from the
+/// impact law to it ([`Handoff`], [`crate::osif`]).
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct SdreOptions {
+#[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
+pub struct SdreParams {
+    /// Impedance mass M_t, kg (not a key: the impedance's `mass_t`).
+    #[serde(skip)]
+    pub m: f64,
+    /// Environment stiffness model K_e, N/m (the paper gives none).
+    pub k_e: f64,
+    /// Stiffness uncertainty as a fraction of K_e (spec default 0.2): `u = u_ke_frac k_e`.
+    pub u_ke_frac: f64,
+    /// Stiffness uncertainty U the design uses, N/m (not a key: `u_ke_frac k_e`, set by
+    /// [`crate::controller::ControllerConfig::resolved`]).
+    #[serde(skip)]
+    pub u: f64,
+    /// β_f.
+    pub beta: f64,
+    /// Position weight q_x.
+    pub q_x: f64,
+    /// Velocity weight q_ẋ.
+    pub q_xdot: f64,
+    /// Force-integral weight q_∫f.
+    pub q_intf: f64,
+    /// Position weight scaling g_%x.
+    pub g_x: f64,
+    /// Force-integral weight scaling g_%∫f.
+    pub g_intf: f64,
+    /// Velocity normalisation ẋ_max, m/s.
+    pub xdot_max: f64,
+    /// f_ref, N (not a key: the default task's; tasks set their own).
+    #[serde(skip)]
+    pub f_ref: f64,
+    /// Weight layout of eq. (45).
     pub q_layout: QLayout,
+    /// Clamp the weight ratio `r = min(f̂/f_ref, 1)` (unclamped weights go negative above
+    /// 31.6 N and the CARE has no solution above ~45 N).
     pub q_clamp: bool,
+    /// The feed-forward weight of eq. (51).
     pub ff_weight: FfWeight,
+    /// How `b⁻¹` of eq. (48) is read (not a key: both give the same F_f).
+    #[serde(skip)]
     pub b_inverse: BInverse,
-    #[serde(rename = "acl_A")]
+    /// The A of eq. (51)'s closed loop (not a key: the golden file's option).
+    #[serde(skip)]
     pub acl_a: AclA,
     /// Below this K_t (N/m) the SDRE is not called (spec §4 rule 4). 0 solves for any K_t > 0
     /// (the golden file's convention: only K_t = 0 is unsolvable).
     pub kt_floor: f64,
-    /// Largest accepted relative CARE residual (decision: 1e-6; the closed form gives ~1e-13).
+    /// Largest accepted relative CARE residual (decision: 1e-6; the closed form gives ~1e-13;
+    /// not a key).
+    #[serde(skip)]
     pub residual_tol: f64,
-}
-
-impl Default for SdreOptions {
-    fn default() -> Self {
-        Self {
-            q_layout: QLayout::Semantic,
-            q_clamp: true,
-            ff_weight: FfWeight::QTot,
-            b_inverse: BInverse::Pinv,
-            acl_a: AclA::AU,
-            kt_floor: 1.0,
-            residual_tol: 1e-6,
-        }
-    }
-}
-
-/// Parameters of the force controller (spec §4, §7 defaults).
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct SdreParams {
-    /// Impedance mass M_t, kg.
-    pub m: f64,
-    /// Environment stiffness model K_e, N/m.
-    pub k_e: f64,
-    /// Stiffness uncertainty U (absolute, N/m); spec default 0.2 K_e.
-    pub u: f64,
-    /// β_f.
-    pub beta: f64,
-    pub q_x: f64,
-    pub q_xdot: f64,
-    pub q_intf: f64,
-    pub g_x: f64,
-    pub g_intf: f64,
-    /// ẋ_max, m/s.
-    pub xdot_max: f64,
-    /// f_ref, N.
-    pub f_ref: f64,
+    /// The impact → force handoff.
+    pub handoff: Handoff,
+    /// Blocked-push margin above the switching force, N ([`Handoff::Bumpless`]).
+    pub handoff_margin_n: f64,
+    /// Rate at which the force reference rises from the switching force to f_ref, N/s
+    /// ([`Handoff::Bumpless`]; 0 = a step).
+    pub force_ramp_rate: f64,
+    /// When the surface position `z_c` of the force model is latched.
+    pub surface_latch: SurfaceLatch,
 }
 
 impl Default for SdreParams {
@@ -137,6 +148,7 @@ impl Default for SdreParams {
         Self {
             m: 10.0,
             k_e: 10_000.0,
+            u_ke_frac: 0.2,
             u: 2_000.0,
             beta: 0.01,
             q_x: 0.1,
@@ -146,27 +158,69 @@ impl Default for SdreParams {
             g_intf: 0.9,
             xdot_max: 0.1,
             f_ref: 30.0,
+            q_layout: QLayout::Semantic,
+            q_clamp: true,
+            ff_weight: FfWeight::QTot,
+            b_inverse: BInverse::Pinv,
+            acl_a: AclA::AU,
+            kt_floor: 1.0,
+            residual_tol: 1e-6,
+            handoff: Handoff::Bumpless,
+            handoff_margin_n: 2.0,
+            force_ramp_rate: 0.0,
+            surface_latch: SurfaceLatch::EveryContact,
         }
+    }
+}
+
+impl SdreParams {
+    /// K_e and ẋ_max > 0, the weights, β, the floor and the handoff's margin and rate >= 0,
+    /// `U = u_ke_frac k_e` finite (setup; the keys only: `m`, `u`, `f_ref` and the tolerance
+    /// are checked by [`Sdre::new`]).
+    pub fn validate(&self) -> Result<(), ParamError> {
+        let f = Field::new;
+        positive(f("k_e"), self.k_e)?;
+        for (name, v) in [
+            ("u_ke_frac", self.u_ke_frac),
+            ("beta", self.beta),
+            ("q_x", self.q_x),
+            ("q_xdot", self.q_xdot),
+            ("q_intf", self.q_intf),
+            ("g_x", self.g_x),
+            ("g_intf", self.g_intf),
+            ("kt_floor", self.kt_floor),
+            ("handoff_margin_n", self.handoff_margin_n),
+            ("force_ramp_rate", self.force_ramp_rate),
+        ] {
+            non_negative(f(name), v)?;
+        }
+        positive(f("xdot_max"), self.xdot_max)?;
+        if !(self.u_ke_frac * self.k_e).is_finite() {
+            let expected = Expected::Text("a fraction whose U = u-ke-frac * k-e is finite");
+            return Err(ParamError::number(f("u_ke_frac"), self.u_ke_frac, expected));
+        }
+        Ok(())
     }
 }
 
 /// Why SDRE parameters were refused (setup).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum SdreError {
-    /// A parameter or option is NaN or infinite.
-    NonFinite(&'static str),
-    /// A parameter that must be > 0 (M, ẋ_max, f_ref) is not.
-    NonPositive(&'static str),
-    /// A parameter that must be >= 0 (K_e, U, weights, β, floor, tolerance) is negative.
-    Negative(&'static str),
+    /// A parameter is out of range (see [`SdreParams::validate`]; `m` and `f_ref` must be
+    /// > 0, `u` and `residual_tol` >= 0).
+    Param(ParamError),
+}
+
+impl From<ParamError> for SdreError {
+    fn from(e: ParamError) -> Self {
+        Self::Param(e)
+    }
 }
 
 impl fmt::Display for SdreError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            Self::NonFinite(p) => write!(f, "NonFinite: parameter `{p}` is not finite"),
-            Self::NonPositive(p) => write!(f, "NonPositive: parameter `{p}` must be > 0"),
-            Self::Negative(p) => write!(f, "Negative: parameter `{p}` must be >= 0"),
+            Self::Param(e) => write!(f, "{e}"),
         }
     }
 }
@@ -269,7 +323,6 @@ pub struct SdreSolution {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Sdre {
     params: SdreParams,
-    options: SdreOptions,
 }
 
 /// Monic quartic `t⁴ + c[0] t³ + c[1] t² + c[2] t + c[3]`: all real roots, ascending, and their
@@ -505,58 +558,19 @@ pub fn hurwitz3(m: &Matrix3<f64>) -> bool {
 }
 
 impl Sdre {
-    /// Validates parameters and options (setup).
-    pub fn new(params: SdreParams, options: SdreOptions) -> Result<Self, SdreError> {
-        let p = &params;
-        for (name, v) in [
-            ("m", p.m),
-            ("k_e", p.k_e),
-            ("u", p.u),
-            ("beta", p.beta),
-            ("q_x", p.q_x),
-            ("q_xdot", p.q_xdot),
-            ("q_intf", p.q_intf),
-            ("g_x", p.g_x),
-            ("g_intf", p.g_intf),
-            ("xdot_max", p.xdot_max),
-            ("f_ref", p.f_ref),
-            ("kt_floor", options.kt_floor),
-            ("residual_tol", options.residual_tol),
-        ] {
-            if !v.is_finite() {
-                return Err(SdreError::NonFinite(name));
-            }
-        }
-        for (name, v) in [("m", p.m), ("xdot_max", p.xdot_max), ("f_ref", p.f_ref)] {
-            if v <= 0.0 {
-                return Err(SdreError::NonPositive(name));
-            }
-        }
-        for (name, v) in [
-            ("k_e", p.k_e),
-            ("u", p.u),
-            ("beta", p.beta),
-            ("q_x", p.q_x),
-            ("q_xdot", p.q_xdot),
-            ("q_intf", p.q_intf),
-            ("g_x", p.g_x),
-            ("g_intf", p.g_intf),
-            ("kt_floor", options.kt_floor),
-            ("residual_tol", options.residual_tol),
-        ] {
-            if v < 0.0 {
-                return Err(SdreError::Negative(name));
-            }
-        }
-        Ok(Self { params, options })
+    /// Validates the parameters (setup).
+    pub fn new(params: SdreParams) -> Result<Self, SdreError> {
+        let f = Field::new;
+        params.validate()?;
+        positive(f("m"), params.m)?;
+        non_negative(f("u"), params.u)?;
+        positive(f("f_ref"), params.f_ref)?;
+        non_negative(f("residual_tol"), params.residual_tol)?;
+        Ok(Self { params })
     }
 
     pub fn params(&self) -> &SdreParams {
         &self.params
-    }
-
-    pub fn options(&self) -> &SdreOptions {
-        &self.options
     }
 
     /// The App. B quartic coefficients `[F1..F5]` (corrected, unscaled) from `b1`, `A_fU` and
@@ -581,7 +595,7 @@ impl Sdre {
     /// allocation, no panic, bounded iterations.
     pub fn solve(&self, input: &SdreInput) -> SdreSolution {
         let p = &self.params;
-        let o = &self.options;
+        let o = &self.params;
         let SdreInput {
             f_hat,
             xdot,
@@ -788,7 +802,7 @@ mod tests {
 
     #[test]
     fn k_t_zero_gives_the_fallback() {
-        let sdre = Sdre::new(SdreParams::default(), SdreOptions::default()).unwrap();
+        let sdre = Sdre::new(SdreParams::default()).unwrap();
         let s = sdre.solve(&SdreInput {
             x: -0.001,
             d_t: 200.0,

@@ -23,6 +23,7 @@
 //! [`MAX_OUTPUTS`], [`MAX_TERMS`], [`MAX_RULE_DEPTH`], checked at setup); a non-finite input is a
 //! typed error; no panic.
 
+use crate::param::{Expected, Field, ParamError, non_negative, ordered, strictly_ordered, within};
 use serde::Deserialize;
 use std::fmt;
 
@@ -757,25 +758,57 @@ fn compile_rule(
 // Engine
 // ---------------------------------------------------------------------------------------------
 
-/// Parameters of the paper's switching engine, interpretation P1 (spec §7 defaults).
+/// Which inputs the fuzzy engine sees.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum FuzzyInputs {
+    /// `|f̂|` only (Remark 3; the paper's experiments).
+    #[default]
+    ForceOnly,
+    /// `|f̂|` and `|ẋ|` (eq. 19, rules #1-#4; uses the velocity breakpoints).
+    ForceAndVelocity,
+}
+
+/// The switching of the task axis, the config's `[controller.switching]`: the paper's fuzzy
+/// engine of α, interpretation P1 (eq. 21), and the mode switch's hysteresis and dwell (eq. 20,
+/// spec §4 rule 2). Spec §7 defaults.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
 pub struct SwitchingParams {
+    /// Force breakpoint f_l1, N: "low" fully true below f_l2, f_l1 and f_h2 bound the range.
     pub f_l1: f64,
+    /// Force breakpoint f_l2, N: "high" starts.
     pub f_l2: f64,
+    /// Force breakpoint f_h1, N: "low" ends.
     pub f_h1: f64,
+    /// Force breakpoint f_h2, N: "high" fully true above f_h1, up to f_h2.
     pub f_h2: f64,
+    /// α_m1: the "motion" output term is fully true below it.
     pub alpha_m1: f64,
+    /// α_m2: "motion" is zero above it.
     pub alpha_m2: f64,
+    /// α_c1: the "contact" output term is zero below it.
     pub alpha_c1: f64,
+    /// α_c2: "contact" is fully true above it.
     pub alpha_c2: f64,
-    /// Velocity breakpoints of the two-input variant (chosen by the reference; the paper gives
-    /// none).
+    /// Velocity breakpoint v_l1 of the two-input variant, m/s (chosen by the reference; the
+    /// paper gives none).
     pub v_l1: f64,
+    /// Velocity breakpoint v_l2, m/s.
     pub v_l2: f64,
+    /// Velocity breakpoint v_h1, m/s.
     pub v_h1: f64,
+    /// Velocity breakpoint v_h2, m/s.
     pub v_h2: f64,
+    /// Centroid defuzzification resolution, samples (the cost per cycle is linear in it).
     pub resolution: usize,
+    /// The engine's inputs.
+    pub fuzzy_inputs: FuzzyInputs,
+    /// On α_min for leaving force mode (spec §4 rule 2), in [0, 1).
+    pub hysteresis: f64,
+    /// Least time in force mode before it may be left, s (a debounce against estimate noise
+    /// near α_min; 0 = off).
+    pub min_force_dwell_s: f64,
 }
 
 impl Default for SwitchingParams {
@@ -794,7 +827,70 @@ impl Default for SwitchingParams {
             v_h1: 0.003,
             v_h2: 0.1,
             resolution: 100,
+            fuzzy_inputs: FuzzyInputs::ForceOnly,
+            hysteresis: crate::adapt::ModeSwitch::DEFAULT_HYSTERESIS,
+            min_force_dwell_s: 0.05,
         }
+    }
+}
+
+/// The accepted defuzzification resolutions (the config's; the engine itself takes up to
+/// [`MAX_RESOLUTION`]).
+pub const RESOLUTION_RANGE: (usize, usize) = (2, 10_000);
+
+impl SwitchingParams {
+    /// The breakpoints ordered (`0 <= f_l1 <= f_l2 <= f_h1 <= f_h2`, `f_l1 < f_h2`, the same
+    /// for v), the output terms in [0, 1] with `α_m1 < α_m2`, `α_c1 < α_c2`, the resolution in
+    /// [`RESOLUTION_RANGE`], the hysteresis in [0, 1), the dwell >= 0 (setup).
+    pub fn validate(&self) -> Result<(), ParamError> {
+        let f = Field::new;
+        non_negative(f("f_l1"), self.f_l1)?;
+        ordered((f("f_l1"), self.f_l1), (f("f_l2"), self.f_l2))?;
+        ordered((f("f_l2"), self.f_l2), (f("f_h1"), self.f_h1))?;
+        ordered((f("f_h1"), self.f_h1), (f("f_h2"), self.f_h2))?;
+        if self.f_h2 <= self.f_l1 {
+            let expected = Expected::Text("> f-l1 (a force range)");
+            return Err(ParamError::number(f("f_h2"), self.f_h2, expected));
+        }
+        for (name, v) in [
+            ("alpha_m1", self.alpha_m1),
+            ("alpha_m2", self.alpha_m2),
+            ("alpha_c1", self.alpha_c1),
+            ("alpha_c2", self.alpha_c2),
+        ] {
+            within(f(name), v, 0.0, 1.0)?;
+        }
+        strictly_ordered(
+            (f("alpha_m1"), self.alpha_m1),
+            (f("alpha_m2"), self.alpha_m2),
+        )?;
+        strictly_ordered(
+            (f("alpha_c1"), self.alpha_c1),
+            (f("alpha_c2"), self.alpha_c2),
+        )?;
+        non_negative(f("v_l1"), self.v_l1)?;
+        ordered((f("v_l1"), self.v_l1), (f("v_l2"), self.v_l2))?;
+        ordered((f("v_l2"), self.v_l2), (f("v_h1"), self.v_h1))?;
+        ordered((f("v_h1"), self.v_h1), (f("v_h2"), self.v_h2))?;
+        if self.v_h2 <= self.v_l1 {
+            let expected = Expected::Text("> v-l1 (a velocity range)");
+            return Err(ParamError::number(f("v_h2"), self.v_h2, expected));
+        }
+        let (lo, hi) = (RESOLUTION_RANGE.0, RESOLUTION_RANGE.1.min(MAX_RESOLUTION));
+        if !(lo..=hi).contains(&self.resolution) {
+            let expected = Expected::Integer(lo as u64, hi as u64);
+            return Err(ParamError::number(
+                f("resolution"),
+                self.resolution as f64,
+                expected,
+            ));
+        }
+        let h = self.hysteresis;
+        if !(h.is_finite() && (0.0..1.0).contains(&h)) {
+            let expected = Expected::Text("a number in [0, 1)");
+            return Err(ParamError::number(f("hysteresis"), h, expected));
+        }
+        non_negative(f("min_force_dwell_s"), self.min_force_dwell_s)
     }
 }
 

@@ -18,17 +18,33 @@
 //! Gains depend only on the damping used (D_min, spec §4 rule 5) and are computed once in
 //! [`ImpactLqr::new`]; the laws are RT-safe.
 
+use crate::param::{Field, ParamError, non_negative, positive, within};
 use nalgebra::{Matrix2, RowVector2, Vector2};
 use serde::Deserialize;
 use std::fmt;
 
-/// Parameters of the impact design (spec §7 defaults).
+/// The impact set-point law (spec §4: `u_pi` by default).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum ImpactLaw {
+    /// Eq. (32) with `G1 = K1`, `G2 = -K2`: tracks v_ref exactly.
+    #[default]
+    UPi,
+    /// App. A's LQ tracking law (overshoots v_ref, hence the impact limit, by ~5 % at D = 200).
+    ULqt,
+}
+
+/// Parameters of the impact controller, the config's `[controller.impact]` (spec §7
+/// defaults).
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
 pub struct ImpactParams {
-    /// Impedance mass M_t, kg.
+    /// Impedance mass M_t, kg (not a key: the impedance's `mass_t`).
+    #[serde(skip)]
     pub m: f64,
-    /// Impedance damping D_t used by the design (D_min), N s/m.
+    /// Impedance damping D_t used by the design, N s/m (not a key: the adaptation's `d_min`,
+    /// spec §4 rule 5).
+    #[serde(skip)]
     pub d: f64,
     /// Coefficient of restitution λ ∈ [0, 1].
     pub lambda: f64,
@@ -38,6 +54,8 @@ pub struct ImpactParams {
     pub q_v: f64,
     /// Impact-force-integral weight q_∫f.
     pub q_intf: f64,
+    /// The set-point law the axis runs (the design does not depend on it).
+    pub law: ImpactLaw,
 }
 
 impl Default for ImpactParams {
@@ -49,29 +67,41 @@ impl Default for ImpactParams {
             dt_imp: 0.005,
             q_v: 10.0,
             q_intf: 0.01,
+            law: ImpactLaw::UPi,
         }
+    }
+}
+
+impl ImpactParams {
+    /// λ in [0, 1], Δt_imp > 0, the weights >= 0 (setup; the keys only: `m` and `d` are
+    /// checked by the design).
+    pub fn validate(&self) -> Result<(), ParamError> {
+        within(Field::new("lambda"), self.lambda, 0.0, 1.0)?;
+        positive(Field::new("dt_imp"), self.dt_imp)?;
+        non_negative(Field::new("q_v"), self.q_v)?;
+        non_negative(Field::new("q_intf"), self.q_intf)
     }
 }
 
 /// Why an impact design was refused.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum ImpactError {
-    /// A parameter is NaN or infinite.
-    NonFinite(&'static str),
-    /// A parameter that must be > 0 (M, D, Δt_imp) is not.
-    NonPositive(&'static str),
-    /// A weight is negative or λ is outside [0, 1].
-    OutOfRange(&'static str),
+    /// A parameter is out of range (see [`ImpactParams::validate`]; `m` and `d` must be > 0).
+    Param(ParamError),
     /// The closed-form solution is not finite or does not stabilise the loop.
     NotStabilizing,
+}
+
+impl From<ParamError> for ImpactError {
+    fn from(e: ParamError) -> Self {
+        Self::Param(e)
+    }
 }
 
 impl fmt::Display for ImpactError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            Self::NonFinite(p) => write!(f, "NonFinite: parameter `{p}` is not finite"),
-            Self::NonPositive(p) => write!(f, "NonPositive: parameter `{p}` must be > 0"),
-            Self::OutOfRange(p) => write!(f, "OutOfRange: parameter `{p}` is out of range"),
+            Self::Param(e) => write!(f, "{e}"),
             Self::NotStabilizing => write!(
                 f,
                 "NotStabilizing: the Riccati solution is not finite or not stabilising"
@@ -132,32 +162,9 @@ pub struct ImpactLqr {
 impl ImpactLqr {
     /// Designs the controller (setup; spec §4 rule 5: once, for D_min).
     pub fn new(p: &ImpactParams) -> Result<Self, ImpactError> {
-        for (name, v) in [
-            ("m", p.m),
-            ("d", p.d),
-            ("lambda", p.lambda),
-            ("dt_imp", p.dt_imp),
-            ("q_v", p.q_v),
-            ("q_intf", p.q_intf),
-        ] {
-            if !v.is_finite() {
-                return Err(ImpactError::NonFinite(name));
-            }
-        }
-        for (name, v) in [("m", p.m), ("d", p.d), ("dt_imp", p.dt_imp)] {
-            if v <= 0.0 {
-                return Err(ImpactError::NonPositive(name));
-            }
-        }
-        if !(0.0..=1.0).contains(&p.lambda) {
-            return Err(ImpactError::OutOfRange("lambda"));
-        }
-        if p.q_v < 0.0 {
-            return Err(ImpactError::OutOfRange("q_v"));
-        }
-        if p.q_intf < 0.0 {
-            return Err(ImpactError::OutOfRange("q_intf"));
-        }
+        p.validate()?;
+        positive(Field::new("m"), p.m)?;
+        positive(Field::new("d"), p.d)?;
         let m = p.m;
         let c = (1.0 + p.lambda) * m / p.dt_imp;
         let d = p.d / m;
@@ -277,6 +284,13 @@ mod tests {
             m: 0.0,
             ..ImpactParams::default()
         };
-        assert_eq!(ImpactLqr::new(&p), Err(ImpactError::NonPositive("m")));
+        assert_eq!(
+            ImpactLqr::new(&p),
+            Err(ImpactError::Param(ParamError::number(
+                Field::new("m"),
+                0.0,
+                crate::param::Expected::Positive
+            )))
+        );
     }
 }

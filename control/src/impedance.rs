@@ -23,12 +23,20 @@
 //! * **Target velocity** `xd_d`: linear and angular (base frame); the target orientation is held
 //!   constant over one step.
 
+use crate::param::{Field, ParamError, non_negative, positive, within};
 use nalgebra::{Matrix3, Rotation3, Vector3, Vector6};
+use serde::Deserialize;
 
-/// Impedance parameters that do not change per step. `Default` is the spec's (§2, §7).
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// The accepted impedance masses, kg and kg m²: far outside, the impact design's Riccati
+/// solution fails (the mass is also the impact and force laws' M).
+pub const MASS_RANGE: (f64, f64) = (0.01, 1000.0);
+
+/// Impedance parameters that do not change per step, the config's `[controller.impedance]`.
+/// `Default` is the spec's (§2, §7).
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
 pub struct ImpedanceConfig {
-    /// Translational mass M_t, kg (per axis).
+    /// Translational mass M_t, kg (per axis; also the impact and force laws' M).
     pub mass_t: f64,
     /// Rotational inertia M_φ, kg m² (per axis).
     pub mass_r: f64,
@@ -36,8 +44,20 @@ pub struct ImpedanceConfig {
     pub stiffness_r: f64,
     /// Rotational damping ratio ζ; `D_φ = 2 ζ sqrt(K_φ M_φ)`.
     pub zeta_r: f64,
-    /// Sample time, s.
+    /// Sample time, s (not a key: the control period).
+    #[serde(skip)]
     pub dt: f64,
+}
+
+impl ImpedanceConfig {
+    /// The masses in [`MASS_RANGE`], stiffness and damping ratio >= 0 (setup).
+    pub fn validate(&self) -> Result<(), ParamError> {
+        let (lo, hi) = MASS_RANGE;
+        within(Field::new("mass_t"), self.mass_t, lo, hi)?;
+        within(Field::new("mass_r"), self.mass_r, lo, hi)?;
+        non_negative(Field::new("stiffness_r"), self.stiffness_r)?;
+        non_negative(Field::new("zeta_r"), self.zeta_r)
+    }
 }
 
 impl Default for ImpedanceConfig {
@@ -55,12 +75,12 @@ impl Default for ImpedanceConfig {
 /// Why an [`ImpedanceConfig`] was refused.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 pub enum ImpedanceConfigError {
-    /// A parameter is NaN or infinite.
-    #[error("NonFinite: impedance parameter {0} is not finite")]
-    NonFinite(&'static str),
-    /// A parameter must be > 0 (masses, dt) or >= 0 (stiffness, damping ratio).
-    #[error("OutOfRange: impedance parameter {0} is out of range")]
-    OutOfRange(&'static str),
+    /// A parameter is out of range (see [`ImpedanceConfig::validate`]; `dt` must be > 0).
+    #[error("impedance: {0}")]
+    Param(#[from] ParamError),
+    /// The initial pose is NaN or infinite.
+    #[error("NonFinite: the initial pose is not finite")]
+    NonFinitePose,
 }
 
 /// Why an impedance step failed (the last good reference is held).
@@ -145,23 +165,10 @@ impl CartesianImpedance {
         p0: &Vector3<f64>,
         r0: &Rotation3<f64>,
     ) -> Result<Self, ImpedanceConfigError> {
-        use ImpedanceConfigError as E;
-        for (name, v, strictly) in [
-            ("mass_t", cfg.mass_t, true),
-            ("mass_r", cfg.mass_r, true),
-            ("stiffness_r", cfg.stiffness_r, false),
-            ("zeta_r", cfg.zeta_r, false),
-            ("dt", cfg.dt, true),
-        ] {
-            if !v.is_finite() {
-                return Err(E::NonFinite(name));
-            }
-            if v < 0.0 || (strictly && v == 0.0) {
-                return Err(E::OutOfRange(name));
-            }
-        }
+        cfg.validate()?;
+        positive(Field::new("dt"), cfg.dt)?;
         if p0.iter().chain(r0.matrix().iter()).any(|v| !v.is_finite()) {
-            return Err(E::NonFinite("initial pose"));
+            return Err(ImpedanceConfigError::NonFinitePose);
         }
         Ok(Self {
             cfg,

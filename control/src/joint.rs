@@ -30,69 +30,95 @@
 //! clamped to `tau_max`; [`JointTorque::tau_pid`] is the PID torque *actually applied*
 //! (`clamped - comp`), the EKF's known input.
 
+use crate::param::{
+    Field, ParamError, each_non_negative, each_positive, exact, joint_vector, non_negative,
+    positive,
+};
 use nalgebra::{Rotation3, SMatrix, UnitQuaternion, Vector3, Vector6};
 use osif_hal::model::{Kinematics, PandaModel};
 use osif_hal::{DOF, JointVector, TorqueConvention};
+use serde::Deserialize;
 
 /// The TCP Jacobian (linear rows first, base frame).
 pub type Jacobian = SMatrix<f64, 6, DOF>;
 
-/// Joint reference parameters (eq. 4).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct JointReferenceConfig {
+/// The joint level (spec §2): the joint reference of eq. (4) and the PID of eq. (5), the
+/// config's `[controller.joint]`. `Default` is the spec's (§2) with the Panda's torque limits.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
+pub struct JointConfig {
     /// Cartesian feedback gain K_pc per axis (x, y, z, rx, ry, rz), 1/s. Default 0.25.
+    #[serde(deserialize_with = "exact")]
     pub k_pc: [f64; 6],
-    /// Damping λ of the least-squares pseudo-inverse. Default 0.01.
-    pub damping: f64,
+    /// Damping λ of the least-squares pseudo-inverse of J. Default 0.01.
+    pub dls_damping: f64,
     /// Null-space posture gain k_ns, 1/s. Default 1.
     pub k_ns: f64,
-    /// Sample time, s.
+    /// Proportional gains K_p, N m/rad (also the EKF's model of the PID).
+    #[serde(deserialize_with = "joint_vector")]
+    pub kp: JointVector,
+    /// Derivative gains K_d, N m s/rad.
+    #[serde(deserialize_with = "joint_vector")]
+    pub kd: JointVector,
+    /// Integral gains K_i, N m/(rad s).
+    #[serde(deserialize_with = "joint_vector")]
+    pub ki: JointVector,
+    /// Anti-windup clamp on `|K_i ∫e|`, N m.
+    #[serde(deserialize_with = "joint_vector")]
+    pub integral_limit: JointVector,
+    /// Saturation of the total command, N m (87 J1-4, 12 J5-7; not a key: the safety guard's
+    /// torque limit).
+    #[serde(skip)]
+    pub tau_max: JointVector,
+    /// Sample time, s (not a key: the control period).
+    #[serde(skip)]
     pub dt: f64,
 }
 
-impl Default for JointReferenceConfig {
+impl Default for JointConfig {
     fn default() -> Self {
         Self {
             k_pc: [0.25; 6],
-            damping: 0.01,
+            dls_damping: 0.01,
             k_ns: 1.0,
+            kp: JointVector::from_column_slice(&[
+                1000.0, 1500.0, 1500.0, 1500.0, 400.0, 200.0, 150.0,
+            ]),
+            kd: JointVector::from_column_slice(&[32.0, 40.0, 30.0, 45.0, 20.0, 20.0, 10.0]),
+            ki: JointVector::from_column_slice(&[15.0, 15.0, 20.0, 40.0, 40.0, 30.0, 40.0]),
+            integral_limit: JointVector::from_column_slice(&[
+                25.0, 25.0, 25.0, 25.0, 5.0, 5.0, 5.0,
+            ]),
+            tau_max: JointVector::from_column_slice(&[87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0]),
             dt: 1e-3,
         }
+    }
+}
+
+impl JointConfig {
+    /// Gains and the posture pull >= 0, the pseudo-inverse's damping > 0 (setup; the keys
+    /// only: `tau_max` and `dt` are checked by the blocks).
+    pub fn validate(&self) -> Result<(), ParamError> {
+        each_non_negative(Field::new("k_pc"), &self.k_pc)?;
+        positive(Field::new("dls_damping"), self.dls_damping)?;
+        non_negative(Field::new("k_ns"), self.k_ns)?;
+        each_non_negative(Field::new("kp"), self.kp.iter())?;
+        each_non_negative(Field::new("kd"), self.kd.iter())?;
+        each_non_negative(Field::new("ki"), self.ki.iter())?;
+        each_non_negative(Field::new("integral_limit"), self.integral_limit.iter())
     }
 }
 
 /// Why a joint-loop configuration was refused.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 pub enum JointConfigError {
-    /// A parameter is NaN or infinite.
-    #[error("NonFinite: joint-loop parameter {0} is not finite")]
-    NonFinite(&'static str),
-    /// A parameter that must be > 0 is not.
-    #[error("NotPositive: joint-loop parameter {0} must be > 0")]
-    NotPositive(&'static str),
-    /// A parameter that must be >= 0 is negative.
-    #[error("Negative: joint-loop parameter {0} must be >= 0")]
-    Negative(&'static str),
-}
-
-fn check(name: &'static str, v: f64, strictly: bool) -> Result<(), JointConfigError> {
-    if !v.is_finite() {
-        Err(JointConfigError::NonFinite(name))
-    } else if strictly && v <= 0.0 {
-        Err(JointConfigError::NotPositive(name))
-    } else if v < 0.0 {
-        Err(JointConfigError::Negative(name))
-    } else {
-        Ok(())
-    }
-}
-
-fn check_vec<'a>(
-    name: &'static str,
-    v: impl IntoIterator<Item = &'a f64>,
-    strictly: bool,
-) -> Result<(), JointConfigError> {
-    v.into_iter().try_for_each(|x| check(name, *x, strictly))
+    /// A parameter is out of range (see [`JointConfig::validate`]; `tau_max` and `dt` must
+    /// be > 0).
+    #[error("joint loop: {0}")]
+    Param(#[from] ParamError),
+    /// The initial joint position is NaN or infinite.
+    #[error("NonFinite: the initial joint position is not finite")]
+    NonFiniteStart,
 }
 
 /// Why a joint-reference step failed (state unchanged; hold the last setpoint).
@@ -166,20 +192,18 @@ pub fn damped_pseudo_inverse_times(
 /// The joint reference generator, eq. (4).
 #[derive(Debug, Clone)]
 pub struct JointReference {
-    cfg: JointReferenceConfig,
+    cfg: JointConfig,
     q_ns: JointVector,
     last: JointSetpoint,
 }
 
 impl JointReference {
     /// Validates the parameters and starts at `q0` (also the null-space posture). Setup.
-    pub fn new(cfg: JointReferenceConfig, q0: &JointVector) -> Result<Self, JointConfigError> {
-        check_vec("k_pc", &cfg.k_pc, false)?;
-        check("damping", cfg.damping, true)?;
-        check("k_ns", cfg.k_ns, false)?;
-        check("dt", cfg.dt, true)?;
+    pub fn new(cfg: JointConfig, q0: &JointVector) -> Result<Self, JointConfigError> {
+        cfg.validate()?;
+        positive(Field::new("dt"), cfg.dt)?;
         if q0.iter().any(|v| !v.is_finite()) {
-            return Err(JointConfigError::NonFinite("q0"));
+            return Err(JointConfigError::NonFiniteStart);
         }
         let mut s = Self {
             cfg,
@@ -244,7 +268,7 @@ impl JointReference {
         let n = (self.q_ns - input.q) * self.cfg.k_ns;
         let dq_d = n + damped_pseudo_inverse_times(
             &input.jacobian,
-            self.cfg.damping,
+            self.cfg.dls_damping,
             &(v - input.jacobian * n),
         )?;
         let q_d = self.last.q_d + dq_d * self.cfg.dt;
@@ -254,40 +278,6 @@ impl JointReference {
         }
         self.last = JointSetpoint { q_d, dq_d, int_q_d };
         Ok(&self.last)
-    }
-}
-
-/// PID gains and limits (eq. 5). `Default` is the spec's (§2) with the Panda's torque limits.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct PidConfig {
-    /// Proportional gains K_p, N m/rad.
-    pub kp: JointVector,
-    /// Derivative gains K_d, N m s/rad.
-    pub kd: JointVector,
-    /// Integral gains K_i, N m/(rad s).
-    pub ki: JointVector,
-    /// Anti-windup clamp on `|K_i ∫e|`, N m.
-    pub integral_limit: JointVector,
-    /// Saturation of the total command, N m (87 J1-4, 12 J5-7).
-    pub tau_max: JointVector,
-    /// Sample time, s.
-    pub dt: f64,
-}
-
-impl Default for PidConfig {
-    fn default() -> Self {
-        Self {
-            kp: JointVector::from_column_slice(&[
-                1000.0, 1500.0, 1500.0, 1500.0, 400.0, 200.0, 150.0,
-            ]),
-            kd: JointVector::from_column_slice(&[32.0, 40.0, 30.0, 45.0, 20.0, 20.0, 10.0]),
-            ki: JointVector::from_column_slice(&[15.0, 15.0, 20.0, 40.0, 40.0, 30.0, 40.0]),
-            integral_limit: JointVector::from_column_slice(&[
-                25.0, 25.0, 25.0, 25.0, 5.0, 5.0, 5.0,
-            ]),
-            tau_max: JointVector::from_column_slice(&[87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0]),
-            dt: 1e-3,
-        }
     }
 }
 
@@ -317,7 +307,7 @@ const ERROR_CLAMP: f64 = 1e6;
 /// The joint PID of eq. (5) with anti-windup and saturation.
 #[derive(Debug, Clone)]
 pub struct JointPid {
-    cfg: PidConfig,
+    cfg: JointConfig,
     /// ∫(q_d - q) dt, rad s.
     int_e: JointVector,
     last: JointTorque,
@@ -325,13 +315,10 @@ pub struct JointPid {
 
 impl JointPid {
     /// Validates the gains. Setup.
-    pub fn new(cfg: PidConfig) -> Result<Self, JointConfigError> {
-        check_vec("kp", cfg.kp.iter(), false)?;
-        check_vec("kd", cfg.kd.iter(), false)?;
-        check_vec("ki", cfg.ki.iter(), false)?;
-        check_vec("integral_limit", cfg.integral_limit.iter(), false)?;
-        check_vec("tau_max", cfg.tau_max.iter(), true)?;
-        check("dt", cfg.dt, true)?;
+    pub fn new(cfg: JointConfig) -> Result<Self, JointConfigError> {
+        cfg.validate()?;
+        each_positive(Field::new("tau_max"), &cfg.tau_max)?;
+        positive(Field::new("dt"), cfg.dt)?;
         Ok(Self {
             cfg,
             int_e: JointVector::zeros(),
@@ -344,7 +331,7 @@ impl JointPid {
     }
 
     /// The gains in use.
-    pub fn config(&self) -> &PidConfig {
+    pub fn config(&self) -> &JointConfig {
         &self.cfg
     }
 

@@ -13,6 +13,8 @@
 //! * [`task`]: the probe and assemble state machines (spec §5).
 //! * [`controller`]: [`controller::Controller::step`], the whole Figure-2 chain.
 //! * [`safety`]: the guard of osif-spec §6, the single choke point before the HAL.
+//! * [`param`]: what the parameter types share: their validators' error, which names the
+//!   field, and the serde form they have as the tables of the daemon's config.
 
 // The RT path and every library never panic: errors are typed values (architecture rule 4).
 // Tests, benches and tool binaries may unwrap (clippy.toml allows it in unit tests).
@@ -28,6 +30,7 @@ pub mod impedance;
 pub mod joint;
 pub mod observer;
 pub mod osif;
+pub mod param;
 pub mod safety;
 pub mod task;
 pub mod wrench;

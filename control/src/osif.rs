@@ -77,7 +77,7 @@
 //!   2.5-4.4 kN/m; the force-model x alone would give ζ ≈ 0.45 there and ~20 % overshoot).
 //!   Measured on the simulated Panda: steady-state error 0.85-1.5 N → 0.09-0.19 N, overshoot
 //!   4.2-6.3 % → 1.9-3.4 %.
-//! * Optionally the force reference is ramped from the switch ([`OsifConfig::force_ramp_rate`],
+//! * Optionally the force reference is ramped from the switch ([`SdreParams::force_ramp_rate`],
 //!   off by default: on stiff surfaces a ramp lets the force sag back across α_min).
 //!
 //! Measured on the 1-DoF plant of spec §4 (`control/tests/osif_axis.rs`: surface 1 cm below,
@@ -96,9 +96,12 @@
 //! rule.
 
 use crate::adapt::{AdaptError, AdaptParams, Mode, ModeSwitch};
-use crate::force::{Sdre, SdreError, SdreInput, SdreOptions, SdreParams, Unsolvable};
+use crate::force::{Sdre, SdreError, SdreInput, SdreParams, Unsolvable};
+pub use crate::fuzzy::FuzzyInputs;
 use crate::fuzzy::{BuildError, CentroidMemo, Engine, EvalError, SwitchingParams};
+pub use crate::impact::ImpactLaw;
 use crate::impact::{ImpactError, ImpactLqr, ImpactParams};
+use crate::param::ParamError;
 use nalgebra::Vector2;
 use serde::Deserialize;
 
@@ -125,20 +128,9 @@ const NOISE_WINDOW: u32 = 1000;
 const NOISE_PRIOR_N: f64 = 0.5;
 const NOISE_PRIOR_SAMPLES: f64 = 50.0;
 
-/// The impact set-point law (spec §4: `u_pi` by default).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
-#[serde(rename_all = "snake_case")]
-pub enum ImpactLaw {
-    /// Eq. (32) with `G1 = K1`, `G2 = -K2`: tracks v_ref exactly.
-    #[default]
-    UPi,
-    /// App. A's LQ tracking law (overshoots v_ref by ~5 % at D = 200).
-    ULqt,
-}
-
 /// The impact → force handoff (see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
-#[serde(rename_all = "snake_case")]
+#[serde(rename_all = "kebab-case")]
 pub enum Handoff {
     /// Bounded blocked push and the push carried across the switch (the default).
     #[default]
@@ -147,20 +139,9 @@ pub enum Handoff {
     Paper,
 }
 
-/// Which inputs the fuzzy engine sees.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
-#[serde(rename_all = "snake_case")]
-pub enum FuzzyInputs {
-    /// `|f̂|` only (Remark 3; the paper's experiments).
-    #[default]
-    ForceOnly,
-    /// `|f̂|` and `|ẋ|` (eq. 19, rules #1-#4).
-    ForceAndVelocity,
-}
-
 /// When the surface position `z_c` is latched.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
-#[serde(rename_all = "snake_case")]
+#[serde(rename_all = "kebab-case")]
 pub enum SurfaceLatch {
     /// At every entry into force mode (the default).
     #[default]
@@ -169,30 +150,18 @@ pub enum SurfaceLatch {
     First,
 }
 
-/// Configuration of the task-axis controller. `Default` is the spec's (§4, §7).
+/// Configuration of the task-axis controller: the four tables of the config's
+/// `[controller]` it runs. `Default` is the spec's (§4, §7).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct OsifConfig {
-    /// Impact design (its `d` must equal `adapt.d_min`, its `m` the SDRE's `m`).
+    /// Impact design and law (its `d` must equal `adapt.d_min`, its `m` the SDRE's `m`).
     pub impact: ImpactParams,
-    pub impact_law: ImpactLaw,
-    /// Force design (`f_ref` here is the default reference; tasks set their own).
+    /// Force design (`f_ref` here is the default reference; tasks set their own) and the
+    /// handoff.
     pub sdre: SdreParams,
-    pub sdre_options: SdreOptions,
     pub adapt: AdaptParams,
+    /// Fuzzy α and the mode switch's hysteresis and dwell.
     pub switching: SwitchingParams,
-    pub fuzzy_inputs: FuzzyInputs,
-    /// On α_min for leaving force mode (rule 2).
-    pub hysteresis: f64,
-    pub handoff: Handoff,
-    /// Blocked-push margin above f_switch, N (Bumpless).
-    pub handoff_margin: f64,
-    pub surface_latch: SurfaceLatch,
-    /// Rate at which the force reference rises from the switching force to f_ref, N/s
-    /// (Bumpless; 0 = a step).
-    pub force_ramp_rate: f64,
-    /// Least time in force mode before it may be left, s (a debounce against estimate noise
-    /// near α_min; 0 = off).
-    pub min_force_dwell_s: f64,
     /// Control period, s.
     pub dt: f64,
 }
@@ -201,18 +170,9 @@ impl Default for OsifConfig {
     fn default() -> Self {
         Self {
             impact: ImpactParams::default(),
-            impact_law: ImpactLaw::UPi,
             sdre: SdreParams::default(),
-            sdre_options: SdreOptions::default(),
             adapt: AdaptParams::default(),
             switching: SwitchingParams::default(),
-            fuzzy_inputs: FuzzyInputs::ForceOnly,
-            hysteresis: ModeSwitch::DEFAULT_HYSTERESIS,
-            handoff: Handoff::Bumpless,
-            handoff_margin: 2.0,
-            surface_latch: SurfaceLatch::EveryContact,
-            force_ramp_rate: 0.0,
-            min_force_dwell_s: 0.05,
             dt: 1e-3,
         }
     }
@@ -229,6 +189,10 @@ pub enum OsifConfigError {
     Adapt(#[from] AdaptError),
     #[error("fuzzy: {0}")]
     Fuzzy(#[from] BuildError),
+    /// A parameter of the adaptation or the switching is out of range (its field named in
+    /// its table, `adapt` or `switching`).
+    #[error("{0}")]
+    Param(ParamError),
     /// The impact gains must be designed for D_min (rule 5) and one impedance mass.
     #[error("Inconsistent: {0}")]
     Inconsistent(&'static str),
@@ -348,7 +312,12 @@ impl OsifAxis {
     /// Validates the configuration, builds the fuzzy engine and designs the impact gains once
     /// (setup, allocates). The task references start at 10 N impact limit and `cfg.sdre.f_ref`.
     pub fn new(cfg: OsifConfig) -> Result<Self, OsifConfigError> {
-        cfg.adapt.validate()?;
+        cfg.adapt
+            .validate()
+            .map_err(|e| OsifConfigError::Param(e.in_table("adapt")))?;
+        cfg.switching
+            .validate()
+            .map_err(|e| OsifConfigError::Param(e.in_table("switching")))?;
         if (cfg.impact.d - cfg.adapt.d_min).abs() > 1e-12 * cfg.adapt.d_min.max(1.0) {
             return Err(OsifConfigError::Inconsistent(
                 "impact.d must equal adapt.d_min",
@@ -360,27 +329,20 @@ impl OsifAxis {
         if !(cfg.dt.is_finite() && cfg.dt > 0.0 && cfg.dt <= 0.1) {
             return Err(OsifConfigError::OutOfRange("dt"));
         }
-        if !(cfg.hysteresis.is_finite() && cfg.hysteresis >= 0.0 && cfg.hysteresis < 1.0) {
-            return Err(OsifConfigError::OutOfRange("hysteresis"));
-        }
-        if !(cfg.min_force_dwell_s.is_finite() && cfg.min_force_dwell_s >= 0.0) {
-            return Err(OsifConfigError::OutOfRange("min_force_dwell_s"));
-        }
-        if !(cfg.force_ramp_rate.is_finite() && cfg.force_ramp_rate >= 0.0) {
-            return Err(OsifConfigError::OutOfRange("force_ramp_rate"));
-        }
-        if !(cfg.handoff_margin.is_finite() && cfg.handoff_margin >= 0.0) {
-            return Err(OsifConfigError::OutOfRange("handoff_margin"));
-        }
         let impact = ImpactLqr::new(&cfg.impact)?;
-        let sdre = Sdre::new(cfg.sdre, cfg.sdre_options)?;
-        let engine = match cfg.fuzzy_inputs {
+        let sdre = Sdre::new(cfg.sdre)?;
+        let engine = match cfg.switching.fuzzy_inputs {
             FuzzyInputs::ForceOnly => Engine::osif_force_only(&cfg.switching)?,
             FuzzyInputs::ForceAndVelocity => Engine::osif_two_input(&cfg.switching)?,
         };
-        let switch = ModeSwitch::new(cfg.adapt.alpha_min, cfg.hysteresis)?;
-        let f_switch = switching_force(&engine, cfg.fuzzy_inputs, &cfg.switching, cfg.adapt)
-            .ok_or(OsifConfigError::NoSwitch)?;
+        let switch = ModeSwitch::new(cfg.adapt.alpha_min, cfg.switching.hysteresis)?;
+        let f_switch = switching_force(
+            &engine,
+            cfg.switching.fuzzy_inputs,
+            &cfg.switching,
+            cfg.adapt,
+        )
+        .ok_or(OsifConfigError::NoSwitch)?;
         let mut axis = Self {
             cfg,
             engine,
@@ -485,13 +447,10 @@ impl OsifAxis {
         if !(f_ref.is_finite() && f_ref > 0.0) {
             return Err(OsifStepError::BadReference("f_ref"));
         }
-        let sdre = Sdre::new(
-            SdreParams {
-                f_ref,
-                ..self.cfg.sdre
-            },
-            self.cfg.sdre_options,
-        )
+        let sdre = Sdre::new(SdreParams {
+            f_ref,
+            ..self.cfg.sdre
+        })
         .map_err(|_| OsifStepError::BadReference("f_ref"))?;
         self.sdre = sdre;
         self.f_ref_imp = f_ref_imp;
@@ -517,7 +476,7 @@ impl OsifAxis {
         }
         let f = input.f_hat;
         // Eq. (21) (force only) or eq. (19) (force and velocity): α from |f̂| (and |ẋ|).
-        let alpha = match self.cfg.fuzzy_inputs {
+        let alpha = match self.cfg.switching.fuzzy_inputs {
             // Memoised centroid: bit-identical to `evaluate1`, skips the 100-sample centroid
             // (~6000 instructions, 8 % of the step) while α is on a plateau.
             FuzzyInputs::ForceOnly => self.engine.evaluate1_memo(&[f.abs()], &mut self.alpha_memo),
@@ -537,9 +496,9 @@ impl OsifAxis {
             self.noise_mean += d / f64::from(self.noise_n);
             self.noise_m2 += d * (f - self.noise_mean);
         }
-        let dwelling = before == Mode::Force && self.t_force < self.cfg.min_force_dwell_s;
+        let dwelling = before == Mode::Force && self.t_force < self.cfg.switching.min_force_dwell_s;
         // Bumpless: force mode is left only below the noise-sized exit band as well.
-        let in_band = self.cfg.handoff == Handoff::Bumpless
+        let in_band = self.cfg.sdre.handoff == Handoff::Bumpless
             && before == Mode::Force
             && f.abs() > self.exit_force();
         let mode = if dwelling || in_band {
@@ -565,7 +524,7 @@ impl OsifAxis {
             Mode::Impact => self.impact_step(input, alpha, imp.d_t.max(self.cfg.adapt.d_min), dt),
             Mode::Force => {
                 if switched
-                    && (!self.latched || self.cfg.surface_latch == SurfaceLatch::EveryContact)
+                    && (!self.latched || self.cfg.sdre.surface_latch == SurfaceLatch::EveryContact)
                 {
                     // Spec §1: the undeformed surface from the force model f = -K_e x.
                     self.z_c = input.z + f / self.cfg.sdre.k_e;
@@ -587,7 +546,7 @@ impl OsifAxis {
         let eta = Vector2::new(input.zdot, int_f_imp);
         let law = |t: f64| {
             let eta_ref = Vector2::new(self.v_ref, self.f_ref_imp * t);
-            match self.cfg.impact_law {
+            match self.cfg.impact.law {
                 ImpactLaw::UPi => self.impact.u_pi(&eta, &eta_ref),
                 ImpactLaw::ULqt => self.impact.u_lqt(&eta, &eta_ref),
             }
@@ -595,8 +554,8 @@ impl OsifAxis {
         let mut u = law(t_imp);
         let mut saturated = false;
         let mut t_next = t_imp;
-        if self.cfg.handoff == Handoff::Bumpless {
-            let u_max = (self.f_switch + self.cfg.handoff_margin) / self.cfg.adapt.d_min;
+        if self.cfg.sdre.handoff == Handoff::Bumpless {
+            let u_max = (self.f_switch + self.cfg.sdre.handoff_margin_n) / self.cfg.adapt.d_min;
             if u < -u_max {
                 // Conditional integration: the reference integral does not run on while the
                 // push is saturated (it would release as an overshoot later).
@@ -642,7 +601,7 @@ impl OsifAxis {
     ) -> AxisOutput {
         let f = input.f_hat;
         let x = input.z - self.z_c;
-        let floor = self.cfg.sdre_options.kt_floor.max(f64::MIN_POSITIVE);
+        let floor = self.cfg.sdre.kt_floor.max(f64::MIN_POSITIVE);
         let mut out = AxisOutput {
             alpha,
             mode: Mode::Force,
@@ -660,7 +619,7 @@ impl OsifAxis {
             impact_saturated: false,
             switched,
         };
-        match self.cfg.handoff {
+        match self.cfg.sdre.handoff {
             Handoff::Paper => {
                 // Rule 1: ∫f̂ and ∫f_ref advance only in force mode.
                 self.int_f_hat += dt * f;
@@ -744,8 +703,8 @@ impl OsifAxis {
                     self.prev_zdot = input.zdot;
                 }
                 // The reference, optionally shaped from the force at the switch towards f_ref.
-                let ramp = self.cfg.force_ramp_rate * dt;
-                self.f_shaped = if self.cfg.force_ramp_rate > 0.0 {
+                let ramp = self.cfg.sdre.force_ramp_rate * dt;
+                self.f_shaped = if self.cfg.sdre.force_ramp_rate > 0.0 {
                     self.f_shaped + (self.f_ref - self.f_shaped).clamp(-ramp, ramp)
                 } else {
                     self.f_ref

@@ -21,7 +21,10 @@
 //! stops on its own fault as well; `osif recover` re-initialises the controller at the
 //! measured pose.
 
+use crate::param::{Field, ParamError, each_positive, joint_vector, non_negative, positive};
 use osif_hal::{DOF, JointVector};
+use serde::Deserialize;
+use std::time::Duration;
 
 /// Why the guard tripped. The first one is latched until [`Guard::recover`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -81,30 +84,64 @@ impl std::fmt::Display for FaultCode {
     }
 }
 
-/// The guard's limits. `Default` is the Panda's (spec §6, §8).
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// The guard's limits, the config's `[safety]`. `Default` is the Panda's (spec §6, §8).
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
 pub struct SafetyLimits {
-    /// Torque limit per joint, N m.
+    /// Torque limit per joint, N m (also the PID's saturation).
+    #[serde(deserialize_with = "joint_vector")]
     pub tau_max: JointVector,
     /// Torque rate limit, N m/s.
     pub dtau_max: f64,
-    /// Joint position limits, rad.
+    /// Joint position limits, rad (not keys: the Panda's).
+    #[serde(skip)]
     pub q_min: JointVector,
+    #[serde(skip)]
     pub q_max: JointVector,
     /// Distance from a position limit at which the guard trips, rad.
     pub q_margin: f64,
     /// Joint velocity limits, rad/s.
+    #[serde(deserialize_with = "joint_vector")]
     pub dq_max: JointVector,
     /// Cartesian TCP speed limit, m/s.
     pub tcp_speed_max: f64,
     /// Contact-force abort limit, N.
     pub force_abort_n: f64,
-    /// Consecutive lost cycles (missed deadlines plus stale samples) that stop the robot.
+    /// Consecutive lost cycles (missed deadlines plus stale samples) that stop the robot (not
+    /// a key here: the RT loop's `max-missed-run`, see [`SafetyLimits::resolved`]).
+    #[serde(skip)]
     pub max_missed_run: u32,
     /// Damping of the tripped guard's hold torque `-D dq`, N m s/rad.
+    #[serde(deserialize_with = "joint_vector")]
     pub hold_damping: JointVector,
-    /// Control period, s.
+    /// Control period, s (not a key: see [`SafetyLimits::resolved`]).
+    #[serde(skip)]
     pub dt: f64,
+}
+
+impl SafetyLimits {
+    /// These limits with the values that come from the RT loop's settings: the control
+    /// `period` and the run of lost cycles that stops the robot. The one place they are set.
+    pub fn resolved(self, period: Duration, max_missed_run: u32) -> Self {
+        Self {
+            dt: period.as_secs_f64(),
+            max_missed_run,
+            ..self
+        }
+    }
+
+    /// Every limit finite and > 0, the margin >= 0 (setup; the keys only: [`Guard::new`] also
+    /// checks the margin against the joint ranges, the period and the lost-cycle run).
+    pub fn validate(&self) -> Result<(), ParamError> {
+        let f = Field::new;
+        each_positive(f("tau_max"), &self.tau_max)?;
+        positive(f("dtau_max"), self.dtau_max)?;
+        non_negative(f("q_margin"), self.q_margin)?;
+        each_positive(f("dq_max"), &self.dq_max)?;
+        positive(f("tcp_speed_max"), self.tcp_speed_max)?;
+        positive(f("force_abort_n"), self.force_abort_n)?;
+        each_positive(f("hold_damping"), &self.hold_damping)
+    }
 }
 
 impl Default for SafetyLimits {
@@ -133,6 +170,8 @@ impl Default for SafetyLimits {
 /// A limit that cannot be used.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 pub enum SafetyConfigError {
+    #[error("safety: {0}")]
+    Param(#[from] ParamError),
     #[error("safety limit `{0}` must be finite and > 0")]
     NotPositive(&'static str),
     #[error("joint {} position limits are empty once the margin is applied", .0 + 1)]
@@ -179,36 +218,22 @@ pub struct Guard {
     fault: Option<FaultCode>,
 }
 
-fn positive(v: f64, name: &'static str) -> Result<(), SafetyConfigError> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
-        Err(SafetyConfigError::NotPositive(name))
-    }
-}
-
 impl Guard {
     /// A guard with validated limits, starting from a zero command.
     pub fn new(limits: SafetyLimits) -> Result<Self, SafetyConfigError> {
+        limits.validate()?;
         for i in 0..DOF {
-            positive(limits.tau_max[i], "tau_max")?;
-            positive(limits.dq_max[i], "dq_max")?;
-            positive(limits.hold_damping[i], "hold_damping")?;
             let lo = limits.q_min[i] + limits.q_margin;
             let hi = limits.q_max[i] - limits.q_margin;
             if !(lo.is_finite() && hi.is_finite() && lo < hi) {
                 return Err(SafetyConfigError::EmptyRange(i));
             }
         }
-        positive(limits.dtau_max, "dtau_max")?;
-        positive(limits.tcp_speed_max, "tcp_speed_max")?;
-        positive(limits.force_abort_n, "force_abort_n")?;
-        positive(limits.dt, "dt")?;
+        if !(limits.dt.is_finite() && limits.dt > 0.0) {
+            return Err(SafetyConfigError::NotPositive("dt"));
+        }
         if limits.max_missed_run == 0 {
             return Err(SafetyConfigError::NotPositive("max_missed_run"));
-        }
-        if !(limits.q_margin.is_finite() && limits.q_margin >= 0.0) {
-            return Err(SafetyConfigError::NotPositive("q_margin"));
         }
         Ok(Self {
             limits,

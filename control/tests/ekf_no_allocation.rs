@@ -10,8 +10,7 @@ use nalgebra::{Vector3, Vector6};
 use osif_control::ekf::{Ekf, EkfConfig, EkfForm, EkfInput};
 use osif_control::impedance::{CartesianImpedance, ImpedanceConfig, ImpedanceInput};
 use osif_control::joint::{
-    DynamicsCompensation, JointFriction, JointPid, JointReference, JointReferenceConfig,
-    JointReferenceInput, PidConfig,
+    DynamicsCompensation, JointConfig, JointFriction, JointPid, JointReference, JointReferenceInput,
 };
 use osif_control::observer::{MomentumObserver, MomentumObserverConfig, SensorPassthrough};
 use osif_control::wrench::{WrenchConfig, WrenchEstimator, WrenchTare};
@@ -52,8 +51,8 @@ fn cycles_allocate_nothing(n: usize) {
     let mut sensor = SensorPassthrough::new();
     let mut wrench = WrenchEstimator::new(WrenchConfig::default()).unwrap();
     let mut tare = WrenchTare::new(100, 100).unwrap();
-    let mut reference = JointReference::new(JointReferenceConfig::default(), &q0).unwrap();
-    let mut pid = JointPid::new(PidConfig::default()).unwrap();
+    let mut reference = JointReference::new(JointConfig::default(), &q0).unwrap();
+    let mut pid = JointPid::new(JointConfig::default()).unwrap();
     let comp_fci = DynamicsCompensation {
         convention: TorqueConvention::ExcludesGravityAndFriction,
         friction: None,

@@ -8,7 +8,7 @@ mod ekf_sim;
 
 use ekf_sim::{DT, SIGMA_DQ, SIGMA_Q, Sample, crossing, mean_rms, run};
 use osif_control::ekf::EkfConfig;
-use osif_control::joint::PidConfig;
+use osif_control::joint::JointConfig;
 use std::sync::OnceLock;
 
 const RAMP_START: f64 = 0.6;
@@ -61,7 +61,7 @@ fn simulate(noisy: bool, sigma_dq: f64) -> Vec<Sample> {
             sigma_dq,
             ..EkfConfig::default()
         },
-        PidConfig::default(),
+        JointConfig::default(),
         100.0,
     )
 }

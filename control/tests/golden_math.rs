@@ -10,7 +10,7 @@
 #[allow(dead_code)]
 mod math_check;
 
-use osif_control::force::{Sdre, SdreInput, SdreOptions, SdreParams, Unsolvable};
+use osif_control::force::{Sdre, SdreInput, SdreParams, Unsolvable};
 use osif_control::fuzzy::{Engine, LoadError, SwitchingParams};
 
 const GOLDEN: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../bench/data/osif_math.json");
@@ -130,7 +130,7 @@ fn unsolvable_states_fall_back_to_u_zero_and_x_d_equal_x() {
         assert_eq!(sol.x_d, c.inputs.x);
     }
     // With the spec's 1 N/m floor, a tiny stiffness is not solved either.
-    let sdre = Sdre::new(SdreParams::default(), SdreOptions::default()).unwrap();
+    let sdre = Sdre::new(SdreParams::default()).unwrap();
     let sol = sdre.solve(&SdreInput {
         f_hat: 5.0,
         x: -5e-4,

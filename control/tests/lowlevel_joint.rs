@@ -3,8 +3,8 @@
 
 use nalgebra::{Rotation3, Vector3, Vector6};
 use osif_control::joint::{
-    DynamicsCompensation, JointFriction, JointPid, JointReference, JointReferenceConfig,
-    JointReferenceInput, JointSetpoint, PidConfig, PidStepError, damped_pseudo_inverse,
+    DynamicsCompensation, JointConfig, JointFriction, JointPid, JointReference,
+    JointReferenceInput, JointSetpoint, PidStepError, damped_pseudo_inverse,
     damped_pseudo_inverse_times,
 };
 use osif_hal::model::{ModelConfig, PandaModel};
@@ -34,7 +34,7 @@ fn setpoint(q_d: JointVector) -> JointSetpoint {
 
 #[test]
 fn anti_windup_clamp_holds_under_a_persistent_error() {
-    let cfg = PidConfig::default();
+    let cfg = JointConfig::default();
     let mut pid = JointPid::new(cfg).unwrap();
     let q = JointVector::zeros();
     // A constant error for 100 s (small enough that K_p e + the clamp stays below tau_max):
@@ -68,7 +68,7 @@ fn anti_windup_clamp_holds_under_a_persistent_error() {
 
 #[test]
 fn saturation_stops_integration_and_reports_the_applied_torque() {
-    let cfg = PidConfig::default();
+    let cfg = JointConfig::default();
     let mut pid = JointPid::new(cfg).unwrap();
     // 1 rad error: K_p e = 1000 N m, far beyond the 87 N m limit.
     let sp = setpoint(JointVector::from_element(1.0));
@@ -90,7 +90,7 @@ fn saturation_stops_integration_and_reports_the_applied_torque() {
 
 #[test]
 fn pid_refuses_non_finite_input_and_holds() {
-    let mut pid = JointPid::new(PidConfig::default()).unwrap();
+    let mut pid = JointPid::new(JointConfig::default()).unwrap();
     let sp = setpoint(JointVector::from_element(1e-3));
     let good = *pid
         .step(
@@ -108,9 +108,9 @@ fn pid_refuses_non_finite_input_and_holds() {
     );
     assert_eq!(*pid.output(), good);
     assert!(
-        JointPid::new(PidConfig {
+        JointPid::new(JointConfig {
             dt: -1.0,
-            ..PidConfig::default()
+            ..JointConfig::default()
         })
         .is_err()
     );
@@ -129,7 +129,7 @@ proptest! {
     fn pid_torque_is_finite_and_within_limits_for_any_finite_input(
         q_d in vec7(), dq_d in vec7(), q in vec7(), dq in vec7(), comp in vec7(), steps in 1usize..20
     ) {
-        let cfg = PidConfig::default();
+        let cfg = JointConfig::default();
         let mut pid = JointPid::new(cfg).unwrap();
         let sp = JointSetpoint { q_d, dq_d, int_q_d: JointVector::zeros() };
         for _ in 0..steps {
@@ -213,7 +213,7 @@ fn reference_input(
 fn joint_reference_is_at_rest_on_target_and_converges_at_k_pc() {
     let model = panda();
     let q0 = ready();
-    let mut jr = JointReference::new(JointReferenceConfig::default(), &q0).unwrap();
+    let mut jr = JointReference::new(JointConfig::default(), &q0).unwrap();
     let kin = model.forward_kinematics(&q0);
     let (p0, r0) = (kin.tcp.translation.vector, kin.tcp.rotation);
     let sp = *jr.step(&reference_input(&model, &q0, p0, r0)).unwrap();

@@ -3,7 +3,7 @@
 
 use nalgebra::Vector2;
 use osif_control::adapt::AdaptParams;
-use osif_control::force::{Sdre, SdreInput, SdreOptions, SdreParams};
+use osif_control::force::{Sdre, SdreInput, SdreParams};
 use osif_control::fuzzy::{Engine, SwitchingParams};
 use osif_control::impact::{ImpactLqr, ImpactParams};
 use osif_hal::testing::{CountingAllocator, allocations_in};
@@ -15,7 +15,7 @@ static GLOBAL: CountingAllocator = CountingAllocator;
 fn fuzzy_sdre_impact_and_adaptation_allocate_nothing_per_evaluation() {
     let force_only = Engine::osif_force_only(&SwitchingParams::default()).unwrap();
     let two_input = Engine::osif_two_input(&SwitchingParams::default()).unwrap();
-    let sdre = Sdre::new(SdreParams::default(), SdreOptions::default()).unwrap();
+    let sdre = Sdre::new(SdreParams::default()).unwrap();
     let impact = ImpactLqr::new(&ImpactParams::default()).unwrap();
     let adapt = AdaptParams::default();
 

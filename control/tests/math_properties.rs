@@ -4,7 +4,7 @@
 
 use nalgebra::Matrix3;
 use osif_control::adapt::AdaptParams;
-use osif_control::force::{QLayout, Sdre, SdreInput, SdreOptions, SdreParams};
+use osif_control::force::{QLayout, Sdre, SdreInput, SdreParams};
 use osif_control::fuzzy::{Engine, SwitchingParams};
 use osif_control::impact::{ImpactLqr, ImpactParams};
 use proptest::prelude::*;
@@ -76,16 +76,13 @@ fn every_solvable_sdre_state_on_a_grid_has_a_hurwitz_closed_loop() {
     for layout in [QLayout::AsPrinted, QLayout::Semantic] {
         for clamp in [true, false] {
             for beta in [0.0, 0.01, 0.1] {
-                let options = SdreOptions {
-                    q_layout: layout,
-                    q_clamp: clamp,
-                    ..SdreOptions::default()
-                };
                 let params = SdreParams {
                     beta,
+                    q_layout: layout,
+                    q_clamp: clamp,
                     ..SdreParams::default()
                 };
-                let sdre = Sdre::new(params, options).unwrap();
+                let sdre = Sdre::new(params).unwrap();
                 for fi in 0..=60 {
                     let f_hat = fi as f64;
                     let imp = adapt.impedance(fuzzy.evaluate1(&[f_hat]).unwrap());
@@ -124,11 +121,11 @@ fn every_solvable_sdre_state_on_a_grid_has_a_hurwitz_closed_loop() {
 
 #[test]
 fn a_stiffness_just_above_zero_is_still_solved_without_the_floor() {
-    let options = SdreOptions {
+    let sdre = Sdre::new(SdreParams {
         kt_floor: 0.0,
-        ..SdreOptions::default()
-    };
-    let sdre = Sdre::new(SdreParams::default(), options).unwrap();
+        ..SdreParams::default()
+    })
+    .unwrap();
     for k_t in [1e-3, 0.04, 0.5, 1.0, 10.0, 1e4, 1e5] {
         let s = sdre.solve(&SdreInput {
             f_hat: 5.0,

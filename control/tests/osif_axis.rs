@@ -11,6 +11,7 @@
 //! only slowly (K_pc = 0.25 1/s), and the estimate carries 0.37 N RMS of noise.
 
 use osif_control::adapt::Mode;
+use osif_control::force::SdreParams;
 use osif_control::osif::{AxisInput, Handoff, OsifAxis, OsifConfig};
 
 const DT: f64 = 1e-3;
@@ -261,7 +262,10 @@ fn paper_handoff_is_kept_for_comparison() {
     for k_e in STIFFNESSES {
         for f_imp in [10.0, 20.0] {
             let cfg = OsifConfig {
-                handoff: Handoff::Paper,
+                sdre: SdreParams {
+                    handoff: Handoff::Paper,
+                    ..SdreParams::default()
+                },
                 ..OsifConfig::default()
             };
             let r = simulate(cfg, k_e, f_imp, 30.0, 6.0);

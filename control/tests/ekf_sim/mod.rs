@@ -9,7 +9,7 @@
 
 use nalgebra::Vector6;
 use osif_control::ekf::{Ekf, EkfConfig, EkfForm, EkfInput};
-use osif_control::joint::{JointPid, JointSetpoint, PidConfig};
+use osif_control::joint::{JointConfig, JointPid, JointSetpoint};
 use osif_control::observer::{MomentumObserver, MomentumObserverConfig};
 use osif_control::wrench::{WrenchConfig, WrenchEstimator};
 use osif_hal::JointVector;
@@ -134,7 +134,7 @@ pub fn run(
     noise: (f64, f64),
     force: impl Fn(f64) -> f64,
     ekf_cfg: EkfConfig,
-    pid_cfg: PidConfig,
+    pid_cfg: JointConfig,
     k_o: f64,
 ) -> Vec<Sample> {
     let model = panda();

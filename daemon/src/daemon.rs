@@ -258,7 +258,7 @@ where
             node_name: cfg.ipc.node_name.clone(),
             lease_timeout: cfg.lease.timeout(),
             state_event_hz: f64::from(cfg.ipc.state_event_hz),
-            task_limits: cfg.task_limits(),
+            task_limits: cfg.tasks,
             ack_timeout: Duration::from_millis(500),
         },
         non_rt,

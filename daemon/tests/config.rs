@@ -213,10 +213,13 @@ fn the_default_file_builds_the_control_crates_defaults() {
     let d = DaemonConfig::default();
     assert_eq!(d.controller_config(), ControllerConfig::default());
     assert_eq!(d.safety_limits(), SafetyLimits::default());
-    assert_eq!(d.task_limits(), TaskLimits::default());
-    assert_eq!(d.tasks.default_task(TaskKind::Probe), TaskParams::probe());
+    assert_eq!(d.tasks, TaskLimits::default());
     assert_eq!(
-        d.tasks.default_task(TaskKind::Assemble),
+        TaskParams::defaults(TaskKind::Probe, &d.tasks),
+        TaskParams::probe()
+    );
+    assert_eq!(
+        TaskParams::defaults(TaskKind::Assemble, &d.tasks),
         TaskParams::assemble()
     );
 }
@@ -257,9 +260,8 @@ default-f-ref = 25.0
         c.ekf.dt,
         c.observer.dt,
         c.impedance.dt,
-        c.joint_reference.dt,
-        c.pid.dt,
-        c.osif.dt,
+        c.joint.dt,
+        c.osif().dt,
     ] {
         assert_eq!(dt, 5e-4);
     }
@@ -268,23 +270,23 @@ default-f-ref = 25.0
     assert_eq!(c.estimator, EstimatorKind::Observer);
     // One mass for the impedance, the impact and the force laws.
     assert_eq!(c.impedance.mass_t, 5.0);
-    assert_eq!(c.osif.impact.m, 5.0);
-    assert_eq!(c.osif.sdre.m, 5.0);
+    assert_eq!(c.impact.m, 5.0);
+    assert_eq!(c.force.m, 5.0);
     // The PID's gains are the EKF's model.
     let kp = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0];
-    assert_eq!(c.pid.kp.as_slice(), &kp);
+    assert_eq!(c.joint.kp.as_slice(), &kp);
     assert_eq!(c.ekf.kp.as_slice(), &kp);
-    assert_eq!(c.osif.impact_law, ImpactLaw::ULqt);
-    assert_eq!(c.osif.impact.lambda, 0.3);
-    assert_eq!(c.osif.sdre.k_e, 20000.0);
-    assert_eq!(c.osif.sdre.u, 4000.0);
-    assert_eq!(c.osif.handoff, Handoff::Paper);
+    assert_eq!(c.impact.law, ImpactLaw::ULqt);
+    assert_eq!(c.impact.lambda, 0.3);
+    assert_eq!(c.force.k_e, 20000.0);
+    assert_eq!(c.force.u, 4000.0);
+    assert_eq!(c.force.handoff, Handoff::Paper);
     // D_min is the impact design's D.
-    assert_eq!(c.osif.adapt.d_min, 300.0);
-    assert_eq!(c.osif.impact.d, 300.0);
-    assert_eq!(c.osif.sdre.f_ref, 25.0);
+    assert_eq!(c.adapt.d_min, 300.0);
+    assert_eq!(c.impact.d, 300.0);
+    assert_eq!(c.force.f_ref, 25.0);
     // The guard's torque limit is the PID's saturation.
-    assert_eq!(c.pid.tau_max[0], 80.0);
+    assert_eq!(c.joint.tau_max[0], 80.0);
     let s = cfg.safety_limits();
     assert_eq!(s.tau_max[6], 10.0);
     assert_eq!(s.force_abort_n, 70.0);
@@ -639,15 +641,15 @@ proptest! {
                     ("controller", _) => c.ekf.sigma_q,
                     (_, "mass-t") => c.impedance.mass_t,
                     (_, "zeta-r") => c.impedance.zeta_r,
-                    (_, "dls-damping") => c.joint_reference.damping,
-                    (_, "f-l2") => c.osif.switching.f_l2,
-                    (_, "hysteresis") => c.osif.hysteresis,
-                    (_, "dt-imp") => c.osif.impact.dt_imp,
-                    (_, "k-e") => c.osif.sdre.k_e,
-                    (_, "xdot-max") => c.osif.sdre.xdot_max,
-                    (_, "d-min") => c.osif.adapt.d_min,
+                    (_, "dls-damping") => c.joint.dls_damping,
+                    (_, "f-l2") => c.switching.f_l2,
+                    (_, "hysteresis") => c.switching.hysteresis,
+                    (_, "dt-imp") => c.impact.dt_imp,
+                    (_, "k-e") => c.force.k_e,
+                    (_, "xdot-max") => c.force.xdot_max,
+                    (_, "d-min") => c.adapt.d_min,
                     (_, "force-abort-n") => cfg.safety_limits().force_abort_n,
-                    _ => c.osif.sdre.f_ref,
+                    _ => c.force.f_ref,
                 };
                 prop_assert_eq!(got, v);
             }

@@ -26,10 +26,11 @@ pub mod tuning;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use osif_control::controller::Controller;
+use osif_control::controller::{Controller, EstimatorKind};
+use osif_control::osif::Handoff;
 use osif_control::safety::Guard;
 use osif_control::task::{TaskKind, TaskOutcome, TaskParams};
-use osif_daemon::config::{DaemonConfig, Estimator, Handoff};
+use osif_daemon::config::DaemonConfig;
 use osif_hal::Hal;
 use osif_msgs::{RefusalReason, StateV2};
 use osif_rt::channels::{RtCommand, RtCommandKind, RtEvent};
@@ -276,20 +277,16 @@ impl Inputs {
 
     /// The estimator this run uses ("ekf", "observer", "sensor").
     pub fn estimator_name(&self) -> Result<&'static str, ExperimentError> {
-        Ok(match self.daemon_config()?.controller.estimator {
-            Estimator::Ekf => "ekf",
-            Estimator::Observer => "observer",
-            Estimator::Sensor => "sensor",
-        })
+        Ok(self.daemon_config()?.controller.estimator.as_str())
     }
 }
 
 /// "ekf" | "observer" | "sensor".
-pub fn parse_estimator(e: &str) -> Result<Estimator, ExperimentError> {
+pub fn parse_estimator(e: &str) -> Result<EstimatorKind, ExperimentError> {
     match e {
-        "ekf" => Ok(Estimator::Ekf),
-        "observer" => Ok(Estimator::Observer),
-        "sensor" => Ok(Estimator::Sensor),
+        "ekf" => Ok(EstimatorKind::Ekf),
+        "observer" => Ok(EstimatorKind::Observer),
+        "sensor" => Ok(EstimatorKind::Sensor),
         e => Err(ExperimentError::Setup(format!(
             "estimator {e:?}: expected ekf, observer or sensor"
         ))),

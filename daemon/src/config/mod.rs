@@ -29,8 +29,8 @@ mod spans;
 mod validate;
 
 pub use schema::{
-    ClockKind, DaemonConfig, FrankaConfig, HalConfig, HalKind, IpcConfig, LeaseConfig,
-    LogConfig, LogLevel, RealtimePolicy, RtConfig,
+    ClockKind, DaemonConfig, FrankaConfig, HalConfig, HalKind, IpcConfig, LeaseConfig, LogConfig,
+    LogLevel, RealtimePolicy, RtConfig,
 };
 
 use osif_control::controller::ControllerConfig;
@@ -187,8 +187,11 @@ impl DaemonConfig {
     /// table filled in ([`ControllerConfig::resolved`]: the period, `safety.tau-max`,
     /// `tasks.default-f-ref`). Equal to `ControllerConfig::default()` for the default file.
     pub fn controller_config(&self) -> ControllerConfig {
-        self.controller
-            .resolved(self.rt.period(), &self.safety.tau_max, self.tasks.default_f_ref)
+        self.controller.resolved(
+            self.rt.period(),
+            &self.safety.tau_max,
+            self.tasks.default_f_ref,
+        )
     }
 
     /// The safety guard's limits: `[safety]` with the period and `rt.max-missed-run`

@@ -42,10 +42,10 @@ use std::fmt;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum QLayout {
-    /// The printed indices: `Q(1,1) = q_x(1 - g_x r²)` on ẋ, `Q(2,2) = q_ẋ (ẋ/ẋ_max)²` on x.
-    AsPrinted,
     /// The text's meaning (spec default): position weight on x, velocity weight on ẋ.
     Semantic,
+    /// The printed indices: `Q(1,1) = q_x(1 - g_x r²)` on ẋ, `Q(2,2) = q_ẋ (ẋ/ẋ_max)²` on x.
+    AsPrinted,
 }
 
 /// The weight W in eq. (51).

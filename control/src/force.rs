@@ -128,9 +128,8 @@ pub struct SdreParams {
     /// Below this K_t (N/m) the SDRE is not called (spec §4 rule 4). 0 solves for any K_t > 0
     /// (the golden file's convention: only K_t = 0 is unsolvable).
     pub kt_floor: f64,
-    /// Largest accepted relative CARE residual (decision: 1e-6; the closed form gives ~1e-13;
-    /// not a key).
-    #[serde(skip)]
+    /// Largest accepted relative CARE residual of a solution (> 0; a decision: 1e-6, the
+    /// closed form gives ~1e-13): above it the state counts as unsolvable.
     pub residual_tol: f64,
     /// The impact → force handoff.
     pub handoff: Handoff,
@@ -174,9 +173,9 @@ impl Default for SdreParams {
 }
 
 impl SdreParams {
-    /// K_e and ẋ_max > 0, the weights, β, the floor and the handoff's margin and rate >= 0,
-    /// `U = u_ke_frac k_e` finite (setup; the keys only: `m`, `u`, `f_ref` and the tolerance
-    /// are checked by [`Sdre::new`]).
+    /// K_e, ẋ_max and the residual tolerance > 0, the weights, β, the floor and the
+    /// handoff's margin and rate >= 0, `U = u_ke_frac k_e` finite (setup; the keys only: `m`,
+    /// `u` and `f_ref` are checked by [`Sdre::new`]).
     pub fn validate(&self) -> Result<(), ParamError> {
         let f = Field::new;
         positive(f("k_e"), self.k_e)?;
@@ -195,6 +194,7 @@ impl SdreParams {
             non_negative(f(name), v)?;
         }
         positive(f("xdot_max"), self.xdot_max)?;
+        positive(f("residual_tol"), self.residual_tol)?;
         if !(self.u_ke_frac * self.k_e).is_finite() {
             let expected = Expected::Text("a fraction whose U = u-ke-frac * k-e is finite");
             return Err(ParamError::number(f("u_ke_frac"), self.u_ke_frac, expected));
@@ -207,7 +207,7 @@ impl SdreParams {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum SdreError {
     /// A parameter is out of range (see [`SdreParams::validate`]; `m` and `f_ref` must be
-    /// > 0, `u` and `residual_tol` >= 0).
+    /// > 0, `u` >= 0).
     Param(ParamError),
 }
 
@@ -565,7 +565,6 @@ impl Sdre {
         positive(f("m"), params.m)?;
         non_negative(f("u"), params.u)?;
         positive(f("f_ref"), params.f_ref)?;
-        non_negative(f("residual_tol"), params.residual_tol)?;
         Ok(Self { params })
     }
 

@@ -117,6 +117,7 @@ fn the_reference_file_writes_every_key() {
         "q-clamp",
         "ff-weight",
         "kt-floor",
+        "residual-tol",
         "handoff",
         "handoff-margin-n",
         "force-ramp-rate",
@@ -320,6 +321,22 @@ fn the_tare_contact_limits_reach_the_controller_and_are_checked() {
     // A number, not a string.
     let (e, shown) = refused("[controller]\ntare-max-shift-n = \"2\"\n");
     assert!(matches!(e, ConfigError::Schema { .. }), "{shown}");
+}
+
+#[test]
+fn the_sdre_residual_tolerance_reaches_the_force_law_and_is_checked() {
+    let c = parse("[controller.force]\nresidual-tol = 1e-9\n")
+        .unwrap()
+        .controller_config();
+    assert_eq!(c.force.residual_tol, 1e-9);
+    for bad in ["0.0", "-1e-6", "nan", "inf"] {
+        let e = assert_names(
+            &format!("[controller.force]\n\nresidual-tol = {bad}\n"),
+            "controller.force.residual-tol",
+        );
+        assert_eq!(e.line(), Some(3), "{e}");
+        assert!(e.to_string().contains("> 0"), "{e}");
+    }
 }
 
 #[test]

@@ -317,8 +317,7 @@ impl ControllerConfig {
                 let expected = Expected::Below {
                     name: "K_o",
                     bound: 2.0 / self.dt,
-                    unit: "1/s",
-                    why: "K_o dt < 2, else unstable",
+                    unit: "1/s (K_o dt < 2, else unstable)",
                 };
                 return Err(ParamError::number(field, k, expected));
             }
@@ -372,10 +371,12 @@ impl ControllerConfig {
                     Blame::Inputs(&SWITCHING_FORCE_INPUTS, "switching")
                 }
                 OsifConfigError::Impact(ImpactError::Param(p)) => {
-                    Blame::Param(p.in_table("impact"))
+                    Blame::Field(p.in_table("impact").field())
                 }
-                OsifConfigError::Sdre(SdreError::Param(p)) => Blame::Param(p.in_table("force")),
-                OsifConfigError::Param(p) => Blame::Param(p),
+                OsifConfigError::Sdre(SdreError::Param(p)) => {
+                    Blame::Field(p.in_table("force").field())
+                }
+                OsifConfigError::Param(p) => Blame::Field(p.field()),
                 OsifConfigError::Adapt(_) => table("adapt"),
                 OsifConfigError::Inconsistent(_) | OsifConfigError::OutOfRange(_) => table(""),
             };
@@ -423,8 +424,6 @@ pub enum Blame {
     Inputs(&'static [Field], &'static str),
     /// This key.
     Field(Field),
-    /// A block's own parameter check (a key [`ControllerConfig::validate`] let through).
-    Param(ParamError),
 }
 
 /// A block refused a configuration whose keys passed [`ControllerConfig::validate`].

@@ -17,7 +17,7 @@ pub struct Field {
     /// The field's Rust name (`"d_min"`).
     pub name: &'static str,
     /// The entry of an array parameter.
-    pub index: Option<usize>,
+    pub index: Option<u16>,
 }
 
 impl Field {
@@ -30,8 +30,14 @@ impl Field {
         }
     }
 
-    /// Entry `i` of this array parameter.
+    /// Entry `i` of this array parameter (the config's arrays are short: an index beyond
+    /// `u16` saturates).
     pub const fn at(self, i: usize) -> Self {
+        let i = if i > u16::MAX as usize {
+            u16::MAX
+        } else {
+            i as u16
+        };
         Self {
             index: Some(i),
             ..self
@@ -91,21 +97,20 @@ pub enum Expected {
     Within(f64, f64),
     /// An integer in `[lo, hi]`.
     Integer(u64, u64),
-    /// Below a bound that another parameter sets: `name < bound unit (why)`.
+    /// Below a bound that another parameter sets: `name < bound unit`.
     Below {
         /// The quantity (`K_o`).
         name: &'static str,
         /// The bound.
         bound: f64,
-        /// Its unit (`1/s`).
+        /// Its unit and why (`1/s (K_o dt < 2, else unstable)`).
         unit: &'static str,
-        /// Why (`K_o dt < 2, else unstable`).
-        why: &'static str,
     },
-    /// Finite and within the range of another parameter (a default inside its range).
+    /// Finite and within the range of another parameter of the same table (a default inside
+    /// its range).
     InRangeOf {
         /// The range's parameter.
-        field: Field,
+        name: &'static str,
         /// Its value.
         range: [f64; 2],
     },
@@ -120,16 +125,11 @@ impl fmt::Display for Expected {
             Self::NonNegative => f.write_str("a finite number >= 0"),
             Self::Within(lo, hi) => write!(f, "a number in [{lo}, {hi}]"),
             Self::Integer(lo, hi) => write!(f, "an integer in [{lo}, {hi}]"),
-            Self::Below {
-                name,
-                bound,
-                unit,
-                why,
-            } => write!(f, "{name} < {bound} {unit} ({why})"),
+            Self::Below { name, bound, unit } => write!(f, "{name} < {bound} {unit}"),
             Self::InRangeOf {
-                field,
+                name,
                 range: [lo, hi],
-            } => write!(f, "a number within {field} = [{lo}, {hi}]"),
+            } => write!(f, "a number within {name} = [{lo}, {hi}]"),
             Self::Text(t) => f.write_str(t),
         }
     }
@@ -174,6 +174,14 @@ impl ParamError {
         }
     }
 
+    /// The parameter to blame: the refused one, or the upper bound of an order.
+    pub const fn field(&self) -> Field {
+        match self {
+            Self::Value { field, .. } => *field,
+            Self::Order { hi, .. } => *hi,
+        }
+    }
+
     /// The error as seen from the type that holds the checked table in its field `table`.
     pub const fn in_table(self, table: &'static str) -> Self {
         match self {
@@ -184,13 +192,7 @@ impl ParamError {
             } => Self::Value {
                 field: field.in_table(table),
                 value,
-                expected: match expected {
-                    Expected::InRangeOf { field, range } => Expected::InRangeOf {
-                        field: field.in_table(table),
-                        range,
-                    },
-                    r => r,
-                },
+                expected,
             },
             Self::Order {
                 lo,

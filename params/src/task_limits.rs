@@ -119,7 +119,7 @@ impl TaskLimits {
                     Field::new(default_name),
                     default,
                     Expected::InRangeOf {
-                        field: Field::new(name),
+                        name,
                         range: [lo, hi],
                     },
                 ));
@@ -173,7 +173,7 @@ mod tests {
                 assert_eq!(
                     expected,
                     Expected::InRangeOf {
-                        field: Field::new("f_ref"),
+                        name: "f_ref",
                         range: [6.0, 60.0]
                     }
                 );

@@ -79,8 +79,6 @@ impl HalKind {
     }
 }
 
-/// Which external-torque estimate drives the controller (spec §3).
-
 /// The most detailed log level written.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
 #[serde(rename_all = "kebab-case")]

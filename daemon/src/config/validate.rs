@@ -51,11 +51,14 @@ impl Ctx<'_> {
                 expected,
             } => {
                 let expected = match expected {
-                    // The range is another key of the file: say which.
+                    // The range is another key of the table: say which, in full.
                     Expected::InRangeOf {
-                        field: range,
+                        name,
                         range: [lo, hi],
-                    } => format!("a number within {} = [{lo}, {hi}]", key(root, &range)),
+                    } => {
+                        let range = Field { name, ..field };
+                        format!("a number within {} = [{lo}, {hi}]", key(root, &range))
+                    }
                     other => other.to_string(),
                 };
                 self.invalid(&key(root, &field), value, expected)
@@ -89,9 +92,6 @@ impl Ctx<'_> {
             Blame::Inputs(inputs, table) => first_present(self, inputs)
                 .unwrap_or_else(|| key("controller", &Field::new("").in_table(table))),
             Blame::Field(f) => key("controller", &f),
-            Blame::Param(ParamError::Value { field, .. } | ParamError::Order { hi: field, .. }) => {
-                key("controller", &field)
-            }
         };
         let value = self.value_text(&key);
         self.invalid(

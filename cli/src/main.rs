@@ -921,14 +921,13 @@ fn print_metrics(m: &experiment::Metrics) {
     );
 }
 
+/// As `osif probe` exits for the same outcome; a run that faulted on the way to another abort
+/// is a fault, and one still running at its time limit a timeout.
 fn outcome_exit(run: &experiment::Run) -> i32 {
-    use osif_control::task::{AbortReason, TaskOutcome};
-    match run.outcome {
-        Some(TaskOutcome::Completed) => exit::OK,
-        Some(TaskOutcome::Aborted(AbortReason::Fault)) => exit::FAULT,
-        Some(_) if !run.fault_codes.is_empty() => exit::FAULT,
-        Some(_) => exit::ABORTED,
+    match run.outcome_code() {
         None => exit::TIMEOUT,
+        Some(o) if o != TaskOutcomeCode::Completed && !run.fault_codes.is_empty() => exit::FAULT,
+        Some(o) => exit::for_outcome(o),
     }
 }
 
@@ -967,11 +966,7 @@ fn experiment_cmd(a: &ExperimentArgs) -> i32 {
                 let (Some(scn), Some(task), Some(out)) = (&a.scenario, &a.task, &a.out) else {
                     return Err("--scenario, --task and --out are required".into());
                 };
-                let kind = if task == "assemble" {
-                    TaskKind::Assemble
-                } else {
-                    TaskKind::Probe
-                };
+                let kind = TaskKind::from_name(task).ok_or("--task: probe or assemble")?;
                 let mut i =
                     experiment::Inputs::from_scenario_file(scn, kind).map_err(|e| e.to_string())?;
                 if let Some(c) = &a.config {

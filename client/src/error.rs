@@ -29,6 +29,20 @@ pub mod exit {
     pub const DAEMON_LOST: i32 = 8;
     /// Interrupted by Ctrl-C / SIGTERM (the task was stopped and the lease released).
     pub const INTERRUPTED: i32 = 130;
+
+    use osif_msgs::TaskOutcomeCode;
+
+    /// The exit code of a task that ended with `outcome`: [`OK`] when it completed, [`FAULT`]
+    /// when it ended in a fault, [`ABORTED`] for every other abort (and for a task still
+    /// running, which a finished run should not be).
+    #[must_use]
+    pub const fn for_outcome(outcome: TaskOutcomeCode) -> i32 {
+        match outcome {
+            TaskOutcomeCode::Completed => OK,
+            TaskOutcomeCode::Fault => FAULT,
+            _ => ABORTED,
+        }
+    }
 }
 
 /// Everything the client library can fail with. `Display` starts with the variant's name.
@@ -174,8 +188,9 @@ impl Error {
         match self {
             Self::NoDaemon(_) | Self::DaemonProcess(_) => exit::NO_DAEMON,
             Self::Refused { .. } => exit::REFUSED,
-            Self::Aborted { .. } | Self::UnknownOutcome { .. } => exit::ABORTED,
-            Self::Fault { .. } => exit::FAULT,
+            Self::Aborted { outcome, .. } => exit::for_outcome(*outcome),
+            Self::UnknownOutcome { .. } => exit::ABORTED,
+            Self::Fault { .. } => exit::for_outcome(TaskOutcomeCode::Fault),
             Self::Timeout { .. } => exit::TIMEOUT,
             Self::DaemonRestarted { .. } | Self::DaemonLost(_) | Self::LeaseLost(_) => {
                 exit::DAEMON_LOST

@@ -153,7 +153,8 @@ pub enum ControllerConfigError {
     NonFiniteInitialState,
 }
 
-/// Why a cycle did not run cleanly (the first failure; the last good command is held).
+/// Why a cycle did not run cleanly (the first failure; the last good command is held). Its
+/// code and description: osif-rt's `ToWire`, onto osif-msgs' `ControllerFaultCode`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ControllerFault {
     /// The joint state or the last written torque is not finite.
@@ -170,32 +171,6 @@ pub enum ControllerFault {
     JointReference,
     /// The PID failed.
     Pid,
-}
-
-impl ControllerFault {
-    pub fn as_u32(self) -> u32 {
-        match self {
-            Self::NonFiniteInput => 1,
-            Self::Estimator => 2,
-            Self::Wrench => 3,
-            Self::Axis => 4,
-            Self::Impedance => 5,
-            Self::JointReference => 6,
-            Self::Pid => 7,
-        }
-    }
-
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Self::NonFiniteInput => "non-finite input",
-            Self::Estimator => "estimator step failed",
-            Self::Wrench => "wrench mapping failed",
-            Self::Axis => "task-axis controller refused its input",
-            Self::Impedance => "Cartesian impedance failed",
-            Self::JointReference => "joint reference failed",
-            Self::Pid => "joint PID failed",
-        }
-    }
 }
 
 /// One cycle's input.

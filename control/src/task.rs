@@ -43,6 +43,13 @@ impl TaskKind {
             Self::Assemble => "assemble",
         }
     }
+
+    /// The kind named [`TaskKind::as_str`].
+    pub fn from_name(name: &str) -> Option<Self> {
+        [Self::Probe, Self::Assemble]
+            .into_iter()
+            .find(|k| k.as_str() == name)
+    }
 }
 
 /// A task request (validated by [`TaskParams::validate`] before it reaches the RT thread).
@@ -194,7 +201,7 @@ fn field_checks(p: &TaskParams, l: &TaskLimits) -> [FieldCheck; 6] {
     ]
 }
 
-/// Where a task is. The numeric ids are the wire's (`as_u32`).
+/// Where a task is (its wire code: osif-rt's `ToWire`, onto osif-msgs' `TaskPhaseCode`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum TaskPhase {
     /// Free space, still: the estimator converges and the wrench is tared.
@@ -211,32 +218,6 @@ pub enum TaskPhase {
     Retract,
     /// Finished (see the outcome).
     Finished,
-}
-
-impl TaskPhase {
-    pub fn as_u32(self) -> u32 {
-        match self {
-            Self::Tare => 1,
-            Self::Approach => 2,
-            Self::Contact => 3,
-            Self::Hold => 4,
-            Self::Release => 5,
-            Self::Retract => 6,
-            Self::Finished => 7,
-        }
-    }
-
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Self::Tare => "tare",
-            Self::Approach => "approach",
-            Self::Contact => "contact",
-            Self::Hold => "hold",
-            Self::Release => "release",
-            Self::Retract => "retract",
-            Self::Finished => "finished",
-        }
-    }
 }
 
 /// Why a task was aborted.
@@ -257,17 +238,6 @@ pub enum AbortReason {
 }
 
 impl AbortReason {
-    pub fn as_u32(self) -> u32 {
-        match self {
-            Self::NoContact => 1,
-            Self::ForceLimit => 2,
-            Self::Timeout => 3,
-            Self::Fault => 4,
-            Self::Stopped => 5,
-            Self::TareInContact => 6,
-        }
-    }
-
     pub fn as_str(self) -> &'static str {
         match self {
             Self::NoContact => "no contact within max travel",
@@ -280,23 +250,13 @@ impl AbortReason {
     }
 }
 
-/// How a task ended (or that it has not).
+/// How a task ended (or that it has not). Its wire code: osif-rt's `ToWire`, onto osif-msgs'
+/// `TaskOutcomeCode`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum TaskOutcome {
     Running,
     Completed,
     Aborted(AbortReason),
-}
-
-impl TaskOutcome {
-    /// 0 running, 1 completed, 100 + the abort reason.
-    pub fn as_u32(self) -> u32 {
-        match self {
-            Self::Running => 0,
-            Self::Completed => 1,
-            Self::Aborted(r) => 100 + r.as_u32(),
-        }
-    }
 }
 
 /// What the task sees each cycle.

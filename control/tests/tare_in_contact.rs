@@ -265,7 +265,6 @@ fn pressing_probe_is_rejected(case: PressCase) {
             TaskOutcome::Aborted(AbortReason::TareInContact),
             "{case:?}"
         );
-        assert_eq!(outcome.as_u32(), 106);
         // The tare completes after the 100 + 100 cycles and the task ends in that cycle.
         assert_eq!(finished_at, Some(199), "{case:?}");
         match (case.expect_force_check, rejection) {
@@ -851,14 +850,9 @@ fn a_rejected_tare_finishes_the_task_in_its_tare_phase_only() {
     t.reject_tare();
     assert_eq!(t.phase(), TaskPhase::Approach);
     assert_eq!(t.outcome(), TaskOutcome::Running);
-    assert_eq!(AbortReason::TareInContact.as_u32(), 6);
     assert_eq!(
         AbortReason::TareInContact.as_str(),
         "the tare measured a contact force"
-    );
-    assert_eq!(
-        TaskOutcome::Aborted(AbortReason::TareInContact).as_u32(),
-        106
     );
 }
 

@@ -1,51 +1,57 @@
-//! The controller's task codes are what the wire says they are: osifd copies
-//! `TaskPhase::as_u32` and `TaskOutcome::as_u32` into `StateV2` unchanged, and clients decode
-//! them with osif-msgs. A code added on one side only (as `tare-in-contact` once was) fails here.
-//! And the wire validators' default ranges are the daemon's default config ranges.
+//! The controller's values are what the wire says they are: osifd writes the osif-msgs code of
+//! each (osif-rt's `ToWire`) into `StateV2`, and clients decode them with osif-msgs. A value
+//! added on one side only (as `tare-in-contact` once was) fails here, and so does a change of a
+//! published number. And the wire validators' default ranges are the daemon's default config
+//! ranges.
 
 use osif_control::task::{AbortReason, TaskOutcome, TaskPhase};
 use osif_msgs::{TaskOutcomeCode, TaskPhaseCode};
+use osif_rt::codes::ToWire;
 
 #[test]
 fn every_task_outcome_decodes_to_the_same_outcome_on_the_wire() {
     use AbortReason as A;
     use TaskOutcomeCode as W;
+    // With the numbers clients have: the wire protocol is versioned.
     let pairs = [
-        (TaskOutcome::Running, W::Running),
-        (TaskOutcome::Completed, W::Completed),
-        (TaskOutcome::Aborted(A::NoContact), W::NoContact),
-        (TaskOutcome::Aborted(A::ForceLimit), W::ForceLimit),
-        (TaskOutcome::Aborted(A::Timeout), W::Timeout),
-        (TaskOutcome::Aborted(A::Fault), W::Fault),
-        (TaskOutcome::Aborted(A::Stopped), W::Stopped),
-        (TaskOutcome::Aborted(A::TareInContact), W::TareInContact),
+        (TaskOutcome::Running, W::Running, 0),
+        (TaskOutcome::Completed, W::Completed, 1),
+        (TaskOutcome::Aborted(A::NoContact), W::NoContact, 101),
+        (TaskOutcome::Aborted(A::ForceLimit), W::ForceLimit, 102),
+        (TaskOutcome::Aborted(A::Timeout), W::Timeout, 103),
+        (TaskOutcome::Aborted(A::Fault), W::Fault, 104),
+        (TaskOutcome::Aborted(A::Stopped), W::Stopped, 105),
+        (
+            TaskOutcome::Aborted(A::TareInContact),
+            W::TareInContact,
+            106,
+        ),
     ];
     // Every wire outcome is produced by exactly one controller outcome.
     assert_eq!(pairs.len(), W::ALL.len());
-    for (ctl, wire) in pairs {
-        assert_eq!(
-            TaskOutcomeCode::from_u32(ctl.as_u32()),
-            Some(wire),
-            "{ctl:?}"
-        );
+    for (ctl, wire, code) in pairs {
+        assert_eq!(ctl.to_wire(), wire, "{ctl:?}");
+        assert_eq!(TaskOutcomeCode::from_u32(code), Some(wire), "{ctl:?}");
     }
 }
 
 #[test]
 fn every_task_phase_decodes_to_the_same_phase_on_the_wire() {
     let phases = [
-        (TaskPhase::Tare, TaskPhaseCode::Tare),
-        (TaskPhase::Approach, TaskPhaseCode::Approach),
-        (TaskPhase::Contact, TaskPhaseCode::Contact),
-        (TaskPhase::Hold, TaskPhaseCode::Hold),
-        (TaskPhase::Release, TaskPhaseCode::Release),
-        (TaskPhase::Retract, TaskPhaseCode::Retract),
-        (TaskPhase::Finished, TaskPhaseCode::Finished),
+        (TaskPhase::Tare, TaskPhaseCode::Tare, 1),
+        (TaskPhase::Approach, TaskPhaseCode::Approach, 2),
+        (TaskPhase::Contact, TaskPhaseCode::Contact, 3),
+        (TaskPhase::Hold, TaskPhaseCode::Hold, 4),
+        (TaskPhase::Release, TaskPhaseCode::Release, 5),
+        (TaskPhase::Retract, TaskPhaseCode::Retract, 6),
+        (TaskPhase::Finished, TaskPhaseCode::Finished, 7),
     ];
     assert_eq!(phases.len() + 1, TaskPhaseCode::ALL.len(), "+ None");
-    for (ctl, wire) in phases {
-        assert_eq!(TaskPhaseCode::from_u32(ctl.as_u32()), Some(wire), "{ctl:?}");
+    for (ctl, wire, code) in phases {
+        assert_eq!(ctl.to_wire(), wire, "{ctl:?}");
+        assert_eq!(TaskPhaseCode::from_u32(code), Some(wire), "{ctl:?}");
     }
+    assert_eq!(None::<TaskPhase>.to_wire().as_u32(), 0, "no task");
 }
 
 #[test]
@@ -87,14 +93,25 @@ fn every_guard_fault_decodes_to_the_same_fault_on_the_wire() {
         faults.push(G::JointPositionLimit { joint });
         faults.push(G::JointVelocityLimit { joint });
     }
+    // The numbers clients have: 2..=6 and 9, then 10/20/30 + the joint.
+    let published = |g: G| match g {
+        G::NonFiniteState => 2,
+        G::TcpSpeedLimit => 3,
+        G::ContactForceLimit => 4,
+        G::EstimatorUnhealthy => 5,
+        G::DeadlineMissed { .. } => 6,
+        G::StaleState { .. } => 9,
+        G::NonFiniteCommand { joint } => 10 + u32::from(joint),
+        G::JointPositionLimit { joint } => 20 + u32::from(joint),
+        G::JointVelocityLimit { joint } => 30 + u32::from(joint),
+    };
     let mut codes = std::collections::HashSet::new();
     for g in faults {
-        let code = osif_rt::codes::fault_code(g);
+        let code = g.to_wire().as_u32();
+        assert_eq!(code, published(g), "{g:?}");
         assert_eq!(W::from_u32(code), Some(meaning(g)), "{g:?} -> {code}");
         assert!(codes.insert(code), "{g:?}: code {code} used twice");
     }
-    assert_eq!(
-        W::from_u32(osif_rt::codes::FAULT_ROBOT),
-        Some(W::RobotFault)
-    );
+    assert_eq!(W::RobotFault.as_u32(), 7);
+    assert_eq!(W::ControllerFault.as_u32(), 8);
 }

@@ -31,8 +31,9 @@ use osif_control::safety::Guard;
 use osif_control::task::{TaskKind, TaskOutcome, TaskParams};
 use osif_daemon::config::{DaemonConfig, Estimator, Handoff};
 use osif_hal::Hal;
-use osif_msgs::{RefusalReason, StateV2};
+use osif_msgs::{RefusalReason, StateV2, TaskOutcomeCode};
 use osif_rt::channels::{RtCommand, RtCommandKind, RtEvent};
+use osif_rt::codes::ToWire;
 use osif_rt::cycle::Cycle;
 use osif_sim::scenario::{EnvironmentConfig, Scenario};
 use osif_sim::{ContactMaterial, SimHal, SimPacing};
@@ -181,13 +182,12 @@ impl Inputs {
 
     /// The task kind.
     pub fn task_kind(&self) -> Result<TaskKind, ExperimentError> {
-        match self.task.as_str() {
-            "probe" => Ok(TaskKind::Probe),
-            "assemble" => Ok(TaskKind::Assemble),
-            t => Err(ExperimentError::Setup(format!(
-                "task {t:?}: expected \"probe\" or \"assemble\""
-            ))),
-        }
+        TaskKind::from_name(&self.task).ok_or_else(|| {
+            ExperimentError::Setup(format!(
+                "task {:?}: expected \"probe\" or \"assemble\"",
+                self.task
+            ))
+        })
     }
 
     /// The task request.
@@ -358,6 +358,15 @@ pub struct Run {
     pub sdre_fallbacks: u64,
     /// Cycles run.
     pub cycles: u64,
+}
+
+impl Run {
+    /// The outcome's wire code (the code osifd would publish), for what is shared with the
+    /// daemon's clients: the `osif` exit code.
+    #[must_use]
+    pub fn outcome_code(&self) -> Option<TaskOutcomeCode> {
+        self.outcome.map(ToWire::to_wire)
+    }
 }
 
 /// The header of `truth.csv`.

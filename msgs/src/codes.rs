@@ -294,7 +294,7 @@ impl core::error::Error for DecodeError {}
 
 wire_code! {
     /// Phase of the current task, carried in [`StateV2::task_phase`](crate::StateV2::task_phase)
-    /// (the numbers of osif-control's `TaskPhase::as_u32`).
+    /// (osif-rt converts osif-control's `TaskPhase` to it; `None` when no task runs).
     TaskPhaseCode {
         /// No task runs.
         None = 0, "none", "no task runs";
@@ -317,8 +317,8 @@ wire_code! {
 
 wire_code! {
     /// Outcome or abort reason of the current/last task, carried in
-    /// [`StateV2::task_outcome`](crate::StateV2::task_outcome) (osif-control's
-    /// `TaskOutcome::as_u32`: 0 running, 1 completed, 100 + the abort reason).
+    /// [`StateV2::task_outcome`](crate::StateV2::task_outcome) (osif-rt converts osif-control's
+    /// `TaskOutcome` to it): 0 running, 1 completed, the abort reasons from 101.
     TaskOutcomeCode {
         /// The task is running (or no task ran).
         Running = 0, "running", "the task is running";
@@ -354,147 +354,143 @@ impl TaskOutcomeCode {
     }
 }
 
-/// A latched safety fault, decoded from [`StateV2::fault_code`](crate::StateV2::fault_code).
-///
-/// The wire codes: `None` 0, `NonFiniteState` 2, `TcpSpeedLimit` 3, `ContactForceLimit` 4,
-/// `EstimatorUnhealthy` 5, `DeadlineMissed` 6, `RobotFault` 7, `ControllerFault` 8,
-/// `StaleState` 9, `NonFiniteCommand` 10 + joint, `JointPositionLimit` 20 + joint,
-/// `JointVelocityLimit` 30 + joint, with the joint 0-based (0..=6). Every other code is
-/// unknown ([`FaultKind::from_u32`] returns `None`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum FaultKind {
-    /// No fault.
-    None,
-    /// The measured state (q or dq) was not finite.
-    NonFiniteState,
-    /// The TCP moved faster than the Cartesian speed limit.
-    TcpSpeedLimit,
-    /// The (estimated) contact force exceeded the abort limit.
-    ContactForceLimit,
-    /// The external-torque estimator reported itself unhealthy.
-    EstimatorUnhealthy,
-    /// Too many consecutive cycles missed their deadline.
-    DeadlineMissed,
-    /// The HAL (the robot) reported a fault.
-    RobotFault,
-    /// The controller failed (a numerical failure it could not hold through).
-    ControllerFault,
-    /// The robot's state stopped updating: too many samples in a row carried no new
-    /// measurement (a frozen state packet).
-    StaleState,
-    /// The controller produced a NaN or infinite torque on this joint (0-based).
-    NonFiniteCommand {
-        /// Joint, 0-based.
-        joint: u8,
-    },
-    /// A joint came within the margin of its position limit (0-based).
-    JointPositionLimit {
-        /// Joint, 0-based.
-        joint: u8,
-    },
-    /// A joint exceeded its velocity limit (0-based).
-    JointVelocityLimit {
-        /// Joint, 0-based.
-        joint: u8,
-    },
+/// Defines the latched-fault enum from one table: the faults without a joint with their code,
+/// then the per-joint faults with their base code (wire code `base + joint`, the joint 0-based
+/// below [`DOF`](crate::DOF)). Each row gives the code, the stable kebab-case name and the
+/// description once; `from_u32`, `as_u32`, `as_str`, `describe` and `joint` are derived from it.
+macro_rules! fault_code_table {
+    (
+        $(#[$meta:meta])*
+        $name:ident {
+            $(
+                $(#[$vmeta:meta])*
+                $variant:ident = $value:literal, $kebab:literal, $desc:literal;
+            )+
+        }
+        per_joint {
+            $(
+                $(#[$jmeta:meta])*
+                $jvariant:ident = $base:literal + joint, $jkebab:literal, $jdesc:literal;
+            )+
+        }
+    ) => {
+        $(#[$meta])*
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+        pub enum $name {
+            $(
+                $(#[$vmeta])*
+                $variant,
+            )+
+            $(
+                $(#[$jmeta])*
+                $jvariant {
+                    /// Joint, 0-based.
+                    joint: u8,
+                },
+            )+
+        }
+
+        impl $name {
+            /// The table's rows in code order: every fault without a joint, then every
+            /// per-joint fault at joint 0.
+            pub const ROWS: &'static [Self] = &[
+                $(Self::$variant,)+
+                $(Self::$jvariant { joint: 0 },)+
+            ];
+
+            /// Decodes a wire fault code; `None` for a code this build does not know.
+            #[must_use]
+            pub const fn from_u32(code: u32) -> Option<Self> {
+                const JOINTS: u32 = crate::DOF as u32;
+                match code {
+                    $($value => Some(Self::$variant),)+
+                    $(
+                        c if c >= $base && c - $base < JOINTS => Some(Self::$jvariant {
+                            joint: (c - $base) as u8,
+                        }),
+                    )+
+                    _ => None,
+                }
+            }
+
+            /// The wire code.
+            #[must_use]
+            pub const fn as_u32(self) -> u32 {
+                match self {
+                    $(Self::$variant => $value,)+
+                    $(Self::$jvariant { joint } => $base + joint as u32,)+
+                }
+            }
+
+            /// The joint (0-based) the fault is about, if any.
+            #[must_use]
+            pub const fn joint(self) -> Option<u8> {
+                match self {
+                    $(Self::$jvariant { joint })|+ => Some(joint),
+                    _ => None,
+                }
+            }
+
+            /// The stable kebab-case name of the kind (without the joint).
+            #[must_use]
+            pub const fn as_str(self) -> &'static str {
+                match self {
+                    $(Self::$variant => $kebab,)+
+                    $(Self::$jvariant { .. } => $jkebab,)+
+                }
+            }
+
+            /// One human-readable sentence (without the joint; see [`Self::joint`]).
+            #[must_use]
+            pub const fn describe(self) -> &'static str {
+                match self {
+                    $(Self::$variant => $desc,)+
+                    $(Self::$jvariant { .. } => $jdesc,)+
+                }
+            }
+        }
+
+        impl From<$name> for u32 {
+            fn from(value: $name) -> u32 {
+                value.as_u32()
+            }
+        }
+    };
 }
 
-impl FaultKind {
-    /// Decodes a wire fault code; `None` for a code this build does not know.
-    #[must_use]
-    pub const fn from_u32(code: u32) -> Option<Self> {
-        const LAST_JOINT: u32 = crate::DOF as u32 - 1;
-        match code {
-            0 => Some(Self::None),
-            2 => Some(Self::NonFiniteState),
-            3 => Some(Self::TcpSpeedLimit),
-            4 => Some(Self::ContactForceLimit),
-            5 => Some(Self::EstimatorUnhealthy),
-            6 => Some(Self::DeadlineMissed),
-            7 => Some(Self::RobotFault),
-            8 => Some(Self::ControllerFault),
-            9 => Some(Self::StaleState),
-            10..=16 if code - 10 <= LAST_JOINT => Some(Self::NonFiniteCommand {
-                joint: (code - 10) as u8,
-            }),
-            20..=26 if code - 20 <= LAST_JOINT => Some(Self::JointPositionLimit {
-                joint: (code - 20) as u8,
-            }),
-            30..=36 if code - 30 <= LAST_JOINT => Some(Self::JointVelocityLimit {
-                joint: (code - 30) as u8,
-            }),
-            _ => None,
-        }
+fault_code_table! {
+    /// A latched safety fault, decoded from [`StateV2::fault_code`](crate::StateV2::fault_code).
+    /// Code 1 is unused; every code not in the table is unknown ([`FaultKind::from_u32`]
+    /// returns `None`).
+    FaultKind {
+        /// No fault.
+        None = 0, "none", "no fault";
+        /// The measured state (q or dq) was not finite.
+        NonFiniteState = 2, "non-finite-state", "the measured joint state was not finite";
+        /// The TCP moved faster than the Cartesian speed limit.
+        TcpSpeedLimit = 3, "tcp-speed-limit", "the TCP moved faster than the speed limit";
+        /// The (estimated) contact force exceeded the abort limit.
+        ContactForceLimit = 4, "contact-force-limit", "the contact force exceeded the abort limit";
+        /// The external-torque estimator reported itself unhealthy.
+        EstimatorUnhealthy = 5, "estimator-unhealthy", "the external-torque estimator is unhealthy";
+        /// Too many consecutive cycles missed their deadline.
+        DeadlineMissed = 6, "deadline-missed", "too many consecutive control cycles missed their deadline";
+        /// The HAL (the robot) reported a fault (its own code is in
+        /// [`StateV2::robot_fault`](crate::StateV2::robot_fault), a [`RobotFaultCode`]).
+        RobotFault = 7, "robot-fault", "the robot (HAL) reported a fault";
+        /// The controller failed (a numerical failure it could not hold through).
+        ControllerFault = 8, "controller-fault", "the controller failed";
+        /// The robot's state stopped updating: too many samples in a row carried no new
+        /// measurement (a frozen state packet).
+        StaleState = 9, "stale-state", "the robot's state stopped updating (too many samples in a row without a new one)";
     }
-
-    /// The wire code.
-    #[must_use]
-    pub const fn as_u32(self) -> u32 {
-        match self {
-            Self::None => 0,
-            Self::NonFiniteState => 2,
-            Self::TcpSpeedLimit => 3,
-            Self::ContactForceLimit => 4,
-            Self::EstimatorUnhealthy => 5,
-            Self::DeadlineMissed => 6,
-            Self::RobotFault => 7,
-            Self::ControllerFault => 8,
-            Self::StaleState => 9,
-            Self::NonFiniteCommand { joint } => 10 + joint as u32,
-            Self::JointPositionLimit { joint } => 20 + joint as u32,
-            Self::JointVelocityLimit { joint } => 30 + joint as u32,
-        }
-    }
-
-    /// The joint (0-based) the fault is about, if any.
-    #[must_use]
-    pub const fn joint(self) -> Option<u8> {
-        match self {
-            Self::NonFiniteCommand { joint }
-            | Self::JointPositionLimit { joint }
-            | Self::JointVelocityLimit { joint } => Some(joint),
-            _ => None,
-        }
-    }
-
-    /// The stable kebab-case name of the kind (without the joint).
-    #[must_use]
-    pub const fn as_str(self) -> &'static str {
-        match self {
-            Self::None => "none",
-            Self::NonFiniteState => "non-finite-state",
-            Self::TcpSpeedLimit => "tcp-speed-limit",
-            Self::ContactForceLimit => "contact-force-limit",
-            Self::EstimatorUnhealthy => "estimator-unhealthy",
-            Self::DeadlineMissed => "deadline-missed",
-            Self::RobotFault => "robot-fault",
-            Self::ControllerFault => "controller-fault",
-            Self::StaleState => "stale-state",
-            Self::NonFiniteCommand { .. } => "non-finite-command",
-            Self::JointPositionLimit { .. } => "joint-position-limit",
-            Self::JointVelocityLimit { .. } => "joint-velocity-limit",
-        }
-    }
-
-    /// One human-readable sentence (without the joint; see [`FaultKind::joint`]).
-    #[must_use]
-    pub const fn describe(self) -> &'static str {
-        match self {
-            Self::None => "no fault",
-            Self::NonFiniteState => "the measured joint state was not finite",
-            Self::TcpSpeedLimit => "the TCP moved faster than the speed limit",
-            Self::ContactForceLimit => "the contact force exceeded the abort limit",
-            Self::EstimatorUnhealthy => "the external-torque estimator is unhealthy",
-            Self::DeadlineMissed => "too many consecutive control cycles missed their deadline",
-            Self::RobotFault => "the robot (HAL) reported a fault",
-            Self::ControllerFault => "the controller failed",
-            Self::StaleState => {
-                "the robot's state stopped updating (too many samples in a row without a new one)"
-            }
-            Self::NonFiniteCommand { .. } => "the commanded joint torque was not finite",
-            Self::JointPositionLimit { .. } => "a joint reached its position limit margin",
-            Self::JointVelocityLimit { .. } => "a joint exceeded its velocity limit",
-        }
+    per_joint {
+        /// The controller produced a NaN or infinite torque on this joint.
+        NonFiniteCommand = 10 + joint, "non-finite-command", "the commanded joint torque was not finite";
+        /// A joint came within the margin of its position limit.
+        JointPositionLimit = 20 + joint, "joint-position-limit", "a joint reached its position limit margin";
+        /// A joint exceeded its velocity limit.
+        JointVelocityLimit = 30 + joint, "joint-velocity-limit", "a joint exceeded its velocity limit";
     }
 }
 
@@ -506,12 +502,6 @@ impl fmt::Display for FaultKind {
             Some(j) => write!(f, " (joint {})", j as u32 + 1),
             None => Ok(()),
         }
-    }
-}
-
-impl From<FaultKind> for u32 {
-    fn from(value: FaultKind) -> u32 {
-        value.as_u32()
     }
 }
 
@@ -594,6 +584,27 @@ mod task_and_fault_code_tests {
             }
         }
         assert_eq!(known, 9 + 3 * 7);
+        // Every row at every joint round-trips, so no per-joint range overlaps another code.
+        for (i, row) in FaultKind::ROWS.iter().enumerate() {
+            for other in &FaultKind::ROWS[i + 1..] {
+                assert_ne!(row.as_str(), other.as_str(), "names are unique");
+            }
+            let joints = if row.joint().is_some() { crate::DOF } else { 1 };
+            for j in 0..joints as u8 {
+                let kind = match *row {
+                    FaultKind::NonFiniteCommand { .. } => FaultKind::NonFiniteCommand { joint: j },
+                    FaultKind::JointPositionLimit { .. } => {
+                        FaultKind::JointPositionLimit { joint: j }
+                    }
+                    FaultKind::JointVelocityLimit { .. } => {
+                        FaultKind::JointVelocityLimit { joint: j }
+                    }
+                    k => k,
+                };
+                assert_eq!(FaultKind::from_u32(kind.as_u32()), Some(kind), "{kind:?}");
+            }
+        }
+
         assert_eq!(FaultKind::from_u32(1), None);
         assert_eq!(FaultKind::from_u32(9), Some(FaultKind::StaleState));
         assert_eq!(FaultKind::from_u32(19), None);
@@ -619,43 +630,183 @@ mod task_and_fault_code_tests {
     }
 }
 
-/// The name of a [`StateV2::robot_mode`](crate::StateV2::robot_mode) code (libfranka's robot
-/// modes); `None` for 0 (not reported) and unknown codes.
-pub const fn robot_mode_name(code: u8) -> Option<&'static str> {
-    Some(match code {
-        1 => "other",
-        2 => "idle",
-        3 => "move",
-        4 => "guiding",
-        5 => "reflex",
-        6 => "user-stopped",
-        7 => "automatic-error-recovery",
-        _ => return None,
-    })
+wire_code! {
+    /// The robot's own mode (libfranka's robot modes), carried as a `u8` in
+    /// [`StateV2::robot_mode`](crate::StateV2::robot_mode); 0 there means not reported (a HAL
+    /// without a robot status) and is no `RobotModeCode`.
+    RobotModeCode {
+        /// A mode the HAL does not model.
+        Other = 1, "other", "a mode the HAL does not model";
+        /// Ready; no motion or external controller running.
+        Idle = 2, "idle", "ready; no motion or external controller running";
+        /// A motion or an external controller (osif) is running.
+        Move = 3, "move", "a motion or an external controller (osif) is running";
+        /// Hand guiding.
+        Guiding = 4, "guiding", "hand guiding";
+        /// A reflex stopped the robot; it needs an error recovery.
+        Reflex = 5, "reflex", "a reflex stopped the robot; it needs an error recovery";
+        /// The user stop is pressed.
+        UserStopped = 6, "user-stopped", "the user stop is pressed";
+        /// An error recovery is running.
+        AutomaticErrorRecovery = 7, "automatic-error-recovery", "an error recovery is running";
+    }
 }
 
-/// The name of a [`StateV2::robot_fault`](crate::StateV2::robot_fault) code (the HAL's
-/// `RobotFault`); `None` for 0 (none) and unknown codes.
+wire_code! {
+    /// The fault the robot (the HAL) reports itself, carried as a `u8` in
+    /// [`StateV2::robot_fault`](crate::StateV2::robot_fault); 0 there means none and is no
+    /// `RobotFaultCode`. While one is reported the latched fault is [`FaultKind::RobotFault`].
+    RobotFaultCode {
+        /// A joint reached its position limit.
+        JointPositionLimit = 1, "joint-position-limit", "joint position limit";
+        /// A joint exceeded its velocity limit.
+        JointVelocityLimit = 2, "joint-velocity-limit", "joint velocity limit";
+        /// The robot's collision or torque reflex tripped.
+        Reflex = 3, "reflex", "collision/torque reflex";
+        /// Too many consecutive cycles without a command.
+        CommunicationConstraintsViolation = 4, "communication-constraints-violation", "communication constraints violation";
+        /// The state became non-finite (a simulator guard).
+        NonFiniteState = 5, "non-finite-state", "non-finite state";
+        /// The robot cannot be reached, or the connection to it was lost.
+        Disconnected = 6, "disconnected", "robot unreachable or disconnected";
+        /// The robot speaks another version of its control protocol.
+        IncompatibleVersion = 7, "incompatible-version", "incompatible robot protocol version";
+        /// The robot is controlled by another client, or not in a mode that accepts control.
+        Busy = 8, "busy", "robot busy (another client, or a mode that refuses control)";
+        /// The robot's client requires a real-time kernel or priority this machine lacks.
+        RealtimeRequired = 9, "realtime-required", "real-time kernel or priority required";
+        /// The user stop (enabling device) is pressed.
+        UserStop = 10, "user-stop", "user stop pressed";
+        /// The robot rejected a command or reported an error none of the above covers.
+        Rejected = 11, "rejected", "command rejected by the robot";
+    }
+}
+
+/// The `u8` wire field of the robot's own codes (`robot_mode`, `robot_fault`): every code of
+/// these tables is below 256.
+macro_rules! byte_code {
+    ($name:ident) => {
+        impl $name {
+            /// Decodes the `u8` wire field; `None` for 0 and unknown codes.
+            #[must_use]
+            pub const fn from_u8(code: u8) -> Option<Self> {
+                Self::from_u32(code as u32)
+            }
+
+            /// The `u8` wire code.
+            #[must_use]
+            pub const fn as_u8(self) -> u8 {
+                self as u8
+            }
+        }
+    };
+}
+byte_code!(RobotModeCode);
+byte_code!(RobotFaultCode);
+
+/// The name of a [`StateV2::robot_mode`](crate::StateV2::robot_mode) code
+/// ([`RobotModeCode::as_str`]); `None` for 0 (not reported) and unknown codes.
+pub const fn robot_mode_name(code: u8) -> Option<&'static str> {
+    match RobotModeCode::from_u8(code) {
+        Some(m) => Some(m.as_str()),
+        None => None,
+    }
+}
+
+/// What a [`StateV2::robot_fault`](crate::StateV2::robot_fault) code means
+/// ([`RobotFaultCode::describe`]); `None` for 0 (none) and unknown codes.
 pub const fn robot_fault_name(code: u8) -> Option<&'static str> {
-    Some(match code {
-        1 => "joint position limit",
-        2 => "joint velocity limit",
-        3 => "collision/torque reflex",
-        4 => "communication constraints violation",
-        5 => "non-finite state",
-        6 => "robot unreachable or disconnected",
-        7 => "incompatible robot protocol version",
-        8 => "robot busy (another client, or a mode that refuses control)",
-        9 => "real-time kernel or priority required",
-        10 => "user stop pressed",
-        11 => "command rejected by the robot",
-        _ => return None,
-    })
+    match RobotFaultCode::from_u8(code) {
+        Some(f) => Some(f.describe()),
+        None => None,
+    }
+}
+
+wire_code! {
+    /// Why a control cycle failed (the controller held its last good command): the code of the
+    /// RT side's controller-fault event, which osifd logs and the lab records (as 100 + the
+    /// code). Not latched and not in [`StateV2`](crate::StateV2): a fault that stops the robot
+    /// is a [`FaultKind`]. Code 0 is unused.
+    ControllerFaultCode {
+        /// The joint state or the last written torque was not finite.
+        NonFiniteInput = 1, "non-finite-input", "non-finite input";
+        /// The EKF step failed (state held).
+        Estimator = 2, "estimator", "estimator step failed";
+        /// The wrench mapping failed.
+        Wrench = 3, "wrench", "wrench mapping failed";
+        /// The task-axis controller refused its input.
+        Axis = 4, "axis", "task-axis controller refused its input";
+        /// The Cartesian impedance failed (e.g. the Euler singularity).
+        Impedance = 5, "impedance", "Cartesian impedance failed";
+        /// The joint reference failed.
+        JointReference = 6, "joint-reference", "joint reference failed";
+        /// The PID failed.
+        Pid = 7, "pid", "joint PID failed";
+    }
 }
 
 #[cfg(test)]
 mod robot_code_tests {
     use super::*;
+
+    /// The numbers and names clients already decode (wire version 2): a table edit that
+    /// renumbers or renames one fails here.
+    #[test]
+    fn robot_mode_and_fault_codes_keep_their_published_numbers_and_names() {
+        let modes = [
+            (1, "other"),
+            (2, "idle"),
+            (3, "move"),
+            (4, "guiding"),
+            (5, "reflex"),
+            (6, "user-stopped"),
+            (7, "automatic-error-recovery"),
+        ];
+        assert_eq!(modes.len(), RobotModeCode::ALL.len());
+        for (code, name) in modes {
+            let m = RobotModeCode::from_u8(code);
+            assert_eq!(m.map(RobotModeCode::as_u8), Some(code));
+            assert_eq!(robot_mode_name(code), Some(name));
+        }
+        let faults = [
+            (1, "joint position limit"),
+            (2, "joint velocity limit"),
+            (3, "collision/torque reflex"),
+            (4, "communication constraints violation"),
+            (5, "non-finite state"),
+            (6, "robot unreachable or disconnected"),
+            (7, "incompatible robot protocol version"),
+            (
+                8,
+                "robot busy (another client, or a mode that refuses control)",
+            ),
+            (9, "real-time kernel or priority required"),
+            (10, "user stop pressed"),
+            (11, "command rejected by the robot"),
+        ];
+        assert_eq!(faults.len(), RobotFaultCode::ALL.len());
+        for (code, text) in faults {
+            let f = RobotFaultCode::from_u8(code);
+            assert_eq!(f.map(RobotFaultCode::as_u8), Some(code));
+            assert_eq!(robot_fault_name(code), Some(text));
+        }
+        for v in RobotFaultCode::ALL {
+            assert_eq!(RobotFaultCode::from_name(v.as_str()), Some(*v));
+        }
+    }
+
+    #[test]
+    fn controller_fault_codes_are_one_to_seven() {
+        assert_eq!(ControllerFaultCode::ALL.len(), 7);
+        for (c, code) in ControllerFaultCode::ALL.iter().zip(1..) {
+            assert_eq!(c.as_u32(), code);
+        }
+        assert_eq!(ControllerFaultCode::from_u32(0), None);
+        assert_eq!(
+            ControllerFaultCode::Estimator.describe(),
+            "estimator step failed"
+        );
+    }
 
     #[test]
     fn robot_mode_and_fault_codes_have_names_and_zero_means_none() {

@@ -117,8 +117,10 @@ mod validate;
 pub use codes::{
     CommandKind, DecodeError, FieldId, ModeCode, RefusalReason, RobotStateCode, TaskId,
 };
-pub use codes::{FaultKind, TaskOutcomeCode, TaskPhaseCode, fault_description};
-pub use codes::{robot_fault_name, robot_mode_name};
+pub use codes::{
+    ControllerFaultCode, FaultKind, TaskOutcomeCode, TaskPhaseCode, fault_description,
+};
+pub use codes::{RobotFaultCode, RobotModeCode, robot_fault_name, robot_mode_name};
 pub use payloads::{CommandV1, ReplyV1, SetpointV1, StateV2, TaskParamsV1};
 pub use validate::{Refusal, TaskLimits};
 

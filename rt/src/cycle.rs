@@ -9,9 +9,7 @@
 //! Fault, latched until `Recover` (which re-initialises the controller at the measured state).
 
 use crate::channels::{RtAck, RtCommand, RtCommandKind, RtEvent, SetpointCounts};
-use crate::codes::{
-    FAULT_ROBOT, fault_code, phase_code, robot_fault_code, robot_mode_code, task_id,
-};
+use crate::codes::ToWire;
 use crate::timing::TimingStats;
 use nalgebra::UnitQuaternion;
 use osif_control::adapt::Mode;
@@ -19,7 +17,7 @@ use osif_control::controller::{Controller, ControllerInput, ControllerOutput};
 use osif_control::safety::{Guard, GuardInput};
 use osif_control::task::{AbortReason, TaskOutcome};
 use osif_hal::{Hal, JointState, JointVector, TorqueCommand};
-use osif_msgs::{ModeCode, RefusalReason, RobotStateCode, StateV2, TaskId};
+use osif_msgs::{FaultKind, RefusalReason, RobotStateCode, StateV2};
 
 /// The robot state (wire codes of [`RobotStateCode`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -31,13 +29,9 @@ pub enum RobotState {
 }
 
 impl RobotState {
+    /// The wire code (the conversion in [`crate::codes`]).
     pub fn code(self) -> RobotStateCode {
-        match self {
-            Self::Idle => RobotStateCode::Idle,
-            Self::Holding => RobotStateCode::Holding,
-            Self::Running => RobotStateCode::Running,
-            Self::Fault => RobotStateCode::Fault,
-        }
+        self.into()
     }
 }
 
@@ -214,7 +208,7 @@ impl<H: Hal> Cycle<H> {
                     self.robot_state = S::Running;
                     events(RtEvent::TaskStarted {
                         cycle: self.cycles,
-                        task: task_id(p.kind) as u32,
+                        task: p.kind.to_wire().as_u32(),
                     });
                     RefusalReason::Accepted
                 }
@@ -297,7 +291,7 @@ impl<H: Hal> Cycle<H> {
         if let Some(f) = out.fault {
             events(RtEvent::ControllerFault {
                 cycle: self.cycles,
-                code: f.as_u32(),
+                code: f.to_wire().as_u32(),
             });
         }
         let g = self.guard.step(&GuardInput {
@@ -312,7 +306,11 @@ impl<H: Hal> Cycle<H> {
         });
         // The state machine follows the guard, the robot and the task.
         let robot_fault = self.hal.robot_fault();
-        let fault = g.fault.map(fault_code).or(robot_fault.map(|_| FAULT_ROBOT));
+        let fault = g
+            .fault
+            .map(ToWire::to_wire)
+            .or(robot_fault.map(|_| FaultKind::RobotFault))
+            .map(FaultKind::as_u32);
         if let Some(code) = fault {
             if self.robot_state != RobotState::Fault {
                 self.robot_state = RobotState::Fault;
@@ -329,10 +327,10 @@ impl<H: Hal> Cycle<H> {
             self.robot_state = RobotState::Holding;
             events(RtEvent::TaskFinished {
                 cycle: self.cycles,
-                outcome: out.task_outcome.map_or(0, TaskOutcome::as_u32),
+                outcome: out.task_outcome.map_or(0, |o| o.to_wire().as_u32()),
             });
         }
-        let phase = phase_code(out.task_phase);
+        let phase = out.task_phase.to_wire().as_u32();
         if phase != self.last_phase {
             self.last_phase = phase;
             events(RtEvent::PhaseChanged {
@@ -401,7 +399,7 @@ impl<H: Hal> Cycle<H> {
         }
         match self.hal.robot_status() {
             Some(st) => {
-                m.robot_mode = robot_mode_code(st.mode);
+                m.robot_mode = st.mode.to_wire().as_u8();
                 m.fci_version = u8::try_from(st.protocol_version).unwrap_or(u8::MAX);
                 let pct = (st.command_success_rate * 100.0).round();
                 m.command_success_pct = if pct.is_finite() {
@@ -416,21 +414,18 @@ impl<H: Hal> Cycle<H> {
                 m.command_success_pct = 0;
             }
         }
-        m.robot_fault = self.hal.robot_fault().map_or(0, robot_fault_code);
+        m.robot_fault = self.hal.robot_fault().map_or(0, |f| f.to_wire().as_u8());
         m.lease_holder_id = self.lease_holder;
         m.cycles = self.cycles;
         m.missed_deadlines = self.timing.missed_deadlines;
         m.sdre_fallbacks = self.controller.sdre_fallbacks();
         m.robot_state = self.robot_state.code() as u32;
         let task = self.controller.task();
-        m.task_id = task.map_or(TaskId::None, |t| task_id(t.params().kind)) as u32;
-        m.task_phase = phase_code(o.task_phase);
-        m.task_outcome = task.map_or(0, |t| t.outcome().as_u32());
+        m.task_id = task.map(|t| t.params().kind).to_wire().as_u32();
+        m.task_phase = o.task_phase.to_wire().as_u32();
+        m.task_outcome = task.map_or(0, |t| t.outcome().to_wire().as_u32());
         m.fault_code = self.fault;
-        m.mode = match o.axis.mode {
-            Mode::Impact => ModeCode::Impact,
-            Mode::Force => ModeCode::Force,
-        } as u32;
+        m.mode = o.axis.mode.to_wire().as_u32();
         m.longest_miss_run = self.timing.longest_miss_run;
         m.last_wake_latency_ns = u32::try_from(self.timing.last_wake_ns).unwrap_or(u32::MAX);
         m.last_compute_ns = u32::try_from(self.timing.last_compute_ns).unwrap_or(u32::MAX);

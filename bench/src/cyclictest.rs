@@ -3,9 +3,9 @@
 //! (`-m -q -h <buckets>`).
 //!
 //! The histogram has 1 µs buckets `[i, i+1)` from 0 to `buckets - 1` plus an overflow count;
-//! quantiles are given, like the daemon's [`osif_rt::timing::Histogram::quantile_us`],
-//! as the bucket's upper edge (capped at the maximum), and as the maximum for samples in the
-//! overflow, so both sides are read the same way.
+//! quantiles are the daemon's own ([`osif_rt::timing::bucket_quantile`]): the bucket's upper
+//! edge (capped at the maximum), and the maximum for samples in the overflow, so both sides
+//! are read the same way.
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -131,18 +131,7 @@ impl CyclictestHistogram {
     /// The `p`-quantile (0..1) in µs: the bucket's upper edge, capped at the maximum; the
     /// maximum for a quantile in the overflow.
     pub fn quantile_us(&self, p: f64) -> f64 {
-        if self.samples() == 0 {
-            return 0.0;
-        }
-        let target = ((self.samples() as f64) * p).ceil().max(1.0) as u64;
-        let mut acc = 0;
-        for (i, n) in self.buckets.iter().enumerate() {
-            acc += n;
-            if acc >= target {
-                return ((i + 1) as f64).min(self.max_us.max(i as f64));
-            }
-        }
-        self.max_us
+        osif_rt::timing::bucket_quantile(&self.buckets, self.samples(), 1.0, self.max_us, p)
     }
 
     /// Wake-ups at least `us` late (bucket `us` and above, and the overflow; exact when

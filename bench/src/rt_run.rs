@@ -11,6 +11,7 @@ use osif_msgs::ipc as dipc;
 use osif_msgs::*;
 use osif_rt::channels::{RtEnd, RtShared, StateRx};
 use osif_rt::thread::{RtThreadConfig, drain_states, spawn_rt_thread};
+use osif_rt::timing::BucketHistogram;
 use osif_rt::{LoopPacing, Realtime, RtGranted, RtSettings, cycle::Cycle};
 use osif_sim::{SimHal, SimPacing, scenario::Scenario};
 use std::path::{Path, PathBuf};
@@ -199,81 +200,18 @@ pub fn setpoint_publisher(
     dipc::setpoint_publisher(node, prefix).map_err(|e| e.to_string())
 }
 
-/// A histogram in nanoseconds: 10 ns buckets up to 200 µs, then one overflow bucket.
-/// Allocates once (setup); `record` is RT-safe.
-#[derive(Debug, Clone)]
-pub struct NsHistogram {
-    buckets: Vec<u64>,
-    count: u64,
-    max_ns: u64,
-}
+/// The benchmarks' histogram of nanosecond samples: the RT loop's histogram type at 10 ns
+/// buckets up to 200 µs, then one overflow bucket. Allocates once (setup); `record` is RT-safe.
+pub type NsHistogram = BucketHistogram<10, 20_000>;
 
-impl Default for NsHistogram {
-    fn default() -> Self {
-        Self::new()
-    }
-}
-
-impl NsHistogram {
-    pub const BUCKET_NS: u64 = 10;
-    pub const LINEAR: usize = 20_000;
-
-    pub fn new() -> Self {
-        Self {
-            buckets: vec![0; Self::LINEAR + 1],
-            count: 0,
-            max_ns: 0,
-        }
-    }
-
-    /// One sample. RT-safe.
-    pub fn record(&mut self, ns: u64) {
-        let i = usize::try_from(ns / Self::BUCKET_NS)
-            .unwrap_or(Self::LINEAR)
-            .min(Self::LINEAR);
-        if let Some(b) = self.buckets.get_mut(i) {
-            *b += 1;
-        }
-        self.count += 1;
-        self.max_ns = self.max_ns.max(ns);
-    }
-
-    pub fn count(&self) -> u64 {
-        self.count
-    }
-
-    pub fn max_ns(&self) -> u64 {
-        self.max_ns
-    }
-
-    /// The `p`-quantile in ns, to the bucket's upper edge (capped at the maximum).
-    pub fn quantile_ns(&self, p: f64) -> f64 {
-        if self.count == 0 {
-            return 0.0;
-        }
-        let target = ((self.count as f64) * p).ceil().max(1.0) as u64;
-        let mut acc = 0;
-        for (i, n) in self.buckets.iter().enumerate() {
-            acc += n;
-            if acc >= target {
-                if i == Self::LINEAR {
-                    return self.max_ns as f64;
-                }
-                return (((i as u64) + 1) * Self::BUCKET_NS).min(self.max_ns) as f64;
-            }
-        }
-        self.max_ns as f64
-    }
-
-    /// `{p50, p99, max, samples}` in µs (3 decimals).
-    pub fn summary_us(&self) -> serde_json::Value {
-        serde_json::json!({
-            "p50": round3(self.quantile_ns(0.5) / 1e3),
-            "p99": round3(self.quantile_ns(0.99) / 1e3),
-            "max": round3(self.max_ns as f64 / 1e3),
-            "samples": self.count,
-        })
-    }
+/// `{p50, p99, max, samples}` of `h` in µs (3 decimals).
+pub fn summary_us(h: &NsHistogram) -> serde_json::Value {
+    serde_json::json!({
+        "p50": round3(h.quantile_ns(0.5) / 1e3),
+        "p99": round3(h.quantile_ns(0.99) / 1e3),
+        "max": round3(h.max_ns() as f64 / 1e3),
+        "samples": h.count(),
+    })
 }
 
 /// Rounds to 3 decimals (JSON readability).
@@ -363,6 +301,10 @@ mod tests {
         assert_eq!(h.quantile_ns(0.5), 40.0);
         assert_eq!(h.quantile_ns(1.0), 1_000_000.0);
         assert_eq!(h.max_ns(), 1_000_000);
+        let s = summary_us(&h);
+        assert_eq!(s["p50"], 0.04);
+        assert_eq!(s["max"], 1000.0);
+        assert_eq!(s["samples"], 5);
     }
 
     #[test]

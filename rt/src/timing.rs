@@ -1,31 +1,46 @@
-//! Cycle timing: fixed-size histograms (no allocation) of wake-up latency and compute time,
-//! missed deadlines and their longest run. RT-safe.
+//! Cycle timing: fixed-size histograms (no allocation after setup) of wake-up latency and
+//! compute time, missed deadlines and their longest run. RT-safe. The histogram type (and its
+//! one quantile) is also the benchmarks'.
 
 /// Buckets of 1 µs from 0 to `LINEAR_US`, then one overflow bucket: at 1 kHz everything of
 /// interest is below 2 ms, and 1 µs resolution gives exact-enough percentiles there.
 pub const LINEAR_US: usize = 2000;
 
-/// A histogram in microseconds.
+/// The cycle-timing histogram of the RT loop: 1 µs buckets up to [`LINEAR_US`].
+pub type Histogram = BucketHistogram<1000, LINEAR_US>;
+
+/// A histogram of nanosecond samples in `LINEAR` linear buckets of `BUCKET_NS` each, then one
+/// overflow bucket. The resolution is part of the type, so only histograms of one resolution
+/// merge. The buckets are allocated once, in [`BucketHistogram::new`] (setup); [`record`] is
+/// RT-safe (no allocation, bounded arithmetic).
+///
+/// [`record`]: BucketHistogram::record
 #[derive(Debug, Clone)]
-pub struct Histogram {
-    buckets: Box<[u64; LINEAR_US + 1]>,
+pub struct BucketHistogram<const BUCKET_NS: u64, const LINEAR: usize> {
+    /// `LINEAR + 1` counts: `[i * BUCKET_NS, (i + 1) * BUCKET_NS)`, then the overflow.
+    buckets: Box<[u64]>,
     count: u64,
     min_ns: u64,
     max_ns: u64,
     sum_ns: u128,
 }
 
-impl Default for Histogram {
+impl<const BUCKET_NS: u64, const LINEAR: usize> Default for BucketHistogram<BUCKET_NS, LINEAR> {
     fn default() -> Self {
         Self::new()
     }
 }
 
-impl Histogram {
+impl<const BUCKET_NS: u64, const LINEAR: usize> BucketHistogram<BUCKET_NS, LINEAR> {
+    /// The bucket width, ns (at least 1).
+    pub const BUCKET_NS: u64 = if BUCKET_NS == 0 { 1 } else { BUCKET_NS };
+    /// The linear buckets before the overflow bucket.
+    pub const LINEAR: usize = LINEAR;
+
     /// Setup (allocates the buckets once).
     pub fn new() -> Self {
         Self {
-            buckets: Box::new([0; LINEAR_US + 1]),
+            buckets: vec![0; LINEAR + 1].into_boxed_slice(),
             count: 0,
             min_ns: u64::MAX,
             max_ns: 0,
@@ -33,20 +48,27 @@ impl Histogram {
         }
     }
 
-    /// Records one sample. RT-safe.
+    /// Records one sample, ns. RT-safe.
     pub fn record(&mut self, ns: u64) {
-        let us = usize::try_from(ns / 1000)
-            .unwrap_or(LINEAR_US)
-            .min(LINEAR_US);
-        self.buckets[us] += 1;
-        self.count += 1;
+        let i = usize::try_from(ns / Self::BUCKET_NS)
+            .unwrap_or(LINEAR)
+            .min(LINEAR);
+        if let Some(b) = self.buckets.get_mut(i) {
+            *b = b.saturating_add(1);
+        }
+        self.count = self.count.saturating_add(1);
         self.min_ns = self.min_ns.min(ns);
         self.max_ns = self.max_ns.max(ns);
-        self.sum_ns += u128::from(ns);
+        self.sum_ns = self.sum_ns.saturating_add(u128::from(ns));
     }
 
     pub fn count(&self) -> u64 {
         self.count
+    }
+
+    /// The largest sample, ns (0 when empty).
+    pub fn max_ns(&self) -> u64 {
+        self.max_ns
     }
 
     pub fn min_us(&self) -> f64 {
@@ -71,35 +93,54 @@ impl Histogram {
 
     /// Adds `other`'s samples (for reports that pool several runs; not for the RT thread's
     /// own use, though it does not allocate either).
-    pub fn merge(&mut self, other: &Histogram) {
+    pub fn merge(&mut self, other: &Self) {
         for (a, b) in self.buckets.iter_mut().zip(other.buckets.iter()) {
-            *a += b;
+            *a = a.saturating_add(*b);
         }
-        self.count += other.count;
+        self.count = self.count.saturating_add(other.count);
         self.min_ns = self.min_ns.min(other.min_ns);
         self.max_ns = self.max_ns.max(other.max_ns);
-        self.sum_ns += other.sum_ns;
+        self.sum_ns = self.sum_ns.saturating_add(other.sum_ns);
     }
 
-    /// The `p`-quantile (0..1) in µs, to the bucket's upper edge (the max for the last one).
-    pub fn quantile_us(&self, p: f64) -> f64 {
-        if self.count == 0 {
-            return 0.0;
-        }
-        let target = ((self.count as f64) * p).ceil().max(1.0) as u64;
-        let mut acc = 0;
-        for (i, n) in self.buckets.iter().enumerate() {
-            acc += n;
-            if acc >= target {
-                return if i == LINEAR_US {
-                    self.max_us()
-                } else {
-                    ((i + 1) as f64).min(self.max_us().max(i as f64))
-                };
-            }
-        }
-        self.max_us()
+    /// The `p`-quantile (0..1) in ns: see [`bucket_quantile`].
+    pub fn quantile_ns(&self, p: f64) -> f64 {
+        let linear = self.buckets.get(..LINEAR).unwrap_or(&self.buckets);
+        bucket_quantile(
+            linear,
+            self.count,
+            Self::BUCKET_NS as f64,
+            self.max_ns as f64,
+            p,
+        )
     }
+
+    /// The `p`-quantile (0..1) in µs: see [`bucket_quantile`].
+    pub fn quantile_us(&self, p: f64) -> f64 {
+        self.quantile_ns(p) / 1e3
+    }
+}
+
+/// The `p`-quantile (0..1, nearest rank) of `count` samples counted in linear `buckets` of
+/// `width` (any unit; bucket `i` holds `[i * width, (i + 1) * width)`), the samples beyond
+/// them in an overflow: the upper edge of the bucket holding the rank, capped at `max` (the
+/// largest sample, in the same unit) but never below the bucket's lower edge; `max` when the
+/// rank is in the overflow; 0 without samples. The one quantile of every osif histogram: the
+/// RT loop's, the benchmarks' and cyclictest's parsed one, so they are read the same way.
+pub fn bucket_quantile(buckets: &[u64], count: u64, width: f64, max: f64, p: f64) -> f64 {
+    if count == 0 {
+        return 0.0;
+    }
+    let target = ((count as f64) * p).ceil().max(1.0) as u64;
+    let mut acc = 0u64;
+    for (i, n) in buckets.iter().enumerate() {
+        acc = acc.saturating_add(*n);
+        if acc >= target {
+            let lower = i as f64 * width;
+            return ((i + 1) as f64 * width).min(max.max(lower));
+        }
+    }
+    max
 }
 
 /// Everything the loop measures.
@@ -150,5 +191,120 @@ impl TimingStats {
             self.window_cycles = 0;
             self.window_misses = 0;
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// The nearest-rank quantile of the sorted samples, read as a histogram of `width`-ns
+    /// buckets reads it: the upper edge of the sample's bucket capped at the maximum, the
+    /// maximum beyond the last linear bucket.
+    fn oracle(sorted: &[u64], width: u64, linear: usize, p: f64) -> f64 {
+        let Some(&max) = sorted.last() else {
+            return 0.0;
+        };
+        let rank = ((sorted.len() as f64 * p).ceil() as usize).clamp(1, sorted.len());
+        let s = sorted[rank - 1];
+        let bucket = s / width;
+        if bucket >= linear as u64 {
+            max as f64
+        } else {
+            ((bucket + 1) * width).min(max) as f64
+        }
+    }
+
+    const PS: [f64; 9] = [0.0, 0.001, 0.1, 0.5, 0.9, 0.99, 0.999, 0.9999, 1.0];
+
+    fn check<const B: u64, const L: usize>(samples: &[u64]) -> Result<(), TestCaseError> {
+        let mut h = BucketHistogram::<B, L>::new();
+        for &s in samples {
+            h.record(s);
+        }
+        let mut sorted = samples.to_vec();
+        sorted.sort_unstable();
+        prop_assert_eq!(h.count(), samples.len() as u64);
+        prop_assert_eq!(h.max_ns(), sorted.last().copied().unwrap_or(0));
+        for p in PS {
+            prop_assert_eq!(h.quantile_ns(p), oracle(&sorted, B, L, p), "p = {}", p);
+            prop_assert_eq!(h.quantile_us(p), oracle(&sorted, B, L, p) / 1e3);
+        }
+        Ok(())
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+
+        #[test]
+        fn cycle_histogram_quantiles_match_the_sorted_samples(
+            samples in prop::collection::vec(
+                prop_oneof![0u64..20_000, 0u64..2_100_000, 0u64..u64::MAX],
+                0..400,
+            )
+        ) {
+            check::<1000, LINEAR_US>(&samples)?;
+        }
+
+        #[test]
+        fn fine_histogram_quantiles_match_the_sorted_samples(
+            samples in prop::collection::vec(
+                prop_oneof![0u64..1_000, 0u64..250_000, 0u64..u64::MAX],
+                0..400,
+            )
+        ) {
+            check::<10, 20_000>(&samples)?;
+        }
+
+        #[test]
+        fn merging_is_recording_both(
+            a in prop::collection::vec(0u64..3_000_000, 0..200),
+            b in prop::collection::vec(0u64..3_000_000, 0..200),
+        ) {
+            let mut ha = Histogram::new();
+            let mut hb = Histogram::new();
+            let mut all = Histogram::new();
+            for &s in &a {
+                ha.record(s);
+                all.record(s);
+            }
+            for &s in &b {
+                hb.record(s);
+                all.record(s);
+            }
+            ha.merge(&hb);
+            prop_assert_eq!(ha.count(), all.count());
+            prop_assert_eq!(ha.min_us(), all.min_us());
+            prop_assert_eq!(ha.mean_us(), all.mean_us());
+            for p in PS {
+                prop_assert_eq!(ha.quantile_us(p), all.quantile_us(p));
+            }
+        }
+    }
+
+    #[test]
+    fn an_empty_histogram_reads_zero() {
+        let h = Histogram::new();
+        assert_eq!(
+            (h.count(), h.quantile_us(0.5), h.min_us(), h.mean_us()),
+            (0, 0.0, 0.0, 0.0)
+        );
+    }
+
+    #[test]
+    fn a_quantile_is_its_buckets_upper_edge_capped_at_the_maximum() {
+        let mut h = BucketHistogram::<10, 20_000>::new();
+        for ns in [15, 25, 35, 45, 1_000_000] {
+            h.record(ns);
+        }
+        assert_eq!(h.quantile_ns(0.2), 20.0);
+        assert_eq!(h.quantile_ns(0.5), 40.0);
+        // In the overflow: the maximum.
+        assert_eq!(h.quantile_ns(1.0), 1_000_000.0);
+        let mut h = Histogram::new();
+        h.record(1_250);
+        // The bucket [1, 2) µs, but no sample above 1.25 µs.
+        assert_eq!(h.quantile_us(0.5), 1.25);
     }
 }

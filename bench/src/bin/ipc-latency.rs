@@ -514,10 +514,13 @@ fn run(args: &Args) -> Result<(), String> {
     let mut rt_push = serde_json::Map::new();
     let mut ipc_pub = serde_json::Map::new();
     for (p, n) in PHASES.iter().enumerate() {
-        rt_push.insert(format!("subscribers_{n}"), out.sink.push_ns[p].summary_us());
+        rt_push.insert(
+            format!("subscribers_{n}"),
+            rt_run::summary_us(&out.sink.push_ns[p]),
+        );
         ipc_pub.insert(
             format!("subscribers_{n}"),
-            pub_report.publish_ns[p].summary_us(),
+            rt_run::summary_us(&pub_report.publish_ns[p]),
         );
     }
 

@@ -1,30 +1,24 @@
-//! The pieces the `jitter` and `ipc-latency` benchmarks share: the real osifd RT cycle
-//! (`Cycle` over the simulated Panda, run by `osif_rt::run_loop` on a thread set up by
-//! `setup_current_thread`, exactly as `osif_daemon::daemon` does), the state publisher thread
-//! (the daemon's, optionally timing each iceoryx2 publish), the client-side ports with the
-//! shared QoS numbers, a nanosecond histogram, CPU load, and small helpers.
+//! The pieces the `jitter` and `ipc-latency` benchmarks share: the real osifd RT cycle, built
+//! by the daemon's own setup from its default config (`osif_daemon::daemon::sim_setup_with`:
+//! the simulated Panda, the config's controller and guard, the RT settings and pacing) and run
+//! by `osif_rt::run_loop` on a thread set up by `setup_current_thread`, exactly as osifd does;
+//! the state publisher thread (the daemon's, optionally timing each iceoryx2 publish); a
+//! nanosecond histogram, CPU load, and small helpers. Client-side ports are
+//! `osif_msgs::ipc`'s openers.
 
-use iceoryx2::port::subscriber::Subscriber;
-use iceoryx2::prelude::*;
+use osif_daemon::config::DaemonConfig;
+use osif_daemon::daemon;
 use osif_hal::Hal;
 use osif_msgs::ipc as dipc;
-use osif_msgs::*;
 use osif_rt::channels::{RtEnd, RtShared, StateRx};
 use osif_rt::thread::{RtThreadConfig, drain_states, spawn_rt_thread};
 use osif_rt::timing::BucketHistogram;
-use osif_rt::{LoopPacing, Realtime, RtGranted, RtSettings, cycle::Cycle};
-use osif_sim::{SimHal, SimPacing, scenario::Scenario};
+use osif_rt::{RtGranted, cycle::Cycle};
+use osif_sim::SimHal;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::thread::JoinHandle;
-
-/// The RT thread's stack, as the daemon's default (`rt.stack_kib`).
-pub const RT_STACK_BYTES: usize = 1024 * 1024;
-/// SCHED_FIFO priority of the RT thread and of cyclictest.
-pub const RT_PRIORITY: i32 = 80;
-/// The control period.
-pub const PERIOD_NS: u64 = 1_000_000;
 
 /// CLOCK_MONOTONIC in ns (the clock the RT loop paces by).
 pub fn now_ns() -> u64 {
@@ -58,34 +52,38 @@ pub fn default_scenario() -> PathBuf {
         .join("probe-10n.toml")
 }
 
-/// The RT settings of both benchmarks: last core, SCHED_FIFO 80, `Realtime::Ignore` (runs
-/// without permission), timer slack 1 ns, the daemon's 1 MiB stack.
-pub fn rt_settings() -> RtSettings {
-    RtSettings {
-        sched_fifo: true,
-        cpu: osif_rt::last_core(),
-        priority: RT_PRIORITY,
-        realtime: Realtime::Ignore,
-        stack_kib: RT_STACK_BYTES / 1024,
-        timer_slack_ns: 1,
-    }
+/// osifd's default configuration (`DaemonConfig::default()`) on `scenario` (default:
+/// [`default_scenario`]): what both benchmarks run, so they measure what osifd runs (last core,
+/// SCHED_FIFO 80, `realtime = "ignore"` so they run without permission, 1 ms nanosleep pacing,
+/// timer slack 1 ns, a 1 MiB stack, the default controller and guard).
+pub fn daemon_config(scenario: Option<&Path>) -> DaemonConfig {
+    let mut cfg = DaemonConfig::default();
+    cfg.hal.scenario = scenario.map_or_else(default_scenario, Path::to_path_buf);
+    cfg
 }
 
-/// The simulated Panda of `scenario` with `SimPacing::Caller`, and its initial state.
-pub fn sim_hal(scenario: &Path) -> Result<(SimHal, osif_hal::JointState), String> {
-    let sc = Scenario::from_file(scenario).map_err(|e| format!("{}: {e}", scenario.display()))?;
-    let mut hal = SimHal::from_scenario(&sc, SimPacing::Caller).map_err(|e| e.to_string())?;
-    let initial = hal.read().map_err(|e| e.to_string())?;
-    Ok((hal, initial))
+/// osifd's RT side, built by the daemon's own setup.
+#[derive(Debug)]
+pub struct OsifdRt<H: Hal> {
+    pub cycle: Cycle<H>,
+    /// The RT thread's settings and pacing, as osifd derives them from its config.
+    pub config: RtThreadConfig,
 }
 
-/// The daemon's cycle around `hal`: `ControllerConfig::default()`, `SafetyLimits::default()`.
-pub fn build_cycle<H: Hal>(
-    hal: H,
-    model: osif_hal::model::PandaModel,
-    initial: osif_hal::JointState,
-) -> Result<Cycle<H>, String> {
-    Cycle::with_defaults(hal, model, initial, osif_daemon::daemon::instance_id())
+/// osifd's simulated-Panda cycle from `cfg` ([`osif_daemon::daemon::sim_setup_with`], the HAL
+/// wrapped by `wrap`) and its RT thread's settings ([`osif_daemon::daemon::rt_thread_config`]),
+/// leaving the loop after `max_cycles`.
+pub fn osifd_rt<H: Hal>(
+    cfg: &DaemonConfig,
+    max_cycles: u64,
+    wrap: impl FnOnce(SimHal) -> H,
+) -> Result<OsifdRt<H>, String> {
+    let setup = daemon::sim_setup_with(cfg, 1.0, wrap).map_err(|e| e.to_string())?;
+    let config = daemon::rt_thread_config(cfg, setup.pacing, Some(max_cycles));
+    Ok(OsifdRt {
+        cycle: setup.cycle,
+        config,
+    })
 }
 
 pub use osif_rt::thread::{RtOutcome, StateSink};
@@ -94,26 +92,18 @@ pub use osif_rt::thread::{RtOutcome, StateSink};
 pub type RtJoin<H, S> = JoinHandle<Option<RtOutcome<H, S>>>;
 
 /// Starts the RT thread as osifd does ([`osif_rt::thread::spawn_rt_thread`]: setup first,
-/// then `run_loop`), with nanosleep pacing at 1 ms for `max_cycles`, every state to `sink`.
-/// Returns once the setup is done, with what the OS granted.
+/// then `run_loop`), every state to `sink`. Returns once the setup is done, with what the OS
+/// granted.
 pub fn spawn_rt<H, S>(
-    cycle: Cycle<H>,
+    rt: OsifdRt<H>,
     end: RtEnd,
-    settings: RtSettings,
-    max_cycles: u64,
     sink: S,
 ) -> Result<(RtGranted, RtJoin<H, S>), String>
 where
     H: Hal + Send + 'static,
     S: StateSink,
 {
-    let config = RtThreadConfig {
-        settings,
-        pacing: LoopPacing::Nanosleep {
-            period_ns: PERIOD_NS,
-        },
-        max_cycles: Some(max_cycles),
-    };
+    let OsifdRt { cycle, config } = rt;
     spawn_rt_thread(move || Ok(cycle), end, sink, config, |outcome| outcome)
         .map_err(|e| e.to_string())
 }
@@ -178,26 +168,6 @@ pub fn spawn_publisher(
             Ok(report)
         })
         .map_err(|e| e.to_string())
-}
-
-/// A state subscriber with the daemon's QoS (what a client opens).
-pub fn state_subscriber(
-    node: &Node<dipc::Ipc>,
-    prefix: &str,
-) -> Result<Subscriber<dipc::Ipc, StateV2, ()>, String> {
-    let service = dipc::state_service(node, prefix).map_err(|e| e.to_string())?;
-    service
-        .subscriber_builder()
-        .create()
-        .map_err(|e| format!("state subscriber: {e:?}"))
-}
-
-/// A setpoint publisher with the daemon's QoS (what a lease holder opens).
-pub fn setpoint_publisher(
-    node: &Node<dipc::Ipc>,
-    prefix: &str,
-) -> Result<dipc::SetpointPublisher, String> {
-    dipc::setpoint_publisher(node, prefix).map_err(|e| e.to_string())
 }
 
 /// The benchmarks' histogram of nanosecond samples: the RT loop's histogram type at 10 ns

@@ -82,11 +82,32 @@ pub fn run(
     }
 }
 
-fn run_sim(
+/// The RT side of osifd on the simulated Panda, as built from a config by [`sim_setup`].
+#[derive(Debug)]
+pub struct SimSetup<H: Hal> {
+    /// The cycle: the scenario's HAL, the config's controller and safety guard.
+    pub cycle: Cycle<H>,
+    /// The loop pacing `rt.clock` asks for (lockstep at the given speed, else nanosleep).
+    pub pacing: LoopPacing,
+    /// This run's instance id (in every state message).
+    pub instance_id: u64,
+}
+
+/// Builds osifd's simulated-Panda cycle from `cfg` (its scenario, `controller_config()`,
+/// `safety_limits()`, `rt.clock` and `rt.period_us`; `speed` is the lockstep speed factor).
+/// osifd runs exactly this, and the benchmarks measure it. Setup only.
+pub fn sim_setup(cfg: &DaemonConfig, speed: f64) -> Result<SimSetup<SimHal>, DaemonError> {
+    sim_setup_with(cfg, speed, |sim| sim)
+}
+
+/// [`sim_setup`] with the simulated HAL wrapped by `wrap` after its initial read (a benchmark's
+/// pass-through instrument; the controller is built from the unwrapped HAL's capabilities,
+/// model and initial state).
+pub fn sim_setup_with<H: Hal>(
     cfg: &DaemonConfig,
-    opts: &RunOptions,
-    stop: Arc<AtomicBool>,
-) -> Result<(), DaemonError> {
+    speed: f64,
+    wrap: impl FnOnce(SimHal) -> H,
+) -> Result<SimSetup<H>, DaemonError> {
     let scenario = Scenario::from_file(&cfg.hal.scenario)
         .map_err(|e| DaemonError::Scenario(format!("{}: {e}", cfg.hal.scenario.display())))?;
     let (sim_pacing, pacing) = match cfg.rt.clock {
@@ -94,7 +115,7 @@ fn run_sim(
             SimPacing::Lockstep,
             LoopPacing::Lockstep {
                 period_ns: cfg.rt.period().as_nanos() as u64,
-                speed: opts.speed,
+                speed,
             },
         ),
         // The simulator has no clock of its own to pace by: the daemon sleeps.
@@ -113,8 +134,51 @@ fn run_sim(
     let controller = Controller::new(cfg.controller_config(), model, &caps, &initial)?;
     let guard = Guard::new(cfg.safety_limits()).map_err(|e| DaemonError::Safety(e.to_string()))?;
     let id = instance_id();
-    let cycle = Cycle::new(hal, controller, guard, id, initial)
+    let cycle = Cycle::new(wrap(hal), controller, guard, id, initial)
         .map_err(|e| DaemonError::Hal(e.to_string()))?;
+    Ok(SimSetup {
+        cycle,
+        pacing,
+        instance_id: id,
+    })
+}
+
+/// The RT thread's settings and pacing from `cfg`. Lockstep at full speed never sleeps, so it
+/// keeps normal scheduling (SCHED_FIFO would let it own its core).
+pub fn rt_thread_config(
+    cfg: &DaemonConfig,
+    pacing: LoopPacing,
+    max_cycles: Option<u64>,
+) -> RtThreadConfig {
+    let never_sleeps = matches!(pacing, LoopPacing::Lockstep { speed, .. } if speed <= 0.0);
+    let settings = RtSettings {
+        cpu: cfg.rt.cpu,
+        priority: i32::from(cfg.rt.priority),
+        sched_fifo: !never_sleeps,
+        realtime: match cfg.rt.realtime {
+            RealtimePolicy::Enforce => Realtime::Enforce,
+            RealtimePolicy::Ignore => Realtime::Ignore,
+        },
+        stack_kib: cfg.rt.stack_kib,
+        timer_slack_ns: cfg.rt.timer_slack_ns,
+    };
+    RtThreadConfig {
+        settings,
+        pacing,
+        max_cycles,
+    }
+}
+
+fn run_sim(
+    cfg: &DaemonConfig,
+    opts: &RunOptions,
+    stop: Arc<AtomicBool>,
+) -> Result<(), DaemonError> {
+    let SimSetup {
+        cycle,
+        pacing,
+        instance_id: id,
+    } = sim_setup(cfg, opts.speed)?;
     tracing::info!(
         scenario = %cfg.hal.scenario.display(),
         clock = cfg.rt.clock.as_str(),
@@ -214,29 +278,12 @@ where
         cfg.ipc.node_name.clone(),
     )
     .map_err(|e| DaemonError::Thread(e.to_string()))?;
-    // Lockstep at full speed never sleeps: SCHED_FIFO would let it own its core.
-    let never_sleeps = matches!(pacing, LoopPacing::Lockstep { speed, .. } if speed <= 0.0);
-    if never_sleeps {
+    let config = rt_thread_config(cfg, pacing, opts.max_cycles);
+    if !config.settings.sched_fifo {
         tracing::info!(
             "lockstep at full speed never sleeps: the RT thread keeps normal scheduling"
         );
     }
-    let settings = RtSettings {
-        cpu: cfg.rt.cpu,
-        priority: i32::from(cfg.rt.priority),
-        sched_fifo: !never_sleeps,
-        realtime: match cfg.rt.realtime {
-            RealtimePolicy::Enforce => Realtime::Enforce,
-            RealtimePolicy::Ignore => Realtime::Ignore,
-        },
-        stack_kib: cfg.rt.stack_kib,
-        timer_slack_ns: cfg.rt.timer_slack_ns,
-    };
-    let config = RtThreadConfig {
-        settings,
-        pacing,
-        max_cycles: opts.max_cycles,
-    };
     let (granted, rt_thread) = spawn_rt_thread(make, rt_end, state_tx, config, |_| ())?;
     if granted.failures.is_empty() {
         tracing::info!(cpu = ?granted.cpu, "real-time: SCHED_FIFO, mlockall, pinned");

@@ -1,11 +1,13 @@
-//! Real iceoryx2 round trips in one process, with the QoS constants of the crate: state over
-//! publish-subscribe, a command and its reply over request-response, and a state event. Every
-//! wait is a bounded loop (watchdog), and every service name is unique to this process and test.
+//! Real iceoryx2 round trips in one process through the crate's own service openers
+//! (`osif_msgs::ipc`, the QoS every osif process opens with): state over publish-subscribe, a
+//! command and its reply over request-response, and a state event. Every wait is a bounded
+//! loop (watchdog), and every service prefix is unique to this process and test.
 
 use core::time::Duration;
 use std::time::Instant;
 
 use iceoryx2::prelude::*;
+use osif_msgs::ipc;
 use osif_msgs::*;
 
 type TestResult = Result<(), Box<dyn core::error::Error>>;
@@ -16,9 +18,9 @@ fn quiet() {
     set_log_level(LogLevel::Error);
 }
 
-fn unique(service: &str, test: &str) -> Result<ServiceName, Box<dyn core::error::Error>> {
-    let name = format!("{service}-test/{}/{test}", std::process::id());
-    Ok(name.as_str().try_into()?)
+/// A service prefix of this process and test only.
+fn unique(test: &str) -> String {
+    format!("osif-msgs-test/{}/{test}/", std::process::id())
 }
 
 /// Polls `f` until it yields a value or the watchdog expires.
@@ -61,31 +63,23 @@ fn sample_state(seq: u64) -> StateV2 {
 #[test]
 fn state_round_trips_over_publish_subscribe() -> TestResult {
     quiet();
-    let node = NodeBuilder::new().create::<osif_msgs::ipc::Ipc>()?;
-    let service = node
-        .service_builder(&unique(STATE_SERVICE, "state")?)
-        .publish_subscribe::<StateV2>()
-        .max_publishers(STATE_MAX_PUBLISHERS)
-        .max_subscribers(STATE_MAX_SUBSCRIBERS)
-        .history_size(STATE_HISTORY_SIZE)
-        .subscriber_max_buffer_size(STATE_SUBSCRIBER_BUFFER_SIZE)
-        .subscriber_max_borrowed_samples(STATE_SUBSCRIBER_MAX_BORROWED_SAMPLES)
-        .enable_safe_overflow(STATE_SAFE_OVERFLOW)
-        .max_nodes(MAX_NODES)
-        .open_or_create()?;
-    let publisher = service
-        .publisher_builder()
-        .max_loaned_samples(STATE_PUBLISHER_MAX_LOANED_SAMPLES)
-        .backpressure_strategy(BackpressureStrategy::DiscardData)
-        .create()?;
-    let subscriber = service.subscriber_builder().create()?;
+    let node = ipc::node("osif-msgs-test-state")?;
+    let prefix = unique("state");
+    let publisher = ipc::state_publisher(&node, &prefix)?;
+    let subscriber = ipc::state_subscriber(&node, &prefix)?;
+    let config = ipc::state_service(&node, &prefix)?.static_config().clone();
+    assert_eq!(config.max_publishers(), STATE_MAX_PUBLISHERS);
+    assert_eq!(config.max_subscribers(), STATE_MAX_SUBSCRIBERS);
+    assert_eq!(config.history_size(), STATE_HISTORY_SIZE);
+    assert_eq!(
+        config.subscriber_max_buffer_size(),
+        STATE_SUBSCRIBER_BUFFER_SIZE
+    );
+    assert_eq!(config.has_safe_overflow(), STATE_SAFE_OVERFLOW);
 
-    // one sample: loan_uninit + write_payload + send, then receive and compare
+    // one sample: the daemon's publish (loan_uninit + write_payload + send), then receive
     let sent = sample_state(0);
-    let sample = publisher.loan_uninit()?;
-    let sample = sample.write_payload(sent);
-    let receivers = sample.send()?;
-    assert_eq!(receivers, 1);
+    assert!(ipc::publish_state(&publisher, &sent));
     let got = poll("state sample", || {
         Ok(subscriber.receive()?.map(|s| *s.payload()))
     })?;
@@ -109,7 +103,7 @@ fn state_round_trips_over_publish_subscribe() -> TestResult {
     assert_eq!(seqs, newest);
 
     // a subscriber that joins late gets the latest sample from the history
-    let late = service.subscriber_builder().create()?;
+    let late = ipc::state_subscriber(&node, &prefix)?;
     publisher
         .loan_uninit()?
         .write_payload(sample_state(n + 1))
@@ -127,29 +121,24 @@ fn state_round_trips_over_publish_subscribe() -> TestResult {
 #[test]
 fn a_command_is_answered_over_request_response() -> TestResult {
     quiet();
-    let node = NodeBuilder::new().create::<osif_msgs::ipc::Ipc>()?;
-    let service = node
-        .service_builder(&unique(COMMAND_SERVICE, "command")?)
-        .request_response::<CommandV1, ReplyV1>()
-        .max_servers(COMMAND_MAX_SERVERS)
-        .max_clients(COMMAND_MAX_CLIENTS)
-        .max_active_requests_per_client(COMMAND_MAX_ACTIVE_REQUESTS_PER_CLIENT)
-        .max_loaned_requests(COMMAND_MAX_LOANED_REQUESTS)
-        .max_response_buffer_size(COMMAND_MAX_RESPONSE_BUFFER_SIZE)
-        .max_borrowed_responses_per_pending_response(
-            COMMAND_MAX_BORROWED_RESPONSES_PER_PENDING_RESPONSE,
-        )
-        .enable_safe_overflow_for_requests(COMMAND_SAFE_OVERFLOW_FOR_REQUESTS)
-        .enable_safe_overflow_for_responses(COMMAND_SAFE_OVERFLOW_FOR_RESPONSES)
-        .enable_fire_and_forget_requests(COMMAND_FIRE_AND_FORGET)
-        .max_nodes(MAX_NODES)
-        .open_or_create()?;
+    let node = ipc::node("osif-msgs-test-command")?;
+    let prefix = unique("command");
     // the server must exist before the client sends, or the request reaches nobody
-    let server = service
-        .server_builder()
-        .backpressure_strategy(BackpressureStrategy::DiscardData)
-        .create()?;
-    let client = service.client_builder().create()?;
+    let server = ipc::command_server(&node, &prefix)?;
+    let client = ipc::command_client(&node, &prefix)?;
+    let config = ipc::command_service(&node, &prefix)?
+        .static_config()
+        .clone();
+    assert_eq!(config.max_servers(), COMMAND_MAX_SERVERS);
+    assert_eq!(config.max_clients(), COMMAND_MAX_CLIENTS);
+    assert_eq!(
+        config.max_active_requests_per_client(),
+        COMMAND_MAX_ACTIVE_REQUESTS_PER_CLIENT
+    );
+    assert_eq!(
+        config.does_support_fire_and_forget_requests(),
+        COMMAND_FIRE_AND_FORGET
+    );
 
     let daemon_id = 0x0123_4567_89AB_CDEF;
     let limits = TaskLimits::DEFAULT;
@@ -222,21 +211,10 @@ fn a_command_is_answered_over_request_response() -> TestResult {
 #[test]
 fn a_state_event_wakes_a_listener() -> TestResult {
     quiet();
-    let node = NodeBuilder::new().create::<osif_msgs::ipc::Ipc>()?;
-    let service = node
-        .service_builder(&unique(STATE_EVENT_SERVICE, "event")?)
-        .event()
-        .max_notifiers(STATE_EVENT_MAX_NOTIFIERS)
-        .max_listeners(STATE_EVENT_MAX_LISTENERS)
-        .event_id_max_value(STATE_EVENT_ID_MAX_VALUE)
-        .notifier_dead_event(EventId::new(STATE_EVENT_NOTIFIER_DEAD))
-        .max_nodes(MAX_NODES)
-        .open_or_create()?;
-    let listener = service.listener_builder().create()?;
-    let notifier = service
-        .notifier_builder()
-        .default_event_id(EventId::new(STATE_EVENT_NEW_STATE))
-        .create()?;
+    let node = ipc::node("osif-msgs-test-event")?;
+    let prefix = unique("event");
+    let listener = ipc::state_listener(&node, &prefix)?;
+    let notifier = ipc::state_notifier(&node, &prefix)?;
 
     let woken = notifier.notify()?;
     assert_eq!(woken, 1);
@@ -254,7 +232,7 @@ fn a_state_event_wakes_a_listener() -> TestResult {
 #[test]
 fn dead_nodes_can_be_listed_and_cleaned_up() -> TestResult {
     quiet();
-    let node = NodeBuilder::new().create::<osif_msgs::ipc::Ipc>()?;
+    let node = ipc::node("osif-msgs-test-nodes")?;
     let mut found_self = false;
     Node::<osif_msgs::ipc::Ipc>::list(node.config(), |state| {
         if state.node_id() == node.id() {
@@ -264,6 +242,6 @@ fn dead_nodes_can_be_listed_and_cleaned_up() -> TestResult {
     })?;
     assert!(found_self, "a node sees itself alive in Node::list");
     // the daemon's start-up cleanup; reports counts, never fails
-    let _report = node.try_cleanup_dead_nodes();
+    let _counts = ipc::cleanup_dead_nodes(&node);
     Ok(())
 }

@@ -23,12 +23,15 @@
 
 use clap::Parser;
 use iceoryx2::prelude::*;
-use osif_bench::rt_run::{self, NsHistogram, PublisherLive, StateSink, now_ns, round3};
+use osif_bench::rt_run::{
+    self, NsHistogram, PublisherLive, PublisherReport, RtJoin, StateSink, now_ns, round3,
+};
 use osif_control::task::TaskLimits;
 use osif_daemon::svc::{Service, SvcSettings};
 use osif_hal::{Capabilities, Hal, HalError, JointState, RobotFault, TorqueCommand};
 use osif_msgs::{CommandKind, CommandV1, SetpointV1, StateV2, TaskParamsV1};
-use osif_rt::channels::{StateTx, channels, state_channel};
+use osif_rt::RtGranted;
+use osif_rt::channels::{NonRtEnd, RtShared, StateTx, channels, state_channel};
 use osif_sim::SimHal;
 use serde_json::{Value, json};
 use std::path::PathBuf;
@@ -36,6 +39,7 @@ use std::process::{Command, Stdio};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::mpsc;
+use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 #[derive(Parser, Debug)]
@@ -178,33 +182,9 @@ fn service_thread(
     ) {
         eprintln!("warning: {e}");
     }
-    let mut seq = 1;
-    let lease = svc.handle(&CommandV1::new(
-        CommandKind::AcquireLease,
-        CLIENT_ID,
-        0,
-        seq,
-    ));
-    if !lease.accepted {
-        return Err(format!("lease refused (reason {})", lease.reason));
-    }
-    let token = lease.lease_token;
-    let mut starts = 0u32;
-    let mut start_probe = |svc: &mut Service, seq: &mut u64| -> Result<(), String> {
-        *seq += 1;
-        let r = svc.handle(
-            &CommandV1::new(CommandKind::StartProbe, CLIENT_ID, token, *seq)
-                .with_params(probe_params()),
-        );
-        starts += 1;
-        if r.accepted {
-            Ok(())
-        } else {
-            Err(format!("probe start refused (reason {})", r.reason))
-        }
-    };
-    start_probe(&mut svc, &mut seq)?;
-    let _ = token_tx.send(token);
+    let mut holder = LeaseHolder::acquire(&mut svc)?;
+    holder.start_probe(&mut svc)?;
+    let _ = token_tx.send(holder.token);
     let mut out = Vec::with_capacity(16_384);
     let mut last_renew = Instant::now();
     while !stop.load(Ordering::Relaxed) && !svc.shared().stopped.load(Ordering::Acquire) {
@@ -213,43 +193,95 @@ fn service_thread(
             drop(sample);
             svc.handle_setpoint(&s);
         }
-        // As `svc::run`: the newest valid setpoint is forwarded (never waiting for the RT
-        // thread); it is pushed now unless the previous one is still in the queue.
-        if let Some(seq) = svc.pending_setpoint_seq() {
-            let running = svc.shared().task_running.load(Ordering::Relaxed);
-            let before = svc.commands_forwarded();
-            let push_ns = now_ns();
-            svc.forward_setpoint();
-            if svc.commands_forwarded() > before {
-                out.push(Forwarded {
-                    seq,
-                    push_ns,
-                    running: running && svc.shared().task_running.load(Ordering::Relaxed),
-                });
-            }
-        }
+        forward_pending(&mut svc, &mut out);
         if last_renew.elapsed() >= Duration::from_millis(200) {
             last_renew = Instant::now();
-            seq += 1;
-            let _ = svc.handle(&CommandV1::new(
-                CommandKind::RenewLease,
-                CLIENT_ID,
-                token,
-                seq,
-            ));
-            // A run longer than the probe's hold: start it again (setpoints need a task).
-            let state = svc.shared().robot_state_from_non_rt();
-            if !svc.shared().task_running.load(Ordering::Relaxed)
-                && state == osif_msgs::RobotStateCode::Holding as u32
-            {
-                let _ = start_probe(&mut svc, &mut seq);
-            }
+            holder.renew(&mut svc);
         }
         svc.check_lease();
         svc.drain_events();
         osif_daemon::svc::wait_for_input(&wake, poll);
     }
-    Ok((out, starts))
+    Ok((out, holder.probe_starts))
+}
+
+/// As `svc::run`: the newest valid setpoint is forwarded (never waiting for the RT thread); it
+/// is pushed now unless the previous one is still in the queue. A push is noted in `out`.
+fn forward_pending(svc: &mut Service, out: &mut Vec<Forwarded>) {
+    let Some(seq) = svc.pending_setpoint_seq() else {
+        return;
+    };
+    let running = svc.shared().task_running.load(Ordering::Relaxed);
+    let before = svc.commands_forwarded();
+    let push_ns = now_ns();
+    svc.forward_setpoint();
+    if svc.commands_forwarded() > before {
+        out.push(Forwarded {
+            seq,
+            push_ns,
+            running: running && svc.shared().task_running.load(Ordering::Relaxed),
+        });
+    }
+}
+
+/// The benchmark's client as the service sees it: the lease it holds and the probes it started.
+struct LeaseHolder {
+    token: u64,
+    /// The last request's `request_seq`.
+    seq: u64,
+    probe_starts: u32,
+}
+
+impl LeaseHolder {
+    fn acquire(svc: &mut Service) -> Result<Self, String> {
+        let seq = 1;
+        let lease = svc.handle(&CommandV1::new(
+            CommandKind::AcquireLease,
+            CLIENT_ID,
+            0,
+            seq,
+        ));
+        if !lease.accepted {
+            return Err(format!("lease refused (reason {})", lease.reason));
+        }
+        Ok(Self {
+            token: lease.lease_token,
+            seq,
+            probe_starts: 0,
+        })
+    }
+
+    fn start_probe(&mut self, svc: &mut Service) -> Result<(), String> {
+        self.seq += 1;
+        let r = svc.handle(
+            &CommandV1::new(CommandKind::StartProbe, CLIENT_ID, self.token, self.seq)
+                .with_params(probe_params()),
+        );
+        self.probe_starts += 1;
+        if r.accepted {
+            Ok(())
+        } else {
+            Err(format!("probe start refused (reason {})", r.reason))
+        }
+    }
+
+    /// Renews the lease; a run longer than the probe's hold starts it again (setpoints need a
+    /// task).
+    fn renew(&mut self, svc: &mut Service) {
+        self.seq += 1;
+        let _ = svc.handle(&CommandV1::new(
+            CommandKind::RenewLease,
+            CLIENT_ID,
+            self.token,
+            self.seq,
+        ));
+        let state = svc.shared().robot_state_from_non_rt();
+        if !svc.shared().task_running.load(Ordering::Relaxed)
+            && state == osif_msgs::RobotStateCode::Holding as u32
+        {
+            let _ = self.start_probe(svc);
+        }
+    }
 }
 
 /// The client: a setpoint every 3–12 ms (pseudo-random, so publishes fall on every phase
@@ -261,7 +293,8 @@ fn client_thread(
     wake: bool,
 ) -> Result<Vec<(u64, u64)>, String> {
     let node = osif_msgs::ipc::node("osif-bench-client").map_err(|e| e.to_string())?;
-    let publisher = rt_run::setpoint_publisher(&node, &prefix)?;
+    let publisher =
+        osif_msgs::ipc::setpoint_publisher(&node, &prefix).map_err(|e| e.to_string())?;
     let notifier = osif_msgs::ipc::wake_notifier(&node, &prefix).map_err(|e| e.to_string())?;
     let token = token_rx
         .recv_timeout(Duration::from_secs(20))
@@ -300,7 +333,7 @@ fn subscriber_thread(
     stop: Arc<AtomicBool>,
 ) -> Result<u64, String> {
     let node = osif_msgs::ipc::node(&format!("osif-bench-sub-{i}")).map_err(|e| e.to_string())?;
-    let sub = rt_run::state_subscriber(&node, &prefix)?;
+    let sub = osif_msgs::ipc::state_subscriber(&node, &prefix).map_err(|e| e.to_string())?;
     let _ = ready.send(());
     let mut n = 0;
     while !stop.load(Ordering::Relaxed) {
@@ -323,27 +356,27 @@ fn summary_sorted(mut v: Vec<u64>, scale: f64) -> Value {
     })
 }
 
-fn run(args: &Args) -> Result<(), String> {
-    if args.seconds == 0 {
-        return Err("--seconds must be at least 1".into());
-    }
-    let date = rt_run::utc_now_iso();
-    let prefix = rt_run::unique_prefix("ipc");
-    let max_cycles = args.seconds * 1000;
+/// The RT side of the run, started: osifd's cycle (the stamping HAL around the simulated
+/// Panda), its RT thread, and the daemon's publisher thread timing each iceoryx2 publish.
+struct RtSide {
+    shared: Arc<RtShared>,
+    /// The subscriber phase of (b), set by the main thread.
+    phase: Arc<AtomicUsize>,
+    live: Arc<PublisherLive>,
+    publisher: JoinHandle<Result<PublisherReport, String>>,
+    granted: RtGranted,
+    rt: RtJoin<StampHal, TimedPush>,
+}
 
-    // The RT loop with the stamping HAL.
-    let scenario = args
-        .scenario
-        .clone()
-        .unwrap_or_else(rt_run::default_scenario);
-    let (sim, initial) = rt_run::sim_hal(&scenario)?;
-    let model = sim.nominal_model().clone();
-    let hal = StampHal {
+/// Starts [`RtSide`] for `max_cycles` on osifd's default config (see
+/// [`rt_run::daemon_config`]); returns it with the command end of the RT thread.
+fn start_rt(args: &Args, prefix: &str, max_cycles: u64) -> Result<(RtSide, NonRtEnd), String> {
+    let cfg = rt_run::daemon_config(args.scenario.as_deref());
+    let rt_side = rt_run::osifd_rt(&cfg, max_cycles, |sim| StampHal {
         inner: sim,
         stamps: vec![0; max_cycles as usize + 16],
         reads: 0,
-    };
-    let cycle = rt_run::build_cycle(hal, model, initial)?;
+    })?;
     let (non_rt, rt_end) = channels();
     let (tx, rx) = state_channel(rt_end.shared.clone());
     let shared = rt_end.shared.clone();
@@ -352,7 +385,7 @@ fn run(args: &Args) -> Result<(), String> {
     let publisher = rt_run::spawn_publisher(
         rx,
         shared.clone(),
-        prefix.clone(),
+        prefix.to_string(),
         PHASES.len(),
         phase.clone(),
         live.clone(),
@@ -362,29 +395,48 @@ fn run(args: &Args) -> Result<(), String> {
         phase: phase.clone(),
         push_ns: PHASES.iter().map(|_| NsHistogram::new()).collect(),
     };
-    let (granted, rt) = rt_run::spawn_rt(cycle, rt_end, rt_run::rt_settings(), max_cycles, sink)?;
-    let realtime = granted.sched_fifo;
+    let (granted, rt) = rt_run::spawn_rt(rt_side, rt_end, sink)?;
     if granted.failures.is_empty() {
         eprintln!(
             "RT loop: {} s on core {:?}, SCHED_FIFO {}",
-            args.seconds,
-            granted.cpu,
-            rt_run::RT_PRIORITY
+            args.seconds, granted.cpu, cfg.rt.priority
         );
     } else {
         eprintln!(
-            "RT loop: {} s on core {:?}; real time NOT fully granted, running best-effort (realtime: {realtime}): {}",
+            "RT loop: {} s on core {:?}; real time NOT fully granted, running best-effort (realtime: {}): {}",
             args.seconds,
             granted.cpu,
+            granted.sched_fifo,
             granted.failures.join("; ")
         );
     }
+    let side = RtSide {
+        shared,
+        phase,
+        live,
+        publisher,
+        granted,
+        rt,
+    };
+    Ok((side, non_rt))
+}
 
-    // The service and the client.
-    let stop = Arc::new(AtomicBool::new(false));
+/// The threads of (a): the instrumented service thread and the setpoint client.
+struct SetpointSide {
+    svc: JoinHandle<Result<(Vec<Forwarded>, u32), String>>,
+    client: JoinHandle<Result<Vec<(u64, u64)>, String>>,
+}
+
+/// Starts [`SetpointSide`] on the RT side's command end; both run until `stop`.
+fn start_setpoints(
+    args: &Args,
+    prefix: &str,
+    non_rt: NonRtEnd,
+    stop: &Arc<AtomicBool>,
+) -> Result<SetpointSide, String> {
     let svc = Service::new(
         SvcSettings {
-            prefix: prefix.clone(),
+            prefix: prefix.to_string(),
             node_name: "osif-bench".into(),
             lease_timeout: Duration::from_secs(5),
             state_event_hz: 0.0,
@@ -395,32 +447,65 @@ fn run(args: &Args) -> Result<(), String> {
         osif_daemon::daemon::instance_id(),
     );
     let (token_tx, token_rx) = mpsc::channel();
-    let svc_thread = {
-        let (prefix, stop) = (prefix.clone(), stop.clone());
+    let svc = {
+        let (prefix, stop) = (prefix.to_string(), stop.clone());
         std::thread::Builder::new()
             .name("osif-svc".into())
             .spawn(move || service_thread(svc, prefix, token_tx, stop))
             .map_err(|e| e.to_string())?
     };
     let client = {
-        let (prefix, stop) = (prefix.clone(), stop.clone());
+        let (prefix, stop) = (prefix.to_string(), stop.clone());
         let wake = !args.no_wake;
         std::thread::spawn(move || client_thread(prefix, token_rx, stop, wake))
     };
+    Ok(SetpointSide { svc, client })
+}
 
-    // The three subscriber phases of (b).
-    let sub_stop = Arc::new(AtomicBool::new(false));
+/// Waits until the RT loop reaches `cycle` (or stops); with `progress`, prints progress every
+/// 3 s after `last_progress`.
+fn wait_for_cycle(
+    rt: &RtSide,
+    cycle: u64,
+    max_cycles: u64,
+    start: Instant,
+    progress: Option<&mut Instant>,
+) {
+    let mut progress = progress;
+    while rt.shared.cycles_from_non_rt() < cycle && !rt.shared.stopped.load(Ordering::Acquire) {
+        if let Some(last) = progress.as_deref_mut()
+            && last.elapsed() >= Duration::from_secs(3)
+        {
+            *last = Instant::now();
+            eprintln!(
+                "  {:5.1} s: {} / {} cycles, missed {}",
+                start.elapsed().as_secs_f64(),
+                rt.shared.cycles_from_non_rt(),
+                max_cycles,
+                rt.live.missed_deadlines.load(Ordering::Relaxed)
+            );
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// The three subscriber phases of (b), a third of the run each: the subscriber threads are
+/// added at each phase's first cycle. Returns them (still draining until `sub_stop`).
+fn run_phases(
+    rt: &RtSide,
+    prefix: &str,
+    max_cycles: u64,
+    sub_stop: &Arc<AtomicBool>,
+) -> Result<Vec<JoinHandle<Result<u64, String>>>, String> {
     let mut subs = Vec::new();
     let start = Instant::now();
     let mut last_progress = Instant::now();
     for (p, &n) in PHASES.iter().enumerate() {
         let begin = max_cycles * p as u64 / PHASES.len() as u64;
-        while shared.cycles_from_non_rt() < begin && !shared.stopped.load(Ordering::Acquire) {
-            std::thread::sleep(Duration::from_millis(5));
-        }
+        wait_for_cycle(rt, begin, max_cycles, start, None);
         let (ready_tx, ready_rx) = mpsc::channel();
         while subs.len() < n {
-            let (prefix, stop, ready) = (prefix.clone(), sub_stop.clone(), ready_tx.clone());
+            let (prefix, stop, ready) = (prefix.to_string(), sub_stop.clone(), ready_tx.clone());
             let i = subs.len();
             subs.push(std::thread::spawn(move || {
                 subscriber_thread(i, prefix, ready, stop)
@@ -429,51 +514,33 @@ fn run(args: &Args) -> Result<(), String> {
                 .recv_timeout(Duration::from_secs(10))
                 .map_err(|_| "a state subscriber did not connect")?;
         }
-        phase.store(p, Ordering::Relaxed);
+        rt.phase.store(p, Ordering::Relaxed);
         eprintln!(
             "  {:5.1} s: phase {} ({} state subscribers) from cycle {}",
             start.elapsed().as_secs_f64(),
             p,
             n,
-            shared.cycles_from_non_rt()
+            rt.shared.cycles_from_non_rt()
         );
         let end = max_cycles * (p as u64 + 1) / PHASES.len() as u64;
-        while shared.cycles_from_non_rt() < end && !shared.stopped.load(Ordering::Acquire) {
-            if last_progress.elapsed() >= Duration::from_secs(3) {
-                last_progress = Instant::now();
-                eprintln!(
-                    "  {:5.1} s: {} / {} cycles, missed {}",
-                    start.elapsed().as_secs_f64(),
-                    shared.cycles_from_non_rt(),
-                    max_cycles,
-                    live.missed_deadlines.load(Ordering::Relaxed)
-                );
-            }
-            std::thread::sleep(Duration::from_millis(5));
-        }
+        wait_for_cycle(rt, end, max_cycles, start, Some(&mut last_progress));
     }
-    let out = rt
-        .join()
-        .map_err(|_| "the RT thread panicked")?
-        .ok_or("the RT thread did not run")?;
-    stop.store(true, Ordering::Relaxed);
-    let (forwarded, probe_starts) = svc_thread.join().map_err(|_| "service thread panicked")??;
-    let published = client.join().map_err(|_| "client thread panicked")??;
-    sub_stop.store(true, Ordering::Relaxed);
-    let sub_samples: Vec<u64> = subs
-        .into_iter()
-        .map(|h| h.join().ok().and_then(Result::ok).unwrap_or(0))
-        .collect();
-    let pub_report = publisher
-        .join()
-        .map_err(|_| "publisher thread panicked")??;
+    Ok(subs)
+}
 
-    // (a) setpoint → applied cycle.
-    let stamps = &out.cycle.hal.stamps[..out.cycle.hal.reads.min(out.cycle.hal.stamps.len())];
+/// (a): each forwarded setpoint matched to its publish time and to the first cycle whose HAL
+/// read ended after the service pushed it (`stamps[i]`: the end of cycle `i + 1`'s read).
+fn setpoint_json(
+    wake_event: bool,
+    stamps: &[u64],
+    published: &[(u64, u64)],
+    forwarded: &[Forwarded],
+    probe_starts: u32,
+) -> Value {
     let pub_time: std::collections::HashMap<u64, u64> = published.iter().copied().collect();
     let (mut cycles_lat, mut us_lat, mut pickup, mut to_rt) = (vec![], vec![], vec![], vec![]);
     let (mut not_running, mut unmatched) = (0u64, 0u64);
-    for f in &forwarded {
+    for f in forwarded {
         let Some(&t_pub) = pub_time.get(&f.seq) else {
             unmatched += 1;
             continue;
@@ -496,8 +563,8 @@ fn run(args: &Args) -> Result<(), String> {
     }
     let within_1 = cycles_lat.iter().filter(|&&c| c <= 1).count();
     let n_set = cycles_lat.len();
-    let setpoint = json!({
-        "wake_event": !args.no_wake,
+    json!({
+        "wake_event": wake_event,
         "samples": n_set,
         "published": published.len(),
         "not_running": not_running,
@@ -508,42 +575,82 @@ fn run(args: &Args) -> Result<(), String> {
         "service_pickup_us": summary_sorted(pickup, 1e-3),
         "queue_to_rt_us": summary_sorted(to_rt, 1e-3),
         "within_1_cycle": if n_set > 0 { json!(round3(within_1 as f64 / n_set as f64)) } else { Value::Null },
-    });
+    })
+}
 
-    // (b) publish costs.
-    let mut rt_push = serde_json::Map::new();
-    let mut ipc_pub = serde_json::Map::new();
-    for (p, n) in PHASES.iter().enumerate() {
-        rt_push.insert(
-            format!("subscribers_{n}"),
-            rt_run::summary_us(&out.sink.push_ns[p]),
-        );
-        ipc_pub.insert(
-            format!("subscribers_{n}"),
-            rt_run::summary_us(&pub_report.publish_ns[p]),
-        );
+/// (b): per subscriber phase, `{"subscribers_N": summary}` of each histogram.
+fn per_phase(histograms: &[NsHistogram]) -> Value {
+    let mut m = serde_json::Map::new();
+    for (h, n) in histograms.iter().zip(PHASES) {
+        m.insert(format!("subscribers_{n}"), rt_run::summary_us(h));
     }
+    Value::Object(m)
+}
 
+fn run(args: &Args) -> Result<(), String> {
+    if args.seconds == 0 {
+        return Err("--seconds must be at least 1".into());
+    }
+    let date = rt_run::utc_now_iso();
+    let prefix = rt_run::unique_prefix("ipc");
+    let max_cycles = args.seconds * 1000;
+    let (rt, non_rt) = start_rt(args, &prefix, max_cycles)?;
+    let stop = Arc::new(AtomicBool::new(false));
+    let setpoints = start_setpoints(args, &prefix, non_rt, &stop)?;
+    let sub_stop = Arc::new(AtomicBool::new(false));
+    let subs = run_phases(&rt, &prefix, max_cycles, &sub_stop)?;
+
+    let RtSide {
+        shared,
+        publisher,
+        granted,
+        rt,
+        ..
+    } = rt;
+    let out = rt
+        .join()
+        .map_err(|_| "the RT thread panicked")?
+        .ok_or("the RT thread did not run")?;
+    stop.store(true, Ordering::Relaxed);
+    let (forwarded, probe_starts) = setpoints
+        .svc
+        .join()
+        .map_err(|_| "service thread panicked")??;
+    let published = setpoints
+        .client
+        .join()
+        .map_err(|_| "client thread panicked")??;
+    sub_stop.store(true, Ordering::Relaxed);
+    let sub_samples: Vec<u64> = subs
+        .into_iter()
+        .map(|h| h.join().ok().and_then(Result::ok).unwrap_or(0))
+        .collect();
+    let pub_report = publisher
+        .join()
+        .map_err(|_| "publisher thread panicked")??;
+
+    let hal = &out.cycle.hal;
+    let stamps = &hal.stamps[..hal.reads.min(hal.stamps.len())];
+    let setpoint = setpoint_json(!args.no_wake, stamps, &published, &forwarded, probe_starts);
     // (c) the anchor.
     let pp_seconds = (args.seconds / 4).max(1);
     eprintln!("iceoryx2 ping-pong between two processes: {pp_seconds} s");
     let pingpong = ping(&rt_run::unique_prefix("pingpong"), pp_seconds)?;
 
-    let w = &out.cycle.timing.wake;
     let report = json!({
         "schema": "osif-ipc-latency/1",
         "date": date,
         "seconds": args.seconds,
-        "realtime": realtime,
+        "realtime": granted.sched_fifo,
         "realtime_failures": granted.failures,
         "cpu": granted.cpu,
         "cycles": out.cycle.cycles(),
         "missed_deadlines": out.cycle.timing.missed_deadlines,
-        "wake_p50_us": w.quantile_us(0.5),
+        "wake_p50_us": out.cycle.timing.wake.quantile_us(0.5),
         "setpoint": setpoint,
         "state_publish": {
-            "rt_ring_push_us": Value::Object(rt_push),
-            "iceoryx2_publish_us": Value::Object(ipc_pub),
+            "rt_ring_push_us": per_phase(&out.sink.push_ns),
+            "iceoryx2_publish_us": per_phase(&pub_report.publish_ns),
             "states_published": pub_report.sent,
             "publish_failures": pub_report.failed,
             "states_dropped": shared.states_dropped.load(Ordering::Relaxed),

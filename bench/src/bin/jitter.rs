@@ -7,11 +7,13 @@
 //!    subscriber, drains samples for 50 ms, drops both, 10 times a second). Both run for the
 //!    whole measurement, cyclictest included.
 //! 2. cyclictest for N/2 s (1 kHz, SCHED_FIFO 80, the RT core, `-m -q -h 2000`).
-//! 3. osifd for N s: `Cycle<SimHal>` (probe-10n, `SimPacing::Caller`, default controller and
-//!    guard) on a 1 MiB-stack thread, `setup_current_thread` (last core, SCHED_FIFO 80,
-//!    `Realtime::Ignore`), `run_loop` with 1 ms absolute-deadline nanosleep pacing, states
-//!    through the daemon's SPSC ring to a publisher thread on iceoryx2; a probe is started
-//!    through the command queue before the first cycle (it ends in a hold).
+//! 3. osifd for N s: the cycle osifd builds from its default config on probe-10n
+//!    (`osif_daemon::daemon::sim_setup_with`: `Cycle<SimHal>`, `SimPacing::Caller`, the
+//!    config's controller and guard) on the config's 1 MiB-stack thread, `setup_current_thread`
+//!    (last core, SCHED_FIFO 80, `realtime = "ignore"`), `run_loop` with 1 ms absolute-deadline
+//!    nanosleep pacing, states through the daemon's SPSC ring to a publisher thread on
+//!    iceoryx2; a probe is started through the command queue before the first cycle (it ends
+//!    in a hold).
 //! 4. cyclictest for N/2 s again; both cyclictest runs are merged (N s in all, as osifd).
 //!
 //! `--flood-hz F` (issue 8: a setpoint flood must not disturb the RT loop) replaces 3 with
@@ -28,6 +30,7 @@ use clap::Parser;
 use osif_bench::cyclictest::{self, CyclictestHistogram, CyclictestRun};
 use osif_bench::rt_run::{self, PublisherLive, round3};
 use osif_control::task::TaskParams;
+use osif_daemon::config::DaemonConfig;
 use osif_rt::RtGranted;
 use osif_rt::channels::{
     NonRtEnd, RtCommand, RtCommandKind, RtEvent, RtShared, StateTx, channels, state_channel,
@@ -114,7 +117,7 @@ fn churn_client(prefix: &str) {
     let name = format!("osif-bench-churn-{}", std::process::id());
     while !stop.load(Ordering::Relaxed) {
         match osif_msgs::ipc::node(&name) {
-            Ok(node) => match rt_run::state_subscriber(&node, prefix) {
+            Ok(node) => match osif_msgs::ipc::state_subscriber(&node, prefix) {
                 Ok(sub) => {
                     connects += 1;
                     let until = Instant::now() + Duration::from_millis(50);
@@ -252,15 +255,17 @@ impl Clients {
     }
 }
 
+/// cyclictest at osifd's period and priority (`cfg.rt`) on `cpu`.
 fn run_cyclictest(
+    cfg: &DaemonConfig,
     label: &str,
     seconds_x1000: u64,
     cpu: usize,
 ) -> (Option<CyclictestHistogram>, Option<String>) {
     let run = CyclictestRun {
         loops: seconds_x1000.max(1),
-        period_us: rt_run::PERIOD_NS / 1000,
-        priority: rt_run::RT_PRIORITY,
+        period_us: u64::from(cfg.rt.period_us),
+        priority: i32::from(cfg.rt.priority),
         cpu,
         buckets: cyclictest::BUCKETS,
     };
@@ -307,8 +312,9 @@ struct OsifdRun {
     faults: Vec<u64>,
 }
 
-/// osifd's RT side, started: the RT thread on the simulated Panda (`args.scenario`) for
-/// `args.seconds`, its states through the daemon's ring to a publisher thread on `prefix`.
+/// osifd's RT side, started: the RT thread on the simulated Panda (`cfg`, see
+/// [`rt_run::daemon_config`]) for `args.seconds`, its states through the daemon's ring to a
+/// publisher thread on `prefix`.
 struct Osifd {
     non_rt: NonRtEnd,
     shared: Arc<RtShared>,
@@ -320,17 +326,12 @@ struct Osifd {
 
 /// Starts [`Osifd`]; `before_first_cycle` may queue commands the RT thread applies in cycle 1.
 fn start_osifd(
+    cfg: &DaemonConfig,
     args: &Args,
     prefix: &str,
     before_first_cycle: impl FnOnce(&mut NonRtEnd),
 ) -> Result<Osifd, String> {
-    let scenario = args
-        .scenario
-        .clone()
-        .unwrap_or_else(rt_run::default_scenario);
-    let (hal, initial) = rt_run::sim_hal(&scenario)?;
-    let model = hal.nominal_model().clone();
-    let cycle = rt_run::build_cycle(hal, model, initial)?;
+    let rt_side = rt_run::osifd_rt(cfg, args.seconds * 1000, |sim| sim)?;
     let (mut non_rt, rt_end) = channels();
     let (states, rx) = state_channel(rt_end.shared.clone());
     let shared = rt_end.shared.clone();
@@ -345,13 +346,7 @@ fn start_osifd(
     )?;
     before_first_cycle(&mut non_rt);
     // The daemon's publish: `StateTx::write_from_rt` into the ring.
-    let (granted, rt) = rt_run::spawn_rt(
-        cycle,
-        rt_end,
-        rt_run::rt_settings(),
-        args.seconds * 1000,
-        states,
-    )?;
+    let (granted, rt) = rt_run::spawn_rt(rt_side, rt_end, states)?;
     Ok(Osifd {
         non_rt,
         shared,
@@ -362,7 +357,7 @@ fn start_osifd(
     })
 }
 
-fn run_osifd(args: &Args, prefix: &str) -> Result<OsifdRun, String> {
+fn run_osifd(cfg: &DaemonConfig, args: &Args, prefix: &str) -> Result<OsifdRun, String> {
     let Osifd {
         mut non_rt,
         shared,
@@ -370,7 +365,7 @@ fn run_osifd(args: &Args, prefix: &str) -> Result<OsifdRun, String> {
         publisher,
         granted,
         rt,
-    } = start_osifd(args, prefix, |non_rt| {
+    } = start_osifd(cfg, args, prefix, |non_rt| {
         // The probe, queued before the first cycle: the RT thread applies it in cycle 1.
         assert!(non_rt.write_from_non_rt(RtCommand {
             id: 1,
@@ -382,9 +377,7 @@ fn run_osifd(args: &Args, prefix: &str) -> Result<OsifdRun, String> {
     if granted.failures.is_empty() {
         eprintln!(
             "osifd: {} s on core {:?}, SCHED_FIFO {} (real time granted)",
-            args.seconds,
-            granted.cpu,
-            rt_run::RT_PRIORITY
+            args.seconds, granted.cpu, cfg.rt.priority
         );
     } else {
         eprintln!(
@@ -468,6 +461,7 @@ fn run(args: &Args) -> Result<(), String> {
     }
     let date = rt_run::utc_now_iso();
     let prefix = rt_run::unique_prefix("jitter");
+    let cfg = rt_run::daemon_config(args.scenario.as_deref());
     let cpu = osif_rt::last_core().unwrap_or(0);
     let load_stop = Arc::new(AtomicBool::new(false));
     let load = args.load.then(|| {
@@ -483,10 +477,10 @@ fn run(args: &Args) -> Result<(), String> {
         std::thread::sleep(Duration::from_millis(300));
     }
     let half = args.seconds * 500;
-    let (before, before_err) = run_cyclictest("before", half, cpu);
-    let osifd = run_osifd(args, &prefix);
+    let (before, before_err) = run_cyclictest(&cfg, "before", half, cpu);
+    let osifd = run_osifd(&cfg, args, &prefix);
     let (after, after_err) = if osifd.is_ok() {
-        run_cyclictest("after", half, cpu)
+        run_cyclictest(&cfg, "after", half, cpu)
     } else {
         (None, None)
     };
@@ -513,8 +507,8 @@ fn run(args: &Args) -> Result<(), String> {
         "load": args.load,
         "clients": args.clients,
         "cpu": o.cpu,
-        "priority": rt_run::RT_PRIORITY,
-        "period_us": rt_run::PERIOD_NS / 1000,
+        "priority": cfg.rt.priority,
+        "period_us": cfg.rt.period_us,
         "osifd": {
             "cycles": o.cycles,
             "wake_latency_us": osifd_wake(w),
@@ -786,7 +780,7 @@ fn flood_service(
 /// number sent.
 fn flood_client(prefix: &str, token: u64, hz: f64, stop: &AtomicBool) -> Result<u64, String> {
     let node = osif_msgs::ipc::node("osif-bench-flood").map_err(|e| e.to_string())?;
-    let publisher = rt_run::setpoint_publisher(&node, prefix)?;
+    let publisher = osif_msgs::ipc::setpoint_publisher(&node, prefix).map_err(|e| e.to_string())?;
     let notifier = osif_msgs::ipc::wake_notifier(&node, prefix).map_err(|e| e.to_string())?;
     let period = Duration::from_secs_f64(1.0 / hz);
     let start = Instant::now();
@@ -815,7 +809,12 @@ fn flood_client(prefix: &str, token: u64, hz: f64, stop: &AtomicBool) -> Result<
     Ok(sent)
 }
 
-fn run_flood_once(args: &Args, prefix: &str, hz: Option<f64>) -> Result<FloodRun, String> {
+fn run_flood_once(
+    cfg: &DaemonConfig,
+    args: &Args,
+    prefix: &str,
+    hz: Option<f64>,
+) -> Result<FloodRun, String> {
     let Osifd {
         non_rt,
         shared,
@@ -823,7 +822,7 @@ fn run_flood_once(args: &Args, prefix: &str, hz: Option<f64>) -> Result<FloodRun
         publisher,
         granted,
         rt,
-    } = start_osifd(args, prefix, |_| {})?;
+    } = start_osifd(cfg, args, prefix, |_| {})?;
     let stop = Arc::new(AtomicBool::new(false));
     let (token_tx, token_rx) = std::sync::mpsc::channel();
     let svc = {
@@ -951,13 +950,14 @@ fn run_flood(args: &Args) -> Result<(), String> {
         return Err("--seconds must be at least 1".into());
     }
     let date = rt_run::utc_now_iso();
+    let cfg = rt_run::daemon_config(args.scenario.as_deref());
     let cpu = osif_rt::last_core().unwrap_or(0);
     let load_stop = Arc::new(AtomicBool::new(false));
     let load = args.load.then(|| {
         eprintln!("load: a busy arithmetic thread on core 0");
         rt_run::spawn_load(0, load_stop.clone())
     });
-    let (ct, ct_err) = run_cyclictest("before", args.seconds * 1000, cpu);
+    let (ct, ct_err) = run_cyclictest(&cfg, "before", args.seconds * 1000, cpu);
     let segments = args.segments.clamp(1, args.seconds.max(1));
     let seg_args = Args {
         seconds: (args.seconds / segments).max(1),
@@ -971,6 +971,7 @@ fn run_flood(args: &Args) -> Result<(), String> {
         // Q F F Q Q F …: pair j is (Q, F) for even j, (F, Q) for odd j.
         let flood = (i % 2 == 1) != (i / 2 % 2 == 1);
         let r = run_flood_once(
+            &cfg,
             &seg_args,
             &rt_run::unique_prefix(if flood { "flood-f" } else { "flood-q" }),
             flood.then_some(hz),

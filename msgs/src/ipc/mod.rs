@@ -94,6 +94,18 @@ pub fn publish_state(publisher: &StatePublisher, state: &StateV2) -> bool {
     }
 }
 
+/// A client's state subscriber.
+pub type StateSubscriber = iceoryx2::port::subscriber::Subscriber<Ipc, StateV2, ()>;
+
+/// A state subscriber (a client's): the latest sample at once (history), then every sample,
+/// [`STATE_SUBSCRIBER_BUFFER_SIZE`] deep.
+pub fn state_subscriber(node: &Node<Ipc>, prefix: &str) -> Result<StateSubscriber, IpcError> {
+    state_service(node, prefix)?
+        .subscriber_builder()
+        .create()
+        .map_err(|e| err("state subscriber")(&e))
+}
+
 /// The daemon's command server.
 pub type CommandServer = iceoryx2::port::server::Server<Ipc, CommandV1, (), ReplyV1, ()>;
 /// The opened `osif/command` service.
@@ -127,6 +139,17 @@ pub fn command_server(node: &Node<Ipc>, prefix: &str) -> Result<CommandServer, I
         .backpressure_strategy(BackpressureStrategy::DiscardData)
         .create()
         .map_err(|e| err("command server")(&e))
+}
+
+/// A client's command client.
+pub type CommandClient = iceoryx2::port::client::Client<Ipc, CommandV1, (), ReplyV1, ()>;
+
+/// A command client. Only send once the server exists (a request sent before reaches nobody).
+pub fn command_client(node: &Node<Ipc>, prefix: &str) -> Result<CommandClient, IpcError> {
+    command_service(node, prefix)?
+        .client_builder()
+        .create()
+        .map_err(|e| err("command client")(&e))
 }
 
 /// The daemon's setpoint subscriber.
@@ -177,10 +200,15 @@ pub fn setpoint_publisher(node: &Node<Ipc>, prefix: &str) -> Result<SetpointPubl
 /// The daemon's state-event notifier.
 pub type StateNotifier = iceoryx2::port::notifier::Notifier<Ipc>;
 
-/// The state-event notifier.
-pub fn state_notifier(node: &Node<Ipc>, prefix: &str) -> Result<StateNotifier, IpcError> {
-    let service = node
-        .service_builder(&service_name(prefix, STATE_EVENT_SERVICE)?)
+/// A client's state-event listener.
+pub type StateListener = iceoryx2::port::listener::Listener<Ipc>;
+
+/// The state-event service with the msgs QoS (both sides of it open it this way).
+fn state_event_service(
+    node: &Node<Ipc>,
+    prefix: &str,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, IpcError> {
+    node.service_builder(&service_name(prefix, STATE_EVENT_SERVICE)?)
         .event()
         .max_notifiers(STATE_EVENT_MAX_NOTIFIERS)
         .max_listeners(STATE_EVENT_MAX_LISTENERS)
@@ -188,12 +216,24 @@ pub fn state_notifier(node: &Node<Ipc>, prefix: &str) -> Result<StateNotifier, I
         .notifier_dead_event(EventId::new(STATE_EVENT_NOTIFIER_DEAD))
         .max_nodes(MAX_NODES)
         .open_or_create()
-        .map_err(|e| err("state-event service")(&e))?;
-    service
+        .map_err(|e| err("state-event service")(&e))
+}
+
+/// The state-event notifier (the daemon's; its default event is [`STATE_EVENT_NEW_STATE`]).
+pub fn state_notifier(node: &Node<Ipc>, prefix: &str) -> Result<StateNotifier, IpcError> {
+    state_event_service(node, prefix)?
         .notifier_builder()
         .default_event_id(EventId::new(STATE_EVENT_NEW_STATE))
         .create()
         .map_err(|e| err("state-event notifier")(&e))
+}
+
+/// A state-event listener (a client waiting for new state without polling).
+pub fn state_listener(node: &Node<Ipc>, prefix: &str) -> Result<StateListener, IpcError> {
+    state_event_service(node, prefix)?
+        .listener_builder()
+        .create()
+        .map_err(|e| err("state-event listener")(&e))
 }
 
 /// The daemon's wake listener.

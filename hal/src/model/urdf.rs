@@ -209,24 +209,39 @@ pub(super) fn build<const N: usize>(
     let robot =
         urdf_rs::read_from_string(text).map_err(|e| ModelError::Malformed(e.to_string()))?;
     let tree = Tree::new(&robot)?;
+    let base = find_base(&tree, config)?;
+    check_config(config)?;
+    let moving = tree.moving_below(base);
+    let chain = Chain::walk(&tree, base, &moving)?;
+    chain.check_dof_and_mass(N)?;
+    let (flange, tcp) = flange_and_tcp(&tree, config, &chain, N - 1)?;
+    let armature = armature::<N>(config)?;
+    let mut model = chain.into_model::<N>(config, flange, tcp);
+    model.set_armature(armature)?;
+    model
+        .set_payload(config.payload)
+        .map_err(ModelError::Payload)?;
+    Ok(model)
+}
 
-    let base = match &config.base_link {
-        Some(name) => tree.find("base", name)?,
-        None => {
-            let roots: Vec<usize> = (0..tree.links.len())
-                .filter(|&l| tree.parent[l].is_none())
-                .collect();
-            match roots.as_slice() {
-                [r] => *r,
-                _ => {
-                    return Err(ModelError::NoSingleRoot(
-                        roots.iter().map(|&r| tree.links[r].name.clone()).collect(),
-                    ));
-                }
-            }
-        }
-    };
+/// The configured base link, or else the tree's only root.
+fn find_base(tree: &Tree<'_>, config: &ModelConfig) -> Result<usize, ModelError> {
+    if let Some(name) = &config.base_link {
+        return tree.find("base", name);
+    }
+    let roots: Vec<usize> = (0..tree.links.len())
+        .filter(|&l| tree.parent[l].is_none())
+        .collect();
+    match roots.as_slice() {
+        [r] => Ok(*r),
+        _ => Err(ModelError::NoSingleRoot(
+            roots.iter().map(|&r| tree.links[r].name.clone()).collect(),
+        )),
+    }
+}
 
+/// The configured gravity and TCP offset are finite.
+fn check_config(config: &ModelConfig) -> Result<(), ModelError> {
     if !config.gravity.iter().all(|g| g.is_finite()) {
         return Err(ModelError::NonFiniteConfig { field: "gravity" });
     }
@@ -235,168 +250,254 @@ pub(super) fn build<const N: usize>(
             field: "tcp_offset",
         });
     }
+    Ok(())
+}
 
-    let moving = tree.moving_below(base);
+/// One step of the walk from the base: a link, the body it is fixed to (`None`: the base),
+/// and the pose of the link frame in that body frame.
+type Visit = (usize, Option<usize>, IsometryMatrix3<f64>);
 
-    // Walk the tree from the base. Each stack entry: (link, body it is fixed to, pose of the link
-    // frame in that body frame).
-    let mut joints: Vec<JointModel> = Vec::new();
-    let mut bodies: Vec<RigidInertia> = Vec::new();
-    let mut limits: Vec<(f64, f64, f64, f64)> = Vec::new();
-    let mut joint_names: Vec<String> = Vec::new();
-    let mut link_names: Vec<String> = Vec::new();
-    let mut frames: Vec<NamedFrame> = Vec::new();
-    let mut stack: Vec<(usize, Option<usize>, IsometryMatrix3<f64>)> =
-        vec![(base, None, IsometryMatrix3::identity())];
+/// The serial chain found by walking the tree from the base: one entry per moving joint (in
+/// chain order) in each `Vec` but `frames`, which holds every link reached.
+struct Chain {
+    joints: Vec<JointModel>,
+    /// Each moving body's inertia, the fixed links hanging from it merged in (URDF frame).
+    bodies: Vec<RigidInertia>,
+    /// (lower, upper, velocity, effort).
+    limits: Vec<(f64, f64, f64, f64)>,
+    joint_names: Vec<String>,
+    /// The child link of each moving joint.
+    link_names: Vec<String>,
+    frames: Vec<NamedFrame>,
+}
 
-    while let Some((link, body, body_t_link)) = stack.pop() {
-        frames.push(NamedFrame {
+impl Chain {
+    /// Walks the tree from `base` (`moving`: [`Tree::moving_below`]), merging fixed links into
+    /// the moving body they hang from and starting a new body at each moving joint.
+    fn walk(tree: &Tree<'_>, base: usize, moving: &[bool]) -> Result<Self, ModelError> {
+        let mut chain = Self {
+            joints: Vec::new(),
+            bodies: Vec::new(),
+            limits: Vec::new(),
+            joint_names: Vec::new(),
+            link_names: Vec::new(),
+            frames: Vec::new(),
+        };
+        let mut stack: Vec<Visit> = vec![(base, None, IsometryMatrix3::identity())];
+        while let Some((link, body, body_t_link)) = stack.pop() {
+            chain.add_link(tree, link, body, &body_t_link)?;
+            check_one_moving_branch(tree, link, moving)?;
+            // Push in reverse so the document order is kept for frames; the chain order does
+            // not depend on it (there is at most one moving branch per link).
+            for joint in tree.children[link].iter().rev() {
+                let placement = body_t_link * joint_origin(joint)?;
+                let child = tree.child_index(joint);
+                match joint_kind(joint)? {
+                    None => stack.push((child, body, placement)),
+                    Some(kind) => {
+                        let link_in_body = chain.add_joint(joint, kind, &placement)?;
+                        stack.push((child, Some(chain.joints.len() - 1), link_in_body));
+                    }
+                }
+            }
+        }
+        Ok(chain)
+    }
+
+    /// Records `link`'s frame and merges its inertial into the body it is fixed to.
+    fn add_link(
+        &mut self,
+        tree: &Tree<'_>,
+        link: usize,
+        body: Option<usize>,
+        body_t_link: &IsometryMatrix3<f64>,
+    ) -> Result<(), ModelError> {
+        self.frames.push(NamedFrame {
             name: tree.links[link].name.clone(),
             body,
-            placement: body_t_link,
+            placement: *body_t_link,
         });
         if let Some(b) = body {
             let inertial = link_inertial(tree.links[link])?;
-            bodies[b] = bodies[b].combined(&inertial.transformed(&body_t_link));
+            self.bodies[b] = self.bodies[b].combined(&inertial.transformed(body_t_link));
         }
+        Ok(())
+    }
 
-        let moving_children: Vec<&urdf_rs::Joint> = tree.children[link]
-            .iter()
-            .copied()
-            .filter(|j| j.joint_type != urdf_rs::JointType::Fixed || moving[tree.child_index(j)])
-            .collect();
-        if moving_children.len() > 1 {
-            return Err(ModelError::NotSerialChain {
-                link: tree.links[link].name.clone(),
-                branches: moving_children.iter().map(|j| j.name.clone()).collect(),
+    /// Adds the moving `joint` at `placement` (its origin in the parent body frame) and a new,
+    /// empty body after it. The body frame is the joint frame turned so its axis is z: parent
+    /// body * placement * align. Returns the pose of the child link frame in the new body
+    /// frame (align^T).
+    fn add_joint(
+        &mut self,
+        joint: &urdf_rs::Joint,
+        kind: JointKind,
+        placement: &IsometryMatrix3<f64>,
+    ) -> Result<IsometryMatrix3<f64>, ModelError> {
+        let axis = joint_axis(joint)?;
+        let align = align_z_to(&axis);
+        self.joints.push(JointModel {
+            kind,
+            rot: placement.rotation.matrix() * align,
+            pos: placement.translation.vector,
+            align,
+        });
+        self.limits.push(joint_limits(joint)?);
+        self.joint_names.push(joint.name.clone());
+        self.link_names.push(joint.child.link.clone());
+        self.bodies.push(RigidInertia::ZERO);
+        Ok(IsometryMatrix3::from_parts(
+            Translation3::identity(),
+            Rotation3::from_matrix_unchecked(align.transpose()),
+        ))
+    }
+
+    /// The chain has `dof` moving joints, and every moving body has mass.
+    fn check_dof_and_mass(&self, dof: usize) -> Result<(), ModelError> {
+        if self.joints.len() != dof {
+            return Err(ModelError::DofMismatch {
+                expected: dof,
+                found: self.joints.len(),
+                joints: self.joint_names.clone(),
             });
         }
-
-        // Push in reverse so the document order is kept for frames; the chain order does not
-        // depend on it (there is at most one moving branch per link).
-        for joint in tree.children[link].iter().rev() {
-            if !pose_is_finite(&joint.origin) {
-                return Err(ModelError::NonFiniteJoint {
-                    joint: joint.name.clone(),
-                    field: "origin",
+        for (i, b) in self.bodies.iter().enumerate() {
+            if b.mass <= 0.0 {
+                return Err(ModelError::MasslessBody {
+                    joint: self.joint_names[i].clone(),
+                    link: self.link_names[i].clone(),
                 });
             }
-            let origin = pose_to_iso(&joint.origin);
-            let child = tree.child_index(joint);
-            match joint_kind(joint)? {
-                None => stack.push((child, body, body_t_link * origin)),
-                Some(kind) => {
-                    let axis = Vector3::from(joint.axis.xyz.0);
-                    if !axis.iter().all(|v| v.is_finite()) {
-                        return Err(ModelError::NonFiniteJoint {
-                            joint: joint.name.clone(),
-                            field: "axis",
-                        });
-                    }
-                    let axis = Unit::try_new(axis, 1e-12).ok_or_else(|| ModelError::ZeroAxis {
-                        joint: joint.name.clone(),
-                        axis: joint.axis.xyz.0,
-                    })?;
-                    let align = align_z_to(&axis);
-                    // body frame = parent body * body_t_link * origin * align
-                    let placement = body_t_link * origin;
-                    joints.push(JointModel {
-                        kind,
-                        rot: placement.rotation.matrix() * align,
-                        pos: placement.translation.vector,
-                        align,
-                    });
-                    limits.push(joint_limits(joint)?);
-                    joint_names.push(joint.name.clone());
-                    link_names.push(joint.child.link.clone());
-                    bodies.push(RigidInertia::ZERO);
-                    // The child link frame in the new body frame is align^T.
-                    let link_in_body = IsometryMatrix3::from_parts(
-                        Translation3::identity(),
-                        Rotation3::from_matrix_unchecked(align.transpose()),
-                    );
-                    stack.push((child, Some(joints.len() - 1), link_in_body));
-                }
-            }
         }
+        Ok(())
     }
 
-    if joints.len() != N {
-        return Err(ModelError::DofMismatch {
-            expected: N,
-            found: joints.len(),
-            joints: joint_names,
+    /// The model (armature zero, no payload: set after); `N` joints (checked by
+    /// [`Chain::check_dof_and_mass`]).
+    fn into_model<const N: usize>(
+        self,
+        config: &ModelConfig,
+        flange: IsometryMatrix3<f64>,
+        tcp: IsometryMatrix3<f64>,
+    ) -> Model<N> {
+        let (joints, bodies, limits) = (&self.joints, &self.bodies, &self.limits);
+        Model {
+            joints: std::array::from_fn(|i| joints[i]),
+            bodies_urdf: std::array::from_fn(|i| bodies[i]),
+            bodies: std::array::from_fn(|i| BodyInertia::from_rigid(&bodies[i])),
+            armature: SVector::zeros(),
+            gravity: config.gravity,
+            payload: RigidInertia::ZERO,
+            flange,
+            tcp,
+            limits: JointLimits {
+                lower: SVector::from_fn(|i, _| limits[i].0),
+                upper: SVector::from_fn(|i, _| limits[i].1),
+                velocity: SVector::from_fn(|i, _| limits[i].2),
+                effort: SVector::from_fn(|i, _| limits[i].3),
+            },
+            kinds: std::array::from_fn(|i| joints[i].kind),
+            frames: self.frames,
+            joint_names: self.joint_names,
+            link_names: self.link_names,
+        }
+    }
+}
+
+/// At most one child joint of `link` leads to a moving joint (`moving`: per link, whether its
+/// subtree moves): the moving joints form a single path.
+fn check_one_moving_branch(
+    tree: &Tree<'_>,
+    link: usize,
+    moving: &[bool],
+) -> Result<(), ModelError> {
+    let moving_children: Vec<&urdf_rs::Joint> = tree.children[link]
+        .iter()
+        .copied()
+        .filter(|j| j.joint_type != urdf_rs::JointType::Fixed || moving[tree.child_index(j)])
+        .collect();
+    if moving_children.len() > 1 {
+        return Err(ModelError::NotSerialChain {
+            link: tree.links[link].name.clone(),
+            branches: moving_children.iter().map(|j| j.name.clone()).collect(),
         });
     }
-    for (i, b) in bodies.iter().enumerate() {
-        if b.mass <= 0.0 {
-            return Err(ModelError::MasslessBody {
-                joint: joint_names[i].clone(),
-                link: link_names[i].clone(),
-            });
-        }
-    }
+    Ok(())
+}
 
-    let last = N - 1;
+/// The joint's origin (finite) as a pose in its parent link's frame.
+fn joint_origin(joint: &urdf_rs::Joint) -> Result<IsometryMatrix3<f64>, ModelError> {
+    if !pose_is_finite(&joint.origin) {
+        return Err(ModelError::NonFiniteJoint {
+            joint: joint.name.clone(),
+            field: "origin",
+        });
+    }
+    Ok(pose_to_iso(&joint.origin))
+}
+
+/// The joint's axis, finite and non-zero, as a unit vector.
+fn joint_axis(joint: &urdf_rs::Joint) -> Result<Unit<Vector3<f64>>, ModelError> {
+    let axis = Vector3::from(joint.axis.xyz.0);
+    if !axis.iter().all(|v| v.is_finite()) {
+        return Err(ModelError::NonFiniteJoint {
+            joint: joint.name.clone(),
+            field: "axis",
+        });
+    }
+    Unit::try_new(axis, 1e-12).ok_or_else(|| ModelError::ZeroAxis {
+        joint: joint.name.clone(),
+        axis: joint.axis.xyz.0,
+    })
+}
+
+/// The flange and the TCP as poses in the last body's frame (`last`: its index): the
+/// configured links (the flange by default the end of the fixed links after the last moving
+/// one; the TCP by default the flange), the TCP times the configured offset.
+fn flange_and_tcp(
+    tree: &Tree<'_>,
+    config: &ModelConfig,
+    chain: &Chain,
+    last: usize,
+) -> Result<(IsometryMatrix3<f64>, IsometryMatrix3<f64>), ModelError> {
     let frame_on_last =
         |role: &'static str, name: &str| -> Result<IsometryMatrix3<f64>, ModelError> {
             tree.find(role, name)?;
-            let f = frames.iter().find(|f| f.name == name).ok_or_else(|| {
-                ModelError::NotOnLastBody {
-                    role,
-                    name: name.to_string(),
-                }
-            })?;
+            let not_on_last = || ModelError::NotOnLastBody {
+                role,
+                name: name.to_string(),
+            };
+            let f = chain
+                .frames
+                .iter()
+                .find(|f| f.name == name)
+                .ok_or_else(not_on_last)?;
             if f.body != Some(last) {
-                return Err(ModelError::NotOnLastBody {
-                    role,
-                    name: name.to_string(),
-                });
+                return Err(not_on_last());
             }
             Ok(f.placement)
         };
     let flange_name = match &config.flange_link {
         Some(name) => name.clone(),
-        None => default_flange(&tree, &link_names[last]),
+        None => default_flange(tree, &chain.link_names[last]),
     };
     let flange = frame_on_last("flange", &flange_name)?;
     let tcp = match &config.tcp_link {
         Some(name) => frame_on_last("tcp", name)?,
         None => flange,
     } * config.tcp_offset;
+    Ok((flange, tcp))
+}
 
+/// The configured armature: none (zero) or one value per joint.
+fn armature<const N: usize>(config: &ModelConfig) -> Result<SVector<f64, N>, ModelError> {
     let mut armature = SVector::<f64, N>::zeros();
     match config.armature.len() {
         0 => {}
         n if n == N => armature.copy_from_slice(&config.armature),
         found => return Err(ModelError::ArmatureLength { expected: N, found }),
     }
-
-    let mut model = Model {
-        joints: std::array::from_fn(|i| joints[i]),
-        bodies_urdf: std::array::from_fn(|i| bodies[i]),
-        bodies: std::array::from_fn(|i| BodyInertia::from_rigid(&bodies[i])),
-        armature: SVector::zeros(),
-        gravity: config.gravity,
-        payload: RigidInertia::ZERO,
-        flange,
-        tcp,
-        frames,
-        limits: JointLimits {
-            lower: SVector::from_fn(|i, _| limits[i].0),
-            upper: SVector::from_fn(|i, _| limits[i].1),
-            velocity: SVector::from_fn(|i, _| limits[i].2),
-            effort: SVector::from_fn(|i, _| limits[i].3),
-        },
-        kinds: std::array::from_fn(|i| joints[i].kind),
-        joint_names,
-        link_names,
-    };
-    model.set_armature(armature)?;
-    model
-        .set_payload(config.payload)
-        .map_err(ModelError::Payload)?;
-    Ok(model)
+    Ok(armature)
 }
 
 /// From the last moving body's link, follow fixed joints while there is exactly one.

@@ -291,6 +291,280 @@ fn material(
     Ok(ContactMaterial::new(k, e, mu))
 }
 
+// ---- checking the file's sections -----------------------------------------------------------
+
+/// `[robot]` checked (all but the URDF path, which is resolved on its own).
+struct CheckedRobot {
+    q0: JointVector,
+    tcp_offset: Vector3<f64>,
+    hand: bool,
+    armature: JointVector,
+    payload_mass: f64,
+    payload_com: Vector3<f64>,
+    mass_error_frac: f64,
+    com_error_m: f64,
+}
+
+impl FileRobot {
+    fn check(&self) -> Result<CheckedRobot, ScenarioError> {
+        let q0 = JointVector::from(Checker::arr(
+            "robot.q0",
+            self.q0.unwrap_or(READY_POSE),
+            -10.0,
+            10.0,
+            " rad",
+        )?);
+        let hand = self.hand.unwrap_or(true);
+        let tcp_default = if hand {
+            [0.0, 0.0, HAND_TCP_Z]
+        } else {
+            [0.0; 3]
+        };
+        let tcp_offset = Vector3::from(Checker::arr(
+            "robot.tcp_offset",
+            self.tcp_offset.unwrap_or(tcp_default),
+            -0.5,
+            0.5,
+            " m",
+        )?);
+        let armature = self.armature()?;
+        let payload_mass = Checker::num(
+            "robot.payload_mass",
+            self.payload_mass,
+            0.0,
+            0.0,
+            3.0,
+            " kg (the Panda's rated payload)",
+        )?;
+        let payload_com = Vector3::from(Checker::arr(
+            "robot.payload_com",
+            self.payload_com.unwrap_or([0.0; 3]),
+            -0.3,
+            0.3,
+            " m",
+        )?);
+        let mass_error_frac = Checker::num(
+            "robot.mass_error_frac",
+            self.mass_error_frac,
+            0.0,
+            -0.5,
+            0.5,
+            "",
+        )?;
+        let com_error_m =
+            Checker::num("robot.com_error_m", self.com_error_m, 0.0, 0.0, 0.05, " m")?;
+        Ok(CheckedRobot {
+            q0,
+            tcp_offset,
+            hand,
+            armature,
+            payload_mass,
+            payload_com,
+            mass_error_frac,
+            com_error_m,
+        })
+    }
+
+    /// One number for all joints or seven; 0.1 kg m² each by default.
+    fn armature(&self) -> Result<JointVector, ScenarioError> {
+        Ok(match &self.armature {
+            None => JointVector::repeat(0.1),
+            Some(Armature::All(a)) => JointVector::repeat(Checker::num(
+                "robot.armature",
+                Some(*a),
+                0.0,
+                0.0,
+                10.0,
+                " kg m^2",
+            )?),
+            Some(Armature::PerJoint(a)) => {
+                JointVector::from(Checker::arr("robot.armature", *a, 0.0, 10.0, " kg m^2")?)
+            }
+        })
+    }
+}
+
+impl FileSim {
+    /// (physics_dt, seed, friction); the physics step must divide the 1 ms control cycle.
+    fn check(&self) -> Result<(f64, u64, f64), ScenarioError> {
+        let physics_dt = Checker::num("sim.physics_dt", self.physics_dt, 1e-4, 1e-6, 1e-3, " s")?;
+        let n = 1e-3 / physics_dt;
+        if (n - n.round()).abs() > 1e-6 {
+            return Err(ScenarioError::Invalid {
+                key: "sim.physics_dt".into(),
+                reason: format!("{physics_dt} s does not divide the 1 ms control cycle"),
+            });
+        }
+        let seed = self.seed.unwrap_or(0);
+        let friction = Checker::num("sim.friction", self.friction, 1.0, 0.0, 10.0, "")?;
+        Ok((physics_dt, seed, friction))
+    }
+}
+
+impl FileSensors {
+    fn check(&self) -> Result<SensorConfig, ScenarioError> {
+        Ok(SensorConfig {
+            q_noise_std: Checker::num(
+                "sensors.q_noise_std",
+                self.q_noise_std,
+                2e-5,
+                0.0,
+                1e-2,
+                " rad",
+            )?,
+            q_resolution: Checker::num(
+                "sensors.q_resolution",
+                self.q_resolution,
+                2.0 * std::f64::consts::PI / f64::from(1u32 << 20),
+                0.0,
+                1e-2,
+                " rad",
+            )?,
+            dq_noise_std: Checker::num(
+                "sensors.dq_noise_std",
+                self.dq_noise_std,
+                2e-3,
+                0.0,
+                1.0,
+                " rad/s",
+            )?,
+            dq_filter_hz: Checker::num(
+                "sensors.dq_filter_hz",
+                self.dq_filter_hz,
+                0.0,
+                0.0,
+                500.0,
+                " Hz (0: off; 500 is the Nyquist rate of the 1 kHz loop)",
+            )?,
+            tau_noise_std: Checker::num(
+                "sensors.tau_noise_std",
+                self.tau_noise_std,
+                0.05,
+                0.0,
+                10.0,
+                " N m",
+            )?,
+        })
+    }
+}
+
+/// A section given for another environment kind is an error.
+fn stray(given: bool, name: &str) -> Result<(), ScenarioError> {
+    if given {
+        Err(ScenarioError::Invalid {
+            key: format!("environment.{name}"),
+            reason: format!("given but environment.kind is not \"{name}\""),
+        })
+    } else {
+        Ok(())
+    }
+}
+
+impl FileEnvironment {
+    fn check(&self) -> Result<EnvironmentConfig, ScenarioError> {
+        match self.kind {
+            Kind::None => {
+                stray(self.surface.is_some(), "surface")?;
+                stray(self.shaft.is_some(), "shaft")?;
+                Ok(EnvironmentConfig::None)
+            }
+            Kind::Surface => {
+                stray(self.shaft.is_some(), "shaft")?;
+                self.surface
+                    .as_ref()
+                    .unwrap_or(&FileSurface::default())
+                    .check()
+            }
+            Kind::Shaft => {
+                stray(self.surface.is_some(), "surface")?;
+                self.shaft.as_ref().unwrap_or(&FileShaft::default()).check()
+            }
+        }
+    }
+}
+
+impl FileSurface {
+    fn check(&self) -> Result<EnvironmentConfig, ScenarioError> {
+        let height = match self.height {
+            None => None,
+            Some(h) => Some(Checker::num(
+                "environment.surface.height",
+                Some(h),
+                0.0,
+                -1.5,
+                2.0,
+                " m",
+            )?),
+        };
+        let n = Vector3::from(Checker::arr(
+            "environment.surface.normal",
+            self.normal.unwrap_or([0.0, 0.0, 1.0]),
+            -1e3,
+            1e3,
+            "",
+        )?);
+        if n.norm() < 1e-6 {
+            return Err(ScenarioError::Invalid {
+                key: "environment.surface.normal".into(),
+                reason: "has zero length".into(),
+            });
+        }
+        Ok(EnvironmentConfig::Surface {
+            height,
+            normal: n.normalize(),
+            material: material("surface", self.stiffness, self.restitution, self.friction)?,
+        })
+    }
+}
+
+impl FileShaft {
+    fn check(&self) -> Result<EnvironmentConfig, ScenarioError> {
+        let opt = |key: &str, v: Option<f64>, min: f64, max: f64| match v {
+            None => Ok(None),
+            Some(v) => Checker::num(key, Some(v), 0.0, min, max, " m").map(Some),
+        };
+        let x = opt("environment.shaft.x", self.x, -1.5, 1.5)?;
+        let y = opt("environment.shaft.y", self.y, -1.5, 1.5)?;
+        let xy = match (x, y) {
+            (None, None) => None,
+            (Some(x), Some(y)) => Some(Vector2::new(x, y)),
+            _ => {
+                return Err(ScenarioError::Invalid {
+                    key: "environment.shaft.x".into(),
+                    reason: "give both x and y, or neither (under the TCP)".into(),
+                });
+            }
+        };
+        let m = |key: &str, v: Option<f64>| Checker::num(key, v, 0.0, -0.05, 0.05, " m");
+        Ok(EnvironmentConfig::Shaft {
+            xy,
+            top: opt("environment.shaft.top", self.top, -1.5, 2.0)?,
+            clearance: Checker::num(
+                "environment.shaft.clearance",
+                self.clearance,
+                1e-4,
+                0.0,
+                0.01,
+                " m",
+            )?,
+            chamfer: Checker::num(
+                "environment.shaft.chamfer",
+                self.chamfer,
+                1e-3,
+                0.0,
+                0.02,
+                " m",
+            )?,
+            depth: Checker::num("environment.shaft.depth", self.depth, 0.02, 1e-4, 0.2, " m")?,
+            misalignment: Vector2::new(
+                m("environment.shaft.misalignment_x", self.misalignment_x)?,
+                m("environment.shaft.misalignment_y", self.misalignment_y)?,
+            ),
+            material: material("shaft", self.stiffness, self.restitution, self.friction)?,
+        })
+    }
+}
+
 impl Scenario {
     /// Loads and validates a scenario file; `robot.urdf` is resolved against its directory
     /// and the directories above it.
@@ -308,270 +582,52 @@ impl Scenario {
     /// directories above it.
     pub fn from_toml_str(text: &str, base_dir: &Path) -> Result<Self, ScenarioError> {
         let f: FileScenario = toml::from_str(text).map_err(parse_err)?;
-        let r = &f.robot;
-
-        let urdf_rel = r.urdf.clone().unwrap_or_else(|| "models/panda.urdf".into());
+        let urdf_rel = f
+            .robot
+            .urdf
+            .clone()
+            .unwrap_or_else(|| "models/panda.urdf".into());
         let urdf = resolve_urdf(&urdf_rel, base_dir)?;
-
-        let q0 = JointVector::from(Checker::arr(
-            "robot.q0",
-            r.q0.unwrap_or(READY_POSE),
-            -10.0,
-            10.0,
-            " rad",
-        )?);
-        let hand = r.hand.unwrap_or(true);
-        let tcp_default = if hand {
-            [0.0, 0.0, HAND_TCP_Z]
-        } else {
-            [0.0; 3]
-        };
-        let tcp_offset = Vector3::from(Checker::arr(
-            "robot.tcp_offset",
-            r.tcp_offset.unwrap_or(tcp_default),
-            -0.5,
-            0.5,
-            " m",
-        )?);
-        let armature = match &r.armature {
-            None => JointVector::repeat(0.1),
-            Some(Armature::All(a)) => JointVector::repeat(Checker::num(
-                "robot.armature",
-                Some(*a),
-                0.0,
-                0.0,
-                10.0,
-                " kg m^2",
-            )?),
-            Some(Armature::PerJoint(a)) => {
-                JointVector::from(Checker::arr("robot.armature", *a, 0.0, 10.0, " kg m^2")?)
-            }
-        };
-        let payload_mass = Checker::num(
-            "robot.payload_mass",
-            r.payload_mass,
-            0.0,
-            0.0,
-            3.0,
-            " kg (the Panda's rated payload)",
-        )?;
-        let payload_com = Vector3::from(Checker::arr(
-            "robot.payload_com",
-            r.payload_com.unwrap_or([0.0; 3]),
-            -0.3,
-            0.3,
-            " m",
-        )?);
-        let mass_error_frac = Checker::num(
-            "robot.mass_error_frac",
-            r.mass_error_frac,
-            0.0,
-            -0.5,
-            0.5,
-            "",
-        )?;
-        let com_error_m = Checker::num("robot.com_error_m", r.com_error_m, 0.0, 0.0, 0.05, " m")?;
-
-        let physics_dt = Checker::num("sim.physics_dt", f.sim.physics_dt, 1e-4, 1e-6, 1e-3, " s")?;
-        let n = 1e-3 / physics_dt;
-        if (n - n.round()).abs() > 1e-6 {
-            return Err(ScenarioError::Invalid {
-                key: "sim.physics_dt".into(),
-                reason: format!("{physics_dt} s does not divide the 1 ms control cycle"),
-            });
-        }
-        let seed = f.sim.seed.unwrap_or(0);
-        let friction = Checker::num("sim.friction", f.sim.friction, 1.0, 0.0, 10.0, "")?;
-
-        let s = &f.sensors;
-        let sensors = SensorConfig {
-            q_noise_std: Checker::num(
-                "sensors.q_noise_std",
-                s.q_noise_std,
-                2e-5,
-                0.0,
-                1e-2,
-                " rad",
-            )?,
-            q_resolution: Checker::num(
-                "sensors.q_resolution",
-                s.q_resolution,
-                2.0 * std::f64::consts::PI / f64::from(1u32 << 20),
-                0.0,
-                1e-2,
-                " rad",
-            )?,
-            dq_noise_std: Checker::num(
-                "sensors.dq_noise_std",
-                s.dq_noise_std,
-                2e-3,
-                0.0,
-                1.0,
-                " rad/s",
-            )?,
-            dq_filter_hz: Checker::num(
-                "sensors.dq_filter_hz",
-                s.dq_filter_hz,
-                0.0,
-                0.0,
-                500.0,
-                " Hz (0: off; 500 is the Nyquist rate of the 1 kHz loop)",
-            )?,
-            tau_noise_std: Checker::num(
-                "sensors.tau_noise_std",
-                s.tau_noise_std,
-                0.05,
-                0.0,
-                10.0,
-                " N m",
-            )?,
-        };
-
-        let e = &f.environment;
-        let stray = |given: bool, name: &str| -> Result<(), ScenarioError> {
-            if given {
-                Err(ScenarioError::Invalid {
-                    key: format!("environment.{name}"),
-                    reason: format!("given but environment.kind is not \"{name}\""),
-                })
-            } else {
-                Ok(())
-            }
-        };
-        let environment = match e.kind {
-            Kind::None => {
-                stray(e.surface.is_some(), "surface")?;
-                stray(e.shaft.is_some(), "shaft")?;
-                EnvironmentConfig::None
-            }
-            Kind::Surface => {
-                stray(e.shaft.is_some(), "shaft")?;
-                let d = FileSurface::default();
-                let s = e.surface.as_ref().unwrap_or(&d);
-                let height = match s.height {
-                    None => None,
-                    Some(h) => Some(Checker::num(
-                        "environment.surface.height",
-                        Some(h),
-                        0.0,
-                        -1.5,
-                        2.0,
-                        " m",
-                    )?),
-                };
-                let n = Vector3::from(Checker::arr(
-                    "environment.surface.normal",
-                    s.normal.unwrap_or([0.0, 0.0, 1.0]),
-                    -1e3,
-                    1e3,
-                    "",
-                )?);
-                if n.norm() < 1e-6 {
-                    return Err(ScenarioError::Invalid {
-                        key: "environment.surface.normal".into(),
-                        reason: "has zero length".into(),
-                    });
-                }
-                EnvironmentConfig::Surface {
-                    height,
-                    normal: n.normalize(),
-                    material: material("surface", s.stiffness, s.restitution, s.friction)?,
-                }
-            }
-            Kind::Shaft => {
-                stray(e.surface.is_some(), "surface")?;
-                let d = FileShaft::default();
-                let s = e.shaft.as_ref().unwrap_or(&d);
-                let opt = |key: &str, v: Option<f64>, min: f64, max: f64| match v {
-                    None => Ok(None),
-                    Some(v) => Checker::num(key, Some(v), 0.0, min, max, " m").map(Some),
-                };
-                let x = opt("environment.shaft.x", s.x, -1.5, 1.5)?;
-                let y = opt("environment.shaft.y", s.y, -1.5, 1.5)?;
-                let xy = match (x, y) {
-                    (None, None) => None,
-                    (Some(x), Some(y)) => Some(Vector2::new(x, y)),
-                    _ => {
-                        return Err(ScenarioError::Invalid {
-                            key: "environment.shaft.x".into(),
-                            reason: "give both x and y, or neither (under the TCP)".into(),
-                        });
-                    }
-                };
-                EnvironmentConfig::Shaft {
-                    xy,
-                    top: opt("environment.shaft.top", s.top, -1.5, 2.0)?,
-                    clearance: Checker::num(
-                        "environment.shaft.clearance",
-                        s.clearance,
-                        1e-4,
-                        0.0,
-                        0.01,
-                        " m",
-                    )?,
-                    chamfer: Checker::num(
-                        "environment.shaft.chamfer",
-                        s.chamfer,
-                        1e-3,
-                        0.0,
-                        0.02,
-                        " m",
-                    )?,
-                    depth: Checker::num("environment.shaft.depth", s.depth, 0.02, 1e-4, 0.2, " m")?,
-                    misalignment: Vector2::new(
-                        Checker::num(
-                            "environment.shaft.misalignment_x",
-                            s.misalignment_x,
-                            0.0,
-                            -0.05,
-                            0.05,
-                            " m",
-                        )?,
-                        Checker::num(
-                            "environment.shaft.misalignment_y",
-                            s.misalignment_y,
-                            0.0,
-                            -0.05,
-                            0.05,
-                            " m",
-                        )?,
-                    ),
-                    material: material("shaft", s.stiffness, s.restitution, s.friction)?,
-                }
-            }
-        };
-
+        let robot = f.robot.check()?;
+        let (physics_dt, seed, friction) = f.sim.check()?;
+        let sensors = f.sensors.check()?;
+        let environment = f.environment.check()?;
         let scenario = Scenario {
             urdf,
-            q0,
-            tcp_offset,
-            hand,
-            armature,
-            payload_mass,
-            payload_com,
-            mass_error_frac,
-            com_error_m,
+            q0: robot.q0,
+            tcp_offset: robot.tcp_offset,
+            hand: robot.hand,
+            armature: robot.armature,
+            payload_mass: robot.payload_mass,
+            payload_com: robot.payload_com,
+            mass_error_frac: robot.mass_error_frac,
+            com_error_m: robot.com_error_m,
             physics_dt,
             seed,
             friction,
             sensors,
             environment,
         };
-        // q0 against the URDF's limits: needs the model.
-        let nominal = scenario.nominal_model()?;
+        scenario.check_q0_within_limits()?;
+        Ok(scenario)
+    }
+
+    /// q0 against the URDF's limits (needs the model).
+    fn check_q0_within_limits(&self) -> Result<(), ScenarioError> {
+        let nominal = self.nominal_model()?;
         let lim = nominal.limits();
         for i in 0..DOF {
-            if q0[i] < lim.lower[i] || q0[i] > lim.upper[i] {
+            if self.q0[i] < lim.lower[i] || self.q0[i] > lim.upper[i] {
                 return Err(ScenarioError::OutOfRange {
                     key: format!("robot.q0[{i}]"),
-                    value: q0[i],
+                    value: self.q0[i],
                     min: lim.lower[i],
                     max: lim.upper[i],
                     unit: " rad (the URDF's joint limits)",
                 });
             }
         }
-        Ok(scenario)
+        Ok(())
     }
 
     fn model_err(&self, source: ModelError) -> ScenarioError {
@@ -719,5 +775,120 @@ pub(crate) fn build_environment(cfg: &EnvironmentConfig, tcp: &Vector3<f64>) -> 
             misalignment,
             material,
         }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn repo() -> &'static Path {
+        Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
+    }
+
+    fn parse(text: &str) -> Result<Scenario, ScenarioError> {
+        Scenario::from_toml_str(text, repo())
+    }
+
+    fn invalid_key(text: &str) -> Option<String> {
+        match parse(text) {
+            Err(ScenarioError::Invalid { key, .. } | ScenarioError::OutOfRange { key, .. }) => {
+                Some(key)
+            }
+            _ => None,
+        }
+    }
+
+    #[test]
+    fn every_key_reaches_its_field() {
+        let s = parse(
+            "[robot]\nq0 = [0.0, -0.7, 0.0, -2.3, 0.0, 1.6, 0.8]\ntcp_offset = [0.0, 0.0, 0.2]\n\
+             hand = false\narmature = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7]\npayload_mass = 0.5\n\
+             payload_com = [0.0, 0.0, 0.05]\nmass_error_frac = 0.1\ncom_error_m = 0.01\n\
+             [sim]\nphysics_dt = 5e-4\nseed = 7\nfriction = 2.0\n\
+             [sensors]\nq_noise_std = 1e-4\nq_resolution = 1e-5\ndq_noise_std = 1e-3\n\
+             dq_filter_hz = 100.0\ntau_noise_std = 0.1\n\
+             [environment]\nkind = \"shaft\"\n[environment.shaft]\nx = 0.5\ny = 0.1\n\
+             top = 0.2\nclearance = 2e-4\nchamfer = 2e-3\ndepth = 0.03\n\
+             misalignment_x = 0.001\nmisalignment_y = -0.002\nstiffness = 2e4\n\
+             restitution = 0.4\nfriction = 0.2\n",
+        )
+        .unwrap();
+        assert_eq!(s.q0[3], -2.3);
+        assert_eq!(s.tcp_offset.z, 0.2);
+        assert!(!s.hand);
+        assert_eq!(s.armature[6], 0.7);
+        assert_eq!((s.payload_mass, s.payload_com.z), (0.5, 0.05));
+        assert_eq!((s.mass_error_frac, s.com_error_m), (0.1, 0.01));
+        assert_eq!((s.physics_dt, s.seed, s.friction), (5e-4, 7, 2.0));
+        let c = &s.sensors;
+        assert_eq!(
+            (
+                c.q_noise_std,
+                c.q_resolution,
+                c.dq_noise_std,
+                c.dq_filter_hz,
+                c.tau_noise_std
+            ),
+            (1e-4, 1e-5, 1e-3, 100.0, 0.1)
+        );
+        assert_eq!(
+            s.environment,
+            EnvironmentConfig::Shaft {
+                xy: Some(Vector2::new(0.5, 0.1)),
+                top: Some(0.2),
+                clearance: 2e-4,
+                chamfer: 2e-3,
+                depth: 0.03,
+                misalignment: Vector2::new(0.001, -0.002),
+                material: ContactMaterial::new(2e4, 0.4, 0.2),
+            }
+        );
+        let surface = parse(
+            "[environment]\nkind = \"surface\"\n[environment.surface]\nheight = 0.4\n\
+             normal = [0.0, 0.0, 2.0]\n",
+        )
+        .unwrap();
+        assert_eq!(
+            surface.environment,
+            EnvironmentConfig::Surface {
+                height: Some(0.4),
+                normal: Vector3::z(),
+                material: ContactMaterial::new(1e4, 0.5, 0.3),
+            }
+        );
+        let defaults = parse("").unwrap();
+        assert!(defaults.hand);
+        assert_eq!(defaults.armature, JointVector::repeat(0.1));
+        assert_eq!(defaults.environment, EnvironmentConfig::None);
+    }
+
+    #[test]
+    fn each_section_refuses_what_it_cannot_use() {
+        let cases = [
+            ("[sim]\nphysics_dt = 3e-4\n", "sim.physics_dt"),
+            ("[robot]\narmature = 11.0\n", "robot.armature"),
+            ("[robot]\ncom_error_m = 0.1\n", "robot.com_error_m"),
+            ("[sensors]\ndq_filter_hz = 501.0\n", "sensors.dq_filter_hz"),
+            (
+                "[environment]\nkind = \"shaft\"\n[environment.shaft]\nx = 0.5\n",
+                "environment.shaft.x",
+            ),
+            (
+                "[environment]\nkind = \"shaft\"\n[environment.surface]\nheight = 0.1\n",
+                "environment.surface",
+            ),
+            (
+                "[environment]\nkind = \"shaft\"\n[environment.shaft]\nmisalignment_y = 0.1\n",
+                "environment.shaft.misalignment_y",
+            ),
+            (
+                "[robot]\nq0 = [0.0, -0.7, 0.0, 0.0, 0.0, 1.6, 0.8]\n",
+                "robot.q0[3]",
+            ),
+        ];
+        for (text, key) in cases {
+            assert_eq!(invalid_key(text).as_deref(), Some(key), "{text}");
+        }
     }
 }

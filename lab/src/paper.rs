@@ -84,67 +84,72 @@ fn fig4(run: &Run, out: &Path) -> Result<(), ExperimentError> {
     )
 }
 
-/// Runs the report into `out`.
-pub fn run_report(scen_dir: &Path, out: &Path) -> Result<String, ExperimentError> {
-    std::fs::create_dir_all(out).map_err(|source| ExperimentError::Io {
-        what: format!("create {}", out.display()),
-        source,
-    })?;
-    let p10 = shipped(scen_dir, "probe-10n", TaskKind::Probe)?;
-    let p20 = with(shipped(scen_dir, "probe-20n", TaskKind::Probe)?, |i| {
-        i.f_imp_n = 20.0;
-    });
-    let a1 = shipped(scen_dir, "assemble-aligned", TaskKind::Assemble)?;
-    let a2 = shipped(scen_dir, "assemble-precollision", TaskKind::Assemble)?;
-    let est = |i: &Inputs, e: &str| with(i.clone(), |x| x.estimator = Some(e.to_owned()));
-    let items = vec![
-        Item {
-            id: "fig4-estimation-ekf",
-            inputs: est(&p10, "ekf"),
-        },
-        Item {
-            id: "fig4-estimation-observer",
-            inputs: est(&p10, "observer"),
-        },
-        Item {
-            id: "fig5-impact-10n",
-            inputs: est(&p10, "ekf"),
-        },
-        Item {
-            id: "fig5-impact-20n",
-            inputs: est(&p20, "ekf"),
-        },
-        Item {
-            id: "fig6-osif-sensorless",
-            inputs: est(&p10, "ekf"),
-        },
-        Item {
-            id: "fig6-osif-sensor",
-            inputs: est(&p10, "sensor"),
-        },
-        Item {
-            id: "fig7-assembly-trial1",
-            inputs: est(&a1, "ekf"),
-        },
-        Item {
-            id: "fig7-assembly-trial2",
-            inputs: est(&a2, "ekf"),
-        },
-        Item {
-            id: "fig7-assembly-trial1-sensor",
-            inputs: est(&a1, "sensor"),
-        },
-    ];
-    // The handoff side by side: the paper's laws vs ours.
-    let mut handoff_cases = Vec::new();
+/// One case of the handoff comparison (§6): impact limit (N), surface stiffness (N/m), the
+/// `handoff` option, the run's inputs.
+type HandoffCase = (f64, f64, &'static str, Inputs);
+
+/// What the report runs.
+struct Plan {
+    /// The named runs (one output directory each).
+    items: Vec<Item>,
+    handoff_cases: Vec<HandoffCase>,
+    /// The sensorless `probe-10n` probe the EKF tuning (§7) scales.
+    tuning_base: Inputs,
+}
+
+/// `i` with the estimator `e`.
+fn with_estimator(i: &Inputs, e: &str) -> Inputs {
+    with(i.clone(), |x| x.estimator = Some(e.to_owned()))
+}
+
+impl Plan {
+    fn new(scen_dir: &Path) -> Result<Self, ExperimentError> {
+        let p10 = shipped(scen_dir, "probe-10n", TaskKind::Probe)?;
+        let p20 = with(shipped(scen_dir, "probe-20n", TaskKind::Probe)?, |i| {
+            i.f_imp_n = 20.0;
+        });
+        let a1 = shipped(scen_dir, "assemble-aligned", TaskKind::Assemble)?;
+        let a2 = shipped(scen_dir, "assemble-precollision", TaskKind::Assemble)?;
+        let est = with_estimator;
+        let item = |id, inputs| Item { id, inputs };
+        let items = vec![
+            item("fig4-estimation-ekf", est(&p10, "ekf")),
+            item("fig4-estimation-observer", est(&p10, "observer")),
+            item("fig5-impact-10n", est(&p10, "ekf")),
+            item("fig5-impact-20n", est(&p20, "ekf")),
+            item("fig6-osif-sensorless", est(&p10, "ekf")),
+            item("fig6-osif-sensor", est(&p10, "sensor")),
+            item("fig7-assembly-trial1", est(&a1, "ekf")),
+            item("fig7-assembly-trial2", est(&a2, "ekf")),
+            item("fig7-assembly-trial1-sensor", est(&a1, "sensor")),
+        ];
+        Ok(Self {
+            items,
+            handoff_cases: handoff_cases(&est(&p10, "ekf")),
+            tuning_base: est(&p10, "ekf"),
+        })
+    }
+
+    /// Every run's inputs: the items, then the handoff cases.
+    fn all_inputs(&self) -> Vec<Inputs> {
+        let mut all: Vec<Inputs> = self.items.iter().map(|i| i.inputs.clone()).collect();
+        all.extend(self.handoff_cases.iter().map(|c| c.3.clone()));
+        all
+    }
+}
+
+/// The handoff side by side (§6): the paper's laws vs ours, on `base` at every impact limit
+/// and surface stiffness of the sweep.
+fn handoff_cases(base: &Inputs) -> Vec<HandoffCase> {
+    let mut cases = Vec::new();
     for &f_imp in &sweep::F_IMP {
         for &k in &sweep::STIFFNESS {
             for h in ["paper", "bumpless"] {
-                handoff_cases.push((
+                cases.push((
                     f_imp,
                     k,
                     h,
-                    with(est(&p10, "ekf"), |i| {
+                    with(base.clone(), |i| {
                         i.f_imp_n = f_imp;
                         i.surface_stiffness_n_per_m = Some(k);
                         i.handoff = Some(h.to_owned());
@@ -154,27 +159,63 @@ pub fn run_report(scen_dir: &Path, out: &Path) -> Result<String, ExperimentError
             }
         }
     }
-    let mut all: Vec<Inputs> = items.iter().map(|i| i.inputs.clone()).collect();
-    all.extend(handoff_cases.iter().map(|c| c.3.clone()));
-    let runs = sweep::run_parallel(&all, 0, true)?;
-    let (item_runs, handoff_runs) = runs.split_at(items.len());
-    let mut m = std::collections::BTreeMap::new();
-    for (it, r) in items.iter().zip(item_runs) {
-        let mm = write_outputs(r, &out.join(it.id))?;
-        m.insert(it.id, (mm, r));
+    cases
+}
+
+/// The named runs and their metrics, by id.
+struct Results<'a>(std::collections::BTreeMap<&'static str, (Metrics, &'a Run)>);
+
+impl<'a> Results<'a> {
+    /// Writes each item's outputs to `out/<id>` and keeps its metrics.
+    fn write(items: &[Item], runs: &'a [Run], out: &Path) -> Result<Self, ExperimentError> {
+        let mut m = std::collections::BTreeMap::new();
+        for (it, r) in items.iter().zip(runs) {
+            let mm = write_outputs(r, &out.join(it.id))?;
+            m.insert(it.id, (mm, r));
+        }
+        Ok(Self(m))
     }
-    let get = |id: &str| -> Result<&(Metrics, &Run), ExperimentError> {
-        m.get(id)
+
+    fn get(&self, id: &str) -> Result<&(Metrics, &'a Run), ExperimentError> {
+        self.0
+            .get(id)
             .ok_or_else(|| ExperimentError::Setup(format!("run {id} missing")))
-    };
+    }
+}
+
+/// Runs the report into `out`.
+pub fn run_report(scen_dir: &Path, out: &Path) -> Result<String, ExperimentError> {
+    std::fs::create_dir_all(out).map_err(|source| ExperimentError::Io {
+        what: format!("create {}", out.display()),
+        source,
+    })?;
+    let plan = Plan::new(scen_dir)?;
+    let runs = sweep::run_parallel(&plan.all_inputs(), 0, true)?;
+    let (item_runs, handoff_runs) = runs.split_at(plan.items.len());
+    let res = Results::write(&plan.items, item_runs, out)?;
     fig4(
-        get("fig4-estimation-ekf")?.1,
+        res.get("fig4-estimation-ekf")?.1,
         &out.join("fig4-estimation.svg"),
     )?;
-    let tpoints = tuning::run(&est(&p10, "ekf"))?;
+    let tpoints = tuning::run(&plan.tuning_base)?;
     let tuning_md = tuning::write(&tpoints, &out.join("ekf-tuning.svg"))?;
 
     let mut r = String::new();
+    write_intro(&mut r);
+    write_estimation(&mut r, &res)?;
+    write_impact(&mut r, &res)?;
+    write_osif_probe(&mut r, &res)?;
+    write_assembly(&mut r, &res)?;
+    write_timing(&mut r, &res)?;
+    write_handoff(&mut r, &plan.handoff_cases, handoff_runs);
+    write_tuning(&mut r, &tuning_md);
+    write_summary(&mut r, &res)?;
+    write_file(&out.join("report.md"), r.as_bytes())?;
+    Ok(r)
+}
+
+/// The title and how the runs were made.
+fn write_intro(r: &mut String) {
     let _ = writeln!(
         r,
         "# osif: the paper's experiments (Roveda et al., §IX) in simulation\n\n\
@@ -189,10 +230,12 @@ message), `truth.csv`, `force.svg` (force / α / K_t), `metrics.json`, `inputs.j
 Times are simulated seconds since the start of the run; the task (tare, then approach) starts \
 at t = 0. Force = the true contact force on the robot along +z (pressing), N.\n"
     );
+}
 
-    // ---- IX-D
-    let (e_ekf, r_ekf) = get("fig4-estimation-ekf")?;
-    let (e_obs, _) = get("fig4-estimation-observer")?;
+/// §1: external wrench estimation (§IX-D, Fig. 4).
+fn write_estimation(r: &mut String, res: &Results<'_>) -> Result<(), ExperimentError> {
+    let (e_ekf, r_ekf) = res.get("fig4-estimation-ekf")?;
+    let (e_obs, _) = res.get("fig4-estimation-observer")?;
     let _ = writeln!(
         r,
         "## 1. External wrench estimation (§IX-D, Fig. 4)\n\n\
@@ -211,13 +254,16 @@ compared with the simulator's true contact force.\n\n\
         s3(e_obs.wrench_rmse_n),
         ms(e_obs.detection_delay_s),
         s3(tuning::free_space_noise(
-            &get("fig4-estimation-observer")?.1.samples
+            &res.get("fig4-estimation-observer")?.1.samples
         )),
     );
+    Ok(())
+}
 
-    // ---- IX-E
-    let (i10, _) = get("fig5-impact-10n")?;
-    let (i20, _) = get("fig5-impact-20n")?;
+/// §2: optimal impact control (§IX-E, Fig. 5).
+fn write_impact(r: &mut String, res: &Results<'_>) -> Result<(), ExperimentError> {
+    let (i10, _) = res.get("fig5-impact-10n")?;
+    let (i20, _) = res.get("fig5-impact-20n")?;
     let _ = writeln!(
         r,
         "## 2. Optimal impact control (§IX-E, Fig. 5)\n\n\
@@ -237,8 +283,11 @@ Approach at the speed of eq. (30) for the limit, 10 N (`probe-10n`) and 20 N (`p
         i20.peak_impact_force_est_n,
         i20.peak_impact_force_n <= i20.f_ref_imp_n,
     );
+    Ok(())
+}
 
-    // ---- IX-F
+/// §3: the OSIF probe, sensorless vs sensor-based (§IX-F, Fig. 6).
+fn write_osif_probe(r: &mut String, res: &Results<'_>) -> Result<(), ExperimentError> {
     let _ = writeln!(
         r,
         "## 3. OSIF probe, sensorless vs sensor-based (§IX-F, Fig. 6)\n\n{METRICS_HEAD}"
@@ -248,7 +297,7 @@ Approach at the speed of eq. (30) for the limit, 10 N (`probe-10n`) and 20 N (`p
         ("sensor-based (joint torque sensors)", "fig6-osif-sensor"),
         ("sensorless (momentum observer)", "fig4-estimation-observer"),
     ] {
-        let _ = writeln!(r, "{}", metrics_row(label, &get(id)?.0));
+        let _ = writeln!(r, "{}", metrics_row(label, &res.get(id)?.0));
     }
     let _ = writeln!(
         r,
@@ -256,10 +305,13 @@ Approach at the speed of eq. (30) for the limit, 10 N (`probe-10n`) and 20 N (`p
 limited overshoots\" (no number); the sensor-based controller's delay is \"a few control steps\".\n\n\
 ![sensorless](fig6-osif-sensorless/force.svg)\n![sensor-based](fig6-osif-sensor/force.svg)\n"
     );
+    Ok(())
+}
 
-    // ---- IX-G
-    let (t1, _) = get("fig7-assembly-trial1")?;
-    let (t2, _) = get("fig7-assembly-trial2")?;
+/// §4: assembly, trials 1 and 2 (§IX-G, Figs. 7–9).
+fn write_assembly(r: &mut String, res: &Results<'_>) -> Result<(), ExperimentError> {
+    let (t1, _) = res.get("fig7-assembly-trial1")?;
+    let (t2, _) = res.get("fig7-assembly-trial2")?;
     let _ = writeln!(
         r,
         "## 4. Assembly, trials 1 and 2 (§IX-G, Figs. 7–9)\n\n\
@@ -273,13 +325,17 @@ panel Fig. 8, the K_t panel Fig. 9 (stiffness adaptation).\n\n{METRICS_HEAD}\n{}
         metrics_row("trial 2 (pre-collision), EKF", t2),
         metrics_row(
             "trial 1 (aligned), sensor",
-            &get("fig7-assembly-trial1-sensor")?.0
+            &res.get("fig7-assembly-trial1-sensor")?.0
         ),
         t1.phase_switches,
         t2.phase_switches,
     );
+    Ok(())
+}
 
-    // ---- timing
+/// §5: real impact, detected impact, control reaction (§IX-G).
+fn write_timing(r: &mut String, res: &Results<'_>) -> Result<(), ExperimentError> {
+    let (t1, _) = res.get("fig7-assembly-trial1")?;
     let _ = writeln!(
         r,
         "## 5. Timing: real impact, detected impact, control reaction (§IX-G)\n\n\
@@ -299,7 +355,7 @@ switching force ({:.2} N).\n\n\
         ("probe-10n, sensor", "fig6-osif-sensor"),
         ("probe-10n, observer", "fig4-estimation-observer"),
     ] {
-        let x = &get(id)?.0;
+        let x = &res.get(id)?.0;
         let d = |a: Option<f64>, b: Option<f64>| ms(a.zip(b).map(|(a, b)| a - b));
         let _ = writeln!(
             r,
@@ -328,8 +384,11 @@ few tenths of a newton; with the sensors the lag is -25 ms on the probe and -3 m
 assembly, on the same physics. The goal (≤ 10 ms) holds, but a negative number \
 means early, bias-driven detection rather than zero lag.\n"
     );
+    Ok(())
+}
 
-    // ---- handoff
+/// §6: the impact → force handoff, the paper's laws vs osif's, one row per case and run.
+fn write_handoff(r: &mut String, handoff_cases: &[HandoffCase], handoff_runs: &[Run]) {
     let _ = writeln!(
         r,
         "\n## 6. The impact → force handoff: the paper's laws vs osif's (`handoff`)\n\n\
@@ -359,8 +418,10 @@ deformation (x = -f̂/K_e) in the position term once f_ref is reached.\n\n\
             },
         );
     }
+}
 
-    // ---- tuning
+/// §7: the EKF tuning record (`tuning_md`: its table).
+fn write_tuning(r: &mut String, tuning_md: &str) {
     let _ = writeln!(
         r,
         "\n## 7. Tuning record: EKF detection delay vs estimate noise\n\n\
@@ -369,8 +430,14 @@ scaled in memory on the sensorless `probe-10n` probe. More process noise: a fast
 (shorter delay) and more noise in free space (the noise feeds α; the force-mode exit band is \
 sized from it, 4 σ, so it no longer makes the switch chatter). The default (×1) is the knee.\n\n{tuning_md}\n![EKF tuning](ekf-tuning.svg)\n"
     );
+}
 
-    // ---- summary table
+/// The summary: ours beside the paper.
+fn write_summary(r: &mut String, res: &Results<'_>) -> Result<(), ExperimentError> {
+    let (i10, _) = res.get("fig5-impact-10n")?;
+    let (i20, _) = res.get("fig5-impact-20n")?;
+    let (t1, _) = res.get("fig7-assembly-trial1")?;
+    let (t2, _) = res.get("fig7-assembly-trial2")?;
     let _ = writeln!(
         r,
         "## Summary: ours beside the paper\n\n\
@@ -385,20 +452,22 @@ sized from it, 4 σ, so it no longer makes the switch chatter). The default (×1
         i10.peak_impact_force_n,
         i20.peak_impact_force_n,
         ms({
-            let x = &get("fig6-osif-sensorless")?.0;
+            let x = &res.get("fig6-osif-sensorless")?.0;
             x.reaction_time_s.zip(x.contact_time_s).map(|(a, b)| a - b)
         }),
-        ms(get("fig6-osif-sensorless")?.0.detection_delay_s),
+        ms(res.get("fig6-osif-sensorless")?.0.detection_delay_s),
         ms({
-            let x = &get("fig6-osif-sensor")?.0;
+            let x = &res.get("fig6-osif-sensor")?.0;
             x.reaction_time_s.zip(x.contact_time_s).map(|(a, b)| a - b)
         }),
-        ms(get("fig6-osif-sensor")?.0.detection_delay_s),
-        f2(get("fig6-osif-sensorless")?.0.force_overshoot_pct),
-        s3(get("fig6-osif-sensorless")?.0.steady_state_force_error_n),
+        ms(res.get("fig6-osif-sensor")?.0.detection_delay_s),
+        f2(res.get("fig6-osif-sensorless")?.0.force_overshoot_pct),
+        s3(res
+            .get("fig6-osif-sensorless")?
+            .0
+            .steady_state_force_error_n),
         t1.phase_switches,
         t2.phase_switches,
     );
-    write_file(&out.join("report.md"), r.as_bytes())?;
-    Ok(r)
+    Ok(())
 }

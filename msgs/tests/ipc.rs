@@ -67,7 +67,7 @@ fn state_round_trips_over_publish_subscribe() -> TestResult {
     let prefix = unique("state");
     let publisher = ipc::state_publisher(&node, &prefix)?;
     let subscriber = ipc::state_subscriber(&node, &prefix)?;
-    let config = ipc::state_service(&node, &prefix)?.static_config().clone();
+    let config = *ipc::state_service(&node, &prefix)?.static_config();
     assert_eq!(config.max_publishers(), STATE_MAX_PUBLISHERS);
     assert_eq!(config.max_subscribers(), STATE_MAX_SUBSCRIBERS);
     assert_eq!(config.history_size(), STATE_HISTORY_SIZE);
@@ -126,9 +126,7 @@ fn a_command_is_answered_over_request_response() -> TestResult {
     // the server must exist before the client sends, or the request reaches nobody
     let server = ipc::command_server(&node, &prefix)?;
     let client = ipc::command_client(&node, &prefix)?;
-    let config = ipc::command_service(&node, &prefix)?
-        .static_config()
-        .clone();
+    let config = *ipc::command_service(&node, &prefix)?.static_config();
     assert_eq!(config.max_servers(), COMMAND_MAX_SERVERS);
     assert_eq!(config.max_clients(), COMMAND_MAX_CLIENTS);
     assert_eq!(

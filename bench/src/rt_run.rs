@@ -277,6 +277,35 @@ mod tests {
         assert_eq!(s["samples"], 5);
     }
 
+    /// The benches run osifd's own setup on its default config: the RT settings a default
+    /// osifd runs with, and a cycle that steps.
+    #[test]
+    fn the_benches_run_osifds_default_setup() {
+        let cfg = daemon_config(None);
+        let mut rt = osifd_rt(&cfg, 5, |sim| sim).unwrap();
+        let c = rt.config;
+        assert_eq!(
+            c.pacing,
+            osif_rt::LoopPacing::Nanosleep {
+                period_ns: 1_000_000
+            }
+        );
+        assert_eq!(c.max_cycles, Some(5));
+        assert_eq!(
+            (c.settings.cpu, c.settings.priority, c.settings.sched_fifo),
+            (None, 80, true)
+        );
+        assert_eq!(c.settings.realtime, osif_rt::Realtime::Ignore);
+        assert_eq!((c.settings.stack_kib, c.settings.timer_slack_ns), (1024, 1));
+        let mut events = |_| {};
+        for _ in 0..3 {
+            rt.cycle.read().unwrap();
+            rt.cycle.compute_and_write(0, &mut events);
+        }
+        assert_eq!(rt.cycle.cycles(), 3);
+        assert_eq!(rt.cycle.message().fault_code, 0);
+    }
+
     #[test]
     fn sorted_quantiles() {
         let v: Vec<u64> = (1..=100).collect();

@@ -1,29 +1,24 @@
-//! The pieces the `jitter` and `ipc-latency` benchmarks share: the real osifd RT cycle
-//! (`Cycle` over the simulated Panda, run by `osif_rt::run_loop` on a thread set up by
-//! `setup_current_thread`, exactly as `osif_daemon::daemon` does), the state publisher thread
-//! (the daemon's, optionally timing each iceoryx2 publish), the client-side ports with the
-//! shared QoS numbers, a nanosecond histogram, CPU load, and small helpers.
+//! The pieces the `jitter` and `ipc-latency` benchmarks share: the real osifd RT cycle, built
+//! by the daemon's own setup from its default config (`osif_daemon::daemon::sim_setup_with`:
+//! the simulated Panda, the config's controller and guard, the RT settings and pacing) and run
+//! by `osif_rt::run_loop` on a thread set up by `setup_current_thread`, exactly as osifd does;
+//! the state publisher thread (the daemon's, optionally timing each iceoryx2 publish); a
+//! nanosecond histogram, CPU load, and small helpers. Client-side ports are
+//! `osif_msgs::ipc`'s openers.
 
-use iceoryx2::port::subscriber::Subscriber;
-use iceoryx2::prelude::*;
+use osif_daemon::config::DaemonConfig;
+use osif_daemon::daemon;
 use osif_hal::Hal;
 use osif_msgs::ipc as dipc;
-use osif_msgs::*;
 use osif_rt::channels::{RtEnd, RtShared, StateRx};
 use osif_rt::thread::{RtThreadConfig, drain_states, spawn_rt_thread};
-use osif_rt::{LoopPacing, Realtime, RtGranted, RtSettings, cycle::Cycle};
-use osif_sim::{SimHal, SimPacing, scenario::Scenario};
+use osif_rt::timing::BucketHistogram;
+use osif_rt::{RtGranted, cycle::Cycle};
+use osif_sim::SimHal;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::thread::JoinHandle;
-
-/// The RT thread's stack, as the daemon's default (`rt.stack_kib`).
-pub const RT_STACK_BYTES: usize = 1024 * 1024;
-/// SCHED_FIFO priority of the RT thread and of cyclictest.
-pub const RT_PRIORITY: i32 = 80;
-/// The control period.
-pub const PERIOD_NS: u64 = 1_000_000;
 
 /// CLOCK_MONOTONIC in ns (the clock the RT loop paces by).
 pub fn now_ns() -> u64 {
@@ -57,34 +52,38 @@ pub fn default_scenario() -> PathBuf {
         .join("probe-10n.toml")
 }
 
-/// The RT settings of both benchmarks: last core, SCHED_FIFO 80, `Realtime::Ignore` (runs
-/// without permission), timer slack 1 ns, the daemon's 1 MiB stack.
-pub fn rt_settings() -> RtSettings {
-    RtSettings {
-        sched_fifo: true,
-        cpu: osif_rt::last_core(),
-        priority: RT_PRIORITY,
-        realtime: Realtime::Ignore,
-        stack_kib: RT_STACK_BYTES / 1024,
-        timer_slack_ns: 1,
-    }
+/// osifd's default configuration (`DaemonConfig::default()`) on `scenario` (default:
+/// [`default_scenario`]): what both benchmarks run, so they measure what osifd runs (last core,
+/// SCHED_FIFO 80, `realtime = "ignore"` so they run without permission, 1 ms nanosleep pacing,
+/// timer slack 1 ns, a 1 MiB stack, the default controller and guard).
+pub fn daemon_config(scenario: Option<&Path>) -> DaemonConfig {
+    let mut cfg = DaemonConfig::default();
+    cfg.hal.scenario = scenario.map_or_else(default_scenario, Path::to_path_buf);
+    cfg
 }
 
-/// The simulated Panda of `scenario` with `SimPacing::Caller`, and its initial state.
-pub fn sim_hal(scenario: &Path) -> Result<(SimHal, osif_hal::JointState), String> {
-    let sc = Scenario::from_file(scenario).map_err(|e| format!("{}: {e}", scenario.display()))?;
-    let mut hal = SimHal::from_scenario(&sc, SimPacing::Caller).map_err(|e| e.to_string())?;
-    let initial = hal.read().map_err(|e| e.to_string())?;
-    Ok((hal, initial))
+/// osifd's RT side, built by the daemon's own setup.
+#[derive(Debug)]
+pub struct OsifdRt<H: Hal> {
+    pub cycle: Cycle<H>,
+    /// The RT thread's settings and pacing, as osifd derives them from its config.
+    pub config: RtThreadConfig,
 }
 
-/// The daemon's cycle around `hal`: `ControllerConfig::default()`, `SafetyLimits::default()`.
-pub fn build_cycle<H: Hal>(
-    hal: H,
-    model: osif_hal::model::PandaModel,
-    initial: osif_hal::JointState,
-) -> Result<Cycle<H>, String> {
-    Cycle::with_defaults(hal, model, initial, osif_daemon::daemon::instance_id())
+/// osifd's simulated-Panda cycle from `cfg` ([`osif_daemon::daemon::sim_setup_with`], the HAL
+/// wrapped by `wrap`) and its RT thread's settings ([`osif_daemon::daemon::rt_thread_config`]),
+/// leaving the loop after `max_cycles`.
+pub fn osifd_rt<H: Hal>(
+    cfg: &DaemonConfig,
+    max_cycles: u64,
+    wrap: impl FnOnce(SimHal) -> H,
+) -> Result<OsifdRt<H>, String> {
+    let setup = daemon::sim_setup_with(cfg, 1.0, wrap).map_err(|e| e.to_string())?;
+    let config = daemon::rt_thread_config(cfg, setup.pacing, Some(max_cycles));
+    Ok(OsifdRt {
+        cycle: setup.cycle,
+        config,
+    })
 }
 
 pub use osif_rt::thread::{RtOutcome, StateSink};
@@ -93,26 +92,18 @@ pub use osif_rt::thread::{RtOutcome, StateSink};
 pub type RtJoin<H, S> = JoinHandle<Option<RtOutcome<H, S>>>;
 
 /// Starts the RT thread as osifd does ([`osif_rt::thread::spawn_rt_thread`]: setup first,
-/// then `run_loop`), with nanosleep pacing at 1 ms for `max_cycles`, every state to `sink`.
-/// Returns once the setup is done, with what the OS granted.
+/// then `run_loop`), every state to `sink`. Returns once the setup is done, with what the OS
+/// granted.
 pub fn spawn_rt<H, S>(
-    cycle: Cycle<H>,
+    rt: OsifdRt<H>,
     end: RtEnd,
-    settings: RtSettings,
-    max_cycles: u64,
     sink: S,
 ) -> Result<(RtGranted, RtJoin<H, S>), String>
 where
     H: Hal + Send + 'static,
     S: StateSink,
 {
-    let config = RtThreadConfig {
-        settings,
-        pacing: LoopPacing::Nanosleep {
-            period_ns: PERIOD_NS,
-        },
-        max_cycles: Some(max_cycles),
-    };
+    let OsifdRt { cycle, config } = rt;
     spawn_rt_thread(move || Ok(cycle), end, sink, config, |outcome| outcome)
         .map_err(|e| e.to_string())
 }
@@ -179,101 +170,18 @@ pub fn spawn_publisher(
         .map_err(|e| e.to_string())
 }
 
-/// A state subscriber with the daemon's QoS (what a client opens).
-pub fn state_subscriber(
-    node: &Node<dipc::Ipc>,
-    prefix: &str,
-) -> Result<Subscriber<dipc::Ipc, StateV2, ()>, String> {
-    let service = dipc::state_service(node, prefix).map_err(|e| e.to_string())?;
-    service
-        .subscriber_builder()
-        .create()
-        .map_err(|e| format!("state subscriber: {e:?}"))
-}
+/// The benchmarks' histogram of nanosecond samples: the RT loop's histogram type at 10 ns
+/// buckets up to 200 µs, then one overflow bucket. Allocates once (setup); `record` is RT-safe.
+pub type NsHistogram = BucketHistogram<10, 20_000>;
 
-/// A setpoint publisher with the daemon's QoS (what a lease holder opens).
-pub fn setpoint_publisher(
-    node: &Node<dipc::Ipc>,
-    prefix: &str,
-) -> Result<dipc::SetpointPublisher, String> {
-    dipc::setpoint_publisher(node, prefix).map_err(|e| e.to_string())
-}
-
-/// A histogram in nanoseconds: 10 ns buckets up to 200 µs, then one overflow bucket.
-/// Allocates once (setup); `record` is RT-safe.
-#[derive(Debug, Clone)]
-pub struct NsHistogram {
-    buckets: Vec<u64>,
-    count: u64,
-    max_ns: u64,
-}
-
-impl Default for NsHistogram {
-    fn default() -> Self {
-        Self::new()
-    }
-}
-
-impl NsHistogram {
-    pub const BUCKET_NS: u64 = 10;
-    pub const LINEAR: usize = 20_000;
-
-    pub fn new() -> Self {
-        Self {
-            buckets: vec![0; Self::LINEAR + 1],
-            count: 0,
-            max_ns: 0,
-        }
-    }
-
-    /// One sample. RT-safe.
-    pub fn record(&mut self, ns: u64) {
-        let i = usize::try_from(ns / Self::BUCKET_NS)
-            .unwrap_or(Self::LINEAR)
-            .min(Self::LINEAR);
-        if let Some(b) = self.buckets.get_mut(i) {
-            *b += 1;
-        }
-        self.count += 1;
-        self.max_ns = self.max_ns.max(ns);
-    }
-
-    pub fn count(&self) -> u64 {
-        self.count
-    }
-
-    pub fn max_ns(&self) -> u64 {
-        self.max_ns
-    }
-
-    /// The `p`-quantile in ns, to the bucket's upper edge (capped at the maximum).
-    pub fn quantile_ns(&self, p: f64) -> f64 {
-        if self.count == 0 {
-            return 0.0;
-        }
-        let target = ((self.count as f64) * p).ceil().max(1.0) as u64;
-        let mut acc = 0;
-        for (i, n) in self.buckets.iter().enumerate() {
-            acc += n;
-            if acc >= target {
-                if i == Self::LINEAR {
-                    return self.max_ns as f64;
-                }
-                return (((i as u64) + 1) * Self::BUCKET_NS).min(self.max_ns) as f64;
-            }
-        }
-        self.max_ns as f64
-    }
-
-    /// `{p50, p99, max, samples}` in µs (3 decimals).
-    pub fn summary_us(&self) -> serde_json::Value {
-        serde_json::json!({
-            "p50": round3(self.quantile_ns(0.5) / 1e3),
-            "p99": round3(self.quantile_ns(0.99) / 1e3),
-            "max": round3(self.max_ns as f64 / 1e3),
-            "samples": self.count,
-        })
-    }
+/// `{p50, p99, max, samples}` of `h` in µs (3 decimals).
+pub fn summary_us(h: &NsHistogram) -> serde_json::Value {
+    serde_json::json!({
+        "p50": round3(h.quantile_ns(0.5) / 1e3),
+        "p99": round3(h.quantile_ns(0.99) / 1e3),
+        "max": round3(h.max_ns() as f64 / 1e3),
+        "samples": h.count(),
+    })
 }
 
 /// Rounds to 3 decimals (JSON readability).
@@ -363,6 +271,39 @@ mod tests {
         assert_eq!(h.quantile_ns(0.5), 40.0);
         assert_eq!(h.quantile_ns(1.0), 1_000_000.0);
         assert_eq!(h.max_ns(), 1_000_000);
+        let s = summary_us(&h);
+        assert_eq!(s["p50"], 0.04);
+        assert_eq!(s["max"], 1000.0);
+        assert_eq!(s["samples"], 5);
+    }
+
+    /// The benches run osifd's own setup on its default config: the RT settings a default
+    /// osifd runs with, and a cycle that steps.
+    #[test]
+    fn the_benches_run_osifds_default_setup() {
+        let cfg = daemon_config(None);
+        let mut rt = osifd_rt(&cfg, 5, |sim| sim).unwrap();
+        let c = rt.config;
+        assert_eq!(
+            c.pacing,
+            osif_rt::LoopPacing::Nanosleep {
+                period_ns: 1_000_000
+            }
+        );
+        assert_eq!(c.max_cycles, Some(5));
+        assert_eq!(
+            (c.settings.cpu, c.settings.priority, c.settings.sched_fifo),
+            (None, 80, true)
+        );
+        assert_eq!(c.settings.realtime, osif_rt::Realtime::Ignore);
+        assert_eq!((c.settings.stack_kib, c.settings.timer_slack_ns), (1024, 1));
+        let mut events = |_| {};
+        for _ in 0..3 {
+            rt.cycle.read().unwrap();
+            rt.cycle.compute_and_write(0, &mut events);
+        }
+        assert_eq!(rt.cycle.cycles(), 3);
+        assert_eq!(rt.cycle.message().fault_code, 0);
     }
 
     #[test]

@@ -2,6 +2,7 @@
 // Tests, benches and tool binaries may unwrap (clippy.toml allows it in unit tests).
 #![deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 pub mod cyclictest;
+pub mod fll;
 pub mod math_check;
 pub mod model_check;
 pub mod probe_recording;

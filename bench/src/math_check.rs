@@ -3,7 +3,7 @@
 //! pyfuzzylite 8.0.6).
 //!
 //! Used by the `math-check` binary and by the golden tests (bench/tests/math_golden.rs,
-//! control/tests/golden_math.rs), so all judge the same way. Every case is configured from the
+//! bench/tests/control_golden.rs), so all judge the same way. Every case is configured from the
 //! file itself: `params`, the case's own `options`, `beta_f`, `K_e`, `U_Ke` (and any parameter a
 //! case or design repeats), the embedded `fll` engines, and the tolerances of
 //! `recommended_tolerances` (the first number of each entry).
@@ -26,11 +26,12 @@
 //! * An sdre case the file marks unsolvable with 0 < K_t < 1 N/m is solved with spec §4 rule 4's
 //!   floor of 1 N/m; every other case with no floor (only K_t = 0 is unsolvable).
 
+use crate::fll::{self, NamedEngine};
 use nalgebra::{Matrix2, Matrix3, SMatrix, Vector2};
 use osif_control::adapt::{AdaptParams, Mode};
 use osif_control::force::{AclA, BInverse, FfWeight, QLayout, Sdre, SdreInput, SdreOptions};
 use osif_control::force::{SdreParams, SdreSolution};
-use osif_control::fuzzy::{Engine, SwitchingParams, Trace};
+use osif_control::fuzzy::{SwitchingParams, Trace};
 use osif_control::impact::{ImpactLqr, ImpactParams};
 use serde::Deserialize;
 use serde_json::Value;
@@ -401,8 +402,8 @@ fn malformed(path: &str, what: impl fmt::Display) -> LoadError {
 #[derive(Debug, Clone)]
 pub struct Setup {
     pub file: MathFile,
-    pub force_only: Engine,
-    pub two_input: Option<Engine>,
+    pub force_only: NamedEngine,
+    pub two_input: Option<NamedEngine>,
     pub tol: Tolerances,
 }
 
@@ -532,14 +533,14 @@ pub fn parse(text: &str) -> Result<Setup, LoadError> {
         .or(p.fuzzy_resolution)
         .unwrap_or(100);
     let force_only = match &file.fuzzy.force_only.fll {
-        Some(fll) => Engine::from_fll(fll).map_err(|e| malformed("fuzzy.force_only.fll", e))?,
-        None => Engine::osif_force_only(&p.switching(res))
+        Some(text) => fll::from_fll(text).map_err(|e| malformed("fuzzy.force_only.fll", e))?,
+        None => NamedEngine::osif_force_only(&p.switching(res))
             .map_err(|e| malformed("params (fuzzy breakpoints)", e))?,
     };
     let two_input = match &file.fuzzy.two_input {
         None => None,
         Some(t) => Some(match &t.fll {
-            Some(fll) => Engine::from_fll(fll).map_err(|e| malformed("fuzzy.two_input.fll", e))?,
+            Some(text) => fll::from_fll(text).map_err(|e| malformed("fuzzy.two_input.fll", e))?,
             None => {
                 let mut sp = p.switching(
                     t.settings
@@ -550,7 +551,7 @@ pub fn parse(text: &str) -> Result<Setup, LoadError> {
                 if let Some(v) = &t.velocity_params {
                     (sp.v_l1, sp.v_l2, sp.v_h1, sp.v_h2) = (v.v_l1, v.v_l2, v.v_h1, v.v_h2);
                 }
-                Engine::osif_two_input(&sp)
+                NamedEngine::osif_two_input(&sp)
                     .map_err(|e| malformed("fuzzy.two_input.velocity_params", e))?
             }
         }),
@@ -1329,11 +1330,15 @@ fn check_sdre(setup: &Setup, report: &mut Report) {
     ]);
 }
 
-fn membership_errors(engine: &Engine, trace: &Trace, point: &FuzzyPoint) -> Result<f64, String> {
+fn membership_errors(
+    engine: &NamedEngine,
+    trace: &Trace,
+    point: &FuzzyPoint,
+) -> Result<f64, String> {
     let mut err = 0.0_f64;
     for (i, var) in engine.inputs.iter().enumerate() {
         for (t, term) in var.terms.iter().enumerate() {
-            let key = format!("{}_{}", var.name, term.name);
+            let key = format!("{}_{}", var.name, term);
             if let Some(v) = point.rest.get(&key) {
                 let r = v
                     .as_f64()
@@ -1344,7 +1349,7 @@ fn membership_errors(engine: &Engine, trace: &Trace, point: &FuzzyPoint) -> Resu
     }
     for (o, var) in engine.outputs.iter().enumerate() {
         for (t, term) in var.terms.iter().enumerate() {
-            let key = format!("w_{}", term.name);
+            let key = format!("w_{term}");
             if let Some(v) = point.rest.get(&key) {
                 let r = v
                     .as_f64()
@@ -1362,7 +1367,7 @@ fn check_fuzzy(setup: &Setup, report: &mut Report) {
     let adapt = setup.file.params.adapt();
     let mut kd = QuantityReport::new("adaptation", "adaptation.fuzzy_K_t_D_t", t.k_d, "abs");
     let mut modes = QuantityReport::new("adaptation", "adaptation.fuzzy_mode", 0.0, "flag");
-    let mut groups: Vec<(&'static str, &'static str, &Engine, &[FuzzyPoint])> = vec![(
+    let mut groups: Vec<(&'static str, &'static str, &NamedEngine, &[FuzzyPoint])> = vec![(
         "fuzzy.force_only.alpha",
         "fuzzy.force_only.mu_w",
         &setup.force_only,
@@ -1394,7 +1399,7 @@ fn check_fuzzy(setup: &Setup, report: &mut Report) {
                 *s = pt.xdot.unwrap_or(0.0).abs();
             }
             let mut trace = Trace::default();
-            let ours = match engine.trace(&inputs[..n], &mut trace) {
+            let ours = match engine.engine.trace(&inputs[..n], &mut trace) {
                 Ok(()) => trace.outputs[0],
                 Err(_) => f64::NAN,
             };

@@ -3,25 +3,28 @@
 //! linked).
 //!
 //! * Terms: `Trapezoid a b c d`, `Triangle a b c`, `Ramp start end` (start > end is a falling
-//!   ramp), each with an optional trailing height (default 1).
-//! * Input variables with a range and `lock-range` (the input is clamped to the range); output
-//!   variables with a range, `lock-range` (the defuzzified value is clamped), a `default` used
+//!   ramp), each with a height (FuzzyLite's default 1).
+//! * Input variables with a range and `lock_range` (the input is clamped to the range); output
+//!   variables with a range, `lock_range` (the defuzzified value is clamped), a `default` used
 //!   when no rule fires, and a Centroid defuzzifier with FuzzyLite's midpoint rule:
 //!   `y_i = min + (i + 0.5)(max - min)/N`, `i = 0..N-1`, `out = Σ μ(y_i) y_i / Σ μ(y_i)`.
 //! * Conjunction Minimum | AlgebraicProduct, disjunction Maximum | AlgebraicSum, implication
 //!   Minimum | AlgebraicProduct, activation General, aggregation Maximum.
-//! * Rules `if A is x [and|or B is y ...] then out is z [and out2 is w] [with weight]`, with
-//!   parentheses. Decision (FuzzyLite's docs are silent here): `and` binds tighter than `or`.
+//! * Rules: an antecedent of propositions `input is term` joined by `and` / `or`, given in
+//!   postfix order ([`Node`]), one or more consequents `output is term`, and a weight.
 //!
-//! Configured from the FuzzyLite Language subset of `osif_switching.fll` ([`Engine::from_fll`],
-//! errors name the line) or from TOML ([`Engine::from_toml_str`], shape in [`EngineConfig`]).
-//! [`Engine::osif_force_only`] and [`Engine::osif_two_input`] build the paper's engines
-//! (interpretation P1) from the parameters of spec §7.
+//! The engine holds no names and no heap memory: variables, terms and rules live in fixed
+//! tables (capacities [`MAX_INPUTS`], [`MAX_OUTPUTS`], [`MAX_TERMS`], [`MAX_RULES`],
+//! [`MAX_RULE_NODES`], [`MAX_CONSEQUENTS`]) and refer to each other by index. It is built with
+//! [`EngineBuilder`], which validates every part; [`Engine::osif_force_only`] and
+//! [`Engine::osif_two_input`] build the paper's engines (interpretation P1) from the parameters
+//! of spec §7. Text forms (the FuzzyLite Language of `osif_switching.fll`, TOML) are read by the
+//! check tools (osif-bench `fll`), which resolve names to indices and build through the same
+//! [`EngineBuilder`].
 //!
 //! Evaluation ([`Engine::evaluate`], [`Engine::trace`]) is RT-safe: the engine is built at setup
-//! and only read; scratch space is fixed-size on the stack (capacities [`MAX_INPUTS`],
-//! [`MAX_OUTPUTS`], [`MAX_TERMS`], [`MAX_RULE_DEPTH`], checked at setup); a non-finite input is a
-//! typed error; no panic.
+//! and only read; scratch space is fixed-size on the stack (evaluation stack
+//! [`MAX_RULE_DEPTH`], checked at setup); a non-finite input is a typed error; no panic.
 
 use serde::Deserialize;
 use std::fmt;
@@ -36,6 +39,12 @@ pub const MAX_TERMS: usize = 16;
 pub const MAX_RULE_DEPTH: usize = 16;
 /// Capacity: centroid resolution (samples per output).
 pub const MAX_RESOLUTION: usize = 100_000;
+/// Capacity: rules per engine (the paper's engines have 2 and 4; a full 5 × 5 table has 25).
+pub const MAX_RULES: usize = 32;
+/// Capacity: nodes (propositions and operators) of one rule antecedent, in postfix order.
+pub const MAX_RULE_NODES: usize = 32;
+/// Capacity: consequents of one rule.
+pub const MAX_CONSEQUENTS: usize = 8;
 
 /// Membership-function shape.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
@@ -43,6 +52,17 @@ pub enum ShapeKind {
     Trapezoid,
     Triangle,
     Ramp,
+}
+
+impl ShapeKind {
+    /// Number of parameters (without the height).
+    pub fn parameters(self) -> usize {
+        match self {
+            Self::Trapezoid => 4,
+            Self::Triangle => 3,
+            Self::Ramp => 2,
+        }
+    }
 }
 
 /// A membership function (FuzzyLite semantics, exact comparisons as in pyfuzzylite 8).
@@ -58,56 +78,68 @@ pub enum Shape {
 }
 
 impl Shape {
-    /// Builds a shape from FuzzyLite parameters (without the height).
-    pub fn new(kind: ShapeKind, p: &[f64]) -> Result<Self, String> {
-        let need = match kind {
-            ShapeKind::Trapezoid => 4,
-            ShapeKind::Triangle => 3,
-            ShapeKind::Ramp => 2,
-        };
+    /// Builds a shape from FuzzyLite parameters (without the height). Setup.
+    pub fn new(kind: ShapeKind, p: &[f64]) -> Result<Self, TermError> {
+        let need = kind.parameters();
         if p.len() != need {
-            return Err(format!(
-                "{kind:?} takes {need} parameters (+ optional height), got {}",
-                p.len()
-            ));
+            return Err(TermError::ParameterCount {
+                kind,
+                need,
+                got: p.len(),
+            });
         }
         if p.iter().any(|v| v.is_nan()) {
-            return Err(format!("{kind:?} parameter is NaN"));
+            return Err(TermError::NanParameter);
         }
+        let at = |i: usize| p.get(i).copied().unwrap_or(f64::NAN);
         let shape = match kind {
-            ShapeKind::Trapezoid => {
-                if !(p[0] <= p[1] && p[1] <= p[2] && p[2] <= p[3]) {
-                    return Err(format!("Trapezoid vertices must be ordered: {p:?}"));
+            ShapeKind::Trapezoid => Shape::Trapezoid {
+                a: at(0),
+                b: at(1),
+                c: at(2),
+                d: at(3),
+            },
+            ShapeKind::Triangle => Shape::Triangle {
+                a: at(0),
+                b: at(1),
+                c: at(2),
+            },
+            ShapeKind::Ramp => Shape::Ramp {
+                start: at(0),
+                end: at(1),
+            },
+        };
+        shape.check()?;
+        Ok(shape)
+    }
+
+    /// A trapezoid `a <= b <= c <= d`. Setup.
+    pub fn trapezoid(a: f64, b: f64, c: f64, d: f64) -> Result<Self, TermError> {
+        Self::new(ShapeKind::Trapezoid, &[a, b, c, d])
+    }
+
+    /// A ramp from `start` to `end` (falling when start > end). Setup.
+    pub fn ramp(start: f64, end: f64) -> Result<Self, TermError> {
+        Self::new(ShapeKind::Ramp, &[start, end])
+    }
+
+    fn check(&self) -> Result<(), TermError> {
+        let ok = match *self {
+            Shape::Trapezoid { a, b, c, d } => a <= b && b <= c && c <= d,
+            Shape::Triangle { a, b, c } => a <= b && b <= c,
+            // Decision: FuzzyLite's membership is NaN for start == end; refuse it at setup.
+            Shape::Ramp { start, end } => {
+                if start == end {
+                    return Err(TermError::FlatRamp);
                 }
-                Shape::Trapezoid {
-                    a: p[0],
-                    b: p[1],
-                    c: p[2],
-                    d: p[3],
-                }
-            }
-            ShapeKind::Triangle => {
-                if !(p[0] <= p[1] && p[1] <= p[2]) {
-                    return Err(format!("Triangle vertices must be ordered: {p:?}"));
-                }
-                Shape::Triangle {
-                    a: p[0],
-                    b: p[1],
-                    c: p[2],
-                }
-            }
-            ShapeKind::Ramp => {
-                // Decision: FuzzyLite's membership is NaN for start == end; refuse it at setup.
-                if p[0] == p[1] {
-                    return Err(format!("Ramp needs start != end, got {} {}", p[0], p[1]));
-                }
-                Shape::Ramp {
-                    start: p[0],
-                    end: p[1],
-                }
+                !(start.is_nan() || end.is_nan())
             }
         };
-        Ok(shape)
+        if ok {
+            Ok(())
+        } else {
+            Err(TermError::Unordered)
+        }
     }
 
     /// Membership μ(x) ∈ [0, 1] (before the term height). RT-safe.
@@ -163,15 +195,32 @@ impl Shape {
     }
 }
 
-/// A named term with its height.
-#[derive(Debug, Clone, PartialEq)]
+/// A validated shape with its height (the term's name, if any, is the loader's).
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Term {
-    pub name: String,
-    pub shape: Shape,
-    pub height: f64,
+    shape: Shape,
+    height: f64,
 }
 
 impl Term {
+    /// A term of `shape` (checked again here: its fields are public) scaled by `height`
+    /// (finite, >= 0). Setup.
+    pub fn new(shape: Shape, height: f64) -> Result<Self, TermError> {
+        shape.check()?;
+        if !(height.is_finite() && height >= 0.0) {
+            return Err(TermError::BadHeight(height));
+        }
+        Ok(Self { shape, height })
+    }
+
+    pub fn shape(&self) -> Shape {
+        self.shape
+    }
+
+    pub fn height(&self) -> f64 {
+        self.height
+    }
+
     /// `height · μ(x)`. RT-safe.
     #[inline]
     pub fn membership(&self, x: f64) -> f64 {
@@ -220,93 +269,505 @@ pub enum Aggregation {
     Maximum,
 }
 
-/// An input variable.
-#[derive(Debug, Clone, PartialEq)]
-pub struct InputVariable {
-    pub name: String,
-    pub min: f64,
-    pub max: f64,
-    pub lock_range: bool,
-    pub terms: Vec<Term>,
-}
-
-/// An output variable with its Centroid defuzzifier.
-#[derive(Debug, Clone, PartialEq)]
-pub struct OutputVariable {
-    pub name: String,
-    pub min: f64,
-    pub max: f64,
-    pub lock_range: bool,
-    /// Value when no rule activates (Σμ = 0). NaN (FuzzyLite's `default: nan`) makes
-    /// [`Engine::evaluate`] return [`EvalError::NoActivation`].
-    pub default: f64,
-    /// Centroid resolution N.
-    pub resolution: usize,
-    pub terms: Vec<Term>,
-}
-
+/// The operators an engine evaluates with. `Default` is FuzzyLite's and the paper's:
+/// Minimum, Maximum, Minimum, Maximum.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Node {
-    Prop { input: u8, term: u8 },
-    And,
-    Or,
-}
-
-/// A compiled rule: the antecedent in postfix order, the consequents and the weight.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Rule {
-    pub text: String,
-    postfix: Vec<Node>,
-    /// (output index, term index)
-    consequents: Vec<(u8, u8)>,
-    pub weight: f64,
-}
-
-/// A Mamdani engine built at setup and only read by [`Engine::evaluate`].
-#[derive(Debug, Clone, PartialEq)]
-pub struct Engine {
-    pub name: String,
-    pub inputs: Vec<InputVariable>,
-    pub outputs: Vec<OutputVariable>,
-    pub rules: Vec<Rule>,
+pub struct Operators {
     pub conjunction: TNorm,
     pub disjunction: SNorm,
     pub implication: TNorm,
     pub aggregation: Aggregation,
 }
 
-/// Why an engine could not be built (setup).
-#[derive(Debug, Clone, PartialEq)]
-pub enum BuildError {
-    /// A variable or term name is empty, repeated, or not an identifier.
-    BadName(String),
-    /// A range is not finite or has min >= max.
-    BadRange {
-        variable: String,
+impl Default for Operators {
+    fn default() -> Self {
+        Self {
+            conjunction: TNorm::Minimum,
+            disjunction: SNorm::Maximum,
+            implication: TNorm::Minimum,
+            aggregation: Aggregation::Maximum,
+        }
+    }
+}
+
+/// Up to `N` values stored in place: the engine's variable, term and rule tables. Slots past
+/// `len` hold the blank value the table was made with and are never read.
+#[derive(Clone, Copy)]
+struct Table<T: Copy, const N: usize> {
+    items: [T; N],
+    len: usize,
+}
+
+impl<T: Copy, const N: usize> Table<T, N> {
+    const fn new(blank: T) -> Self {
+        Self {
+            items: [blank; N],
+            len: 0,
+        }
+    }
+
+    /// Appends `v` and returns its index, or `None` when full.
+    fn push(&mut self, v: T) -> Option<usize> {
+        let slot = self.items.get_mut(self.len)?;
+        *slot = v;
+        self.len += 1;
+        Some(self.len - 1)
+    }
+
+    fn as_slice(&self) -> &[T] {
+        self.items.get(..self.len).unwrap_or(&[])
+    }
+}
+
+impl<T: Copy + fmt::Debug, const N: usize> fmt::Debug for Table<T, N> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_list().entries(self.as_slice()).finish()
+    }
+}
+
+impl<T: Copy + PartialEq, const N: usize> PartialEq for Table<T, N> {
+    fn eq(&self, other: &Self) -> bool {
+        self.as_slice() == other.as_slice()
+    }
+}
+
+const BLANK_TERM: Term = Term {
+    shape: Shape::Ramp {
+        start: 0.0,
+        end: 1.0,
+    },
+    height: 0.0,
+};
+
+/// An input variable: its range and terms.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InputVariable {
+    pub min: f64,
+    pub max: f64,
+    /// The input is clamped to [min, max] before fuzzification.
+    pub lock_range: bool,
+    terms: Table<Term, MAX_TERMS>,
+}
+
+impl InputVariable {
+    /// A variable on [min, max] with no term yet (the range is checked when it is added to an
+    /// engine). Setup.
+    pub const fn new(min: f64, max: f64, lock_range: bool) -> Self {
+        Self {
+            min,
+            max,
+            lock_range,
+            terms: Table::new(BLANK_TERM),
+        }
+    }
+
+    /// Appends a term and returns its index. Setup.
+    pub fn add_term(&mut self, term: Term) -> Result<usize, BuildError> {
+        self.terms
+            .push(term)
+            .ok_or(BuildError::Capacity(Capacity::Terms))
+    }
+
+    pub fn terms(&self) -> &[Term] {
+        self.terms.as_slice()
+    }
+}
+
+/// An output variable with its Centroid defuzzifier.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OutputVariable {
+    pub min: f64,
+    pub max: f64,
+    /// The defuzzified value is clamped to [min, max].
+    pub lock_range: bool,
+    /// Value when no rule activates (Σμ = 0). NaN (FuzzyLite's `default: nan`) makes
+    /// [`Engine::evaluate`] return [`EvalError::NoActivation`].
+    pub default: f64,
+    /// Centroid resolution N (1..=[`MAX_RESOLUTION`]).
+    pub resolution: usize,
+    terms: Table<Term, MAX_TERMS>,
+}
+
+impl OutputVariable {
+    /// A variable on [min, max] with no term yet (checked when it is added to an engine).
+    /// Setup.
+    pub const fn new(
         min: f64,
         max: f64,
+        lock_range: bool,
+        default: f64,
+        resolution: usize,
+    ) -> Self {
+        Self {
+            min,
+            max,
+            lock_range,
+            default,
+            resolution,
+            terms: Table::new(BLANK_TERM),
+        }
+    }
+
+    /// Appends a term and returns its index. Setup.
+    pub fn add_term(&mut self, term: Term) -> Result<usize, BuildError> {
+        self.terms
+            .push(term)
+            .ok_or(BuildError::Capacity(Capacity::Terms))
+    }
+
+    pub fn terms(&self) -> &[Term] {
+        self.terms.as_slice()
+    }
+}
+
+/// One node of a rule antecedent in postfix order: `a is x and (b is y or b is z)` is
+/// `[Is(a, x), Is(b, y), Is(b, z), Or, And]`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Node {
+    /// Input `input` is its term `term` (indices into the engine).
+    Is { input: usize, term: usize },
+    /// The conjunction of the two values below.
+    And,
+    /// The disjunction of the two values below.
+    Or,
+}
+
+/// [`Node`] as the engine stores it (every index is below 256: the capacities are).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Op {
+    Prop { input: u8, term: u8 },
+    And,
+    Or,
+}
+
+/// A rule: the antecedent in postfix order, the consequents (output index, term index) and the
+/// weight.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Rule {
+    postfix: Table<Op, MAX_RULE_NODES>,
+    consequents: Table<(u8, u8), MAX_CONSEQUENTS>,
+    weight: f64,
+}
+
+impl Rule {
+    /// Checks the antecedent's shape (every operator has two operands, one value is left, the
+    /// stack stays within [`MAX_RULE_DEPTH`]), the consequents and the weight (in [0, 1]); the
+    /// indices are checked against the engine by [`EngineBuilder::add_rule`]. Setup.
+    pub fn new(
+        antecedent: &[Node],
+        consequents: &[(usize, usize)],
+        weight: f64,
+    ) -> Result<Self, BuildError> {
+        if !(0.0..=1.0).contains(&weight) {
+            return Err(BuildError::BadWeight(weight));
+        }
+        let mut rule = Self {
+            postfix: Table::new(Op::And),
+            consequents: Table::new((0, 0)),
+            weight,
+        };
+        let mut depth = 0usize;
+        for node in antecedent {
+            let op = match *node {
+                Node::Is { input, term } => {
+                    depth += 1;
+                    let bad = BuildError::UnknownInputTerm { input, term };
+                    Op::Prop {
+                        input: u8::try_from(input).map_err(|_| bad)?,
+                        term: u8::try_from(term).map_err(|_| bad)?,
+                    }
+                }
+                Node::And | Node::Or if depth < 2 => return Err(BuildError::BadAntecedent),
+                Node::And | Node::Or => {
+                    depth -= 1;
+                    if *node == Node::And { Op::And } else { Op::Or }
+                }
+            };
+            if depth > MAX_RULE_DEPTH {
+                return Err(BuildError::Capacity(Capacity::RuleDepth));
+            }
+            rule.postfix
+                .push(op)
+                .ok_or(BuildError::Capacity(Capacity::RuleNodes))?;
+        }
+        if depth != 1 {
+            return Err(BuildError::BadAntecedent);
+        }
+        if consequents.is_empty() {
+            return Err(BuildError::Missing(Missing::Consequent));
+        }
+        for &(output, term) in consequents {
+            let bad = BuildError::UnknownOutputTerm { output, term };
+            let c = (
+                u8::try_from(output).map_err(|_| bad)?,
+                u8::try_from(term).map_err(|_| bad)?,
+            );
+            rule.consequents
+                .push(c)
+                .ok_or(BuildError::Capacity(Capacity::Consequents))?;
+        }
+        Ok(rule)
+    }
+
+    pub fn weight(&self) -> f64 {
+        self.weight
+    }
+}
+
+/// A Mamdani engine built at setup by [`EngineBuilder`] and only read by [`Engine::evaluate`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Engine {
+    operators: Operators,
+    inputs: Table<InputVariable, MAX_INPUTS>,
+    outputs: Table<OutputVariable, MAX_OUTPUTS>,
+    rules: Table<Rule, MAX_RULES>,
+}
+
+/// Builds an [`Engine`] part by part, validating each (setup; no allocation): variables first,
+/// then the rules that refer to them by the indices the `add_*` calls returned.
+#[derive(Debug, Clone)]
+pub struct EngineBuilder {
+    engine: Engine,
+}
+
+impl EngineBuilder {
+    pub fn new(operators: Operators) -> Self {
+        let blank_rule = Rule {
+            postfix: Table::new(Op::And),
+            consequents: Table::new((0, 0)),
+            weight: 0.0,
+        };
+        Self {
+            engine: Engine {
+                operators,
+                inputs: Table::new(InputVariable::new(0.0, 1.0, false)),
+                outputs: Table::new(OutputVariable::new(0.0, 1.0, false, 0.0, 1)),
+                rules: Table::new(blank_rule),
+            },
+        }
+    }
+
+    /// Adds an input variable (range finite with min < max) and returns its index.
+    pub fn add_input(&mut self, v: InputVariable) -> Result<usize, BuildError> {
+        check_range(v.min, v.max)?;
+        self.engine
+            .inputs
+            .push(v)
+            .ok_or(BuildError::Capacity(Capacity::Inputs))
+    }
+
+    /// Adds an output variable (range finite with min < max, default finite or NaN, resolution
+    /// in 1..=[`MAX_RESOLUTION`], at least one term) and returns its index.
+    pub fn add_output(&mut self, v: OutputVariable) -> Result<usize, BuildError> {
+        check_range(v.min, v.max)?;
+        if v.resolution == 0 || v.resolution > MAX_RESOLUTION {
+            return Err(BuildError::BadResolution(v.resolution));
+        }
+        if v.default.is_infinite() {
+            return Err(BuildError::BadDefault(v.default));
+        }
+        if v.terms().is_empty() {
+            return Err(BuildError::Missing(Missing::OutputTerm));
+        }
+        self.engine
+            .outputs
+            .push(v)
+            .ok_or(BuildError::Capacity(Capacity::Outputs))
+    }
+
+    /// Adds a rule whose indices name variables and terms already added; returns its index.
+    pub fn add_rule(&mut self, rule: Rule) -> Result<usize, BuildError> {
+        let e = &self.engine;
+        for op in rule.postfix.as_slice() {
+            if let Op::Prop { input, term } = *op {
+                let (input, term) = (usize::from(input), usize::from(term));
+                let known = e
+                    .inputs()
+                    .get(input)
+                    .is_some_and(|v| term < v.terms().len());
+                if !known {
+                    return Err(BuildError::UnknownInputTerm { input, term });
+                }
+            }
+        }
+        for &(output, term) in rule.consequents.as_slice() {
+            let (output, term) = (usize::from(output), usize::from(term));
+            let known = e
+                .outputs()
+                .get(output)
+                .is_some_and(|v| term < v.terms().len());
+            if !known {
+                return Err(BuildError::UnknownOutputTerm { output, term });
+            }
+        }
+        self.engine
+            .rules
+            .push(rule)
+            .ok_or(BuildError::Capacity(Capacity::Rules))
+    }
+
+    /// The engine, if it has an input, an output and a rule.
+    pub fn build(self) -> Result<Engine, BuildError> {
+        let e = self.engine;
+        if e.inputs().is_empty() {
+            return Err(BuildError::Missing(Missing::Input));
+        }
+        if e.outputs().is_empty() {
+            return Err(BuildError::Missing(Missing::Output));
+        }
+        if e.rules().is_empty() {
+            return Err(BuildError::Missing(Missing::Rule));
+        }
+        Ok(e)
+    }
+}
+
+fn check_range(min: f64, max: f64) -> Result<(), BuildError> {
+    if min.is_finite() && max.is_finite() && min < max {
+        Ok(())
+    } else {
+        Err(BuildError::BadRange { min, max })
+    }
+}
+
+/// Why a term could not be built (setup).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum TermError {
+    /// The shape takes `need` parameters, `got` were given.
+    ParameterCount {
+        kind: ShapeKind,
+        need: usize,
+        got: usize,
     },
-    /// A term's parameters are invalid.
-    BadTerm { term: String, reason: String },
-    /// A rule does not parse or names an unknown variable/term.
-    BadRule { rule: String, reason: String },
-    /// A capacity (MAX_*) or resolution bound is exceeded.
-    Capacity(String),
-    /// Something the engine needs is missing (no input, no output, no rule).
-    Missing(String),
+    /// A parameter is NaN.
+    NanParameter,
+    /// The vertices are not in ascending order.
+    Unordered,
+    /// A ramp with start == end (FuzzyLite's membership is NaN everywhere).
+    FlatRamp,
+    /// The height is not finite or negative.
+    BadHeight(f64),
+}
+
+impl fmt::Display for TermError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::ParameterCount { kind, need, got } => write!(
+                f,
+                "ParameterCount: {kind:?} takes {need} parameters (+ optional height), got {got}"
+            ),
+            Self::NanParameter => write!(f, "NanParameter: a parameter is NaN"),
+            Self::Unordered => write!(f, "Unordered: the vertices must be in ascending order"),
+            Self::FlatRamp => write!(f, "FlatRamp: a ramp needs start != end"),
+            Self::BadHeight(h) => write!(f, "BadHeight: height {h} must be finite and >= 0"),
+        }
+    }
+}
+
+impl std::error::Error for TermError {}
+
+/// Which capacity a build exceeded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Capacity {
+    Inputs,
+    Outputs,
+    Terms,
+    Rules,
+    RuleNodes,
+    RuleDepth,
+    Consequents,
+}
+
+impl Capacity {
+    /// The constant and its value.
+    fn limit(self) -> (&'static str, usize) {
+        match self {
+            Self::Inputs => ("MAX_INPUTS", MAX_INPUTS),
+            Self::Outputs => ("MAX_OUTPUTS", MAX_OUTPUTS),
+            Self::Terms => ("MAX_TERMS", MAX_TERMS),
+            Self::Rules => ("MAX_RULES", MAX_RULES),
+            Self::RuleNodes => ("MAX_RULE_NODES", MAX_RULE_NODES),
+            Self::RuleDepth => ("MAX_RULE_DEPTH", MAX_RULE_DEPTH),
+            Self::Consequents => ("MAX_CONSEQUENTS", MAX_CONSEQUENTS),
+        }
+    }
+}
+
+/// What an engine or rule lacks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Missing {
+    Input,
+    Output,
+    Rule,
+    /// An output variable without terms.
+    OutputTerm,
+    /// A rule without consequents.
+    Consequent,
+}
+
+/// Why an engine could not be built (setup).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum BuildError {
+    /// A variable's range is not finite or has min >= max.
+    BadRange { min: f64, max: f64 },
+    /// A term's shape or height is invalid.
+    BadTerm(TermError),
+    /// An output's default is infinite (finite values and NaN, "no default", are valid).
+    BadDefault(f64),
+    /// An output's centroid resolution is 0 or above [`MAX_RESOLUTION`].
+    BadResolution(usize),
+    /// A rule antecedent is not a postfix expression with one value (an operator lacks
+    /// operands, or operands are left over, or it is empty).
+    BadAntecedent,
+    /// A rule weight is not in [0, 1].
+    BadWeight(f64),
+    /// A rule names an input variable or term the engine does not have.
+    UnknownInputTerm { input: usize, term: usize },
+    /// A rule names an output variable or term the engine does not have.
+    UnknownOutputTerm { output: usize, term: usize },
+    /// A capacity (MAX_*) is exceeded.
+    Capacity(Capacity),
+    /// Something the engine or a rule needs is missing.
+    Missing(Missing),
+}
+
+impl From<TermError> for BuildError {
+    fn from(e: TermError) -> Self {
+        Self::BadTerm(e)
+    }
 }
 
 impl fmt::Display for BuildError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            Self::BadName(n) => write!(f, "BadName: `{n}`"),
-            Self::BadRange { variable, min, max } => {
-                write!(f, "BadRange: variable `{variable}` range {min} {max}")
+            Self::BadRange { min, max } => write!(
+                f,
+                "BadRange: range {min} {max} (must be finite with min < max)"
+            ),
+            Self::BadTerm(e) => write!(f, "BadTerm: {e}"),
+            Self::BadDefault(d) => write!(f, "BadDefault: default {d} (must be finite or NaN)"),
+            Self::BadResolution(n) => {
+                write!(
+                    f,
+                    "BadResolution: resolution {n} not in 1..={MAX_RESOLUTION}"
+                )
             }
-            Self::BadTerm { term, reason } => write!(f, "BadTerm: `{term}`: {reason}"),
-            Self::BadRule { rule, reason } => write!(f, "BadRule: `{rule}`: {reason}"),
-            Self::Capacity(m) => write!(f, "Capacity: {m}"),
-            Self::Missing(m) => write!(f, "Missing: {m}"),
+            Self::BadAntecedent => write!(
+                f,
+                "BadAntecedent: not a postfix expression of propositions, `and` and `or`"
+            ),
+            Self::BadWeight(w) => write!(f, "BadWeight: weight {w} not in [0, 1]"),
+            Self::UnknownInputTerm { input, term } => {
+                write!(f, "UnknownInputTerm: no input {input} with term {term}")
+            }
+            Self::UnknownOutputTerm { output, term } => {
+                write!(f, "UnknownOutputTerm: no output {output} with term {term}")
+            }
+            Self::Capacity(c) => {
+                let (name, n) = c.limit();
+                write!(f, "Capacity: more than {name} = {n}")
+            }
+            Self::Missing(m) => write!(f, "Missing: {m:?}"),
         }
     }
 }
@@ -391,369 +852,6 @@ impl Default for Trace {
 }
 
 // ---------------------------------------------------------------------------------------------
-// TOML configuration
-// ---------------------------------------------------------------------------------------------
-
-fn one() -> f64 {
-    1.0
-}
-fn nan() -> f64 {
-    f64::NAN
-}
-fn default_resolution() -> usize {
-    100
-}
-fn default_conjunction() -> TNorm {
-    TNorm::Minimum
-}
-fn default_disjunction() -> SNorm {
-    SNorm::Maximum
-}
-fn default_aggregation() -> Aggregation {
-    Aggregation::Maximum
-}
-
-/// A term in TOML: `{ name = "low", shape = "Trapezoid", params = [0, 0, 4, 10] }`
-/// (optional `height = 1.0`).
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct TermConfig {
-    pub name: String,
-    pub shape: ShapeKind,
-    pub params: Vec<f64>,
-    #[serde(default = "one")]
-    pub height: f64,
-}
-
-/// An input variable in TOML.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct InputConfig {
-    pub name: String,
-    pub range: [f64; 2],
-    #[serde(default)]
-    pub lock_range: bool,
-    pub terms: Vec<TermConfig>,
-}
-
-/// An output variable in TOML (`default = nan` is valid TOML).
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct OutputConfig {
-    pub name: String,
-    pub range: [f64; 2],
-    #[serde(default)]
-    pub lock_range: bool,
-    #[serde(default = "nan")]
-    pub default: f64,
-    /// Centroid resolution N.
-    #[serde(default = "default_resolution")]
-    pub resolution: usize,
-    pub terms: Vec<TermConfig>,
-}
-
-/// The engine in TOML. Example (the paper's force-only engine):
-///
-/// ```toml
-/// name = "osif_switching"
-/// conjunction = "Minimum"        # Minimum | AlgebraicProduct
-/// disjunction = "Maximum"        # Maximum | AlgebraicSum
-/// implication = "Minimum"        # Minimum | AlgebraicProduct
-/// aggregation = "Maximum"        # Maximum
-/// rules = ["if force is low then alpha is motion", "if force is high then alpha is contact"]
-///
-/// [[inputs]]
-/// name = "force"
-/// range = [0.0, 50.0]
-/// lock_range = true
-/// terms = [
-///   { name = "low", shape = "Trapezoid", params = [0.0, 0.0, 4.0, 10.0] },
-///   { name = "high", shape = "Trapezoid", params = [4.0, 10.0, 50.0, 50.0] },
-/// ]
-///
-/// [[outputs]]
-/// name = "alpha"
-/// range = [0.0, 1.0]
-/// default = nan
-/// resolution = 100
-/// terms = [
-///   { name = "motion", shape = "Ramp", params = [0.5, 0.2] },
-///   { name = "contact", shape = "Ramp", params = [0.5, 0.8] },
-/// ]
-/// ```
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct EngineConfig {
-    #[serde(default)]
-    pub name: String,
-    #[serde(default = "default_conjunction")]
-    pub conjunction: TNorm,
-    #[serde(default = "default_disjunction")]
-    pub disjunction: SNorm,
-    #[serde(default = "default_conjunction")]
-    pub implication: TNorm,
-    #[serde(default = "default_aggregation")]
-    pub aggregation: Aggregation,
-    pub inputs: Vec<InputConfig>,
-    pub outputs: Vec<OutputConfig>,
-    pub rules: Vec<String>,
-}
-
-/// Why a TOML or FLL text could not be loaded.
-#[derive(Debug, Clone, PartialEq)]
-pub enum LoadError {
-    /// TOML syntax or shape error (message from the toml crate, with its location).
-    Toml(String),
-    /// FuzzyLite Language error at a 1-based line.
-    Fll { line: usize, message: String },
-    /// The configuration parsed but is not a valid engine.
-    Build(BuildError),
-}
-
-impl fmt::Display for LoadError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Self::Toml(m) => write!(f, "Toml: {m}"),
-            Self::Fll { line, message } => write!(f, "Fll: line {line}: {message}"),
-            Self::Build(e) => write!(f, "Build: {e}"),
-        }
-    }
-}
-
-impl std::error::Error for LoadError {}
-
-fn check_name(n: &str) -> Result<(), BuildError> {
-    let ok = !n.is_empty()
-        && n.chars()
-            .all(|c| c.is_alphanumeric() || c == '_' || c == '.')
-        && !matches!(n, "if" | "is" | "and" | "or" | "then" | "with" | "not");
-    if ok {
-        Ok(())
-    } else {
-        Err(BuildError::BadName(n.to_string()))
-    }
-}
-
-fn build_terms(cfg: &[TermConfig]) -> Result<Vec<Term>, BuildError> {
-    if cfg.len() > MAX_TERMS {
-        return Err(BuildError::Capacity(format!(
-            "{} terms > MAX_TERMS {MAX_TERMS}",
-            cfg.len()
-        )));
-    }
-    let mut out: Vec<Term> = Vec::with_capacity(cfg.len());
-    for t in cfg {
-        check_name(&t.name)?;
-        if out.iter().any(|o| o.name == t.name) {
-            return Err(BuildError::BadName(format!("{} (repeated)", t.name)));
-        }
-        let shape = Shape::new(t.shape, &t.params).map_err(|reason| BuildError::BadTerm {
-            term: t.name.clone(),
-            reason,
-        })?;
-        if !(t.height.is_finite() && t.height >= 0.0) {
-            return Err(BuildError::BadTerm {
-                term: t.name.clone(),
-                reason: format!("height {} must be finite and >= 0", t.height),
-            });
-        }
-        out.push(Term {
-            name: t.name.clone(),
-            shape,
-            height: t.height,
-        });
-    }
-    Ok(out)
-}
-
-fn check_range(variable: &str, r: [f64; 2]) -> Result<(), BuildError> {
-    if r[0].is_finite() && r[1].is_finite() && r[0] < r[1] {
-        Ok(())
-    } else {
-        Err(BuildError::BadRange {
-            variable: variable.to_string(),
-            min: r[0],
-            max: r[1],
-        })
-    }
-}
-
-// ---------------------------------------------------------------------------------------------
-// Rules
-// ---------------------------------------------------------------------------------------------
-
-fn tokenize(text: &str) -> Vec<String> {
-    let spaced = text.replace('(', " ( ").replace(')', " ) ");
-    spaced.split_whitespace().map(str::to_string).collect()
-}
-
-fn compile_rule(
-    text: &str,
-    inputs: &[InputVariable],
-    outputs: &[OutputVariable],
-) -> Result<Rule, BuildError> {
-    let err = |reason: String| BuildError::BadRule {
-        rule: text.to_string(),
-        reason,
-    };
-    let toks = tokenize(text);
-    if toks.first().map(String::as_str) != Some("if") {
-        return Err(err("must start with `if`".into()));
-    }
-    let then = toks
-        .iter()
-        .position(|t| t == "then")
-        .ok_or_else(|| err("missing `then`".into()))?;
-    // Antecedent: shunting-yard, `and` above `or`.
-    let ante = &toks[1..then];
-    let mut postfix: Vec<Node> = Vec::new();
-    let mut ops: Vec<&str> = Vec::new();
-    let mut i = 0;
-    let mut expect_operand = true;
-    while i < ante.len() {
-        let t = ante[i].as_str();
-        match t {
-            "(" if expect_operand => {
-                ops.push("(");
-                i += 1;
-            }
-            ")" if !expect_operand => {
-                loop {
-                    match ops.pop() {
-                        Some("(") => break,
-                        Some("and") => postfix.push(Node::And),
-                        Some("or") => postfix.push(Node::Or),
-                        _ => return Err(err("unbalanced `)`".into())),
-                    }
-                }
-                i += 1;
-            }
-            "and" | "or" if !expect_operand => {
-                while let Some(&top) = ops.last() {
-                    let pops = matches!((t, top), ("and", "and") | ("or", "and") | ("or", "or"));
-                    if !pops {
-                        break;
-                    }
-                    ops.pop();
-                    postfix.push(if top == "and" { Node::And } else { Node::Or });
-                }
-                ops.push(t);
-                expect_operand = true;
-                i += 1;
-            }
-            _ if expect_operand => {
-                // `var is term`
-                if ante.get(i + 1).map(String::as_str) != Some("is") {
-                    return Err(err(format!("expected `<input> is <term>` at `{t}`")));
-                }
-                let term_name = ante
-                    .get(i + 2)
-                    .ok_or_else(|| err(format!("missing term after `{t} is`")))?;
-                if matches!(
-                    term_name.as_str(),
-                    "not" | "very" | "somewhat" | "seldom" | "extremely" | "any"
-                ) {
-                    return Err(err(format!("hedge `{term_name}` is not supported")));
-                }
-                let vi = inputs
-                    .iter()
-                    .position(|v| v.name == t)
-                    .ok_or_else(|| err(format!("unknown input variable `{t}`")))?;
-                let ti = inputs[vi]
-                    .terms
-                    .iter()
-                    .position(|x| &x.name == term_name)
-                    .ok_or_else(|| err(format!("unknown term `{term_name}` of `{t}`")))?;
-                postfix.push(Node::Prop {
-                    input: vi as u8,
-                    term: ti as u8,
-                });
-                expect_operand = false;
-                i += 3;
-            }
-            _ => return Err(err(format!("unexpected `{t}`"))),
-        }
-    }
-    if expect_operand {
-        return Err(err("incomplete antecedent".into()));
-    }
-    while let Some(top) = ops.pop() {
-        match top {
-            "and" => postfix.push(Node::And),
-            "or" => postfix.push(Node::Or),
-            _ => return Err(err("unbalanced `(`".into())),
-        }
-    }
-    // Stack depth check.
-    let mut depth = 0usize;
-    let mut max_depth = 0usize;
-    for n in &postfix {
-        match n {
-            Node::Prop { .. } => depth += 1,
-            _ => depth = depth.saturating_sub(1),
-        }
-        max_depth = max_depth.max(depth);
-    }
-    if max_depth > MAX_RULE_DEPTH {
-        return Err(err(format!("nesting deeper than {MAX_RULE_DEPTH}")));
-    }
-    // Consequent: `out is term [and out is term]* [with w]`.
-    let mut cons = &toks[then + 1..];
-    let mut weight = 1.0;
-    if let Some(w) = cons.iter().position(|t| t == "with") {
-        let wt = cons
-            .get(w + 1)
-            .ok_or_else(|| err("missing weight after `with`".into()))?;
-        weight = wt
-            .parse::<f64>()
-            .map_err(|_| err(format!("bad weight `{wt}`")))?;
-        if !(0.0..=1.0).contains(&weight) || cons.len() != w + 2 {
-            return Err(err(format!("weight `{wt}` must be in [0, 1] and last")));
-        }
-        cons = &cons[..w];
-    }
-    let mut consequents = Vec::new();
-    let mut j = 0;
-    while j < cons.len() {
-        if j > 0 {
-            if cons[j] != "and" {
-                return Err(err(format!(
-                    "expected `and` in consequent, got `{}`",
-                    cons[j]
-                )));
-            }
-            j += 1;
-        }
-        let (Some(v), Some(is), Some(tn)) = (cons.get(j), cons.get(j + 1), cons.get(j + 2)) else {
-            return Err(err("expected `<output> is <term>` after `then`".into()));
-        };
-        if is != "is" {
-            return Err(err(format!("expected `is` after `{v}`")));
-        }
-        let oi = outputs
-            .iter()
-            .position(|o| &o.name == v)
-            .ok_or_else(|| err(format!("unknown output variable `{v}`")))?;
-        let ti = outputs[oi]
-            .terms
-            .iter()
-            .position(|x| &x.name == tn)
-            .ok_or_else(|| err(format!("unknown term `{tn}` of `{v}`")))?;
-        consequents.push((oi as u8, ti as u8));
-        j += 3;
-    }
-    if consequents.is_empty() {
-        return Err(err("empty consequent".into()));
-    }
-    Ok(Rule {
-        text: text.to_string(),
-        postfix,
-        consequents,
-        weight,
-    })
-}
-
-// ---------------------------------------------------------------------------------------------
 // Engine
 // ---------------------------------------------------------------------------------------------
 
@@ -798,208 +896,109 @@ impl Default for SwitchingParams {
     }
 }
 
-fn trap(name: &str, p: [f64; 4]) -> TermConfig {
-    TermConfig {
-        name: name.into(),
-        shape: ShapeKind::Trapezoid,
-        params: p.to_vec(),
-        height: 1.0,
-    }
-}
+/// Term indices of the paper's engines (the order of `osif_switching.fll`).
+const LOW: usize = 0;
+const HIGH: usize = 1;
+const MOTION: usize = 0;
+const CONTACT: usize = 1;
 
-fn ramp(name: &str, p: [f64; 2]) -> TermConfig {
-    TermConfig {
-        name: name.into(),
-        shape: ShapeKind::Ramp,
-        params: p.to_vec(),
-        height: 1.0,
-    }
+/// A variable's `low` and `high` terms, P1: overlapping trapezoids using all four breakpoints,
+/// `low = Trapezoid(l1, l1, l2, h1)`, `high = Trapezoid(l2, h1, h2, h2)`, on [l1, h2] with
+/// lock-range.
+fn low_high(l1: f64, l2: f64, h1: f64, h2: f64) -> Result<InputVariable, BuildError> {
+    let mut v = InputVariable::new(l1, h2, true);
+    v.add_term(Term::new(Shape::trapezoid(l1, l1, l2, h1)?, 1.0)?)?;
+    v.add_term(Term::new(Shape::trapezoid(l2, h1, h2, h2)?, 1.0)?)?;
+    Ok(v)
 }
 
 impl SwitchingParams {
-    fn force_input(&self) -> InputConfig {
-        // P1: overlapping trapezoids using all four breakpoints.
-        InputConfig {
-            name: "force".into(),
-            range: [self.f_l1, self.f_h2],
-            lock_range: true,
-            terms: vec![
-                trap("low", [self.f_l1, self.f_l1, self.f_l2, self.f_h1]),
-                trap("high", [self.f_l2, self.f_h1, self.f_h2, self.f_h2]),
-            ],
-        }
+    /// Input `force` = |f̂| (terms `low`, `high`).
+    fn force_input(&self) -> Result<InputVariable, BuildError> {
+        low_high(self.f_l1, self.f_l2, self.f_h1, self.f_h2)
     }
 
-    fn alpha_output(&self) -> OutputConfig {
-        OutputConfig {
-            name: "alpha".into(),
-            range: [0.0, 1.0],
-            lock_range: false,
-            default: f64::NAN,
-            resolution: self.resolution,
-            terms: vec![
-                // motion: 1 below α_m1, 0 above α_m2 (a falling ramp, start > end).
-                ramp("motion", [self.alpha_m2, self.alpha_m1]),
-                ramp("contact", [self.alpha_c1, self.alpha_c2]),
-            ],
-        }
+    /// Input `velocity` = |ẋ| (terms `low`, `high`).
+    fn velocity_input(&self) -> Result<InputVariable, BuildError> {
+        low_high(self.v_l1, self.v_l2, self.v_h1, self.v_h2)
+    }
+
+    /// Output `alpha` on [0, 1], no default, Centroid of `resolution`.
+    fn alpha_output(&self) -> Result<OutputVariable, BuildError> {
+        let mut v = OutputVariable::new(0.0, 1.0, false, f64::NAN, self.resolution);
+        // motion: 1 below α_m1, 0 above α_m2 (a falling ramp, start > end).
+        v.add_term(Term::new(Shape::ramp(self.alpha_m2, self.alpha_m1)?, 1.0)?)?;
+        v.add_term(Term::new(Shape::ramp(self.alpha_c1, self.alpha_c2)?, 1.0)?)?;
+        Ok(v)
     }
 }
 
 impl Engine {
-    /// Builds and validates an engine (setup).
-    pub fn from_config(cfg: &EngineConfig) -> Result<Self, BuildError> {
-        if cfg.inputs.is_empty() {
-            return Err(BuildError::Missing("no input variable".into()));
-        }
-        if cfg.outputs.is_empty() {
-            return Err(BuildError::Missing("no output variable".into()));
-        }
-        if cfg.inputs.len() > MAX_INPUTS || cfg.outputs.len() > MAX_OUTPUTS {
-            return Err(BuildError::Capacity(format!(
-                "{} inputs / {} outputs > {MAX_INPUTS} / {MAX_OUTPUTS}",
-                cfg.inputs.len(),
-                cfg.outputs.len()
-            )));
-        }
-        let mut inputs: Vec<InputVariable> = Vec::with_capacity(cfg.inputs.len());
-        for v in &cfg.inputs {
-            check_name(&v.name)?;
-            check_range(&v.name, v.range)?;
-            if inputs.iter().any(|o| o.name == v.name) {
-                return Err(BuildError::BadName(format!("{} (repeated)", v.name)));
-            }
-            inputs.push(InputVariable {
-                name: v.name.clone(),
-                min: v.range[0],
-                max: v.range[1],
-                lock_range: v.lock_range,
-                terms: build_terms(&v.terms)?,
-            });
-        }
-        let mut outputs: Vec<OutputVariable> = Vec::with_capacity(cfg.outputs.len());
-        for v in &cfg.outputs {
-            check_name(&v.name)?;
-            check_range(&v.name, v.range)?;
-            if outputs.iter().any(|o| o.name == v.name) || inputs.iter().any(|o| o.name == v.name) {
-                return Err(BuildError::BadName(format!("{} (repeated)", v.name)));
-            }
-            if v.resolution == 0 || v.resolution > MAX_RESOLUTION {
-                return Err(BuildError::Capacity(format!(
-                    "resolution {} not in 1..={MAX_RESOLUTION}",
-                    v.resolution
-                )));
-            }
-            if v.default.is_infinite() {
-                return Err(BuildError::BadRange {
-                    variable: v.name.clone(),
-                    min: v.default,
-                    max: v.default,
-                });
-            }
-            if v.terms.is_empty() {
-                return Err(BuildError::Missing(format!(
-                    "output `{}` has no term",
-                    v.name
-                )));
-            }
-            outputs.push(OutputVariable {
-                name: v.name.clone(),
-                min: v.range[0],
-                max: v.range[1],
-                lock_range: v.lock_range,
-                default: v.default,
-                resolution: v.resolution,
-                terms: build_terms(&v.terms)?,
-            });
-        }
-        if cfg.rules.is_empty() {
-            return Err(BuildError::Missing("no rule".into()));
-        }
-        let rules = cfg
-            .rules
-            .iter()
-            .map(|r| compile_rule(r, &inputs, &outputs))
-            .collect::<Result<Vec<_>, _>>()?;
-        Ok(Self {
-            name: cfg.name.clone(),
-            inputs,
-            outputs,
-            rules,
-            conjunction: cfg.conjunction,
-            disjunction: cfg.disjunction,
-            implication: cfg.implication,
-            aggregation: cfg.aggregation,
-        })
-    }
-
-    /// Builds an engine from TOML text (shape: [`EngineConfig`]; unknown keys are refused).
-    pub fn from_toml_str(text: &str) -> Result<Self, LoadError> {
-        let cfg: EngineConfig = toml::from_str(text).map_err(|e| LoadError::Toml(e.to_string()))?;
-        Self::from_config(&cfg).map_err(LoadError::Build)
-    }
-
-    /// Builds an engine from the FuzzyLite Language subset used by `osif_switching.fll`
-    /// (`Engine`, `InputVariable`, `OutputVariable`, `RuleBlock` sections; `description`,
-    /// `enabled: true`, `range`, `lock-range`, `term`, `aggregation: Maximum`,
-    /// `defuzzifier: Centroid N`, `default`, `lock-previous: false`, `conjunction`,
-    /// `disjunction`, `implication`, `activation: General`, `rule`). `#` starts a comment.
-    /// Errors name the 1-based line.
-    pub fn from_fll(text: &str) -> Result<Self, LoadError> {
-        parse_fll(text)
-    }
-
     /// The paper's default engine (spec §4: interpretation P1, force-only rules of Remark 3,
-    /// eq. 21): input `force` = |f̂| on [f_l1, f_h2] with lock-range, `low =
-    /// Trapezoid(f_l1, f_l1, f_l2, f_h1)`, `high = Trapezoid(f_l2, f_h1, f_h2, f_h2)`; output
-    /// `alpha` on [0, 1], `motion = Ramp(α_m2, α_m1)`, `contact = Ramp(α_c1, α_c2)`, Centroid.
+    /// eq. 21): input 0 `force` = |f̂| on [f_l1, f_h2] with lock-range, terms 0 `low =
+    /// Trapezoid(f_l1, f_l1, f_l2, f_h1)` and 1 `high = Trapezoid(f_l2, f_h1, f_h2, f_h2)`;
+    /// output 0 `alpha` on [0, 1], terms 0 `motion = Ramp(α_m2, α_m1)` and 1 `contact =
+    /// Ramp(α_c1, α_c2)`, Centroid; rules `if force is low then alpha is motion`, `if force is
+    /// high then alpha is contact`. Setup, no allocation.
     pub fn osif_force_only(p: &SwitchingParams) -> Result<Self, BuildError> {
-        Self::from_config(&EngineConfig {
-            name: "osif_switching".into(),
-            conjunction: TNorm::Minimum,
-            disjunction: SNorm::Maximum,
-            implication: TNorm::Minimum,
-            aggregation: Aggregation::Maximum,
-            inputs: vec![p.force_input()],
-            outputs: vec![p.alpha_output()],
-            rules: vec![
-                "if force is low then alpha is motion".into(),
-                "if force is high then alpha is contact".into(),
-            ],
-        })
+        let mut b = EngineBuilder::new(Operators::default());
+        let force = b.add_input(p.force_input()?)?;
+        let alpha = b.add_output(p.alpha_output()?)?;
+        for (f, a) in [(LOW, MOTION), (HIGH, CONTACT)] {
+            let is = Node::Is {
+                input: force,
+                term: f,
+            };
+            b.add_rule(Rule::new(&[is], &[(alpha, a)], 1.0)?)?;
+        }
+        b.build()
     }
 
-    /// The two-input engine of eq. (19), rules #1-#4 (inputs `force` = |f̂|, `velocity` = |ẋ|).
+    /// The two-input engine of eq. (19), rules #1-#4: inputs 0 `force` = |f̂| and 1 `velocity`
+    /// = |ẋ| on [v_l1, v_h2] (terms `low`, `high` as for the force), output as in
+    /// [`Engine::osif_force_only`]; `force low and velocity high → motion`, `high and low →
+    /// contact`, `low and low → motion`, `high and high → motion`. Setup, no allocation.
     pub fn osif_two_input(p: &SwitchingParams) -> Result<Self, BuildError> {
-        let velocity = InputConfig {
-            name: "velocity".into(),
-            range: [p.v_l1, p.v_h2],
-            lock_range: true,
-            terms: vec![
-                trap("low", [p.v_l1, p.v_l1, p.v_l2, p.v_h1]),
-                trap("high", [p.v_l2, p.v_h1, p.v_h2, p.v_h2]),
-            ],
-        };
-        Self::from_config(&EngineConfig {
-            name: "osif_switching_2in".into(),
-            conjunction: TNorm::Minimum,
-            disjunction: SNorm::Maximum,
-            implication: TNorm::Minimum,
-            aggregation: Aggregation::Maximum,
-            inputs: vec![p.force_input(), velocity],
-            outputs: vec![p.alpha_output()],
-            rules: vec![
-                "if force is low and velocity is high then alpha is motion".into(),
-                "if force is high and velocity is low then alpha is contact".into(),
-                "if force is low and velocity is low then alpha is motion".into(),
-                "if force is high and velocity is high then alpha is motion".into(),
-            ],
-        })
+        let mut b = EngineBuilder::new(Operators::default());
+        let force = b.add_input(p.force_input()?)?;
+        let velocity = b.add_input(p.velocity_input()?)?;
+        let alpha = b.add_output(p.alpha_output()?)?;
+        for (f, v, a) in [
+            (LOW, HIGH, MOTION),
+            (HIGH, LOW, CONTACT),
+            (LOW, LOW, MOTION),
+            (HIGH, HIGH, MOTION),
+        ] {
+            let antecedent = [
+                Node::Is {
+                    input: force,
+                    term: f,
+                },
+                Node::Is {
+                    input: velocity,
+                    term: v,
+                },
+                Node::And,
+            ];
+            b.add_rule(Rule::new(&antecedent, &[(alpha, a)], 1.0)?)?;
+        }
+        b.build()
     }
 
-    /// Index of the input variable called `name`.
-    pub fn input_index(&self, name: &str) -> Option<usize> {
-        self.inputs.iter().position(|v| v.name == name)
+    pub fn operators(&self) -> Operators {
+        self.operators
+    }
+
+    pub fn inputs(&self) -> &[InputVariable] {
+        self.inputs.as_slice()
+    }
+
+    pub fn outputs(&self) -> &[OutputVariable] {
+        self.outputs.as_slice()
+    }
+
+    pub fn rules(&self) -> &[Rule] {
+        self.rules.as_slice()
     }
 
     /// Evaluates the engine, keeping every intermediate value in `trace`. RT-safe: no
@@ -1013,14 +1012,14 @@ impl Engine {
     /// Steps 1-2 of [`Engine::trace`]: fuzzification, rule activation and aggregation into
     /// `trace.activation` (the outputs are not written).
     fn activate(&self, inputs: &[f64], trace: &mut Trace) -> Result<(), EvalError> {
-        if inputs.len() != self.inputs.len() {
+        if inputs.len() != self.inputs().len() {
             return Err(EvalError::WrongInputCount {
-                expected: self.inputs.len(),
+                expected: self.inputs().len(),
                 got: inputs.len(),
             });
         }
         // 1. Fuzzify (lock-range clamps the input to the range).
-        for (i, (var, &x)) in self.inputs.iter().zip(inputs).enumerate() {
+        for (i, (var, &x)) in self.inputs().iter().zip(inputs).enumerate() {
             if !x.is_finite() {
                 return Err(EvalError::NonFiniteInput { index: i });
             }
@@ -1032,7 +1031,7 @@ impl Engine {
             if let (Some(slot), Some(row)) = (trace.inputs.get_mut(i), trace.memberships.get_mut(i))
             {
                 *slot = x;
-                for (t, term) in var.terms.iter().enumerate() {
+                for (t, term) in var.terms().iter().enumerate() {
                     if let Some(m) = row.get_mut(t) {
                         *m = term.membership(x);
                     }
@@ -1043,44 +1042,9 @@ impl Engine {
         for row in trace.activation.iter_mut() {
             *row = [0.0; MAX_TERMS];
         }
-        for rule in &self.rules {
-            let mut stack = [0.0_f64; MAX_RULE_DEPTH];
-            let mut sp = 0usize;
-            for node in &rule.postfix {
-                match *node {
-                    Node::Prop { input, term } => {
-                        let v = trace
-                            .memberships
-                            .get(input as usize)
-                            .and_then(|r| r.get(term as usize))
-                            .copied()
-                            .unwrap_or(0.0);
-                        if let Some(s) = stack.get_mut(sp) {
-                            *s = v;
-                        }
-                        sp += 1;
-                    }
-                    Node::And | Node::Or => {
-                        // Depth >= 2 is guaranteed by compile_rule; stay total anyway.
-                        if sp < 2 {
-                            continue;
-                        }
-                        let b = stack.get(sp - 1).copied().unwrap_or(0.0);
-                        let a = stack.get(sp - 2).copied().unwrap_or(0.0);
-                        let r = if *node == Node::And {
-                            self.conjunction.apply(a, b)
-                        } else {
-                            self.disjunction.apply(a, b)
-                        };
-                        if let Some(s) = stack.get_mut(sp - 2) {
-                            *s = r;
-                        }
-                        sp -= 1;
-                    }
-                }
-            }
-            let degree = rule.weight * stack.first().copied().unwrap_or(0.0);
-            for &(o, t) in &rule.consequents {
+        for rule in self.rules() {
+            let degree = rule.weight * self.antecedent(rule, &trace.memberships);
+            for &(o, t) in rule.consequents.as_slice() {
                 if let Some(a) = trace
                     .activation
                     .get_mut(o as usize)
@@ -1093,54 +1057,59 @@ impl Engine {
         Ok(())
     }
 
+    /// The activation degree of `rule`'s antecedent, evaluated on a fixed-size stack.
+    fn antecedent(&self, rule: &Rule, memberships: &[[f64; MAX_TERMS]; MAX_INPUTS]) -> f64 {
+        let mut stack = [0.0_f64; MAX_RULE_DEPTH];
+        let mut sp = 0usize;
+        for op in rule.postfix.as_slice() {
+            match *op {
+                Op::Prop { input, term } => {
+                    let v = memberships
+                        .get(input as usize)
+                        .and_then(|r| r.get(term as usize))
+                        .copied()
+                        .unwrap_or(0.0);
+                    if let Some(s) = stack.get_mut(sp) {
+                        *s = v;
+                    }
+                    sp += 1;
+                }
+                Op::And | Op::Or => {
+                    // Depth >= 2 is guaranteed by Rule::new; stay total anyway.
+                    if sp < 2 {
+                        continue;
+                    }
+                    let b = stack.get(sp - 1).copied().unwrap_or(0.0);
+                    let a = stack.get(sp - 2).copied().unwrap_or(0.0);
+                    let r = if *op == Op::And {
+                        self.operators.conjunction.apply(a, b)
+                    } else {
+                        self.operators.disjunction.apply(a, b)
+                    };
+                    if let Some(s) = stack.get_mut(sp - 2) {
+                        *s = r;
+                    }
+                    sp -= 1;
+                }
+            }
+        }
+        stack.first().copied().unwrap_or(0.0)
+    }
+
     /// Step 3 of [`Engine::trace`]: the outputs from `trace.activation` alone.
     fn defuzzify(&self, trace: &mut Trace) -> Result<(), EvalError> {
         // 3. Implication, aggregation and Centroid (midpoint rule), per output.
         let mut no_activation = None;
-        for (o, var) in self.outputs.iter().enumerate() {
+        for (o, var) in self.outputs().iter().enumerate() {
             let act = trace.activation.get(o).copied().unwrap_or([0.0; MAX_TERMS]);
-            let n = var.resolution;
-            let dx = (var.max - var.min) / n as f64;
-            let mut area = 0.0;
-            let mut moment = 0.0;
-            // The activated terms, compacted once (most outputs have few).
-            let mut active = [(
-                0.0_f64,
-                Shape::Ramp {
-                    start: 0.0,
-                    end: 1.0,
-                },
-                0.0_f64,
-            ); MAX_TERMS];
-            let mut k = 0usize;
-            for (t, term) in var.terms.iter().enumerate() {
-                let w = act.get(t).copied().unwrap_or(0.0);
-                if w > 0.0
-                    && let Some(slot) = active.get_mut(k)
-                {
-                    *slot = (w, term.shape, term.height);
-                    k += 1;
-                }
-            }
-            let active = active.get(..k).unwrap_or(&[]);
-            if !active.is_empty() {
-                for i in 0..n {
-                    let y = var.min + (i as f64 + 0.5) * dx;
-                    let mut mu = 0.0_f64;
-                    for &(w, shape, height) in active {
-                        mu = mu.max(self.implication.apply(w, height * shape.membership(y)));
+            let mut value = match self.centroid(var, &act) {
+                Some(v) => v,
+                None => {
+                    if var.default.is_nan() && no_activation.is_none() {
+                        no_activation = Some(o);
                     }
-                    area += mu;
-                    moment += mu * y;
+                    var.default
                 }
-            }
-            let mut value = if area > 0.0 {
-                moment / area
-            } else {
-                if var.default.is_nan() && no_activation.is_none() {
-                    no_activation = Some(o);
-                }
-                var.default
             };
             if var.lock_range && value.is_finite() {
                 value = value.clamp(var.min, var.max);
@@ -1155,11 +1124,45 @@ impl Engine {
         }
     }
 
+    /// The centroid of `var`'s aggregated, implied terms at activations `act` (midpoint rule,
+    /// `var.resolution` samples), or `None` when the area is zero.
+    fn centroid(&self, var: &OutputVariable, act: &[f64; MAX_TERMS]) -> Option<f64> {
+        let n = var.resolution;
+        let dx = (var.max - var.min) / n as f64;
+        let mut area = 0.0;
+        let mut moment = 0.0;
+        // The activated terms, compacted once (most outputs have few).
+        let mut active = [(0.0_f64, BLANK_TERM); MAX_TERMS];
+        let mut k = 0usize;
+        for (t, term) in var.terms().iter().enumerate() {
+            let w = act.get(t).copied().unwrap_or(0.0);
+            if w > 0.0
+                && let Some(slot) = active.get_mut(k)
+            {
+                *slot = (w, *term);
+                k += 1;
+            }
+        }
+        let active = active.get(..k).unwrap_or(&[]);
+        if !active.is_empty() {
+            for i in 0..n {
+                let y = var.min + (i as f64 + 0.5) * dx;
+                let mut mu = 0.0_f64;
+                for &(w, term) in active {
+                    mu = mu.max(self.operators.implication.apply(w, term.membership(y)));
+                }
+                area += mu;
+                moment += mu * y;
+            }
+        }
+        (area > 0.0).then(|| moment / area)
+    }
+
     /// Evaluates all outputs into `outputs` (length = number of output variables). RT-safe.
     pub fn evaluate(&self, inputs: &[f64], outputs: &mut [f64]) -> Result<(), EvalError> {
-        if outputs.len() != self.outputs.len() {
+        if outputs.len() != self.outputs().len() {
             return Err(EvalError::WrongOutputCount {
-                expected: self.outputs.len(),
+                expected: self.outputs().len(),
                 got: outputs.len(),
             });
         }
@@ -1208,290 +1211,7 @@ impl Engine {
     }
 }
 
-// ---------------------------------------------------------------------------------------------
-// FuzzyLite Language
-// ---------------------------------------------------------------------------------------------
-
-#[derive(Clone, Copy, PartialEq)]
-enum Section {
-    None,
-    Engine,
-    Input,
-    Output,
-    Rules,
-}
-
-fn parse_fll(text: &str) -> Result<Engine, LoadError> {
-    let fail = |line: usize, message: String| LoadError::Fll { line, message };
-    let mut cfg = EngineConfig {
-        name: String::new(),
-        conjunction: TNorm::Minimum,
-        disjunction: SNorm::Maximum,
-        implication: TNorm::Minimum,
-        aggregation: Aggregation::Maximum,
-        inputs: Vec::new(),
-        outputs: Vec::new(),
-        rules: Vec::new(),
-    };
-    let mut rule_lines = Vec::new();
-    let mut term_lines: Vec<(usize, bool, usize, usize)> = Vec::new(); // line, output?, var, term
-    let mut section = Section::None;
-    for (idx, raw) in text.lines().enumerate() {
-        let ln = idx + 1;
-        let line = raw.split('#').next().unwrap_or("").trim();
-        if line.is_empty() {
-            continue;
-        }
-        let (key, value) = match line.split_once(':') {
-            Some((k, v)) => (k.trim(), v.trim()),
-            None => return Err(fail(ln, format!("expected `key: value`, got `{line}`"))),
-        };
-        match key {
-            "Engine" => {
-                section = Section::Engine;
-                cfg.name = value.to_string();
-                continue;
-            }
-            "InputVariable" | "OutputVariable" => {
-                check_name(value).map_err(|e| fail(ln, e.to_string()))?;
-                if key == "InputVariable" {
-                    section = Section::Input;
-                    cfg.inputs.push(InputConfig {
-                        name: value.into(),
-                        range: [f64::NAN, f64::NAN],
-                        lock_range: false,
-                        terms: Vec::new(),
-                    });
-                } else {
-                    section = Section::Output;
-                    cfg.outputs.push(OutputConfig {
-                        name: value.into(),
-                        range: [f64::NAN, f64::NAN],
-                        lock_range: false,
-                        default: f64::NAN,
-                        resolution: IntegralDefault::RESOLUTION,
-                        terms: Vec::new(),
-                    });
-                }
-                continue;
-            }
-            "RuleBlock" => {
-                section = Section::Rules;
-                continue;
-            }
-            _ => {}
-        }
-        let bool_value = || match value {
-            "true" => Ok(true),
-            "false" => Ok(false),
-            _ => Err(fail(
-                ln,
-                format!("`{key}` expects true|false, got `{value}`"),
-            )),
-        };
-        let num = |s: &str| -> Result<f64, LoadError> {
-            match s {
-                "nan" | "NaN" => Ok(f64::NAN),
-                "inf" | "+inf" => Ok(f64::INFINITY),
-                "-inf" => Ok(f64::NEG_INFINITY),
-                _ => s
-                    .parse::<f64>()
-                    .map_err(|_| fail(ln, format!("`{s}` is not a number"))),
-            }
-        };
-        match (section, key) {
-            (_, "description") => {}
-            (Section::Input | Section::Output | Section::Rules, "enabled") => {
-                if !bool_value()? {
-                    return Err(fail(ln, "disabled blocks are not supported".into()));
-                }
-            }
-            (Section::Input | Section::Output, "range") => {
-                let parts: Vec<&str> = value.split_whitespace().collect();
-                if parts.len() != 2 {
-                    return Err(fail(
-                        ln,
-                        format!("`range` expects 2 numbers, got `{value}`"),
-                    ));
-                }
-                let r = [num(parts[0])?, num(parts[1])?];
-                check_range("range", r).map_err(|e| fail(ln, e.to_string()))?;
-                if section == Section::Input {
-                    if let Some(v) = cfg.inputs.last_mut() {
-                        v.range = r;
-                    }
-                } else if let Some(v) = cfg.outputs.last_mut() {
-                    v.range = r;
-                }
-            }
-            (Section::Input | Section::Output, "lock-range") => {
-                let b = bool_value()?;
-                if section == Section::Input {
-                    if let Some(v) = cfg.inputs.last_mut() {
-                        v.lock_range = b;
-                    }
-                } else if let Some(v) = cfg.outputs.last_mut() {
-                    v.lock_range = b;
-                }
-            }
-            (Section::Input | Section::Output, "term") => {
-                let parts: Vec<&str> = value.split_whitespace().collect();
-                if parts.len() < 2 {
-                    return Err(fail(
-                        ln,
-                        format!("`term` expects `name Shape params`: `{value}`"),
-                    ));
-                }
-                let shape = match parts[1] {
-                    "Trapezoid" => ShapeKind::Trapezoid,
-                    "Triangle" => ShapeKind::Triangle,
-                    "Ramp" => ShapeKind::Ramp,
-                    other => {
-                        return Err(fail(ln, format!("term shape `{other}` is not supported")));
-                    }
-                };
-                let mut params = parts[2..]
-                    .iter()
-                    .map(|s| num(s))
-                    .collect::<Result<Vec<_>, _>>()?;
-                let need = match shape {
-                    ShapeKind::Trapezoid => 4,
-                    ShapeKind::Triangle => 3,
-                    ShapeKind::Ramp => 2,
-                };
-                let height = if params.len() == need + 1 {
-                    params.pop().unwrap_or(1.0)
-                } else {
-                    1.0
-                };
-                Shape::new(shape, &params).map_err(|m| fail(ln, m))?;
-                let term = TermConfig {
-                    name: parts[0].into(),
-                    shape,
-                    params,
-                    height,
-                };
-                build_terms(std::slice::from_ref(&term)).map_err(|e| fail(ln, e.to_string()))?;
-                if section == Section::Input {
-                    let vi = cfg.inputs.len().saturating_sub(1);
-                    if let Some(v) = cfg.inputs.last_mut() {
-                        term_lines.push((ln, false, vi, v.terms.len()));
-                        v.terms.push(term);
-                    }
-                } else {
-                    let vi = cfg.outputs.len().saturating_sub(1);
-                    if let Some(v) = cfg.outputs.last_mut() {
-                        term_lines.push((ln, true, vi, v.terms.len()));
-                        v.terms.push(term);
-                    }
-                }
-            }
-            (Section::Output, "aggregation") => {
-                if value != "Maximum" {
-                    return Err(fail(ln, format!("aggregation `{value}` is not supported")));
-                }
-            }
-            (Section::Output, "defuzzifier") => {
-                let parts: Vec<&str> = value.split_whitespace().collect();
-                if parts.first() != Some(&"Centroid") {
-                    return Err(fail(ln, format!("defuzzifier `{value}` is not supported")));
-                }
-                let res = match parts.get(1) {
-                    Some(r) => r
-                        .parse::<usize>()
-                        .map_err(|_| fail(ln, format!("bad resolution `{r}`")))?,
-                    None => IntegralDefault::RESOLUTION,
-                };
-                if let Some(v) = cfg.outputs.last_mut() {
-                    v.resolution = res;
-                }
-            }
-            (Section::Output, "default") => {
-                let d = num(value)?;
-                if let Some(v) = cfg.outputs.last_mut() {
-                    v.default = d;
-                }
-            }
-            (Section::Output, "lock-previous") => {
-                if bool_value()? {
-                    return Err(fail(ln, "lock-previous: true is not supported".into()));
-                }
-            }
-            (Section::Rules, "conjunction") => {
-                cfg.conjunction = match value {
-                    "Minimum" => TNorm::Minimum,
-                    "AlgebraicProduct" => TNorm::AlgebraicProduct,
-                    _ => return Err(fail(ln, format!("conjunction `{value}` is not supported"))),
-                }
-            }
-            (Section::Rules, "disjunction") => {
-                cfg.disjunction = match value {
-                    "Maximum" => SNorm::Maximum,
-                    "AlgebraicSum" => SNorm::AlgebraicSum,
-                    _ => return Err(fail(ln, format!("disjunction `{value}` is not supported"))),
-                }
-            }
-            (Section::Rules, "implication") => {
-                cfg.implication = match value {
-                    "Minimum" => TNorm::Minimum,
-                    "AlgebraicProduct" => TNorm::AlgebraicProduct,
-                    _ => return Err(fail(ln, format!("implication `{value}` is not supported"))),
-                }
-            }
-            (Section::Rules, "activation") => {
-                if value != "General" {
-                    return Err(fail(ln, format!("activation `{value}` is not supported")));
-                }
-            }
-            (Section::Rules, "rule") => {
-                rule_lines.push(ln);
-                cfg.rules.push(value.to_string());
-            }
-            _ => return Err(fail(ln, format!("unexpected key `{key}` here"))),
-        }
-    }
-    // Rule and term errors name their own line; the rest names the last line.
-    let last = text.lines().count().max(1);
-    match Engine::from_config(&cfg) {
-        Ok(e) => Ok(e),
-        Err(BuildError::BadRule { rule, reason }) => {
-            let line = cfg
-                .rules
-                .iter()
-                .position(|r| *r == rule)
-                .and_then(|i| rule_lines.get(i).copied())
-                .unwrap_or(last);
-            Err(fail(line, format!("rule `{rule}`: {reason}")))
-        }
-        Err(e) => {
-            let line = match &e {
-                BuildError::BadName(n) | BuildError::BadTerm { term: n, .. } => term_lines
-                    .iter()
-                    .find(|(_, out, v, t)| {
-                        let name = if *out {
-                            cfg.outputs.get(*v).and_then(|x| x.terms.get(*t))
-                        } else {
-                            cfg.inputs.get(*v).and_then(|x| x.terms.get(*t))
-                        };
-                        name.is_some_and(|x| n.starts_with(x.name.as_str()))
-                    })
-                    .map(|x| x.0)
-                    .unwrap_or(last),
-                _ => last,
-            };
-            Err(fail(line, e.to_string()))
-        }
-    }
-}
-
-/// FuzzyLite's default integral resolution when `defuzzifier: Centroid` gives none.
-struct IntegralDefault;
-impl IntegralDefault {
-    const RESOLUTION: usize = 1000;
-}
-
 #[cfg(test)]
-#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 
@@ -1545,22 +1265,82 @@ mod tests {
     }
 
     #[test]
-    fn and_binds_tighter_than_or_and_parentheses_regroup() {
-        let text = "Engine: t\nInputVariable: a\n  range: 0 1\n  term: lo Triangle 0 0 1\n  term: hi Triangle 0 1 1\nInputVariable: b\n  range: 0 1\n  term: lo Triangle 0 0 1\nOutputVariable: y\n  range: 0 1\n  default: 0\n  defuzzifier: Centroid 10\n  term: one Triangle 0 1 1\nRuleBlock: r\n  rule: if a is hi or a is lo and b is lo then y is one\n  rule: if (a is hi or a is lo) and b is lo then y is one with 0.5\n";
-        let e = Engine::from_fll(text).unwrap();
-        let mut t = Trace::default();
-        e.trace(&[0.8, 0.0], &mut t).unwrap();
-        // Rule 1: max(0.8, min(0.2, 1)) = 0.8; rule 2: 0.5 min(max(0.8, 0.2), 1) = 0.4.
-        assert!((t.activation[0][0] - 0.8).abs() < 1e-15);
-        e.trace(&[0.8, 1.0], &mut t).unwrap();
-        assert!((t.activation[0][0] - 0.8).abs() < 1e-15);
-    }
-
-    #[test]
     fn a_falling_ramp_is_one_below_its_end() {
         let r = Shape::new(ShapeKind::Ramp, &[0.5, 0.2]).unwrap();
         assert_eq!(r.membership(0.1), 1.0);
         assert_eq!(r.membership(0.6), 0.0);
         assert!((r.membership(0.35) - 0.5).abs() < 1e-15);
+    }
+
+    /// `a or b and c` is `a or (b and c)`: the degree of `[a, b, c, And, Or]` is
+    /// `max(a, min(b, c))`, and the weight scales it.
+    #[test]
+    fn a_postfix_antecedent_applies_its_operators_in_order() {
+        let mut b = EngineBuilder::new(Operators::default());
+        let mut x = InputVariable::new(0.0, 1.0, false);
+        let lo = x.add_term(Term::new(Shape::ramp(1.0, 0.0).unwrap(), 1.0).unwrap());
+        let hi = x.add_term(Term::new(Shape::ramp(0.0, 1.0).unwrap(), 1.0).unwrap());
+        let (lo, hi) = (lo.unwrap(), hi.unwrap());
+        let x = b.add_input(x).unwrap();
+        let mut y = OutputVariable::new(0.0, 1.0, false, 0.0, 10);
+        let one = y.add_term(Term::new(Shape::ramp(0.0, 1.0).unwrap(), 1.0).unwrap());
+        let y = b.add_output(y).unwrap();
+        let is = |term| Node::Is { input: x, term };
+        let antecedent = [is(hi), is(lo), is(hi), Node::And, Node::Or];
+        let rule = Rule::new(&antecedent, &[(y, one.unwrap())], 0.5).unwrap();
+        b.add_rule(rule).unwrap();
+        let e = b.build().unwrap();
+        let mut t = Trace::default();
+        e.trace(&[0.3], &mut t).unwrap();
+        // 0.5 max(0.3, min(0.7, 0.3)) = 0.15
+        assert!(
+            (t.activation[0][0] - 0.15).abs() < 1e-15,
+            "{:?}",
+            t.activation[0]
+        );
+    }
+
+    #[test]
+    fn malformed_rules_and_variables_are_refused_at_setup() {
+        let is = Node::Is { input: 0, term: 0 };
+        assert_eq!(
+            Rule::new(&[is, Node::And], &[(0, 0)], 1.0),
+            Err(BuildError::BadAntecedent)
+        );
+        assert_eq!(
+            Rule::new(&[is, is], &[(0, 0)], 1.0),
+            Err(BuildError::BadAntecedent)
+        );
+        assert_eq!(
+            Rule::new(&[is], &[(0, 0)], 1.5),
+            Err(BuildError::BadWeight(1.5))
+        );
+        assert_eq!(
+            Rule::new(&[is], &[], 1.0),
+            Err(BuildError::Missing(Missing::Consequent))
+        );
+        let mut b = EngineBuilder::new(Operators::default());
+        assert_eq!(
+            b.add_input(InputVariable::new(1.0, 1.0, true)),
+            Err(BuildError::BadRange { min: 1.0, max: 1.0 })
+        );
+        assert_eq!(
+            b.add_rule(Rule::new(&[is], &[(0, 0)], 1.0).unwrap()),
+            Err(BuildError::UnknownInputTerm { input: 0, term: 0 })
+        );
+        assert_eq!(b.build().unwrap_err(), BuildError::Missing(Missing::Input));
+        assert_eq!(Shape::ramp(0.5, 0.5).unwrap_err(), TermError::FlatRamp);
+        assert_eq!(
+            Term::new(
+                Shape::Triangle {
+                    a: 1.0,
+                    b: 0.0,
+                    c: 2.0
+                },
+                1.0
+            )
+            .unwrap_err(),
+            TermError::Unordered
+        );
     }
 }

@@ -1,5 +1,6 @@
 //! The high-level laws evaluate without allocating: fuzzy α, the SDRE solve, the impact laws and
-//! the adaptation, over 1e4 evaluations after construction (counting global allocator).
+//! the adaptation, over 1e4 evaluations after construction (counting global allocator); and the
+//! switching engines are built without allocating.
 
 use nalgebra::Vector2;
 use osif_control::adapt::AdaptParams;
@@ -42,5 +43,20 @@ fn fuzzy_sdre_impact_and_adaptation_allocate_nothing_per_evaluation() {
         }
     });
     assert!(checksum.is_finite());
+    assert_eq!(allocations, 0, "allocated {} times", allocations);
+}
+
+/// The engine is built in fixed tables: building the paper's engines (as the controller does at
+/// setup, and as a parameter change would) allocates nothing either.
+#[test]
+fn building_the_switching_engines_allocates_nothing() {
+    let p = SwitchingParams::default();
+    let mut alpha = 0.0;
+    let allocations = allocations_in(|| {
+        let force_only = Engine::osif_force_only(&p).unwrap();
+        let two_input = Engine::osif_two_input(&p).unwrap();
+        alpha = force_only.evaluate1(&[60.0]).unwrap() + two_input.evaluate1(&[0.0, 0.0]).unwrap();
+    });
+    assert!(alpha > 0.0);
     assert_eq!(allocations, 0, "allocated {} times", allocations);
 }

@@ -6,6 +6,13 @@
 //! `K_max +` in the middle branch of (52) (a jump at α_min) and `α_min` as the upper bound of the
 //! middle branch of both laws.
 
+// Runs on the RT thread: no heap types, allocating conversions or formatting (clippy.toml).
+#![deny(
+    clippy::disallowed_types,
+    clippy::disallowed_methods,
+    clippy::disallowed_macros
+)]
+
 use serde::Deserialize;
 use std::fmt;
 

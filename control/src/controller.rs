@@ -41,6 +41,13 @@
 //!   failure in [`ControllerOutput::fault`]; the command is the last good command (the guard
 //!   then latches and damps).
 
+// Runs on the RT thread: no heap types, allocating conversions or formatting (clippy.toml).
+#![deny(
+    clippy::disallowed_types,
+    clippy::disallowed_methods,
+    clippy::disallowed_macros
+)]
+
 use crate::adapt::{AdaptParams, Mode};
 use crate::ekf::{Ekf, EkfConfig, EkfConfigError, EkfInput};
 use crate::impedance::{CartesianImpedance, ImpedanceConfig, ImpedanceConfigError, ImpedanceInput};
@@ -284,10 +291,39 @@ impl ControllerOutput {
 
 /// Boxed at setup: the EKF's block covariance is several KiB.
 #[derive(Debug, Clone)]
+#[allow(
+    clippy::disallowed_types,
+    reason = "boxed once at setup; the step only borrows"
+)]
 enum Estimator {
     Ekf(Box<Ekf>),
     Observer(Box<MomentumObserver>),
     Sensor(SensorPassthrough),
+}
+
+impl Estimator {
+    /// The configured estimator at the initial state (setup; allocates).
+    #[allow(
+        clippy::disallowed_types,
+        reason = "boxed once at setup; the step only borrows"
+    )]
+    fn new(
+        cfg: &ControllerConfig,
+        model: &PandaModel,
+        q0: &JointVector,
+        dq0: &JointVector,
+    ) -> Result<Self, ControllerConfigError> {
+        Ok(match cfg.estimator {
+            EstimatorKind::Ekf => Self::Ekf(Box::new(Ekf::new(cfg.ekf, q0)?)),
+            EstimatorKind::Observer => Self::Observer(Box::new(MomentumObserver::new(
+                cfg.observer,
+                model,
+                q0,
+                dq0,
+            )?)),
+            EstimatorKind::Sensor => Self::Sensor(SensorPassthrough::new()),
+        })
+    }
 }
 
 /// Why a command was refused (nothing changed).
@@ -375,16 +411,7 @@ impl Controller {
                 TorqueConvention::ExcludesGravityAndFriction => None,
             },
         };
-        let estimator = match cfg.estimator {
-            EstimatorKind::Ekf => Estimator::Ekf(Box::new(Ekf::new(cfg.ekf, &q0)?)),
-            EstimatorKind::Observer => Estimator::Observer(Box::new(MomentumObserver::new(
-                cfg.observer,
-                &model,
-                &q0,
-                &dq0,
-            )?)),
-            EstimatorKind::Sensor => Estimator::Sensor(SensorPassthrough::new()),
-        };
+        let estimator = Estimator::new(&cfg, &model, &q0, &dq0)?;
         let kin = model.forward_kinematics(&q0);
         let p0 = kin.tcp.translation.vector;
         let r0 = kin.tcp.rotation;

@@ -36,6 +36,13 @@
 //! k-1 to k, then update with `y_k`. The mean is propagated with the same explicit Euler step
 //! as `F` (`q+ = q + dt dq`), so mean and covariance use one discrete model.
 
+// Runs on the RT thread: no heap types, allocating conversions or formatting (clippy.toml).
+#![deny(
+    clippy::disallowed_types,
+    clippy::disallowed_methods,
+    clippy::disallowed_macros
+)]
+
 use nalgebra::{Cholesky, SMatrix};
 use osif_hal::model::PandaModel;
 use osif_hal::{DOF, JointVector};

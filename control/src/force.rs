@@ -32,6 +32,13 @@
 //! [`Sdre::solve`] is RT-safe: fixed-size nalgebra types, no allocation, no panic, bounded
 //! iterations.
 
+// Runs on the RT thread: no heap types, allocating conversions or formatting (clippy.toml).
+#![deny(
+    clippy::disallowed_types,
+    clippy::disallowed_methods,
+    clippy::disallowed_macros
+)]
+
 use nalgebra::{Matrix3, RowVector3, Vector3};
 use serde::Deserialize;
 use std::fmt;

@@ -26,6 +26,13 @@
 //! and only read; scratch space is fixed-size on the stack (evaluation stack
 //! [`MAX_RULE_DEPTH`], checked at setup); a non-finite input is a typed error; no panic.
 
+// Runs on the RT thread: no heap types, allocating conversions or formatting (clippy.toml).
+#![deny(
+    clippy::disallowed_types,
+    clippy::disallowed_methods,
+    clippy::disallowed_macros
+)]
+
 use serde::Deserialize;
 use std::fmt;
 

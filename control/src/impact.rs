@@ -18,6 +18,13 @@
 //! Gains depend only on the damping used (D_min, spec §4 rule 5) and are computed once in
 //! [`ImpactLqr::new`]; the laws are RT-safe.
 
+// Runs on the RT thread: no heap types, allocating conversions or formatting (clippy.toml).
+#![deny(
+    clippy::disallowed_types,
+    clippy::disallowed_methods,
+    clippy::disallowed_macros
+)]
+
 use nalgebra::{Matrix2, RowVector2, Vector2};
 use serde::Deserialize;
 use std::fmt;

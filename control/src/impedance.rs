@@ -23,6 +23,13 @@
 //! * **Target velocity** `xd_d`: linear and angular (base frame); the target orientation is held
 //!   constant over one step.
 
+// Runs on the RT thread: no heap types, allocating conversions or formatting (clippy.toml).
+#![deny(
+    clippy::disallowed_types,
+    clippy::disallowed_methods,
+    clippy::disallowed_macros
+)]
+
 use nalgebra::{Matrix3, Rotation3, Vector3, Vector6};
 
 /// Impedance parameters that do not change per step. `Default` is the spec's (§2, §7).

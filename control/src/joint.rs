@@ -30,6 +30,13 @@
 //! clamped to `tau_max`; [`JointTorque::tau_pid`] is the PID torque *actually applied*
 //! (`clamped - comp`), the EKF's known input.
 
+// Runs on the RT thread: no heap types, allocating conversions or formatting (clippy.toml).
+#![deny(
+    clippy::disallowed_types,
+    clippy::disallowed_methods,
+    clippy::disallowed_macros
+)]
+
 use nalgebra::{Rotation3, SMatrix, UnitQuaternion, Vector3, Vector6};
 use osif_hal::model::{Kinematics, PandaModel};
 use osif_hal::{DOF, JointVector, TorqueConvention};

@@ -5,6 +5,12 @@
 //! Impact/Force Controller" (IEEE Access); "corrected" marks where the paper's printed form is
 //! wrong and the form used here is the one checked against SciPy and FuzzyLite.
 //!
+//! Every module runs on the RT thread and denies clippy's `disallowed_types`,
+//! `disallowed_methods` and `disallowed_macros` (the lists are in the workspace clippy.toml: no
+//! `Vec`, `String`, `Box`, `Rc`/`Arc`, maps, `to_string`, `to_vec`, `collect`, `format!`, `vec!`,
+//! `println!`). The one setup-time allocation, boxing the estimator, allows it locally with its
+//! reason. The FuzzyLite/TOML engine loader lives with the check tools (osif-bench `fll`).
+//!
 //! Modules, in Figure 2's order:
 //! * Low level (Sec. III-IV): [`ekf`], [`observer`] (momentum-observer baseline), [`wrench`],
 //!   [`impedance`], [`joint`].

@@ -22,6 +22,13 @@
 //! `r_k = K_o (B(q_k) dq_k - I_k - p(0))`; `tau_m,k-1` is the torque applied over the previous
 //! cycle, as for the EKF. Stable for `K_o dt < 2` (default 0.1).
 
+// Runs on the RT thread: no heap types, allocating conversions or formatting (clippy.toml).
+#![deny(
+    clippy::disallowed_types,
+    clippy::disallowed_methods,
+    clippy::disallowed_macros
+)]
+
 use osif_hal::JointVector;
 use osif_hal::model::PandaModel;
 
@@ -250,6 +257,10 @@ mod tests {
     }
 
     #[test]
+    #[allow(
+        clippy::disallowed_macros,
+        reason = "test setup: the model config holds a Vec"
+    )]
     fn coriolis_transpose_matches_the_christoffel_matrix() {
         let urdf = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/panda.urdf");
         let cfg = ModelConfig {

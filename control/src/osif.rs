@@ -95,6 +95,13 @@
 //! model force `-K_e x` hundreds of newtons). [`SurfaceLatch::First`] keeps the spec's literal
 //! rule.
 
+// Runs on the RT thread: no heap types, allocating conversions or formatting (clippy.toml).
+#![deny(
+    clippy::disallowed_types,
+    clippy::disallowed_methods,
+    clippy::disallowed_macros
+)]
+
 use crate::adapt::{AdaptError, AdaptParams, Mode, ModeSwitch};
 use crate::force::{Sdre, SdreError, SdreInput, SdreOptions, SdreParams, Unsolvable};
 use crate::fuzzy::{BuildError, CentroidMemo, Engine, EvalError, SwitchingParams};

@@ -21,6 +21,13 @@
 //! stops on its own fault as well; `osif recover` re-initialises the controller at the
 //! measured pose.
 
+// Runs on the RT thread: no heap types, allocating conversions or formatting (clippy.toml).
+#![deny(
+    clippy::disallowed_types,
+    clippy::disallowed_methods,
+    clippy::disallowed_macros
+)]
+
 use osif_hal::{DOF, JointVector};
 
 /// Why the guard tripped. The first one is latched until [`Guard::recover`].

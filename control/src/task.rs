@@ -25,6 +25,13 @@
 //!   contact, see [`crate::wrench::TareLimits`]) the task finishes at once with
 //!   [`AbortReason::TareInContact`], without an approach: the arm holds where it is.
 
+// Runs on the RT thread: no heap types, allocating conversions or formatting (clippy.toml).
+#![deny(
+    clippy::disallowed_types,
+    clippy::disallowed_methods,
+    clippy::disallowed_macros
+)]
+
 use crate::adapt::Mode;
 use serde::Deserialize;
 

@@ -13,6 +13,13 @@
 //! the wrench component along the singular direction (which the joints cannot feel) is
 //! attenuated as `σ / (σ² + λ²)` instead of blowing up as `1/σ`; the output stays finite.
 
+// Runs on the RT thread: no heap types, allocating conversions or formatting (clippy.toml).
+#![deny(
+    clippy::disallowed_types,
+    clippy::disallowed_methods,
+    clippy::disallowed_macros
+)]
+
 use nalgebra::{Cholesky, SMatrix, Vector3, Vector6};
 use osif_hal::{DOF, JointVector};
 

@@ -50,23 +50,27 @@
 
 use crate::adapt::{AdaptParams, Mode};
 use crate::ekf::{Ekf, EkfConfig, EkfConfigError, EkfInput};
-use crate::impedance::{CartesianImpedance, ImpedanceConfig, ImpedanceConfigError, ImpedanceInput};
+use crate::impedance::{
+    CartesianImpedance, CompliantReference, ImpedanceConfig, ImpedanceConfigError, ImpedanceInput,
+};
 use crate::joint::{
-    DynamicsCompensation, JointConfigError, JointFriction, JointPid, JointReference,
+    DynamicsCompensation, Jacobian, JointConfigError, JointFriction, JointPid, JointReference,
     JointReferenceConfig, JointReferenceInput, PidConfig,
 };
 use crate::observer::{
     MomentumObserver, MomentumObserverConfig, ObserverConfigError, SensorPassthrough,
 };
 use crate::osif::{AxisInput, AxisOutput, OsifAxis, OsifConfig, OsifConfigError};
-use crate::task::{AbortReason, TaskInput, TaskOutcome, TaskParams, TaskPhase, TaskRunner};
+use crate::task::{
+    AbortReason, TaskDirective, TaskInput, TaskOutcome, TaskParams, TaskPhase, TaskRunner,
+};
 use crate::wrench::{
     DEFAULT_TARE_MAX_FORCE_N, DEFAULT_TARE_MAX_SHIFT_N, TareLimits, TarePhase, WrenchConfig,
     WrenchConfigError, WrenchEstimator, WrenchTare,
 };
 use nalgebra::{Rotation3, Vector3, Vector6};
-use osif_hal::model::PandaModel;
-use osif_hal::{Capabilities, JointState, JointVector, TorqueConvention};
+use osif_hal::model::{Kinematics, PandaModel};
+use osif_hal::{Capabilities, DOF, JointState, JointVector, TorqueConvention};
 use serde::Deserialize;
 
 /// Which external-torque estimate drives the controller (spec §3).
@@ -606,17 +610,59 @@ impl Controller {
         if !(finite(&s.q) && finite(&s.dq) && finite(&input.tau_written_prev)) {
             return Err(ControllerFault::NonFiniteInput);
         }
-        let dt = self.cfg.dt;
         let kin = self.model.forward_kinematics(&s.q);
         let jac = self.model.tcp_jacobian(&kin);
-        let p = kin.tcp.translation.vector;
-        let rot = kin.tcp.rotation;
         out.fault = None;
-        out.tcp_position = p;
-        out.tcp_rotation = rot;
+        out.tcp_position = kin.tcp.translation.vector;
+        out.tcp_rotation = kin.tcp.rotation;
         out.tcp_twist = jac * s.dq;
 
-        // 1. External torque (Sec. IV). The known input is what was applied last cycle.
+        // 1. External torque (Sec. IV).
+        let tau_ext = self.external_torque(input, &kin, &jac, out)?;
+        out.tau_ext = tau_ext;
+
+        // 2. Wrench, eq. (3), and the tare (spec §3) while a task is in its tare phase.
+        let (wrench, tare_accepted) = self.tared_wrench(&jac, &tau_ext, out)?;
+        // Contact force along the surface normal (+z): see `osif` for the sign.
+        let f_hat = wrench[2];
+        out.f_hat = f_hat;
+
+        // 3. Task and task axis (Secs. V-VIII).
+        let target = self.task_and_axis(f_hat, tare_accepted, out)?;
+
+        // 4. Cartesian impedance, eqs. (1)-(2).
+        let c = *self
+            .impedance
+            .step(&ImpedanceInput {
+                p_d: target.p_d,
+                r_d: self.r_hold,
+                twist_d: target.twist_d,
+                wrench: if target.feed_wrench {
+                    wrench
+                } else {
+                    Vector6::zeros()
+                },
+                stiffness_t: target.stiffness,
+                damping_t: target.damping,
+            })
+            .map_err(|_| ControllerFault::Impedance)?;
+        out.p_c = c.p_c;
+        out.twist_c = c.twist_c;
+
+        // 5. Joint reference, eq. (4); 6. PID + compensation, eqs. (5), (7).
+        self.joint_torque(s, &kin, &jac, &c, out)
+    }
+
+    /// Step 1: the external joint torque from the configured estimator. The known input is
+    /// what was applied last cycle; the first cycle (re)initialises the estimator instead.
+    fn external_torque(
+        &mut self,
+        input: &ControllerInput,
+        kin: &Kinematics<DOF>,
+        jac: &Jacobian,
+        out: &mut ControllerOutput,
+    ) -> Result<JointVector, ControllerFault> {
+        let s = &input.state;
         let u_prev = input.tau_written_prev - self.comp_prev;
         let first = self.first;
         self.first = false;
@@ -634,7 +680,7 @@ impl Controller {
                                 q: s.q,
                                 dq: s.dq,
                                 tau_pid: u_prev,
-                                jacobian: jac,
+                                jacobian: *jac,
                                 q_d: sp.q_d,
                                 dq_d: sp.dq_d,
                                 int_q_d: sp.int_q_d,
@@ -655,7 +701,7 @@ impl Controller {
                     let tau_m = match self.comp.convention {
                         TorqueConvention::ExcludesGravityAndFriction => {
                             // This cycle's kinematics: no second set of sines and cosines.
-                            input.tau_written_prev + self.model.gravity_torque_with(&kin)
+                            input.tau_written_prev + self.model.gravity_torque_with(kin)
                         }
                         TorqueConvention::Full => {
                             let f = self.comp.friction.map(|f| f.torque(&s.dq));
@@ -670,12 +716,21 @@ impl Controller {
                 .step(&s.tau_ext_sensor)
                 .map_err(|_| ControllerFault::Estimator)?,
         };
-        out.tau_ext = tau_ext;
+        Ok(tau_ext)
+    }
 
-        // 2. Wrench, eq. (3), and the tare (spec §3) while a task is in its tare phase.
+    /// Step 2: the wrench of eq. (3), tared while a task is in its tare phase or once a tare is
+    /// done (spec §3), and whether a tare was accepted (only then is the wrench fit to move a
+    /// hold, module docs).
+    fn tared_wrench(
+        &mut self,
+        jac: &Jacobian,
+        tau_ext: &JointVector,
+        out: &mut ControllerOutput,
+    ) -> Result<(Vector6<f64>, bool), ControllerFault> {
         let w = *self
             .wrench
-            .step(&jac, &tau_ext)
+            .step(jac, tau_ext)
             .map_err(|_| ControllerFault::Wrench)?;
         out.wrench_raw = w.wrench;
         out.near_singular = w.near_singular;
@@ -690,19 +745,26 @@ impl Controller {
         };
         out.tare = *self.tare.tare();
         out.wrench = wrench;
-        // Only an accepted tare makes the wrench fit to move a hold (module docs).
-        let tare_accepted = self.tare.phase() == TarePhase::Done;
-        // Contact force along the surface normal (+z): see `osif` for the sign.
-        let f_hat = wrench[2];
-        out.f_hat = f_hat;
+        Ok((wrench, self.tare.phase() == TarePhase::Done))
+    }
 
-        // 3. Task and task axis (Secs. V-VIII).
+    /// Step 3: the task's directive and, while it drives the axis, the OSIF axis (fuzzy α,
+    /// impact or force law, adaptation): what the impedance tracks this cycle. Without a
+    /// running task, the hold of the module docs.
+    fn task_and_axis(
+        &mut self,
+        f_hat: f64,
+        tare_accepted: bool,
+        out: &mut ControllerOutput,
+    ) -> Result<ImpedanceTarget, ControllerFault> {
         let reference = *self.impedance.reference();
-        let mut stiffness = Vector3::repeat(self.cfg.osif.adapt.k_max);
-        let mut damping = Vector3::repeat(self.cfg.osif.adapt.d_max);
-        let mut p_d = self.p_hold;
-        let mut twist_d = Vector6::zeros();
-        let mut feed_wrench = self.compliant_hold && tare_accepted;
+        let mut target = ImpedanceTarget {
+            stiffness: Vector3::repeat(self.cfg.osif.adapt.k_max),
+            damping: Vector3::repeat(self.cfg.osif.adapt.d_max),
+            p_d: self.p_hold,
+            twist_d: Vector6::zeros(),
+            feed_wrench: self.compliant_hold && tare_accepted,
+        };
         out.activity = ControlActivity::Hold;
         out.task_phase = None;
         out.task_outcome = None;
@@ -712,7 +774,7 @@ impl Controller {
                 task.reject_tare();
             }
             let directive = task.step(&TaskInput {
-                dt,
+                dt: self.cfg.dt,
                 z: reference.p_c.z,
                 f_hat,
                 mode: self.axis.mode(),
@@ -732,71 +794,77 @@ impl Controller {
                     self.r_hold = reference.r_c;
                     self.compliant_hold = true;
                 }
-                p_d = self.p_hold;
-                feed_wrench = tare_accepted;
+                target.p_d = self.p_hold;
+                target.feed_wrench = tare_accepted;
             } else {
                 out.activity = ControlActivity::Task;
                 self.compliant_hold = false;
-                feed_wrench = directive.phase != TaskPhase::Tare;
+                target.feed_wrench = directive.phase != TaskPhase::Tare;
                 if directive.axis_active {
-                    let (f_imp, _) = self.axis.references();
-                    if (self.axis.references().1 - directive.f_ref).abs() > 0.0 {
-                        self.axis
-                            .set_references(f_imp, directive.f_ref)
-                            .map_err(|_| ControllerFault::Axis)?;
-                    }
-                    let a = self
-                        .axis
-                        .step(&AxisInput {
-                            f_hat,
-                            z: reference.p_c.z,
-                            zdot: reference.twist_c[2],
-                        })
-                        .map_err(|_| ControllerFault::Axis)?;
-                    out.axis = a;
-                    if a.sdre_fallback.is_some() {
-                        self.sdre_fallbacks = self.sdre_fallbacks.saturating_add(1);
-                    }
-                    stiffness.z = a.k_t;
-                    damping.z = a.d_t;
-                    p_d.z = a.z_d;
-                    twist_d[2] = a.zdot_d;
+                    self.axis_step(&directive, f_hat, &reference, &mut target, out)?;
                 } else if let Some(z) = directive.retract_z {
-                    p_d.z = z;
+                    target.p_d.z = z;
                 }
             }
         }
         if self.task.is_none() || out.activity == ControlActivity::Hold {
             out.axis = idle_axis_output(&self.cfg.osif.adapt, reference.p_c.z);
         }
+        Ok(target)
+    }
 
-        // 4. Cartesian impedance, eqs. (1)-(2).
-        let c = *self
-            .impedance
-            .step(&ImpedanceInput {
-                p_d,
-                r_d: self.r_hold,
-                twist_d,
-                wrench: if feed_wrench {
-                    wrench
-                } else {
-                    Vector6::zeros()
-                },
-                stiffness_t: stiffness,
-                damping_t: damping,
+    /// The OSIF axis on z (eq. 20) while the task drives it: the task's force reference, then
+    /// the adapted K_t, D_t (eqs. 52-53) and the set-point z_d, ż_d of the active law.
+    fn axis_step(
+        &mut self,
+        directive: &TaskDirective,
+        f_hat: f64,
+        reference: &CompliantReference,
+        target: &mut ImpedanceTarget,
+        out: &mut ControllerOutput,
+    ) -> Result<(), ControllerFault> {
+        let (f_imp, _) = self.axis.references();
+        if (self.axis.references().1 - directive.f_ref).abs() > 0.0 {
+            self.axis
+                .set_references(f_imp, directive.f_ref)
+                .map_err(|_| ControllerFault::Axis)?;
+        }
+        let a = self
+            .axis
+            .step(&AxisInput {
+                f_hat,
+                z: reference.p_c.z,
+                zdot: reference.twist_c[2],
             })
-            .map_err(|_| ControllerFault::Impedance)?;
-        out.p_c = c.p_c;
-        out.twist_c = c.twist_c;
+            .map_err(|_| ControllerFault::Axis)?;
+        out.axis = a;
+        if a.sdre_fallback.is_some() {
+            self.sdre_fallbacks = self.sdre_fallbacks.saturating_add(1);
+        }
+        target.stiffness.z = a.k_t;
+        target.damping.z = a.d_t;
+        target.p_d.z = a.z_d;
+        target.twist_d[2] = a.zdot_d;
+        Ok(())
+    }
 
-        // 5. Joint reference, eq. (4); 6. PID + compensation, eqs. (5), (7).
+    /// Steps 5-6: the joint reference of eq. (4) from the compliant reference, then the PID and
+    /// the dynamics compensation, eqs. (5), (7), into `out.tau_cmd`.
+    fn joint_torque(
+        &mut self,
+        s: &JointState,
+        kin: &Kinematics<DOF>,
+        jac: &Jacobian,
+        c: &CompliantReference,
+        out: &mut ControllerOutput,
+    ) -> Result<(), ControllerFault> {
         let sp = *self
             .joint_ref
             .step(&JointReferenceInput {
                 q: s.q,
-                p,
-                r: rot,
-                jacobian: jac,
+                p: kin.tcp.translation.vector,
+                r: kin.tcp.rotation,
+                jacobian: *jac,
                 p_c: c.p_c,
                 r_c: c.r_c,
                 twist_c: c.twist_c,
@@ -804,7 +872,7 @@ impl Controller {
             .map_err(|_| ControllerFault::JointReference)?;
         // From this cycle's kinematics (bit-identical to `torque(q, dq)`): the RNEA reuses the
         // controller's sines and cosines instead of computing its own.
-        let comp = self.comp.torque_with(&self.model, &kin, &s.dq);
+        let comp = self.comp.torque_with(&self.model, kin, &s.dq);
         let torque = *self
             .pid
             .step(&sp, &s.q, &s.dq, &comp)
@@ -814,6 +882,17 @@ impl Controller {
         out.tau_pid = torque.tau_pid;
         Ok(())
     }
+}
+
+/// What the Cartesian impedance tracks this cycle (eqs. 1-2): the adapted stiffness and
+/// damping per axis, the set-point and its twist, and whether the tared wrench drives it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct ImpedanceTarget {
+    stiffness: Vector3<f64>,
+    damping: Vector3<f64>,
+    p_d: Vector3<f64>,
+    twist_d: Vector6<f64>,
+    feed_wrench: bool,
 }
 
 fn idle_axis_output(adapt: &AdaptParams, z: f64) -> AxisOutput {

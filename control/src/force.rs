@@ -587,8 +587,28 @@ impl Sdre {
     /// (`u = 0`, `x_d = x`, `solvable = false`, `reason`). RT-safe: fixed-size types, no
     /// allocation, no panic, bounded iterations.
     pub fn solve(&self, input: &SdreInput) -> SdreSolution {
+        let mut sol = self.linearise(input);
+        match self.solve_riccati(input, &mut sol) {
+            Ok(()) => {
+                sol.solvable = true;
+                sol.reason = None;
+            }
+            Err(why) => {
+                // The documented fallback; what was computed before the failure is kept.
+                sol.solvable = false;
+                sol.reason = Some(why);
+                sol.u = 0.0;
+                sol.x_d = input.x;
+                sol.u_literal51 = 0.0;
+            }
+        }
+        sol
+    }
+
+    /// The state-dependent model and weights of eqs. (40)-(49) at this state, in a solution not
+    /// yet solved: gains zero, `A_cl = A_fU`, the fallback set-point `u = 0`, `x_d = x`.
+    fn linearise(&self, input: &SdreInput) -> SdreSolution {
         let p = &self.params;
-        let o = &self.options;
         let SdreInput {
             f_hat,
             xdot,
@@ -605,39 +625,14 @@ impl Sdre {
         let a_f = Matrix3::new(-d_t / m, -ke / m, 0.0, 1.0, 0.0, 0.0, 0.0, -ke, 0.0);
         // Eq. (43).
         let a_fu = Matrix3::new(-d_t / m, -keu / m, 0.0, 1.0, 0.0, 0.0, 0.0, -keu, 0.0);
-        let b1 = k_t / m;
-        let b_f = Vector3::new(b1, 0.0, 0.0);
+        let b_f = Vector3::new(k_t / m, 0.0, 0.0);
         // Eq. (49).
         let delta_a = Matrix3::new(0.0, -p.u / m, 0.0, 0.0, 0.0, 0.0, 0.0, -p.u, 0.0);
-        // Eq. (45) with the chosen layout and clamp.
-        let mut r = f_hat.abs() / p.f_ref;
-        if o.q_clamp {
-            r = r.min(1.0);
-        }
-        let q_pos = p.q_x * (1.0 - p.g_x * r * r);
-        let v = xdot / p.xdot_max;
-        let q_vel = p.q_xdot * v * v;
-        let q_int = p.q_intf * (1.0 - p.g_intf * r * r);
-        let q_f = match o.q_layout {
-            QLayout::AsPrinted => Matrix3::from_diagonal(&Vector3::new(q_pos, q_vel, q_int)),
-            QLayout::Semantic => Matrix3::from_diagonal(&Vector3::new(q_vel, q_pos, q_int)),
-        };
-        // Eq. (48) corrected: b⁻¹ as the pseudo-inverse (or 1/b(1,1) on row 1).
-        let b_inv = if b1 != 0.0 {
-            match o.b_inverse {
-                BInverse::Pinv => b_f.transpose() / b_f.norm_squared(),
-                BInverse::FirstRow => RowVector3::new(1.0 / b1, 0.0, 0.0),
-            }
-        } else {
-            RowVector3::zeros()
-        };
-        let w = b_inv * delta_a;
-        let f_f = w.transpose() * w;
+        let q_f = self.state_weights(f_hat, xdot);
+        let f_f = self.model_error_weight(&b_f, &delta_a);
         let beta2 = p.beta * p.beta;
         let q_tot = q_f + f_f + Matrix3::identity() * beta2;
-        let eta = Vector3::new(xdot, x, int_f_hat);
-        let eta_ref = Vector3::new(0.0, x, int_f_ref);
-        let mut sol = SdreSolution {
+        SdreSolution {
             solvable: false,
             reason: None,
             a_f,
@@ -656,41 +651,114 @@ impl Sdre {
             g3: 0.0,
             a_cl: a_fu,
             residual: 0.0,
-            eta,
-            eta_ref,
+            eta: Vector3::new(xdot, x, int_f_hat),
+            eta_ref: Vector3::new(0.0, x, int_f_ref),
             eta_d: Vector3::zeros(),
             u: 0.0,
             x_d: x,
             int_e_f: int_f_ref - int_f_hat,
             eta_d_literal51: Vector3::zeros(),
             u_literal51: 0.0,
+        }
+    }
+
+    /// `Q_f`, eq. (45) with the chosen layout and clamp: `r = |f̂|/f_ref`,
+    /// `q_x (1 - g_x r²)`, `q_ẋ (ẋ/ẋ_max)²`, `q_∫f (1 - g_∫f r²)` on the diagonal.
+    fn state_weights(&self, f_hat: f64, xdot: f64) -> Matrix3<f64> {
+        let p = &self.params;
+        let mut r = f_hat.abs() / p.f_ref;
+        if self.options.q_clamp {
+            r = r.min(1.0);
+        }
+        let q_pos = p.q_x * (1.0 - p.g_x * r * r);
+        let v = xdot / p.xdot_max;
+        let q_vel = p.q_xdot * v * v;
+        let q_int = p.q_intf * (1.0 - p.g_intf * r * r);
+        match self.options.q_layout {
+            QLayout::AsPrinted => Matrix3::from_diagonal(&Vector3::new(q_pos, q_vel, q_int)),
+            QLayout::Semantic => Matrix3::from_diagonal(&Vector3::new(q_vel, q_pos, q_int)),
+        }
+    }
+
+    /// `F_f = ΔAᵀ (b⁺)ᵀ b⁺ ΔA`, eq. (48) corrected: `b⁻¹` as the pseudo-inverse (or `1/b(1,1)`
+    /// on row 1); zero when `b_f = 0`.
+    fn model_error_weight(&self, b_f: &Vector3<f64>, delta_a: &Matrix3<f64>) -> Matrix3<f64> {
+        let b1 = b_f[0];
+        let b_inv = if b1 != 0.0 {
+            match self.options.b_inverse {
+                BInverse::Pinv => b_f.transpose() / b_f.norm_squared(),
+                BInverse::FirstRow => RowVector3::new(1.0 / b1, 0.0, 0.0),
+            }
+        } else {
+            RowVector3::zeros()
         };
-        let fallback = |mut s: SdreSolution, why: Unsolvable| {
-            s.solvable = false;
-            s.reason = Some(why);
-            s.u = 0.0;
-            s.x_d = x;
-            s.u_literal51 = 0.0;
-            s
-        };
+        let w = b_inv * delta_a;
+        w.transpose() * w
+    }
+
+    /// The CARE (eq. 47) in App. B's corrected closed form, its checks, the gains (eq. 39) and
+    /// the set-point (eqs. 50-51), into `sol`; or why this state is not solvable.
+    fn solve_riccati(&self, input: &SdreInput, sol: &mut SdreSolution) -> Result<(), Unsolvable> {
+        let SdreInput {
+            f_hat,
+            xdot,
+            x,
+            int_f_hat,
+            int_f_ref,
+            k_t,
+            d_t,
+        } = *input;
         let inputs = [f_hat, xdot, x, int_f_hat, int_f_ref, k_t, d_t];
         if inputs.iter().any(|v| !v.is_finite()) {
-            return fallback(sol, Unsolvable::NonFiniteInput);
+            return Err(Unsolvable::NonFiniteInput);
         }
-        if k_t < o.kt_floor {
-            return fallback(sol, Unsolvable::KtBelowFloor);
+        if k_t < self.options.kt_floor {
+            return Err(Unsolvable::KtBelowFloor);
         }
-        if b1 <= 0.0 || keu == 0.0 {
-            return fallback(sol, Unsolvable::NotStabilizable);
+        let b1 = sol.b_f[0];
+        if b1 <= 0.0 || self.params.k_e + self.params.u == 0.0 {
+            return Err(Unsolvable::NotStabilizable);
         }
-        let q = [q_tot[(0, 0)], q_tot[(1, 1)], q_tot[(2, 2)]];
+        let q = [sol.q_tot[(0, 0)], sol.q_tot[(1, 1)], sol.q_tot[(2, 2)]];
         if q[2] <= 0.0 {
             sol.quartic = [f64::NAN; 5];
-            return fallback(sol, Unsolvable::NoIntegralWeight);
+            return Err(Unsolvable::NoIntegralWeight);
         }
-        let (a11, a12, a32) = (a_fu[(0, 0)], a_fu[(0, 1)], a_fu[(2, 1)]);
-        let f = Self::quartic_coefficients(b1, &a_fu, q);
-        sol.quartic = f;
+        let (quartic, s11) = Self::stabilising_s11(b1, &sol.a_fu, q);
+        sol.quartic = quartic;
+        let s11 = s11.ok_or(Unsolvable::NoRealRoot)?;
+        let s = Self::riccati_matrix(b1, &sol.a_fu, q, s11);
+        sol.s11 = s11;
+        sol.s = s;
+        // Eq. (39) with x_ref = 0: K = bᵀS, G1 = K1, G2 = K2, G3 = -K3.
+        let k = sol.b_f.transpose() * s;
+        sol.k = k;
+        sol.g1 = k[0];
+        sol.g2 = k[1];
+        sol.g3 = -k[2];
+        let a_cl = sol.a_fu - sol.b_f * k;
+        sol.a_cl = a_cl;
+        // CARE residual (eq. 47): 0 = S A_fU + A_fUᵀ S + Q_tot - S b bᵀ S.
+        let sa = s * sol.a_fu;
+        let sbbs = s * sol.b_f * sol.b_f.transpose() * s;
+        let res = sa + sa.transpose() + sol.q_tot - sbbs;
+        let scale = sa.amax().max(sol.q_tot.amax()).max(sbbs.amax());
+        sol.residual = res.amax() / scale.max(f64::MIN_POSITIVE);
+        if !(s.iter().all(|v| v.is_finite()) && sol.residual <= self.options.residual_tol) {
+            return Err(Unsolvable::Residual);
+        }
+        if !hurwitz3(&a_cl) {
+            return Err(Unsolvable::NotHurwitz);
+        }
+        self.set_point(x, sol)
+    }
+
+    /// App. B corrected: the quartic `[F1..F5]` in `S11` and its largest real root (the
+    /// stabilising solution), found on the scaled quartic in `t = b1² s` and polished by Newton
+    /// on the unscaled one; `None` without a real root.
+    fn stabilising_s11(b1: f64, a_fu: &Matrix3<f64>, q: [f64; 3]) -> ([f64; 5], Option<f64>) {
+        let (a11, a12) = (a_fu[(0, 0)], a_fu[(0, 1)]);
+        let f = Self::quartic_coefficients(b1, a_fu, q);
         // Scaled quartic in t = b1² s: multiply by 4/b1⁶ after substituting s = t / b1².
         let b2 = b1 * b1;
         let coeffs = [
@@ -700,7 +768,7 @@ impl Sdre {
             4.0 * b2 * f[4],
         ];
         let Some(t) = quartic_largest_root(coeffs) else {
-            return fallback(sol, Unsolvable::NoRealRoot);
+            return (f, None);
         };
         // Newton polish on the unscaled quartic (one or two steps; keeps the better point).
         let mut s11 = t / b2;
@@ -713,66 +781,56 @@ impl Sdre {
             }
             s11 = next;
         }
-        // Eqs. (63)-(67) corrected.
+        (f, Some(s11))
+    }
+
+    /// `S` from `S11`, eqs. (63)-(67) corrected: `S31 = -r3/b1`, `S21 = b1² s²/2 - q1/2 - a11 s`,
+    /// `S32 = S31 (b1² s - a11)`, `S33 = S31 (b1² S21 - a12)/a32`,
+    /// `S22 = b1² s S21 - a12 s - a32 S31 - a11 S21`.
+    fn riccati_matrix(b1: f64, a_fu: &Matrix3<f64>, q: [f64; 3], s11: f64) -> Matrix3<f64> {
+        let (a11, a12, a32) = (a_fu[(0, 0)], a_fu[(0, 1)], a_fu[(2, 1)]);
+        let b2 = b1 * b1;
         let r3 = q[2].sqrt();
         let s31 = -r3 / b1;
         let s21 = b2 * s11 * s11 / 2.0 - q[0] / 2.0 - a11 * s11;
         let s32 = s31 * (b2 * s11 - a11);
         let s33 = s31 * (b2 * s21 - a12) / a32;
         let s22 = b2 * s11 * s21 - a12 * s11 - a32 * s31 - a11 * s21;
-        let s = Matrix3::new(s11, s21, s31, s21, s22, s32, s31, s32, s33);
-        sol.s11 = s11;
-        sol.s = s;
-        let k = b_f.transpose() * s;
-        sol.k = k;
-        sol.g1 = k[0];
-        sol.g2 = k[1];
-        sol.g3 = -k[2];
-        let a_cl = a_fu - b_f * k;
-        sol.a_cl = a_cl;
-        // CARE residual (eq. 47).
-        let sa = s * a_fu;
-        let sbbs = s * b_f * b_f.transpose() * s;
-        let res = sa + sa.transpose() + q_tot - sbbs;
-        let scale = sa.amax().max(q_tot.amax()).max(sbbs.amax());
-        sol.residual = res.amax() / scale.max(f64::MIN_POSITIVE);
-        if !(s.iter().all(|v| v.is_finite()) && sol.residual <= o.residual_tol) {
-            return fallback(sol, Unsolvable::Residual);
-        }
-        if !hurwitz3(&a_cl) {
-            return fallback(sol, Unsolvable::NotHurwitz);
-        }
-        // Eq. (51) corrected: η_d = -((A - b bᵀ S)ᵀ)⁻¹ W η_ref.
-        let a_sel = match o.acl_a {
-            AclA::AU => a_fu,
-            AclA::ANominal => a_f,
+        Matrix3::new(s11, s21, s31, s21, s22, s32, s31, s32, s33)
+    }
+
+    /// The set-point of a solved state: eq. (51) corrected, `η_d = -((A - b bᵀ S)ᵀ)⁻¹ W η_ref`
+    /// (options [`AclA`], [`FfWeight`]), and eq. (50), `u = -bᵀ(S η - η_d)`, `x_d = x + u`; also
+    /// the print's `W = Q_f`, `A = A_f` (`u_literal51`).
+    fn set_point(&self, x: f64, sol: &mut SdreSolution) -> Result<(), Unsolvable> {
+        let (b_f, k, s) = (sol.b_f, sol.k, sol.s);
+        let a_sel = match self.options.acl_a {
+            AclA::AU => sol.a_fu,
+            AclA::ANominal => sol.a_f,
         };
-        let w_ff = match o.ff_weight {
-            FfWeight::QTot => q_tot,
-            FfWeight::QF => q_f,
+        let w_ff = match self.options.ff_weight {
+            FfWeight::QTot => sol.q_tot,
+            FfWeight::QF => sol.q_f,
         };
         let (Some(inv), Some(inv_lit)) = (
             (a_sel - b_f * k).transpose().try_inverse(),
-            (a_f - b_f * k).transpose().try_inverse(),
+            (sol.a_f - b_f * k).transpose().try_inverse(),
         ) else {
-            return fallback(sol, Unsolvable::Residual);
+            return Err(Unsolvable::Residual);
         };
-        let eta_d = -(inv * (w_ff * eta_ref));
-        // Eq. (50): u = -bᵀ(S η - η_d), x_d = x + u.
-        let u = -(b_f.transpose() * (s * eta - eta_d))[0];
-        let eta_d_lit = -(inv_lit * (q_f * eta_ref));
-        let u_lit = -(b_f.transpose() * (s * eta - eta_d_lit))[0];
+        let eta_d = -(inv * (w_ff * sol.eta_ref));
+        let u = -(b_f.transpose() * (s * sol.eta - eta_d))[0];
+        let eta_d_lit = -(inv_lit * (sol.q_f * sol.eta_ref));
+        let u_lit = -(b_f.transpose() * (s * sol.eta - eta_d_lit))[0];
         if !(u.is_finite() && eta_d.iter().all(|v| v.is_finite())) {
-            return fallback(sol, Unsolvable::Residual);
+            return Err(Unsolvable::Residual);
         }
         sol.eta_d = eta_d;
         sol.u = u;
         sol.x_d = x + u;
         sol.eta_d_literal51 = eta_d_lit;
         sol.u_literal51 = u_lit;
-        sol.solvable = true;
-        sol.reason = None;
-        sol
+        Ok(())
     }
 }
 

@@ -41,29 +41,40 @@
 //!   failure in [`ControllerOutput::fault`]; the command is the last good command (the guard
 //!   then latches and damps).
 
+// Runs on the RT thread: no heap types, allocating conversions or formatting (clippy.toml).
+#![deny(
+    clippy::disallowed_types,
+    clippy::disallowed_methods,
+    clippy::disallowed_macros
+)]
+
 use crate::adapt::{AdaptParams, Mode};
 use crate::ekf::{Ekf, EkfConfig, EkfConfigError, EkfForm, EkfInput};
 use crate::force::{SdreError, SdreParams};
 use crate::fuzzy::SwitchingParams;
 use crate::impact::{ImpactError, ImpactParams};
-use crate::impedance::{CartesianImpedance, ImpedanceConfig, ImpedanceConfigError, ImpedanceInput};
+use crate::impedance::{
+    CartesianImpedance, CompliantReference, ImpedanceConfig, ImpedanceConfigError, ImpedanceInput,
+};
 use crate::joint::{
-    DynamicsCompensation, JointConfig, JointConfigError, JointFriction, JointPid, JointReference,
-    JointReferenceInput,
+    DynamicsCompensation, Jacobian, JointConfig, JointConfigError, JointFriction, JointPid,
+    JointReference, JointReferenceInput,
 };
 use crate::observer::{
     MomentumObserver, MomentumObserverConfig, ObserverConfigError, SensorPassthrough,
 };
 use crate::osif::{AxisInput, AxisOutput, OsifAxis, OsifConfig, OsifConfigError};
 use crate::param::{Expected, Field, ParamError, joint_vector, non_negative, positive, within};
-use crate::task::{AbortReason, TaskInput, TaskOutcome, TaskParams, TaskPhase, TaskRunner};
+use crate::task::{
+    AbortReason, TaskDirective, TaskInput, TaskOutcome, TaskParams, TaskPhase, TaskRunner,
+};
 use crate::wrench::{
     DEFAULT_TARE_MAX_FORCE_N, DEFAULT_TARE_MAX_SHIFT_N, TareLimits, TarePhase, WrenchConfig,
     WrenchConfigError, WrenchEstimator, WrenchTare,
 };
 use nalgebra::{Rotation3, Vector3, Vector6};
-use osif_hal::model::PandaModel;
-use osif_hal::{Capabilities, JointState, JointVector, TorqueConvention};
+use osif_hal::model::{Kinematics, PandaModel};
+use osif_hal::{Capabilities, DOF, JointState, JointVector, TorqueConvention};
 use serde::Deserialize;
 use std::time::Duration;
 
@@ -354,51 +365,17 @@ impl ControllerConfig {
     /// Builds the blocks that need no robot model and runs their own validators: the
     /// backstop for what only a design finds (a Riccati solution that does not stabilise, α
     /// never exceeding α_min). Returns the switching force, N (where α first exceeds α_min).
-    /// Setup, on a resolved configuration that passed [`ControllerConfig::validate`].
-    pub fn check_design(&self) -> Result<f64, DesignError> {
-        let fail = |blame: Blame, e: &dyn std::fmt::Display| DesignError {
-            blame,
-            reason: e.to_string(),
-        };
-        let table = |t: &'static str| Blame::Inputs(&[], t);
-        self.ekf.validate().map_err(|e| fail(table(""), &e))?;
-        let axis = OsifAxis::new(self.osif()).map_err(|e| {
-            let blame = match e {
-                OsifConfigError::Impact(ImpactError::NotStabilizing) => {
-                    Blame::Inputs(&IMPACT_DESIGN_INPUTS, "impact")
-                }
-                OsifConfigError::NoSwitch | OsifConfigError::Fuzzy(_) => {
-                    Blame::Inputs(&SWITCHING_FORCE_INPUTS, "switching")
-                }
-                OsifConfigError::Impact(ImpactError::Param(p)) => {
-                    Blame::Field(p.in_table("impact").field())
-                }
-                OsifConfigError::Sdre(SdreError::Param(p)) => {
-                    Blame::Field(p.in_table("force").field())
-                }
-                OsifConfigError::Param(p) => Blame::Field(p.field()),
-                OsifConfigError::Adapt(_) => table("adapt"),
-                OsifConfigError::Inconsistent(_) | OsifConfigError::OutOfRange(_) => table(""),
-            };
-            fail(blame, &e)
-        })?;
-        JointPid::new(self.joint).map_err(|e| fail(table("joint"), &e))?;
-        JointReference::new(self.joint, &JointVector::zeros())
-            .map_err(|e| fail(table("joint"), &e))?;
-        CartesianImpedance::new(self.impedance, &Vector3::zeros(), &Rotation3::identity())
-            .map_err(|e| fail(table("impedance"), &e))?;
-        WrenchEstimator::new(self.wrench).map_err(|e| fail(table(""), &e))?;
-        let tare_average = Field::new("tare_average_ms");
-        WrenchTare::new(self.tare_settle_steps, self.tare_average_steps)
-            .map_err(|e| fail(Blame::Field(tare_average), &e))?
-            .with_limits(self.tare_limits())
-            .map_err(|e| {
-                let name = match e {
-                    WrenchConfigError::NotPositiveLimit("tare_max_shift_n") => "tare_max_shift_n",
-                    _ => "tare_max_force_n",
-                };
-                fail(Blame::Field(Field::new(name)), &e)
-            })?;
+    /// Setup, on a resolved configuration that passed [`ControllerConfig::validate`]; a
+    /// refusal says which keys to blame ([`ControllerConfigError::blame`]).
+    pub fn check_design(&self) -> Result<f64, ControllerConfigError> {
+        self.ekf.validate()?;
+        let axis = OsifAxis::new(self.osif())?;
+        JointPid::new(self.joint)?;
+        JointReference::new(self.joint, &JointVector::zeros())?;
+        CartesianImpedance::new(self.impedance, &Vector3::zeros(), &Rotation3::identity())?;
+        WrenchEstimator::new(self.wrench)?;
+        WrenchTare::new(self.tare_settle_steps, self.tare_average_steps)?
+            .with_limits(self.tare_limits())?;
         Ok(axis.switching_force())
     }
 
@@ -417,23 +394,13 @@ fn cycles(ms: u32, period: Duration) -> u32 {
     u32::try_from(steps).unwrap_or(u32::MAX)
 }
 
-/// Which keys a failed design is blamed on.
+/// Which keys of `[controller]` a refused configuration is blamed on.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Blame {
     /// The first of these the user set, else the sub-table (`""`: `[controller]` itself).
     Inputs(&'static [Field], &'static str),
     /// This key.
     Field(Field),
-}
-
-/// A block refused a configuration whose keys passed [`ControllerConfig::validate`].
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{reason}")]
-pub struct DesignError {
-    /// The keys to blame.
-    pub blame: Blame,
-    /// The block's error, as it prints it.
-    pub reason: String,
 }
 
 /// Why a controller could not be built.
@@ -462,6 +429,51 @@ pub enum ControllerConfigError {
     Unsupported(&'static str),
     #[error("NonFinite: the initial joint state is not finite")]
     NonFiniteInitialState,
+}
+
+impl ControllerConfigError {
+    /// The keys of `[controller]` this refusal is about. A failed design names no parameter:
+    /// the keys it is computed from, in the order to blame them, and the table.
+    pub fn blame(&self) -> Blame {
+        use ControllerConfigError as E;
+        let table = |t: &'static str| Blame::Inputs(&[], t);
+        match self {
+            E::Param(p) => Blame::Field(p.field()),
+            E::Osif(OsifConfigError::Impact(ImpactError::NotStabilizing)) => {
+                Blame::Inputs(&IMPACT_DESIGN_INPUTS, "impact")
+            }
+            E::Osif(OsifConfigError::NoSwitch | OsifConfigError::Fuzzy(_)) => {
+                Blame::Inputs(&SWITCHING_FORCE_INPUTS, "switching")
+            }
+            E::Osif(OsifConfigError::Impact(ImpactError::Param(p))) => {
+                Blame::Field(p.in_table("impact").field())
+            }
+            E::Osif(OsifConfigError::Sdre(SdreError::Param(p))) => {
+                Blame::Field(p.in_table("force").field())
+            }
+            E::Osif(OsifConfigError::Param(p)) => Blame::Field(p.field()),
+            E::Osif(OsifConfigError::Adapt(_)) => table("adapt"),
+            E::Joint(_) => table("joint"),
+            E::Impedance(_) => table("impedance"),
+            // The tare's checks (`WrenchTare`); the rest is the wrench mapping's.
+            E::Wrench(WrenchConfigError::NotPositive("average_steps")) => {
+                Blame::Field(Field::new("tare_average_ms"))
+            }
+            E::Wrench(WrenchConfigError::NotPositiveLimit("tare_max_shift_n")) => {
+                Blame::Field(Field::new("tare_max_shift_n"))
+            }
+            E::Wrench(WrenchConfigError::NotPositiveLimit(_)) => {
+                Blame::Field(Field::new("tare_max_force_n"))
+            }
+            E::Osif(OsifConfigError::Inconsistent(_) | OsifConfigError::OutOfRange(_))
+            | E::Ekf(_)
+            | E::Observer(_)
+            | E::Wrench(_)
+            | E::Inconsistent(_)
+            | E::Unsupported(_)
+            | E::NonFiniteInitialState => table(""),
+        }
+    }
 }
 
 /// Why a cycle did not run cleanly (the first failure; the last good command is held). Its
@@ -570,10 +582,39 @@ impl ControllerOutput {
 
 /// Boxed at setup: the EKF's block covariance is several KiB.
 #[derive(Debug, Clone)]
+#[allow(
+    clippy::disallowed_types,
+    reason = "boxed once at setup; the step only borrows"
+)]
 enum Estimator {
     Ekf(Box<Ekf>),
     Observer(Box<MomentumObserver>),
     Sensor(SensorPassthrough),
+}
+
+impl Estimator {
+    /// The configured estimator at the initial state (setup; allocates).
+    #[allow(
+        clippy::disallowed_types,
+        reason = "boxed once at setup; the step only borrows"
+    )]
+    fn new(
+        cfg: &ControllerConfig,
+        model: &PandaModel,
+        q0: &JointVector,
+        dq0: &JointVector,
+    ) -> Result<Self, ControllerConfigError> {
+        Ok(match cfg.estimator {
+            EstimatorKind::Ekf => Self::Ekf(Box::new(Ekf::new(cfg.ekf, q0)?)),
+            EstimatorKind::Observer => Self::Observer(Box::new(MomentumObserver::new(
+                cfg.observer,
+                model,
+                q0,
+                dq0,
+            )?)),
+            EstimatorKind::Sensor => Self::Sensor(SensorPassthrough::new()),
+        })
+    }
 }
 
 /// Why a command was refused (nothing changed).
@@ -660,16 +701,7 @@ impl Controller {
                 TorqueConvention::ExcludesGravityAndFriction => None,
             },
         };
-        let estimator = match cfg.estimator {
-            EstimatorKind::Ekf => Estimator::Ekf(Box::new(Ekf::new(cfg.ekf, &q0)?)),
-            EstimatorKind::Observer => Estimator::Observer(Box::new(MomentumObserver::new(
-                cfg.observer,
-                &model,
-                &q0,
-                &dq0,
-            )?)),
-            EstimatorKind::Sensor => Estimator::Sensor(SensorPassthrough::new()),
-        };
+        let estimator = Estimator::new(&cfg, &model, &q0, &dq0)?;
         let kin = model.forward_kinematics(&q0);
         let p0 = kin.tcp.translation.vector;
         let r0 = kin.tcp.rotation;
@@ -860,17 +892,59 @@ impl Controller {
         if !(finite(&s.q) && finite(&s.dq) && finite(&input.tau_written_prev)) {
             return Err(ControllerFault::NonFiniteInput);
         }
-        let dt = self.cfg.dt;
         let kin = self.model.forward_kinematics(&s.q);
         let jac = self.model.tcp_jacobian(&kin);
-        let p = kin.tcp.translation.vector;
-        let rot = kin.tcp.rotation;
         out.fault = None;
-        out.tcp_position = p;
-        out.tcp_rotation = rot;
+        out.tcp_position = kin.tcp.translation.vector;
+        out.tcp_rotation = kin.tcp.rotation;
         out.tcp_twist = jac * s.dq;
 
-        // 1. External torque (Sec. IV). The known input is what was applied last cycle.
+        // 1. External torque (Sec. IV).
+        let tau_ext = self.external_torque(input, &kin, &jac, out)?;
+        out.tau_ext = tau_ext;
+
+        // 2. Wrench, eq. (3), and the tare (spec §3) while a task is in its tare phase.
+        let (wrench, tare_accepted) = self.tared_wrench(&jac, &tau_ext, out)?;
+        // Contact force along the surface normal (+z): see `osif` for the sign.
+        let f_hat = wrench[2];
+        out.f_hat = f_hat;
+
+        // 3. Task and task axis (Secs. V-VIII).
+        let target = self.task_and_axis(f_hat, tare_accepted, out)?;
+
+        // 4. Cartesian impedance, eqs. (1)-(2).
+        let c = *self
+            .impedance
+            .step(&ImpedanceInput {
+                p_d: target.p_d,
+                r_d: self.r_hold,
+                twist_d: target.twist_d,
+                wrench: if target.feed_wrench {
+                    wrench
+                } else {
+                    Vector6::zeros()
+                },
+                stiffness_t: target.stiffness,
+                damping_t: target.damping,
+            })
+            .map_err(|_| ControllerFault::Impedance)?;
+        out.p_c = c.p_c;
+        out.twist_c = c.twist_c;
+
+        // 5. Joint reference, eq. (4); 6. PID + compensation, eqs. (5), (7).
+        self.joint_torque(s, &kin, &jac, &c, out)
+    }
+
+    /// Step 1: the external joint torque from the configured estimator. The known input is
+    /// what was applied last cycle; the first cycle (re)initialises the estimator instead.
+    fn external_torque(
+        &mut self,
+        input: &ControllerInput,
+        kin: &Kinematics<DOF>,
+        jac: &Jacobian,
+        out: &mut ControllerOutput,
+    ) -> Result<JointVector, ControllerFault> {
+        let s = &input.state;
         let u_prev = input.tau_written_prev - self.comp_prev;
         let first = self.first;
         self.first = false;
@@ -888,7 +962,7 @@ impl Controller {
                                 q: s.q,
                                 dq: s.dq,
                                 tau_pid: u_prev,
-                                jacobian: jac,
+                                jacobian: *jac,
                                 q_d: sp.q_d,
                                 dq_d: sp.dq_d,
                                 int_q_d: sp.int_q_d,
@@ -909,7 +983,7 @@ impl Controller {
                     let tau_m = match self.comp.convention {
                         TorqueConvention::ExcludesGravityAndFriction => {
                             // This cycle's kinematics: no second set of sines and cosines.
-                            input.tau_written_prev + self.model.gravity_torque_with(&kin)
+                            input.tau_written_prev + self.model.gravity_torque_with(kin)
                         }
                         TorqueConvention::Full => {
                             let f = self.comp.friction.map(|f| f.torque(&s.dq));
@@ -924,12 +998,21 @@ impl Controller {
                 .step(&s.tau_ext_sensor)
                 .map_err(|_| ControllerFault::Estimator)?,
         };
-        out.tau_ext = tau_ext;
+        Ok(tau_ext)
+    }
 
-        // 2. Wrench, eq. (3), and the tare (spec §3) while a task is in its tare phase.
+    /// Step 2: the wrench of eq. (3), tared while a task is in its tare phase or once a tare is
+    /// done (spec §3), and whether a tare was accepted (only then is the wrench fit to move a
+    /// hold, module docs).
+    fn tared_wrench(
+        &mut self,
+        jac: &Jacobian,
+        tau_ext: &JointVector,
+        out: &mut ControllerOutput,
+    ) -> Result<(Vector6<f64>, bool), ControllerFault> {
         let w = *self
             .wrench
-            .step(&jac, &tau_ext)
+            .step(jac, tau_ext)
             .map_err(|_| ControllerFault::Wrench)?;
         out.wrench_raw = w.wrench;
         out.near_singular = w.near_singular;
@@ -944,19 +1027,26 @@ impl Controller {
         };
         out.tare = *self.tare.tare();
         out.wrench = wrench;
-        // Only an accepted tare makes the wrench fit to move a hold (module docs).
-        let tare_accepted = self.tare.phase() == TarePhase::Done;
-        // Contact force along the surface normal (+z): see `osif` for the sign.
-        let f_hat = wrench[2];
-        out.f_hat = f_hat;
+        Ok((wrench, self.tare.phase() == TarePhase::Done))
+    }
 
-        // 3. Task and task axis (Secs. V-VIII).
+    /// Step 3: the task's directive and, while it drives the axis, the OSIF axis (fuzzy α,
+    /// impact or force law, adaptation): what the impedance tracks this cycle. Without a
+    /// running task, the hold of the module docs.
+    fn task_and_axis(
+        &mut self,
+        f_hat: f64,
+        tare_accepted: bool,
+        out: &mut ControllerOutput,
+    ) -> Result<ImpedanceTarget, ControllerFault> {
         let reference = *self.impedance.reference();
-        let mut stiffness = Vector3::repeat(self.cfg.adapt.k_max);
-        let mut damping = Vector3::repeat(self.cfg.adapt.d_max);
-        let mut p_d = self.p_hold;
-        let mut twist_d = Vector6::zeros();
-        let mut feed_wrench = self.compliant_hold && tare_accepted;
+        let mut target = ImpedanceTarget {
+            stiffness: Vector3::repeat(self.cfg.adapt.k_max),
+            damping: Vector3::repeat(self.cfg.adapt.d_max),
+            p_d: self.p_hold,
+            twist_d: Vector6::zeros(),
+            feed_wrench: self.compliant_hold && tare_accepted,
+        };
         out.activity = ControlActivity::Hold;
         out.task_phase = None;
         out.task_outcome = None;
@@ -966,7 +1056,7 @@ impl Controller {
                 task.reject_tare();
             }
             let directive = task.step(&TaskInput {
-                dt,
+                dt: self.cfg.dt,
                 z: reference.p_c.z,
                 f_hat,
                 mode: self.axis.mode(),
@@ -986,71 +1076,77 @@ impl Controller {
                     self.r_hold = reference.r_c;
                     self.compliant_hold = true;
                 }
-                p_d = self.p_hold;
-                feed_wrench = tare_accepted;
+                target.p_d = self.p_hold;
+                target.feed_wrench = tare_accepted;
             } else {
                 out.activity = ControlActivity::Task;
                 self.compliant_hold = false;
-                feed_wrench = directive.phase != TaskPhase::Tare;
+                target.feed_wrench = directive.phase != TaskPhase::Tare;
                 if directive.axis_active {
-                    let (f_imp, _) = self.axis.references();
-                    if (self.axis.references().1 - directive.f_ref).abs() > 0.0 {
-                        self.axis
-                            .set_references(f_imp, directive.f_ref)
-                            .map_err(|_| ControllerFault::Axis)?;
-                    }
-                    let a = self
-                        .axis
-                        .step(&AxisInput {
-                            f_hat,
-                            z: reference.p_c.z,
-                            zdot: reference.twist_c[2],
-                        })
-                        .map_err(|_| ControllerFault::Axis)?;
-                    out.axis = a;
-                    if a.sdre_fallback.is_some() {
-                        self.sdre_fallbacks = self.sdre_fallbacks.saturating_add(1);
-                    }
-                    stiffness.z = a.k_t;
-                    damping.z = a.d_t;
-                    p_d.z = a.z_d;
-                    twist_d[2] = a.zdot_d;
+                    self.axis_step(&directive, f_hat, &reference, &mut target, out)?;
                 } else if let Some(z) = directive.retract_z {
-                    p_d.z = z;
+                    target.p_d.z = z;
                 }
             }
         }
         if self.task.is_none() || out.activity == ControlActivity::Hold {
             out.axis = idle_axis_output(&self.cfg.adapt, reference.p_c.z);
         }
+        Ok(target)
+    }
 
-        // 4. Cartesian impedance, eqs. (1)-(2).
-        let c = *self
-            .impedance
-            .step(&ImpedanceInput {
-                p_d,
-                r_d: self.r_hold,
-                twist_d,
-                wrench: if feed_wrench {
-                    wrench
-                } else {
-                    Vector6::zeros()
-                },
-                stiffness_t: stiffness,
-                damping_t: damping,
+    /// The OSIF axis on z (eq. 20) while the task drives it: the task's force reference, then
+    /// the adapted K_t, D_t (eqs. 52-53) and the set-point z_d, ż_d of the active law.
+    fn axis_step(
+        &mut self,
+        directive: &TaskDirective,
+        f_hat: f64,
+        reference: &CompliantReference,
+        target: &mut ImpedanceTarget,
+        out: &mut ControllerOutput,
+    ) -> Result<(), ControllerFault> {
+        let (f_imp, _) = self.axis.references();
+        if (self.axis.references().1 - directive.f_ref).abs() > 0.0 {
+            self.axis
+                .set_references(f_imp, directive.f_ref)
+                .map_err(|_| ControllerFault::Axis)?;
+        }
+        let a = self
+            .axis
+            .step(&AxisInput {
+                f_hat,
+                z: reference.p_c.z,
+                zdot: reference.twist_c[2],
             })
-            .map_err(|_| ControllerFault::Impedance)?;
-        out.p_c = c.p_c;
-        out.twist_c = c.twist_c;
+            .map_err(|_| ControllerFault::Axis)?;
+        out.axis = a;
+        if a.sdre_fallback.is_some() {
+            self.sdre_fallbacks = self.sdre_fallbacks.saturating_add(1);
+        }
+        target.stiffness.z = a.k_t;
+        target.damping.z = a.d_t;
+        target.p_d.z = a.z_d;
+        target.twist_d[2] = a.zdot_d;
+        Ok(())
+    }
 
-        // 5. Joint reference, eq. (4); 6. PID + compensation, eqs. (5), (7).
+    /// Steps 5-6: the joint reference of eq. (4) from the compliant reference, then the PID and
+    /// the dynamics compensation, eqs. (5), (7), into `out.tau_cmd`.
+    fn joint_torque(
+        &mut self,
+        s: &JointState,
+        kin: &Kinematics<DOF>,
+        jac: &Jacobian,
+        c: &CompliantReference,
+        out: &mut ControllerOutput,
+    ) -> Result<(), ControllerFault> {
         let sp = *self
             .joint_ref
             .step(&JointReferenceInput {
                 q: s.q,
-                p,
-                r: rot,
-                jacobian: jac,
+                p: kin.tcp.translation.vector,
+                r: kin.tcp.rotation,
+                jacobian: *jac,
                 p_c: c.p_c,
                 r_c: c.r_c,
                 twist_c: c.twist_c,
@@ -1058,7 +1154,7 @@ impl Controller {
             .map_err(|_| ControllerFault::JointReference)?;
         // From this cycle's kinematics (bit-identical to `torque(q, dq)`): the RNEA reuses the
         // controller's sines and cosines instead of computing its own.
-        let comp = self.comp.torque_with(&self.model, &kin, &s.dq);
+        let comp = self.comp.torque_with(&self.model, kin, &s.dq);
         let torque = *self
             .pid
             .step(&sp, &s.q, &s.dq, &comp)
@@ -1068,6 +1164,17 @@ impl Controller {
         out.tau_pid = torque.tau_pid;
         Ok(())
     }
+}
+
+/// What the Cartesian impedance tracks this cycle (eqs. 1-2): the adapted stiffness and
+/// damping per axis, the set-point and its twist, and whether the tared wrench drives it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct ImpedanceTarget {
+    stiffness: Vector3<f64>,
+    damping: Vector3<f64>,
+    p_d: Vector3<f64>,
+    twist_d: Vector6<f64>,
+    feed_wrench: bool,
 }
 
 fn idle_axis_output(adapt: &AdaptParams, z: f64) -> AxisOutput {

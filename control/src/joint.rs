@@ -30,6 +30,13 @@
 //! clamped to `tau_max`; [`JointTorque::tau_pid`] is the PID torque *actually applied*
 //! (`clamped - comp`), the EKF's known input.
 
+// Runs on the RT thread: no heap types, allocating conversions or formatting (clippy.toml).
+#![deny(
+    clippy::disallowed_types,
+    clippy::disallowed_methods,
+    clippy::disallowed_macros
+)]
+
 use crate::param::{
     Field, ParamError, each_non_negative, each_positive, exact, joint_vector, non_negative,
     positive,

@@ -14,6 +14,14 @@
 //! [`ControllerConfig::resolved`]: crate::controller::ControllerConfig::resolved
 //! [`JointConfig`]: crate::joint::JointConfig
 
+// Runs on the RT thread's setup path only, but keeps the crate's rule: no heap types,
+// allocating conversions or formatting (clippy.toml).
+#![deny(
+    clippy::disallowed_types,
+    clippy::disallowed_methods,
+    clippy::disallowed_macros
+)]
+
 use osif_hal::{DOF, JointVector};
 
 pub use osif_params::{

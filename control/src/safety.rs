@@ -21,6 +21,13 @@
 //! stops on its own fault as well; `osif recover` re-initialises the controller at the
 //! measured pose.
 
+// Runs on the RT thread: no heap types, allocating conversions or formatting (clippy.toml).
+#![deny(
+    clippy::disallowed_types,
+    clippy::disallowed_methods,
+    clippy::disallowed_macros
+)]
+
 use crate::param::{Field, ParamError, each_positive, joint_vector, non_negative, positive};
 use osif_hal::{DOF, JointVector};
 use serde::Deserialize;

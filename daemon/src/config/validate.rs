@@ -5,9 +5,10 @@
 
 use super::spans::Ctx;
 use super::{ClockKind, ConfigError, DaemonConfig, HalKind};
-use osif_control::controller::{Blame, DesignError, SWITCHING_FORCE_INPUTS};
+use osif_control::controller::{Blame, ControllerConfigError, SWITCHING_FORCE_INPUTS};
 use osif_control::param::{Expected, Field, ParamError};
 use osif_control::safety::Guard;
+use std::error::Error as _;
 use std::fmt;
 
 /// Limits of the daemon's own integer keys (documented on the fields).
@@ -86,18 +87,20 @@ impl Ctx<'_> {
     }
 
     /// A block's refusal of a configuration whose keys passed: blamed on the first input the
-    /// file sets, else on the table.
-    fn design(&self, e: &DesignError) -> ConfigError {
-        let key = match e.blame {
+    /// file sets, else on the table; it says what the block said.
+    fn design(&self, e: &ControllerConfigError) -> ConfigError {
+        let key = match e.blame() {
             Blame::Inputs(inputs, table) => first_present(self, inputs)
                 .unwrap_or_else(|| key("controller", &Field::new("").in_table(table))),
             Blame::Field(f) => key("controller", &f),
         };
+        // The block's own error, without the controller's prefix for it.
+        let what = e.source().map_or_else(|| e.to_string(), |s| s.to_string());
         let value = self.value_text(&key);
         self.invalid(
             &key,
             value,
-            format!("a value the controller accepts ({})", e.reason),
+            format!("a value the controller accepts ({what})"),
         )
     }
 

@@ -4,16 +4,16 @@
 //! * Keys are kebab-case; every table refuses unknown keys; every key is optional and defaults
 //!   to the spec's parameters (§2-§7). The controller's tables (`[controller]` and its
 //!   sub-tables), `[safety]` and `[tasks]` are the control crate's own parameter types
-//!   ([`ControllerConfig`], [`SafetyLimits`], [`TaskLimits`](osif_control::task::TaskLimits)): their keys, defaults and range
+//!   ([`ControllerConfig`], [`SafetyLimits`], `TaskLimits`): their keys, defaults and range
 //!   checks are defined there, once. The RT thread, the HAL, the lease, the services and
 //!   logging are the daemon's own tables ([`schema`]). [`DaemonConfig::default`] is what an
 //!   empty file gives.
 //! * Loading has two stages. Parsing (TOML syntax, unknown keys, wrong types, wrong array
 //!   lengths) gives [`ConfigError::Syntax`] or [`ConfigError::Schema`]; then a semantic pass
-//!   ([`validate`](self::validate)) runs the control crate's validators and the cross-key
-//!   rules, giving [`ConfigError::Invalid`]. Every error names the file, the key path
-//!   (`controller.joint.kp`, an array entry `controller.joint.kp[3]`) and, where the key is in
-//!   the file, its line ([`spans`]).
+//!   (`validate.rs`) runs the control crate's validators and the cross-key rules, giving
+//!   [`ConfigError::Invalid`]. Every error names the file, the key path (`controller.joint.kp`,
+//!   an array entry `controller.joint.kp[3]`) and, where the key is in the file, its line
+//!   (`spans.rs`).
 //! * Values the control crate needs twice come from one key, filled in by
 //!   [`ControllerConfig::resolved`] and [`SafetyLimits::resolved`] (see
 //!   [`DaemonConfig::controller_config`]): every block's `dt` is `rt.period-us`; the impact and

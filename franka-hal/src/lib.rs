@@ -38,8 +38,6 @@
 // Tests, benches and tool binaries may unwrap (clippy.toml allows it in unit tests).
 #![deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-pub mod testing;
-
 use franka::{
     ActiveTorqueControl, FciVersion, FrankaError, RealtimeConfig, Robot, RobotOptions, Torques,
     VersionPolicy,

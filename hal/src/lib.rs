@@ -19,7 +19,6 @@
 
 pub mod model;
 pub mod panda;
-pub mod testing;
 
 use nalgebra::SVector;
 

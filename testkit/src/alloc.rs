@@ -1,11 +1,11 @@
-//! Test support shared by every crate: a counting global allocator that proves RT paths
-//! allocate nothing (architecture rule 10; the pattern of copper's allocation tests).
+//! A counting global allocator that proves RT paths allocate nothing (architecture rule 10;
+//! the pattern of copper's allocation tests).
 //!
 //! In a test binary:
 //! ```text
 //! #[global_allocator]
-//! static GLOBAL: osif_hal::testing::CountingAllocator = osif_hal::testing::CountingAllocator;
-//! assert_eq!(osif_hal::testing::allocations_in(|| { /* RT work */ }), 0);
+//! static GLOBAL: osif_testkit::alloc::CountingAllocator = osif_testkit::alloc::CountingAllocator;
+//! assert_eq!(osif_testkit::alloc::allocations_in(|| { /* RT work */ }), 0);
 //! ```
 //! Only allocations made by the calling thread inside `allocations_in` count, so the test
 //! harness's own threads cannot make the result flaky.

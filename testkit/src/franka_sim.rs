@@ -1,5 +1,5 @@
-//! Test support: a `franka-sim` 1.1.7 server on 127.0.0.1 for the end-to-end tests of this
-//! crate and of osifd. Not used by the daemon.
+//! A `franka-sim` 1.1.7 server on 127.0.0.1 for the end-to-end tests of the Franka HAL
+//! (`osif-franka`) and of osifd with `--hal franka`.
 //!
 //! `.ci/run` installs franka-sim into a venv under `$HOME/.cache/osif/franka-sim-1.1.7`
 //! (`OSIF_FRANKA_SIM` overrides the directory) and writes the offline MuJoCo model
@@ -12,7 +12,8 @@
 //! the tests.
 
 use std::io::{BufRead, BufReader};
-use std::path::{Path, PathBuf};
+use crate::watchdog::{KillOnAbort, kill_on_abort};
+use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -43,7 +44,8 @@ pub fn sim_dir() -> PathBuf {
 }
 
 fn scripts_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
+    crate::paths::repo()
+        .join("franka-hal")
         .join("tests")
         .join("sim")
 }
@@ -128,10 +130,11 @@ pub fn free_port() -> Result<u16, String> {
         .map_err(|e| format!("no free port: {e}"))
 }
 
-/// A running franka-sim server. Dropping it stops it (SIGTERM, SIGKILL after 5 s).
+/// A running franka-sim server. Dropping it stops it (SIGTERM, SIGKILL after 5 s); a
+/// [`Watchdog`](crate::Watchdog) that fires kills it.
 #[derive(Debug)]
 pub struct SimServer {
-    child: Option<Child>,
+    child: Option<(Child, KillOnAbort)>,
     /// The TCP command port on 127.0.0.1.
     pub port: u16,
     /// The server's stderr (its log).
@@ -161,11 +164,9 @@ impl SimServer {
             .spawn()
             .map_err(|e| format!("cannot start franka-sim: {e}"))?;
         let stdout = child.stdout.take();
-        if let Ok(mut pids) = LIVE.lock() {
-            pids.push(child.id());
-        }
+        let guard = kill_on_abort(child.id());
         let mut server = Self {
-            child: Some(child),
+            child: Some((child, guard)),
             port,
             log,
         };
@@ -198,17 +199,14 @@ impl SimServer {
 
     /// The server's process id.
     pub fn pid(&self) -> Option<u32> {
-        self.child.as_ref().map(Child::id)
+        self.child.as_ref().map(|(c, _)| c.id())
     }
 
     /// Stops the server (SIGTERM, then SIGKILL after 5 s).
     pub fn stop(&mut self) {
-        let Some(mut child) = self.child.take() else {
+        let Some((mut child, _registered)) = self.child.take() else {
             return;
         };
-        if let Ok(mut pids) = LIVE.lock() {
-            pids.retain(|&p| p != child.id());
-        }
         let _ = Command::new("kill")
             .args(["-TERM", &child.id().to_string()])
             .status();
@@ -238,48 +236,6 @@ impl Drop for SimServer {
 #[must_use]
 pub fn reflex_stall(loop_hz: f64) -> Duration {
     Duration::from_secs_f64((40.0 / loop_hz.max(50.0)).clamp(0.05, 0.8))
-}
-
-/// Servers alive in this process (killed by the watchdog before it aborts).
-static LIVE: std::sync::Mutex<Vec<u32>> = std::sync::Mutex::new(Vec::new());
-
-/// Aborts the whole test process when the returned guard is not dropped within `limit` (a
-/// hung robot connection must not hang CI), killing the franka-sim servers it started first.
-/// Keep the guard alive for the whole test: `let _w = watchdog(...)`.
-pub fn watchdog(test: &'static str, limit: Duration) -> Watchdog {
-    let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let flag = done.clone();
-    std::thread::spawn(move || {
-        let t0 = Instant::now();
-        while t0.elapsed() < limit {
-            if flag.load(std::sync::atomic::Ordering::Relaxed) {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(50));
-        }
-        eprintln!("watchdog: {test} exceeded {limit:?}; aborting");
-        if let Ok(pids) = LIVE.lock() {
-            for p in pids.iter() {
-                let _ = Command::new("kill")
-                    .args(["-KILL", &p.to_string()])
-                    .status();
-            }
-        }
-        std::process::abort();
-    });
-    Watchdog { done }
-}
-
-/// Disarms its watchdog when dropped.
-#[derive(Debug)]
-pub struct Watchdog {
-    done: std::sync::Arc<std::sync::atomic::AtomicBool>,
-}
-
-impl Drop for Watchdog {
-    fn drop(&mut self) {
-        self.done.store(true, std::sync::atomic::Ordering::Relaxed);
-    }
 }
 
 #[cfg(test)]

@@ -223,7 +223,10 @@ pub trait Hal {
     fn read(&mut self) -> Result<JointState, HalError>;
 
     /// Send this cycle's torque command. A non-finite or over-limit command is refused with an
-    /// error and changes nothing. RT-safe.
+    /// error and changes nothing. A fault the robot reports while applying it is
+    /// [`HalError::Fault`]; while a fault stays latched ([`Hal::robot_fault`] is `Some`, until
+    /// [`Hal::recover`]) the robot holds itself and the command is dropped: `Ok`, nothing
+    /// applied (the fault is reported once, by `robot_fault`, not by every write). RT-safe.
     fn write(&mut self, command: &TorqueCommand) -> Result<(), HalError>;
 
     /// The true contact wrench on the robot at the TCP (base frame; force N, moment N m), for
@@ -232,7 +235,9 @@ pub trait Hal {
         None
     }
 
-    /// The robot's own fault, if it reports one (reflexes, a simulated stall, …). RT-safe.
+    /// The robot's own fault, if it reports one (reflexes, a simulated stall, …). Latched:
+    /// it stays until [`Hal::recover`] clears it, and meanwhile [`Hal::read`] still returns a
+    /// finite state. RT-safe.
     fn robot_fault(&self) -> Option<RobotFault> {
         None
     }

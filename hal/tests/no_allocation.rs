@@ -4,14 +4,14 @@
 use nalgebra::{Matrix3, Vector3};
 use osif_hal::JointVector;
 use osif_hal::model::{ModelConfig, PandaModel, RigidInertia};
-use osif_hal::testing::{CountingAllocator, allocations_in};
+use osif_testkit::alloc::{CountingAllocator, allocations_in};
 
 #[global_allocator]
 static GLOBAL: CountingAllocator = CountingAllocator;
 
 #[test]
 fn model_algorithms_allocate_nothing_after_construction() {
-    let urdf = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/panda.urdf");
+    let urdf = osif_testkit::paths::panda_urdf();
     let mut model = PandaModel::from_urdf_file(urdf, &ModelConfig::default()).unwrap();
     let mut q = JointVector::from_column_slice(&[0.1, -0.7, 0.2, -2.2, 0.3, 1.6, 0.8]);
     let dq = JointVector::from_element(0.3);

@@ -16,9 +16,10 @@
 //!   controller has lost its limits; libfranka aborts on it too), with a typed [`HalError`];
 //!   nothing changes then, not even the simulated time.
 //! * **Faults**: a joint past its position or velocity limit stops the robot (brakes: the arm
-//!   holds where it is, velocities zero) and latches a [`RobotFault`]; [`Hal::write`] then
-//!   returns [`HalError::Fault`] until [`SimHal::recover`]. [`Hal::read`] keeps returning the
-//!   (finite) state.
+//!   holds where it is, velocities zero) and latches a [`RobotFault`]; the write whose cycle
+//!   faulted returns [`HalError::Fault`], and until [`SimHal::recover`] every later write is
+//!   dropped (`Ok`, nothing applied: the fault is reported by [`Hal::robot_fault`], as the
+//!   `Hal` contract has it). [`Hal::read`] keeps returning the (finite) state.
 //! * **Time**: each [`Hal::write`] advances one cycle (`1 ms / physics_dt` physics steps). A
 //!   [`Hal::read`] not preceded by a write since the last read is a missed cycle: the robot
 //!   advances one cycle holding the last applied command (counted in
@@ -407,12 +408,16 @@ impl Hal for SimHal {
     }
 
     /// Applies this cycle's command and advances the simulation by one cycle. A non-finite
-    /// or over-limit command is refused and changes nothing; while a fault is latched every
-    /// command is refused with [`HalError::Fault`]. RT-safe.
+    /// or over-limit command is refused and changes nothing; a fault in this cycle is
+    /// [`HalError::Fault`]; while a fault is latched the command is dropped (`Ok`: the brakes
+    /// hold the arm, the robot's clock runs on). RT-safe.
     fn write(&mut self, command: &TorqueCommand) -> Result<(), HalError> {
         self.check(command)?;
-        if let Some(f) = self.plant.fault() {
-            return Err(HalError::Fault(f));
+        if self.plant.fault().is_some() {
+            self.read_pending = false;
+            // A faulted cycle only runs the clock; its error is the latched fault, not news.
+            let _ = self.advance_cycle();
+            return Ok(());
         }
         let step = DTAU_MAX * CYCLE_S;
         self.cmd_applied += (command.tau - self.cmd_applied).map(|d| d.clamp(-step, step));

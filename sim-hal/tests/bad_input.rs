@@ -57,7 +57,7 @@ fn a_non_finite_or_over_limit_command_is_refused_and_changes_nothing() {
 }
 
 fn err(toml: &str) -> ScenarioError {
-    Scenario::from_toml_str(toml, &common::repo()).unwrap_err()
+    Scenario::from_toml_str(toml, &osif_testkit::paths::repo()).unwrap_err()
 }
 
 fn assert_names(toml: &str, key: &str) {
@@ -108,7 +108,7 @@ fn a_missing_or_mismatched_urdf_is_a_clear_error() {
     // A 6-joint arm: wrong DOF.
     let dir = std::env::temp_dir().join(format!("osif-sim-bad-urdf-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let text = std::fs::read_to_string(common::repo().join("models/panda.urdf")).unwrap();
+    let text = std::fs::read_to_string(osif_testkit::paths::panda_urdf()).unwrap();
     let six = text
         .replace("type=\"revolute\"", "type=\"fixed\"")
         .replacen("type=\"fixed\"", "type=\"revolute\"", 6);
@@ -127,7 +127,7 @@ fn a_missing_or_mismatched_urdf_is_a_clear_error() {
 
 #[test]
 fn every_shipped_scenario_loads_and_runs_a_cycle() {
-    let dir = common::repo().join("config/scenarios");
+    let dir = osif_testkit::paths::scenario_dir();
     let mut n = 0;
     for entry in std::fs::read_dir(&dir).unwrap() {
         let path = entry.unwrap().path();

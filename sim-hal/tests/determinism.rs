@@ -38,7 +38,7 @@ fn hash_cycle(s: &JointState, g: &GroundTruth) -> u64 {
 /// Runs the pre-collision assembly scenario with a PD pulling the TCP down, hashing every
 /// cycle.
 fn run(seed: u64) -> (Vec<u64>, bool) {
-    let path = common::repo().join("config/scenarios/assemble-precollision.toml");
+    let path = osif_testkit::paths::scenario_path("assemble-precollision");
     let mut scenario = osif_sim::Scenario::from_file(path).unwrap();
     scenario.seed = seed;
     let mut sim = SimHal::from_scenario(&scenario, SimPacing::Lockstep).unwrap();

@@ -31,14 +31,23 @@ fn a_joint_driven_into_its_limit_faults_with_a_code_and_the_state_stays_finite()
     assert!(g.q.iter().chain(g.dq.iter()).all(|v| v.is_finite()));
     assert_eq!(g.q[3], lower);
     assert_eq!(g.dq, JointVector::zeros());
-    // Latched: further commands are refused, reads still give a finite state.
+    // Latched: further commands are dropped (nothing applied: the arm stays on its limit),
+    // reads still give a finite state.
     let s = sim.read().unwrap();
     assert!(s.q.iter().all(|v| v.is_finite()));
-    let refused = sim.write(&TorqueCommand {
+    let mut away = JointVector::zeros();
+    away[3] = 20.0;
+    let dropped = sim.write(&TorqueCommand {
         seq: s.seq,
-        tau: JointVector::zeros(),
+        tau: away,
     });
-    assert!(matches!(refused, Err(HalError::Fault(_))));
+    assert_eq!(dropped, Ok(()));
+    assert_eq!(
+        sim.fault(),
+        Some(RobotFault::JointPositionLimit { joint: 3 })
+    );
+    assert_eq!(sim.ground_truth().q[3], lower);
+    assert_eq!(sim.ground_truth().dq, JointVector::zeros());
     // Recovery clears it; a command away from the limit works again.
     sim.recover();
     let s = sim.read().unwrap();

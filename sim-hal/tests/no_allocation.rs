@@ -1,9 +1,7 @@
 //! read() and write() are RT-safe: after construction a cycle allocates nothing, in free
 //! space, in contact, and when a command is refused. A counting global allocator proves it.
 
-mod common;
-
-use osif_hal::testing::{CountingAllocator, allocations_in};
+use osif_testkit::alloc::{CountingAllocator, allocations_in};
 use osif_hal::{Hal, JointVector, TorqueCommand};
 use osif_sim::{SimHal, SimPacing};
 
@@ -12,7 +10,7 @@ static GLOBAL: CountingAllocator = CountingAllocator;
 
 #[test]
 fn a_simulated_cycle_allocates_nothing() {
-    let path = common::repo().join("config/scenarios/assemble-precollision.toml");
+    let path = osif_testkit::paths::scenario_path("assemble-precollision");
     let mut sim = SimHal::from_scenario_file(path, SimPacing::Lockstep).unwrap();
     let push = nalgebra::Vector3::new(0.0, 0.0, -15.0);
     let mut contact = false;

@@ -3,16 +3,10 @@
 
 use osif_hal::{Hal, JointState, JointVector, TorqueCommand};
 use osif_sim::{Scenario, SimHal, SimPacing};
-use std::path::PathBuf;
 
-/// The repository root (scenario URDF paths resolve against it).
-pub fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-/// A scenario from TOML text.
+/// A scenario from TOML text (its URDF path resolves against the repository root).
 pub fn scenario(toml: &str) -> Scenario {
-    Scenario::from_toml_str(toml, &repo()).unwrap()
+    osif_testkit::paths::scenario_from_toml(toml)
 }
 
 /// A lockstep simulator from TOML text.

@@ -1,25 +1,24 @@
 //! `Controller::step` as the RT thread uses it: zero allocations per cycle through a whole
-//! probe on the simulated Panda (counting global allocator), and a finite command for any
-//! finite input (proptest), with bad input reported as a fault and the last good command held.
+//! probe on the simulated Panda in osifd's cycle (counting global allocator), and a finite
+//! command for any finite input (proptest), with bad input reported as a fault and the last
+//! good command held.
 
 use osif_control::controller::{
     Controller, ControllerConfig, ControllerFault, ControllerInput, EstimatorKind,
 };
 use osif_control::task::TaskParams;
-use osif_hal::testing::{CountingAllocator, allocations_in};
-use osif_hal::{Hal, JointState, JointVector, TorqueCommand};
-use osif_sim::{SimHal, SimPacing, scenario::Scenario};
+use osif_hal::{Hal, JointState, JointVector};
+use osif_sim::{SimHal, SimPacing};
+use osif_testkit::alloc::CountingAllocator;
+use osif_testkit::closed_loop::Rig;
+use osif_testkit::paths::scenario;
 use proptest::prelude::*;
 
 #[global_allocator]
 static GLOBAL: CountingAllocator = CountingAllocator;
 
 fn sim(name: &str) -> SimHal {
-    let path = format!(
-        "{}/../config/scenarios/{name}.toml",
-        env!("CARGO_MANIFEST_DIR")
-    );
-    SimHal::from_scenario(&Scenario::from_file(path).unwrap(), SimPacing::Lockstep).unwrap()
+    SimHal::from_scenario(&scenario(name), SimPacing::Lockstep).unwrap()
 }
 
 #[test]
@@ -29,48 +28,23 @@ fn a_probe_allocates_nothing_per_cycle_with_every_estimator() {
         EstimatorKind::Observer,
         EstimatorKind::Sensor,
     ] {
-        let mut hal = sim("probe-20n");
-        let mut state = hal.read().unwrap();
-        let cfg = ControllerConfig {
-            estimator: est,
-            ..ControllerConfig::default()
-        };
-        let mut ctrl = Controller::new(
-            cfg,
-            hal.nominal_model().clone(),
-            &hal.capabilities(),
-            &state,
-        )
-        .unwrap();
-        let mut out = *ctrl.last_output();
-        let mut written = JointVector::zeros();
-        let mut allocations = 0;
+        let mut r = Rig::with_estimator(&scenario("probe-20n"), est);
         // 12 s: tare, approach, contact, hold, retract (the 20 N probe is 1.5 cm above).
         for k in 0..12_000 {
-            let input = ControllerInput {
-                state,
-                tau_written_prev: written,
-            };
-            let n = allocations_in(|| {
-                if k == 10 {
-                    ctrl.start_task(TaskParams::probe()).unwrap();
-                }
-                ctrl.step(&input, &mut out);
-            });
-            if k >= 100 {
-                allocations += n;
+            if k == 10 {
+                r.start_task(TaskParams::probe());
             }
-            written = out.tau_cmd;
-            hal.write(&TorqueCommand {
-                seq: state.seq,
-                tau: written,
-            })
-            .unwrap();
-            state = hal.read().unwrap();
+            if k == 100 {
+                // After the warm-up: the controller's first cycles may size nothing, but the
+                // count starts here, as before.
+                r.allocations = 0;
+            }
+            r.step();
         }
-        assert_eq!(allocations, 0, "{est:?}");
+        assert_eq!(r.allocations, 0, "{est:?}");
+        assert!(!r.faulted(), "{est:?}: fault {:?}", r.events);
         assert!(
-            ctrl.axis().counters().phase_switches >= 1,
+            r.controller().axis().counters().phase_switches >= 1,
             "{est:?}: it made contact"
         );
     }

@@ -4,15 +4,16 @@
 
 mod ekf_sim;
 
-use ekf_sim::{Rng, panda, ready};
+use ekf_sim::{measure, panda, ready, sensors};
 use nalgebra::{DMatrix, SMatrix, SymmetricEigen};
 use osif_control::ekf::{Ekf, EkfConfig, EkfForm, EkfInput, EkfStepError};
 use osif_hal::JointVector;
 use osif_hal::model::PandaModel;
+use osif_sim::SensorChain;
 
 /// A moving joint trajectory with the spec's sensor noise and a varying torque input: the
 /// covariance recursion sees B(q) and J(q) change every step.
-fn input(model: &PandaModel, rng: &mut Rng, k: usize) -> EkfInput {
+fn input(model: &PandaModel, noise: &mut SensorChain, k: usize) -> EkfInput {
     let t = k as f64 * 1e-3;
     let w = 2.0 * std::f64::consts::PI * 0.5;
     let phase = JointVector::from_fn(|i, _| i as f64);
@@ -21,9 +22,10 @@ fn input(model: &PandaModel, rng: &mut Rng, k: usize) -> EkfInput {
     let kin = model.forward_kinematics(&q);
     let jac = model.tcp_jacobian(&kin);
     let tau = phase.map(|p| 2.0 * (3.0 * t + p).sin());
+    let (yq, ydq) = measure(noise, &q, &dq);
     EkfInput {
-        q: q + rng.normal_vec(2e-5),
-        dq: dq + rng.normal_vec(2e-3),
+        q: yq,
+        dq: ydq,
         tau_pid: tau,
         jacobian: jac,
         q_d: q,
@@ -48,17 +50,17 @@ fn check_psd<const N: usize>(p: &SMatrix<f64, N, N>, step: usize, worst: &mut f6
 
 fn covariance_stays_symmetric_psd(form: EkfForm, steps: usize, every: usize) {
     let model = panda();
-    let mut rng = Rng::new(11);
+    let mut noise = sensors(2e-5, 2e-3, 11);
     let cfg = EkfConfig {
         form,
         ..EkfConfig::default()
     };
     let mut ekf = Ekf::new(cfg, &ready()).unwrap();
-    let first = input(&model, &mut rng, 0);
+    let first = input(&model, &mut noise, 0);
     ekf.reset(&first.q, &first.dq, &JointVector::zeros());
     let mut worst = f64::INFINITY;
     for k in 1..=steps {
-        let inp = input(&model, &mut rng, k);
+        let inp = input(&model, &mut noise, k);
         ekf.step(&model, &inp).unwrap();
         if k % every == 0 || k == steps {
             match form {
@@ -93,14 +95,14 @@ fn covariance_accessor_refuses_the_wrong_size() {
 #[test]
 fn a_non_finite_measurement_is_refused_and_the_last_estimate_held() {
     let model = panda();
-    let mut rng = Rng::new(3);
+    let mut noise = sensors(2e-5, 2e-3, 3);
     let mut ekf = Ekf::new(EkfConfig::default(), &ready()).unwrap();
     for k in 1..100 {
-        ekf.step(&model, &input(&model, &mut rng, k)).unwrap();
+        ekf.step(&model, &input(&model, &mut noise, k)).unwrap();
     }
     let held = *ekf.estimate();
     let p_before = ekf.covariance::<21>().unwrap();
-    let mut bad = input(&model, &mut rng, 100);
+    let mut bad = input(&model, &mut noise, 100);
     bad.dq[3] = f64::NAN;
     assert_eq!(ekf.step(&model, &bad), Err(EkfStepError::NonFiniteInput));
     bad.dq[3] = 0.0;
@@ -110,7 +112,7 @@ fn a_non_finite_measurement_is_refused_and_the_last_estimate_held() {
     assert_eq!(ekf.covariance::<21>().unwrap(), p_before);
     assert_eq!(ekf.fault_count(), 2);
     assert_eq!(ekf.last_fault(), Some(EkfStepError::NonFiniteInput));
-    assert!(ekf.step(&model, &input(&model, &mut rng, 101)).is_ok());
+    assert!(ekf.step(&model, &input(&model, &mut noise, 101)).is_ok());
     assert!(format!("{}", EkfStepError::NonFiniteInput).contains("NonFiniteInput"));
 }
 
@@ -149,19 +151,19 @@ fn invalid_configurations_are_refused() {
 #[test]
 fn the_health_flag_trips_on_an_inconsistent_measurement() {
     let model = panda();
-    let mut rng = Rng::new(5);
+    let mut noise = sensors(2e-5, 2e-3, 5);
     let q0 = ready();
     let kin = model.forward_kinematics(&q0);
     let jac = model.tcp_jacobian(&kin);
     let mut ekf = Ekf::new(EkfConfig::default(), &q0).unwrap();
-    let meas = |rng: &mut Rng, offset: f64| {
-        let mut q = q0 + rng.normal_vec(2e-5);
+    let meas = |noise: &mut SensorChain, offset: f64| {
+        let (mut q, dq) = measure(noise, &q0, &JointVector::zeros());
         q[1] += offset;
-        EkfInput::new(q, rng.normal_vec(2e-3), JointVector::zeros(), jac)
+        EkfInput::new(q, dq, JointVector::zeros(), jac)
     };
     let mut sum = 0.0;
     for k in 0..2000 {
-        let e = *ekf.step(&model, &meas(&mut rng, 0.0)).unwrap();
+        let e = *ekf.step(&model, &meas(&mut noise, 0.0)).unwrap();
         if k >= 500 {
             sum += e.nis;
         }
@@ -172,7 +174,7 @@ fn the_health_flag_trips_on_an_inconsistent_measurement() {
     assert!((mean_nis - 14.0).abs() < 3.0);
     let mut tripped = false;
     for _ in 0..50 {
-        tripped |= !ekf.step(&model, &meas(&mut rng, 1e-3)).unwrap().healthy;
+        tripped |= !ekf.step(&model, &meas(&mut noise, 1e-3)).unwrap().healthy;
     }
     assert!(tripped, "a 1 mrad jump must trip the health flag");
 }

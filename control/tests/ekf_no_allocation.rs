@@ -5,7 +5,7 @@
 
 mod ekf_sim;
 
-use ekf_sim::{Rng, panda, ready};
+use ekf_sim::{measure, panda, ready, sensors};
 use nalgebra::{Vector3, Vector6};
 use osif_control::ekf::{Ekf, EkfConfig, EkfForm, EkfInput};
 use osif_control::impedance::{CartesianImpedance, ImpedanceConfig, ImpedanceInput};
@@ -15,8 +15,9 @@ use osif_control::joint::{
 };
 use osif_control::observer::{MomentumObserver, MomentumObserverConfig, SensorPassthrough};
 use osif_control::wrench::{WrenchConfig, WrenchEstimator, WrenchTare};
-use osif_hal::testing::{CountingAllocator, allocations_in};
+use osif_testkit::alloc::{CountingAllocator, allocations_in};
 use osif_hal::{JointVector, TorqueConvention};
+use osif_sim::SensorChain;
 
 #[global_allocator]
 static GLOBAL: CountingAllocator = CountingAllocator;
@@ -37,7 +38,7 @@ fn ten_thousand_cycles_of_the_estimators_and_the_low_level_allocate_nothing() {
 fn cycles_allocate_nothing(n: usize) {
     let model = panda();
     let q0 = ready();
-    let mut rng = Rng::new(1);
+    let mut noise = sensors(2e-5, 2e-3, 1);
     let mut ekf = Ekf::new(EkfConfig::default(), &q0).unwrap();
     let mut paper = Ekf::new(
         EkfConfig {
@@ -68,11 +69,13 @@ fn cycles_allocate_nothing(n: usize) {
     let mut imp = CartesianImpedance::new(ImpedanceConfig::default(), &p0, &r0).unwrap();
 
     let mut checksum = 0.0f64;
-    let mut cycle = |k: usize, rng: &mut Rng| {
+    let mut cycle = |k: usize, noise: &mut SensorChain| {
         let t = k as f64 * 1e-3;
-        let q =
-            q0 + JointVector::from_fn(|i, _| 0.05 * (t + i as f64).sin()) + rng.normal_vec(2e-5);
-        let dq = JointVector::from_fn(|i, _| 0.05 * (t + i as f64).cos()) + rng.normal_vec(2e-3);
+        let (q, dq) = measure(
+            noise,
+            &(q0 + JointVector::from_fn(|i, _| 0.05 * (t + i as f64).sin())),
+            &JointVector::from_fn(|i, _| 0.05 * (t + i as f64).cos()),
+        );
         let kin = model.forward_kinematics(&q);
         let jac = model.tcp_jacobian(&kin);
         let force = Vector6::new(0.0, 0.0, -5.0 * (1.0 + t.sin()), 0.0, 0.0, 0.0);
@@ -121,11 +124,11 @@ fn cycles_allocate_nothing(n: usize) {
         e[0] + ep[1] + r[2] + s[3] + tared[2] + out.tau_cmd[4] + c.r_c.angle()
     };
     for k in 0..200 {
-        checksum += cycle(k, &mut rng);
+        checksum += cycle(k, &mut noise);
     }
     let allocations = allocations_in(|| {
         for k in 200..200 + n {
-            checksum += cycle(k, &mut rng);
+            checksum += cycle(k, &mut noise);
         }
     });
     assert!(checksum.is_finite());

@@ -12,7 +12,7 @@ use osif_hal::{JointVector, TorqueConvention};
 use proptest::prelude::*;
 
 fn panda() -> PandaModel {
-    let urdf = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/panda.urdf");
+    let urdf = osif_testkit::paths::panda_urdf();
     let cfg = ModelConfig {
         armature: vec![0.1; 7],
         ..ModelConfig::default()

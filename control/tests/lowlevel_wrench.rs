@@ -6,7 +6,7 @@ use osif_hal::JointVector;
 use osif_hal::model::{ModelConfig, PandaModel};
 
 fn panda() -> PandaModel {
-    let urdf = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/panda.urdf");
+    let urdf = osif_testkit::paths::panda_urdf();
     PandaModel::from_urdf_file(urdf, &ModelConfig::default()).unwrap()
 }
 

@@ -6,7 +6,7 @@ use osif_control::adapt::AdaptParams;
 use osif_control::force::{Sdre, SdreInput, SdreOptions, SdreParams};
 use osif_control::fuzzy::{Engine, SwitchingParams};
 use osif_control::impact::{ImpactLqr, ImpactParams};
-use osif_hal::testing::{CountingAllocator, allocations_in};
+use osif_testkit::alloc::{CountingAllocator, allocations_in};
 
 #[global_allocator]
 static GLOBAL: CountingAllocator = CountingAllocator;

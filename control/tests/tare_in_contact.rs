@@ -6,180 +6,94 @@
 //! accepted tare `|f - f_accepted| > max_shift_n`) and the task aborts with
 //! [`AbortReason::TareInContact`] without moving towards the surface.
 //!
-//! On the simulated Panda (lockstep, through the safety guard, as the daemon runs it), with the
-//! simulator's ground truth: the surface is raised under the TCP until it presses with a
+//! On the simulated Panda in lockstep, through osifd's cycle (`osif_rt::Cycle`: controller →
+//! safety guard → write, its commands and state machine), with the simulator's ground truth: the surface is raised under the TCP until it presses with a
 //! chosen force, then a probe starts. And the other side: free-space tares at the shipped
 //! scenarios and at random reachable poses, with the sim's model errors, are never rejected.
 //! `measure_free_space_tares` (ignored) prints the measurements behind the defaults.
 
-mod closed_loop;
-
-use closed_loop::scenario;
 use nalgebra::{Vector3, Vector6};
-use osif_control::controller::{
-    Controller, ControllerConfig, ControllerInput, ControllerOutput, EstimatorKind,
-};
-use osif_control::safety::{Guard, GuardInput, SafetyLimits};
+use osif_control::controller::{Controller, ControllerConfig, EstimatorKind};
+use osif_control::safety::SafetyLimits;
 use osif_control::task::{AbortReason, TaskInput, TaskOutcome, TaskParams, TaskPhase, TaskRunner};
 use osif_control::wrench::{
     DEFAULT_TARE_MAX_FORCE_N, DEFAULT_TARE_MAX_SHIFT_N, TareLimits, TarePhase, TareRejection,
     WrenchTare,
 };
-use osif_hal::testing::{CountingAllocator, allocations_in};
-use osif_hal::{Hal, JointState, JointVector, TorqueCommand};
+use osif_hal::{Hal, JointState, JointVector};
 use osif_sim::scenario::{EnvironmentConfig, Scenario};
-use osif_sim::{ContactMaterial, EnvironmentKind, GroundTruth, SimHal, SimPacing, Surface};
+use osif_sim::{ContactMaterial, EnvironmentKind, SimHal, SimPacing, Surface};
+use osif_testkit::alloc::CountingAllocator;
+use osif_testkit::closed_loop::{Rig, RobotState};
+use osif_testkit::paths::scenario;
 
 #[global_allocator]
 static GLOBAL: CountingAllocator = CountingAllocator;
 
 // =============================================================================================
-// The closed loop
+// The closed loop: osifd's cycle on the simulated Panda (`osif_testkit::closed_loop::Rig`)
 // =============================================================================================
 
-/// The daemon's cycle in-process: read → controller → guard → write.
-struct Rig {
-    sim: SimHal,
-    ctrl: Controller,
-    guard: Guard,
-    state: JointState,
-    written: JointVector,
-    out: ControllerOutput,
-    /// The controller or the guard faulted (the random-pose sweep skips such poses).
-    faulted: bool,
-    /// Allocations inside `Controller::step`.
-    allocations: usize,
+/// A tare-only task: starts a probe, runs until its tare phase ends, then stops it (in the
+/// first approach cycle: the arm has not moved). The tare's force when accepted, `None` when
+/// rejected.
+fn tare(r: &mut Rig) -> Option<Vector3<f64>> {
+    r.start_task(TaskParams::probe());
+    for _ in 0..1000 {
+        r.step();
+        if r.output().task_phase != Some(TaskPhase::Tare) {
+            break;
+        }
+    }
+    let accepted = r.output().task_phase == Some(TaskPhase::Approach);
+    let f = r.output().tare.fixed_rows::<3>(0).into_owned();
+    r.stop();
+    r.step();
+    accepted.then_some(f)
 }
 
-impl Rig {
-    fn new(sc: &Scenario, cfg: ControllerConfig) -> Self {
-        let mut sim = SimHal::from_scenario(sc, SimPacing::Lockstep).unwrap();
-        let caps = sim.capabilities();
-        let state = sim.read().unwrap();
-        let ctrl = Controller::new(cfg, sim.nominal_model().clone(), &caps, &state).unwrap();
-        let out = *ctrl.last_output();
-        Self {
-            sim,
-            ctrl,
-            guard: Guard::new(SafetyLimits::default()).unwrap(),
-            state,
-            written: JointVector::zeros(),
-            out,
-            faulted: false,
-            allocations: 0,
+/// Runs a whole task; its outcome, and whether its tare was accepted.
+fn task(r: &mut Rig, p: TaskParams, max_cycles: usize) -> (TaskOutcome, bool) {
+    r.start_task(p);
+    let mut approached = false;
+    for _ in 0..max_cycles {
+        r.step();
+        approached |= r.output().task_phase == Some(TaskPhase::Approach);
+        if r.output().task_phase == Some(TaskPhase::Finished) {
+            break;
         }
     }
+    (r.outcome().unwrap(), approached)
+}
 
-    fn with_estimator(sc: &Scenario, estimator: EstimatorKind) -> Self {
-        Self::new(
-            sc,
-            ControllerConfig {
-                estimator,
-                ..ControllerConfig::default()
-            },
-        )
-    }
-
-    /// One cycle; the ground truth at its end.
-    fn step(&mut self) -> GroundTruth {
-        let input = ControllerInput {
-            state: self.state,
-            tau_written_prev: self.written,
-        };
-        let (ctrl, out) = (&mut self.ctrl, &mut self.out);
-        self.allocations += allocations_in(|| ctrl.step(&input, out));
-        let g = self.guard.step(&GuardInput {
-            q: self.state.q,
-            dq: self.state.dq,
-            tau: self.out.tau_cmd,
-            tcp_speed: self.out.tcp_twist.fixed_rows::<3>(0).norm(),
-            contact_force: self.out.f_hat.abs(),
-            estimator_healthy: self.out.estimator_healthy,
-            missed_run: 0,
-            stale_run: 0,
-        });
-        self.faulted |= self.out.fault.is_some() || self.guard.fault().is_some();
-        self.written = g.tau;
-        self.sim
-            .write(&TorqueCommand {
-                seq: self.state.seq,
-                tau: g.tau,
-            })
-            .unwrap();
-        let truth = self.sim.ground_truth();
-        self.state = self.sim.read().unwrap();
-        truth
-    }
-
-    fn run(&mut self, n: usize) -> GroundTruth {
-        let mut t = self.sim.ground_truth();
-        for _ in 0..n {
-            t = self.step();
-        }
-        t
-    }
-
-    /// A tare-only task: starts a probe, runs until its tare phase ends, then stops it (in the
-    /// first approach cycle: the arm has not moved). The tare's force when accepted, `None`
-    /// when rejected.
-    fn tare(&mut self) -> Option<Vector3<f64>> {
-        self.ctrl.start_task(TaskParams::probe()).unwrap();
-        for _ in 0..1000 {
-            self.step();
-            if self.out.task_phase != Some(TaskPhase::Tare) {
+/// Raises a 10 kN/m surface under the TCP at 2 mm/s until it presses with `target_n` (true
+/// force), keeps it there and lets the arm settle for 2 s; again while the settled force is
+/// below 93 % of the target (a compliant hold yields, the force relaxes). The settled true
+/// force.
+fn press(r: &mut Rig, target_n: f64) -> f64 {
+    let material = ContactMaterial::new(1e4, 0.5, 0.3);
+    let mut height = r.truth().tcp_position.z - 1e-3;
+    for _ in 0..5 {
+        let mut reached = false;
+        for _ in 0..20_000 {
+            r.cycle.hal.set_environment(EnvironmentKind::Surface(Surface {
+                normal: Vector3::z(),
+                height,
+                material,
+            }));
+            if r.step_truth().contact_wrench[2] >= target_n {
+                reached = true;
                 break;
             }
+            height += 2e-6;
         }
-        let accepted = self.out.task_phase == Some(TaskPhase::Approach);
-        let f = self.out.tare.fixed_rows::<3>(0).into_owned();
-        self.ctrl.abort_task(AbortReason::Stopped);
-        self.step();
-        accepted.then_some(f)
-    }
-
-    /// Runs a whole task; its outcome, and whether its tare was accepted.
-    fn task(&mut self, p: TaskParams, max_cycles: usize) -> (TaskOutcome, bool) {
-        self.ctrl.start_task(p).unwrap();
-        let mut approached = false;
-        for _ in 0..max_cycles {
-            self.step();
-            approached |= self.out.task_phase == Some(TaskPhase::Approach);
-            if self.out.task_phase == Some(TaskPhase::Finished) {
-                break;
-            }
+        assert!(reached, "the surface never pressed with {target_n} N");
+        let f = r.run(2000).contact_wrench[2];
+        if f >= 0.93 * target_n {
+            return f;
         }
-        (self.ctrl.task().unwrap().outcome(), approached)
     }
-
-    /// Raises a 10 kN/m surface under the TCP at 2 mm/s until it presses with `target_n`
-    /// (true force), keeps it there and lets the arm settle for 2 s; again while the settled
-    /// force is below 93 % of the target (a compliant hold yields, the force relaxes). The
-    /// settled true force.
-    fn press(&mut self, target_n: f64) -> f64 {
-        let material = ContactMaterial::new(1e4, 0.5, 0.3);
-        let mut height = self.sim.ground_truth().tcp_position.z - 1e-3;
-        for _ in 0..5 {
-            let mut reached = false;
-            for _ in 0..20_000 {
-                self.sim.set_environment(EnvironmentKind::Surface(Surface {
-                    normal: Vector3::z(),
-                    height,
-                    material,
-                }));
-                if self.step().contact_wrench[2] >= target_n {
-                    reached = true;
-                    break;
-                }
-                height += 2e-6;
-            }
-            assert!(reached, "the surface never pressed with {target_n} N");
-            let f = self.run(2000).contact_wrench[2];
-            if f >= 0.93 * target_n {
-                return f;
-            }
-        }
-        panic!("the force never settled near {target_n} N");
-    }
+    panic!("the force never settled near {target_n} N");
 }
 
 /// The ready-pose scenario `name` with the environment removed (the tests place their own).
@@ -214,41 +128,41 @@ fn pressing_probe_is_rejected(case: PressCase) {
     r.run(50);
     if case.history {
         assert!(
-            r.tare().is_some(),
+            tare(&mut r).is_some(),
             "{case:?}: the free-space tare was rejected"
         );
         r.run(300);
     }
-    r.press(case.press_n);
+    press(&mut r, case.press_n);
     for attempt in 0..2 {
-        let truth = r.sim.ground_truth();
+        let truth = r.truth();
         let (f_start, z_start) = (truth.contact_wrench[2], truth.tcp_position.z);
         let f_allowed = f_start + (0.1 * f_start).max(0.5);
         r.allocations = 0;
-        r.ctrl.start_task(TaskParams::probe()).unwrap();
+        r.start_task(TaskParams::probe());
         let (mut f_max, mut z_min) = (f_start, z_start);
         let mut finished_at = None;
         for k in 0..3000 {
-            let t = r.step();
+            let t = r.step_truth();
             f_max = f_max.max(t.contact_wrench[2]);
             z_min = z_min.min(t.tcp_position.z);
             assert!(
                 !matches!(
-                    r.out.task_phase,
+                    r.output().task_phase,
                     Some(TaskPhase::Approach | TaskPhase::Contact | TaskPhase::Hold)
                 ),
                 "{case:?}: the task approached (phase {:?})",
-                r.out.task_phase
+                r.output().task_phase
             );
-            if finished_at.is_none() && r.out.task_phase == Some(TaskPhase::Finished) {
+            if finished_at.is_none() && r.output().task_phase == Some(TaskPhase::Finished) {
                 finished_at = Some(k);
             }
             if finished_at.is_some_and(|f| k >= f + 2000) {
                 break;
             }
         }
-        let outcome = r.ctrl.task().unwrap().outcome();
-        let rejection = r.ctrl.wrench_tare().rejection();
+        let outcome = r.outcome().unwrap();
+        let rejection = r.controller().wrench_tare().rejection();
         println!(
             "{} {} {:.1} N, history {}, attempt {attempt}: {outcome:?} ({rejection:?}) after \
              {:?} cycles; true force at start {f_start:.2} N, max {f_max:.2} N (allowed \
@@ -278,8 +192,8 @@ fn pressing_probe_is_rejected(case: PressCase) {
             }
             (_, other) => panic!("{case:?}: rejected by {other:?}"),
         }
-        assert_eq!(r.ctrl.wrench_tare().phase(), TarePhase::Rejected);
-        assert_eq!(r.out.tare, Vector6::zeros(), "a rejected tare stays zero");
+        assert_eq!(r.controller().wrench_tare().phase(), TarePhase::Rejected);
+        assert_eq!(r.output().tare, Vector6::zeros(), "a rejected tare stays zero");
         assert!(
             f_max <= f_allowed,
             "{case:?}: the true force rose from {f_start:.2} N to {f_max:.2} N"
@@ -289,8 +203,8 @@ fn pressing_probe_is_rejected(case: PressCase) {
             "{case:?}: the TCP went {:.3} mm below its start",
             (z_start - z_min) * 1e3
         );
-        assert!(!r.faulted, "{case:?}: fault {:?}", r.guard.fault());
-        assert_eq!(r.allocations, 0, "{case:?}: the controller allocated");
+        assert!(!r.faulted(), "{case:?}: fault {:?}", r.guard_fault());
+        assert_eq!(r.allocations, 0, "{case:?}: the cycle allocated");
     }
 }
 
@@ -331,48 +245,52 @@ fn a_probe_started_pressing_3n_or_8n_is_rejected_by_the_relative_check() {
 
 #[test]
 fn reset_to_and_forget_tare_clear_the_relative_check_and_an_infinite_max_shift_disables_it() {
-    let press = |cfg: ControllerConfig| {
+    let pressing = |cfg: ControllerConfig| {
         let mut r = Rig::new(&free_scenario("probe-10n"), cfg);
         r.run(50);
-        assert!(r.tare().is_some());
-        assert!(r.ctrl.wrench_tare().accepted_force().is_some());
+        assert!(tare(&mut r).is_some());
+        assert!(r.controller().wrench_tare().accepted_force().is_some());
         r.run(300);
-        r.press(3.0);
+        press(&mut r, 3.0);
         r
     };
-    // Armed: rejected; after a recover (reset_to) the history is gone and the 3 N, below the
-    // absolute limit, is accepted.
-    let mut r = press(ControllerConfig::default());
-    assert_eq!(r.tare(), None);
+    // Armed: rejected; after a fault and `recover` (which resets the controller at the
+    // measured state: `Controller::reset_to`) the history is gone and the 3 N, below the
+    // absolute limit, is accepted. The fault: a run of missed deadlines, a stalled loop.
+    let mut r = pressing(ControllerConfig::default());
+    assert_eq!(tare(&mut r), None);
     assert!(matches!(
-        r.ctrl.wrench_tare().rejection(),
+        r.controller().wrench_tare().rejection(),
         Some(TareRejection::Shift { .. })
     ));
     assert_eq!(
-        r.ctrl.task().unwrap().outcome(),
-        TaskOutcome::Aborted(AbortReason::TareInContact)
+        r.outcome(),
+        Some(TaskOutcome::Aborted(AbortReason::TareInContact))
     );
-    let state = r.state;
-    r.ctrl.reset_to(&state);
-    assert_eq!(r.ctrl.wrench_tare().accepted_force(), None);
-    assert_eq!(r.ctrl.wrench_tare().phase(), TarePhase::Settling);
+    r.step_after_missed(SafetyLimits::default().max_missed_run);
+    assert_eq!(r.robot_state(), RobotState::Fault);
+    r.recover();
+    assert_eq!(r.robot_state(), RobotState::Idle);
+    assert_eq!(r.controller().wrench_tare().accepted_force(), None);
+    assert_eq!(r.controller().wrench_tare().phase(), TarePhase::Settling);
     r.run(50);
-    let absorbed = r.tare().expect("accepted after reset_to");
+    let absorbed = tare(&mut r).expect("accepted after reset_to");
     println!("after reset_to: accepted {absorbed:?} (what the arm carries after the recover)");
     assert!(absorbed.norm() < DEFAULT_TARE_MAX_FORCE_N);
     // `recover` while not faulted (`Controller::forget_tare`: a deliberate payload change)
     // forgets the history the same way, without a reset.
-    let mut r = press(ControllerConfig::default());
-    assert_eq!(r.tare(), None);
-    r.ctrl.forget_tare();
-    assert_eq!(r.ctrl.wrench_tare().accepted_force(), None);
-    assert!(r.tare().is_some(), "still rejected after forget_tare");
+    let mut r = pressing(ControllerConfig::default());
+    assert_eq!(tare(&mut r), None);
+    assert_eq!(r.robot_state(), RobotState::Holding);
+    r.recover();
+    assert_eq!(r.controller().wrench_tare().accepted_force(), None);
+    assert!(tare(&mut r).is_some(), "still rejected after forget_tare");
     // With max_shift_n = inf the same contact is accepted.
-    let mut r = press(ControllerConfig {
+    let mut r = pressing(ControllerConfig {
         tare_max_shift_n: f64::INFINITY,
         ..ControllerConfig::default()
     });
-    assert!(r.tare().is_some(), "max_shift_n = inf still rejected");
+    assert!(tare(&mut r).is_some(), "max_shift_n = inf still rejected");
 }
 
 #[test]
@@ -485,10 +403,10 @@ fn three_free_tares(
 
 /// One free-space tare, which must be accepted: added to `seen` (its change from `last`).
 fn accept_tare(r: &mut Rig, what: &str, seen: &mut Seen, last: &mut Option<Vector3<f64>>) {
-    let f = r.tare().unwrap_or_else(|| {
+    let f = tare(r).unwrap_or_else(|| {
         panic!(
             "{what}: free-space tare rejected: {:?}",
-            r.ctrl.wrench_tare().rejection()
+            r.controller().wrench_tare().rejection()
         )
     });
     seen.add(&f, last.as_ref());
@@ -535,7 +453,7 @@ fn sweep_shipped_scenarios() -> Seen {
                     40_000,
                 ),
             };
-            let (outcome, approached) = r.task(params, max_cycles);
+            let (outcome, approached) = task(&mut r, params, max_cycles);
             assert!(approached, "{what}: the task's tare was rejected");
             assert_ne!(
                 outcome,
@@ -546,7 +464,7 @@ fn sweep_shipped_scenarios() -> Seen {
             accept_tare(&mut r, &what, &mut run_seen, &mut last);
             r.run(1000);
             accept_tare(&mut r, &what, &mut run_seen, &mut last);
-            assert!(!r.faulted, "{what}: fault {:?}", r.guard.fault());
+            assert!(!r.faulted(), "{what}: fault {:?}", r.guard_fault());
             println!(
                 "{what:30} (task {outcome:?}): |f| {:.3}..{:.3} N, change <= {:.3} N",
                 run_seen.min_force_n, run_seen.force_n, run_seen.shift_n
@@ -613,7 +531,8 @@ fn sweep_random_poses(poses: usize, estimators: &[EstimatorKind], travel_m: f64)
                 }
                 let what = format!("pose {q:?} payload {payload} kg {}", est.as_str());
                 let (mut r, mut pose_seen, last) = three_free_tares(&sc, est, &what);
-                let (outcome, approached) = r.task(
+                let (outcome, approached) = task(
+                    &mut r,
                     TaskParams {
                         max_travel_m: travel_m,
                         f_imp_max: 30.0,
@@ -622,7 +541,7 @@ fn sweep_random_poses(poses: usize, estimators: &[EstimatorKind], travel_m: f64)
                     30_000,
                 );
                 r.run(500);
-                if r.faulted {
+                if r.faulted() {
                     skipped += 1;
                     continue;
                 }
@@ -633,10 +552,10 @@ fn sweep_random_poses(poses: usize, estimators: &[EstimatorKind], travel_m: f64)
                     "{what}"
                 );
                 same_n = same_n.max(pose_seen.shift_n);
-                let f = r.tare().unwrap_or_else(|| {
+                let f = tare(&mut r).unwrap_or_else(|| {
                     panic!(
                         "{what}: free-space tare rejected after the descent: {:?}",
-                        r.ctrl.wrench_tare().rejection()
+                        r.controller().wrench_tare().rejection()
                     )
                 });
                 if let Some(before) = &last {
@@ -873,21 +792,21 @@ fn a_rejected_tare_finishes_the_task_in_its_tare_phase_only() {
 fn the_hold_after_a_rejected_tare_presses_at_most_25_percent_harder() {
     let mut r = Rig::with_estimator(&free_scenario("probe-10n"), EstimatorKind::Ekf);
     r.run(50);
-    assert!(r.tare().is_some(), "the free-space tare was rejected");
+    assert!(tare(&mut r).is_some(), "the free-space tare was rejected");
     r.run(300);
-    let f0 = r.press(8.0);
-    r.ctrl.start_task(TaskParams::probe()).unwrap();
+    let f0 = press(&mut r, 8.0);
+    r.start_task(TaskParams::probe());
     let (mut f_max, mut f_max_late) = (f0, 0.0f64);
     for k in 0..60_000 {
-        let f = r.step().contact_wrench[2];
+        let f = r.step_truth().contact_wrench[2];
         f_max = f_max.max(f);
         if k >= 50_000 {
             f_max_late = f_max_late.max(f);
         }
     }
     assert_eq!(
-        r.ctrl.task().unwrap().outcome(),
-        TaskOutcome::Aborted(AbortReason::TareInContact)
+        r.outcome(),
+        Some(TaskOutcome::Aborted(AbortReason::TareInContact))
     );
     println!(
         "rejected tare at {f0:.2} N: max over 60 s {f_max:.2} N ({:+.0} %), max over the last \

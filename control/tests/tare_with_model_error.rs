@@ -2,16 +2,13 @@
 //! `assemble-aligned` scenario carries an undeclared 0.5 kg payload and 2 % link-mass errors,
 //! so the sensorless (EKF) wrench estimate is biased by several newtons in free space. After
 //! the tare the estimate the task logic uses must be unbiased over the whole approach, while
-//! the raw estimate keeps the bias (otherwise the test would prove nothing).
+//! the raw estimate keeps the bias (otherwise the test would prove nothing). Through osifd's
+//! cycle (`osif_rt::Cycle`) in lockstep.
 
-mod closed_loop;
-
-use closed_loop::scenario;
-use osif_control::controller::{Controller, ControllerConfig, ControllerInput, EstimatorKind};
-use osif_control::safety::{Guard, GuardInput, SafetyLimits};
+use osif_control::controller::EstimatorKind;
 use osif_control::task::{TaskParams, TaskPhase};
-use osif_hal::{Hal, JointVector, TorqueCommand};
-use osif_sim::{SimHal, SimPacing};
+use osif_testkit::closed_loop::Rig;
+use osif_testkit::paths::scenario;
 
 /// Bounds. Measured on this scenario (seed 6): over 8704 free-space approach cycles the tared
 /// mean is +0.043 N and the raw mean -5.98 N (the tare is -6.02 N: the 0.5 kg payload's
@@ -23,51 +20,18 @@ const RAW_MIN_BIAS_N: f64 = 2.0;
 
 #[test]
 fn the_tare_removes_the_model_error_bias_over_the_free_space_approach() {
-    let sc = scenario("assemble-aligned");
-    let mut sim = SimHal::from_scenario(&sc, SimPacing::Lockstep).unwrap();
-    let caps = sim.capabilities();
-    let mut state = sim.read().unwrap();
-    let cfg = ControllerConfig {
-        estimator: EstimatorKind::Ekf,
-        ..ControllerConfig::default()
-    };
-    let mut ctrl = Controller::new(cfg, sim.nominal_model().clone(), &caps, &state).unwrap();
-    let mut guard = Guard::new(SafetyLimits::default()).unwrap();
+    let mut r = Rig::with_estimator(&scenario("assemble-aligned"), EstimatorKind::Ekf);
     let params = TaskParams::probe();
     params.validate(&Default::default()).unwrap();
-    let mut out = *ctrl.last_output();
-    let mut written = JointVector::zeros();
     let (mut tared, mut raw) = (Vec::new(), Vec::new());
     let mut contact_at = None;
     for k in 0..10_000 {
         if k == 50 {
-            ctrl.start_task(params).unwrap();
+            r.start_task(params);
         }
-        ctrl.step(
-            &ControllerInput {
-                state,
-                tau_written_prev: written,
-            },
-            &mut out,
-        );
+        let truth = r.step_truth();
+        let out = *r.output();
         assert_eq!(out.fault, None, "controller fault at cycle {k}");
-        let g = guard.step(&GuardInput {
-            q: state.q,
-            dq: state.dq,
-            tau: out.tau_cmd,
-            tcp_speed: out.tcp_twist.fixed_rows::<3>(0).norm(),
-            contact_force: out.f_hat.abs(),
-            estimator_healthy: out.estimator_healthy,
-            missed_run: 0,
-            stale_run: 0,
-        });
-        written = g.tau;
-        sim.write(&TorqueCommand {
-            seq: state.seq,
-            tau: g.tau,
-        })
-        .unwrap();
-        let truth = sim.ground_truth();
         if truth.in_contact || truth.contact_wrench.norm() > 0.0 {
             contact_at = Some(truth.time_s);
             break;
@@ -77,7 +41,6 @@ fn the_tare_removes_the_model_error_bias_over_the_free_space_approach() {
             tared.push(out.wrench[2]);
             raw.push(out.wrench_raw[2]);
         }
-        state = sim.read().unwrap();
     }
     assert!(contact_at.is_some(), "the probe never reached the shaft");
     assert!(
@@ -92,7 +55,7 @@ fn the_tare_removes_the_model_error_bias_over_the_free_space_approach() {
          raw {m_raw:+.4} N, tare {:+.4} N",
         tared.len(),
         contact_at.unwrap_or(f64::NAN),
-        out.tare[2]
+        r.output().tare[2]
     );
     assert!(
         m_tared.abs() <= TARED_BOUND_N,

@@ -1,12 +1,11 @@
-//! The whole controller (Figure 2) closed around the simulated Panda, through the safety
-//! guard, as the daemon runs it: probe and assembly tasks end to end, with the simulator's
-//! ground truth.
+//! The whole controller (Figure 2) closed around the simulated Panda through osifd's cycle
+//! (`osif_rt::Cycle`: controller → safety guard → write): probe and assembly tasks end to
+//! end, with the simulator's ground truth.
 
-mod closed_loop;
-
-use closed_loop::*;
 use osif_control::controller::EstimatorKind;
 use osif_control::task::{TaskOutcome, TaskParams};
+use osif_testkit::closed_loop::run_task;
+use osif_testkit::paths::scenario;
 
 fn probe(f_imp: f64) -> TaskParams {
     TaskParams {
@@ -22,7 +21,7 @@ fn probe(f_imp: f64) -> TaskParams {
 fn sensorless_probe_keeps_the_impact_limit_and_settles_at_f_ref() {
     let p = probe(10.0);
     let r = run_task(&scenario("probe-10n"), EstimatorKind::Ekf, p, 15.0);
-    print_summary("probe-10n ekf", &r, &p);
+    r.print_summary("probe-10n ekf", &p);
     assert_eq!(r.outcome, Some(TaskOutcome::Completed));
     assert_eq!(r.guard_fault, None);
     assert_eq!(r.controller_faults, 0);
@@ -44,7 +43,7 @@ fn probe_with_20n_limit_and_each_estimator_completes_within_the_limit() {
         ] {
             let p = probe(f_imp);
             let r = run_task(&scenario(scn), est, p, 20.0);
-            print_summary(&format!("{scn} {}", est.as_str()), &r, &p);
+            r.print_summary(&format!("{scn} {}", est.as_str()), &p);
             assert_eq!(r.outcome, Some(TaskOutcome::Completed), "{scn} {est:?}");
             assert_eq!(r.guard_fault, None);
             assert!(
@@ -67,7 +66,7 @@ fn probe_in_free_space_aborts_at_max_travel_with_its_reason() {
         ..probe(20.0)
     };
     let r = run_task(&scenario("free"), EstimatorKind::Ekf, p, 10.0);
-    print_summary("free ekf", &r, &p);
+    r.print_summary("free ekf", &p);
     assert_eq!(
         r.outcome,
         Some(TaskOutcome::Aborted(
@@ -86,7 +85,7 @@ fn assembly_with_precollision_inserts_the_part() {
             ..TaskParams::assemble()
         };
         let r = run_task(&scenario(scn), EstimatorKind::Ekf, p, 40.0);
-        print_summary(scn, &r, &p);
+        r.print_summary(scn, &p);
         assert_eq!(r.outcome, Some(TaskOutcome::Completed), "{scn}");
         assert_eq!(r.guard_fault, None);
         assert!(r.peak_impact_force() <= p.f_imp_max, "{scn}: impact limit");

@@ -15,7 +15,8 @@ use osif_control::task::{TaskOutcome, TaskParams, TaskPhase};
 use osif_hal::{Hal, JointState};
 use osif_msgs::RefusalReason;
 use osif_rt::channels::{RtCommand, RtCommandKind, RtEvent};
-use osif_rt::cycle::{Cycle, RobotState};
+pub use osif_rt::cycle::RobotState;
+use osif_rt::cycle::Cycle;
 use osif_sim::{GroundTruth, Scenario, SimHal, SimPacing};
 
 /// What the cycle reported since the rig was built (counted without allocating, so a test may

@@ -1,9 +1,17 @@
-//! A small closed-loop Panda simulation for the estimator tests (the simulator crate is being
-//! written in parallel): the PandaModel (armature 0.1 per joint, Franka Hand as a flange
-//! payload, TCP 0.1034 m along the flange z, rotated -π/4) integrated with forward dynamics at
-//! 0.1 ms substeps, the joint PID holding a pose with the FCI torque convention (the "robot"
-//! adds its own, here exact, gravity at every substep), Gaussian sensor noise from a seeded
-//! xorshift PRNG, and an external force at the TCP.
+//! The estimator tests' closed loop on osif-sim's simulated Panda: its true dynamics
+//! ([`osif_sim::Plant`]: the default scenario's arm, Franka Hand, armature 0.1 per joint, TCP
+//! 0.1034 m along the flange z rotated -π/4; here without model error, friction or contact),
+//! the joint PID holding a pose with the FCI torque convention (the "robot" adds the model's
+//! gravity once per cycle, held with the command, as `SimHal`'s firmware does), osif-sim's
+//! seeded sensor noise ([`osif_sim::SensorChain`]) and an external force at the TCP.
+//!
+//! Why the plant and sensors rather than `SimHal` itself: these tests prescribe the external
+//! force over time (a 30 N/s ramp, a 30 N step, at the TCP along -z) and measure the
+//! estimators' lag and rise against it. `SimHal` takes an external force only from a contact
+//! (a penetration, not a prescribed force) or added to its torque command, which it rate
+//! limits to 1000 N m/s (1 N m per cycle): the 30 N step, 14.2 N m at the elbow at the ready
+//! pose, would reach the arm as a 15-cycle ramp and the rise time would measure the rate
+//! limiter. The arm underneath is the same.
 
 #![allow(dead_code)]
 
@@ -13,9 +21,14 @@ use osif_control::joint::{JointPid, JointSetpoint, PidConfig};
 use osif_control::observer::{MomentumObserver, MomentumObserverConfig};
 use osif_control::wrench::{WrenchConfig, WrenchEstimator};
 use osif_hal::JointVector;
-use osif_hal::model::{ModelConfig, PandaModel};
+use osif_hal::model::PandaModel;
+use osif_sim::{
+    Environment, EnvironmentKind, GazFriction, Integrator, Plant, Scenario, SensorChain,
+    SensorConfig,
+};
 
 pub const DT: f64 = 1e-3;
+/// Physics steps per control period (the simulator's 0.1 ms).
 pub const SUBSTEPS: usize = 10;
 pub const SIGMA_Q: f64 = 2e-5;
 pub const SIGMA_DQ: f64 = 2e-3;
@@ -25,85 +38,32 @@ pub fn ready() -> JointVector {
     osif_hal::panda::ready_q()
 }
 
+/// The default scenario: the ready pose, the Franka Hand, no model error.
+pub fn scenario() -> Scenario {
+    osif_testkit::paths::scenario_from_toml("")
+}
+
+/// The model the estimators use (the scenario's nominal one; the plant's true one equals it).
 pub fn panda() -> PandaModel {
-    let urdf = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/panda.urdf");
-    // The Franka Hand as a fixed body, its TCP (spec §8).
-    let hand = osif_hal::panda::hand_inertia();
-    let tcp = osif_hal::panda::hand_tcp();
-    let cfg = ModelConfig {
-        tcp_offset: tcp,
-        armature: vec![0.1; 7],
-        payload: hand,
-        ..ModelConfig::default()
+    scenario().nominal_model().unwrap()
+}
+
+/// osif-sim's sensor chain adding Gaussian noise of σ `sigma_q` rad on the positions and
+/// `sigma_dq` rad/s on the velocities (no quantisation, no filter), seeded.
+pub fn sensors(sigma_q: f64, sigma_dq: f64, seed: u64) -> SensorChain {
+    let config = SensorConfig {
+        q_noise_std: sigma_q,
+        dq_noise_std: sigma_dq,
+        ..SensorConfig::IDEAL
     };
-    PandaModel::from_urdf_file(urdf, &cfg).unwrap()
+    SensorChain::new(config, seed, DT)
 }
 
-/// xorshift64* with Box-Muller normals.
-#[derive(Debug, Clone)]
-pub struct Rng {
-    state: u64,
-    spare: Option<f64>,
-}
-
-impl Rng {
-    pub fn new(seed: u64) -> Self {
-        Self {
-            state: seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1,
-            spare: None,
-        }
-    }
-
-    pub fn next_u64(&mut self) -> u64 {
-        let mut x = self.state;
-        x ^= x >> 12;
-        x ^= x << 25;
-        x ^= x >> 27;
-        self.state = x;
-        x.wrapping_mul(0x2545_F491_4F6C_DD1D)
-    }
-
-    /// Uniform in (0, 1).
-    pub fn uniform(&mut self) -> f64 {
-        ((self.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-    }
-
-    pub fn normal(&mut self) -> f64 {
-        if let Some(s) = self.spare.take() {
-            return s;
-        }
-        let (u1, u2) = (self.uniform(), self.uniform());
-        let r = (-2.0 * u1.ln()).sqrt();
-        let (s, c) = (2.0 * std::f64::consts::PI * u2).sin_cos();
-        self.spare = Some(r * s);
-        r * c
-    }
-
-    pub fn normal_vec(&mut self, sigma: f64) -> JointVector {
-        JointVector::from_fn(|_, _| sigma * self.normal())
-    }
-}
-
-/// The true plant.
-#[derive(Debug, Clone)]
-pub struct Plant {
-    pub q: JointVector,
-    pub dq: JointVector,
-}
-
-impl Plant {
-    /// One control period with the command held: `B ddq + C dq + g = tau_cmd + g + J^T f`.
-    pub fn advance(&mut self, model: &PandaModel, tau_cmd: &JointVector, f_ext: &Vector6<f64>) {
-        let h = DT / SUBSTEPS as f64;
-        for _ in 0..SUBSTEPS {
-            let kin = model.forward_kinematics(&self.q);
-            let j = model.tcp_jacobian(&kin);
-            let tau = tau_cmd + model.gravity_torque(&self.q) + j.transpose() * f_ext;
-            let ddq = model.forward_dynamics(&self.q, &self.dq, &tau).unwrap();
-            self.dq += ddq * h;
-            self.q += self.dq * h;
-        }
-    }
+/// `q`, `dq` as the noisy sensors read them.
+pub fn measure(sensors: &mut SensorChain, q: &JointVector, dq: &JointVector) -> (JointVector, JointVector) {
+    let zero = JointVector::zeros();
+    let r = sensors.sample(q, dq, &zero, &zero);
+    (r.q, r.dq)
 }
 
 /// One logged cycle.
@@ -126,8 +86,8 @@ pub struct Sample {
 /// Runs the closed loop for `steps` cycles with the contact force `force(t)` (N along -z) and
 /// returns the log. `noise` is the sensor noise actually added, (σ_q rad, σ_dq rad/s); the
 /// estimators are tuned by `ekf_cfg` (its σ's need not match: a noise-free run with the
-/// spec's tuning shows the same deterministic lag and rise without noise). `ekf_cfg` configures the observable form; the paper form uses the same
-/// tuning. `pid_cfg` for the PID.
+/// spec's tuning shows the same deterministic lag and rise without noise). `ekf_cfg`
+/// configures the observable form; the paper form uses the same tuning. `pid_cfg` for the PID.
 pub fn run(
     steps: usize,
     seed: u64,
@@ -138,12 +98,16 @@ pub fn run(
     k_o: f64,
 ) -> Vec<Sample> {
     let model = panda();
-    let mut rng = Rng::new(seed);
     let q0 = ready();
-    let mut plant = Plant {
-        q: q0,
-        dq: JointVector::zeros(),
-    };
+    let mut plant = Plant::new(
+        scenario().true_model().unwrap(),
+        GazFriction::panda(0.0),
+        Environment::new(EnvironmentKind::None),
+        Integrator::Rk4,
+        DT / SUBSTEPS as f64,
+        q0,
+    );
+    let mut sensors = sensors(noise.0, noise.1, seed);
     let mut ekf = Ekf::new(ekf_cfg, &q0).unwrap();
     let mut paper = Ekf::new(
         EkfConfig {
@@ -177,8 +141,7 @@ pub fn run(
     let mut f_ext = Vector6::<f64>::zeros();
     for k in 0..steps {
         let t = k as f64 * DT;
-        let yq = plant.q + rng.normal_vec(noise.0);
-        let ydq = plant.dq + rng.normal_vec(noise.1);
+        let (yq, ydq) = measure(&mut sensors, plant.q(), plant.dq());
         let kin = model.forward_kinematics(&yq);
         let jac = model.tcp_jacobian(&kin);
         let mut sample = Sample {
@@ -231,9 +194,13 @@ pub fn run(
         tau_m_prev = out.tau_cmd + model.gravity_torque(&yq);
         prev_sp = sp;
         log.push(sample);
-        // The force over the next period (held), at the TCP, along -z.
+        // The force over the next period (held), at the TCP, along -z; the robot adds its
+        // gravity (the FCI convention), both held with the command for the period.
         f_ext = Vector6::new(0.0, 0.0, -force(t + DT), 0.0, 0.0, 0.0);
-        plant.advance(&model, &out.tau_cmd, &f_ext);
+        let q = *plant.q();
+        let j_true = plant.model().tcp_jacobian(&plant.model().forward_kinematics(&q));
+        let tau = out.tau_cmd + plant.model().gravity_torque(&q) + j_true.transpose() * f_ext;
+        plant.advance(&tau, SUBSTEPS).unwrap();
     }
     log
 }

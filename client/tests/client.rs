@@ -8,7 +8,8 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
-use common::{FakeDaemon, Publishing, Script, prefix, watchdog};
+use common::{FakeDaemon, Publishing, Script, watchdog};
+use osif_testkit::unique_prefix;
 use osif_client::csv::{CsvWriter, RecordEnd, RecordLimits, header, read_rows, record};
 use osif_client::metrics::task_metrics;
 use osif_client::{Client, Error, TaskRequest, exit, run_task};
@@ -33,9 +34,9 @@ fn temp_path(name: &str) -> std::path::PathBuf {
 
 #[test]
 fn a_probe_that_completes_returns_its_summary_and_releases_the_lease() {
-    let _w = watchdog("probe_completes");
+    let _w = watchdog("a_probe_that_completes_returns_its_summary_and_releases_the_lease");
     let fake = FakeDaemon::start(
-        &prefix("complete"),
+        &unique_prefix("complete"),
         Publishing::Continuous(Script::Complete),
     );
     let mut client = Client::connect_with_prefix(&fake.prefix).unwrap();
@@ -90,9 +91,9 @@ fn a_probe_that_completes_returns_its_summary_and_releases_the_lease() {
 /// task loop must still get back to renewing the lease (CI once lost a demo probe this way).
 #[test]
 fn a_consumer_slower_than_the_daemon_still_keeps_its_lease() {
-    let _w = watchdog("slow_consumer");
+    let _w = watchdog("a_consumer_slower_than_the_daemon_still_keeps_its_lease");
     let fake = FakeDaemon::start(
-        &prefix("slow-consumer"),
+        &unique_prefix("slow-consumer"),
         Publishing::Continuous(Script::Complete),
     );
     let mut client = Client::connect_with_prefix(&fake.prefix).unwrap();
@@ -111,8 +112,8 @@ fn a_consumer_slower_than_the_daemon_still_keeps_its_lease() {
 
 #[test]
 fn a_refused_start_names_the_reason_and_the_field() {
-    let _w = watchdog("refused");
-    let fake = FakeDaemon::start(&prefix("refused"), Publishing::Continuous(Script::Complete));
+    let _w = watchdog("a_refused_start_names_the_reason_and_the_field");
+    let fake = FakeDaemon::start(&unique_prefix("refused"), Publishing::Continuous(Script::Complete));
     let mut client = Client::connect_with_prefix(&fake.prefix).unwrap();
     let params = TaskParamsV1 {
         f_ref: 100.0,
@@ -148,9 +149,9 @@ fn a_refused_start_names_the_reason_and_the_field() {
 
 #[test]
 fn an_aborted_probe_reports_its_reason_text() {
-    let _w = watchdog("aborted");
+    let _w = watchdog("an_aborted_probe_reports_its_reason_text");
     let fake = FakeDaemon::start(
-        &prefix("aborted"),
+        &unique_prefix("aborted"),
         Publishing::Continuous(Script::NoContact),
     );
     let mut client = Client::connect_with_prefix(&fake.prefix).unwrap();
@@ -175,9 +176,9 @@ fn an_aborted_probe_reports_its_reason_text() {
 
 #[test]
 fn a_missing_daemon_is_reported_at_once() {
-    let _w = watchdog("no_daemon");
+    let _w = watchdog("a_missing_daemon_is_reported_at_once");
     let start = Instant::now();
-    let err = Client::connect_with_prefix(&prefix("nobody")).unwrap_err();
+    let err = Client::connect_with_prefix(&unique_prefix("nobody")).unwrap_err();
     assert!(matches!(err, Error::NoDaemon(_)), "{err:?}");
     assert_eq!(err.exit_code(), exit::NO_DAEMON);
     assert!(
@@ -189,11 +190,11 @@ fn a_missing_daemon_is_reported_at_once() {
 
 #[test]
 fn a_command_service_without_a_server_is_no_daemon_at_once() {
-    let _w = watchdog("no_server");
+    let _w = watchdog("a_command_service_without_a_server_is_no_daemon_at_once");
     // a daemon that died and left its service behind: the fake stops, a client keeps the
     // service alive, a second client connects
     let fake = FakeDaemon::start(
-        &prefix("no-server"),
+        &unique_prefix("no-server"),
         Publishing::Continuous(Script::Complete),
     );
     let keeper = Client::connect_with_prefix(&fake.prefix).unwrap();
@@ -211,9 +212,9 @@ fn a_command_service_without_a_server_is_no_daemon_at_once() {
 
 #[test]
 fn a_daemon_restart_during_a_task_is_reported() {
-    let _w = watchdog("restart");
+    let _w = watchdog("a_daemon_restart_during_a_task_is_reported");
     let fake = FakeDaemon::start(
-        &prefix("restart"),
+        &unique_prefix("restart"),
         Publishing::Continuous(Script::RestartMidTask),
     );
     let mut client = Client::connect_with_prefix(&fake.prefix).unwrap();
@@ -227,9 +228,9 @@ fn a_daemon_restart_during_a_task_is_reported() {
 
 #[test]
 fn stop_and_hold_are_accepted_without_a_lease_and_status_answers() {
-    let _w = watchdog("stop_hold");
+    let _w = watchdog("stop_and_hold_are_accepted_without_a_lease_and_status_answers");
     let fake = FakeDaemon::start(
-        &prefix("stop-hold"),
+        &unique_prefix("stop-hold"),
         Publishing::Continuous(Script::Complete),
     );
     let mut client = Client::connect_with_prefix(&fake.prefix).unwrap();
@@ -263,12 +264,12 @@ fn stop_and_hold_are_accepted_without_a_lease_and_status_answers() {
 
 #[test]
 fn the_recording_has_the_header_and_one_row_per_published_sample() {
-    let _w = watchdog("record");
+    let _w = watchdog("the_recording_has_the_header_and_one_row_per_published_sample");
     const N: u64 = 300;
     let go = Arc::new(AtomicBool::new(false));
     let ack = Arc::new(AtomicU64::new(0));
     let fake = FakeDaemon::start(
-        &prefix("record"),
+        &unique_prefix("record"),
         Publishing::FlowControlled {
             count: N,
             go: Arc::clone(&go),
@@ -434,7 +435,7 @@ fn every_error_has_its_documented_exit_code() {
 
 #[test]
 fn a_malformed_csv_names_the_file_and_the_line() {
-    let _w = watchdog("bad_csv");
+    let _w = watchdog("a_malformed_csv_names_the_file_and_the_line");
     let path = temp_path("bad.csv");
     let mut csv = CsvWriter::create(&path).unwrap();
     for s in synthetic_states().iter().take(3) {

@@ -17,7 +17,10 @@
 mod common;
 
 use common::*;
-use osif_franka::testing::{SimServer, reflex_stall, sim_env_or_skip, watchdog as sim_watchdog};
+use osif_testkit::{Watchdog, unique_prefix};
+use osif_testkit::paths::repo;
+use osif_testkit::watchdog::{KillOnAbort, kill_on_abort};
+use osif_testkit::franka_sim::{SimEnv, SimServer, reflex_stall, sim_env_or_skip};
 use osif_msgs::{RobotStateCode, StateV2};
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
@@ -62,24 +65,12 @@ macro_rules! sim_or_skip {
     };
 }
 
-fn osif_bin() -> PathBuf {
-    let osifd = PathBuf::from(env!("CARGO_BIN_EXE_osifd"));
-    let osif = osifd.with_file_name("osif");
-    if !osif.exists() {
-        let mut c = Command::new(env!("CARGO"));
-        c.args(["build", "-p", "osif-cli", "--bin", "osif"]);
-        if osifd.to_string_lossy().contains("/release/") {
-            c.arg("--release");
-        }
-        assert!(c.status().unwrap().success(), "building the osif CLI");
-    }
-    osif
-}
-
-/// osifd on the franka HAL at `host` (realtime of the FCI client ignored: no PREEMPT_RT here).
+/// osifd on the franka HAL at `host` (realtime of the FCI client ignored: no PREEMPT_RT here;
+/// killed by a watchdog that fires).
 struct Osifd {
     child: Child,
     log: PathBuf,
+    _kill_on_abort: KillOnAbort,
 }
 
 impl Osifd {
@@ -105,7 +96,11 @@ impl Osifd {
             .stderr(out)
             .spawn()
             .unwrap();
-        Self { child, log }
+        Self {
+            _kill_on_abort: kill_on_abort(child.id()),
+            child,
+            log,
+        }
     }
 
     fn signal(&self, sig: &str) {
@@ -169,12 +164,15 @@ fn osif(prefix: &str, args: &[&str]) -> (Option<i32>, String) {
 #[test]
 fn osifd_holds_the_arm_for_10_s_paced_by_the_robot() {
     let _serial = serial();
-    let _w = sim_watchdog("hold", Duration::from_secs(180 * ATTEMPTS as u64));
+    let _w = Watchdog::arm(
+        "osifd_holds_the_arm_for_10_s_paced_by_the_robot",
+        Duration::from_secs(180 * ATTEMPTS as u64),
+    );
     let env = sim_or_skip!("osifd_holds_the_arm_for_10_s_paced_by_the_robot");
     repeat_if_disturbed("hold", || hold_attempt(&env));
 }
 
-fn hold_attempt(env: &osif_franka::testing::SimEnv) -> Result<(), String> {
+fn hold_attempt(env: &SimEnv) -> Result<(), String> {
     let sim = SimServer::start(env, true).unwrap();
     let prefix = unique_prefix("franka-hold");
     let d = Osifd::start(&prefix, &sim.address(), "hold");
@@ -250,12 +248,15 @@ fn hold_attempt(env: &osif_franka::testing::SimEnv) -> Result<(), String> {
 #[test]
 fn a_probe_in_free_space_ends_at_max_travel_with_no_contact() {
     let _serial = serial();
-    let _w = sim_watchdog("probe", Duration::from_secs(240 * ATTEMPTS as u64));
+    let _w = Watchdog::arm(
+        "a_probe_in_free_space_ends_at_max_travel_with_no_contact",
+        Duration::from_secs(240 * ATTEMPTS as u64),
+    );
     let env = sim_or_skip!("a_probe_in_free_space_ends_at_max_travel_with_no_contact");
     repeat_if_disturbed("probe", || probe_attempt(&env));
 }
 
-fn probe_attempt(env: &osif_franka::testing::SimEnv) -> Result<(), String> {
+fn probe_attempt(env: &SimEnv) -> Result<(), String> {
     let sim = SimServer::start(env, true).unwrap();
     let prefix = unique_prefix("franka-probe");
     let d = Osifd::start(&prefix, &sim.address(), "probe");
@@ -292,7 +293,10 @@ fn probe_attempt(env: &osif_franka::testing::SimEnv) -> Result<(), String> {
 #[test]
 fn a_stall_faults_osifd_and_recover_brings_it_back() {
     let _serial = serial();
-    let _w = sim_watchdog("stall", Duration::from_secs(180));
+    let _w = Watchdog::arm(
+        "a_stall_faults_osifd_and_recover_brings_it_back",
+        Duration::from_secs(180),
+    );
     let env = sim_or_skip!("a_stall_faults_osifd_and_recover_brings_it_back");
     let sim = SimServer::start(&env, true).unwrap();
     let prefix = unique_prefix("franka-stall");

@@ -26,7 +26,7 @@ use osif_msgs::{
 };
 use osif_rt::channels::channels;
 use osif_rt::{LoopPacing, cycle::Cycle, run_loop};
-use osif_sim::{SimHal, SimPacing, scenario::Scenario};
+use osif_sim::{SimHal, SimPacing};
 use proptest::prelude::*;
 use proptest::test_runner::{Config, TestRunner};
 use std::cell::RefCell;
@@ -54,11 +54,7 @@ fn start_daemon() -> (Service, std::thread::JoinHandle<()>) {
     iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
     let (non_rt, mut rt_end) = channels();
     let rt = std::thread::spawn(move || {
-        let path = concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../config/scenarios/probe-20n.toml"
-        );
-        let scenario = Scenario::from_file(path).unwrap();
+        let scenario = osif_testkit::paths::scenario("probe-20n");
         let mut hal = SimHal::from_scenario(&scenario, SimPacing::Lockstep).unwrap();
         let initial = hal.read().unwrap();
         let model = hal.nominal_model().clone();
@@ -377,6 +373,11 @@ fn hostile_setpoint(token: u64) -> impl Strategy<Value = SetpointV1> {
 
 #[test]
 fn hostile_commands_and_setpoints_change_nothing_and_one_lease_holder_at_a_time() {
+    // It waits on the RT loop's thread.
+    let _w = osif_testkit::Watchdog::arm(
+        "hostile_commands_and_setpoints_change_nothing_and_one_lease_holder_at_a_time",
+        Duration::from_secs(600),
+    );
     let (mut svc, rt) = start_daemon();
     let limits = TaskLimits::default();
 

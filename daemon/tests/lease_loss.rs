@@ -8,6 +8,7 @@
 mod common;
 
 use common::*;
+use osif_testkit::{Watchdog, unique_prefix};
 use osif_msgs::*;
 use std::time::{Duration, Instant};
 
@@ -102,7 +103,7 @@ fn die_and_watch(prefix: &str, id: u64, dies: DiesAt) -> Observed {
 
 #[test]
 fn a_dead_lease_holder_leaves_the_arm_in_a_safe_hold_within_10_ms() {
-    watchdog(Duration::from_secs(240));
+    let _w = Watchdog::arm("a_dead_lease_holder_leaves_the_arm_in_a_safe_hold_within_10_ms", Duration::from_secs(240));
     for (i, dies) in [DiesAt::Impact, DiesAt::ForceHold].into_iter().enumerate() {
         let prefix = unique_prefix(&format!("lease-loss-{i}"));
         let o = die_and_watch(&prefix, 61 + i as u64, dies);

@@ -5,24 +5,25 @@
 
 use osif_control::task::TaskParams;
 use osif_hal::Hal;
-use osif_hal::testing::{CountingAllocator, allocations_in};
+use osif_testkit::Watchdog;
+use osif_testkit::alloc::{CountingAllocator, allocations_in};
+use osif_testkit::paths::scenario;
 use osif_msgs::ipc;
 use osif_rt::channels::{RtCommand, RtCommandKind, channels, state_channel};
 use osif_rt::{LoopPacing, cycle::Cycle, run_loop};
-use osif_sim::{SimHal, SimPacing, scenario::Scenario};
+use osif_sim::{SimHal, SimPacing};
 
 #[global_allocator]
 static GLOBAL: CountingAllocator = CountingAllocator;
 
 #[test]
 fn the_rt_loop_allocates_nothing_through_a_probe() {
-    iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../config/scenarios/probe-20n.toml"
+    let _w = Watchdog::arm(
+        "the_rt_loop_allocates_nothing_through_a_probe",
+        std::time::Duration::from_secs(300),
     );
-    let scenario = Scenario::from_file(path).unwrap();
-    let mut hal = SimHal::from_scenario(&scenario, SimPacing::Lockstep).unwrap();
+    iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
+    let mut hal = SimHal::from_scenario(&scenario("probe-20n"), SimPacing::Lockstep).unwrap();
     let initial = hal.read().unwrap();
     let model = hal.nominal_model().clone();
     let mut cycle = Cycle::with_defaults(hal, model, initial, 7).unwrap();
@@ -30,7 +31,7 @@ fn the_rt_loop_allocates_nothing_through_a_probe() {
     let (mut states, mut rx) = state_channel(rt_end.shared.clone());
     // The publisher thread, as in the daemon: iceoryx2 on its own thread (its allocations are
     // not the RT thread's; the counter is per thread).
-    let prefix = format!("osif-test/{}/noalloc/", std::process::id());
+    let prefix = osif_testkit::unique_prefix("noalloc");
     let shared = rt_end.shared.clone();
     let publisher = std::thread::spawn(move || {
         let node = ipc::node("noalloc").unwrap();

@@ -20,7 +20,7 @@ use osif_hal::{Capabilities, Hal, HalError, JointState, RobotFault, TorqueComman
 use osif_msgs::{RobotStateCode, StateV2};
 use osif_rt::channels::{channels, state_channel};
 use osif_rt::{LoopPacing, Realtime, RtSettings, cycle::Cycle, run_loop};
-use osif_sim::{SimHal, SimPacing, scenario::Scenario};
+use osif_sim::{SimHal, SimPacing};
 
 /// The stall hook: delegates to the simulated Panda, and sleeps `stall` inside the read of
 /// read number `stall_at` (counted from 0).
@@ -69,11 +69,7 @@ const CYCLES: u64 = 600;
 
 /// One run of `CYCLES` cycles at 1 kHz with a stall of `stall_ms` in read `STALL_AT`.
 fn run_with_stall(stall_ms: u64) -> Trace {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../config/scenarios/probe-10n.toml"
-    );
-    let scenario = Scenario::from_file(path).unwrap();
+    let scenario = osif_testkit::paths::scenario("probe-10n");
     let mut sim = SimHal::from_scenario(&scenario, SimPacing::Caller).unwrap();
     let initial = sim.read().unwrap();
     let model = sim.nominal_model().clone();

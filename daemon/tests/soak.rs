@@ -18,12 +18,14 @@ use std::time::{Duration, Instant};
 
 use osif_control::task::TaskParams;
 use osif_hal::Hal;
-use osif_hal::testing::{CountingAllocator, allocations_in, live_heap_bytes};
+use osif_testkit::Watchdog;
+use osif_testkit::alloc::{CountingAllocator, allocations_in, live_heap_bytes};
+use osif_testkit::paths::scenario;
 use osif_msgs::ipc;
 use osif_msgs::{RobotStateCode, StateV2, TaskOutcomeCode};
 use osif_rt::channels::{RtCommand, RtCommandKind, RtEvent, channels, state_channel};
 use osif_rt::{LoopPacing, cycle::Cycle, run_loop};
-use osif_sim::{SimHal, SimPacing, scenario::Scenario};
+use osif_sim::{SimHal, SimPacing};
 
 mod common;
 
@@ -47,18 +49,19 @@ fn repeated_probes_and_assemblies_keep_memory_counters_and_the_estimate_steady()
         .and_then(|s| s.parse().ok())
         .unwrap_or(60);
     let total_cycles = sim_seconds * 1000;
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../config/scenarios/assemble-aligned.toml"
+    // Generous: the 60 s CI soak takes about a minute in the dev profile on a loaded machine.
+    let _w = Watchdog::arm(
+        "repeated_probes_and_assemblies_keep_memory_counters_and_the_estimate_steady",
+        Duration::from_secs(600 + 10 * sim_seconds),
     );
-    let scenario = Scenario::from_file(path).unwrap();
-    let mut hal = SimHal::from_scenario(&scenario, SimPacing::Lockstep).unwrap();
+    let mut hal =
+        SimHal::from_scenario(&scenario("assemble-aligned"), SimPacing::Lockstep).unwrap();
     let initial = hal.read().unwrap();
     let model = hal.nominal_model().clone();
     let mut cycle = Cycle::with_defaults(hal, model, initial, 9).unwrap();
     let (mut non_rt, mut rt_end) = channels();
     let (mut states, mut rx) = state_channel(rt_end.shared.clone());
-    let prefix = format!("osif-test/{}/soak/", std::process::id());
+    let prefix = osif_testkit::unique_prefix("soak");
 
     // The publisher thread, as in osifd.
     let done = Arc::new(AtomicBool::new(false));

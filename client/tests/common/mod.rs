@@ -12,44 +12,12 @@ use std::time::{Duration, Instant};
 use iceoryx2::prelude::*;
 use osif_client::ServiceNames;
 use osif_msgs::*;
+use osif_testkit::Watchdog;
 
-/// Kills the test process if a test runs longer than `limit` (dropped = disarmed).
-pub struct Watchdog {
-    done: Arc<AtomicBool>,
-}
-
-impl Watchdog {
-    pub fn arm(test: &'static str, limit: Duration) -> Self {
-        let done = Arc::new(AtomicBool::new(false));
-        let flag = Arc::clone(&done);
-        std::thread::spawn(move || {
-            let start = Instant::now();
-            while !flag.load(Ordering::Relaxed) {
-                if start.elapsed() > limit {
-                    eprintln!("watchdog: {test} ran longer than {limit:?}; aborting");
-                    std::process::abort();
-                }
-                std::thread::sleep(Duration::from_millis(50));
-            }
-        });
-        Self { done }
-    }
-}
-
-impl Drop for Watchdog {
-    fn drop(&mut self) {
-        self.done.store(true, Ordering::Relaxed);
-    }
-}
-
-pub fn watchdog(test: &'static str) -> Watchdog {
+/// The client tests' watchdog (60 s; every test here waits on IPC), with iceoryx2 quiet.
+pub fn watchdog(test: &str) -> Watchdog {
     set_log_level(LogLevel::Error);
     Watchdog::arm(test, Duration::from_secs(60))
-}
-
-/// A service prefix unique to this process and test.
-pub fn prefix(test: &str) -> String {
-    format!("test-{}-{test}/", std::process::id())
 }
 
 /// What the fake task does.

@@ -1,6 +1,6 @@
 //! osifd as a real process, and a raw iceoryx2 client speaking the wire protocol (independent
 //! of the `osif` CLI), for the daemon's process tests. Every wait is bounded; every test has a
-//! watchdog.
+//! watchdog (`osif_testkit::Watchdog`, which also kills the osifd it started).
 
 #![allow(dead_code)]
 
@@ -8,32 +8,14 @@ use iceoryx2::prelude::*;
 use osif_msgs::ipc as osif_ipc;
 use osif_msgs::*;
 use std::process::{Child, Command, Stdio};
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
+
+use osif_testkit::paths::repo;
+use osif_testkit::watchdog::{KillOnAbort, kill_on_abort};
 
 /// The longest one [`RawClient::drain`] runs (the client's `osif_client::DRAIN_BUDGET`; this
 /// crate cannot depend on the client, which depends on it).
 pub const DRAIN_BUDGET: Duration = Duration::from_millis(20);
-
-/// Aborts the test process if a test hangs.
-pub fn watchdog(limit: Duration) {
-    std::thread::spawn(move || {
-        std::thread::sleep(limit);
-        eprintln!("watchdog: test exceeded {limit:?}");
-        std::process::exit(101);
-    });
-}
-
-static N: AtomicU64 = AtomicU64::new(0);
-
-/// A unique service prefix per daemon.
-pub fn unique_prefix(test: &str) -> String {
-    format!(
-        "osif-test/{}/{test}/{}/",
-        std::process::id(),
-        N.fetch_add(1, Ordering::Relaxed)
-    )
-}
 
 /// The `osif` binary of this build (cargo builds every bin of the workspace before the tests of
 /// `cargo test --workspace`; a narrower invocation builds it here).
@@ -52,14 +34,11 @@ pub fn osif_bin() -> std::path::PathBuf {
     osif
 }
 
-pub fn repo() -> std::path::PathBuf {
-    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-/// A running osifd.
+/// A running osifd (killed by a watchdog that fires).
 pub struct Daemon {
     pub child: Child,
     pub prefix: String,
+    _kill_on_abort: KillOnAbort,
 }
 
 impl Daemon {
@@ -84,6 +63,7 @@ impl Daemon {
             .spawn()
             .unwrap();
         Self {
+            _kill_on_abort: kill_on_abort(child.id()),
             child,
             prefix: prefix.to_string(),
         }

@@ -19,10 +19,7 @@ use std::path::PathBuf;
 pub type Sim = FaultyHal<SimHal>;
 
 pub fn scenario_dir() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("..")
-        .join("config")
-        .join("scenarios")
+    osif_testkit::paths::scenario_dir()
 }
 
 /// A shipped scenario with textual replacements `(from, to)` (each must match).

@@ -9,11 +9,11 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use common::{FakeDaemon, Publishing, Script, watchdog};
-use osif_testkit::unique_prefix;
 use osif_client::csv::{CsvWriter, RecordEnd, RecordLimits, header, read_rows, record};
 use osif_client::metrics::task_metrics;
 use osif_client::{Client, Error, TaskRequest, exit, run_task};
 use osif_msgs::*;
+use osif_testkit::unique_prefix;
 
 fn probe_params() -> TaskParamsV1 {
     TaskParamsV1 {
@@ -113,7 +113,10 @@ fn a_consumer_slower_than_the_daemon_still_keeps_its_lease() {
 #[test]
 fn a_refused_start_names_the_reason_and_the_field() {
     let _w = watchdog("a_refused_start_names_the_reason_and_the_field");
-    let fake = FakeDaemon::start(&unique_prefix("refused"), Publishing::Continuous(Script::Complete));
+    let fake = FakeDaemon::start(
+        &unique_prefix("refused"),
+        Publishing::Continuous(Script::Complete),
+    );
     let mut client = Client::connect_with_prefix(&fake.prefix).unwrap();
     let params = TaskParamsV1 {
         f_ref: 100.0,

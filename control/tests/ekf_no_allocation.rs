@@ -15,9 +15,9 @@ use osif_control::joint::{
 };
 use osif_control::observer::{MomentumObserver, MomentumObserverConfig, SensorPassthrough};
 use osif_control::wrench::{WrenchConfig, WrenchEstimator, WrenchTare};
-use osif_testkit::alloc::{CountingAllocator, allocations_in};
 use osif_hal::{JointVector, TorqueConvention};
 use osif_sim::SensorChain;
+use osif_testkit::alloc::{CountingAllocator, allocations_in};
 
 #[global_allocator]
 static GLOBAL: CountingAllocator = CountingAllocator;

@@ -76,11 +76,13 @@ fn press(r: &mut Rig, target_n: f64) -> f64 {
     for _ in 0..5 {
         let mut reached = false;
         for _ in 0..20_000 {
-            r.cycle.hal.set_environment(EnvironmentKind::Surface(Surface {
-                normal: Vector3::z(),
-                height,
-                material,
-            }));
+            r.cycle
+                .hal
+                .set_environment(EnvironmentKind::Surface(Surface {
+                    normal: Vector3::z(),
+                    height,
+                    material,
+                }));
             if r.step_truth().contact_wrench[2] >= target_n {
                 reached = true;
                 break;
@@ -193,7 +195,11 @@ fn pressing_probe_is_rejected(case: PressCase) {
             (_, other) => panic!("{case:?}: rejected by {other:?}"),
         }
         assert_eq!(r.controller().wrench_tare().phase(), TarePhase::Rejected);
-        assert_eq!(r.output().tare, Vector6::zeros(), "a rejected tare stays zero");
+        assert_eq!(
+            r.output().tare,
+            Vector6::zeros(),
+            "a rejected tare stays zero"
+        );
         assert!(
             f_max <= f_allowed,
             "{case:?}: the true force rose from {f_start:.2} N to {f_max:.2} N"

@@ -6,9 +6,9 @@
 mod common;
 
 use common::*;
-use osif_testkit::{Watchdog, unique_prefix};
-use osif_testkit::paths::repo;
 use osif_msgs::{RobotStateCode, TaskPhaseCode};
+use osif_testkit::paths::repo;
+use osif_testkit::{Watchdog, unique_prefix};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -53,7 +53,10 @@ fn start_cli_probe(
 
 #[test]
 fn osif_demo_runs_a_probe_and_an_assembly_end_to_end() {
-    let _w = Watchdog::arm("osif_demo_runs_a_probe_and_an_assembly_end_to_end", Duration::from_secs(600));
+    let _w = Watchdog::arm(
+        "osif_demo_runs_a_probe_and_an_assembly_end_to_end",
+        Duration::from_secs(600),
+    );
     let out = std::env::temp_dir().join(format!("osif-demo-{}", std::process::id()));
     let prefix = unique_prefix("demo");
     let o = Command::new(osif_bin())
@@ -75,7 +78,10 @@ fn osif_demo_runs_a_probe_and_an_assembly_end_to_end() {
 
 #[test]
 fn the_lease_holder_killed_mid_task_leaves_the_arm_holding() {
-    let _w = Watchdog::arm("the_lease_holder_killed_mid_task_leaves_the_arm_holding", Duration::from_secs(300));
+    let _w = Watchdog::arm(
+        "the_lease_holder_killed_mid_task_leaves_the_arm_holding",
+        Duration::from_secs(300),
+    );
     let prefix = unique_prefix("kill-client");
     let mut d = Daemon::start(&prefix, "probe-10n", 1.0);
     let mut observer = RawClient::connect(&prefix, 99);
@@ -104,7 +110,10 @@ fn the_lease_holder_killed_mid_task_leaves_the_arm_holding() {
 
 #[test]
 fn the_cli_mid_probe_reports_the_restart_and_status_shows_the_new_daemon() {
-    let _w = Watchdog::arm("the_cli_mid_probe_reports_the_restart_and_status_shows_the_new_daemon", Duration::from_secs(300));
+    let _w = Watchdog::arm(
+        "the_cli_mid_probe_reports_the_restart_and_status_shows_the_new_daemon",
+        Duration::from_secs(300),
+    );
     let prefix = unique_prefix("restart-cli");
     let mut d = Daemon::start(&prefix, "probe-10n", 1.0);
     let mut watcher = RawClient::connect(&prefix, 61);

@@ -17,11 +17,11 @@
 mod common;
 
 use common::*;
-use osif_testkit::{Watchdog, unique_prefix};
+use osif_msgs::{RobotStateCode, StateV2};
+use osif_testkit::franka_sim::{SimEnv, SimServer, reflex_stall, sim_env_or_skip};
 use osif_testkit::paths::repo;
 use osif_testkit::watchdog::{KillOnAbort, kill_on_abort};
-use osif_testkit::franka_sim::{SimEnv, SimServer, reflex_stall, sim_env_or_skip};
-use osif_msgs::{RobotStateCode, StateV2};
+use osif_testkit::{Watchdog, unique_prefix};
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};

@@ -8,8 +8,8 @@
 mod common;
 
 use common::*;
-use osif_testkit::{Watchdog, unique_prefix};
 use osif_msgs::*;
+use osif_testkit::{Watchdog, unique_prefix};
 use std::time::{Duration, Instant};
 
 /// When the client dies.
@@ -103,7 +103,10 @@ fn die_and_watch(prefix: &str, id: u64, dies: DiesAt) -> Observed {
 
 #[test]
 fn a_dead_lease_holder_leaves_the_arm_in_a_safe_hold_within_10_ms() {
-    let _w = Watchdog::arm("a_dead_lease_holder_leaves_the_arm_in_a_safe_hold_within_10_ms", Duration::from_secs(240));
+    let _w = Watchdog::arm(
+        "a_dead_lease_holder_leaves_the_arm_in_a_safe_hold_within_10_ms",
+        Duration::from_secs(240),
+    );
     for (i, dies) in [DiesAt::Impact, DiesAt::ForceHold].into_iter().enumerate() {
         let prefix = unique_prefix(&format!("lease-loss-{i}"));
         let o = die_and_watch(&prefix, 61 + i as u64, dies);

@@ -5,13 +5,16 @@
 mod common;
 
 use common::*;
-use osif_testkit::{Watchdog, unique_prefix};
 use osif_msgs::*;
+use osif_testkit::{Watchdog, unique_prefix};
 use std::time::Duration;
 
 #[test]
 fn a_probe_completes_within_the_impact_limit_and_settles_at_f_ref() {
-    let _w = Watchdog::arm("a_probe_completes_within_the_impact_limit_and_settles_at_f_ref", Duration::from_secs(300));
+    let _w = Watchdog::arm(
+        "a_probe_completes_within_the_impact_limit_and_settles_at_f_ref",
+        Duration::from_secs(300),
+    );
     let prefix = unique_prefix("probe");
     let mut d = Daemon::start(&prefix, "probe-10n", 0.0);
     let mut c = RawClient::connect(&prefix, 11);
@@ -41,7 +44,10 @@ fn a_probe_completes_within_the_impact_limit_and_settles_at_f_ref() {
 
 #[test]
 fn bad_commands_are_refused_with_their_reason_and_change_nothing() {
-    let _w = Watchdog::arm("bad_commands_are_refused_with_their_reason_and_change_nothing", Duration::from_secs(120));
+    let _w = Watchdog::arm(
+        "bad_commands_are_refused_with_their_reason_and_change_nothing",
+        Duration::from_secs(120),
+    );
     let prefix = unique_prefix("refuse");
     let mut d = Daemon::start(&prefix, "probe-10n", 1.0);
     let mut a = RawClient::connect(&prefix, 21);
@@ -146,7 +152,10 @@ fn bad_commands_are_refused_with_their_reason_and_change_nothing() {
 
 #[test]
 fn a_lost_lease_during_a_task_holds_the_arm() {
-    let _w = Watchdog::arm("a_lost_lease_during_a_task_holds_the_arm", Duration::from_secs(120));
+    let _w = Watchdog::arm(
+        "a_lost_lease_during_a_task_holds_the_arm",
+        Duration::from_secs(120),
+    );
     let prefix = unique_prefix("lease");
     let mut d = Daemon::start(&prefix, "probe-10n", 1.0);
     let mut c = RawClient::connect(&prefix, 31);
@@ -185,7 +194,10 @@ fn a_lost_lease_during_a_task_holds_the_arm() {
 
 #[test]
 fn a_daemon_killed_with_sigkill_restarts_and_serves_again() {
-    let _w = Watchdog::arm("a_daemon_killed_with_sigkill_restarts_and_serves_again", Duration::from_secs(180));
+    let _w = Watchdog::arm(
+        "a_daemon_killed_with_sigkill_restarts_and_serves_again",
+        Duration::from_secs(180),
+    );
     let prefix = unique_prefix("restart");
     let mut d = Daemon::start(&prefix, "probe-10n", 1.0);
     let mut c = RawClient::connect(&prefix, 41);

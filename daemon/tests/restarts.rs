@@ -8,8 +8,8 @@
 mod common;
 
 use common::*;
-use osif_testkit::{Watchdog, unique_prefix};
 use osif_msgs::*;
+use osif_testkit::{Watchdog, unique_prefix};
 use std::time::{Duration, Instant};
 
 /// iceoryx2's resources on this machine: shared-memory segments (`/dev/shm/iox2_*`) and the
@@ -66,7 +66,10 @@ fn start_probe_under_load(c: &mut RawClient, what: &str) {
 
 #[test]
 fn twenty_sigkill_restarts_leave_no_stale_shared_memory() {
-    let _w = Watchdog::arm("twenty_sigkill_restarts_leave_no_stale_shared_memory", Duration::from_secs(300));
+    let _w = Watchdog::arm(
+        "twenty_sigkill_restarts_leave_no_stale_shared_memory",
+        Duration::from_secs(300),
+    );
     let prefix = unique_prefix("restarts");
     let mut d = Daemon::start(&prefix, "probe-10n", 1.0);
     let mut c = RawClient::connect(&prefix, 51);

@@ -5,13 +5,13 @@
 
 use osif_control::task::TaskParams;
 use osif_hal::Hal;
-use osif_testkit::Watchdog;
-use osif_testkit::alloc::{CountingAllocator, allocations_in};
-use osif_testkit::paths::scenario;
 use osif_msgs::ipc;
 use osif_rt::channels::{RtCommand, RtCommandKind, channels, state_channel};
 use osif_rt::{LoopPacing, cycle::Cycle, run_loop};
 use osif_sim::{SimHal, SimPacing};
+use osif_testkit::Watchdog;
+use osif_testkit::alloc::{CountingAllocator, allocations_in};
+use osif_testkit::paths::scenario;
 
 #[global_allocator]
 static GLOBAL: CountingAllocator = CountingAllocator;

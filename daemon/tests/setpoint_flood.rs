@@ -15,8 +15,8 @@
 mod common;
 
 use common::*;
-use osif_testkit::{Watchdog, unique_prefix};
 use osif_msgs::*;
+use osif_testkit::{Watchdog, unique_prefix};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
@@ -87,7 +87,10 @@ fn watch_for(
 
 #[test]
 fn a_10khz_setpoint_flood_costs_the_rt_loop_at_most_one_setpoint_per_cycle() {
-    let _w = Watchdog::arm("a_10khz_setpoint_flood_costs_the_rt_loop_at_most_one_setpoint_per_cycle", Duration::from_secs(120));
+    let _w = Watchdog::arm(
+        "a_10khz_setpoint_flood_costs_the_rt_loop_at_most_one_setpoint_per_cycle",
+        Duration::from_secs(120),
+    );
     let prefix = unique_prefix("flood");
     let mut d = Daemon::start(&prefix, "probe-10n", 1.0);
     let mut c = RawClient::connect(&prefix, 0xF1);

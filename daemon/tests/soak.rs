@@ -18,14 +18,14 @@ use std::time::{Duration, Instant};
 
 use osif_control::task::TaskParams;
 use osif_hal::Hal;
-use osif_testkit::Watchdog;
-use osif_testkit::alloc::{CountingAllocator, allocations_in, live_heap_bytes};
-use osif_testkit::paths::scenario;
 use osif_msgs::ipc;
 use osif_msgs::{RobotStateCode, StateV2, TaskOutcomeCode};
 use osif_rt::channels::{RtCommand, RtCommandKind, RtEvent, channels, state_channel};
 use osif_rt::{LoopPacing, cycle::Cycle, run_loop};
 use osif_sim::{SimHal, SimPacing};
+use osif_testkit::Watchdog;
+use osif_testkit::alloc::{CountingAllocator, allocations_in, live_heap_bytes};
+use osif_testkit::paths::scenario;
 
 mod common;
 

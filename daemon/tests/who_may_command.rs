@@ -11,8 +11,8 @@
 mod common;
 
 use common::*;
-use osif_testkit::{Watchdog, unique_prefix};
 use osif_testkit::paths::repo;
+use osif_testkit::{Watchdog, unique_prefix};
 use std::path::Path;
 use std::process::{Command, Output};
 
@@ -88,7 +88,10 @@ fn run_osifd(setup: &str, seconds: u32) -> Option<(Output, String)> {
 
 #[test]
 fn osifd_refuses_a_root_that_others_can_write_and_creates_nothing() {
-    let _w = Watchdog::arm("osifd_refuses_a_root_that_others_can_write_and_creates_nothing", std::time::Duration::from_secs(120));
+    let _w = Watchdog::arm(
+        "osifd_refuses_a_root_that_others_can_write_and_creates_nothing",
+        std::time::Duration::from_secs(120),
+    );
     let Some((out, stderr)) = run_osifd(&format!("chmod 0777 {ROOT}"), 10) else {
         return;
     };
@@ -103,7 +106,10 @@ fn osifd_refuses_a_root_that_others_can_write_and_creates_nothing() {
 
 #[test]
 fn osifd_refuses_a_root_owned_by_another_user_and_creates_nothing() {
-    let _w = Watchdog::arm("osifd_refuses_a_root_owned_by_another_user_and_creates_nothing", std::time::Duration::from_secs(120));
+    let _w = Watchdog::arm(
+        "osifd_refuses_a_root_owned_by_another_user_and_creates_nothing",
+        std::time::Duration::from_secs(120),
+    );
     let Some((out, stderr)) = run_osifd(&format!("chown 65534:65534 {ROOT}"), 10) else {
         return;
     };
@@ -119,7 +125,10 @@ fn osifd_refuses_a_root_owned_by_another_user_and_creates_nothing() {
 fn osifd_starts_with_a_root_only_its_user_can_write() {
     // The control: the same namespace with a safe root (0750, osifd's user) serves until
     // stopped, so the refusals above are the modes' doing, not the namespace's.
-    let _w = Watchdog::arm("osifd_starts_with_a_root_only_its_user_can_write", std::time::Duration::from_secs(120));
+    let _w = Watchdog::arm(
+        "osifd_starts_with_a_root_only_its_user_can_write",
+        std::time::Duration::from_secs(120),
+    );
     let Some((out, stderr)) = run_osifd(":", 3) else {
         return;
     };
@@ -138,7 +147,10 @@ fn the_cli_explains_a_permission_failure() {
     // `osif status` as an unprivileged user (nobody) against osifd's root (0700, root's). The
     // binary is copied to a private tmpfs first: the build directory may not be reachable by
     // nobody (a clone under /root).
-    let _w = Watchdog::arm("the_cli_explains_a_permission_failure", std::time::Duration::from_secs(120));
+    let _w = Watchdog::arm(
+        "the_cli_explains_a_permission_failure",
+        std::time::Duration::from_secs(120),
+    );
     let osif = osif_bin();
     let setup = format!(
         "chmod 0700 {ROOT}; mkdir -p /mnt; mount -t tmpfs -o mode=0755 osif-bin /mnt; \

@@ -8,10 +8,10 @@
 //! Without franka-sim these tests print a loud SKIPPED banner and pass; with `CI=true` they
 //! fail instead (see `osif_testkit::franka_sim`).
 
-use osif_testkit::Watchdog;
-use osif_testkit::franka_sim::{SimServer, free_port, reflex_stall, sim_env_or_skip};
 use osif_franka::{Connection, FciChoice, FrankaConfig, FrankaHal, FrankaHalError};
 use osif_hal::{Hal, JointVector, Pacing, RobotFault, RobotMode, TorqueCommand};
+use osif_testkit::Watchdog;
+use osif_testkit::franka_sim::{SimServer, free_port, reflex_stall, sim_env_or_skip};
 use std::time::{Duration, Instant};
 
 fn cfg(host: &str) -> FrankaConfig {
@@ -39,7 +39,10 @@ fn zero(seq: u64) -> TorqueCommand {
 
 #[test]
 fn connects_and_reads_the_robot_state_paced_by_the_robot() {
-    let _w = Watchdog::arm("connects_and_reads_the_robot_state_paced_by_the_robot", Duration::from_secs(120));
+    let _w = Watchdog::arm(
+        "connects_and_reads_the_robot_state_paced_by_the_robot",
+        Duration::from_secs(120),
+    );
     let env = sim_or_skip!("connects_and_reads_the_robot_state_paced_by_the_robot");
     let sim = SimServer::start(&env, true).unwrap();
     let t0 = Instant::now();
@@ -95,7 +98,10 @@ fn connects_and_reads_the_robot_state_paced_by_the_robot() {
 
 #[test]
 fn a_non_finite_or_over_limit_command_is_refused_and_nothing_is_sent() {
-    let _w = Watchdog::arm("a_non_finite_or_over_limit_command_is_refused_and_nothing_is_sent", Duration::from_secs(120));
+    let _w = Watchdog::arm(
+        "a_non_finite_or_over_limit_command_is_refused_and_nothing_is_sent",
+        Duration::from_secs(120),
+    );
     let env = sim_or_skip!("a_non_finite_or_over_limit_command_is_refused_and_nothing_is_sent");
     let sim = SimServer::start(&env, true).unwrap();
     let mut hal = FrankaHal::connect(cfg(&sim.address()));
@@ -120,7 +126,10 @@ fn a_non_finite_or_over_limit_command_is_refused_and_nothing_is_sent() {
 
 #[test]
 fn an_unreachable_host_is_a_typed_error_and_a_disconnected_fault() {
-    let _w = Watchdog::arm("an_unreachable_host_is_a_typed_error_and_a_disconnected_fault", Duration::from_secs(60));
+    let _w = Watchdog::arm(
+        "an_unreachable_host_is_a_typed_error_and_a_disconnected_fault",
+        Duration::from_secs(60),
+    );
     // Nothing listens on this port.
     let port = free_port().unwrap();
     let c = cfg(&format!("127.0.0.1:{port}"));
@@ -144,7 +153,10 @@ fn an_unreachable_host_is_a_typed_error_and_a_disconnected_fault() {
 
 #[test]
 fn a_wrong_protocol_version_is_a_typed_error() {
-    let _w = Watchdog::arm("a_wrong_protocol_version_is_a_typed_error", Duration::from_secs(120));
+    let _w = Watchdog::arm(
+        "a_wrong_protocol_version_is_a_typed_error",
+        Duration::from_secs(120),
+    );
     let env = sim_or_skip!("a_wrong_protocol_version_is_a_typed_error");
     let sim = SimServer::start(&env, true).unwrap();
     let c = FrankaConfig {
@@ -169,7 +181,10 @@ fn a_wrong_protocol_version_is_a_typed_error() {
 
 #[test]
 fn a_robot_controlled_by_another_client_is_busy() {
-    let _w = Watchdog::arm("a_robot_controlled_by_another_client_is_busy", Duration::from_secs(120));
+    let _w = Watchdog::arm(
+        "a_robot_controlled_by_another_client_is_busy",
+        Duration::from_secs(120),
+    );
     let env = sim_or_skip!("a_robot_controlled_by_another_client_is_busy");
     let sim = SimServer::start(&env, true).unwrap();
     let mut first = FrankaHal::connect(cfg(&sim.address()));
@@ -202,7 +217,10 @@ fn a_robot_controlled_by_another_client_is_busy() {
 
 #[test]
 fn a_stall_gives_the_reflex_and_recover_brings_control_back() {
-    let _w = Watchdog::arm("a_stall_gives_the_reflex_and_recover_brings_control_back", Duration::from_secs(120));
+    let _w = Watchdog::arm(
+        "a_stall_gives_the_reflex_and_recover_brings_control_back",
+        Duration::from_secs(120),
+    );
     let env = sim_or_skip!("a_stall_gives_the_reflex_and_recover_brings_control_back");
     let sim = SimServer::start(&env, true).unwrap();
     let mut hal = FrankaHal::connect(cfg(&sim.address()));

@@ -1,9 +1,9 @@
 //! read() and write() are RT-safe: after construction a cycle allocates nothing, in free
 //! space, in contact, and when a command is refused. A counting global allocator proves it.
 
-use osif_testkit::alloc::{CountingAllocator, allocations_in};
 use osif_hal::{Hal, JointVector, TorqueCommand};
 use osif_sim::{SimHal, SimPacing};
+use osif_testkit::alloc::{CountingAllocator, allocations_in};
 
 #[global_allocator]
 static GLOBAL: CountingAllocator = CountingAllocator;

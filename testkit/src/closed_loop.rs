@@ -15,8 +15,8 @@ use osif_control::task::{TaskOutcome, TaskParams, TaskPhase};
 use osif_hal::{Hal, JointState};
 use osif_msgs::RefusalReason;
 use osif_rt::channels::{RtCommand, RtCommandKind, RtEvent};
-pub use osif_rt::cycle::RobotState;
 use osif_rt::cycle::Cycle;
+pub use osif_rt::cycle::RobotState;
 use osif_sim::{GroundTruth, Scenario, SimHal, SimPacing};
 
 /// What the cycle reported since the rig was built (counted without allocating, so a test may
@@ -72,7 +72,8 @@ impl Rig<SimHal> {
     /// The simulated Panda of `scenario` in lockstep, the controller of `config` on its nominal
     /// model and the default safety limits, ready for the first compute.
     pub fn new(scenario: &Scenario, config: ControllerConfig) -> Self {
-        let hal = SimHal::from_scenario(scenario, SimPacing::Lockstep).expect("the scenario builds");
+        let hal =
+            SimHal::from_scenario(scenario, SimPacing::Lockstep).expect("the scenario builds");
         let model = hal.nominal_model().clone();
         Self::on(hal, model, config)
     }
@@ -167,7 +168,10 @@ impl<H: Hal> Rig<H> {
     /// `osif recover`: after a fault the controller is re-initialised at the measured state
     /// (`Controller::reset_to`); otherwise the remembered free-space tare is forgotten.
     pub fn recover(&mut self) {
-        assert_eq!(self.command(RtCommandKind::Recover), RefusalReason::Accepted);
+        assert_eq!(
+            self.command(RtCommandKind::Recover),
+            RefusalReason::Accepted
+        );
     }
 
     /// The controller's output of the last step.

@@ -54,11 +54,14 @@ pub struct Disturbed {
 /// What a check returns: `Ok`, or disturbed by the host. A contract violation panics.
 pub type Checked = Result<(), Disturbed>;
 
+/// Drives a HAL until its robot faults (see [`Subject::faults_with`]).
+type Provoke<'a, H> = Box<dyn FnMut(&mut H) + 'a>;
+
 /// A HAL implementation under test: how to build one and what the suite may assume.
 pub struct Subject<'a, H: Hal> {
     name: String,
     make: Box<dyn FnMut() -> H + 'a>,
-    provoke: Option<Box<dyn FnMut(&mut H) + 'a>>,
+    provoke: Option<Provoke<'a, H>>,
     deterministic: bool,
     host_fault: Option<RobotFault>,
     cycles: usize,
@@ -254,7 +257,11 @@ fn assert_advances(name: &str, caps: &Capabilities, prev: &JointState, s: &Joint
         prev.seq
     );
     if caps.pacing != Pacing::External {
-        assert_eq!(s.seq, prev.seq + 1, "{name}: a cycle skipped without a clock");
+        assert_eq!(
+            s.seq,
+            prev.seq + 1,
+            "{name}: a cycle skipped without a clock"
+        );
     }
     let dt = s.time_s - prev.time_s;
     let expected = (s.seq - prev.seq) as f64 * caps.cycle_s;
@@ -316,7 +323,10 @@ fn refuse_all<H: Hal>(name: &str, hal: &mut H, seq: u64, j: usize) -> f64 {
         let joint = j as u8;
         match (hal.write(&TorqueCommand { seq, tau }), over) {
             (Err(HalError::NonFiniteCommand { joint: named }), false) => {
-                assert_eq!(named, joint, "{name}: the error names joint {named}, not {j}");
+                assert_eq!(
+                    named, joint,
+                    "{name}: the error names joint {named}, not {j}"
+                );
             }
             (
                 Err(HalError::CommandOverLimit {
@@ -326,7 +336,10 @@ fn refuse_all<H: Hal>(name: &str, hal: &mut H, seq: u64, j: usize) -> f64 {
                 }),
                 true,
             ) => {
-                assert_eq!(named, joint, "{name}: the error names joint {named}, not {j}");
+                assert_eq!(
+                    named, joint,
+                    "{name}: the error names joint {named}, not {j}"
+                );
                 assert_eq!(value, tau[j], "{name}: the error's value");
                 assert!(l.is_finite() && l > 0.0, "{name}: joint {j} limit {l}");
                 assert!(
@@ -385,7 +398,10 @@ pub fn a_non_finite_or_over_limit_command_is_refused_and_changes_nothing<H: Hal>
             tau[j] = limit.next_up();
             assert!(
                 matches!(
-                    hal.write(&TorqueCommand { seq: state.seq, tau }),
+                    hal.write(&TorqueCommand {
+                        seq: state.seq,
+                        tau
+                    }),
                     Err(HalError::CommandOverLimit { .. })
                 ),
                 "{name}: joint {j} accepted {} N m above its limit {limit}",
@@ -396,7 +412,10 @@ pub fn a_non_finite_or_over_limit_command_is_refused_and_changes_nothing<H: Hal>
                 let state = s.read(&mut hal, "probing the limit")?;
                 s.write(
                     &mut hal,
-                    &TorqueCommand { seq: state.seq, tau },
+                    &TorqueCommand {
+                        seq: state.seq,
+                        tau,
+                    },
                     "writing exactly the limit",
                 )?;
             }
@@ -419,10 +438,7 @@ pub fn a_fault_stays_latched_until_recover_clears_it<H: Hal>(s: &mut Subject<'_,
     result
 }
 
-fn latch_and_recover<H: Hal>(
-    s: &mut Subject<'_, H>,
-    provoke: &mut Box<dyn FnMut(&mut H) + '_>,
-) -> Checked {
+fn latch_and_recover<H: Hal>(s: &mut Subject<'_, H>, provoke: &mut Provoke<'_, H>) -> Checked {
     let name = s.name.clone();
     let mut hal = s.make();
     let mut twin = s.deterministic.then(|| s.make());
@@ -446,7 +462,11 @@ fn latch_and_recover<H: Hal>(
         .as_mut()
         .map(|t| t.read().expect("a faulted robot still reads"));
     for k in 0..s.cycles {
-        assert_eq!(hal.robot_fault(), Some(fault), "{name}: fault lost after {k} cycles");
+        assert_eq!(
+            hal.robot_fault(),
+            Some(fault),
+            "{name}: fault lost after {k} cycles"
+        );
         assert_finite(&name, &last, "faulted");
         // Something the robot would move with, if it applied it; the twin gets zero torque.
         let mut tau = JointVector::zeros();
@@ -459,7 +479,11 @@ fn latch_and_recover<H: Hal>(
         let state = hal.read().expect("a faulted robot still reads");
         assert!(state.seq >= last.seq, "{name}: seq went back while faulted");
         if let (Some(t), Some(tl)) = (twin.as_mut(), twin_last.as_mut()) {
-            assert_eq!(t.write(&zero(tl.seq)), Ok(()), "{name}: twin write while faulted");
+            assert_eq!(
+                t.write(&zero(tl.seq)),
+                Ok(()),
+                "{name}: twin write while faulted"
+            );
             *tl = t.read().expect("a faulted robot still reads");
             assert_eq!(
                 state, *tl,
@@ -523,7 +547,10 @@ pub fn the_hal_paces_the_loop_as_its_capabilities_say<H: Hal>(s: &mut Subject<'_
                 assert_advances(&name, &caps, &prev, &state);
                 if let Some(t) = twin.as_mut() {
                     let ts = s.hold(t, "pacing")?;
-                    assert_eq!(state, ts, "{name}: a paused run differs from one without pauses");
+                    assert_eq!(
+                        state, ts,
+                        "{name}: a paused run differs from one without pauses"
+                    );
                 }
                 prev = state;
             }
@@ -557,7 +584,10 @@ pub fn a_simulated_hal_repeats_itself<H: Hal>(s: &mut Subject<'_, H>) -> Checked
         s.write(&mut a, &TorqueCommand { seq: sa.seq, tau }, "repeating")?;
         s.write(&mut b, &TorqueCommand { seq: sb.seq, tau }, "repeating")?;
     }
-    assert!(moved, "{name}: the arm never moved: the comparison proves nothing");
+    assert!(
+        moved,
+        "{name}: the arm never moved: the comparison proves nothing"
+    );
     Ok(())
 }
 

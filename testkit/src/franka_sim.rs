@@ -11,8 +11,8 @@
 //! returns early; with `CI=true` it is an error instead, so CI never passes without running
 //! the tests.
 
-use std::io::{BufRead, BufReader};
 use crate::watchdog::{KillOnAbort, kill_on_abort};
+use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};

@@ -123,7 +123,10 @@ mod tests {
 
     #[test]
     fn a_dropped_watchdog_never_fires() {
-        drop(Watchdog::arm("a_dropped_watchdog", Duration::from_millis(100)));
+        drop(Watchdog::arm(
+            "a_dropped_watchdog",
+            Duration::from_millis(100),
+        ));
         // Past the limit: an armed watchdog would have aborted this process by now.
         std::thread::sleep(Duration::from_millis(300));
     }
@@ -157,11 +160,14 @@ mod tests {
     fn a_hung_test_is_aborted_after_its_children_are_killed() {
         let name = "watchdog::tests::a_hung_test_is_aborted_after_its_children_are_killed";
         if std::env::var_os(CHILD).is_some() {
-            let sleeper = Command::new("sleep").arg("60").spawn().unwrap();
+            let mut sleeper = Command::new("sleep").arg("30").spawn().unwrap();
             let _k = kill_on_abort(sleeper.id());
             let _ = std::io::stderr().write_all(format!("sleeper {}\n", sleeper.id()).as_bytes());
             let _w = Watchdog::arm("the hung child", Duration::from_millis(200));
-            std::thread::sleep(Duration::from_secs(60));
+            std::thread::sleep(Duration::from_secs(20));
+            // Reached only when the watchdog failed to fire (the parent then fails).
+            let _ = sleeper.kill();
+            let _ = sleeper.wait();
             return;
         }
         let _w = Watchdog::arm(name, Duration::from_secs(60));
@@ -187,6 +193,9 @@ mod tests {
         while !gone(&pid) && start.elapsed() < Duration::from_secs(10) {
             std::thread::sleep(Duration::from_millis(20));
         }
-        assert!(gone(&pid), "the registered sleeper {pid} outlived the abort");
+        assert!(
+            gone(&pid),
+            "the registered sleeper {pid} outlived the abort"
+        );
     }
 }

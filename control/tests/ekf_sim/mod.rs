@@ -60,7 +60,11 @@ pub fn sensors(sigma_q: f64, sigma_dq: f64, seed: u64) -> SensorChain {
 }
 
 /// `q`, `dq` as the noisy sensors read them.
-pub fn measure(sensors: &mut SensorChain, q: &JointVector, dq: &JointVector) -> (JointVector, JointVector) {
+pub fn measure(
+    sensors: &mut SensorChain,
+    q: &JointVector,
+    dq: &JointVector,
+) -> (JointVector, JointVector) {
     let zero = JointVector::zeros();
     let r = sensors.sample(q, dq, &zero, &zero);
     (r.q, r.dq)
@@ -198,7 +202,9 @@ pub fn run(
         // gravity (the FCI convention), both held with the command for the period.
         f_ext = Vector6::new(0.0, 0.0, -force(t + DT), 0.0, 0.0, 0.0);
         let q = *plant.q();
-        let j_true = plant.model().tcp_jacobian(&plant.model().forward_kinematics(&q));
+        let j_true = plant
+            .model()
+            .tcp_jacobian(&plant.model().forward_kinematics(&q));
         let tau = out.tau_cmd + plant.model().gravity_torque(&q) + j_true.transpose() * f_ext;
         plant.advance(&tau, SUBSTEPS).unwrap();
     }

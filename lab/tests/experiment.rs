@@ -9,11 +9,7 @@
 use osif_control::task::TaskKind;
 use osif_lab::sweep::{self, GOAL_DELAY_S, GOAL_OVERSHOOT_PCT, GOAL_SS_ERROR_N};
 use osif_lab::{self as experiment, Inputs, Metrics, metrics, shipped};
-use std::path::PathBuf;
-
-fn scen_dir() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../config/scenarios")
-}
+use osif_testkit::paths::scenario_dir as scen_dir;
 
 fn probe(name: &str) -> Inputs {
     shipped(&scen_dir(), name, TaskKind::Probe).unwrap()

@@ -23,6 +23,10 @@ fn the_unit_sets_what_osifd_relies_on() {
 
 #[test]
 fn systemd_analyze_verifies_the_unit_when_present() {
+    let _w = osif_testkit::Watchdog::arm(
+        "systemd_analyze_verifies_the_unit_when_present",
+        std::time::Duration::from_secs(120),
+    );
     let Ok(out) = std::process::Command::new("systemd-analyze")
         .arg("--version")
         .output()

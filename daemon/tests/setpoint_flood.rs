@@ -1,4 +1,4 @@
-//! A setpoint flood (issue 8, item 5) through osifd as a real process (simulated Panda at
+//! A setpoint flood through osifd as a real process (simulated Panda at
 //! real-time speed, probe in its force hold): the lease holder publishes setpoints at 10 kHz,
 //! each followed by a wake notification, one in ten of them invalid (NaN f_ref).
 //!
@@ -92,7 +92,11 @@ fn a_10khz_setpoint_flood_costs_the_rt_loop_at_most_one_setpoint_per_cycle() {
         Duration::from_secs(120),
     );
     let prefix = unique_prefix("flood");
-    let mut d = Daemon::start(&prefix, "probe-10n", 1.0);
+    // The lease's expiry is lease_loss.rs's subject; here a host that starves the test's
+    // renewals for 250 ms (a busy 2-core CI machine) must not end the lease mid-flood and turn
+    // every later setpoint into a NoLease refusal.
+    let mut d =
+        Daemon::start_with_config(&prefix, "probe-10n", 1.0, "[lease]\ntimeout-ms = 3000\n");
     let mut c = RawClient::connect(&prefix, 0xF1);
     assert!(c.wait_for_state(Duration::from_secs(30)).is_some());
     assert!(c.simple(CommandKind::AcquireLease).unwrap().accepted);

@@ -44,7 +44,27 @@ pub struct Daemon {
 impl Daemon {
     /// Starts osifd in lockstep at `speed` (0 = as fast as possible) on `scenario`.
     pub fn start(prefix: &str, scenario: &str, speed: f64) -> Self {
-        let child = Command::new(env!("CARGO_BIN_EXE_osifd"))
+        Self::spawn(prefix, scenario, speed, None)
+    }
+
+    /// As [`Daemon::start`], with `config` (TOML text, e.g. `"[lease]\ntimeout-ms = 2000"`)
+    /// as its configuration file; the flags still choose the HAL, scenario and clock.
+    pub fn start_with_config(prefix: &str, scenario: &str, speed: f64, config: &str) -> Self {
+        let path = std::env::temp_dir().join(format!(
+            "osif-test-{}-{}.toml",
+            std::process::id(),
+            prefix.replace('/', "_")
+        ));
+        std::fs::write(&path, config).unwrap();
+        Self::spawn(prefix, scenario, speed, Some(&path))
+    }
+
+    fn spawn(prefix: &str, scenario: &str, speed: f64, config: Option<&std::path::Path>) -> Self {
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_osifd"));
+        if let Some(path) = config {
+            cmd.arg("--config").arg(path);
+        }
+        let child = cmd
             .current_dir(repo())
             .args([
                 "--hal",

@@ -31,7 +31,7 @@ use osif_daemon::svc::{Service, SvcSettings};
 use osif_hal::{Capabilities, Hal, HalError, JointState, RobotFault, TorqueCommand};
 use osif_msgs::{CommandKind, CommandV1, SetpointV1, StateV2, TaskParamsV1};
 use osif_rt::RtGranted;
-use osif_rt::channels::{NonRtEnd, RtShared, StateTx, channels, state_channel};
+use osif_rt::channels::{NonRtEnd, RtEnd, RtShared, StateTx, channels, state_channel};
 use osif_sim::SimHal;
 use serde_json::{Value, json};
 use std::path::PathBuf;
@@ -165,10 +165,18 @@ fn probe_params() -> TaskParamsV1 {
 }
 
 /// The service thread: `svc::run`'s loop body for setpoints, instrumented.
+/// How the service thread starts: it reports its ports open (`ready`), waits for the RT
+/// thread (`go`), then hands the lease token to the client (`token`).
+struct ServiceStart {
+    ready: mpsc::Sender<()>,
+    go: mpsc::Receiver<()>,
+    token: mpsc::Sender<u64>,
+}
+
 fn service_thread(
     mut svc: Service,
     prefix: String,
-    token_tx: mpsc::Sender<u64>,
+    start: ServiceStart,
     stop: Arc<AtomicBool>,
 ) -> Result<(Vec<Forwarded>, u32), String> {
     let node = osif_msgs::ipc::node("osif-bench-svc").map_err(|e| e.to_string())?;
@@ -182,9 +190,11 @@ fn service_thread(
     ) {
         eprintln!("warning: {e}");
     }
+    let _ = start.ready.send(());
+    start.go.recv().map_err(|_| "the RT thread did not start")?;
     let mut holder = LeaseHolder::acquire(&mut svc)?;
     holder.start_probe(&mut svc)?;
-    let _ = token_tx.send(holder.token);
+    let _ = start.token.send(holder.token);
     let mut out = Vec::with_capacity(16_384);
     let mut last_renew = Instant::now();
     while !stop.load(Ordering::Relaxed) && !svc.shared().stopped.load(Ordering::Acquire) {
@@ -369,15 +379,14 @@ struct RtSide {
 }
 
 /// Starts [`RtSide`] for `max_cycles` on osifd's default config (see
-/// [`rt_run::daemon_config`]); returns it with the command end of the RT thread.
-fn start_rt(args: &Args, prefix: &str, max_cycles: u64) -> Result<(RtSide, NonRtEnd), String> {
+/// [`rt_run::daemon_config`]), on the RT end of the channels.
+fn start_rt(args: &Args, prefix: &str, max_cycles: u64, rt_end: RtEnd) -> Result<RtSide, String> {
     let cfg = rt_run::daemon_config(args.scenario.as_deref());
     let rt_side = rt_run::osifd_rt(&cfg, max_cycles, |sim| StampHal {
         inner: sim,
         stamps: vec![0; max_cycles as usize + 16],
         reads: 0,
     })?;
-    let (non_rt, rt_end) = channels();
     let (tx, rx) = state_channel(rt_end.shared.clone());
     let shared = rt_end.shared.clone();
     let phase = Arc::new(AtomicUsize::new(0));
@@ -418,7 +427,7 @@ fn start_rt(args: &Args, prefix: &str, max_cycles: u64) -> Result<(RtSide, NonRt
         granted,
         rt,
     };
-    Ok((side, non_rt))
+    Ok(side)
 }
 
 /// The threads of (a): the instrumented service thread and the setpoint client.
@@ -427,13 +436,15 @@ struct SetpointSide {
     client: JoinHandle<Result<Vec<(u64, u64)>, String>>,
 }
 
-/// Starts [`SetpointSide`] on the RT side's command end; both run until `stop`.
+/// Starts [`SetpointSide`] on the RT side's command end; both run until `stop`. Returns once
+/// the service thread has opened its ports, with the sender that lets it take the lease and
+/// start the probe (send once the RT thread runs).
 fn start_setpoints(
     args: &Args,
     prefix: &str,
     non_rt: NonRtEnd,
     stop: &Arc<AtomicBool>,
-) -> Result<SetpointSide, String> {
+) -> Result<(SetpointSide, mpsc::Sender<()>), String> {
     let svc = Service::new(
         SvcSettings {
             prefix: prefix.to_string(),
@@ -447,19 +458,32 @@ fn start_setpoints(
         osif_daemon::daemon::instance_id(),
     );
     let (token_tx, token_rx) = mpsc::channel();
+    let (ready_tx, ready_rx) = mpsc::channel();
+    let (go_tx, go_rx) = mpsc::channel();
     let svc = {
         let (prefix, stop) = (prefix.to_string(), stop.clone());
+        let start = ServiceStart {
+            ready: ready_tx,
+            go: go_rx,
+            token: token_tx,
+        };
         std::thread::Builder::new()
             .name("osif-svc".into())
-            .spawn(move || service_thread(svc, prefix, token_tx, stop))
+            .spawn(move || service_thread(svc, prefix, start, stop))
             .map_err(|e| e.to_string())?
     };
+    if ready_rx.recv_timeout(Duration::from_secs(30)).is_err() {
+        return match svc.join() {
+            Ok(Err(e)) => Err(e),
+            _ => Err("the service thread did not open its ports".into()),
+        };
+    }
     let client = {
         let (prefix, stop) = (prefix.to_string(), stop.clone());
         let wake = !args.no_wake;
         std::thread::spawn(move || client_thread(prefix, token_rx, stop, wake))
     };
-    Ok(SetpointSide { svc, client })
+    Ok((SetpointSide { svc, client }, go_tx))
 }
 
 /// Waits until the RT loop reaches `cycle` (or stops); with `progress`, prints progress every
@@ -594,9 +618,14 @@ fn run(args: &Args) -> Result<(), String> {
     let date = rt_run::utc_now_iso();
     let prefix = rt_run::unique_prefix("ipc");
     let max_cycles = args.seconds * 1000;
-    let (rt, non_rt) = start_rt(args, &prefix, max_cycles)?;
+    let (non_rt, rt_end) = channels();
     let stop = Arc::new(AtomicBool::new(false));
-    let setpoints = start_setpoints(args, &prefix, non_rt, &stop)?;
+    // The service thread opens its ports before the RT loop's counted run starts: on a loaded
+    // machine (and with the RT thread's mlockall, which makes every new mapping fault in) that
+    // setup can take longer than a short run, and the probe would find the loop ended.
+    let (setpoints, go) = start_setpoints(args, &prefix, non_rt, &stop)?;
+    let rt = start_rt(args, &prefix, max_cycles, rt_end)?;
+    let _ = go.send(());
     let sub_stop = Arc::new(AtomicBool::new(false));
     let subs = run_phases(&rt, &prefix, max_cycles, &sub_stop)?;
 

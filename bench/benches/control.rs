@@ -3,7 +3,7 @@
 //!
 //! Anchors (bench/data/osif_math.json `timing`, CPython on this 2-core machine): SciPy's
 //! `solve_continuous_are` ~482 us (2x2) / ~513 us (3x3); Python closed forms ~1.8 us (impact)
-//! and ~130 us (SDRE quartic). Goal (issue): SDRE gains <= 1 us.
+//! and ~130 us (SDRE quartic). Goal: SDRE gains <= 1 us.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use osif_control::adapt::AdaptParams;

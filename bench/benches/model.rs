@@ -1,6 +1,6 @@
 //! Model algorithms on the Panda (`cargo bench -p osif-bench --bench model`).
 //!
-//! Anchor (from the issue): Pinocchio 4.1, C++ -O3, on this 2-core machine, same URDF:
+//! Anchor: Pinocchio 4.1, C++ -O3, on the 2-core development machine, same URDF:
 //! RNEA 0.81-0.85 us, CRBA 0.38-0.43 us, ABA 1.85-1.92 us.
 
 use criterion::{Criterion, criterion_group, criterion_main};

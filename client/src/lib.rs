@@ -1,5 +1,6 @@
 //! osif-client: the typed client of `osifd` over iceoryx2 (the `osif` CLI, `osif-cli`, is built
-//! on it). It depends on the wire types and iceoryx2 only.
+//! on it). It depends on the wire types, iceoryx2, thiserror and libc: nothing of the controller,
+//! the RT core, the daemon or a robot's HAL.
 //!
 //! - [`Client`] — one connection per process: commands with a bounded reply wait
 //!   (`COMMAND_REPLY_TIMEOUT_MS`), the lease ([`Client::acquire_lease`], [`LeaseKeeper`] renewing

@@ -88,7 +88,7 @@ fn a_probe_that_completes_returns_its_summary_and_releases_the_lease() {
 
 /// A consumer slower than the daemon's publishing (here 3 ms per sample against ~1 kHz, as a
 /// debug build following a lockstep daemon at full speed) never finds the subscriber empty: the
-/// task loop must still get back to renewing the lease (CI once lost a demo probe this way).
+/// task loop must still get back to renewing the lease.
 #[test]
 fn a_consumer_slower_than_the_daemon_still_keeps_its_lease() {
     let _w = watchdog("a_consumer_slower_than_the_daemon_still_keeps_its_lease");

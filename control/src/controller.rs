@@ -782,8 +782,8 @@ impl Controller {
         let r = *self.impedance.reference();
         // After a task (or a hold) the arm rests at its commanded hold height, which the
         // compliant reference may still be settling towards (the retract ends within 1 mm):
-        // starting the next task from the reference instead walked repeated probes down by
-        // ~0.6 mm each, into the surface after ~28 (found by the soak test).
+        // starting the next task from the reference would walk repeated probes down by ~0.6 mm
+        // each, into the surface after ~28 (`daemon/tests/soak.rs` checks the start heights).
         let z_start = if self.compliant_hold {
             self.p_hold.z
         } else {
@@ -793,8 +793,8 @@ impl Controller {
         // never below the arm (a reference inside a surface the arm rests on would press it
         // harder), and otherwise stays where it was — in free space the arm sits below its
         // reference by the static tracking error, and re-anchoring the reference at the arm
-        // would move it during the tare and bias the tare (found by the 1-hour soak: the hold
-        // after each task settled up to 0.9 mm low). The hold target is the start height, but
+        // would move it during the tare and bias the tare (the hold after each task would settle
+        // up to 0.9 mm low). The hold target is the start height, but
         // never below the reference.
         let arm_z = self.last.tcp_position.z;
         let mut anchor = r.p_c;

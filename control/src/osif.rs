@@ -34,7 +34,7 @@
 //!    0.37 N RMS: 3 switches per contact on every shipped scenario. 4 σ makes a false exit a
 //!    < 1e-3 event per contact (the constants' docs), and sizing it from the measured noise
 //!    keeps it right for another estimator (observer 0.5 N, joint torque sensors ~0.1 N) or
-//!    sensor noise. The α-only rule of the spec can no longer express this: α is flat at its
+//!    sensor noise. The α-only rule of the spec cannot express this: α is flat at its
 //!    floor (0.186) below f_l2 = 4 N. The entry (α > α_min, eq. 20) is unchanged, so the
 //!    detection delay is too.
 //!
@@ -75,8 +75,8 @@
 //!   the force rises, the reference's travel *is* the deformation (environment plus inner
 //!   loop) and its position feedback is what damps the rise (ζ ≈ 1 for series stiffnesses of
 //!   2.5-4.4 kN/m; the force-model x alone would give ζ ≈ 0.45 there and ~20 % overshoot).
-//!   Measured on the simulated Panda: steady-state error 0.85-1.5 N → 0.09-0.19 N, overshoot
-//!   4.2-6.3 % → 1.9-3.4 %.
+//!   Measured on the simulated Panda: steady-state error 0.09-0.19 N and overshoot 1.9-3.4 %
+//!   with it, 0.85-1.5 N and 4.2-6.3 % without.
 //! * Optionally the force reference is ramped from the switch ([`SdreParams::force_ramp_rate`],
 //!   off by default: on stiff surfaces a ramp lets the force sag back across α_min).
 //!

@@ -372,8 +372,8 @@ impl TaskRunner {
     /// The height to hold after the task finished: the start height when it ended by
     /// retracting (`None` otherwise: hold where it stopped). The retract ends once the
     /// reference is within `RETRACT_TOL` (1 mm) of the start; holding that last position would
-    /// leave each task up to 1 mm below the one before, and repeated probes walk down into the
-    /// surface (found by the soak test: 28 probes, then a tare in contact).
+    /// leave each task up to 1 mm below the one before, and repeated probes would walk down into
+    /// the surface (after ~28 probes a tare in contact; `daemon/tests/soak.rs` checks it).
     pub fn hold_z(&self) -> Option<f64> {
         (self.phase == TaskPhase::Finished && self.retracted).then_some(self.z_start)
     }

@@ -188,8 +188,8 @@ fn force_law_rejects_the_inner_loop_creep_and_the_exit_band_stops_noise_chatter(
         for seed in [1, 2, 3] {
             let r = simulate_panda_like(OsifConfig::default(), k_e, 0.37, seed);
             println!("panda-like K_e {k_e:>6} seed {seed}: {r:?}");
-            // The goals of issue 7 on the Panda: ≤ 0.3 N steady-state error, ≤ 5 % overshoot,
-            // one switch. (With the reference-only position term: ~1 N; with the α
+            // The experiment goals (lab/EXPERIMENTS.md): ≤ 0.3 N steady-state error, ≤ 5 %
+            // overshoot, one switch. (With the reference-only position term: ~1 N; with the α
             // hysteresis alone: 2-5 switches.)
             assert!(r.ss_error <= 0.3, "K_e {k_e} seed {seed}: {r:?}");
             assert!(r.peak <= 30.0 * 1.05, "K_e {k_e} seed {seed}: {r:?}");

@@ -1,6 +1,5 @@
-//! Issue 8, item 4 (unit level): a contact lost during force control re-enters the approach
-//! with a bounded travel budget (`max_travel_m` from where the contact was lost); before the
-//! fix the approach had no travel limit once a first contact had happened.
+//! Unit level: a contact lost during force control re-enters the approach with a bounded
+//! travel budget (`max_travel_m` from where the contact was lost), never an unbounded one.
 
 use osif_control::adapt::Mode;
 use osif_control::task::{AbortReason, TaskInput, TaskOutcome, TaskParams, TaskPhase, TaskRunner};

@@ -1,6 +1,6 @@
 //! Setup glue, one short linear path (architecture.md): config → HAL, model, controller,
-//! guard, cycle → RT thread (OS setup, state publisher, loop) → service thread (this one) →
-//! shutdown. Nothing here runs per cycle.
+//! guard, cycle → the state publisher thread → the RT thread (OS setup, loop) → the service
+//! thread (this one) → shutdown. Nothing here runs per cycle.
 
 use crate::config::{ClockKind, DaemonConfig, HalKind, RealtimePolicy};
 use crate::svc::{self, Service, SvcSettings};
@@ -294,9 +294,8 @@ where
         );
     }
     // The non-RT threads are not pinned: on a 2-core machine keeping them off the RT core
-    // (`rt::keep_off_core`) halves the CPU they have under load, which made command replies
-    // miss the client's 500 ms timeout in a loaded CI run; whether it improves the RT tail is
-    // to be measured (issue 6).
+    // (`osif_rt::keep_off_core`) halves the CPU they have under load, and command replies then
+    // miss the client's 500 ms timeout.
     let non_rt_dropped_shared = non_rt.shared.clone();
     let non_rt_dropped = &non_rt_dropped_shared.states_dropped;
     let service = Service::new(

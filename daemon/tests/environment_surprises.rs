@@ -1,4 +1,4 @@
-//! Issue 8, item 4: the environment surprises the controller. The daemon's `Cycle` (as osifd
+//! The environment surprises the controller. The daemon's `Cycle` (as osifd
 //! builds it) over the simulated Panda, lockstep, in-process:
 //! * the surface vanishes while the probe holds its force (`SimHal::set_environment`): the arm
 //!   travels a bounded distance, then the task aborts with "no contact within max travel";
@@ -33,8 +33,7 @@ fn surface_vanishing_in_force_control_gives_bounded_travel_then_no_contact() {
     let sc = scenario("probe-10n.toml", &[]);
     let mut c = build(&sc, |h| h);
     // The surface is 3 cm below the start; 5 cm of travel without contact is the budget, and
-    // a 30 s timeout far beyond it (before the fix in `TaskRunner`, a lost contact re-entered
-    // the approach with no travel limit at all: 85 mm down until this timeout).
+    // a 30 s timeout far beyond it, so the travel budget, not the timeout, must end the task.
     let params = TaskParams {
         timeout_s: 30.0,
         max_travel_m: 0.05,

@@ -11,7 +11,7 @@
 //! The tests run one at a time (each is a 1 kHz Python server plus osifd: three at once
 //! saturate two cores). The hold and the probe test what osifd does under control, not how the
 //! host schedules: an attempt that ends in franka-sim's communication-constraints reflex (the
-//! host stalled osifd ≥ 20 ms: this VM does so every few minutes) is repeated, at most
+//! host stalled osifd ≥ 20 ms, which a loaded VM does every few minutes) is repeated, at most
 //! [`ATTEMPTS`] times; the stall test asserts that reflex itself.
 
 mod common;

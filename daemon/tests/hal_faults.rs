@@ -1,4 +1,4 @@
-//! Issue 8, item 3: HAL faults. osifd's RT loop (`osif_rt::run_loop`, robot-paced:
+//! HAL faults. osifd's RT loop (`osif_rt::run_loop`, robot-paced:
 //! `LoopPacing::Hal`, so the robot's `seq` counts lost cycles exactly as with a real arm) drives
 //! the daemon's `Cycle` over `FaultyHal<SimHal>` (lockstep: as fast as the CPU allows) through a
 //! probe of `probe-10n.toml`. From a given cycle the wrapper corrupts the state: NaN, a frozen
@@ -124,9 +124,9 @@ fn one_nan_sample_trips_non_finite_state_on_that_cycle() {
 fn a_frozen_state_packet_trips() {
     let mut c = probe_cycle(Injection::StaleState, AT, u64::MAX);
     let seen = run_daemon_loop(&mut c, 2000);
-    // Before the fix in `Cycle::read` nothing tripped: the controller acted on the frozen
-    // state for 505 cycles until the robot's own velocity limit (joint 6) stopped it.
-    // Now 20 stale samples in a row stop the robot with their own code (9, stale state).
+    // Without the stale check in `Cycle::read` the controller would act on the frozen state for
+    // ~500 cycles, until the robot's own velocity limit (joint 6) stopped it: 20 stale samples
+    // in a row must stop the robot, with their own code (9, stale state).
     let (at, code) = assert_tripped(&c, &seen, AT..=AT + 20);
     assert_eq!(code, 9, "stale state");
     assert_eq!(

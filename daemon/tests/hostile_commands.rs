@@ -1,4 +1,4 @@
-//! Hostile input through the daemon's own command handling (issue 8, items 5 and 6): a real
+//! Hostile input through the daemon's own command handling: a real
 //! `Service` with the real RT loop (`osif_rt::run_loop` around a `Cycle` on the simulated Panda,
 //! 1 kHz lockstep) on a thread, a probe running under client A's lease.
 //!

@@ -1,4 +1,4 @@
-//! Process faults (issue 8): the lease holder dies (stops renewing: what the daemon sees of a
+//! Process faults: the lease holder dies (stops renewing: what the daemon sees of a
 //! client killed with SIGKILL; the CLI's own SIGKILL is `cli_end_to_end`) mid-impact and
 //! mid-force-hold. osifd (a real process, simulated Panda at real-time speed) expires the
 //! lease 250 ms after the last renewal and puts the arm into a compliant hold within 10 cycles

@@ -1,4 +1,4 @@
-//! Process faults (issue 8): osifd killed with SIGKILL under load (a probe running under a
+//! Process faults: osifd killed with SIGKILL under load (a probe running under a
 //! client's lease, the client streaming state) and restarted 20 times comes up every time (its
 //! start-up removes what the dead daemon left in shared memory), no stale iceoryx2 resources
 //! accumulate, and a client sees the restart (a new `daemon_instance_id`) and is served by the

@@ -1,4 +1,4 @@
-//! RT faults (issue 8): a stall of the cycle is counted exactly, and only a run of
+//! RT faults: a stall of the cycle is counted exactly, and only a run of
 //! `max_missed_run` (20, as libfranka) consecutive missed deadlines stops the robot.
 //!
 //! The real loop (`osif_rt::run_loop`, absolute-deadline `clock_nanosleep` at 1 kHz) drives the
@@ -7,7 +7,7 @@
 //! `deadline_k + N ms`, so deadlines k+1 .. k+N have passed: exactly N are missed (the loop
 //! skips them, never catches up), and the guard sees the run of N at cycle k+1.
 //!
-//! This machine is a VM whose host stalls the vCPU now and then (see README "Performance"): a
+//! The development machine is a VM whose host stalls the vCPU now and then (bench/README.md): a
 //! host stall next to the injected one would change the count. Each case therefore checks
 //! that no deadline was missed in the 3 cycles either side of the stall (a cycle on time ends
 //! a run, so misses farther away cannot join the stall's) and judges the run up to there; if

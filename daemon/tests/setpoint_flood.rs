@@ -3,7 +3,7 @@
 //! each followed by a wake notification, one in ten of them invalid (NaN f_ref).
 //!
 //! What must hold (none of it is a timing assertion: the RT loop's jitter under the flood is
-//! measured by `jitter --flood-hz`, see the README's Reliability section):
+//! measured by `jitter --flood-hz`: docs/reliability.md, bench/README.md):
 //! * the RT thread applies at most one setpoint per control cycle (the service thread's
 //!   mailbox: at most one setpoint in the RT queue at a time);
 //! * every invalid sample that reached the daemon is counted as refused, with the reason and

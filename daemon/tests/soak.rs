@@ -1,4 +1,4 @@
-//! Soak (issue 8): probes and assemblies, alternating, on the simulated Panda carrying its gear
+//! Soak: probes and assemblies, alternating, on the simulated Panda carrying its gear
 //! over the shaft (`assemble-aligned`: an assembly inserts it 2 cm; a probe slides it down the
 //! shaft onto the bottom stop, contact at ~50 mm, and holds there), through the real RT loop
 //! (`osif_rt::run_loop`, lockstep, as fast as it runs), with the state published over iceoryx2 by a
@@ -9,7 +9,7 @@
 //! consistent (cycles = states published + drops counted; tasks started = finished; no RT
 //! event lost), every client run clean, and no drift of the force estimate at rest.
 //!
-//! Length: `OSIF_SOAK_SECONDS` of simulated time (default 60, the CI version; the issue's soak
+//! Length: `OSIF_SOAK_SECONDS` of simulated time (default 60, the CI version; the hour-long soak
 //! is `OSIF_SOAK_SECONDS=3600 cargo test --release -p osif-daemon --test soak -- --nocapture`).
 
 use std::sync::Arc;

@@ -1,4 +1,4 @@
-//! Who may command (issue 8, item 6), end to end with the real binaries: osifd refuses to start
+//! Who may command, end to end with the real binaries: osifd refuses to start
 //! when iceoryx2's root directory could be changed by another user, says why and how to fix it,
 //! and creates nothing there; with a safe root it starts. The `osif` CLI run by a user without
 //! access to the root explains the permission failure instead of crashing.
@@ -6,7 +6,7 @@
 //! Each case runs in a private mount namespace (`unshare -m`) with a fresh tmpfs mounted over
 //! /tmp/iceoryx2, so the real directory, and the daemons of other tests, are never touched.
 //! Creating the namespace needs root: as another user the test says so and passes (the check
-//! itself is unit-tested in `daemon/src/access.rs`).
+//! itself is unit-tested in `msgs/src/ipc/access.rs`).
 
 mod common;
 

@@ -1,7 +1,6 @@
 //! The controller's values are what the wire says they are: osifd writes the osif-msgs code of
 //! each (osif-rt's `ToWire`) into `StateV2`, and clients decode them with osif-msgs. A value
-//! added on one side only (as `tare-in-contact` once was) fails here, and so does a change of a
-//! published number.
+//! added on one side only fails here, and so does a change of a published number.
 
 use osif_control::task::{AbortReason, TaskOutcome, TaskPhase};
 use osif_msgs::{TaskOutcomeCode, TaskPhaseCode};

@@ -265,8 +265,8 @@ const CYCLE_URDF: &str = r#"<robot name="cycle">
 
 #[test]
 fn a_joint_cycle_is_refused_even_off_the_chain_and_from_a_base_inside_it() {
-    // A base link inside the cycle used to send the loader round the cycle forever; off the
-    // chain (unreachable from the root) the cycle used to be ignored.
+    // A base link inside the cycle must not send the loader round it forever, and a cycle off
+    // the chain (unreachable from the root) must not be ignored.
     for base in [None, Some("a"), Some("b")] {
         let result = within_seconds(move || {
             let config = ModelConfig {

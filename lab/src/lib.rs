@@ -9,7 +9,7 @@
 //!   parameters, seed, in-memory variations); stored as `inputs.json` so [`replay`] can re-run
 //!   it bit-identically.
 //! * [`run`] — one run: lockstep, one `Cycle<SimHal>` built exactly as `osifd` builds it.
-//! * [`metrics`] — the issue's `metrics.json` keys.
+//! * [`metrics`] — the `metrics.json` keys (lab/EXPERIMENTS.md).
 //! * [`write_outputs`] — `telemetry.csv`, `truth.csv`, `force.svg`, `metrics.json`,
 //!   `inputs.json`, `outcome.json` in a directory.
 //! * [`paper`] — the paper's §IX reproduced, `report.md`.

@@ -1,6 +1,6 @@
-//! The figures of merit of one run (`metrics.json`, issue 7). SI units; true values from the
-//! simulator's ground truth unless the key ends in `_est`. Times are simulated seconds since
-//! the simulator started (the task starts at the first cycle).
+//! The figures of merit of one run (`metrics.json`, lab/EXPERIMENTS.md). SI units; true values
+//! from the simulator's ground truth unless the key ends in `_est`. Times are simulated seconds
+//! since the simulator started (the task starts at the first cycle).
 //!
 //! Definitions (the contact force is the true force on the robot along +z, i.e. pressing):
 //! * `peak_impact_force_n`: the largest true force of the impact, from the first contact to
@@ -26,7 +26,7 @@ use serde::{Deserialize, Serialize};
 use crate::{Run, Sample};
 use osif_control::task::TaskOutcome;
 
-/// `metrics.json`: exactly the keys of issue 7.
+/// `metrics.json`: exactly the 18 keys documented in lab/EXPERIMENTS.md.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Metrics {
     pub task_completed: bool,

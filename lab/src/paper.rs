@@ -428,7 +428,7 @@ fn write_tuning(r: &mut String, tuning_md: &str) {
 The EKF's process noise (`wrench_walk` and `tau_floor`: how fast `tau_ext` may move per step) \
 scaled in memory on the sensorless `probe-10n` probe. More process noise: a faster estimate \
 (shorter delay) and more noise in free space (the noise feeds α; the force-mode exit band is \
-sized from it, 4 σ, so it no longer makes the switch chatter). The default (×1) is the knee.\n\n{tuning_md}\n![EKF tuning](ekf-tuning.svg)\n"
+sized from it, 4 σ, so it does not make the switch chatter). The default (×1) is the knee.\n\n{tuning_md}\n![EKF tuning](ekf-tuning.svg)\n"
     );
 }
 

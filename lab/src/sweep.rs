@@ -1,6 +1,7 @@
 //! `osif experiment sweep`: probes over environment stiffness × surface-height offset ×
 //! impact limit × seed × estimator, built in memory from `probe-10n`, run in parallel (one
-//! `Cycle` per thread, `std::thread`), each judged against the goals of issue 7.
+//! `Cycle` per thread, `std::thread`), each judged against the experiment goals
+//! (lab/EXPERIMENTS.md).
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -16,7 +17,7 @@ pub const F_IMP: [f64; 2] = [10.0, 20.0];
 /// Surface height offsets (+: closer to the robot), m.
 pub const HEIGHTS: [f64; 3] = [-0.005, 0.0, 0.005];
 
-/// The goals of issue 7 for one probe.
+/// The experiment goals for one probe (lab/EXPERIMENTS.md).
 pub const GOAL_SS_ERROR_N: f64 = 0.3;
 pub const GOAL_OVERSHOOT_PCT: f64 = 5.0;
 pub const GOAL_DELAY_S: f64 = 0.010;
@@ -310,12 +311,16 @@ pub fn sweep(base: &Inputs, quick: bool, out: &Path) -> Result<Vec<CaseResult>, 
     let mut md = format!(
         "# osif sweep ({} cases{})\n\nProbes built in memory from `{}` (f_ref = {} N, hold {} s): \
 surface stiffness, surface height offset (+ = closer), impact limit, simulator seed, estimator. \
-Ground truth from the simulator; goals of issue 7.\n\n",
+Ground truth from the simulator. Goals: completed, no faults, peak impact force ≤ the impact \
+limit, steady-state error ≤ {} N, overshoot ≤ {} %, detection delay ≤ {} ms, one switch.\n\n",
         results.len(),
         if quick { ", --quick" } else { "" },
         base.name,
         base.f_ref_n,
-        base.hold_s
+        base.hold_s,
+        GOAL_SS_ERROR_N,
+        GOAL_OVERSHOOT_PCT,
+        GOAL_DELAY_S * 1e3
     );
     md.push_str(&to_markdown(&results));
     write_file(&out.join("sweep.md"), md.as_bytes())?;

@@ -1,4 +1,4 @@
-//! The tuning record of the EKF (issue 7, item 5): the same sensorless probe with the EKF's
+//! The tuning record of the EKF: the same sensorless probe with the EKF's
 //! process noise (`wrench_walk` and `tau_floor`, the random walk that lets `tau_ext` move)
 //! scaled in memory, measuring the contact-detection delay against the estimate's noise.
 

@@ -1,10 +1,9 @@
-//! The goals of issue 7, asserted with the simulator's ground truth on the shipped scenarios
-//! (and on `probe-10n` with the surface stiffness changed in memory), through the in-process
-//! experiment runner (osifd's RT cycle), plus bit-identical replay.
+//! The experiment goals (lab/EXPERIMENTS.md), asserted with the simulator's ground truth on the
+//! shipped scenarios (and on `probe-10n` with the surface stiffness changed in memory), through
+//! the in-process experiment runner (osifd's RT cycle), plus bit-identical replay.
 //!
-//! Goals the current controller does not reach are `#[ignore]`d with the measured value (run
-//! them with `cargo test -p osif-lab --test experiment -- --ignored`); they are listed in
-//! client/EXPERIMENTS.md.
+//! The full sweep is `#[ignore]`d because it is long: `cargo test -p osif-lab --test experiment
+//! -- --ignored`.
 
 use osif_control::task::TaskKind;
 use osif_lab::sweep::{self, GOAL_DELAY_S, GOAL_OVERSHOOT_PCT, GOAL_SS_ERROR_N};
@@ -178,7 +177,7 @@ fn replay_reproduces_the_telemetry_bit_identically() {
 }
 
 #[test]
-fn metrics_json_has_exactly_the_issue_keys() {
+fn metrics_json_has_exactly_the_documented_keys() {
     let tmp = std::env::temp_dir().join(format!("osif-exp-keys-{}", std::process::id()));
     let run = experiment::run(&short_probe(), true).unwrap();
     let m = experiment::write_outputs(&run, &tmp).unwrap();
@@ -240,7 +239,7 @@ fn metrics_json_has_exactly_the_issue_keys() {
 }
 
 /// The whole sweep (144 probes): every goal per case, printed; the assertion is the impact
-/// limit and no faults (the goals every case must meet today).
+/// limit and no faults (the goals every case must meet).
 #[test]
 #[ignore = "long: the full sweep"]
 fn full_sweep() {

@@ -1,14 +1,16 @@
 //! osif wire types: the `#[repr(C)]` payloads, service names and QoS numbers that `osifd` and
 //! its clients share over iceoryx2 0.10 shared memory.
 //!
-//! This crate is a library of plain values and pure functions: no threads, no logging, no
-//! allocation, no iceoryx2 ports. It uses iceoryx2 only for the `ZeroCopySend` derive.
+//! Without feature `ipc` this crate is `no_std` plain values and pure functions: no threads, no
+//! logging, no allocation, no iceoryx2 ports (iceoryx2 only for the `ZeroCopySend` derive).
+//! Feature `ipc` adds the module `ipc`: the service openers and the iceoryx2-root check (std,
+//! setup only).
 //!
 //! # Services
 //!
 //! | service | pattern | payload | writer → reader | rate |
 //! |---|---|---|---|---|
-//! | [`STATE_SERVICE`] `osif/state` | publish-subscribe | [`StateV2`] | daemon RT thread → clients | every 1 ms cycle |
+//! | [`STATE_SERVICE`] `osif/state` | publish-subscribe | [`StateV2`] | daemon publisher thread → clients | every 1 ms cycle |
 //! | [`COMMAND_SERVICE`] `osif/command` | request-response | [`CommandV1`] → [`ReplyV1`] | client → daemon (non-RT thread) → client | on demand |
 //! | [`SETPOINT_SERVICE`] `osif/setpoint` | publish-subscribe, last value wins | [`SetpointV1`] | lease holder → daemon | while a task runs |
 //! | [`STATE_EVENT_SERVICE`] `osif/state-event` | event | — | daemon non-RT thread → clients | [`STATE_EVENT_RATE_HZ`] |
@@ -21,10 +23,11 @@
 //!
 //! A client that wants to *wait* for new state (instead of busy polling the subscriber) waits on a
 //! listener of [`STATE_EVENT_SERVICE`] (`timed_wait`, never an unbounded wait) and then drains the
-//! [`STATE_SERVICE`] subscriber. The daemon does not `notify()` from the RT thread: a notify costs
-//! ~21 µs there (measured), while `send()` costs ~1–4 µs; it notifies from a non-RT thread at
-//! [`STATE_EVENT_RATE_HZ`], plus [`STATE_EVENT_CHANGED`] whenever the robot state, task, phase or
-//! fault changed.
+//! [`STATE_SERVICE`] subscriber. No iceoryx2 call runs on the RT thread (a notify costs ~21 µs,
+//! a `send()` ~1–4 µs, and iceoryx2 0.10 allocates per loaned sample): the RT thread hands each
+//! state to the publisher thread through a wait-free ring, the publisher thread sends it, and
+//! the service thread notifies at [`STATE_EVENT_RATE_HZ`], plus [`STATE_EVENT_CHANGED`]
+//! whenever the robot state, task, phase or fault changed.
 //!
 //! # QoS (both sides must use these numbers)
 //!
@@ -37,10 +40,11 @@
 //! [`STATE_HISTORY_SIZE`] = 1 (a subscriber that joins gets the latest state at once),
 //! [`STATE_SUBSCRIBER_BUFFER_SIZE`] = 64 (64 ms of samples: a recorder polling every few ms
 //! loses none; a slower one just sees gaps in [`StateV2::seq`]), [`STATE_SUBSCRIBER_MAX_BORROWED_SAMPLES`] = 2,
-//! [`STATE_PUBLISHER_MAX_LOANED_SAMPLES`] = 1 (the RT thread loans, writes and sends one sample per
-//! cycle), [`STATE_SAFE_OVERFLOW`] = true (a full subscriber buffer drops its oldest sample; the RT
-//! publisher never blocks on a slow client). Publisher side, additionally: backpressure
-//! `DiscardData` (irrelevant with safe overflow, but never `RetryUntilDelivered` on the RT thread).
+//! [`STATE_PUBLISHER_MAX_LOANED_SAMPLES`] = 1 (the publisher thread loans, writes and sends one
+//! sample at a time), [`STATE_SAFE_OVERFLOW`] = true (a full subscriber buffer drops its oldest
+//! sample; the publisher never blocks on a slow client). Publisher side, additionally:
+//! backpressure `DiscardData` (irrelevant with safe overflow, but never `RetryUntilDelivered`: a
+//! publisher blocked on a slow client would fill the RT thread's state ring).
 //!
 //! **Setpoint** ([`SETPOINT_SERVICE`]): [`SETPOINT_MAX_PUBLISHERS`] = [`COMMAND_MAX_CLIENTS`] (any
 //! client may publish; the daemon applies only the lease holder's), [`SETPOINT_MAX_SUBSCRIBERS`] =

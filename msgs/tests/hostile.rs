@@ -1,4 +1,4 @@
-//! Hostile input (issue 8, item 5): every daemon-bound payload built from arbitrary bytes (or
+//! Hostile input: every daemon-bound payload built from arbitrary bytes (or
 //! from adversarial field values) goes through every decoder and validator, 100 000 cases each.
 //! Checked against an independent oracle of the documented rules (`oracle/mod.rs`, shared with
 //! the fuzz corpus replay and the cargo-fuzz targets in `fuzz/`):
@@ -15,7 +15,7 @@ mod oracle;
 use osif_msgs::{CommandV1, SetpointV1, TaskParamsV1, WIRE_VERSION};
 use proptest::prelude::*;
 
-/// Cases per property (the issue asks for >= 1e5).
+/// Cases per property (required: at least 1e5).
 const CASES: u32 = 100_000;
 
 fn config() -> ProptestConfig {

@@ -18,8 +18,8 @@
 //! (slope `μ f_n / v_ε` must keep `slope dt / m_eff` well under 2).
 //!
 //! ## Contact point
-//! Forces act at the TCP (no contact moment): the "contact at the TCP". For the shaft the
-//! force is computed from the geometry of the hole's rim but applied at the TCP.
+//! Forces act at the TCP, with no contact moment. For the shaft the force is computed from the
+//! geometry of the hole's rim but applied at the TCP.
 
 use nalgebra::{Vector2, Vector3};
 

@@ -1,6 +1,6 @@
 //! Scenario files (`config/scenarios/*.toml`): what the simulated world is.
 //!
-//! Sections and keys (issue 3; every key optional, defaults in brackets):
+//! Sections and keys (every key optional, defaults in brackets):
 //! * `[robot]` `urdf` ["models/panda.urdf", relative to the scenario file's directory or any
 //!   directory above it, e.g. the repository root], `q0` [ready pose], `tcp_offset` (TCP in the
 //!   flange frame, m) [(0, 0, 0.1034) with the hand, else 0], `hand` [true], `armature` (kg m²,

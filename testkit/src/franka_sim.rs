@@ -232,7 +232,7 @@ impl Drop for SimServer {
 /// rate `loop_hz` at which the server has been pacing it: 40 of its cycles (it aborts after 20
 /// missed ones, counted in its own cycles), at least 50 ms, at most 800 ms. On a loaded machine
 /// franka-sim runs slower than real time (~320-400 Hz with one core busy), where a fixed 50 ms
-/// was 16 of its cycles and gave no reflex.
+/// is only ~16 of its cycles: too few for the reflex.
 #[must_use]
 pub fn reflex_stall(loop_hz: f64) -> Duration {
     Duration::from_secs_f64((40.0 / loop_hz.max(50.0)).clamp(0.05, 0.8))

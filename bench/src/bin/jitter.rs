@@ -16,7 +16,7 @@
 //!    in a hold).
 //! 4. cyclictest for N/2 s again; both cyclictest runs are merged (N s in all, as osifd).
 //!
-//! `--flood-hz F` (issue 8: a setpoint flood must not disturb the RT loop) replaces 3 with
+//! `--flood-hz F` (a setpoint flood must not disturb the RT loop) replaces 3 with
 //! osifd runs with the daemon's real service thread (`osif_daemon::svc::run` with its iceoryx2
 //! ports, SCHED_FIFO `service-priority`) and a probe holding for the whole run, quiet or with a
 //! client thread (the lease holder) publishing valid setpoints (f_ref 30 / 31 N alternating,

@@ -16,6 +16,10 @@
 //! * [`sweep`] — stiffness × height × impact limit × seed × estimator, in parallel.
 //! * [`tuning`] — EKF detection delay vs estimate noise over process-noise scalings.
 
+// The RT path and every library never panic: errors are typed values (architecture rule 4).
+// Tests, benches and tool binaries may unwrap (clippy.toml allows it in unit tests).
+#![deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 pub mod chart;
 pub mod metrics;
 pub mod paper;

@@ -13,7 +13,10 @@ const EXEMPT: &[&str] = &["testkit"];
 fn workspace_members() -> Vec<String> {
     let manifest = std::fs::read_to_string(repo().join("Cargo.toml")).unwrap();
     let start = manifest.find("members = [").expect("a members list");
-    let end = start + manifest[start..].find(']').expect("the end of the members list");
+    let end = start
+        + manifest[start..]
+            .find(']')
+            .expect("the end of the members list");
     manifest[start..end]
         .split('"')
         .skip(1)

@@ -13,6 +13,7 @@ use osif_client::csv::{CsvWriter, RecordEnd, RecordLimits, header, read_rows, re
 use osif_client::metrics::task_metrics;
 use osif_client::{Client, Error, TaskRequest, exit, run_task};
 use osif_msgs::*;
+use osif_testkit::states::synthetic_probe_states;
 use osif_testkit::unique_prefix;
 
 fn probe_params() -> TaskParamsV1 {
@@ -332,47 +333,9 @@ fn the_recording_has_the_header_and_one_row_per_published_sample() {
     assert_eq!(fake.finish().published, N);
 }
 
-fn synthetic_states() -> Vec<StateV2> {
-    // 2 s: free space, contact at 0.5 s (true force ramps), force mode from 0.52 s, hold at 30 N
-    (0..2000u64)
-        .map(|i| {
-            let t = i as f64 * 1e-3;
-            let mut s = StateV2::new();
-            s.seq = i;
-            s.daemon_instance_id = 7;
-            s.time_s = 10.0 + t;
-            let f_true = if t < 0.5 {
-                0.0
-            } else {
-                (200.0 * (t - 0.5)).min(30.0)
-            };
-            s.has_ground_truth = true;
-            s.f_ext_true_o[2] = f_true;
-            s.f_hat = f_true + 0.1;
-            let force = t >= 0.52;
-            s.mode = if force { 1 } else { 0 };
-            s.alpha = if force { 0.9 } else { 0.0 };
-            s.k_t = if force {
-                2000.0 * (t - 0.52).min(1.0)
-            } else {
-                0.0
-            };
-            s.phase_switches = u32::from(force);
-            s.task_phase = if t < 0.5 {
-                TaskPhaseCode::Approach.as_u32()
-            } else if t < 0.8 {
-                TaskPhaseCode::Contact.as_u32()
-            } else {
-                TaskPhaseCode::Hold.as_u32()
-            };
-            s
-        })
-        .collect()
-}
-
 #[test]
 fn the_metrics_measure_the_impact_peak_the_force_error_and_the_detection_delay() {
-    let rows: Vec<_> = synthetic_states()
+    let rows: Vec<_> = synthetic_probe_states()
         .iter()
         .map(osif_client::csv::row_of)
         .collect();
@@ -441,7 +404,7 @@ fn a_malformed_csv_names_the_file_and_the_line() {
     let _w = watchdog("a_malformed_csv_names_the_file_and_the_line");
     let path = temp_path("bad.csv");
     let mut csv = CsvWriter::create(&path).unwrap();
-    for s in synthetic_states().iter().take(3) {
+    for s in synthetic_probe_states().iter().take(3) {
         csv.write_state(s).unwrap();
     }
     csv.finish().unwrap();

@@ -2,7 +2,7 @@
 
 use osif_client::csv::{CsvWriter, read_rows};
 use osif_lab::plot::{PlotRefs, plot_svg};
-use osif_msgs::{StateV2, TaskPhaseCode};
+use osif_testkit::states::synthetic_probe_states;
 
 fn temp_path(name: &str) -> std::path::PathBuf {
     let dir = std::env::temp_dir().join(format!("osif-lab-plot-{}", std::process::id()));
@@ -10,49 +10,11 @@ fn temp_path(name: &str) -> std::path::PathBuf {
     dir.join(name)
 }
 
-fn synthetic_states() -> Vec<StateV2> {
-    // 2 s: free space, contact at 0.5 s (true force ramps), force mode from 0.52 s, hold at 30 N
-    (0..2000u64)
-        .map(|i| {
-            let t = i as f64 * 1e-3;
-            let mut s = StateV2::new();
-            s.seq = i;
-            s.daemon_instance_id = 7;
-            s.time_s = 10.0 + t;
-            let f_true = if t < 0.5 {
-                0.0
-            } else {
-                (200.0 * (t - 0.5)).min(30.0)
-            };
-            s.has_ground_truth = true;
-            s.f_ext_true_o[2] = f_true;
-            s.f_hat = f_true + 0.1;
-            let force = t >= 0.52;
-            s.mode = if force { 1 } else { 0 };
-            s.alpha = if force { 0.9 } else { 0.0 };
-            s.k_t = if force {
-                2000.0 * (t - 0.52).min(1.0)
-            } else {
-                0.0
-            };
-            s.phase_switches = u32::from(force);
-            s.task_phase = if t < 0.5 {
-                TaskPhaseCode::Approach.as_u32()
-            } else if t < 0.8 {
-                TaskPhaseCode::Contact.as_u32()
-            } else {
-                TaskPhaseCode::Hold.as_u32()
-            };
-            s
-        })
-        .collect()
-}
-
 #[test]
 fn the_plot_is_a_non_empty_svg_with_three_panels() {
     let csv_path = temp_path("plot.csv");
     let mut csv = CsvWriter::create(&csv_path).unwrap();
-    for s in synthetic_states() {
+    for s in synthetic_probe_states() {
         csv.write_state(&s).unwrap();
     }
     csv.finish().unwrap();

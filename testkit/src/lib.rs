@@ -9,6 +9,7 @@
 //!   simulated Panda, stepped one cycle at a time, with the simulator's ground truth.
 //! * [`franka_sim`]: a franka-sim server on 127.0.0.1 for the Franka HAL's end-to-end tests.
 //! * [`conformance`]: the HAL conformance suite (rule 8), written once for every `Hal`.
+//! * [`states`]: state streams with a known shape (a synthetic probe).
 //!
 //! Test code: it panics on a failed expectation, as a test should.
 
@@ -17,6 +18,7 @@ pub mod closed_loop;
 pub mod conformance;
 pub mod franka_sim;
 pub mod paths;
+pub mod states;
 pub mod watchdog;
 
 pub use watchdog::Watchdog;

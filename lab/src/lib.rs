@@ -377,37 +377,8 @@ tcp_true_x_m,tcp_true_y_m,tcp_true_z_m,tcp_true_vx_m_per_s,tcp_true_vy_m_per_s,t
 /// Runs one experiment. `record` keeps the CSV bytes (the sweep does not need them).
 pub fn run(inputs: &Inputs, record: bool) -> Result<Run, ExperimentError> {
     let params = inputs.task_params()?;
-    let scenario = inputs.scenario()?;
-    let dcfg = inputs.daemon_config()?;
-    let mut ccfg = dcfg.controller_config();
-    if let Some(s) = inputs.ekf_process_noise_scale {
-        if !(s.is_finite() && s > 0.0) {
-            return Err(ExperimentError::Setup(format!(
-                "EKF process-noise scale {s}: must be > 0"
-            )));
-        }
-        for w in &mut ccfg.ekf.wrench_walk {
-            *w *= s;
-        }
-        ccfg.ekf.tau_floor *= s;
-    }
-    // As osifd builds it (daemon/src/daemon.rs), lockstep.
-    let mut hal = SimHal::from_scenario(&scenario, SimPacing::Lockstep)
-        .map_err(|e| ExperimentError::Setup(format!("HAL: {e}")))?;
-    let caps = hal.capabilities();
-    let model = hal.nominal_model().clone();
-    let initial = hal
-        .read()
-        .map_err(|e| ExperimentError::Setup(format!("HAL: {e}")))?;
-    let controller = Controller::new(ccfg, model, &caps, &initial)
-        .map_err(|e| ExperimentError::Setup(format!("controller: {e}")))?;
-    let guard = Guard::new(dcfg.safety_limits())
-        .map_err(|e| ExperimentError::Setup(format!("safety: {e}")))?;
-    let mut cycle = Cycle::new(hal, controller, guard, INSTANCE_ID, initial)
-        .map_err(|e| ExperimentError::Setup(format!("cycle: {e}")))?;
+    let (mut cycle, alpha_min) = build_cycle(inputs)?;
     let switch_force_n = cycle.controller().axis().switching_force();
-    let alpha_min = dcfg.controller.adapt.alpha_min;
-
     let max_cycles = (inputs.max_time_s * 1000.0).round().max(1.0) as u64;
     let after_cycles = (inputs.after_outcome_s * 1000.0).round().max(0.0) as u64;
     let mut samples = Vec::with_capacity(max_cycles.min(200_000) as usize);
@@ -434,79 +405,26 @@ pub fn run(inputs: &Inputs, record: bool) -> Result<Run, ExperimentError> {
             ));
         }
         if k == 0 {
-            let ack = cycle.apply(
-                &RtCommand {
-                    id: 1,
-                    kind: RtCommandKind::StartTask(params),
-                },
-                &mut events,
-            );
-            if ack.reason != RefusalReason::Accepted {
-                return Err(ExperimentError::Setup(format!(
-                    "the task was refused: {:?}",
-                    ack.reason
-                )));
-            }
+            start_task(&mut cycle, params, &mut events)?;
         }
         cycle.compute_and_write(0, &mut events);
         let m: &StateV2 = cycle.message();
         let gt = cycle.hal.ground_truth();
-        let s = Sample {
-            t: m.time_s,
-            robot_state: m.robot_state,
-            task_phase: m.task_phase,
-            task_outcome: m.task_outcome,
-            mode: m.mode,
-            phase_switches: m.phase_switches,
-            fault_code: m.fault_code,
-            alpha: m.alpha,
-            f_hat: m.f_hat,
-            f_hat_xyz: [m.f_ext_hat_o[0], m.f_ext_hat_o[1], m.f_ext_hat_o[2]],
-            f_true_xyz: [
-                gt.contact_wrench[0],
-                gt.contact_wrench[1],
-                gt.contact_wrench[2],
-            ],
-            k_t: m.k_t,
-            d_t: m.d_t,
-            z_true: gt.tcp_position.z,
-            vz_true: gt.tcp_velocity.z,
-            in_contact: gt.in_contact,
-            penetration: gt.penetration,
-        };
+        let s = sample_of(m, &gt);
         samples.push(s);
         rows.push(row_of(m));
         if let Some(w) = csv.as_mut() {
             w.write_state(m)?;
         }
         if let Some(t) = truth.as_mut() {
-            let p = gt.tcp_position;
-            let v = gt.tcp_velocity;
-            let _ = writeln!(
-                t,
-                "{},{},{},{},{},{},{},{},{},{},{},{}",
-                s.t,
-                u8::from(s.in_contact),
-                s.penetration,
-                s.f_true_xyz[0],
-                s.f_true_xyz[1],
-                s.f_true_xyz[2],
-                p.x,
-                p.y,
-                p.z,
-                v.x,
-                v.y,
-                v.z
-            );
+            write_truth_line(t, &s, &gt);
         }
-        if final_at.is_none() {
-            let o = cycle.controller().task().map(|t| t.outcome());
-            if let Some(o) = o
-                && o != TaskOutcome::Running
-            {
-                final_at = Some(k);
-                outcome = Some(o);
-            }
+        if final_at.is_none()
+            && let Some(o) = cycle.controller().task().map(|t| t.outcome())
+            && o != TaskOutcome::Running
+        {
+            final_at = Some(k);
+            outcome = Some(o);
         }
         if final_at.is_some_and(|f| k >= f + after_cycles) {
             break;
@@ -531,6 +449,112 @@ pub fn run(inputs: &Inputs, record: bool) -> Result<Run, ExperimentError> {
         sdre_fallbacks,
         cycles,
     })
+}
+
+/// The run's cycle on the simulated Panda in lockstep, built as osifd builds it
+/// (`osif_daemon::daemon`) from the inputs' config, with the EKF process-noise scaling applied;
+/// and the config's α_min.
+fn build_cycle(inputs: &Inputs) -> Result<(Cycle<SimHal>, f64), ExperimentError> {
+    let scenario = inputs.scenario()?;
+    let dcfg = inputs.daemon_config()?;
+    let mut ccfg = dcfg.controller_config();
+    if let Some(s) = inputs.ekf_process_noise_scale {
+        if !(s.is_finite() && s > 0.0) {
+            return Err(ExperimentError::Setup(format!(
+                "EKF process-noise scale {s}: must be > 0"
+            )));
+        }
+        for w in &mut ccfg.ekf.wrench_walk {
+            *w *= s;
+        }
+        ccfg.ekf.tau_floor *= s;
+    }
+    let mut hal = SimHal::from_scenario(&scenario, SimPacing::Lockstep)
+        .map_err(|e| ExperimentError::Setup(format!("HAL: {e}")))?;
+    let caps = hal.capabilities();
+    let model = hal.nominal_model().clone();
+    let initial = hal
+        .read()
+        .map_err(|e| ExperimentError::Setup(format!("HAL: {e}")))?;
+    let controller = Controller::new(ccfg, model, &caps, &initial)
+        .map_err(|e| ExperimentError::Setup(format!("controller: {e}")))?;
+    let guard = Guard::new(dcfg.safety_limits())
+        .map_err(|e| ExperimentError::Setup(format!("safety: {e}")))?;
+    let cycle = Cycle::new(hal, controller, guard, INSTANCE_ID, initial)
+        .map_err(|e| ExperimentError::Setup(format!("cycle: {e}")))?;
+    Ok((cycle, dcfg.controller.adapt.alpha_min))
+}
+
+/// Starts the run's task in the first cycle, as the service thread hands it to the RT thread.
+fn start_task(
+    cycle: &mut Cycle<SimHal>,
+    params: TaskParams,
+    events: &mut impl FnMut(RtEvent),
+) -> Result<(), ExperimentError> {
+    let ack = cycle.apply(
+        &RtCommand {
+            id: 1,
+            kind: RtCommandKind::StartTask(params),
+        },
+        events,
+    );
+    if ack.reason == RefusalReason::Accepted {
+        Ok(())
+    } else {
+        Err(ExperimentError::Setup(format!(
+            "the task was refused: {:?}",
+            ack.reason
+        )))
+    }
+}
+
+/// One cycle's [`Sample`]: the state message and the simulator's ground truth.
+fn sample_of(m: &StateV2, gt: &osif_sim::GroundTruth) -> Sample {
+    Sample {
+        t: m.time_s,
+        robot_state: m.robot_state,
+        task_phase: m.task_phase,
+        task_outcome: m.task_outcome,
+        mode: m.mode,
+        phase_switches: m.phase_switches,
+        fault_code: m.fault_code,
+        alpha: m.alpha,
+        f_hat: m.f_hat,
+        f_hat_xyz: [m.f_ext_hat_o[0], m.f_ext_hat_o[1], m.f_ext_hat_o[2]],
+        f_true_xyz: [
+            gt.contact_wrench[0],
+            gt.contact_wrench[1],
+            gt.contact_wrench[2],
+        ],
+        k_t: m.k_t,
+        d_t: m.d_t,
+        z_true: gt.tcp_position.z,
+        vz_true: gt.tcp_velocity.z,
+        in_contact: gt.in_contact,
+        penetration: gt.penetration,
+    }
+}
+
+/// One `truth.csv` line ([`TRUTH_HEADER`]'s columns).
+fn write_truth_line(t: &mut String, s: &Sample, gt: &osif_sim::GroundTruth) {
+    let p = gt.tcp_position;
+    let v = gt.tcp_velocity;
+    let _ = writeln!(
+        t,
+        "{},{},{},{},{},{},{},{},{},{},{},{}",
+        s.t,
+        u8::from(s.in_contact),
+        s.penetration,
+        s.f_true_xyz[0],
+        s.f_true_xyz[1],
+        s.f_true_xyz[2],
+        p.x,
+        p.y,
+        p.z,
+        v.x,
+        v.y,
+        v.z
+    );
 }
 
 /// A short text of an outcome.

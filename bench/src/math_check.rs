@@ -1154,55 +1154,54 @@ fn quartic_term_scale(s: &SdreSolution) -> [f64; 5] {
     ]
 }
 
-fn check_sdre(setup: &Setup, report: &mut Report) {
-    let f = &setup.file;
-    let t = setup.tol;
-    let sec = "sdre";
-    let adapt = f.params.adapt();
-    let mut model = QuantityReport::new(sec, "sdre.A_f_A_fU_b_DeltaA", t.sdre, "rel");
-    let mut weights = QuantityReport::new(sec, "sdre.Q_f_F_f_Q_tot", t.sdre, "rel");
-    let mut quartic = QuantityReport::new(sec, "sdre.quartic_F1_F5", t.quartic, "rel");
-    let mut s11 = QuantityReport::new(sec, "sdre.selected_s11", t.sdre, "rel");
-    let mut s_f = QuantityReport::new(sec, "sdre.S_f", t.sdre, "rel");
-    let mut gains = QuantityReport::new(sec, "sdre.K_G1_G2_G3", t.sdre, "rel");
-    let mut acl = QuantityReport::new(sec, "sdre.A_cl", t.sdre, "rel");
-    let mut eig = QuantityReport::new(sec, "sdre.eigenvalues", t.eigen, "eig");
-    let mut eta = QuantityReport::new(sec, "sdre.eta_eta_ref", t.sdre, "rel");
-    let mut eta_d = QuantityReport::new(sec, "sdre.eta_d", t.sdre, "rel");
-    let mut eta_d51 = QuantityReport::new(sec, "sdre.eta_d_literal51", t.sdre, "rel");
-    let mut u_q = QuantityReport::new(sec, "sdre.u", t.sdre, "rel");
-    let mut xd_q = QuantityReport::new(sec, "sdre.x_d", t.sdre, "rel");
-    let mut u51 = QuantityReport::new(sec, "sdre.u_literal51", t.sdre, "rel");
-    let mut inte = QuantityReport::new(sec, "sdre.int_e_f", t.sdre, "rel");
-    let mut flags = QuantityReport::new(sec, "sdre.flags", 0.0, "flag");
-    let mut kd = QuantityReport::new("adaptation", "adaptation.sdre_K_t_D_t", t.k_d, "abs");
+/// The SDRE section's quantities, one report each.
+struct SdreReports {
+    model: QuantityReport,
+    weights: QuantityReport,
+    quartic: QuantityReport,
+    s11: QuantityReport,
+    s_f: QuantityReport,
+    gains: QuantityReport,
+    acl: QuantityReport,
+    eig: QuantityReport,
+    eta: QuantityReport,
+    eta_d: QuantityReport,
+    eta_d51: QuantityReport,
+    flags: QuantityReport,
+    /// Per-case values compared as columns at the end: (id, ours, reference).
+    rows_u: Vec<(String, f64, f64)>,
+    rows_xd: Vec<(String, f64, f64)>,
+    rows_u51: Vec<(String, f64, f64)>,
+    rows_inte: Vec<(String, f64, f64)>,
+}
 
-    let mut rows_u = Vec::new();
-    let mut rows_xd = Vec::new();
-    let mut rows_u51 = Vec::new();
-    let mut rows_inte = Vec::new();
-    for c in &f.sdre.cases {
-        let id = c.id.as_str();
-        let imp = adapt.impedance(c.alpha);
-        kd.record(
-            id,
-            nan_max([(imp.k_t - c.K_t).abs(), (imp.d_t - c.D_t).abs()]),
-        );
-        flag(&mut flags, id, mode_of(&c.mode) == Some(imp.mode));
-        let (sdre, input) = sdre_for(setup, c);
-        let Some(sdre) = sdre else {
-            for q in [&mut model, &mut s_f, &mut gains] {
-                q.record(id, f64::NAN);
-            }
-            continue;
-        };
-        let s = sdre.solve(&input);
-        if s.solvable {
-            report.sdre_solved += 1;
-        } else {
-            report.sdre_fallbacks += 1;
+impl SdreReports {
+    fn new(t: &Tolerances) -> Self {
+        let sec = "sdre";
+        Self {
+            model: QuantityReport::new(sec, "sdre.A_f_A_fU_b_DeltaA", t.sdre, "rel"),
+            weights: QuantityReport::new(sec, "sdre.Q_f_F_f_Q_tot", t.sdre, "rel"),
+            quartic: QuantityReport::new(sec, "sdre.quartic_F1_F5", t.quartic, "rel"),
+            s11: QuantityReport::new(sec, "sdre.selected_s11", t.sdre, "rel"),
+            s_f: QuantityReport::new(sec, "sdre.S_f", t.sdre, "rel"),
+            gains: QuantityReport::new(sec, "sdre.K_G1_G2_G3", t.sdre, "rel"),
+            acl: QuantityReport::new(sec, "sdre.A_cl", t.sdre, "rel"),
+            eig: QuantityReport::new(sec, "sdre.eigenvalues", t.eigen, "eig"),
+            eta: QuantityReport::new(sec, "sdre.eta_eta_ref", t.sdre, "rel"),
+            eta_d: QuantityReport::new(sec, "sdre.eta_d", t.sdre, "rel"),
+            eta_d51: QuantityReport::new(sec, "sdre.eta_d_literal51", t.sdre, "rel"),
+            flags: QuantityReport::new(sec, "sdre.flags", 0.0, "flag"),
+            rows_u: Vec::new(),
+            rows_xd: Vec::new(),
+            rows_u51: Vec::new(),
+            rows_inte: Vec::new(),
         }
-        model.record(
+    }
+
+    /// The model, weights and η of eqs. (40)-(49), the classification flags, and the values
+    /// compared as columns: everything a case has, solvable or not.
+    fn record_linearisation(&mut self, id: &str, s: &SdreSolution, c: &SdreCase) {
+        self.model.record(
             id,
             nan_max([
                 rel_mat(&s.a_f, &c.A_f),
@@ -1218,8 +1217,8 @@ fn check_sdre(setup: &Setup, report: &mut Report) {
         if let Some(qt) = &c.Q_tot {
             w = nan_max([w, rel_diag(&s.q_tot, qt)]);
         }
-        weights.record(id, w);
-        eta.record(
+        self.weights.record(id, w);
+        self.eta.record(
             id,
             nan_max([
                 rel_slice(s.eta.as_slice(), &c.eta),
@@ -1229,11 +1228,11 @@ fn check_sdre(setup: &Setup, report: &mut Report) {
         // Stabilizable: b_f != 0 and K_e + U != 0 (det of the controllability matrix is
         // b1³ a32); otherwise the ∫f integrator (eigenvalue 0) is uncontrollable.
         let stabilizable = s.b_f[0] != 0.0 && s.a_fu[(2, 1)] != 0.0;
-        flag(&mut flags, id, stabilizable == c.stabilizable);
-        flag(&mut flags, id, s.solvable == c.solvable);
+        flag(&mut self.flags, id, stabilizable == c.stabilizable);
+        flag(&mut self.flags, id, s.solvable == c.solvable);
         if let Some(psd) = c.Q_tot_psd {
             let ours = (0..3).all(|i| s.q_tot[(i, i)] >= 0.0);
-            flag(&mut flags, id, ours == psd);
+            flag(&mut self.flags, id, ours == psd);
         }
         if let (Some(det), true) = (c.detectable, s.solvable) {
             // With Q_tot diagonal PSD: the unobservable directions are the e_i with q_i = 0;
@@ -1242,22 +1241,20 @@ fn check_sdre(setup: &Setup, report: &mut Report) {
             let ours = s.q_tot[(2, 2)] > 0.0
                 && (s.a_fu[(0, 0)] < 0.0 && s.a_fu[(0, 1)] < 0.0
                     || s.q_tot[(0, 0)] > 0.0 && s.q_tot[(1, 1)] > 0.0);
-            flag(&mut flags, id, ours == det);
+            flag(&mut self.flags, id, ours == det);
         }
-        rows_u.push((id.to_string(), s.u, c.u));
-        rows_xd.push((id.to_string(), s.x_d, c.x_d));
+        self.rows_u.push((id.to_string(), s.u, c.u));
+        self.rows_xd.push((id.to_string(), s.x_d, c.x_d));
         if let Some(v) = c.int_e_f {
-            rows_inte.push((id.to_string(), s.int_e_f, v));
+            self.rows_inte.push((id.to_string(), s.int_e_f, v));
         }
-        if !c.solvable || !s.solvable {
-            if c.solvable != s.solvable {
-                // Results of a mismatched case cannot be compared: fail them.
-                s_f.record(id, f64::NAN);
-            }
-            continue;
-        }
+    }
+
+    /// The solved case: the quartic and s11 of App. B, S_f (eq. 47), the gains (eq. 39), the
+    /// closed loop and its eigenvalues, the set-point terms of eqs. (50)-(51).
+    fn record_solution(&mut self, id: &str, s: &SdreSolution, c: &SdreCase) {
         if let Some(a) = &c.analytic {
-            let scale = quartic_term_scale(&s);
+            let scale = quartic_term_scale(s);
             let e = nan_max(
                 s.quartic
                     .iter()
@@ -1265,17 +1262,17 @@ fn check_sdre(setup: &Setup, report: &mut Report) {
                     .zip(scale)
                     .map(|((o, r), sc)| (o - r).abs() / sc.max(r.abs()).max(f64::MIN_POSITIVE)),
             );
-            quartic.record(id, e);
+            self.quartic.record(id, e);
             if let Some(sel) = a.selected_s11 {
-                s11.record(id, rel_each(&[s.s11], &[sel]));
+                self.s11.record(id, rel_each(&[s.s11], &[sel]));
             }
         }
         if let Some(sf) = &c.S_f {
-            s_f.record(id, rel_sym(&s.s, sf));
+            self.s_f.record(id, rel_sym(&s.s, sf));
             if let Some(psd) = c.S_f_psd {
                 let ev = s.s.symmetric_eigenvalues();
                 let tol = 1e-12 * ev.amax();
-                flag(&mut flags, id, ev.iter().all(|v| *v >= -tol) == psd);
+                flag(&mut self.flags, id, ev.iter().all(|v| *v >= -tol) == psd);
             }
         }
         let mut g = 0.0_f64;
@@ -1287,50 +1284,119 @@ fn check_sdre(setup: &Setup, report: &mut Report) {
                 g = nan_max([g, rel_each(&[ours], &[v])]);
             }
         }
-        gains.record(id, g);
+        self.gains.record(id, g);
         if let Some(a) = &c.A_cl {
-            acl.record(id, rel_mat(&s.a_cl, a));
+            self.acl.record(id, rel_mat(&s.a_cl, a));
         }
-        let ev = eig3(&s.a_cl);
-        let mut e = 0.0_f64;
-        if let Some(r) = &c.eig_A_cl {
-            e = nan_max([e, eig_err(&ev, r)]);
-        }
-        if let Some(r) = &c.S_f_eig {
-            e = nan_max([e, eig_err(&sym_eig3(&s.s), r)]);
-        }
-        if let Some(h) = c.hamiltonian_min_abs_real {
-            // The Hamiltonian's eigenvalues are ±eig(A_cl).
-            let ours = ev.iter().map(|v| v.0.abs()).fold(f64::INFINITY, f64::min);
-            e = nan_max([e, (ours - h).abs() / h.abs().max(1.0)]);
-        }
-        eig.record(id, e);
+        self.eig.record(id, eigen_error(s, c));
         if let Some(r) = &c.eta_d {
-            eta_d.record(id, rel_slice(s.eta_d.as_slice(), r));
+            self.eta_d.record(id, rel_slice(s.eta_d.as_slice(), r));
         }
         if let Some(r) = &c.eta_d_literal51 {
-            eta_d51.record(id, rel_slice(s.eta_d_literal51.as_slice(), r));
+            self.eta_d51
+                .record(id, rel_slice(s.eta_d_literal51.as_slice(), r));
         }
         if let Some(v) = c.u_literal51 {
-            rows_u51.push((id.to_string(), s.u_literal51, v));
+            self.rows_u51.push((id.to_string(), s.u_literal51, v));
         }
     }
-    for (rows, q) in [
-        (rows_u, &mut u_q),
-        (rows_xd, &mut xd_q),
-        (rows_u51, &mut u51),
-        (rows_inte, &mut inte),
-    ] {
-        let mut col = Column::new(q);
-        for (id, a, b) in rows {
-            col.push(&id, a, b);
+
+    /// Into the report, the per-case columns compared.
+    fn finish(self, t: &Tolerances, report: &mut Report) {
+        let sec = "sdre";
+        let mut u_q = QuantityReport::new(sec, "sdre.u", t.sdre, "rel");
+        let mut xd_q = QuantityReport::new(sec, "sdre.x_d", t.sdre, "rel");
+        let mut u51 = QuantityReport::new(sec, "sdre.u_literal51", t.sdre, "rel");
+        let mut inte = QuantityReport::new(sec, "sdre.int_e_f", t.sdre, "rel");
+        for (rows, q) in [
+            (self.rows_u, &mut u_q),
+            (self.rows_xd, &mut xd_q),
+            (self.rows_u51, &mut u51),
+            (self.rows_inte, &mut inte),
+        ] {
+            let mut col = Column::new(q);
+            for (id, a, b) in rows {
+                col.push(&id, a, b);
+            }
+            col.finish();
         }
-        col.finish();
+        report.quantities.extend([
+            self.model,
+            self.weights,
+            self.quartic,
+            self.s11,
+            self.s_f,
+            self.gains,
+            self.acl,
+            self.eig,
+            self.eta,
+            self.eta_d,
+            self.eta_d51,
+            u_q,
+            xd_q,
+            u51,
+            inte,
+            self.flags,
+        ]);
     }
-    report.quantities.extend([
-        model, weights, quartic, s11, s_f, gains, acl, eig, eta, eta_d, eta_d51, u_q, xd_q, u51,
-        inte, flags, kd,
-    ]);
+}
+
+/// The closed loop's eigenvalues, S_f's, and the Hamiltonian's smallest |Re| against the
+/// reference (the largest error).
+fn eigen_error(s: &SdreSolution, c: &SdreCase) -> f64 {
+    let ev = eig3(&s.a_cl);
+    let mut e = 0.0_f64;
+    if let Some(r) = &c.eig_A_cl {
+        e = nan_max([e, eig_err(&ev, r)]);
+    }
+    if let Some(r) = &c.S_f_eig {
+        e = nan_max([e, eig_err(&sym_eig3(&s.s), r)]);
+    }
+    if let Some(h) = c.hamiltonian_min_abs_real {
+        // The Hamiltonian's eigenvalues are ±eig(A_cl).
+        let ours = ev.iter().map(|v| v.0.abs()).fold(f64::INFINITY, f64::min);
+        e = nan_max([e, (ours - h).abs() / h.abs().max(1.0)]);
+    }
+    e
+}
+
+fn check_sdre(setup: &Setup, report: &mut Report) {
+    let f = &setup.file;
+    let t = setup.tol;
+    let adapt = f.params.adapt();
+    let mut q = SdreReports::new(&t);
+    let mut kd = QuantityReport::new("adaptation", "adaptation.sdre_K_t_D_t", t.k_d, "abs");
+    for c in &f.sdre.cases {
+        let id = c.id.as_str();
+        let imp = adapt.impedance(c.alpha);
+        kd.record(
+            id,
+            nan_max([(imp.k_t - c.K_t).abs(), (imp.d_t - c.D_t).abs()]),
+        );
+        flag(&mut q.flags, id, mode_of(&c.mode) == Some(imp.mode));
+        let (sdre, input) = sdre_for(setup, c);
+        let Some(sdre) = sdre else {
+            for r in [&mut q.model, &mut q.s_f, &mut q.gains] {
+                r.record(id, f64::NAN);
+            }
+            continue;
+        };
+        let s = sdre.solve(&input);
+        if s.solvable {
+            report.sdre_solved += 1;
+        } else {
+            report.sdre_fallbacks += 1;
+        }
+        q.record_linearisation(id, &s, c);
+        if c.solvable && s.solvable {
+            q.record_solution(id, &s, c);
+        } else if c.solvable != s.solvable {
+            // Results of a mismatched case cannot be compared: fail them.
+            q.s_f.record(id, f64::NAN);
+        }
+    }
+    q.finish(&t, report);
+    report.quantities.push(kd);
 }
 
 fn membership_errors(

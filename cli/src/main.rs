@@ -13,7 +13,7 @@ use daemon_proc::{DaemonChild, default_osifd_path};
 use iceoryx2::prelude::{LogLevel, set_log_level};
 use osif_client::csv::{CsvWriter, RecordEnd, RecordLimits, read_rows, record, row_of};
 use osif_client::error::fault_text;
-use osif_client::metrics::{SWITCHING_FORCE_N, task_metrics};
+use osif_client::metrics::{TaskMetrics, task_metrics};
 use osif_client::{Client, Error, Progress, TaskRequest, TaskSummary, exit, run_task};
 use osif_control::task::TaskKind;
 use osif_lab as experiment;
@@ -700,38 +700,8 @@ fn demo_task(
             refs,
             &format!("{name}: contact force"),
         )?;
-        let m = task_metrics(&rows, request.params.f_ref);
-        println!(
-            "peak impact force  {:.2} N ({}) before the first switch, limit {:.1} N: {}",
-            m.peak_impact_force_n,
-            if m.peak_is_true { "true" } else { "estimated" },
-            request.params.f_imp_max,
-            if m.peak_impact_force_n <= request.params.f_imp_max {
-                "within"
-            } else {
-                "EXCEEDED"
-            }
-        );
-        match m.final_force_error_n {
-            Some(e) => {
-                println!("final force error  {e:.3} N (mean |f - f_ref| over the last 1 s of hold)")
-            }
-            None => println!("final force error  n/a (no hold phase)"),
-        }
-        match m.detection_delay_s {
-            Some(d) => println!(
-                "detection delay    {:.1} ms (first force-mode sample minus first true force >= \
-                 {SWITCHING_FORCE_N} N{})",
-                d * 1e3,
-                if d < 0.0 {
-                    "; negative: the estimate switched before the true force got there"
-                } else {
-                    ""
-                }
-            ),
-            None => println!("detection delay    n/a"),
-        }
-        println!("switches           {}", m.switches);
+        let m = task_metrics(&rows, request.params.f_imp_max, request.params.f_ref);
+        print_task_metrics(&m, request.params.f_imp_max);
         println!(
             "recorded           {csv_rows} samples to {}, plot {}",
             csv_path.display(),
@@ -890,18 +860,52 @@ fn scenario_dir(given: Option<&Path>) -> Result<PathBuf, String> {
     }
 }
 
+/// The demo's per-task summary: the contact metrics from the simulator's ground truth.
+fn print_task_metrics(m: &TaskMetrics, f_imp: f64) {
+    let ms = |v: Option<f64>| v.map_or("n/a".to_owned(), |x| format!("{:.1} ms", x * 1e3));
+    match (m.impact_peak_n, m.max_force_n) {
+        (Some(peak), Some(max)) => println!(
+            "impact peak        {peak:.2} N true ({:.2} of the {f_imp:.1} N limit: {}), max force {max:.2} N",
+            peak / f_imp,
+            if peak <= f_imp { "within" } else { "EXCEEDED" }
+        ),
+        _ => println!("impact peak        n/a (no contact, or no ground truth in the recording)"),
+    }
+    match m.final_force_error_n {
+        Some(e) => println!(
+            "final force error  {e:.3} N (mean |f - f_ref| over the last 1 s of hold, {})",
+            if m.error_is_true { "true" } else { "estimated" }
+        ),
+        None => println!("final force error  n/a (no hold phase)"),
+    }
+    println!(
+        "estimate lag       {}  contact -> force mode {}  false switches {}",
+        ms(m.estimate_lag_s),
+        ms(m.contact_to_force_mode_s),
+        m.false_switches
+    );
+    if let (Some(t), Some(d)) = (m.time_to_contact_s, m.standoff_m) {
+        println!(
+            "time to contact    {t:.2} s over {:.1} mm from the end of the tare",
+            d * 1e3
+        );
+    }
+    println!("switches           {}", m.switches);
+}
+
 fn print_metrics(m: &experiment::Metrics) {
     let ms = |v: Option<f64>| v.map_or("-".to_owned(), |x| format!("{:.1} ms", x * 1e3));
     let n = |v: Option<f64>| v.map_or("-".to_owned(), |x| format!("{x:.3}"));
     println!(
-        "completed {}  faults {}  switches {}",
-        m.task_completed, m.faults, m.phase_switches
+        "completed {}  faults {}  switches {} (false {})",
+        m.task_completed, m.faults, m.phase_switches, m.false_switches
     );
     println!(
-        "peak impact force {:.2} N (limit {:.0} N; estimate {:.2} N)  approach {} m/s",
-        m.peak_impact_force_n,
+        "impact peak {} N (limit {:.0} N, ratio {})  max force {} N  approach {} m/s",
+        n(m.impact_peak_n),
         m.f_ref_imp_n,
-        m.peak_impact_force_est_n,
+        n(m.impact_ratio),
+        n(m.max_force_n),
         n(m.approach_speed_mps)
     );
     println!(
@@ -912,12 +916,11 @@ fn print_metrics(m: &experiment::Metrics) {
         n(m.wrench_rmse_n)
     );
     println!(
-        "contact {} s  threshold {} s  detected {} s  reaction {} s  detection delay {}",
-        n(m.contact_time_s),
-        n(m.true_threshold_time_s),
-        n(m.detection_time_s),
-        n(m.reaction_time_s),
-        ms(m.detection_delay_s)
+        "time to contact {} s over {} m  estimate lag {}  contact -> force mode {}",
+        n(m.time_to_contact_s),
+        n(m.standoff_m),
+        ms(m.estimate_lag_s),
+        ms(m.contact_to_force_mode_s)
     );
 }
 

@@ -8,7 +8,7 @@
 //!   ([`StateStream`], drained every 1 ms, counting `seq` gaps and daemon restarts).
 //! - [`task::run_task`] — a probe or assembly from start to outcome, mapped onto [`Error`].
 //! - [`csv`] — PlotJuggler-readable recording of every state sample, and reading it back.
-//! - [`metrics`] — peak impact force, final force error, detection delay, switches.
+//! - [`metrics`] — the contact figures of merit from ground truth (impact peak, estimate lag, …).
 //!
 //! iceoryx2 `ipc` ports are `!Send`: everything of one [`Client`] runs on one thread. Ctrl-C and
 //! SIGTERM are caught by iceoryx2's signal handler (installed with the node); the client's

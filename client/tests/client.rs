@@ -334,20 +334,26 @@ fn the_recording_has_the_header_and_one_row_per_published_sample() {
 }
 
 #[test]
-fn the_metrics_measure_the_impact_peak_the_force_error_and_the_detection_delay() {
+fn the_metrics_measure_the_impact_transient_the_lag_and_the_force_error_from_the_truth() {
     let rows: Vec<_> = synthetic_probe_states()
         .iter()
         .map(osif_client::csv::row_of)
         .collect();
-    let m = task_metrics(&rows, 30.0);
-    // before force mode (t < 0.52 s) the true force reaches 200 * 0.019 N
-    assert!((m.peak_impact_force_n - 3.8).abs() < 1e-6, "{m:?}");
-    assert!(m.peak_is_true);
+    let m = task_metrics(&rows, 10.0, 30.0);
+    // Contact (true force > 0.1 N) at 0.501 s; the 200 N/s ramp reaches 10.2 N 50 ms later,
+    // after the switch to force mode at 0.52 s (a window ending at the switch would say 4 N).
+    assert!((m.impact_peak_n.unwrap() - 10.2).abs() < 1e-6, "{m:?}");
+    assert!((m.impact_ratio.unwrap() - 1.02).abs() < 1e-6, "{m:?}");
+    assert!((m.max_force_n.unwrap() - 30.0).abs() < 1e-9);
+    // The estimate is the truth plus 0.1 N, no lag.
+    assert_eq!(m.estimate_lag_s, Some(0.0));
+    // 0.5 N at 0.5025 s (sample 503), force mode at 0.520 s.
+    let c = m.contact_to_force_mode_s.unwrap();
+    assert!((c - 0.017).abs() < 1e-9, "{c}");
+    assert_eq!(m.false_switches, 0);
     // the last second of hold sits at 30 N
     assert!(m.final_force_error_n.unwrap() < 1e-9, "{m:?}");
-    // true force reaches 4.92 N at 0.5246 s (sample 525), force mode at 0.520 s
-    let d = m.detection_delay_s.unwrap();
-    assert!((d - (0.520 - 0.525)).abs() < 1.5e-3, "{d}");
+    assert!(m.error_is_true);
     assert_eq!(m.switches, 1);
 }
 

@@ -1,13 +1,12 @@
 //! The figures of merit of one run (`metrics.json`, lab/EXPERIMENTS.md). SI units; true values
-//! from the simulator's ground truth unless the key ends in `_est`. Times are simulated seconds
-//! since the simulator started (the task starts at the first cycle).
+//! from the simulator's ground truth. Times are simulated seconds since the simulator started
+//! (the task starts at the first cycle).
 //!
-//! Definitions (the contact force is the true force on the robot along +z, i.e. pressing):
-//! * `peak_impact_force_n`: the largest true force of the impact, from the first contact to
-//!   the later of (a) the first minimum of the TCP's true downward speed after the contact
-//!   (the approach momentum is absorbed) and (b) the switch to force mode (so a push that winds up
-//!   before the switch counts too). `peak_impact_force_est_n`: the estimate over the same
-//!   window.
+//! The contact metrics (`impact_peak_n`, `impact_ratio`, `max_force_n`, `estimate_lag_s`,
+//! `contact_to_force_mode_s`, `false_switches`, `time_to_contact_s`, `standoff_m`) are the
+//! client's [`osif_client::metrics::task_metrics`] on the run's state rows, so the experiments,
+//! the `osif probe` / `demo` summaries and the report measure the same thing; their definitions
+//! are there. The force-regulation metrics are the lab's own:
 //! * `approach_speed_mps`: the true TCP speed along -z at the first contact.
 //! * `steady_state_force_error_n`: mean |f − f_ref| over the last second of the hold phase.
 //! * `force_overshoot_pct`: (max f over contact and hold after the switch − f_ref) / f_ref,
@@ -15,18 +14,16 @@
 //! * `settling_time_s`: from the switch to force mode (the reaction) until f stays within
 //!   ±2 % of f_ref through the end of the hold.
 //! * `wrench_rmse_n`: RMS of |f̂ − f| (force vectors, base frame) over the cycles in contact.
-//! * `contact_time_s`: true force first > 0; `true_threshold_time_s`: true force first ≥
-//!   `switch_force_n`; `detection_time_s`: α first > α_min; `detection_delay_s` = detection −
-//!   true threshold; `reaction_time_s`: first cycle in force mode (the force law commands the
-//!   impedance).
+//! * `contact_time_s`: true force first > 0.1 N; `reaction_time_s`: first cycle in force mode.
 
 use osif_msgs::{ModeCode, TaskPhaseCode};
 use serde::{Deserialize, Serialize};
 
 use crate::{Run, Sample};
+use osif_client::metrics::{CONTACT_N, task_metrics};
 use osif_control::task::TaskOutcome;
 
-/// `metrics.json`: exactly the 18 keys documented in lab/EXPERIMENTS.md.
+/// `metrics.json`: exactly the 20 keys documented in lab/EXPERIMENTS.md.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Metrics {
     pub task_completed: bool,
@@ -34,49 +31,33 @@ pub struct Metrics {
     pub faults: u32,
     pub f_ref_imp_n: f64,
     pub f_ref_n: f64,
-    pub peak_impact_force_n: f64,
-    pub peak_impact_force_est_n: f64,
+    pub impact_peak_n: Option<f64>,
+    pub impact_ratio: Option<f64>,
+    pub max_force_n: Option<f64>,
     pub approach_speed_mps: Option<f64>,
     pub steady_state_force_error_n: Option<f64>,
     pub force_overshoot_pct: Option<f64>,
     pub settling_time_s: Option<f64>,
     pub wrench_rmse_n: Option<f64>,
     pub phase_switches: u32,
+    pub false_switches: u32,
+    pub estimate_lag_s: Option<f64>,
+    pub contact_to_force_mode_s: Option<f64>,
+    pub time_to_contact_s: Option<f64>,
+    pub standoff_m: Option<f64>,
     pub contact_time_s: Option<f64>,
-    pub switch_force_n: f64,
-    pub true_threshold_time_s: Option<f64>,
-    pub detection_time_s: Option<f64>,
-    pub detection_delay_s: Option<f64>,
     pub reaction_time_s: Option<f64>,
 }
 
-/// Index of the first sample in contact (true force > 0).
+/// Index of the first sample in contact (true force above the contact threshold).
 fn first_contact(s: &[Sample]) -> Option<usize> {
-    s.iter().position(|x| x.f_true() > 0.0)
+    s.iter().position(|x| x.f_true() > CONTACT_N)
 }
 
 /// Index of the first sample in force mode.
 fn first_force_mode(s: &[Sample]) -> Option<usize> {
     let force = ModeCode::Force.as_u32();
     s.iter().position(|x| x.mode == force)
-}
-
-/// The impact window `[first contact, end]` (inclusive indices).
-#[must_use]
-pub fn impact_window(s: &[Sample]) -> Option<(usize, usize)> {
-    let ic = first_contact(s)?;
-    // The approach momentum is absorbed at the first minimum of the downward speed after
-    // the contact (the deceleration by the surface ends there).
-    let rev = s[ic..]
-        .windows(2)
-        .position(|w| -w[1].vz_true >= -w[0].vz_true || w[0].vz_true >= 0.0)
-        .map(|i| ic + i);
-    let sw = first_force_mode(s);
-    let end = match (rev, sw) {
-        (Some(r), Some(w)) => r.max(w),
-        _ => s.len() - 1,
-    };
-    Some((ic, end.max(ic)))
 }
 
 /// Mean true force over the hold phase, N.
@@ -100,13 +81,7 @@ pub fn compute(run: &Run) -> Metrics {
     let contact_phase = TaskPhaseCode::Contact.as_u32();
     let ic = first_contact(s);
     let is = first_force_mode(s);
-    let (peak, peak_est) = impact_window(s).map_or((0.0, 0.0), |(a, b)| {
-        let w = &s[a..=b];
-        (
-            w.iter().map(Sample::f_true).fold(0.0, f64::max),
-            w.iter().map(|x| x.f_hat).fold(0.0, f64::max),
-        )
-    });
+    let contact = task_metrics(&run.rows, run.inputs.f_imp_n, f_ref);
     let approach = ic.map(|i| (-s[i].vz_true).max(0.0));
     let last_hold = s.iter().rposition(|x| x.task_phase == hold);
     let steady = last_hold.and_then(|l| {
@@ -155,32 +130,26 @@ pub fn compute(run: &Run) -> Metrics {
         n += 1;
     }
     let rmse = (n > 0).then(|| (se / n as f64).sqrt());
-    let t_thr = s
-        .iter()
-        .find(|x| x.f_true() >= run.switch_force_n)
-        .map(|x| x.t);
-    let t_det = s.iter().find(|x| x.alpha > run.alpha_min).map(|x| x.t);
     Metrics {
         task_completed: run.outcome == Some(TaskOutcome::Completed),
         faults: u32::try_from(run.fault_codes.len()).unwrap_or(u32::MAX),
         f_ref_imp_n: run.inputs.f_imp_n,
         f_ref_n: f_ref,
-        peak_impact_force_n: peak,
-        peak_impact_force_est_n: peak_est,
+        impact_peak_n: contact.impact_peak_n,
+        impact_ratio: contact.impact_ratio,
+        max_force_n: contact.max_force_n,
         approach_speed_mps: approach,
         steady_state_force_error_n: steady,
         force_overshoot_pct: overshoot,
         settling_time_s: settling,
         wrench_rmse_n: rmse,
         phase_switches: s.last().map_or(0, |x| x.phase_switches),
+        false_switches: contact.false_switches,
+        estimate_lag_s: contact.estimate_lag_s,
+        contact_to_force_mode_s: contact.contact_to_force_mode_s,
+        time_to_contact_s: contact.time_to_contact_s,
+        standoff_m: contact.standoff_m,
         contact_time_s: ic.map(|i| s[i].t),
-        switch_force_n: run.switch_force_n,
-        true_threshold_time_s: t_thr,
-        detection_time_s: t_det,
-        detection_delay_s: match (t_det, t_thr) {
-            (Some(d), Some(t)) => Some(d - t),
-            _ => None,
-        },
         reaction_time_s: is.map(|i| s[i].t),
     }
 }

@@ -35,15 +35,23 @@ fn with(base: Inputs, f: impl FnOnce(&mut Inputs)) -> Inputs {
     i
 }
 
+/// "yes" when the impact peak is within the limit (and, with f_ref below it, the max force).
+fn within(m: &Metrics) -> &'static str {
+    let limit = m.f_ref_imp_n;
+    let peak_ok = m.impact_peak_n.is_some_and(|p| p <= limit);
+    let max_ok = m.f_ref_n > limit || m.max_force_n.is_some_and(|f| f <= limit);
+    if peak_ok && max_ok { "yes" } else { "no" }
+}
+
 /// The report's main table row of a run.
 fn metrics_row(label: &str, m: &Metrics) -> String {
     format!(
-        "| {label} | {} | {} | {:.2} / {:.0} | {:.2} | {} | {} | {} | {} | {} | {} | {} |",
+        "| {label} | {} | {} | {} / {:.0} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
         if m.task_completed { "yes" } else { "no" },
         m.faults,
-        m.peak_impact_force_n,
+        f2(m.impact_peak_n),
         m.f_ref_imp_n,
-        m.peak_impact_force_est_n,
+        f2(m.max_force_n),
         m.approach_speed_mps
             .map_or("-".into(), |v| format!("{:.1}", v * 1e3)),
         s3(m.steady_state_force_error_n),
@@ -51,13 +59,14 @@ fn metrics_row(label: &str, m: &Metrics) -> String {
         s3(m.settling_time_s),
         s3(m.wrench_rmse_n),
         m.phase_switches,
-        ms(m.detection_delay_s),
+        ms(m.estimate_lag_s),
+        ms(m.contact_to_force_mode_s),
     )
 }
 
-const METRICS_HEAD: &str = "| run | completed | faults | peak impact / limit (N) | est. peak (N) | \
+const METRICS_HEAD: &str = "| run | completed | faults | impact peak / limit (N) | max force (N) | \
 v at contact (mm/s) | ss error (N) | overshoot (%) | settling (s) | wrench RMSE (N) | switches | \
-detection delay (ms) |\n|---|---|---|---|---|---|---|---|---|---|---|---|";
+estimate lag (ms) | contact → force mode (ms) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|";
 
 /// Fig. 4: estimate vs truth, x, y, z force over the run.
 fn fig4(run: &Run, out: &Path) -> Result<(), ExperimentError> {
@@ -245,14 +254,14 @@ surface or a shaft), so the comparison is made over a probe against the `probe-1
 (10 kN/m): the contact force rises from 0 to 30 N, is held and released, and the estimate is \
 compared with the simulator's true contact force.\n\n\
 ![Fig. 4](fig4-estimation.svg)\n\n\
-| estimator | wrench RMSE in contact (N) | lag at the switching force (ms) | free-space noise of f_z, RMS (N) | paper |\n|---|---|---|---|---|\n\
+| estimator | wrench RMSE in contact (N) | estimate lag during the rise (ms) | free-space noise of f_z, RMS (N) | paper |\n|---|---|---|---|---|\n\
 | EKF (sensorless) | {} | {} | {} | \"high accuracy and reduced delay\" (no number) |\n\
 | momentum observer | {} | {} | {} | – |\n",
         s3(e_ekf.wrench_rmse_n),
-        ms(e_ekf.detection_delay_s),
+        ms(e_ekf.estimate_lag_s),
         s3(tuning::free_space_noise(&r_ekf.samples)),
         s3(e_obs.wrench_rmse_n),
-        ms(e_obs.detection_delay_s),
+        ms(e_obs.estimate_lag_s),
         s3(tuning::free_space_noise(
             &res.get("fig4-estimation-observer")?.1.samples
         )),
@@ -268,20 +277,22 @@ fn write_impact(r: &mut String, res: &Results<'_>) -> Result<(), ExperimentError
         r,
         "## 2. Optimal impact control (§IX-E, Fig. 5)\n\n\
 Approach at the speed of eq. (30) for the limit, 10 N (`probe-10n`) and 20 N (`probe-20n`).\n\n\
-| limit | approach speed at contact (mm/s) | peak true impact force (N) | peak estimated (N) | within the limit | paper |\n|---|---|---|---|---|---|\n\
-| 10 N | {} | {:.2} | {:.2} | {} | within the limit (Fig. 5) |\n\
-| 20 N | {} | {:.2} | {:.2} | {} | within the limit (Fig. 5) |\n\n\
+| limit | approach speed at contact (mm/s) | impact peak, true (N) | impact ratio | max force (N) | within the limit | paper |\n|---|---|---|---|---|---|---|\n\
+| 10 N | {} | {} | {} | {} | {} | within the limit (Fig. 5) |\n\
+| 20 N | {} | {} | {} | {} | {} | within the limit (Fig. 5) |\n\n\
 ![10 N](fig5-impact-10n/force.svg)\n![20 N](fig5-impact-20n/force.svg)\n",
         i10.approach_speed_mps
             .map_or("-".into(), |v| format!("{:.1}", v * 1e3)),
-        i10.peak_impact_force_n,
-        i10.peak_impact_force_est_n,
-        i10.peak_impact_force_n <= i10.f_ref_imp_n,
+        f2(i10.impact_peak_n),
+        f2(i10.impact_ratio),
+        f2(i10.max_force_n),
+        within(i10),
         i20.approach_speed_mps
             .map_or("-".into(), |v| format!("{:.1}", v * 1e3)),
-        i20.peak_impact_force_n,
-        i20.peak_impact_force_est_n,
-        i20.peak_impact_force_n <= i20.f_ref_imp_n,
+        f2(i20.impact_peak_n),
+        f2(i20.impact_ratio),
+        f2(i20.max_force_n),
+        within(i20),
     );
     Ok(())
 }
@@ -335,17 +346,18 @@ panel Fig. 8, the K_t panel Fig. 9 (stiffness adaptation).\n\n{METRICS_HEAD}\n{}
 
 /// §5: real impact, detected impact, control reaction (§IX-G).
 fn write_timing(r: &mut String, res: &Results<'_>) -> Result<(), ExperimentError> {
-    let (t1, _) = res.get("fig7-assembly-trial1")?;
     let _ = writeln!(
         r,
         "## 5. Timing: real impact, detected impact, control reaction (§IX-G)\n\n\
-The paper's delay (131 ms) is detected − real impact, which includes the time the force needs to \
-rise to the detection threshold (physics, set by the approach speed and the stiffness). The \
-estimator's own lag is `detection_delay_s` = detection − the time the true force reached the \
-switching force ({:.2} N).\n\n\
-| run | real impact (s) | true force at threshold (s) | detected (s) | control reaction (s) | detected − real impact (ms) | reaction − real impact (ms) | detection delay (estimator lag, ms) |\n|---|---|---|---|---|---|---|---|\n\
-| paper, trial 1 (hardware, sensorless) | 7.250 | – | 7.380 | 7.381 | 130 | 131 | – |",
-        t1.switch_force_n
+The paper's delay (131 ms) is reaction − real impact, which includes the time the force needs to \
+rise to the switching threshold (physics: the approach speed, the stiffness and the impact law's \
+push). Two measures separate that from the estimator: `contact_to_force_mode` = the first \
+force-mode cycle − the first cycle with a true force ≥ 0.5 N, and `estimate_lag` = the shift of \
+the true force that best matches the estimate (least squares over 0–100 ms) from the first contact \
+until the true force reaches 0.8 f_ref: noise raises the fit's residual at every shift alike, so \
+it cannot make the lag look shorter.\n\n\
+| run | real impact (s) | control reaction (s) | reaction − real impact (ms) | contact → force mode (ms) | estimate lag (ms) | false switches |\n|---|---|---|---|---|---|---|\n\
+| paper, trial 1 (hardware, sensorless) | 7.250 | 7.381 | 131 | – | – | – |"
     );
     for (label, id) in [
         ("trial 1, EKF", "fig7-assembly-trial1"),
@@ -359,31 +371,16 @@ switching force ({:.2} N).\n\n\
         let d = |a: Option<f64>, b: Option<f64>| ms(a.zip(b).map(|(a, b)| a - b));
         let _ = writeln!(
             r,
-            "| {label} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {label} | {} | {} | {} | {} | {} | {} |",
             s3(x.contact_time_s),
-            s3(x.true_threshold_time_s),
-            s3(x.detection_time_s),
             s3(x.reaction_time_s),
-            d(x.detection_time_s, x.contact_time_s),
             d(x.reaction_time_s, x.contact_time_s),
-            ms(x.detection_delay_s),
+            ms(x.contact_to_force_mode_s),
+            ms(x.estimate_lag_s),
+            x.false_switches,
         );
     }
-    let _ = writeln!(
-        r,
-        "\nReading the table: the first true contact comes long before the force reaches the \
-threshold. With the approach speed of eq. (30) (4.2 mm/s for 10 N) the surface absorbs the \
-arm's momentum at about 1 N within ~40 ms; the rest of the rise to the switching force is the \
-impact law's blocked push winding up, slowly (hundreds of ms on the probe; seconds in the \
-assembly, where the first touch is the gear grazing the shaft or its chamfer at well under 1 N). \
-So detected − real impact is dominated by physics and the impact law, not by the estimator. \
-The estimator's lag (last column) is negative: α crosses α_min a few tens of ms *before* the \
-true force reaches the switching force: the force rises only ~0.01 N/ms there, so the first \
-crossing comes on a noise peak of the estimate (0.3-0.5 N RMS, sensors included) or a bias of a \
-few tenths of a newton; with the sensors the lag is -25 ms on the probe and -3 ms on the \
-assembly, on the same physics. The goal (≤ 10 ms) holds, but a negative number \
-means early, bias-driven detection rather than zero lag.\n"
-    );
+    let _ = writeln!(r);
     Ok(())
 }
 
@@ -397,17 +394,17 @@ paper's laws with the spec's runtime rules only; `bumpless` (default): bounded b
 carried across the switch, velocity-form SDRE, 50 ms force-mode dwell, force-mode exit band \
 4 σ of the measured estimate noise below the switching force, and the force model's \
 deformation (x = -f̂/K_e) in the position term once f_ref is reached.\n\n\
-| K_e (kN/m) | limit (N) | handoff | outcome | peak impact (N) | switches | overshoot (%) | ss error (N) | all goals |\n|---|---|---|---|---|---|---|---|---|"
+| K_e (kN/m) | limit (N) | handoff | outcome | impact peak (N) | switches | overshoot (%) | ss error (N) | all goals |\n|---|---|---|---|---|---|---|---|---|"
     );
     for ((f_imp, k, h, _), run) in handoff_cases.iter().zip(handoff_runs) {
         let x = metrics::compute(run);
         let _ = writeln!(
             r,
-            "| {:.0} | {:.0} | {h} | {} | {:.2} | {} | {} | {} | {} |",
+            "| {:.0} | {:.0} | {h} | {} | {} | {} | {} | {} | {} |",
             k / 1e3,
             f_imp,
             crate::outcome_text(run.outcome),
-            x.peak_impact_force_n,
+            f2(x.impact_peak_n),
             x.phase_switches,
             f2(x.force_overshoot_pct),
             s3(x.steady_state_force_error_n),
@@ -424,10 +421,10 @@ deformation (x = -f̂/K_e) in the position term once f_ref is reached.\n\n\
 fn write_tuning(r: &mut String, tuning_md: &str) {
     let _ = writeln!(
         r,
-        "\n## 7. Tuning record: EKF detection delay vs estimate noise\n\n\
+        "\n## 7. Tuning record: EKF estimate lag vs estimate noise\n\n\
 The EKF's process noise (`wrench_walk` and `tau_floor`: how fast `tau_ext` may move per step) \
 scaled in memory on the sensorless `probe-10n` probe. More process noise: a faster estimate \
-(shorter delay) and more noise in free space (the noise feeds α; the force-mode exit band is \
+(shorter lag) and more noise in free space (the noise feeds α; the force-mode exit band is \
 sized from it, 4 σ, so it does not make the switch chatter). The default (×1) is the knee.\n\n{tuning_md}\n![EKF tuning](ekf-tuning.svg)\n"
     );
 }
@@ -442,25 +439,25 @@ fn write_summary(r: &mut String, res: &Results<'_>) -> Result<(), ExperimentErro
         r,
         "## Summary: ours beside the paper\n\n\
 | quantity | paper (hardware) | osif (simulation, ground truth) |\n|---|---|---|\n\
-| impact force, 10 N limit | within the limit | {:.2} N |\n\
-| impact force, 20 N limit | within the limit | {:.2} N |\n\
-| contact-detection delay, sensorless (probe-10n) | 131 ms (reaction − real impact) | {} ms (reaction − real impact); estimator lag {} ms |\n\
-| contact-detection delay, sensor-based (probe-10n) | a few control steps | {} ms (reaction − real impact); lag {} ms |\n\
+| impact force, 10 N limit | within the limit | impact peak {} N |\n\
+| impact force, 20 N limit | within the limit | impact peak {} N |\n\
+| contact-detection delay, sensorless (probe-10n) | 131 ms (reaction − real impact) | {} ms (reaction − real impact); estimate lag {} ms |\n\
+| contact-detection delay, sensor-based (probe-10n) | a few control steps | {} ms (reaction − real impact); estimate lag {} ms |\n\
 | force tracking at 30 N, sensorless | \"limited overshoots\" | overshoot {} %, ss error {} N |\n\
 | switches, assembly trial 1 | 1 | {} |\n\
 | switches, assembly trial 2 | multiple | {} |\n",
-        i10.peak_impact_force_n,
-        i20.peak_impact_force_n,
+        f2(i10.impact_peak_n),
+        f2(i20.impact_peak_n),
         ms({
             let x = &res.get("fig6-osif-sensorless")?.0;
             x.reaction_time_s.zip(x.contact_time_s).map(|(a, b)| a - b)
         }),
-        ms(res.get("fig6-osif-sensorless")?.0.detection_delay_s),
+        ms(res.get("fig6-osif-sensorless")?.0.estimate_lag_s),
         ms({
             let x = &res.get("fig6-osif-sensor")?.0;
             x.reaction_time_s.zip(x.contact_time_s).map(|(a, b)| a - b)
         }),
-        ms(res.get("fig6-osif-sensor")?.0.detection_delay_s),
+        ms(res.get("fig6-osif-sensor")?.0.estimate_lag_s),
         f2(res.get("fig6-osif-sensorless")?.0.force_overshoot_pct),
         s3(res
             .get("fig6-osif-sensorless")?

@@ -20,7 +20,10 @@ pub const HEIGHTS: [f64; 3] = [-0.005, 0.0, 0.005];
 /// The experiment goals for one probe (lab/EXPERIMENTS.md).
 pub const GOAL_SS_ERROR_N: f64 = 0.3;
 pub const GOAL_OVERSHOOT_PCT: f64 = 5.0;
-pub const GOAL_DELAY_S: f64 = 0.010;
+/// The EKF's lag behind the true force during the rise, s.
+pub const GOAL_LAG_S: f64 = 0.010;
+/// True contact (0.5 N) to the first force-mode cycle, s.
+pub const GOAL_CONTACT_TO_FORCE_MODE_S: f64 = 0.030;
 
 /// One case of the sweep.
 #[derive(Debug, Clone, PartialEq)]
@@ -48,8 +51,12 @@ pub struct Verdict {
     pub impact_limit: bool,
     pub ss_error: bool,
     pub overshoot: bool,
-    pub delay: bool,
+    /// Estimate lag ≤ [`GOAL_LAG_S`].
+    pub lag: bool,
+    /// Contact → force mode ≤ [`GOAL_CONTACT_TO_FORCE_MODE_S`] (and not before the contact).
+    pub reaction: bool,
     pub single_switch: bool,
+    pub no_false_switch: bool,
 }
 
 impl Verdict {
@@ -59,15 +66,22 @@ impl Verdict {
         Self {
             completed: m.task_completed,
             no_faults: m.faults == 0,
-            impact_limit: m.peak_impact_force_n <= m.f_ref_imp_n,
+            // With f_ref below the limit (impact-dominated runs) the whole task must stay under
+            // it; otherwise the impact transient.
+            impact_limit: m.impact_peak_n.is_some_and(|p| p <= m.f_ref_imp_n)
+                && (m.f_ref_n > m.f_ref_imp_n || m.max_force_n.is_some_and(|f| f <= m.f_ref_imp_n)),
             ss_error: m
                 .steady_state_force_error_n
                 .is_some_and(|e| e <= GOAL_SS_ERROR_N),
             overshoot: m
                 .force_overshoot_pct
                 .is_some_and(|o| o <= GOAL_OVERSHOOT_PCT),
-            delay: m.detection_delay_s.is_some_and(|d| d <= GOAL_DELAY_S),
+            lag: m.estimate_lag_s.is_some_and(|d| d <= GOAL_LAG_S),
+            reaction: m
+                .contact_to_force_mode_s
+                .is_some_and(|d| (0.0..=GOAL_CONTACT_TO_FORCE_MODE_S).contains(&d)),
             single_switch: m.phase_switches == 1,
+            no_false_switch: m.false_switches == 0,
         }
     }
 
@@ -79,8 +93,10 @@ impl Verdict {
             && self.impact_limit
             && self.ss_error
             && self.overshoot
-            && self.delay
+            && self.lag
+            && self.reaction
             && self.single_switch
+            && self.no_false_switch
     }
 }
 
@@ -201,9 +217,11 @@ fn pf(b: bool) -> &'static str {
 pub fn to_csv(results: &[CaseResult]) -> String {
     let mut s = String::from(
         "stiffness_n_per_m,height_offset_m,f_ref_imp_n,seed,estimator,outcome,faults,\
-peak_impact_force_n,peak_impact_force_est_n,approach_speed_mps,steady_state_force_error_n,\
-force_overshoot_pct,settling_time_s,wrench_rmse_n,phase_switches,detection_delay_s,\
-pass_impact,pass_ss_error,pass_overshoot,pass_delay,pass_single_switch,pass_all\n",
+impact_peak_n,impact_ratio,max_force_n,approach_speed_mps,time_to_contact_s,standoff_m,\
+steady_state_force_error_n,force_overshoot_pct,settling_time_s,wrench_rmse_n,phase_switches,\
+false_switches,estimate_lag_s,contact_to_force_mode_s,\
+pass_impact,pass_ss_error,pass_overshoot,pass_lag,pass_reaction,pass_single_switch,\
+pass_no_false_switch,pass_all\n",
     );
     for r in results {
         let m = &r.metrics;
@@ -211,7 +229,7 @@ pass_impact,pass_ss_error,pass_overshoot,pass_delay,pass_single_switch,pass_all\
         let o = |x: Option<f64>| x.map_or_else(String::new, |x| x.to_string());
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             r.case.stiffness,
             r.case.height_offset_m,
             r.case.f_imp,
@@ -219,20 +237,27 @@ pass_impact,pass_ss_error,pass_overshoot,pass_delay,pass_single_switch,pass_all\
             r.case.estimator,
             r.outcome,
             m.faults,
-            m.peak_impact_force_n,
-            m.peak_impact_force_est_n,
+            o(m.impact_peak_n),
+            o(m.impact_ratio),
+            o(m.max_force_n),
             o(m.approach_speed_mps),
+            o(m.time_to_contact_s),
+            o(m.standoff_m),
             o(m.steady_state_force_error_n),
             o(m.force_overshoot_pct),
             o(m.settling_time_s),
             o(m.wrench_rmse_n),
             m.phase_switches,
-            o(m.detection_delay_s),
+            m.false_switches,
+            o(m.estimate_lag_s),
+            o(m.contact_to_force_mode_s),
             v.impact_limit,
             v.ss_error,
             v.overshoot,
-            v.delay,
+            v.lag,
+            v.reaction,
             v.single_switch,
+            v.no_false_switch,
             v.all()
         );
     }
@@ -255,48 +280,56 @@ pub fn to_markdown(results: &[CaseResult]) -> String {
         ("task completed", count(&|v| v.completed)),
         ("no faults", count(&|v| v.no_faults)),
         (
-            "peak true impact force <= f_ref_imp",
+            "impact peak <= f_imp (f_ref < f_imp: max force <= f_imp)",
             count(&|v| v.impact_limit),
         ),
         ("steady-state error <= 0.3 N", count(&|v| v.ss_error)),
         ("overshoot <= 5 %", count(&|v| v.overshoot)),
-        ("detection delay <= 10 ms", count(&|v| v.delay)),
+        ("estimate lag <= 10 ms", count(&|v| v.lag)),
+        ("contact -> force mode <= 30 ms", count(&|v| v.reaction)),
         ("single impact -> force switch", count(&|v| v.single_switch)),
+        ("no false switch", count(&|v| v.no_false_switch)),
         ("all goals", count(&Verdict::all)),
     ] {
         let _ = writeln!(s, "| {name} | {c} / {n} |");
     }
     let _ = writeln!(
         s,
-        "\n| K_e (kN/m) | height (mm) | f_imp (N) | seed | estimator | outcome | peak impact (N) | \
-est. peak (N) | v_contact (mm/s) | ss error (N) | overshoot (%) | settling (s) | switches | \
-delay (ms) | impact | ss | overshoot | delay | 1 switch |"
+        "\n| K_e (kN/m) | height (mm) | f_imp (N) | seed | estimator | outcome | impact peak (N) | \
+ratio | max (N) | v_contact (mm/s) | to contact (s) | ss error (N) | overshoot (%) | settling (s) | \
+switches | false | lag (ms) | contact→force (ms) | impact | ss | overshoot | lag | reaction | \
+1 switch |"
     );
-    let _ = writeln!(s, "|{}", "---|".repeat(19));
+    let _ = writeln!(s, "|{}", "---|".repeat(24));
     for r in results {
         let m = &r.metrics;
         let v = Verdict::of(m);
         let _ = writeln!(
             s,
-            "| {:.0} | {:+.0} | {:.0} | {} | {} | {} | {:.2} | {:.2} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {:.0} | {:+.0} | {:.0} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             r.case.stiffness / 1e3,
             r.case.height_offset_m * 1e3,
             r.case.f_imp,
             r.case.seed,
             r.case.estimator,
             r.outcome,
-            m.peak_impact_force_n,
-            m.peak_impact_force_est_n,
+            opt(m.impact_peak_n, 1.0, 2),
+            opt(m.impact_ratio, 1.0, 2),
+            opt(m.max_force_n, 1.0, 2),
             opt(m.approach_speed_mps, 1e3, 1),
+            opt(m.time_to_contact_s, 1.0, 2),
             opt(m.steady_state_force_error_n, 1.0, 3),
             opt(m.force_overshoot_pct, 1.0, 2),
             opt(m.settling_time_s, 1.0, 3),
             m.phase_switches,
-            opt(m.detection_delay_s, 1e3, 1),
+            m.false_switches,
+            opt(m.estimate_lag_s, 1e3, 1),
+            opt(m.contact_to_force_mode_s, 1e3, 1),
             pf(v.impact_limit),
             pf(v.ss_error),
             pf(v.overshoot),
-            pf(v.delay),
+            pf(v.lag),
+            pf(v.reaction),
             pf(v.single_switch),
         );
     }
@@ -311,8 +344,9 @@ pub fn sweep(base: &Inputs, quick: bool, out: &Path) -> Result<Vec<CaseResult>, 
     let mut md = format!(
         "# osif sweep ({} cases{})\n\nProbes built in memory from `{}` (f_ref = {} N, hold {} s): \
 surface stiffness, surface height offset (+ = closer), impact limit, simulator seed, estimator. \
-Ground truth from the simulator. Goals: completed, no faults, peak impact force ≤ the impact \
-limit, steady-state error ≤ {} N, overshoot ≤ {} %, detection delay ≤ {} ms, one switch.\n\n",
+Ground truth from the simulator. Goals: completed, no faults, impact peak ≤ the impact limit, \
+steady-state error ≤ {} N, overshoot ≤ {} %, estimate lag ≤ {} ms, contact → force mode ≤ {} ms, \
+one switch, no false switch.\n\n",
         results.len(),
         if quick { ", --quick" } else { "" },
         base.name,
@@ -320,7 +354,8 @@ limit, steady-state error ≤ {} N, overshoot ≤ {} %, detection delay ≤ {} m
         base.hold_s,
         GOAL_SS_ERROR_N,
         GOAL_OVERSHOOT_PCT,
-        GOAL_DELAY_S * 1e3
+        GOAL_LAG_S * 1e3,
+        GOAL_CONTACT_TO_FORCE_MODE_S * 1e3
     );
     md.push_str(&to_markdown(&results));
     write_file(&out.join("sweep.md"), md.as_bytes())?;

@@ -1,6 +1,6 @@
 //! The tuning record of the EKF: the same sensorless probe with the EKF's
 //! process noise (`wrench_walk` and `tau_floor`, the random walk that lets `tau_ext` move)
-//! scaled in memory, measuring the contact-detection delay against the estimate's noise.
+//! scaled in memory, measuring the estimate's lag during the force rise against its noise.
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -16,13 +16,13 @@ pub const SCALES: [f64; 6] = [0.01, 0.1, 0.3, 1.0, 3.0, 10.0];
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TuningPoint {
     pub scale: f64,
-    /// α > α_min minus true force ≥ switching force, s.
-    pub detection_delay_s: Option<f64>,
+    /// The estimate's lag behind the true force during the rise (`estimate_lag_s`), s.
+    pub estimate_lag_s: Option<f64>,
     /// RMS of f̂_z − f_z over the approach before the first contact (free space), N.
     pub free_space_noise_n: Option<f64>,
     /// RMS of |f̂ − f| in contact, N.
     pub wrench_rmse_n: Option<f64>,
-    pub peak_impact_force_n: f64,
+    pub impact_peak_n: Option<f64>,
     pub phase_switches: u32,
     pub completed: bool,
 }
@@ -46,10 +46,10 @@ pub fn point_of(scale: f64, r: &Run) -> TuningPoint {
     let m = crate::metrics::compute(r);
     TuningPoint {
         scale,
-        detection_delay_s: m.detection_delay_s,
+        estimate_lag_s: m.estimate_lag_s,
         free_space_noise_n: free_space_noise(&r.samples),
         wrench_rmse_n: m.wrench_rmse_n,
-        peak_impact_force_n: m.peak_impact_force_n,
+        impact_peak_n: m.impact_peak_n,
         phase_switches: m.phase_switches,
         completed: m.task_completed,
     }
@@ -78,13 +78,13 @@ pub fn run(base: &Inputs) -> Result<Vec<TuningPoint>, ExperimentError> {
 pub fn write(points: &[TuningPoint], svg: &Path) -> Result<String, ExperimentError> {
     let pts: Vec<(f64, f64)> = points
         .iter()
-        .filter_map(|p| Some((p.free_space_noise_n?, p.detection_delay_s? * 1e3)))
+        .filter_map(|p| Some((p.free_space_noise_n?, p.estimate_lag_s? * 1e3)))
         .collect();
     xy_svg(
         svg,
-        "EKF tuning: detection delay vs free-space estimate noise (process noise x0.01 .. x10)",
+        "EKF tuning: estimate lag vs free-space estimate noise (process noise x0.01 .. x10)",
         "free-space noise of f_hat_z, RMS (N)",
-        "detection delay (ms)",
+        "estimate lag (ms)",
         &[Series {
             label: "EKF, process-noise scalings".into(),
             points: pts,
@@ -92,25 +92,25 @@ pub fn write(points: &[TuningPoint], svg: &Path) -> Result<String, ExperimentErr
         }],
     )?;
     let mut s = String::from(
-        "| process-noise scale | detection delay (ms) | free-space noise RMS (N) | \
-wrench RMSE in contact (N) | peak impact (N) | switches | completed |\n|---|---|---|---|---|---|---|\n",
+        "| process-noise scale | estimate lag (ms) | free-space noise RMS (N) | \
+wrench RMSE in contact (N) | impact peak (N) | switches | completed |\n|---|---|---|---|---|---|---|\n",
     );
     for p in points {
         let o =
             |v: Option<f64>, k: f64, n: usize| v.map_or("-".into(), |x| format!("{:.*}", n, x * k));
         let _ = writeln!(
             s,
-            "| {}{} | {} | {} | {} | {:.2} | {} | {} |",
+            "| {}{} | {} | {} | {} | {} | {} | {} |",
             p.scale,
             if (p.scale - 1.0).abs() < 1e-12 {
                 " (default)"
             } else {
                 ""
             },
-            o(p.detection_delay_s, 1e3, 1),
+            o(p.estimate_lag_s, 1e3, 1),
             o(p.free_space_noise_n, 1.0, 3),
             o(p.wrench_rmse_n, 1.0, 3),
-            p.peak_impact_force_n,
+            o(p.impact_peak_n, 1.0, 2),
             p.phase_switches,
             p.completed
         );

@@ -6,7 +6,9 @@
 //! -- --ignored`.
 
 use osif_control::task::TaskKind;
-use osif_lab::sweep::{self, GOAL_DELAY_S, GOAL_OVERSHOOT_PCT, GOAL_SS_ERROR_N};
+use osif_lab::sweep::{
+    self, GOAL_CONTACT_TO_FORCE_MODE_S, GOAL_LAG_S, GOAL_OVERSHOOT_PCT, GOAL_SS_ERROR_N,
+};
 use osif_lab::{self as experiment, Inputs, Metrics, metrics, shipped};
 use osif_testkit::paths::scenario_dir as scen_dir;
 
@@ -47,7 +49,7 @@ fn stiffness_cases() -> Vec<Inputs> {
 }
 
 #[test]
-fn peak_true_impact_force_is_within_the_limit_for_10_and_20_n_at_5_to_50_kn_per_m() {
+fn the_true_impact_peak_is_within_the_limit_for_10_and_20_n_at_5_to_50_kn_per_m() {
     let cases = stiffness_cases();
     let ms = measure(&cases);
     for (i, m) in cases.iter().zip(&ms) {
@@ -56,13 +58,14 @@ fn peak_true_impact_force_is_within_the_limit_for_10_and_20_n_at_5_to_50_kn_per_
     for (i, m) in cases.iter().zip(&ms) {
         assert!(m.task_completed, "{}: not completed", i.name);
         assert_eq!(m.faults, 0, "{}: faults", i.name);
+        let peak = m.impact_peak_n.expect("a contact");
         assert!(
-            m.peak_impact_force_n <= m.f_ref_imp_n,
-            "{}: peak impact {} N > {} N",
+            peak <= m.f_ref_imp_n,
+            "{}: impact peak {peak} N > {} N",
             i.name,
-            m.peak_impact_force_n,
             m.f_ref_imp_n
         );
+        assert_eq!(m.false_switches, 0, "{}: false switches", i.name);
     }
 }
 
@@ -94,7 +97,7 @@ fn force_tracking_at_30_n_has_steady_state_error_within_0_3_n_and_overshoot_with
 }
 
 #[test]
-fn sensorless_contact_detection_delay_is_within_10_ms() {
+fn the_sensorless_estimate_lags_at_most_10_ms_and_force_mode_follows_contact_within_30_ms() {
     let cases: Vec<Inputs> = shipped_probes()
         .into_iter()
         .map(|mut i| {
@@ -105,8 +108,15 @@ fn sensorless_contact_detection_delay_is_within_10_ms() {
     let ms = measure(&cases);
     for (i, m) in cases.iter().zip(&ms) {
         show(&i.name, m);
-        let d = m.detection_delay_s.expect("a detection");
-        assert!(d <= GOAL_DELAY_S, "{}: detection delay {d} s", i.name);
+        let lag = m.estimate_lag_s.expect("a force rise");
+        assert!(lag <= GOAL_LAG_S, "{}: estimate lag {lag} s", i.name);
+        let c = m.contact_to_force_mode_s.expect("force mode");
+        assert!(
+            (0.0..=GOAL_CONTACT_TO_FORCE_MODE_S).contains(&c),
+            "{}: contact -> force mode {c} s",
+            i.name
+        );
+        assert_eq!(m.false_switches, 0, "{}", i.name);
         assert_eq!(m.faults, 0);
     }
 }
@@ -190,38 +200,35 @@ fn metrics_json_has_exactly_the_documented_keys() {
         "faults",
         "f_ref_imp_n",
         "f_ref_n",
-        "peak_impact_force_n",
-        "peak_impact_force_est_n",
+        "impact_peak_n",
+        "impact_ratio",
+        "max_force_n",
         "approach_speed_mps",
         "steady_state_force_error_n",
         "force_overshoot_pct",
         "settling_time_s",
         "wrench_rmse_n",
         "phase_switches",
+        "false_switches",
+        "estimate_lag_s",
+        "contact_to_force_mode_s",
+        "time_to_contact_s",
+        "standoff_m",
         "contact_time_s",
-        "switch_force_n",
-        "true_threshold_time_s",
-        "detection_time_s",
-        "detection_delay_s",
         "reaction_time_s",
     ];
     want.sort_unstable();
     assert_eq!(keys, want);
     // Consistency of the timing keys.
     assert!(m.task_completed);
-    assert!(
-        (m.switch_force_n - 4.9157).abs() < 1e-3,
-        "{}",
-        m.switch_force_n
-    );
-    let (c, t, d) = (
-        m.contact_time_s.unwrap(),
-        m.true_threshold_time_s.unwrap(),
-        m.detection_time_s.unwrap(),
-    );
-    assert!(c <= t);
-    assert!((m.detection_delay_s.unwrap() - (d - t)).abs() < 1e-12);
-    assert!(m.reaction_time_s.unwrap() >= d);
+    let (c, r) = (m.contact_time_s.unwrap(), m.reaction_time_s.unwrap());
+    assert!(c < r, "force mode after the first contact");
+    assert!(m.contact_to_force_mode_s.unwrap() <= r - c + 1e-9);
+    assert!(m.impact_peak_n.unwrap() <= m.max_force_n.unwrap());
+    assert!((m.impact_ratio.unwrap() - m.impact_peak_n.unwrap() / 20.0).abs() < 1e-12);
+    // The time to contact starts after the tare, so it is shorter than the contact time.
+    assert!(m.time_to_contact_s.unwrap() < c);
+    assert!(m.standoff_m.unwrap() > 0.0);
     for f in [
         "telemetry.csv",
         "truth.csv",

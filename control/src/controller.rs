@@ -52,7 +52,7 @@ use crate::adapt::{AdaptParams, Mode};
 use crate::ekf::{Ekf, EkfConfig, EkfConfigError, EkfForm, EkfInput};
 use crate::force::{SdreError, SdreParams};
 use crate::fuzzy::SwitchingParams;
-use crate::impact::{ImpactError, ImpactParams};
+use crate::impact::{ApproachSpeed, ImpactError, ImpactParams, apparent_mass, impact_model_speed};
 use crate::impedance::{
     CartesianImpedance, CompliantReference, ImpedanceConfig, ImpedanceConfigError, ImpedanceInput,
 };
@@ -651,6 +651,9 @@ pub struct Controller {
     first: bool,
     last: ControllerOutput,
     sdre_fallbacks: u64,
+    /// The approach speed is to be chosen at the next cycle (from its pose): set when a task
+    /// starts or its impact limit changes.
+    approach_pending: bool,
 }
 
 impl Controller {
@@ -726,6 +729,7 @@ impl Controller {
             first: true,
             last: ControllerOutput::idle(idle_axis),
             sdre_fallbacks: 0,
+            approach_pending: false,
             model,
         };
         c.last.tcp_position = p0;
@@ -805,6 +809,7 @@ impl Controller {
         self.r_hold = r.r_c;
         self.tare.reset();
         self.task = Some(TaskRunner::new(params, z_start));
+        self.approach_pending = true;
         Ok(())
     }
 
@@ -817,6 +822,7 @@ impl Controller {
         }
         self.axis.set_references(f_imp_max, f_ref)?;
         task.set_references(f_imp_max, f_ref);
+        self.approach_pending = true;
         Ok(())
     }
 
@@ -898,6 +904,10 @@ impl Controller {
         out.tcp_position = kin.tcp.translation.vector;
         out.tcp_rotation = kin.tcp.rotation;
         out.tcp_twist = jac * s.dq;
+        if self.approach_pending {
+            self.approach_pending = false;
+            self.choose_approach_speed(&kin, &jac)?;
+        }
 
         // 1. External torque (Sec. IV).
         let tau_ext = self.external_torque(input, &kin, &jac, out)?;
@@ -933,6 +943,33 @@ impl Controller {
 
         // 5. Joint reference, eq. (4); 6. PID + compensation, eqs. (5), (7).
         self.joint_torque(s, &kin, &jac, &c, out)
+    }
+
+    /// The impact law's approach speed for the task's limit at this pose
+    /// ([`ApproachSpeed`]): once per task start or limit change (a 7×7 mass matrix and its
+    /// Cholesky factor, ~2 µs). RT-safe.
+    fn choose_approach_speed(
+        &mut self,
+        kin: &Kinematics<DOF>,
+        jac: &Jacobian,
+    ) -> Result<(), ControllerFault> {
+        let p = &self.cfg.impact;
+        let (f_imp, _) = self.axis.references();
+        let speed = match p.approach {
+            ApproachSpeed::Eq30 => None,
+            ApproachSpeed::Fixed => Some(p.approach_speed),
+            ApproachSpeed::ImpactModel => {
+                let m = self.model.mass_matrix_with(kin);
+                // The approach direction is base -z (the task axis).
+                let n = Vector3::new(0.0, 0.0, -1.0);
+                let m_eff = apparent_mass(&m, jac, &n).ok_or(ControllerFault::Axis)?;
+                Some(impact_model_speed(f_imp, p, m_eff, self.cfg.adapt.d_min))
+            }
+        };
+        let speed = speed.map(|v| v.min(p.max_approach_speed));
+        self.axis
+            .set_approach_speed(speed)
+            .map_err(|_| ControllerFault::Axis)
     }
 
     /// Step 1: the external joint torque from the configured estimator. The known input is

@@ -63,6 +63,31 @@ pub struct ImpactParams {
     pub q_intf: f64,
     /// The set-point law the axis runs (the design does not depend on it).
     pub law: ImpactLaw,
+    /// How the approach speed is chosen ([`ApproachSpeed`]).
+    pub approach: ApproachSpeed,
+    /// The stiffest surface the task may meet, K_e,max, N/m (the impact model's; > 0).
+    pub k_e_max: f64,
+    /// The approach speed with `approach = "fixed"`, m/s (> 0).
+    pub approach_speed: f64,
+    /// Ceiling of the approach speed, m/s (> 0).
+    pub max_approach_speed: f64,
+    /// Share of the impact limit the impact model's peak may use, η ∈ (0, 1]
+    /// ([`impact_model_speed`]).
+    pub impact_margin: f64,
+}
+
+/// How the impact law's approach speed v_ref is chosen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum ApproachSpeed {
+    /// From the impact model of the arm at its pose ([`impact_model_speed`], beyond the
+    /// paper): the fastest approach whose impact on a `k_e_max` surface stays under the limit.
+    #[default]
+    ImpactModel,
+    /// Eq. (30): `Δt_imp f_imp / ((1+λ) M)` (4.2 mm/s at 10 N with the defaults).
+    Eq30,
+    /// `approach_speed`, whatever the limit (for experiments).
+    Fixed,
 }
 
 impl Default for ImpactParams {
@@ -75,6 +100,11 @@ impl Default for ImpactParams {
             q_v: 10.0,
             q_intf: 0.01,
             law: ImpactLaw::UPi,
+            approach: ApproachSpeed::ImpactModel,
+            k_e_max: 50_000.0,
+            approach_speed: 0.01,
+            max_approach_speed: 0.05,
+            impact_margin: 0.7,
         }
     }
 }
@@ -86,7 +116,16 @@ impl ImpactParams {
         within(Field::new("lambda"), self.lambda, 0.0, 1.0)?;
         positive(Field::new("dt_imp"), self.dt_imp)?;
         non_negative(Field::new("q_v"), self.q_v)?;
-        non_negative(Field::new("q_intf"), self.q_intf)
+        non_negative(Field::new("q_intf"), self.q_intf)?;
+        within(Field::new("k_e_max"), self.k_e_max, 100.0, 1e7)?;
+        within(Field::new("approach_speed"), self.approach_speed, 1e-4, 0.5)?;
+        within(
+            Field::new("max_approach_speed"),
+            self.max_approach_speed,
+            1e-4,
+            0.5,
+        )?;
+        within(Field::new("impact_margin"), self.impact_margin, 0.05, 1.0)
     }
 }
 
@@ -300,4 +339,43 @@ mod tests {
             )))
         );
     }
+}
+
+/// The apparent (reflected) mass of the arm at the TCP along the unit direction `n`, kg:
+/// `1 / (nᵀ J_v M⁻¹ J_vᵀ n)` (J_v: the translational rows of the geometric Jacobian). `None`
+/// when M is not positive definite or the direction is singular. RT-safe (stack Cholesky).
+pub fn apparent_mass<const N: usize>(
+    mass: &nalgebra::SMatrix<f64, N, N>,
+    jacobian: &nalgebra::SMatrix<f64, 6, N>,
+    n: &nalgebra::Vector3<f64>,
+) -> Option<f64> {
+    let jt_n: nalgebra::SVector<f64, N> = jacobian.fixed_rows::<3>(0).transpose() * n;
+    let chol = nalgebra::Cholesky::new(*mass)?;
+    let x = chol.solve(&jt_n);
+    let inv = jt_n.dot(&x);
+    let m = 1.0 / inv;
+    (inv.is_finite() && inv > 0.0 && m.is_finite()).then_some(m)
+}
+
+/// The impact-model approach speed, m/s (beyond the paper; eq. 30's speed assumes the impedance
+/// mass M hits the surface, 4.2 mm/s at 10 N, far slower than the arm needs):
+///
+/// `v = min(η f_imp / √(K_e,max m_eff), η f_imp / (h D_min))`
+///
+/// * `f_imp / √(K_e,max m_eff)`: a mass m_eff (the arm's apparent mass along the approach,
+///   [`apparent_mass`]) meeting a spring K_e at speed v peaks at `v √(K_e m_eff)`. The peak grows
+///   with K_e at a given speed, so the stiffest surface the task may meet, K_e,max, sets it.
+/// * `η` (`impact-margin`, default 0.7): the share of the limit the modelled peak may use. On
+///   the simulated Panda the true peak is 1.10-1.16 × the model on stiff surfaces (the reference
+///   keeps pushing while the estimate lags, the impedance mass adds to the arm's) and up to
+///   1.3 × on soft ones, where the peak itself is lower (`docs/approach-model.md`); the rest
+///   covers model error.
+/// * `η f_imp / (h D_min)`: a surface that stops the arm is pushed quasi-statically with the
+///   impact law's blocked push, at most `h D_min v` (h = [`crate::osif::APPROACH_HEADROOM`]).
+///
+/// RT-safe.
+pub fn impact_model_speed(f_imp: f64, p: &ImpactParams, m_eff: f64, d_min: f64) -> f64 {
+    let inertial = p.impact_margin * f_imp / (p.k_e_max * m_eff).sqrt();
+    let blocked = p.impact_margin * f_imp / (crate::osif::APPROACH_HEADROOM * d_min);
+    inertial.min(blocked)
 }

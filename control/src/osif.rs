@@ -25,7 +25,8 @@
 //!    α_min), and without a debounce the first contact chatters (9 switches measured on the
 //!    simulated Panda, 3 with it).
 //! 7. (Ours, Bumpless) **Exit band sized from the estimate's noise.** Force mode is left only
-//!    when also `|f̂| <= f_switch - 4 σ̂` ([`OsifAxis::exit_force`]), σ̂ the standard deviation
+//!    when also `|f̂| <= 4 σ̂` (within `[0.2, 0.5] f_switch`; until the fast approach it was
+//!    `f_switch - 4 σ̂`: see [`OsifAxis::exit_force`]), σ̂ the standard deviation
 //!    of f̂ measured over the first second of the task's first approach (free space, after the
 //!    tare; Welford, shrunk towards a 0.5 N prior while few samples are in), the band capped at
 //!    `f_switch / 2` so a lost contact (f̂ → 0) always leaves force mode. Why: after the switch
@@ -119,14 +120,21 @@ use serde::Deserialize;
 /// the estimate's noise out of the position term.
 const DEFORMATION_FILTER_S: f64 = 0.02;
 
+/// The bounded blocked push (Bumpless) lets the impact law command up to this multiple of the
+/// approach speed: the u_pi law overshoots v_ref by a few per cent while it accelerates the
+/// reference, and clipping there would slow the approach.
+pub const APPROACH_HEADROOM: f64 = 1.25;
+
 /// Exit band of force mode in standard deviations of the force estimate's free-space noise
 /// (Bumpless): a Gaussian estimate dips 4 σ below its mean with probability 3e-5 per
 /// independent sample, i.e. < 1e-3 over the ~20 independent samples (EKF correlation ~10 ms)
 /// of the ~0.2 s the force needs to rise clear of the switching force.
 const EXIT_BAND_SIGMAS: f64 = 4.0;
-/// The exit band never exceeds this fraction of the switching force, so a real loss of
-/// contact (the force falls to ~0) always leaves force mode.
+/// The exit force never exceeds this fraction of the switching force, so a real loss of
+/// contact (the force falls to ~0) always leaves force mode, and is never below
+/// `EXIT_MIN_FRAC` of it (an estimator with almost no noise still needs a margin for bias).
 const EXIT_BAND_MAX_FRAC: f64 = 0.5;
+const EXIT_MIN_FRAC: f64 = 0.2;
 /// Samples of the first approach (impact mode, free space) the noise is measured over (1 s).
 const NOISE_WINDOW: u32 = 1000;
 /// Prior of the noise estimate, N, weighted as `NOISE_PRIOR_SAMPLES` samples: the momentum
@@ -290,6 +298,12 @@ pub struct OsifAxis {
     f_ref_imp: f64,
     f_ref: f64,
     v_ref: f64,
+    /// Rate of the impact law's force-integral reference, N (`η_ref[1] = rate · t`): f_ref_imp
+    /// with eq. (30)'s speed, else the modelled impact force of the approach speed in use,
+    /// `c |v_ref|` (eq. 29), so the two references of the LQR agree.
+    int_ref_rate: f64,
+    /// Approach speed chosen by the controller (m/s, > 0), instead of eq. (30)'s.
+    approach_speed: Option<f64>,
     // Impact integrals (rule 1).
     t_imp: f64,
     int_f_imp: f64,
@@ -361,6 +375,8 @@ impl OsifAxis {
             f_ref_imp: 10.0,
             f_ref: cfg.sdre.f_ref,
             v_ref: 0.0,
+            int_ref_rate: 10.0,
+            approach_speed: None,
             t_imp: 0.0,
             int_f_imp: 0.0,
             int_f_hat: 0.0,
@@ -405,10 +421,17 @@ impl OsifAxis {
     }
 
     /// Force mode is left only when `|f̂|` is at or below this (and α at or below
-    /// α_min - hysteresis, rule 2): `f_switch - 4 σ̂`, at least `f_switch / 2` (Bumpless), N.
+    /// α_min - hysteresis, rule 2): `4 σ̂`, within `[0.2, 0.5] f_switch` (Bumpless), N.
     pub fn exit_force(&self) -> f64 {
-        let band = (EXIT_BAND_SIGMAS * self.noise_sigma()).min(EXIT_BAND_MAX_FRAC * self.f_switch);
-        self.f_switch - band
+        // Contact is lost when the estimate is back within its free-space noise: 4 σ̂ above
+        // zero, not 4 σ̂ below the switching force. A fast approach's impact crosses the
+        // switching force for ~10 ms and the rebound then leaves the force at the impact
+        // law's push (~3 N), in contact but below the old band: 3 switches per probe on
+        // 30-50 kN/m surfaces (`docs/approach-model.md`).
+        (EXIT_BAND_SIGMAS * self.noise_sigma()).clamp(
+            EXIT_MIN_FRAC * self.f_switch,
+            EXIT_BAND_MAX_FRAC * self.f_switch,
+        )
     }
 
     /// The impact limit and the force reference in use, N.
@@ -462,9 +485,43 @@ impl OsifAxis {
         self.sdre = sdre;
         self.f_ref_imp = f_ref_imp;
         self.f_ref = f_ref;
-        // Eq. (30).
-        self.v_ref = self.impact.v_ref(f_ref_imp);
+        self.update_v_ref();
         Ok(())
+    }
+
+    /// Sets the approach speed (m/s, > 0) the impact law tracks instead of eq. (30)'s, or
+    /// `None` for eq. (30). Kept across [`OsifAxis::start`] and [`OsifAxis::set_references`]
+    /// (the controller recomputes it when the limit changes). RT-safe; a speed that is not
+    /// finite and positive is refused and nothing changes.
+    pub fn set_approach_speed(&mut self, speed: Option<f64>) -> Result<(), OsifStepError> {
+        if let Some(v) = speed
+            && !(v.is_finite() && v > 0.0)
+        {
+            return Err(OsifStepError::BadReference("approach_speed"));
+        }
+        self.approach_speed = speed;
+        self.update_v_ref();
+        Ok(())
+    }
+
+    /// The approach speed in use, m/s (> 0).
+    pub fn approach_speed(&self) -> f64 {
+        -self.v_ref
+    }
+
+    fn update_v_ref(&mut self) {
+        match self.approach_speed {
+            Some(v) => {
+                self.v_ref = -v;
+                // Eq. (29): the impact force the model assigns to this speed.
+                self.int_ref_rate = self.impact.c * v;
+            }
+            None => {
+                // Eq. (30).
+                self.v_ref = self.impact.v_ref(self.f_ref_imp);
+                self.int_ref_rate = self.f_ref_imp;
+            }
+        }
     }
 
     /// The current mode.
@@ -552,7 +609,7 @@ impl OsifAxis {
         let t_imp = self.t_imp + dt;
         let eta = Vector2::new(input.zdot, int_f_imp);
         let law = |t: f64| {
-            let eta_ref = Vector2::new(self.v_ref, self.f_ref_imp * t);
+            let eta_ref = Vector2::new(self.v_ref, self.int_ref_rate * t);
             match self.cfg.impact.law {
                 ImpactLaw::UPi => self.impact.u_pi(&eta, &eta_ref),
                 ImpactLaw::ULqt => self.impact.u_lqt(&eta, &eta_ref),
@@ -562,7 +619,10 @@ impl OsifAxis {
         let mut saturated = false;
         let mut t_next = t_imp;
         if self.cfg.sdre.handoff == Handoff::Bumpless {
-            let u_max = (self.f_switch + self.cfg.sdre.handoff_margin_n) / self.cfg.adapt.d_min;
+            // At least the approach speed with headroom, so that a fast approach is tracked
+            // (the blocked push is then `D_min · u_max`, part of the impact model's budget).
+            let u_max = ((self.f_switch + self.cfg.sdre.handoff_margin_n) / self.cfg.adapt.d_min)
+                .max(APPROACH_HEADROOM * -self.v_ref);
             if u < -u_max {
                 // Conditional integration: the reference integral does not run on while the
                 // push is saturated (it would release as an overshoot later).

@@ -105,6 +105,11 @@ fn the_reference_file_writes_every_key() {
         "q-v",
         "q-intf",
         "law",
+        "approach",
+        "k-e-max",
+        "impact-margin",
+        "approach-speed",
+        "max-approach-speed",
         "k-e",
         "u-ke-frac",
         "beta",
@@ -337,6 +342,38 @@ fn the_sdre_residual_tolerance_reaches_the_force_law_and_is_checked() {
         assert_eq!(e.line(), Some(3), "{e}");
         assert!(e.to_string().contains("> 0"), "{e}");
     }
+}
+
+#[test]
+fn the_approach_keys_reach_the_impact_law_and_are_checked() {
+    use osif_control::impact::ApproachSpeed;
+    let c = parse(
+        "[controller.impact]\napproach = \"eq30\"\nk-e-max = 2e4\nimpact-margin = 0.5\n\
+         approach-speed = 0.02\nmax-approach-speed = 0.03\n",
+    )
+    .unwrap()
+    .controller_config();
+    assert_eq!(c.impact.approach, ApproachSpeed::Eq30);
+    assert_eq!(c.impact.k_e_max, 2e4);
+    assert_eq!(c.impact.impact_margin, 0.5);
+    assert_eq!(c.impact.approach_speed, 0.02);
+    assert_eq!(c.impact.max_approach_speed, 0.03);
+    for (key, bad) in [
+        ("k-e-max", "0.0"),
+        ("k-e-max", "nan"),
+        ("impact-margin", "0.0"),
+        ("impact-margin", "1.5"),
+        ("approach-speed", "-0.01"),
+        ("max-approach-speed", "2.0"),
+    ] {
+        let e = assert_names(
+            &format!("[controller.impact]\n\n{key} = {bad}\n"),
+            &format!("controller.impact.{key}"),
+        );
+        assert_eq!(e.line(), Some(3), "{e}");
+    }
+    let (e, shown) = refused("[controller.impact]\napproach = \"fast\"\n");
+    assert!(matches!(e, ConfigError::Schema { .. }), "{shown}");
 }
 
 #[test]

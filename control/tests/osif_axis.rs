@@ -194,11 +194,8 @@ fn force_law_rejects_the_inner_loop_creep_and_the_exit_band_stops_noise_chatter(
             assert!(r.ss_error <= 0.3, "K_e {k_e} seed {seed}: {r:?}");
             assert!(r.peak <= 30.0 * 1.05, "K_e {k_e} seed {seed}: {r:?}");
             assert_eq!(r.switches, 1, "K_e {k_e} seed {seed}: {r:?}");
-            // The band is sized from the measured noise: 4 σ below the switching force.
-            assert!(
-                (r.exit_force - (4.9157 - 4.0 * 0.37)).abs() < 0.15,
-                "exit band: {r:?}"
-            );
+            // The exit force is sized from the measured noise: 4 σ above zero.
+            assert!((r.exit_force - 4.0 * 0.37).abs() < 0.15, "exit band: {r:?}");
         }
     }
 }

@@ -186,8 +186,12 @@ fn a_sensor_noise_burst_trips() {
 
 #[test]
 fn an_encoder_jump_into_the_limit_margin_trips_the_position_limit_of_that_joint() {
-    // Joint 4 (index 3) at -2.356 rad reads +2.3 rad off: past q_max - margin.
-    let inj = Injection::EncoderJump { joint: 3, rad: 2.3 };
+    // Joint 4 (index 3), -2.356 rad at the start and a few 10 mrad lower after 1 s of
+    // approach, reads +2.33 rad off: past q_max - margin (-0.0898 rad).
+    let inj = Injection::EncoderJump {
+        joint: 3,
+        rad: 2.33,
+    };
     let mut c = probe_cycle(inj, AT, u64::MAX);
     let seen = run_daemon_loop(&mut c, 2000);
     let (_, code) = assert_tripped(&c, &seen, AT..=AT);

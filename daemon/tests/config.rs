@@ -377,6 +377,24 @@ fn the_approach_keys_reach_the_impact_law_and_are_checked() {
 }
 
 #[test]
+fn an_impact_limit_the_switch_cannot_meet_is_refused_with_its_key() {
+    // The switching force (4.92 N) plus the handoff margin (2 N): 6.92 N.
+    let e = assert_names("[tasks]\nf-imp-max = [5.0, 30.0]\n", "tasks.f-imp-max");
+    assert!(e.to_string().contains("6.92"), "{e}");
+    assert!(e.to_string().contains("cannot be met"), "{e}");
+    // A smaller handoff margin lowers the minimum; the paper's handoff has no blocked push.
+    assert!(
+        parse("[tasks]\nf-imp-max = [6.0, 30.0]\n[controller.force]\nhandoff-margin-n = 1.0\n")
+            .is_ok()
+    );
+    assert!(
+        parse("[tasks]\nf-imp-max = [5.0, 30.0]\n[controller.force]\nhandoff = \"paper\"\n")
+            .is_ok()
+    );
+    assert!(parse("[tasks]\nf-imp-max = [7.0, 30.0]\n").is_ok());
+}
+
+#[test]
 fn a_missing_file_is_named() {
     let e = DaemonConfig::from_file("/nonexistent/osifd.toml").unwrap_err();
     assert!(matches!(e, ConfigError::Io { .. }), "{e:?}");

@@ -18,9 +18,10 @@ use crate::error::{Expected, Field, ParamError, Value};
     serde(rename_all = "kebab-case", deny_unknown_fields, default)
 )]
 pub struct TaskLimits {
-    /// Impact force limit f_imp_max / f_ref_imp, N. Default [1, 30]: the paper uses 10 or 20 N;
-    /// the approach speed is proportional (eq. 30), so 1 N is a crawl and 30 N (12.5 mm/s) still
-    /// hits softer than the contact-force abort.
+    /// Impact force limit f_imp_max / f_ref_imp, N. Default [7, 30]: the paper uses 10 or 20 N;
+    /// below the switching force plus the handoff margin (6.92 N with the defaults) the limit
+    /// cannot be met (the daemon refuses a lower minimum); 30 N stays under the contact-force
+    /// abort.
     #[cfg_attr(feature = "serde", serde(deserialize_with = "crate::exact"))]
     pub f_imp_max: [f64; 2],
     /// Force-control reference f_ref, N. Default [6, 60]: the fuzzy switch hands over to force
@@ -60,7 +61,7 @@ pub struct TaskLimits {
 impl TaskLimits {
     /// The daemon's default limits (see each field).
     pub const DEFAULT: Self = Self {
-        f_imp_max: [1.0, 30.0],
+        f_imp_max: [7.0, 30.0],
         f_ref: [6.0, 60.0],
         hold_s: [0.0, 60.0],
         max_travel_m: [0.001, 0.5],

@@ -323,6 +323,34 @@ impl DaemonConfig {
                 ),
             });
         }
+        // The impact limit must leave room for the switch (a decision, issue 16): force mode
+        // is entered when the estimate reaches the switching force, and the impact law's
+        // blocked push (Bumpless) presses up to the switching force plus the handoff margin to
+        // get there, so a smaller limit cannot be met. Refused here rather than lowering the
+        // switching thresholds with the limit: those are the fuzzy tuning's, and below ~5 N
+        // the estimate's noise (0.35 N RMS) makes the switch unreliable.
+        let bumpless = self.controller.force.handoff == osif_control::osif::Handoff::Bumpless;
+        let need = f_switch
+            + if bumpless {
+                self.controller.force.handoff_margin_n
+            } else {
+                0.0
+            };
+        if t.f_imp_max[0] < need {
+            return Err(cx.invalid(
+                "tasks.f-imp-max",
+                format!("[{}, {}]", t.f_imp_max[0], t.f_imp_max[1]),
+                format!(
+                    "a minimum >= {need:.2} N: the switching force {f_switch:.2} N{} (a smaller \
+                     limit cannot be met)",
+                    if bumpless {
+                        " plus controller.force.handoff-margin-n, the blocked push that reaches it"
+                    } else {
+                        ""
+                    }
+                ),
+            ));
+        }
         for (k, hi) in [("f-ref", t.f_ref[1]), ("f-imp-max", t.f_imp_max[1])] {
             if hi > abort {
                 let key = format!("tasks.{k}");

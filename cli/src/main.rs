@@ -1,5 +1,6 @@
 //! `osif`: the command-line client of osifd.
 
+mod builtin_cmd;
 mod daemon_proc;
 
 use std::ffi::OsString;
@@ -165,16 +166,22 @@ enum Cmd {
         /// The daemon executable (default: osifd next to this executable).
         #[arg(long)]
         osifd: Option<PathBuf>,
-        /// Daemon config file (default: config/osifd.toml when it exists).
+        /// Daemon config file (default: config/osifd.toml when it exists, else the built-in one).
         #[arg(long)]
         config: Option<PathBuf>,
-        /// Directory of the scenario files.
-        #[arg(long, default_value = "config/scenarios")]
-        scenarios: PathBuf,
+        /// Directory of the scenario files (default: the built-in scenarios).
+        #[arg(long)]
+        scenarios: Option<PathBuf>,
         /// Lockstep speed passed to osifd (`--speed`: simulated seconds per wall second, 0 = as
         /// fast as possible); default: the daemon's.
         #[arg(long)]
         speed: Option<f64>,
+    },
+    /// The files built into the binaries (reference configuration, Panda URDF, scenarios):
+    /// list them, or print one to copy and edit.
+    Builtin {
+        #[command(subcommand)]
+        cmd: builtin_cmd::BuiltinCmd,
     },
 }
 
@@ -263,6 +270,7 @@ fn run(cli: Cli) -> Result<i32, Error> {
             speed,
             prefix: prefix.to_owned(),
         }),
+        Cmd::Builtin { cmd } => Ok(builtin_cmd::run(&cmd)),
     }
 }
 
@@ -589,7 +597,7 @@ struct DemoArgs {
     out: PathBuf,
     osifd: Option<PathBuf>,
     config: Option<PathBuf>,
-    scenarios: PathBuf,
+    scenarios: Option<PathBuf>,
     speed: Option<f64>,
     prefix: String,
 }
@@ -629,6 +637,11 @@ fn demo_task(
     scenario: &Path,
     request: TaskRequest,
 ) -> Result<TaskSummary, Error> {
+    // A file of --scenarios DIR, else the built-in scenario of that name.
+    let scenario = match &args.scenarios {
+        Some(dir) => dir.join(scenario),
+        None => scenario.to_path_buf(),
+    };
     let mut daemon_args: Vec<OsString> = Vec::new();
     let config = args.config.clone().or_else(|| {
         let p = PathBuf::from("config/osifd.toml");
@@ -641,7 +654,7 @@ fn demo_task(
     for a in ["--hal", "sim", "--scenario"] {
         daemon_args.push(a.into());
     }
-    daemon_args.push(scenario.into());
+    daemon_args.push(scenario.into_os_string());
     daemon_args.push("--clock".into());
     daemon_args.push(if args.realtime { "auto" } else { "lockstep" }.into());
     if let (Some(speed), false) = (args.speed, args.realtime) {
@@ -790,16 +803,16 @@ fn demo(args: &DemoArgs) -> Result<i32, Error> {
         ..probe
     };
     let tasks = [
-        ("probe", "probe-10n.toml", TaskRequest::probe(probe)),
+        ("probe", "probe-10n", TaskRequest::probe(probe)),
         (
             "assemble",
-            "assemble-precollision.toml",
+            "assemble-precollision",
             TaskRequest::assemble(assemble),
         ),
     ];
     let mut first_error: Option<Error> = None;
     for (name, scenario, request) in tasks {
-        match demo_task(args, &osifd, name, &args.scenarios.join(scenario), request) {
+        match demo_task(args, &osifd, name, Path::new(scenario), request) {
             Ok(_) => println!("== {name}: completed\n"),
             Err(e) => {
                 eprintln!("== {name}: {e}\n");
@@ -824,7 +837,7 @@ fn demo(args: &DemoArgs) -> Result<i32, Error> {
 struct ExperimentArgs {
     #[command(subcommand)]
     cmd: Option<ExperimentCmd>,
-    /// Scenario file (config/scenarios/*.toml).
+    /// Scenario: a file, or a built-in name such as probe-10n (`osif builtin list`).
     #[arg(long, required = true)]
     scenario: Option<PathBuf>,
     /// The task.
@@ -863,7 +876,7 @@ enum ExperimentCmd {
         /// Output directory.
         #[arg(long)]
         out: PathBuf,
-        /// Directory of the shipped scenarios (default: config/scenarios, searched upwards).
+        /// Directory of the shipped scenarios' files (default: the built-in scenarios).
         #[arg(long)]
         scenarios: Option<PathBuf>,
     },
@@ -876,18 +889,10 @@ enum ExperimentCmd {
         /// Seed 1 and the EKF only (24 cases instead of 144).
         #[arg(long)]
         quick: bool,
-        /// Directory of the shipped scenarios (default: config/scenarios, searched upwards).
+        /// Directory of the shipped scenarios' files (default: the built-in scenarios).
         #[arg(long)]
         scenarios: Option<PathBuf>,
     },
-}
-
-fn scenario_dir(given: Option<&Path>) -> Result<PathBuf, String> {
-    match given {
-        Some(d) => Ok(d.to_path_buf()),
-        None => experiment::find_scenario_dir()
-            .ok_or_else(|| "no config/scenarios here or above; pass --scenarios DIR".to_owned()),
-    }
 }
 
 fn print_metrics(m: &experiment::Metrics) {
@@ -935,8 +940,8 @@ fn experiment_cmd(a: &ExperimentArgs) -> i32 {
     let r = (|| -> Result<i32, String> {
         match &a.cmd {
             Some(ExperimentCmd::Paper { out, scenarios }) => {
-                let dir = scenario_dir(scenarios.as_deref())?;
-                experiment::paper::run_report(&dir, out).map_err(|e| e.to_string())?;
+                experiment::paper::run_report(scenarios.as_deref(), out)
+                    .map_err(|e| e.to_string())?;
                 println!("report written to {}", out.join("report.md").display());
                 Ok(exit::OK)
             }
@@ -945,9 +950,12 @@ fn experiment_cmd(a: &ExperimentArgs) -> i32 {
                 quick,
                 scenarios,
             }) => {
-                let dir = scenario_dir(scenarios.as_deref())?;
-                let base = experiment::shipped(&dir, "probe-10n", TaskKind::Probe)
-                    .map_err(|e| e.to_string())?;
+                let base = experiment::shipped_or_builtin(
+                    scenarios.as_deref(),
+                    "probe-10n",
+                    TaskKind::Probe,
+                )
+                .map_err(|e| e.to_string())?;
                 let res =
                     experiment::sweep::sweep(&base, *quick, out).map_err(|e| e.to_string())?;
                 let pass = res
@@ -968,7 +976,7 @@ fn experiment_cmd(a: &ExperimentArgs) -> i32 {
                 };
                 let kind = TaskKind::from_name(task).ok_or("--task: probe or assemble")?;
                 let mut i =
-                    experiment::Inputs::from_scenario_file(scn, kind).map_err(|e| e.to_string())?;
+                    experiment::Inputs::from_scenario(scn, kind).map_err(|e| e.to_string())?;
                 if let Some(c) = &a.config {
                     i.config_toml = Some(experiment::read_text(c).map_err(|e| e.to_string())?);
                 }

@@ -11,7 +11,7 @@ use osif_hal::Hal;
 use osif_msgs::ipc::{self, access};
 use osif_rt::thread::{RtThreadConfig, spawn_publisher, spawn_rt_thread};
 use osif_rt::{Cycle, LoopPacing, Realtime, RtSettings, channels};
-use osif_sim::{SimHal, SimPacing, scenario::Scenario};
+use osif_sim::{ScenarioError, SimHal, SimPacing, scenario::Scenario};
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
@@ -108,8 +108,13 @@ pub fn sim_setup_with<H: Hal>(
     speed: f64,
     wrap: impl FnOnce(SimHal) -> H,
 ) -> Result<SimSetup<H>, DaemonError> {
-    let scenario = Scenario::from_file(&cfg.hal.scenario)
-        .map_err(|e| DaemonError::Scenario(format!("{}: {e}", cfg.hal.scenario.display())))?;
+    let scenario = Scenario::load(&cfg.hal.scenario).map_err(|e| match e {
+        // These name the scenario themselves.
+        ScenarioError::NotFound { .. } | ScenarioError::Io { .. } => {
+            DaemonError::Scenario(e.to_string())
+        }
+        e => DaemonError::Scenario(format!("{}: {e}", cfg.hal.scenario.display())),
+    })?;
     let (sim_pacing, pacing) = match cfg.rt.clock {
         ClockKind::Lockstep => (
             SimPacing::Lockstep,

@@ -198,10 +198,7 @@ fn the_defaults_are_valid() {
     assert_eq!(d.rt.max_missed_run, 20);
     assert_eq!(d.rt.timer_slack_ns, 1);
     assert_eq!(d.hal.kind, HalKind::Sim);
-    assert_eq!(
-        d.hal.scenario,
-        PathBuf::from("config/scenarios/probe-10n.toml")
-    );
+    assert_eq!(d.hal.scenario, PathBuf::from("probe-10n"));
     assert_eq!(d.hal.franka.realtime, RealtimePolicy::Enforce);
     assert_eq!(d.lease.timeout(), std::time::Duration::from_millis(250));
     assert_eq!(d.ipc.state_event_hz, 100);

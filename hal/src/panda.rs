@@ -6,6 +6,10 @@ use crate::model::RigidInertia;
 use crate::{DOF, JointVector};
 use nalgebra::{IsometryMatrix3, Matrix3, Rotation3, Translation3, Vector3};
 
+/// The shipped Panda model, `models/panda.urdf`, built into every binary: a scenario without
+/// `robot.urdf` simulates it, so installed binaries need no checkout beside them.
+pub const URDF: &str = include_str!("../../models/panda.urdf");
+
 /// Franka's "ready" pose, rad: flange at (0.3069, 0, 0.5903) m, flange z pointing down.
 pub const READY_Q: [f64; DOF] = [
     0.0,
@@ -57,6 +61,14 @@ pub fn hand_tcp() -> IsometryMatrix3<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_built_in_urdf_loads_as_a_seven_joint_arm() {
+        let model =
+            crate::model::PandaModel::from_urdf_str(URDF, &crate::model::ModelConfig::default())
+                .unwrap();
+        assert_eq!(model.joint_names().len(), DOF);
+    }
 
     #[test]
     fn the_hand_tcp_is_0_1034_m_below_the_flange_along_its_z() {

@@ -20,6 +20,7 @@
 // Tests, benches and tool binaries may unwrap (clippy.toml allows it in unit tests).
 #![deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
+pub mod builtin;
 pub mod chart;
 pub mod metrics;
 pub mod paper;
@@ -40,6 +41,7 @@ use osif_msgs::{RefusalReason, StateV2, TaskOutcomeCode};
 use osif_rt::channels::{RtCommand, RtCommandKind, RtEvent};
 use osif_rt::codes::ToWire;
 use osif_rt::cycle::Cycle;
+use osif_sim::builtin::ScenarioSource;
 use osif_sim::scenario::{EnvironmentConfig, Scenario};
 use osif_sim::{ContactMaterial, SimHal, SimPacing};
 use serde::{Deserialize, Serialize};
@@ -152,6 +154,20 @@ impl Inputs {
             |s| s.to_string_lossy().into_owned(),
         );
         Ok(Self::from_scenario_text(name, text, dir, task))
+    }
+
+    /// As [`Inputs::from_scenario_file`] for a scenario file or a built-in scenario's name
+    /// (`probe-10n`; [`osif_sim::builtin::ScenarioSource::locate`]: an existing file first).
+    pub fn from_scenario(spec: &Path, task: TaskKind) -> Result<Self, ExperimentError> {
+        let source =
+            ScenarioSource::locate(spec).map_err(|e| ExperimentError::Setup(e.to_string()))?;
+        let dir = std::fs::canonicalize(&source.base_dir).unwrap_or(source.base_dir);
+        Ok(Self::from_scenario_text(
+            source.name,
+            source.text,
+            dir,
+            task,
+        ))
     }
 
     /// As [`Inputs::from_scenario_file`] from scenario text and its base directory.
@@ -692,4 +708,26 @@ pub fn find_scenario_dir() -> Option<PathBuf> {
 /// A shipped scenario's [`Inputs`] (`name` is the file stem, e.g. `probe-10n`).
 pub fn shipped(dir: &Path, name: &str, task: TaskKind) -> Result<Inputs, ExperimentError> {
     Inputs::from_scenario_file(&dir.join(format!("{name}.toml")), task)
+}
+
+/// A shipped scenario's [`Inputs`] from `dir` ([`shipped`]), or the built-in one of that name
+/// when `dir` is `None` (installed binaries, any working directory).
+pub fn shipped_or_builtin(
+    dir: Option<&Path>,
+    name: &str,
+    task: TaskKind,
+) -> Result<Inputs, ExperimentError> {
+    match dir {
+        Some(dir) => shipped(dir, name, task),
+        None => {
+            let text = osif_sim::builtin::scenario_text(name)
+                .ok_or_else(|| ExperimentError::Setup(format!("no built-in scenario {name:?}")))?;
+            Ok(Inputs::from_scenario_text(
+                name.to_owned(),
+                text.to_owned(),
+                PathBuf::from("."),
+                task,
+            ))
+        }
+    }
 }

@@ -9,7 +9,9 @@ use osif_control::task::TaskKind;
 use crate::chart::{Series, xy_svg};
 use crate::metrics::{self, Metrics};
 use crate::sweep::{self, Verdict};
-use crate::{ExperimentError, Inputs, Run, shipped, tuning, write_file, write_outputs};
+use crate::{
+    ExperimentError, Inputs, Run, shipped_or_builtin as shipped, tuning, write_file, write_outputs,
+};
 
 /// One named run of the report.
 struct Item {
@@ -103,7 +105,7 @@ fn with_estimator(i: &Inputs, e: &str) -> Inputs {
 }
 
 impl Plan {
-    fn new(scen_dir: &Path) -> Result<Self, ExperimentError> {
+    fn new(scen_dir: Option<&Path>) -> Result<Self, ExperimentError> {
         let p10 = shipped(scen_dir, "probe-10n", TaskKind::Probe)?;
         let p20 = with(shipped(scen_dir, "probe-20n", TaskKind::Probe)?, |i| {
             i.f_imp_n = 20.0;
@@ -183,8 +185,8 @@ impl<'a> Results<'a> {
     }
 }
 
-/// Runs the report into `out`.
-pub fn run_report(scen_dir: &Path, out: &Path) -> Result<String, ExperimentError> {
+/// Runs the report into `out`, on the scenarios of `scen_dir` (`None`: the built-in ones).
+pub fn run_report(scen_dir: Option<&Path>, out: &Path) -> Result<String, ExperimentError> {
     std::fs::create_dir_all(out).map_err(|source| ExperimentError::Io {
         what: format!("create {}", out.display()),
         source,

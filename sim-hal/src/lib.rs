@@ -39,6 +39,7 @@
 // Tests, benches and tool binaries may unwrap (clippy.toml allows it in unit tests).
 #![deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
+pub mod builtin;
 pub mod contact;
 pub mod faults;
 pub mod friction;
@@ -218,12 +219,13 @@ impl SimHal {
         })
     }
 
-    /// Loads a scenario file and builds the simulator.
+    /// Loads a scenario (a file, else a built-in name: [`Scenario::load`]) and builds the
+    /// simulator.
     pub fn from_scenario_file(
         path: impl AsRef<Path>,
         pacing: SimPacing,
     ) -> Result<Self, ScenarioError> {
-        Self::from_scenario(&Scenario::from_file(path)?, pacing)
+        Self::from_scenario(&Scenario::load(path)?, pacing)
     }
 
     /// The firmware's nominal model (what it compensates gravity with).

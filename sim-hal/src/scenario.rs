@@ -1,8 +1,8 @@
 //! Scenario files (`config/scenarios/*.toml`): what the simulated world is.
 //!
 //! Sections and keys (every key optional, defaults in brackets):
-//! * `[robot]` `urdf` ["models/panda.urdf", relative to the scenario file's directory or any
-//!   directory above it, e.g. the repository root], `q0` [ready pose], `tcp_offset` (TCP in the
+//! * `[robot]` `urdf` [the built-in Panda, `models/panda.urdf`; a relative path is relative
+//!   to the scenario file's directory, then to the directories above it], `q0` [ready pose], `tcp_offset` (TCP in the
 //!   flange frame, m) [(0, 0, 0.1034) with the hand, else 0], `hand` [true], `armature` (kg m²,
 //!   one number for all joints or seven) [0.1], `payload_mass` (kg, undeclared carried part) [0],
 //!   `payload_com` (flange frame, m) [0], `mass_error_frac` [0], `com_error_m` [0].
@@ -60,7 +60,20 @@ pub enum ScenarioError {
     },
     #[error("scenario key {key}: {reason}")]
     Invalid { key: String, reason: String },
-    #[error("scenario key robot.urdf: '{path}' not found (tried {tried:?})")]
+    /// Neither a file nor a built-in name ([`crate::builtin::ScenarioSource::locate`]).
+    #[error(
+        "scenario '{given}': no such file (relative to {cwd}) and no built-in scenario of that \
+         name; built-in: {builtins} (`osif builtin list` prints them)"
+    )]
+    NotFound {
+        given: String,
+        cwd: String,
+        builtins: String,
+    },
+    #[error(
+        "scenario key robot.urdf: '{path}' not found (tried {tried:?}); give a path relative to \
+         the scenario file, or remove the key for the built-in Panda"
+    )]
     UrdfNotFound { path: String, tried: Vec<String> },
     #[error("scenario key robot.urdf: the URDF '{path}' does not fit this simulator: {source}")]
     Model { path: String, source: ModelError },
@@ -193,11 +206,46 @@ pub enum EnvironmentConfig {
     },
 }
 
+/// Which URDF a scenario's arm is built from.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum UrdfSource {
+    /// The shipped Panda built into the binary ([`osif_hal::panda::URDF`]; no `robot.urdf`).
+    BuiltinPanda,
+    /// A URDF file (`robot.urdf`, resolved).
+    File(PathBuf),
+}
+
+impl std::fmt::Display for UrdfSource {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::BuiltinPanda => f.write_str("the built-in Panda (models/panda.urdf)"),
+            Self::File(p) => write!(f, "{}", p.display()),
+        }
+    }
+}
+
+impl UrdfSource {
+    /// The URDF document.
+    fn text(&self) -> Result<std::borrow::Cow<'static, str>, ModelError> {
+        match self {
+            Self::BuiltinPanda => Ok(osif_hal::panda::URDF.into()),
+            Self::File(p) => {
+                std::fs::read_to_string(p)
+                    .map(Into::into)
+                    .map_err(|e| ModelError::Io {
+                        path: p.display().to_string(),
+                        reason: e.to_string(),
+                    })
+            }
+        }
+    }
+}
+
 /// A validated scenario. Build the simulator with [`crate::SimHal::from_scenario`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct Scenario {
-    /// Resolved URDF path.
-    pub urdf: PathBuf,
+    /// The arm's URDF.
+    pub urdf: UrdfSource,
     pub q0: JointVector,
     /// TCP position in the flange frame, m.
     pub tcp_offset: Vector3<f64>,
@@ -582,12 +630,10 @@ impl Scenario {
     /// directories above it.
     pub fn from_toml_str(text: &str, base_dir: &Path) -> Result<Self, ScenarioError> {
         let f: FileScenario = toml::from_str(text).map_err(parse_err)?;
-        let urdf_rel = f
-            .robot
-            .urdf
-            .clone()
-            .unwrap_or_else(|| "models/panda.urdf".into());
-        let urdf = resolve_urdf(&urdf_rel, base_dir)?;
+        let urdf = match &f.robot.urdf {
+            None => UrdfSource::BuiltinPanda,
+            Some(rel) => UrdfSource::File(resolve_urdf(rel, base_dir)?),
+        };
         let robot = f.robot.check()?;
         let (physics_dt, seed, friction) = f.sim.check()?;
         let sensors = f.sensors.check()?;
@@ -632,7 +678,7 @@ impl Scenario {
 
     fn model_err(&self, source: ModelError) -> ScenarioError {
         ScenarioError::Model {
-            path: self.urdf.display().to_string(),
+            path: self.urdf.to_string(),
             source,
         }
     }
@@ -661,7 +707,8 @@ impl Scenario {
 
     /// The firmware's (nominal) model: the URDF, the hand, the armature; no payload, no error.
     pub fn nominal_model(&self) -> Result<PandaModel, ScenarioError> {
-        PandaModel::from_urdf_file(&self.urdf, &self.model_config(self.hand_inertia()))
+        let text = self.urdf.text().map_err(|e| self.model_err(e))?;
+        PandaModel::from_urdf_str(&text, &self.model_config(self.hand_inertia()))
             .map_err(|e| self.model_err(e))
     }
 
@@ -672,15 +719,10 @@ impl Scenario {
             self.payload_com,
         ));
         let config = self.model_config(payload);
+        let text = self.urdf.text().map_err(|e| self.model_err(e))?;
         if self.mass_error_frac == 0.0 && self.com_error_m == 0.0 {
-            return PandaModel::from_urdf_file(&self.urdf, &config).map_err(|e| self.model_err(e));
+            return PandaModel::from_urdf_str(&text, &config).map_err(|e| self.model_err(e));
         }
-        let text = std::fs::read_to_string(&self.urdf).map_err(|e| {
-            self.model_err(ModelError::Io {
-                path: self.urdf.display().to_string(),
-                reason: e.to_string(),
-            })
-        })?;
         let mut robot = urdf_rs::read_from_string(&text)
             .map_err(|e| self.model_err(ModelError::Malformed(e.to_string())))?;
         // The moving links: take them from a nominal build so fixed base links stay as they are.

@@ -3,8 +3,10 @@
 //! ```text
 //! osifd [--config FILE] [--hal sim|franka] [--host ADDR] [--scenario FILE]
 //!       [--clock auto|nanosleep|lockstep] [--speed X] [--realtime enforce|ignore]
-//!       [--check-config]
+//!       [--check-config] [--print-config]
 //! ```
+//! `--scenario` takes a file or a built-in name (`probe-10n`); without `--config` osifd runs
+//! the built-in reference configuration, which `--print-config` prints.
 //! Command-line flags override the config file. Exit codes: 0 clean shutdown (SIGINT/SIGTERM),
 //! 1 runtime error, 2 bad configuration or arguments.
 
@@ -25,7 +27,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
     about = "osif real-time daemon: sensorless impact/force control of a robot arm"
 )]
 struct Args {
-    /// Configuration file (TOML; see config/osifd.toml). Without it: the defaults.
+    /// Configuration file (TOML; see config/osifd.toml). Without it: the defaults, the
+    /// built-in reference file (--print-config).
     #[arg(long)]
     config: Option<PathBuf>,
     /// HAL: "sim" (the simulated Panda) or "franka" (a Franka arm over the FCI).
@@ -34,7 +37,8 @@ struct Args {
     /// The Franka control box's address, optionally ADDR:PORT (hal.franka.host).
     #[arg(long)]
     host: Option<String>,
-    /// Scenario of the simulated world (sim only).
+    /// Scenario of the simulated world (sim only): a file, or a built-in name such as
+    /// probe-10n (`osif builtin list`).
     #[arg(long)]
     scenario: Option<PathBuf>,
     /// Loop pacing.
@@ -49,6 +53,10 @@ struct Args {
     /// Validate the configuration and exit.
     #[arg(long)]
     check_config: bool,
+    /// Print the built-in reference configuration (every key, its default and what it does)
+    /// and exit: a starting point for your own --config file.
+    #[arg(long, exclusive = true)]
+    print_config: bool,
     /// Service-name prefix (to run isolated daemons side by side, e.g. in tests).
     #[arg(long, default_value = "", hide = true)]
     prefix: String,
@@ -63,8 +71,22 @@ extern "C" fn on_signal(_: libc::c_int) {
     STOP.store(true, Ordering::Relaxed);
 }
 
+/// `--check-config` also finds and validates the simulated world (a file or a built-in name).
+fn check_scenario(cfg: &DaemonConfig) {
+    if cfg.hal.kind == HalKind::Sim
+        && let Err(e) = osif_sim::Scenario::load(&cfg.hal.scenario)
+    {
+        eprintln!("osifd: hal.scenario: {e}");
+        std::process::exit(2);
+    }
+}
+
 fn main() {
     let args = Args::parse();
+    if args.print_config {
+        print!("{}", osif_daemon::config::REFERENCE_TOML);
+        return;
+    }
     let mut cfg = match &args.config {
         Some(p) => DaemonConfig::from_file(p),
         None => Ok(DaemonConfig::default()),
@@ -109,6 +131,7 @@ fn main() {
         std::process::exit(2);
     }
     if args.check_config {
+        check_scenario(&cfg);
         println!("configuration OK");
         return;
     }

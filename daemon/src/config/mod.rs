@@ -21,7 +21,10 @@
 //!   `controller.adapt.d-min`; the EKF's PID gains are `controller.joint.kp/kd/ki`; the PID's
 //!   torque saturation is `safety.tau-max`; the force law's initial reference is
 //!   `tasks.default-f-ref`; the guard's deadline run is `rt.max-missed-run`.
-//! * Relative paths (`hal.scenario`) are relative to the daemon's working directory.
+//! * `hal.scenario` is a scenario file (a relative path is relative to the daemon's working
+//!   directory) or the name of a built-in one (`probe-10n`, `osif builtin list`): an existing
+//!   file first ([`osif_sim::builtin`]).
+//! * [`REFERENCE_TOML`], the reference file, is built into osifd (`osifd --print-config`).
 //! * No environment variable changes any of it.
 
 pub mod schema;
@@ -38,6 +41,11 @@ use osif_control::safety::SafetyLimits;
 use spans::{Ctx, key_at, line_col};
 use std::path::Path;
 use toml::de::DeTable;
+
+/// The reference configuration, `config/osifd.toml`, as built into the binaries: every key with
+/// its default and a doc line (`osifd --print-config`, `osif builtin show osifd.toml`). It
+/// parses to [`DaemonConfig::default`].
+pub const REFERENCE_TOML: &str = include_str!("../../../config/osifd.toml");
 
 /// Why a configuration was refused. Every variant names the file (`origin`); the key path is
 /// dotted kebab-case (`controller.joint.kp`, an array entry `controller.joint.kp[3]`); lines

@@ -227,8 +227,8 @@ impl RtConfig {
 pub struct HalConfig {
     /// "sim" (the simulated Panda) or "franka" (a real Panda, `[hal.franka]`).
     pub kind: HalKind,
-    /// Scenario of the simulated world (`sim` only); a relative path is relative to the
-    /// daemon's working directory (the repository root in development).
+    /// Scenario of the simulated world (`sim` only): a scenario file (a relative path is
+    /// relative to the daemon's working directory) or a built-in name (`probe-10n`).
     pub scenario: PathBuf,
     /// `[hal.franka]`: the real Panda (`franka` only).
     pub franka: FrankaConfig,
@@ -238,7 +238,7 @@ impl Default for HalConfig {
     fn default() -> Self {
         Self {
             kind: HalKind::Sim,
-            scenario: PathBuf::from("config/scenarios/probe-10n.toml"),
+            scenario: PathBuf::from("probe-10n"),
             franka: FrankaConfig::default(),
         }
     }

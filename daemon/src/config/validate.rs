@@ -188,7 +188,8 @@ impl DaemonConfig {
                     return Err(cx.invalid(
                         "hal.scenario",
                         "\"\"",
-                        "the path of a scenario file (hal.kind = \"sim\")",
+                        "a scenario file or a built-in scenario name, e.g. \"probe-10n\" \
+                         (hal.kind = \"sim\")",
                     ));
                 }
             }

@@ -62,6 +62,9 @@ mount -t tmpfs -o mode=1777 osif-test-shm /dev/shm
 work=$(mktemp -d)
 daemon_pid=""
 cleanup() {
+  if [ -z "$daemon_pid" ] && [ -s "$work/osifd.pid" ] 2>/dev/null; then
+    daemon_pid=$(cat "$work/osifd.pid")
+  fi
   if [ -n "$daemon_pid" ] && kill -0 "$daemon_pid" 2>/dev/null; then
     kill -KILL "$daemon_pid" 2>/dev/null || true
   fi
@@ -94,8 +97,13 @@ as_osif /usr/bin/osifd --config /etc/osif/osifd.toml --check-config
 as_osif /usr/bin/osif builtin list
 step "the limits reach a login of the osif user (rtprio, memlock)"
 limits=$(as_osif bash -c 'echo "$(ulimit -r) $(ulimit -l)"')
-echo "$limits"
-[ "$limits" = "99 unlimited" ] || fail "limits of the osif user: $limits, expected 99 unlimited"
+echo "osif user: rtprio memlock = $limits"
+if bash -c 'ulimit -r 99' 2>/dev/null; then
+  [ "$limits" = "99 unlimited" ] || fail "limits of the osif user: $limits, expected 99 unlimited"
+else
+  # pam_limits cannot raise a hard limit without CAP_SYS_RESOURCE (some containers).
+  echo "not checked: this machine cannot raise resource limits (no CAP_SYS_RESOURCE)"
+fi
 
 if command -v systemd-analyze >/dev/null; then
   step "systemd-analyze verify osifd.service"
@@ -111,6 +119,8 @@ fi
 
 step "osifd as the osif user (installed config, simulated Panda, lockstep), in /var/lib/osif"
 cd /var/lib/osif
+chmod 755 "$work"
+install -o osif -m 644 /dev/null "$work/osifd.pid"
 as_osif sh -c "echo \$\$ > '$work/osifd.pid'; exec /usr/bin/osifd --config /etc/osif/osifd.toml --clock lockstep" \
   >"$work/osifd.log" 2>&1 &
 runner=$!
@@ -118,6 +128,7 @@ for _ in $(seq 600); do
   [ -s "$work/osifd.pid" ] && break
   sleep 0.1
 done
+[ -s "$work/osifd.pid" ] || { cat "$work/osifd.log"; fail "osifd did not start"; }
 daemon_pid=$(cat "$work/osifd.pid")
 up=0
 for _ in $(seq 240); do
@@ -147,6 +158,7 @@ cat "$work/osifd.log"
 [ "$probe" = 0 ] || fail "osif probe exited $probe"
 [ "$daemon_exit" = 0 ] || fail "osifd exited $daemon_exit after SIGTERM"
 cd /
+rm -rf "$work"
 
 step "dpkg --purge osif"
 dpkg --purge osif

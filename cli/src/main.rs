@@ -634,13 +634,13 @@ fn demo_task(
     args: &DemoArgs,
     osifd: &Path,
     name: &str,
-    scenario: &Path,
+    scenario: &str,
     request: TaskRequest,
 ) -> Result<TaskSummary, Error> {
     // A file of --scenarios DIR, else the built-in scenario of that name.
     let scenario = match &args.scenarios {
-        Some(dir) => dir.join(scenario),
-        None => scenario.to_path_buf(),
+        Some(dir) => dir.join(format!("{scenario}.toml")),
+        None => PathBuf::from(scenario),
     };
     let mut daemon_args: Vec<OsString> = Vec::new();
     let config = args.config.clone().or_else(|| {
@@ -812,7 +812,7 @@ fn demo(args: &DemoArgs) -> Result<i32, Error> {
     ];
     let mut first_error: Option<Error> = None;
     for (name, scenario, request) in tasks {
-        match demo_task(args, &osifd, name, Path::new(scenario), request) {
+        match demo_task(args, &osifd, name, scenario, request) {
             Ok(_) => println!("== {name}: completed\n"),
             Err(e) => {
                 eprintln!("== {name}: {e}\n");

@@ -63,12 +63,15 @@ fn osif_demo_runs_a_probe_and_an_assembly_end_to_end() {
         .current_dir(repo())
         .args(["--service-prefix", &prefix, "demo", "--speed", "0", "--out"])
         .arg(&out)
+        // The files on disk (from any other directory it runs the built-in scenarios).
+        .args(["--scenarios", "config/scenarios"])
         .args(["--osifd", env!("CARGO_BIN_EXE_osifd")])
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&o.stdout);
     println!("{stdout}\n{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(o.status.code(), Some(0), "demo exit code");
+    assert!(stdout.contains("--scenario config/scenarios/assemble-precollision.toml"));
     for f in ["probe.csv", "probe.svg", "assemble.csv", "assemble.svg"] {
         let m = std::fs::metadata(out.join(f)).unwrap();
         assert!(m.len() > 100, "{f} written");

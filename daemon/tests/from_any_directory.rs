@@ -56,6 +56,11 @@ fn osif_demo_and_experiment_run_outside_the_repository() {
         &["--service-prefix", &prefix, "demo", "--speed", "0"],
     );
     assert_eq!(demo.status.code(), Some(0), "demo exit code");
+    let said = String::from_utf8_lossy(&demo.stdout);
+    assert!(
+        said.contains("--scenario probe-10n --clock"),
+        "the built-in scenario"
+    );
     for f in ["probe.csv", "probe.svg", "assemble.csv", "assemble.svg"] {
         let m = std::fs::metadata(dir.join("osif-out").join(f)).unwrap();
         assert!(m.len() > 100, "{f} written");

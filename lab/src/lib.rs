@@ -15,6 +15,7 @@
 //! * [`paper`] — the paper's §IX reproduced, `report.md`.
 //! * [`sweep`] — stiffness × height × impact limit × seed × estimator, in parallel.
 //! * [`tuning`] — EKF detection delay vs estimate noise over process-noise scalings.
+//! * [`builtin`] — the files built into the binaries (`osif builtin list|show`).
 
 // The RT path and every library never panic: errors are typed values (architecture rule 4).
 // Tests, benches and tool binaries may unwrap (clippy.toml allows it in unit tests).

@@ -2,10 +2,11 @@
 //!
 //! Sections and keys (every key optional, defaults in brackets):
 //! * `[robot]` `urdf` [the built-in Panda, `models/panda.urdf`; a relative path is relative
-//!   to the scenario file's directory, then to the directories above it], `q0` [ready pose], `tcp_offset` (TCP in the
-//!   flange frame, m) [(0, 0, 0.1034) with the hand, else 0], `hand` [true], `armature` (kg m²,
-//!   one number for all joints or seven) [0.1], `payload_mass` (kg, undeclared carried part) [0],
-//!   `payload_com` (flange frame, m) [0], `mass_error_frac` [0], `com_error_m` [0].
+//!   to the scenario file's directory, then to the directories above it], `q0` [ready pose],
+//!   `tcp_offset` (TCP in the flange frame, m) [(0, 0, 0.1034) with the hand, else 0], `hand`
+//!   [true], `armature` (kg m², one number for all joints or seven) [0.1], `payload_mass` (kg,
+//!   undeclared carried part) [0], `payload_com` (flange frame, m) [0], `mass_error_frac` [0],
+//!   `com_error_m` [0].
 //! * `[sim]` `physics_dt` (s, must divide 1 ms) [1e-4], `seed` [0], `friction` (true friction
 //!   as a multiple of the Gaz model the firmware compensates) [1].
 //! * `[sensors]` `q_noise_std` [2e-5], `q_resolution` [2π/2^20], `dq_noise_std` [2e-3],

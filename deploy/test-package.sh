@@ -16,7 +16,7 @@ cd "$(dirname "$0")/.."
 
 if [ "${1:-}" = "--in-namespace" ]; then
   in_namespace=1
-  deb="$2"
+  deb=$(realpath "$2")
 else
   in_namespace=0
 fi
@@ -159,6 +159,15 @@ cat "$work/osifd.log"
 [ "$daemon_exit" = 0 ] || fail "osifd exited $daemon_exit after SIGTERM"
 cd /
 rm -rf "$work"
+
+step "an edited conffile survives reinstalling; dpkg --remove keeps it and the user"
+echo "# edited by the administrator" >>/etc/osif/osifd.toml
+dpkg -i "$deb" </dev/null
+grep -q "edited by the administrator" /etc/osif/osifd.toml || fail "reinstalling replaced the edited conffile"
+dpkg --remove osif </dev/null
+[ ! -e /usr/bin/osifd ] || fail "dpkg --remove left /usr/bin/osifd"
+grep -q "edited by the administrator" /etc/osif/osifd.toml || fail "dpkg --remove deleted the conffile"
+getent passwd osif >/dev/null || fail "dpkg --remove deleted the osif user (only a purge does)"
 
 step "dpkg --purge osif"
 dpkg --purge osif

@@ -52,6 +52,8 @@ if [ "$in_namespace" = 0 ]; then
   dpkg-deb -c "$deb" | tee target/debian/contents.txt
   dpkg-deb -I "$deb"
   log=target/debian/install-probe-purge.log
+  unshare --mount true 2>/dev/null ||
+    fail "cannot create a mount namespace (unshare --mount): the installed daemon needs its own /tmp and /dev/shm here"
   unshare --mount --propagation private "$0" --in-namespace "$deb" 2>&1 | tee "$log"
   exit "${PIPESTATUS[0]}"
 fi

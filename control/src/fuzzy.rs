@@ -914,6 +914,10 @@ pub struct SwitchingParams {
     /// Least time in force mode before it may be left, s (a debounce against estimate noise
     /// near α_min; 0 = off).
     pub min_force_dwell_s: f64,
+    /// Impact control alone: α is computed but force mode is never entered (not a key: the
+    /// paper's Fig. 5 experiment, `osif experiment paper`; a task never completes with it).
+    #[serde(skip)]
+    pub impact_only: bool,
 }
 
 impl Default for SwitchingParams {
@@ -935,6 +939,7 @@ impl Default for SwitchingParams {
             fuzzy_inputs: FuzzyInputs::ForceOnly,
             hysteresis: crate::adapt::ModeSwitch::DEFAULT_HYSTERESIS,
             min_force_dwell_s: 0.05,
+            impact_only: false,
         }
     }
 }

@@ -565,7 +565,9 @@ impl OsifAxis {
         let in_band = self.cfg.sdre.handoff == Handoff::Bumpless
             && before == Mode::Force
             && f.abs() > self.exit_force();
-        let mode = if dwelling || in_band {
+        let mode = if self.cfg.switching.impact_only {
+            Mode::Impact
+        } else if dwelling || in_band {
             // Debounce: force mode is kept for `min_force_dwell_s` after entering it, and
             // while the force is above the exit band.
             Mode::Force
@@ -619,10 +621,15 @@ impl OsifAxis {
         let mut saturated = false;
         let mut t_next = t_imp;
         if self.cfg.sdre.handoff == Handoff::Bumpless {
-            // At least the approach speed with headroom, so that a fast approach is tracked
-            // (the blocked push is then `D_min · u_max`, part of the impact model's budget).
-            let u_max = ((self.f_switch + self.cfg.sdre.handoff_margin_n) / self.cfg.adapt.d_min)
-                .max(APPROACH_HEADROOM * -self.v_ref);
+            // The bound is on the push a blocked reference applies, `D_t |u|`, with the damping
+            // in use this cycle: it grows with α (eq. 53), and a velocity bound sized for D_min
+            // let the push reach D_max / D_min times the bound while α stays above α_min in
+            // impact mode (measured: 60 N, the force abort, with impact control alone). At
+            // least the approach speed's push with headroom, so that a fast approach is tracked
+            // (the blocked push is part of the impact model's budget).
+            let push_max = (self.f_switch + self.cfg.sdre.handoff_margin_n)
+                .max(APPROACH_HEADROOM * -self.v_ref * self.cfg.adapt.d_min);
+            let u_max = push_max / d_t.max(self.cfg.adapt.d_min);
             if u < -u_max {
                 // Conditional integration: the reference integral does not run on while the
                 // push is saturated (it would release as an overshoot later).

@@ -9,13 +9,14 @@ use osif_control::impact::apparent_mass;
 use osif_control::task::TaskKind;
 use osif_lab::{Inputs, metrics, shipped, sweep};
 
-const POSES: [(&str, &str); 3] = [
+const POSES: [(&str, &str); 4] = [
     (
         "ready",
         "[0.0, -0.7853981633974483, 0.0, -2.356194490192345, 0.0, 1.5707963267948966, 0.7853981633974483]",
     ),
     ("raised", "[0.0, -0.3, 0.0, -2.0, 0.0, 1.7, 0.785]"),
     ("turned", "[0.5, -1.0, 0.2, -2.6, 0.1, 1.6, 0.785]"),
+    ("reach", "[0.0, 0.3, 0.0, -1.5, 0.0, 1.8, 0.785]"),
 ];
 const STIFFNESS: [f64; 4] = [5e3, 1e4, 3e4, 5e4];
 

@@ -26,6 +26,7 @@ pub mod chart;
 pub mod metrics;
 pub mod paper;
 pub mod plot;
+pub mod pushes;
 pub mod sweep;
 pub mod tuning;
 
@@ -109,7 +110,8 @@ pub struct Inputs {
     pub scenario_dir: PathBuf,
     /// The daemon config text (`None`: the defaults, `DaemonConfig::default()`).
     pub config_toml: Option<String>,
-    /// "probe" or "assemble".
+    /// "probe", "assemble" or "hold" (no task: the arm holds its start pose under impedance
+    /// control for `max_time_s`, as for the pushes of a `[[push]]` scenario).
     pub task: String,
     /// Estimator override: "ekf", "observer" or "sensor" (`None`: the config's).
     pub estimator: Option<String>,
@@ -135,6 +137,9 @@ pub struct Inputs {
     pub surface_height_offset_m: Option<f64>,
     /// Scales the EKF process noise (`wrench_walk` and `tau_floor`; the tuning record only).
     pub ekf_process_noise_scale: Option<f64>,
+    /// Impact control alone (force mode never entered: the paper's Fig. 5).
+    #[serde(default)]
+    pub impact_only: bool,
     /// The run ends at this simulated time at the latest, s.
     pub max_time_s: f64,
     /// Time recorded after the task outcome became final, s.
@@ -197,9 +202,16 @@ impl Inputs {
             surface_stiffness_n_per_m: None,
             surface_height_offset_m: None,
             ekf_process_noise_scale: None,
+            impact_only: false,
             max_time_s: 40.0,
             after_outcome_s: 0.5,
         }
+    }
+
+    /// Whether this run starts no task (`task = "hold"`).
+    #[must_use]
+    pub fn is_hold(&self) -> bool {
+        self.task == "hold"
     }
 
     /// The task kind.
@@ -332,7 +344,7 @@ pub struct Sample {
     pub f_hat: f64,
     /// Estimated wrench force on the robot, base frame, N.
     pub f_hat_xyz: [f64; 3],
-    /// True contact force on the robot, base frame, N.
+    /// True external force on the robot (contact plus scheduled push), base frame, N.
     pub f_true_xyz: [f64; 3],
     pub k_t: f64,
     pub d_t: f64,
@@ -393,7 +405,11 @@ tcp_true_x_m,tcp_true_y_m,tcp_true_z_m,tcp_true_vx_m_per_s,tcp_true_vy_m_per_s,t
 
 /// Runs one experiment. `record` keeps the CSV bytes (the sweep does not need them).
 pub fn run(inputs: &Inputs, record: bool) -> Result<Run, ExperimentError> {
-    let params = inputs.task_params()?;
+    let params = if inputs.is_hold() {
+        None
+    } else {
+        Some(inputs.task_params()?)
+    };
     let (mut cycle, alpha_min) = build_cycle(inputs)?;
     let switch_force_n = cycle.controller().axis().switching_force();
     let max_cycles = (inputs.max_time_s * 1000.0).round().max(1.0) as u64;
@@ -421,7 +437,9 @@ pub fn run(inputs: &Inputs, record: bool) -> Result<Run, ExperimentError> {
                 "the simulated HAL read failed".into(),
             ));
         }
-        if k == 0 {
+        if k == 0
+            && let Some(params) = params
+        {
             start_task(&mut cycle, params, &mut events)?;
         }
         cycle.compute_and_write(0, &mut events);
@@ -486,6 +504,7 @@ fn build_cycle(inputs: &Inputs) -> Result<(Cycle<SimHal>, f64), ExperimentError>
         }
         ccfg.ekf.tau_floor *= s;
     }
+    ccfg.switching.impact_only = inputs.impact_only;
     let mut hal = SimHal::from_scenario(&scenario, SimPacing::Lockstep)
         .map_err(|e| ExperimentError::Setup(format!("HAL: {e}")))?;
     let caps = hal.capabilities();
@@ -538,11 +557,11 @@ fn sample_of(m: &StateV2, gt: &osif_sim::GroundTruth) -> Sample {
         alpha: m.alpha,
         f_hat: m.f_hat,
         f_hat_xyz: [m.f_ext_hat_o[0], m.f_ext_hat_o[1], m.f_ext_hat_o[2]],
-        f_true_xyz: [
-            gt.contact_wrench[0],
-            gt.contact_wrench[1],
-            gt.contact_wrench[2],
-        ],
+        // Everything external: the contact plus a scheduled push (what the estimator sees).
+        f_true_xyz: {
+            let w = gt.external_wrench();
+            [w[0], w[1], w[2]]
+        },
         k_t: m.k_t,
         d_t: m.d_t,
         z_true: gt.tcp_position.z,

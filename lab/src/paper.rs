@@ -73,6 +73,8 @@ estimate lag (ms) | contact → force mode (ms) |\n|---|---|---|---|---|---|---|
 /// Fig. 4: estimate vs truth, x, y, z force over the run.
 fn fig4(run: &Run, out: &Path) -> Result<(), ExperimentError> {
     let s = &run.samples;
+    // The estimate with its pre-push bias removed, as §1's metrics compare it.
+    let bias = crate::pushes::push_metrics(run)?.bias_n;
     let mut series = Vec::new();
     for (k, axis) in ["x", "y", "z"].iter().enumerate() {
         series.push(Series {
@@ -82,13 +84,13 @@ fn fig4(run: &Run, out: &Path) -> Result<(), ExperimentError> {
         });
         series.push(Series {
             label: format!("f_{axis} estimated (EKF)"),
-            points: s.iter().map(|x| (x.t, x.f_hat_xyz[k])).collect(),
+            points: s.iter().map(|x| (x.t, x.f_hat_xyz[k] - bias[k])).collect(),
             markers: false,
         });
     }
     xy_svg(
         out,
-        "Fig. 4: external force on the robot, EKF estimate vs ground truth (probe-10n)",
+        "Fig. 4: pushes on the robot in free space, EKF estimate vs ground truth (push-free)",
         "time (s)",
         "force on the robot, base frame (N)",
         &series,
@@ -108,6 +110,16 @@ struct Plan {
     tuning_base: Inputs,
 }
 
+/// Fig. 5 as the paper ran it: impact control alone (force mode never entered), EKF, 4 s past
+/// a probe's usual contact time.
+fn impact_only(i: &Inputs) -> Inputs {
+    with(i.clone(), |x| {
+        x.estimator = Some("ekf".to_owned());
+        x.impact_only = true;
+        x.max_time_s = 6.0;
+    })
+}
+
 /// `i` with the estimator `e`.
 fn with_estimator(i: &Inputs, e: &str) -> Inputs {
     with(i.clone(), |x| x.estimator = Some(e.to_owned()))
@@ -121,13 +133,19 @@ impl Plan {
         });
         let a1 = shipped(scen_dir, "assemble-aligned", TaskKind::Assemble)?;
         let a2 = shipped(scen_dir, "assemble-precollision", TaskKind::Assemble)?;
+        // §IX-D: the arm held in free space and pushed (no task).
+        let push = with(shipped(scen_dir, "push-free", TaskKind::Probe)?, |i| {
+            i.task = "hold".into();
+            i.max_time_s = 7.0;
+        });
         let est = with_estimator;
         let item = |id, inputs| Item { id, inputs };
         let items = vec![
-            item("fig4-estimation-ekf", est(&p10, "ekf")),
+            item("fig4-pushes-ekf", est(&push, "ekf")),
+            item("fig4-pushes-observer", est(&push, "observer")),
             item("fig4-estimation-observer", est(&p10, "observer")),
-            item("fig5-impact-10n", est(&p10, "ekf")),
-            item("fig5-impact-20n", est(&p20, "ekf")),
+            item("fig5-impact-10n", impact_only(&p10)),
+            item("fig5-impact-20n", impact_only(&p20)),
             item("fig6-osif-sensorless", est(&p10, "ekf")),
             item("fig6-osif-sensor", est(&p10, "sensor")),
             item("fig7-assembly-trial1", est(&a1, "ekf")),
@@ -204,10 +222,7 @@ pub fn run_report(scen_dir: Option<&Path>, out: &Path) -> Result<String, Experim
     let runs = sweep::run_parallel(&plan.all_inputs(), 0, true)?;
     let (item_runs, handoff_runs) = runs.split_at(plan.items.len());
     let res = Results::write(&plan.items, item_runs, out)?;
-    fig4(
-        res.get("fig4-estimation-ekf")?.1,
-        &out.join("fig4-estimation.svg"),
-    )?;
+    fig4(res.get("fig4-pushes-ekf")?.1, &out.join("fig4-estimation.svg"))?;
     let tpoints = tuning::run(&plan.tuning_base)?;
     let tuning_md = tuning::write(&tpoints, &out.join("ekf-tuning.svg"))?;
 
@@ -245,28 +260,38 @@ at t = 0. Force = the true contact force on the robot along +z (pressing), N.\n"
 
 /// §1: external wrench estimation (§IX-D, Fig. 4).
 fn write_estimation(r: &mut String, res: &Results<'_>) -> Result<(), ExperimentError> {
-    let (e_ekf, r_ekf) = res.get("fig4-estimation-ekf")?;
-    let (e_obs, _) = res.get("fig4-estimation-observer")?;
+    let ekf = crate::pushes::push_metrics(res.get("fig4-pushes-ekf")?.1)?;
+    let obs = crate::pushes::push_metrics(res.get("fig4-pushes-observer")?.1)?;
+    let noise = |id| -> Result<String, ExperimentError> {
+        Ok(s3(tuning::free_space_noise(&res.get(id)?.1.samples)))
+    };
     let _ = writeln!(
         r,
         "## 1. External wrench estimation (§IX-D, Fig. 4)\n\n\
-The paper pushes the impedance-controlled robot by hand and compares the EKF's wrench with the \
-Panda's sensors. The simulator has no way to apply a push in free space (its environment is a \
-surface or a shaft), so the comparison is made over a probe against the `probe-10n` surface \
-(10 kN/m): the contact force rises from 0 to 30 N, is held and released, and the estimate is \
-compared with the simulator's true contact force.\n\n\
+As the paper: the impedance-controlled robot holds its pose in free space and is pushed by hand, \
+here by the simulator's scheduled pushes at the TCP (`push-free`: {} pushes, up to {:.1} N, \
+half-sine and trapezoid profiles in x, y and z). The estimator's static bias (model error) is \
+measured over the 0.4 s before the first push and subtracted, as the daemon's tare does; the \
+error is taken over each push and 0.1 s of its release. The lag is the shift of the true force \
+that best matches the estimate (least squares over 0–100 ms). Goals: RMSE ≤ 1 N, lag ≤ 10 ms.\n\n\
 ![Fig. 4](fig4-estimation.svg)\n\n\
-| estimator | wrench RMSE in contact (N) | estimate lag during the rise (ms) | free-space noise of f_z, RMS (N) | paper |\n|---|---|---|---|---|\n\
-| EKF (sensorless) | {} | {} | {} | \"high accuracy and reduced delay\" (no number) |\n\
-| momentum observer | {} | {} | {} | – |\n",
-        s3(e_ekf.wrench_rmse_n),
-        ms(e_ekf.estimate_lag_s),
-        s3(tuning::free_space_noise(&r_ekf.samples)),
-        s3(e_obs.wrench_rmse_n),
-        ms(e_obs.estimate_lag_s),
-        s3(tuning::free_space_noise(
-            &res.get("fig4-estimation-observer")?.1.samples
-        )),
+| estimator | wrench RMSE over the pushes (N) | lag (ms) | bias before the pushes (N) | free-space noise of f_z in a probe's approach, RMS (N) | paper |\n|---|---|---|---|---|---|\n\
+| EKF (sensorless) | {:.3} | {:.0} | ({:.2}, {:.2}, {:.2}) | {} | \"high accuracy and reduced delay\" (no number) |\n\
+| momentum observer | {:.3} | {:.0} | ({:.2}, {:.2}, {:.2}) | {} | – |\n",
+        ekf.pushes,
+        ekf.peak_true_n,
+        ekf.wrench_rmse_n,
+        ekf.lag_s * 1e3,
+        ekf.bias_n[0],
+        ekf.bias_n[1],
+        ekf.bias_n[2],
+        noise("fig6-osif-sensorless")?,
+        obs.wrench_rmse_n,
+        obs.lag_s * 1e3,
+        obs.bias_n[0],
+        obs.bias_n[1],
+        obs.bias_n[2],
+        noise("fig4-estimation-observer")?,
     );
     Ok(())
 }
@@ -278,7 +303,10 @@ fn write_impact(r: &mut String, res: &Results<'_>) -> Result<(), ExperimentError
     let _ = writeln!(
         r,
         "## 2. Optimal impact control (§IX-E, Fig. 5)\n\n\
-Approach at the speed of eq. (30) for the limit, 10 N (`probe-10n`) and 20 N (`probe-20n`).\n\n\
+Impact control alone, as the paper ran it (force mode is never entered; 6 s, the probe does not \
+complete): the approach at the impact-model speed for the limit, 10 N (`probe-10n`) and 20 N \
+(`probe-20n`), then the impact law presses with its bounded blocked push. `max force` is over \
+the whole run, so it includes the push after the impact.\n\n\
 | limit | approach speed at contact (mm/s) | impact peak, true (N) | impact ratio | max force (N) | within the limit | paper |\n|---|---|---|---|---|---|---|\n\
 | 10 N | {} | {} | {} | {} | {} | within the limit (Fig. 5) |\n\
 | 20 N | {} | {} | {} | {} | {} | within the limit (Fig. 5) |\n\n\
@@ -393,8 +421,9 @@ fn write_handoff(r: &mut String, handoff_cases: &[HandoffCase], handoff_runs: &[
         "\n## 6. The impact → force handoff: the paper's laws vs osif's (`handoff`)\n\n\
 `probe-10n` with the surface stiffness changed in memory, EKF, f_ref = 30 N. `paper`: the \
 paper's laws with the spec's runtime rules only; `bumpless` (default): bounded blocked push \
-carried across the switch, velocity-form SDRE, 50 ms force-mode dwell, force-mode exit band \
-4 σ of the measured estimate noise below the switching force, and the force model's \
+carried across the switch, velocity-form SDRE, 50 ms force-mode dwell, force mode left only \
+when the estimate is back within 4 σ of its measured free-space noise (contact lost), and the \
+force model's \
 deformation (x = -f̂/K_e) in the position term once f_ref is reached.\n\n\
 | K_e (kN/m) | limit (N) | handoff | outcome | impact peak (N) | switches | overshoot (%) | ss error (N) | all goals |\n|---|---|---|---|---|---|---|---|---|"
     );

@@ -8,7 +8,7 @@ use crate::scenario::{Scenario, ScenarioError};
 use std::path::{Path, PathBuf};
 
 /// The built-in scenarios: (name, text), the files of `config/scenarios` by stem, sorted.
-pub const SCENARIOS: [(&str, &str); 7] = [
+pub const SCENARIOS: [(&str, &str); 8] = [
     (
         "assemble-aligned",
         include_str!("../../config/scenarios/assemble-aligned.toml"),
@@ -33,6 +33,10 @@ pub const SCENARIOS: [(&str, &str); 7] = [
     (
         "probe-stiff",
         include_str!("../../config/scenarios/probe-stiff.toml"),
+    ),
+    (
+        "push-free",
+        include_str!("../../config/scenarios/push-free.toml"),
     ),
 ];
 

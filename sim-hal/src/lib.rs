@@ -44,6 +44,7 @@ pub mod contact;
 pub mod faults;
 pub mod friction;
 pub mod plant;
+pub mod push;
 pub mod scenario;
 pub mod sensors;
 
@@ -60,6 +61,8 @@ use osif_hal::{
     TorqueConvention,
 };
 use std::path::Path;
+
+use crate::push::PushSchedule;
 use std::time::{Duration, Instant};
 
 /// Control period, s.
@@ -154,6 +157,9 @@ pub struct GroundTruth {
     /// Contact wrench on the robot at the TCP, base frame: force (N) then moment (N m; zero:
     /// the contact acts at the TCP).
     pub contact_wrench: Vector6<f64>,
+    /// The scheduled push on the robot at the TCP, base frame, N (`crate::push`; zero
+    /// without pushes).
+    pub push_force: Vector3<f64>,
     /// Any contact active.
     pub in_contact: bool,
     /// Largest penetration, m.
@@ -164,6 +170,18 @@ pub struct GroundTruth {
     pub tcp_velocity: Vector3<f64>,
     /// The latched robot fault.
     pub fault: Option<RobotFault>,
+}
+
+impl GroundTruth {
+    /// Everything external that acts on the robot at the TCP: the contact plus the scheduled
+    /// push, base frame (what a wrench estimator estimates).
+    pub fn external_wrench(&self) -> Vector6<f64> {
+        let mut w = self.contact_wrench;
+        for i in 0..3 {
+            w[i] += self.push_force[i];
+        }
+        w
+    }
 }
 
 /// The simulated Panda. Build it with [`SimHal::from_scenario`]; see the crate docs.
@@ -182,6 +200,7 @@ pub struct SimHal {
     tau_motor: JointVector,
     read_pending: bool,
     missed: u64,
+    pushes: PushSchedule,
 }
 
 impl SimHal {
@@ -216,6 +235,7 @@ impl SimHal {
             tau_motor: JointVector::zeros(),
             read_pending: false,
             missed: 0,
+            pushes: PushSchedule::new(scenario.pushes.clone()),
         })
     }
 
@@ -305,6 +325,7 @@ impl SimHal {
             tau_friction: o.tau_friction,
             tau_ext: o.tau_ext,
             contact_wrench: Vector6::new(f.x, f.y, f.z, 0.0, 0.0, 0.0),
+            push_force: o.push_force,
             in_contact: o.contact.in_contact,
             penetration: o.contact.penetration,
             tcp_position: o.tcp_position,
@@ -326,6 +347,9 @@ impl SimHal {
         self.tau_motor =
             JointVector::from_fn(|i, _| tau[i].clamp(-self.tau_max[i], self.tau_max[i]));
         let tau_motor = self.tau_motor;
+        // The push over this cycle, at its midpoint (pushes are smooth on a 1 ms scale).
+        let t_mid = self.time_s() - 0.5 * CYCLE_S;
+        self.plant.set_push(self.pushes.force_at(t_mid));
         self.plant.advance(&tau_motor, self.substeps)
     }
 
@@ -351,7 +375,7 @@ impl SimHal {
 
 impl Hal for SimHal {
     fn ground_truth_wrench(&self) -> Option<[f64; 6]> {
-        Some(self.ground_truth().contact_wrench.into())
+        Some(self.ground_truth().external_wrench().into())
     }
 
     fn robot_fault(&self) -> Option<RobotFault> {

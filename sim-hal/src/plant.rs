@@ -58,6 +58,8 @@ pub struct StepOutput {
     pub tcp_position: Vector3<f64>,
     /// TCP linear velocity, base frame, m/s.
     pub tcp_velocity: Vector3<f64>,
+    /// The scheduled push acting on the robot at the TCP, base frame, N.
+    pub push_force: Vector3<f64>,
 }
 
 impl StepOutput {
@@ -69,6 +71,7 @@ impl StepOutput {
             contact: ContactSample::FREE,
             tcp_position: Vector3::zeros(),
             tcp_velocity: Vector3::zeros(),
+            push_force: Vector3::zeros(),
         }
     }
 }
@@ -93,6 +96,8 @@ pub struct Plant {
     contact_skip: bool,
     /// Integrate free-space cycles in one step (see [`Plant::set_free_space_macro_step`]).
     macro_step: bool,
+    /// External push at the TCP, base frame, N, held over the cycle ([`Plant::set_push`]).
+    push: Vector3<f64>,
 }
 
 /// Derivative of the state: (dq, ddq) and what produced it.
@@ -132,6 +137,7 @@ impl Plant {
             out: StepOutput::zero(),
             contact_skip: false,
             macro_step: integrator == Integrator::Rk4,
+            push: Vector3::zeros(),
         };
         plant.refresh_output();
         plant
@@ -240,21 +246,26 @@ impl Plant {
         tau: &JointVector,
     ) -> Result<Deriv, RobotFault> {
         let tau_friction = self.friction.torque(dq);
-        let (contact, tau_ext, p, v) = if self.contact_skip {
+        let pushed = self.push != Vector3::zeros();
+        let (contact, tau_ext, p, v) = if self.contact_skip && !pushed {
             (
                 ContactSample::FREE,
                 JointVector::zeros(),
                 Vector3::zeros(),
                 Vector3::zeros(),
             )
+        } else if self.contact_skip {
+            // Free space under a push: its torque only.
+            let (p, jv) = self.tcp_jv(q);
+            (ContactSample::FREE, jv.transpose() * self.push, p, jv * dq)
         } else {
             let (p, jv) = self.tcp_jv(q);
             let v = jv * dq;
             let c = self.env.evaluate(&p, &v);
             let tau_ext = if c.in_contact {
-                jv.transpose() * c.force
+                jv.transpose() * (c.force + self.push)
             } else {
-                JointVector::zeros()
+                jv.transpose() * self.push
             };
             (c, tau_ext, p, v)
         };
@@ -325,6 +336,7 @@ impl Plant {
             contact: d.contact,
             tcp_position: d.p,
             tcp_velocity: d.v,
+            push_force: self.push,
         };
         if !self.contact_skip {
             // Latch onsets at the end of the step (the contact force used the start state).
@@ -359,6 +371,16 @@ impl Plant {
         self.refresh_output();
         self.fault = Some(fault);
         fault
+    }
+
+    /// The external push at the TCP (base frame, N) for the next steps (held until changed).
+    /// RT-safe.
+    pub fn set_push(&mut self, f: Vector3<f64>) {
+        self.push = if f.iter().all(|x| x.is_finite()) {
+            f
+        } else {
+            Vector3::zeros()
+        };
     }
 
     /// `n` physics steps with `tau` held (a control cycle). RT-safe.

@@ -17,6 +17,9 @@
 //!   `[environment.shaft]` `x`, `y` [under the TCP at q0], `top` [3 cm below the TCP], `clearance`
 //!   [1e-4], `chamfer` [1e-3], `depth` [0.02], `misalignment_x`, `misalignment_y` [0], and the
 //!   material keys of the surface section, `stiffness`, `restitution`, `friction`.
+//! * `[[push]]` (any number up to 32): a scheduled external push at the TCP ([`crate::push`]):
+//!   `start` (s), `duration` (s), `force` (peak, on the robot, base frame, N), `profile =
+//!   "half-sine" | "trapezoid" | "step"` ["half-sine"], `ramp` (trapezoid, s) [duration / 10].
 //!
 //! Unknown keys are refused; every number is checked finite and within a physical range, and
 //! an error names the key and the range.
@@ -28,6 +31,7 @@
 //! firmware). The hand is declared: both models carry it.
 
 use crate::contact::{ContactMaterial, EnvironmentKind, Shaft, Surface};
+use crate::push::{MAX_PUSHES, Push, PushProfile};
 use crate::sensors::SensorConfig;
 use nalgebra::{IsometryMatrix3, Rotation3, Translation3, Vector2, Vector3};
 use osif_hal::model::{ModelConfig, ModelError, PandaModel, RigidInertia};
@@ -97,6 +101,47 @@ struct FileScenario {
     sensors: FileSensors,
     #[serde(default)]
     environment: FileEnvironment,
+    /// `[[push]]`: scheduled external pushes at the TCP.
+    #[serde(default)]
+    push: Vec<FilePush>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FilePush {
+    start: f64,
+    duration: f64,
+    force: [f64; 3],
+    #[serde(default)]
+    profile: PushProfile,
+    ramp: Option<f64>,
+}
+
+impl FilePush {
+    /// `push[i]` checked: start in [0, 3600] s, duration in [1 ms, 60 s], each force
+    /// component within ±200 N, the trapezoid's ramp within [1 ms, duration / 2].
+    fn check(&self, i: usize) -> Result<Push, ScenarioError> {
+        let key = |k: &str| format!("push[{i}].{k}");
+        let start_s = Checker::num(&key("start"), Some(self.start), 0.0, 0.0, 3600.0, " s")?;
+        let duration_s =
+            Checker::num(&key("duration"), Some(self.duration), 0.0, 1e-3, 60.0, " s")?;
+        let force = Checker::arr(&key("force"), self.force, -200.0, 200.0, " N")?;
+        let ramp_s = Checker::num(
+            &key("ramp"),
+            self.ramp,
+            (0.1 * duration_s).max(1e-3).min(0.5 * duration_s),
+            1e-3,
+            0.5 * duration_s,
+            " s (at most half the duration)",
+        )?;
+        Ok(Push {
+            start_s,
+            duration_s,
+            force: Vector3::from(force),
+            profile: self.profile,
+            ramp_s,
+        })
+    }
 }
 
 #[derive(Debug, Deserialize)]
@@ -261,6 +306,8 @@ pub struct Scenario {
     pub friction: f64,
     pub sensors: SensorConfig,
     pub environment: EnvironmentConfig,
+    /// Scheduled external pushes at the TCP (`[[push]]`), in file order.
+    pub pushes: Vec<Push>,
 }
 
 struct Checker;
@@ -639,6 +686,18 @@ impl Scenario {
         let (physics_dt, seed, friction) = f.sim.check()?;
         let sensors = f.sensors.check()?;
         let environment = f.environment.check()?;
+        if f.push.len() > MAX_PUSHES {
+            return Err(ScenarioError::Parse(format!(
+                "{} [[push]] tables: at most {MAX_PUSHES}",
+                f.push.len()
+            )));
+        }
+        let pushes = f
+            .push
+            .iter()
+            .enumerate()
+            .map(|(i, p)| p.check(i))
+            .collect::<Result<Vec<_>, _>>()?;
         let scenario = Scenario {
             urdf,
             q0: robot.q0,
@@ -654,6 +713,7 @@ impl Scenario {
             friction,
             sensors,
             environment,
+            pushes,
         };
         scenario.check_q0_within_limits()?;
         Ok(scenario)

@@ -914,6 +914,9 @@ pub struct SwitchingParams {
     /// Least time in force mode before it may be left, s (a debounce against estimate noise
     /// near α_min; 0 = off).
     pub min_force_dwell_s: f64,
+    /// How long the conditions to leave force mode must hold before it is left, s (a
+    /// debounce against the rebound of a fast impact; 0 = off).
+    pub min_contact_loss_s: f64,
     /// Impact control alone: α is computed but force mode is never entered (not a key: the
     /// paper's Fig. 5 experiment, `osif experiment paper`; a task never completes with it).
     #[serde(skip)]
@@ -939,6 +942,7 @@ impl Default for SwitchingParams {
             fuzzy_inputs: FuzzyInputs::ForceOnly,
             hysteresis: crate::adapt::ModeSwitch::DEFAULT_HYSTERESIS,
             min_force_dwell_s: 0.05,
+            min_contact_loss_s: 0.04,
             impact_only: false,
         }
     }
@@ -1000,7 +1004,8 @@ impl SwitchingParams {
             let expected = Expected::Text("a number in [0, 1)");
             return Err(ParamError::number(f("hysteresis"), h, expected));
         }
-        non_negative(f("min_force_dwell_s"), self.min_force_dwell_s)
+        non_negative(f("min_force_dwell_s"), self.min_force_dwell_s)?;
+        within(f("min_contact_loss_s"), self.min_contact_loss_s, 0.0, 1.0)
     }
 }
 

@@ -38,6 +38,10 @@
 //!    sensor noise. The α-only rule of the spec cannot express this: α is flat at its
 //!    floor (0.186) below f_l2 = 4 N. The entry (α > α_min, eq. 20) is unchanged, so the
 //!    detection delay is too.
+//! 8. (Ours) Force mode is left only once the exit conditions (rules 2 and 7) have held for
+//!    `min_contact_loss_s` (40 ms): with the fast approach the arm rebounds off a stiff
+//!    surface for 10-20 ms after the impact (restitution), which is not a lost contact (3
+//!    switches per probe at 30-50 kN/m without it, `docs/approach-model.md`).
 //!
 //! ## The impact → force handoff ([`Handoff`])
 //! With the paper's laws alone ([`Handoff::Paper`]) the only push in impact mode once the surface
@@ -321,6 +325,8 @@ pub struct OsifAxis {
     noise_m2: f64,
     f_shaped: f64,
     t_force: f64,
+    /// How long the exit conditions have held in force mode, s (rule 8).
+    t_loss: f64,
     prev_x: f64,
     prev_zdot: f64,
     z_c: f64,
@@ -389,6 +395,7 @@ impl OsifAxis {
             noise_m2: 0.0,
             f_shaped: 0.0,
             t_force: 0.0,
+            t_loss: 0.0,
             prev_x: 0.0,
             prev_zdot: 0.0,
             z_c: f64::NAN,
@@ -461,6 +468,7 @@ impl OsifAxis {
         self.noise_m2 = 0.0;
         self.f_shaped = 0.0;
         self.t_force = 0.0;
+        self.t_loss = 0.0;
         self.z_c = f64::NAN;
         self.latched = false;
         self.last_push = 0.0;
@@ -565,11 +573,24 @@ impl OsifAxis {
         let in_band = self.cfg.sdre.handoff == Handoff::Bumpless
             && before == Mode::Force
             && f.abs() > self.exit_force();
+        // Rule 8 (ours): the exit conditions must hold for `min_contact_loss_s` before force mode
+        // is left, so that the rebound of a fast impact (the arm leaves a stiff surface for
+        // ~10-20 ms, the estimate lags it) is not a lost contact.
+        let exit_wanted = before == Mode::Force
+            && !dwelling
+            && !in_band
+            && alpha <= self.cfg.adapt.alpha_min - self.cfg.switching.hysteresis;
+        self.t_loss = if exit_wanted {
+            self.t_loss + self.cfg.dt
+        } else {
+            0.0
+        };
+        let debouncing = exit_wanted && self.t_loss < self.cfg.switching.min_contact_loss_s;
         let mode = if self.cfg.switching.impact_only {
             Mode::Impact
-        } else if dwelling || in_band {
-            // Debounce: force mode is kept for `min_force_dwell_s` after entering it, and
-            // while the force is above the exit band.
+        } else if dwelling || in_band || debouncing {
+            // Debounce: force mode is kept for `min_force_dwell_s` after entering it, while
+            // the force is above the exit band, and until a loss of contact has lasted.
             Mode::Force
         } else {
             self.switch.update(alpha)

@@ -100,6 +100,7 @@ fn the_reference_file_writes_every_key() {
         "fuzzy-inputs",
         "hysteresis",
         "min-force-dwell-s",
+        "min-contact-loss-s",
         "lambda",
         "dt-imp",
         "q-v",

@@ -38,10 +38,12 @@
 //!    sensor noise. The α-only rule of the spec cannot express this: α is flat at its
 //!    floor (0.186) below f_l2 = 4 N. The entry (α > α_min, eq. 20) is unchanged, so the
 //!    detection delay is too.
-//! 8. (Ours) Force mode is left only once the exit conditions (rules 2 and 7) have held for
-//!    `min_contact_loss_s` (40 ms): with the fast approach the arm rebounds off a stiff
-//!    surface for 10-20 ms after the impact (restitution), which is not a lost contact (3
-//!    switches per probe at 30-50 kN/m without it, `docs/approach-model.md`).
+//! 8. (Ours) While the commanded push is at most the blocked push (the impact's), force mode
+//!    is left only once the exit conditions (rules 2 and 7) have held for `min_contact_loss_s`
+//!    (40 ms): with the fast approach the arm rebounds off a stiff surface for 10-20 ms after
+//!    the impact (restitution), which is not a lost contact (3 switches per probe at 30-50 kN/m
+//!    without it, `docs/approach-model.md`). A contact lost while pressing harder leaves at
+//!    once (the push is released before the arm lunges into the gap).
 //!
 //! ## The impact → force handoff ([`Handoff`])
 //! With the paper's laws alone ([`Handoff::Paper`]) the only push in impact mode once the surface
@@ -576,9 +578,14 @@ impl OsifAxis {
         // Rule 8 (ours): the exit conditions must hold for `min_contact_loss_s` before force mode
         // is left, so that the rebound of a fast impact (the arm leaves a stiff surface for
         // ~10-20 ms, the estimate lags it) is not a lost contact.
+        // Only while the push is that of the impact (at most the blocked push): a contact lost
+        // while pressing harder (the surface gave way, the part slid off a chamfer) must release
+        // the push at once, or the arm lunges into the gap.
+        let rebound_push = self.f_switch + self.cfg.sdre.handoff_margin_n;
         let exit_wanted = before == Mode::Force
             && !dwelling
             && !in_band
+            && self.last_push <= rebound_push
             && alpha <= self.cfg.adapt.alpha_min - self.cfg.switching.hysteresis;
         self.t_loss = if exit_wanted {
             self.t_loss + self.cfg.dt

@@ -68,7 +68,7 @@ mod tests {
             assert_eq!(find(&format!("{}.toml", f.name)).as_ref(), Some(f));
             osif_sim::Scenario::load(f.name).unwrap();
         }
-        assert_eq!(files().iter().filter(|f| f.scenario).count(), 7);
+        assert_eq!(files().iter().filter(|f| f.scenario).count(), 8);
         assert!(find("panda.urdf").unwrap().text.contains("<robot"));
         assert_eq!(find("osifd"), None);
     }

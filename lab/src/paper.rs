@@ -222,7 +222,10 @@ pub fn run_report(scen_dir: Option<&Path>, out: &Path) -> Result<String, Experim
     let runs = sweep::run_parallel(&plan.all_inputs(), 0, true)?;
     let (item_runs, handoff_runs) = runs.split_at(plan.items.len());
     let res = Results::write(&plan.items, item_runs, out)?;
-    fig4(res.get("fig4-pushes-ekf")?.1, &out.join("fig4-estimation.svg"))?;
+    fig4(
+        res.get("fig4-pushes-ekf")?.1,
+        &out.join("fig4-estimation.svg"),
+    )?;
     let tpoints = tuning::run(&plan.tuning_base)?;
     let tuning_md = tuning::write(&tpoints, &out.join("ekf-tuning.svg"))?;
 

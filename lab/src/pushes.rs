@@ -51,9 +51,8 @@ pub fn push_metrics(run: &Run) -> Result<PushMetrics, ExperimentError> {
         .reduce(f64::min)
         .ok_or_else(|| ExperimentError::Setup(format!("{}: no [[push]]", run.inputs.name)))?;
     let s = &run.samples;
-    let in_bias = |x: &Sample| {
-        (first - BIAS_GAP_S - BIAS_WINDOW_S..first - BIAS_GAP_S).contains(&x.t)
-    };
+    let in_bias =
+        |x: &Sample| (first - BIAS_GAP_S - BIAS_WINDOW_S..first - BIAS_GAP_S).contains(&x.t);
     let bias_samples: Vec<&Sample> = s.iter().filter(|x| in_bias(x)).collect();
     if bias_samples.len() < 100 {
         return Err(ExperimentError::Setup(format!(
@@ -80,7 +79,10 @@ pub fn push_metrics(run: &Run) -> Result<PushMetrics, ExperimentError> {
     let (mut se, mut cnt) = (0.0, 0usize);
     for i in 0..pushes.len() {
         let w = window(i);
-        let e: f64 = s[w.clone()].iter().map(|x| norm2(sub(est(x), x.f_true_xyz))).sum();
+        let e: f64 = s[w.clone()]
+            .iter()
+            .map(|x| norm2(sub(est(x), x.f_true_xyz)))
+            .sum();
         let len = w.len().max(1);
         rmse_per_push_n.push((e / len as f64).sqrt());
         se += e;

@@ -30,7 +30,12 @@ fn pushes_in_free_space_are_estimated_within_1_n_and_10_ms() {
         println!("{}: {x:?}", i.name);
     }
     for r in &runs {
-        assert!(r.fault_codes.is_empty(), "{}: {:?}", r.inputs.name, r.fault_codes);
+        assert!(
+            r.fault_codes.is_empty(),
+            "{}: {:?}",
+            r.inputs.name,
+            r.fault_codes
+        );
     }
     let ekf = &m[0];
     assert_eq!(ekf.pushes, 4);

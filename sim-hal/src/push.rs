@@ -97,7 +97,11 @@ mod tests {
 
     #[test]
     fn profiles_peak_at_the_force_and_vanish_outside_their_window() {
-        for profile in [PushProfile::HalfSine, PushProfile::Trapezoid, PushProfile::Step] {
+        for profile in [
+            PushProfile::HalfSine,
+            PushProfile::Trapezoid,
+            PushProfile::Step,
+        ] {
             let p = push(profile);
             assert_eq!(p.force_at(0.999), Vector3::zeros(), "{profile:?}");
             assert_eq!(p.force_at(1.501), Vector3::zeros(), "{profile:?}");

@@ -43,13 +43,13 @@ fn a_push_acts_as_j_transpose_f_and_is_in_the_ground_truth() {
     assert!(!g.in_contact);
     let (_, jv) = common::tcp(&sim, &q);
     let tau_ext = jv.transpose() * f;
-    assert!((g.tau_ext - tau_ext).norm() < 1e-6 * tau_ext.norm(), "{}", g.tau_ext);
+    assert!(
+        (g.tau_ext - tau_ext).norm() < 1e-6 * tau_ext.norm(),
+        "{}",
+        g.tau_ext
+    );
     let model = sim.nominal_model();
-    let ddq = model
-        .mass_matrix(&q)
-        .cholesky()
-        .unwrap()
-        .solve(&tau_ext);
+    let ddq = model.mass_matrix(&q).cholesky().unwrap().solve(&tau_ext);
     assert!(
         (g.ddq - ddq).norm() < 0.05 * ddq.norm(),
         "ddq {} vs M⁻¹Jᵀf {}",
@@ -78,9 +78,18 @@ fn a_half_sine_push_peaks_mid_way() {
 #[test]
 fn bad_push_tables_are_refused_with_the_key() {
     for (table, key) in [
-        ("start = -1.0\nduration = 0.1\nforce = [0.0, 0.0, 1.0]", "push[0].start"),
-        ("start = 0.0\nduration = 0.0\nforce = [0.0, 0.0, 1.0]", "push[0].duration"),
-        ("start = 0.0\nduration = 0.1\nforce = [0.0, 0.0, 900.0]", "push[0].force[2]"),
+        (
+            "start = -1.0\nduration = 0.1\nforce = [0.0, 0.0, 1.0]",
+            "push[0].start",
+        ),
+        (
+            "start = 0.0\nduration = 0.0\nforce = [0.0, 0.0, 1.0]",
+            "push[0].duration",
+        ),
+        (
+            "start = 0.0\nduration = 0.1\nforce = [0.0, 0.0, 900.0]",
+            "push[0].force[2]",
+        ),
         (
             "start = 0.0\nduration = 0.1\nforce = [0.0, 0.0, 1.0]\nprofile = \"trapezoid\"\nramp = 0.2",
             "push[0].ramp",
@@ -93,7 +102,8 @@ fn bad_push_tables_are_refused_with_the_key() {
             "{table}: {e}"
         );
     }
-    let text = with_push("[[push]]\nstart = 0.0\nduration = 0.1\nforce = [0.0, 0.0, 1.0]\nwhen = 3\n");
+    let text =
+        with_push("[[push]]\nstart = 0.0\nduration = 0.1\nforce = [0.0, 0.0, 1.0]\nwhen = 3\n");
     assert!(matches!(
         osif_sim::Scenario::from_toml_str(&text, std::path::Path::new(".")),
         Err(ScenarioError::Parse(_))

@@ -38,12 +38,12 @@
 //!    sensor noise. The α-only rule of the spec cannot express this: α is flat at its
 //!    floor (0.186) below f_l2 = 4 N. The entry (α > α_min, eq. 20) is unchanged, so the
 //!    detection delay is too.
-//! 8. (Ours) While the commanded push is at most the blocked push (the impact's), force mode
-//!    is left only once the exit conditions (rules 2 and 7) have held for `min_contact_loss_s`
-//!    (40 ms): with the fast approach the arm rebounds off a stiff surface for 10-20 ms after
-//!    the impact (restitution), which is not a lost contact (3 switches per probe at 30-50 kN/m
-//!    without it, `docs/approach-model.md`). A contact lost while pressing harder leaves at
-//!    once (the push is released before the arm lunges into the gap).
+//! 8. (Ours) Over the impact transient (150 ms after an entry), force mode is left only once
+//!    the exit conditions (rules 2 and 7) have held for `min_contact_loss_s` (40 ms): with the
+//!    fast approach the arm rebounds off a stiff surface for 10-20 ms after the impact
+//!    (restitution), which is not a lost contact (3 switches per probe at 30-50 kN/m without
+//!    it, `docs/approach-model.md`). A contact lost later leaves at once (the push
+//!    is released before the arm lunges into the gap).
 //!
 //! ## The impact → force handoff ([`Handoff`])
 //! With the paper's laws alone ([`Handoff::Paper`]) the only push in impact mode once the surface
@@ -130,6 +130,11 @@ const DEFORMATION_FILTER_S: f64 = 0.02;
 /// approach speed: the u_pi law overshoots v_ref by a few per cent while it accelerates the
 /// reference, and clipping there would slow the approach.
 pub const APPROACH_HEADROOM: f64 = 1.25;
+
+/// Rule 8 applies this long after an entry into force mode, s: the impact and its rebound
+/// (a 10-20 ms flight after 10-15 ms of contact on 30-50 kN/m surfaces, measured) are over by
+/// then.
+const IMPACT_TRANSIENT_S: f64 = 0.15;
 
 /// Exit band of force mode in standard deviations of the force estimate's free-space noise
 /// (Bumpless): a Gaussian estimate dips 4 σ below its mean with probability 3e-5 per
@@ -578,14 +583,13 @@ impl OsifAxis {
         // Rule 8 (ours): the exit conditions must hold for `min_contact_loss_s` before force mode
         // is left, so that the rebound of a fast impact (the arm leaves a stiff surface for
         // ~10-20 ms, the estimate lags it) is not a lost contact.
-        // Only while the push is that of the impact (at most the blocked push): a contact lost
-        // while pressing harder (the surface gave way, the part slid off a chamfer) must release
-        // the push at once, or the arm lunges into the gap.
-        let rebound_push = self.f_switch + self.cfg.sdre.handoff_margin_n;
+        // Only over the impact transient (`IMPACT_TRANSIENT_S` after the entry): a contact lost
+        // later (the surface gave way, the part slid off a chamfer) must release the push at
+        // once, or the arm lunges into the gap.
         let exit_wanted = before == Mode::Force
             && !dwelling
             && !in_band
-            && self.last_push <= rebound_push
+            && self.t_force < IMPACT_TRANSIENT_S
             && alpha <= self.cfg.adapt.alpha_min - self.cfg.switching.hysteresis;
         self.t_loss = if exit_wanted {
             self.t_loss + self.cfg.dt
@@ -632,6 +636,14 @@ impl OsifAxis {
         Ok(out)
     }
 
+    /// The most the impact law pushes a blocked reference with (Bumpless), N: the switching
+    /// force plus the handoff margin, or the approach speed's push with headroom when that is
+    /// more.
+    fn blocked_push_max(&self) -> f64 {
+        (self.f_switch + self.cfg.sdre.handoff_margin_n)
+            .max(APPROACH_HEADROOM * -self.v_ref * self.cfg.adapt.d_min)
+    }
+
     fn impact_step(&mut self, input: &AxisInput, alpha: f64, d_t: f64, dt: f64) -> AxisOutput {
         let c = self.impact.c;
         // Rule 1: the impact integrals advance only here. ∫f̂ = ∫(-c ż) dt (eq. 29 modelled).
@@ -655,9 +667,7 @@ impl OsifAxis {
             // impact mode (measured: 60 N, the force abort, with impact control alone). At
             // least the approach speed's push with headroom, so that a fast approach is tracked
             // (the blocked push is part of the impact model's budget).
-            let push_max = (self.f_switch + self.cfg.sdre.handoff_margin_n)
-                .max(APPROACH_HEADROOM * -self.v_ref * self.cfg.adapt.d_min);
-            let u_max = push_max / d_t.max(self.cfg.adapt.d_min);
+            let u_max = self.blocked_push_max() / d_t.max(self.cfg.adapt.d_min);
             if u < -u_max {
                 // Conditional integration: the reference integral does not run on while the
                 // push is saturated (it would release as an overshoot later).

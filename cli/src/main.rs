@@ -850,13 +850,14 @@ enum ExperimentCmd {
         #[arg(long)]
         scenarios: Option<PathBuf>,
     },
-    /// Probes over stiffness, surface height, impact limit, seed and estimator, in parallel:
-    /// sweep.csv and sweep.md with pass/fail per goal.
+    /// Probes over surface stiffness and standoff, impact limit and force reference, plant
+    /// (noise, model error, friction, payload) and seed, in parallel: sweep.csv and sweep.md
+    /// with pass/fail per goal.
     Sweep {
         /// Output directory.
         #[arg(long)]
         out: PathBuf,
-        /// Seed 1 and the EKF only (24 cases instead of 144).
+        /// The 12-case subset the tests assert (instead of 288).
         #[arg(long)]
         quick: bool,
         /// Directory of the shipped scenarios' files (default: the built-in scenarios).

@@ -311,36 +311,6 @@ impl ImpactLqr {
     }
 }
 
-#[cfg(test)]
-#[allow(clippy::unwrap_used)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn the_default_design_solves_the_riccati_equation() {
-        let l = ImpactLqr::new(&ImpactParams::default()).unwrap();
-        let r = l.s * l.a + l.a.transpose() * l.s + l.q - l.s * l.b * l.b.transpose() * l.s;
-        assert!(r.abs().max() < 1e-12, "{r}");
-        assert!((l.s[(0, 0)] - 0.2408177318931955).abs() < 1e-12);
-    }
-
-    #[test]
-    fn a_non_positive_mass_is_refused() {
-        let p = ImpactParams {
-            m: 0.0,
-            ..ImpactParams::default()
-        };
-        assert_eq!(
-            ImpactLqr::new(&p),
-            Err(ImpactError::Param(ParamError::number(
-                Field::new("m"),
-                0.0,
-                crate::param::Expected::Positive
-            )))
-        );
-    }
-}
-
 /// The apparent (reflected) mass of the arm at the TCP along the unit direction `n`, kg:
 /// `1 / (nᵀ J_v M⁻¹ J_vᵀ n)` (J_v: the translational rows of the geometric Jacobian). `None`
 /// when M is not positive definite or the direction is singular. RT-safe (stack Cholesky).
@@ -378,4 +348,34 @@ pub fn impact_model_speed(f_imp: f64, p: &ImpactParams, m_eff: f64, d_min: f64) 
     let inertial = p.impact_margin * f_imp / (p.k_e_max * m_eff).sqrt();
     let blocked = p.impact_margin * f_imp / (crate::osif::APPROACH_HEADROOM * d_min);
     inertial.min(blocked)
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_default_design_solves_the_riccati_equation() {
+        let l = ImpactLqr::new(&ImpactParams::default()).unwrap();
+        let r = l.s * l.a + l.a.transpose() * l.s + l.q - l.s * l.b * l.b.transpose() * l.s;
+        assert!(r.abs().max() < 1e-12, "{r}");
+        assert!((l.s[(0, 0)] - 0.2408177318931955).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_non_positive_mass_is_refused() {
+        let p = ImpactParams {
+            m: 0.0,
+            ..ImpactParams::default()
+        };
+        assert_eq!(
+            ImpactLqr::new(&p),
+            Err(ImpactError::Param(ParamError::number(
+                Field::new("m"),
+                0.0,
+                crate::param::Expected::Positive
+            )))
+        );
+    }
 }

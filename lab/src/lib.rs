@@ -140,6 +140,19 @@ pub struct Inputs {
     /// Impact control alone (force mode never entered: the paper's Fig. 5).
     #[serde(default)]
     pub impact_only: bool,
+    /// Scales the encoder and velocity noise (`sensors.q_noise_std`, `dq_noise_std`).
+    #[serde(default)]
+    pub sensor_noise_scale: Option<f64>,
+    /// Overrides the true arm's mass error (`robot.mass_error_frac`).
+    #[serde(default)]
+    pub mass_error_frac: Option<f64>,
+    /// Overrides the true friction multiple (`sim.friction`).
+    #[serde(default)]
+    pub friction: Option<f64>,
+    /// Overrides the undeclared payload, kg (`robot.payload_mass`, at the scenario's
+    /// `payload_com`).
+    #[serde(default)]
+    pub payload_mass_kg: Option<f64>,
     /// The run ends at this simulated time at the latest, s.
     pub max_time_s: f64,
     /// Time recorded after the task outcome became final, s.
@@ -203,6 +216,10 @@ impl Inputs {
             surface_height_offset_m: None,
             ekf_process_noise_scale: None,
             impact_only: false,
+            sensor_noise_scale: None,
+            mass_error_frac: None,
+            friction: None,
+            payload_mass_kg: None,
             max_time_s: 40.0,
             after_outcome_s: 0.5,
         }
@@ -244,6 +261,7 @@ impl Inputs {
         if let Some(seed) = self.seed {
             s.seed = seed;
         }
+        self.apply_plant_variations(&mut s)?;
         if self.surface_stiffness_n_per_m.is_some() || self.surface_height_offset_m.is_some() {
             let tcp_default = || -> Result<f64, ExperimentError> {
                 let model = s
@@ -280,6 +298,35 @@ impl Inputs {
             };
         }
         Ok(s)
+    }
+
+    /// The sensor, model-error, friction and payload variations, each checked as the scenario
+    /// file's key would be.
+    fn apply_plant_variations(&self, s: &mut Scenario) -> Result<(), ExperimentError> {
+        let check = |what: &str, v: f64, lo: f64, hi: f64| {
+            if v.is_finite() && (lo..=hi).contains(&v) {
+                Ok(v)
+            } else {
+                Err(ExperimentError::Setup(format!(
+                    "{what} {v} outside {lo}..={hi}"
+                )))
+            }
+        };
+        if let Some(k) = self.sensor_noise_scale {
+            let k = check("sensor noise scale", k, 0.0, 100.0)?;
+            s.sensors.q_noise_std *= k;
+            s.sensors.dq_noise_std *= k;
+        }
+        if let Some(m) = self.mass_error_frac {
+            s.mass_error_frac = check("mass error", m, -0.5, 0.5)?;
+        }
+        if let Some(f) = self.friction {
+            s.friction = check("friction", f, 0.0, 5.0)?;
+        }
+        if let Some(m) = self.payload_mass_kg {
+            s.payload_mass = check("payload mass", m, 0.0, 5.0)?;
+        }
+        Ok(())
     }
 
     /// The daemon config with this run's overrides.

@@ -64,8 +64,8 @@ pub fn push_metrics(run: &Run) -> Result<PushMetrics, ExperimentError> {
     let n = bias_samples.len() as f64;
     let mut bias = [0.0; 3];
     for x in &bias_samples {
-        for k in 0..3 {
-            bias[k] += (x.f_hat_xyz[k] - x.f_true_xyz[k]) / n;
+        for (b, (h, t)) in bias.iter_mut().zip(x.f_hat_xyz.iter().zip(&x.f_true_xyz)) {
+            *b += (h - t) / n;
         }
     }
     let est = |x: &Sample| sub(x.f_hat_xyz, bias);

@@ -253,8 +253,56 @@ fn metrics_json_has_exactly_the_documented_keys() {
     let _ = std::fs::remove_dir_all(&tmp);
 }
 
-/// The whole sweep (144 probes): every goal per case, printed; the assertion is the impact
-/// limit and no faults (the goals every case must meet).
+/// The goals the sweep meets (issue 16's table), asserted over `results`: the impact limit, no
+/// faults, no false switch, the estimate lag and the time to contact from 5 cm in every run;
+/// completion, one switch, the steady-state error and the overshoot in the force-tracking runs
+/// of the nominal plant; the impact ratio on the stiffest surface. Not asserted (open, issue
+/// 16 item 4, `docs/sweep/sweep.md`): the impact-dominated runs (f_ref 6 and 8 N) on the worst
+/// plant do not settle, and the worst plant's tracking error reaches 0.31 N.
+fn assert_sweep_goals(results: &[sweep::CaseResult]) {
+    for r in results {
+        let (m, v) = (&r.metrics, sweep::Verdict::of(&r.metrics));
+        let name = format!("{:?}", r.case);
+        assert!(v.no_faults, "{name}: faults");
+        assert!(v.impact_limit, "{name}: impact limit: {m:?}");
+        assert!(v.no_false_switch, "{name}: false switches");
+        assert!(v.lag, "{name}: estimate lag {:?}", m.estimate_lag_s);
+        assert!(
+            v.time_to_contact,
+            "{name}: time to contact {:?}",
+            m.time_to_contact_s
+        );
+        if r.case.f_ref > r.case.f_imp && r.case.plant.name == "nominal" {
+            assert!(
+                v.completed && v.single_switch,
+                "{name}: {} {m:?}",
+                r.outcome
+            );
+            assert!(v.ss_error && v.overshoot, "{name}: {m:?}");
+        }
+    }
+    let sum = sweep::Summary::of(results);
+    println!("{sum:?}");
+    assert!(
+        sum.impact_ratio_stiffest_min
+            .is_some_and(|x| x >= sweep::GOAL_IMPACT_RATIO_STIFFEST),
+        "{sum:?}"
+    );
+}
+
+#[test]
+fn the_quick_sweep_meets_the_goals() {
+    let base = probe("probe-10n");
+    let tmp = std::env::temp_dir().join(format!("osif-exp-sweepq-{}", std::process::id()));
+    let res = sweep::sweep(&base, true, &tmp).unwrap();
+    println!("{}", std::fs::read_to_string(tmp.join("sweep.md")).unwrap());
+    assert_eq!(res.len(), 12);
+    assert_sweep_goals(&res);
+    let _ = std::fs::remove_dir_all(&tmp);
+}
+
+/// The whole sweep (288 probes, `docs/sweep/sweep.md`): the same goals as the quick one, plus
+/// the median time from contact to force mode.
 #[test]
 #[ignore = "long: the full sweep"]
 fn full_sweep() {
@@ -262,7 +310,11 @@ fn full_sweep() {
     let tmp = std::env::temp_dir().join(format!("osif-exp-sweep-{}", std::process::id()));
     let res = sweep::sweep(&base, false, &tmp).unwrap();
     println!("{}", std::fs::read_to_string(tmp.join("sweep.md")).unwrap());
-    for r in &res {
-        assert_eq!(r.metrics.faults, 0, "{:?}", r.case);
-    }
+    assert_sweep_goals(&res);
+    let sum = sweep::Summary::of(&res);
+    assert!(
+        sum.contact_to_force_mode_median_s
+            .is_some_and(|x| x <= sweep::GOAL_CONTACT_TO_FORCE_MODE_S),
+        "{sum:?}"
+    );
 }

@@ -150,7 +150,7 @@ def roundtrip(port: Any, wake: Optional[Any], cmd: w.CommandV1, what: str) -> w.
     except Exception as e:
         raise OsifError(f"iceoryx2: sending {what} failed: {e!r}") from e
     try:
-        if pending.number_of_server_connections() == 0:
+        if pending.number_of_server_connections == 0:
             raise NoDaemon(f"no osifd serves the command service ({what} reached nobody)")
         notify(wake)
         deadline = time.monotonic() + REPLY_TIMEOUT_S

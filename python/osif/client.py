@@ -51,6 +51,19 @@ LEASE_PERIOD_S = 0.05
 TIMEOUT_MARGIN_S = 5.0
 
 
+def _refusal(code: int) -> RefusalReason:
+    """The reason of a refusal; a refusal carrying "accepted" or an unknown code is reported as
+    `UNKNOWN_COMMAND` (as the Rust client does)."""
+    r = RefusalReason.decode(code)
+    return RefusalReason.UNKNOWN_COMMAND if r is None or r == RefusalReason.ACCEPTED else r
+
+
+def _field(code: int) -> FieldId:
+    """The field of a refusal (`NONE` for a code this package does not know)."""
+    f = FieldId.decode(code)
+    return FieldId.NONE if f is None else f
+
+
 def _random_id() -> int:
     """A random, non-zero client id (what the daemon reports as `lease_holder_id`)."""
     return random.SystemRandom().getrandbits(64) or 1
@@ -268,13 +281,16 @@ class Lease:
                 try:
                     reply = _ipc.roundtrip(port, wake, cmd, "renew-lease")
                 except NoDaemon as e:
-                    self.error = DaemonLost(f"osifd stopped answering lease renewals: {e}")
+                    self.error = DaemonLost(
+                        f"osifd ({c.prefix or 'default names'}) stopped answering lease renewals ({e}): "
+                        "it was stopped or crashed, and any task it ran is over"
+                    )
                     return
                 except OsifError as e:
                     self.error = e
                     return
                 if not reply.accepted:
-                    self.error = LeaseLost(RefusalReason.decode(reply.reason) or RefusalReason.UNKNOWN_COMMAND)
+                    self.error = LeaseLost(_refusal(reply.reason))
                     return
                 self.expires_in_ms = reply.lease_expires_in_ms
                 self.renewals += 1
@@ -282,7 +298,6 @@ class Lease:
             for p in (wake, port):
                 if p is not None:
                     p.delete()
-            node.delete()
 
     def __exit__(self, *exc: Any) -> None:
         self.release()
@@ -336,7 +351,7 @@ class TaskResult:
 class Status:
     """A snapshot: the daemon's `status` reply and one state sample."""
 
-    robot_state: RobotStateCode
+    robot_state: Optional[RobotStateCode]
     task: Optional[TaskId]
     phase: Optional[TaskPhaseCode]
     outcome: Optional[TaskOutcomeCode]
@@ -506,8 +521,7 @@ class Client:
     def _command(self, kind: CommandKind, params: Optional[w.TaskParamsV1] = None, token: Optional[int] = None) -> w.ReplyV1:
         reply = self.request(kind, params, token)
         if not reply.accepted:
-            reason = RefusalReason.decode(reply.reason) or RefusalReason.UNKNOWN_COMMAND
-            raise CommandRefused(kind, reason, FieldId.decode(reply.field) or FieldId.NONE)
+            raise CommandRefused(kind, _refusal(reply.reason), _field(reply.field))
         return reply
 
     def _leased(self) -> Lease:
@@ -531,16 +545,21 @@ class Client:
     def state(self) -> StateV2:
         """One current state sample (waits at most the silence limit)."""
         with self.states() as stream:
-            s = stream.next()
-            assert s is not None
-            return s
+            # The first sample is the history one, up to a cycle older than this call: a
+            # command answered just before would not show in it yet.
+            first = stream.next()
+            while True:
+                s = stream.next()
+                assert s is not None and first is not None
+                if s.seq != first.seq or s.daemon_instance_id != first.daemon_instance_id:
+                    return s
 
     def status(self) -> Status:
         """The daemon's status reply and one state sample, decoded."""
         reply = self._command(CommandKind.STATUS)
         s = self.state()
         return Status(
-            robot_state=RobotStateCode.decode(reply.robot_state) or RobotStateCode.FAULT,
+            robot_state=RobotStateCode.decode(reply.robot_state),
             task=TaskId.decode(s.task_id),
             phase=TaskPhaseCode.decode(s.task_phase),
             outcome=TaskOutcomeCode.decode(s.task_outcome),
@@ -636,8 +655,8 @@ class Client:
             if s.last_setpoint_refused_seq == seq:
                 raise SetpointRefused(
                     seq,
-                    RefusalReason.decode(s.last_setpoint_refusal) or RefusalReason.UNKNOWN_COMMAND,
-                    FieldId.decode(s.last_setpoint_refusal_field) or FieldId.NONE,
+                    _refusal(s.last_setpoint_refusal),
+                    _field(s.last_setpoint_refusal_field),
                 )
             if s.setpoints_applied > before.setpoints_applied:
                 return

@@ -1,0 +1,171 @@
+"""osif.Client against a real osifd (simulated Panda, lockstep at 1x)."""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import pytest
+
+import osif
+from osif import CommandKind, FieldId, RefusalReason, TaskOutcomeCode, TaskPhaseCode
+
+from conftest import Daemon
+
+
+def test_a_probe_completes_from_python_and_gives_the_lease_back(daemon: Daemon) -> None:
+    with osif.Client(daemon.prefix) as robot:
+        result = robot.probe(f_ref=20.0, f_imp=10.0, hold=0.5)
+        assert result.outcome == TaskOutcomeCode.COMPLETED
+        # It touched the surface and pressed with about the reference force.
+        assert 15.0 < result.peak_f_hat < 40.0, result
+        assert result.max_travel_mm > 1.0, result
+        assert result.switches >= 1, result
+        assert result.samples > 1000, result
+        status = robot.status()
+        assert status.lease_holder_id is None
+        assert status.outcome == TaskOutcomeCode.COMPLETED
+
+
+def test_a_live_f_ref_ramp_moves_the_held_force(daemon: Daemon) -> None:
+    held = []
+
+    with osif.Client(daemon.prefix) as robot, robot.lease():
+        task = robot.start_probe(f_ref=15.0, f_imp=10.0, hold=1.5, timeout=60.0)
+        ramped = False
+        for s in task.states():
+            if s.task_phase == TaskPhaseCode.HOLD and not ramped:
+                for f in (18.0, 21.0, 24.0):
+                    robot.set_setpoint(f_ref=f)
+                ramped = True
+            if ramped and s.task_phase == TaskPhaseCode.HOLD:
+                held.append(s.f_hat)
+        result = task.wait()
+    assert result.setpoints_applied >= 3, result
+    assert result.setpoints_refused == 0, result
+    # The last half of the hold tracks the new reference, not the first one.
+    late = held[len(held) // 2 :]
+    assert late and abs(sum(late) / len(late) - 24.0) < 3.0, (len(held), late[-5:])
+
+
+def test_a_second_python_client_is_refused_the_lease(daemon: Daemon) -> None:
+    with osif.Client(daemon.prefix) as first, osif.Client(daemon.prefix) as second:
+        with first.lease() as lease:
+            with pytest.raises(osif.CommandRefused) as refused:
+                with second.lease():
+                    pass
+            assert refused.value.reason == RefusalReason.LEASE_HELD_BY_OTHER
+            assert refused.value.command == CommandKind.ACQUIRE_LEASE
+            assert "lease-held-by-other" in str(refused.value)
+            # Refused commands that need the lease do not start anything either.
+            with pytest.raises(osif.OsifError, match="needs the lease"):
+                second.command_setpoint(10.0, 20.0)
+            assert second.state().lease_holder_id == first.client_id
+            # The first keeps it while it renews in the background.
+            time.sleep(0.6)
+            assert lease.held and lease.renewals >= 5
+        # Released: now the second may take it.
+        with second.lease():
+            assert second.state().lease_holder_id == second.client_id
+
+
+def test_a_nan_setpoint_is_refused_with_its_reason_and_field(daemon: Daemon) -> None:
+    with osif.Client(daemon.prefix) as robot, robot.lease():
+        with pytest.raises(osif.SetpointRefused) as nan:
+            robot.set_setpoint(f_ref=math.nan)
+        assert nan.value.reason == RefusalReason.NOT_FINITE
+        assert nan.value.field == FieldId.F_REF
+        assert "not-finite" in str(nan.value) and "f-ref" in str(nan.value)
+        with pytest.raises(osif.SetpointRefused) as negative:
+            robot.set_setpoint(f_imp=-5.0)
+        assert negative.value.reason == RefusalReason.OUT_OF_RANGE
+        assert negative.value.field == FieldId.F_REF_IMP
+        # The daemon counted both, and its state names the last one.
+        s = robot.state()
+        assert s.setpoints_refused >= 2
+        assert s.last_setpoint_refused_seq == negative.value.seq
+        # The command path refuses a NaN the same way, at once.
+        with pytest.raises(osif.CommandRefused) as cmd:
+            robot.command_setpoint(math.nan, 20.0)
+        assert (cmd.value.reason, cmd.value.field) == (RefusalReason.NOT_FINITE, FieldId.F_IMP_MAX)
+
+
+def test_a_daemon_killed_mid_task_raises_a_clear_error(daemon: Daemon) -> None:
+    killed = threading.Event()
+
+    def kill_once_approaching(s: osif.StateV2) -> None:
+        if s.task_phase == TaskPhaseCode.APPROACH and not killed.is_set():
+            killed.set()
+            daemon.kill()
+
+    with osif.Client(daemon.prefix) as robot:
+        with pytest.raises(osif.DaemonLost) as lost:
+            robot.probe(f_ref=20.0, on_state=kill_once_approaching)
+        assert killed.is_set()
+        assert "osifd" in str(lost.value) and ("stopped" in str(lost.value))
+        # Nothing is left half-held: the client knows it has no lease.
+        assert not robot.holds_lease
+    with pytest.raises(osif.NoDaemon):
+        osif.Client(daemon.prefix)
+
+
+def test_a_subscriber_keeps_up_with_the_1khz_stream(daemon: Daemon) -> None:
+    """10 s of state during a probe, iterated in Python: the rate and the gap count are
+    reported; the subscriber must have received nearly every sample."""
+    seconds = 10.0
+    with osif.Client(daemon.prefix) as robot:
+        probe = threading.Thread(target=lambda: osif.Client(daemon.prefix).probe(f_ref=20.0, hold=3.0))
+        probe.start()
+        with robot.states() as stream:
+            first = stream.next()
+            start = time.monotonic()
+            last = first
+            while time.monotonic() - start < seconds:
+                last = next(stream)
+            wall = time.monotonic() - start
+        probe.join()
+    assert first is not None
+    span = last.seq - first.seq
+    rate = stream.received / wall
+    print(f"\nPython state stream: {stream.received} samples in {wall:.2f} s = {rate:.0f}/s; "
+          f"daemon published {span + 1}; {stream.gaps} gaps, {stream.lost} samples lost")
+    assert stream.received + stream.lost == span + 1
+    assert stream.lost <= 0.05 * span, f"{stream.lost} of {span} samples lost ({stream.gaps} gaps)"
+
+
+def test_a_callback_subscription_gets_every_nth_sample(daemon: Daemon) -> None:
+    seqs = []
+    with osif.Client(daemon.prefix) as robot:
+        with robot.subscribe(lambda s: seqs.append(s.seq), decimation=10) as sub:
+            while len(seqs) < 50:
+                time.sleep(0.05)
+        assert sub.received >= 10 * (len(seqs) - 1) - sub.lost
+    assert all(q % 10 == 0 for q in seqs)
+    assert all(b > a for a, b in zip(seqs, seqs[1:]))
+
+
+def test_a_callback_that_raises_ends_its_subscription_with_that_error(daemon: Daemon) -> None:
+    def boom(s: osif.StateV2) -> None:
+        raise ValueError("callback failed")
+
+    with osif.Client(daemon.prefix) as robot:
+        sub = robot.subscribe(boom)
+        while sub.running:
+            time.sleep(0.01)
+        with pytest.raises(ValueError, match="callback failed"):
+            sub.stop()
+
+
+def test_no_daemon_is_reported_at_connect() -> None:
+    with pytest.raises(osif.NoDaemon, match="does not exist"):
+        osif.Client("osif-pytest/nobody-here/")
+
+
+def test_status_decodes_the_snapshot(daemon: Daemon) -> None:
+    with osif.Client(daemon.prefix) as robot:
+        st = robot.status()
+        assert st.robot_state is not None
+        assert st.fault == osif.FaultKind.NONE
+        assert st.cycles > 0 and st.time_s > 0.0
+        assert st.state.wire_version == osif.WIRE_VERSION

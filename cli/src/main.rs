@@ -11,8 +11,11 @@ use std::time::{Duration, Instant};
 use clap::{Args, Parser, Subcommand};
 use daemon_proc::{DaemonChild, default_osifd_path};
 use iceoryx2::prelude::{LogLevel, set_log_level};
-use osif_client::csv::{CsvWriter, RecordEnd, RecordLimits, read_rows, record, row_of};
+use osif_client::csv::{
+    CsvWriter, RecordEnd, RecordLimits, RecordSummary, read_rows, record, row_of,
+};
 use osif_client::error::fault_text;
+use osif_client::mcap::McapWriter;
 use osif_client::metrics::{SWITCHING_FORCE_N, task_metrics};
 use osif_client::{Client, Error, Progress, TaskRequest, TaskSummary, exit, run_task};
 use osif_control::task::TaskKind;
@@ -116,11 +119,15 @@ enum Cmd {
     Hold,
     /// Clear a latched fault (acquires the lease for the command).
     Recover,
-    /// Record every state sample to CSV (PlotJuggler-readable) until Ctrl-C or a limit.
+    /// Record every state sample to CSV or MCAP (PlotJuggler, Foxglove) until Ctrl-C or a limit.
+    #[command(group(clap::ArgGroup::new("format").required(true).args(["csv", "mcap"])))]
     Record {
-        /// Output file.
+        /// Output file, CSV.
         #[arg(long)]
-        csv: PathBuf,
+        csv: Option<PathBuf>,
+        /// Output file, MCAP: topic /osif/state, JSON messages with a JSON schema, zstd chunks.
+        #[arg(long)]
+        mcap: Option<PathBuf>,
         /// Stop after this much daemon time, s.
         #[arg(long)]
         seconds: Option<f64>,
@@ -230,9 +237,18 @@ fn run(cli: Cli) -> Result<i32, Error> {
         }
         Cmd::Record {
             csv,
+            mcap,
             seconds,
             samples,
-        } => record_cmd(&mut connect()?, &csv, RecordLimits { seconds, samples }),
+        } => {
+            let limits = RecordLimits { seconds, samples };
+            match (csv, mcap) {
+                (Some(csv), _) => record_cmd(&mut connect()?, &csv, limits),
+                (None, Some(mcap)) => record_mcap_cmd(&mut connect()?, &mcap, limits),
+                // clap's required group: one of the two is given.
+                (None, None) => Ok(exit::USAGE),
+            }
+        }
         Cmd::Plot {
             file,
             out,
@@ -568,6 +584,20 @@ fn record_cmd(client: &mut Client, path: &Path, limits: RecordLimits) -> Result<
     let mut csv = CsvWriter::create(path)?;
     let summary = record(client, &mut stream, &mut csv, limits, |_| {})?;
     csv.finish()?;
+    print_record_summary(&summary, path);
+    Ok(exit::OK)
+}
+
+fn record_mcap_cmd(client: &mut Client, path: &Path, limits: RecordLimits) -> Result<i32, Error> {
+    let mut stream = client.state_stream()?;
+    let mut file = McapWriter::create(path)?;
+    let summary = record(client, &mut stream, &mut file, limits, |_| {})?;
+    file.finish()?;
+    print_record_summary(&summary, path);
+    Ok(exit::OK)
+}
+
+fn print_record_summary(summary: &RecordSummary, path: &Path) {
     let end = match summary.end {
         RecordEnd::Seconds => "time limit",
         RecordEnd::Samples => "sample limit",
@@ -581,7 +611,6 @@ fn record_cmd(client: &mut Client, path: &Path, limits: RecordLimits) -> Result<
         summary.gaps,
         summary.lost
     );
-    Ok(exit::OK)
 }
 
 struct DemoArgs {

@@ -210,6 +210,30 @@ impl<W: Write> CsvWriter<W> {
     }
 }
 
+/// Where [`record`] writes samples: [`CsvWriter`] or [`McapWriter`](crate::mcap::McapWriter).
+pub trait StateSink {
+    /// Appends one sample.
+    fn write_state(&mut self, s: &StateV2) -> Result<(), Error>;
+    /// Samples written.
+    fn rows(&self) -> u64;
+    /// Pushes what was written to the file.
+    fn flush(&mut self) -> Result<(), Error>;
+}
+
+impl<W: Write> StateSink for CsvWriter<W> {
+    fn write_state(&mut self, s: &StateV2) -> Result<(), Error> {
+        CsvWriter::write_state(self, s)
+    }
+
+    fn rows(&self) -> u64 {
+        CsvWriter::rows(self)
+    }
+
+    fn flush(&mut self) -> Result<(), Error> {
+        CsvWriter::flush(self)
+    }
+}
+
 /// When a recording stops (whichever comes first; neither = until Ctrl-C).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct RecordLimits {
@@ -245,13 +269,13 @@ pub struct RecordSummary {
     pub end: RecordEnd,
 }
 
-/// Records every sample of `stream` to `csv` until a limit, Ctrl-C, or an error (the CSV is
-/// flushed in every case). `on_sample` sees each written sample (after it was written).
+/// Records every sample of `stream` to `csv` (a CSV or an MCAP writer) until a limit, Ctrl-C,
+/// or an error (the file is flushed in every case). `on_sample` sees each written sample (after it was written).
 /// Errors: `DaemonLost` (no sample for 1 s), `DaemonRestarted`, I/O.
-pub fn record<W: Write>(
+pub fn record<S: StateSink>(
     client: &mut Client,
     stream: &mut StateStream,
-    csv: &mut CsvWriter<W>,
+    csv: &mut S,
     limits: RecordLimits,
     mut on_sample: impl FnMut(&StateV2),
 ) -> Result<RecordSummary, Error> {

@@ -8,6 +8,8 @@
 //!   ([`StateStream`], drained every 1 ms, counting `seq` gaps and daemon restarts).
 //! - [`task::run_task`] — a probe or assembly from start to outcome, mapped onto [`Error`].
 //! - [`csv`] — PlotJuggler-readable recording of every state sample, and reading it back.
+//! - [`mcap`] — the same recording as MCAP (JSON-schema'd `json` messages) for Foxglove and
+//!   PlotJuggler.
 //! - [`metrics`] — peak impact force, final force error, detection delay, switches.
 //!
 //! iceoryx2 `ipc` ports are `!Send`: everything of one [`Client`] runs on one thread. Ctrl-C and
@@ -24,6 +26,7 @@
 pub mod client;
 pub mod csv;
 pub mod error;
+pub mod mcap;
 pub mod metrics;
 pub mod task;
 

@@ -11,7 +11,7 @@ import pytest
 import osif
 from osif import CommandKind, FieldId, RefusalReason, TaskOutcomeCode, TaskPhaseCode
 
-from conftest import Daemon
+from conftest import Daemon, unique_prefix
 
 
 def test_a_probe_completes_from_python_and_gives_the_lease_back(daemon: Daemon) -> None:
@@ -169,3 +169,30 @@ def test_status_decodes_the_snapshot(daemon: Daemon) -> None:
         assert st.fault == osif.FaultKind.NONE
         assert st.cycles > 0 and st.time_s > 0.0
         assert st.state.wire_version == osif.WIRE_VERSION
+
+
+def test_an_assembly_completes_from_python(request: pytest.FixtureRequest) -> None:
+    d = Daemon(unique_prefix(request.node.name), scenario="assemble-aligned")
+    try:
+        d.wait_ready()
+        with osif.Client(d.prefix) as robot:
+            result = robot.assemble(depth=0.05, f_ref=30.0, hold=0.5)
+        assert result.task == osif.TaskId.ASSEMBLE
+        assert result.outcome == TaskOutcomeCode.COMPLETED
+        assert result.max_travel_mm > 10.0, result
+    finally:
+        d.stop()
+
+
+def test_a_lease_not_renewed_in_time_is_lost_and_reported(daemon: Daemon) -> None:
+    with osif.Client(daemon.prefix) as robot:
+        # Renewing every 1 s while the daemon's lease lasts 250 ms: the first renewal is late.
+        with robot.lease(period=1.0) as lease:
+            deadline = time.monotonic() + 30.0
+            while lease.error is None and time.monotonic() < deadline:
+                time.sleep(0.05)
+            assert isinstance(lease.error, osif.LeaseLost)
+            assert lease.error.reason in (RefusalReason.NO_LEASE, RefusalReason.BAD_LEASE_TOKEN)
+            with pytest.raises(osif.LeaseLost, match="renew-lease refused"):
+                robot.set_setpoint(f_ref=20.0)
+        assert robot.state().lease_holder_id == 0

@@ -14,7 +14,7 @@ import random
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable, Iterator, List, Optional
+from typing import Any, Callable, Iterator, List, Optional, Tuple
 
 from . import _ipc
 from . import _wire as w
@@ -147,7 +147,7 @@ class StateStream:
 
     def drain(self) -> List[StateV2]:
         """Every sample waiting now, in order (whatever the decimation)."""
-        out = []
+        out: List[StateV2] = []
         while True:
             s = self.try_next()
             if s is None:
@@ -385,7 +385,7 @@ class Task:
         self._t0 = 0.0
         self._z0 = 0.0
         self._first_time: Optional[float] = None
-        self._counters0: Optional[tuple] = None
+        self._counters0: Optional[Tuple[int, int]] = None
 
     def _feed(self, s: StateV2) -> bool:
         """Accounts one sample; True once the task has ended (the same rules as the Rust
@@ -631,9 +631,11 @@ class Client:
             self._setpoints = _ipc.setpoint_service(self._node, self.prefix).publisher_builder().create()
         if wait and self._verdicts is None:
             self._verdicts = self.states()
+        before: Optional[StateV2] = None
         if wait:
             assert self._verdicts is not None
             self._verdicts.drain()
+            # The counters before this setpoint: a later `setpoints_applied` means it applied.
             before = self._verdicts.next(timeout)
             if before is None:
                 raise DaemonLost(f"no state sample within {timeout} s")
@@ -641,7 +643,7 @@ class Client:
         seq = self._setpoint_seq
         self._setpoints.send_copy(_ipc.setpoint(lease.token, seq, f_imp, f_ref))
         _ipc.notify(self._wake)
-        if wait:
+        if before is not None:
             self._await_verdict(seq, before, timeout)
         return seq
 

@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import ctypes
 import enum
-from typing import Dict, Optional, Tuple
+from typing import Dict, Optional, Tuple, Type, TypeVar
 "#;
 
 fn constants(out: &mut String, consts: &[Constant]) {
@@ -112,6 +112,9 @@ def _check_layouts() -> None:
 _check_layouts()
 
 
+_C = TypeVar("_C", bound="WireCode")
+
+
 class WireCode(enum.IntEnum):
     """A wire code: `int(c)` is the value on the wire, `c.kebab` the stable name osifd and the
     CLI print, `c.describe()` one sentence. Decode a raw value with `Cls.decode(v)` (None for a
@@ -125,7 +128,7 @@ class WireCode(enum.IntEnum):
         return _CODE_TEXT[type(self).__name__][int(self)][1]
 
     @classmethod
-    def decode(cls, value: int):  # -> Optional[Self]
+    def decode(cls: Type[_C], value: int) -> Optional[_C]:
         try:
             return cls(value)
         except ValueError:

@@ -694,6 +694,14 @@ class Client:
     def _run(self, t: Task, on_state: Optional[Callable[[StateV2], Any]], decimation: int) -> TaskResult:
         try:
             return t.wait(on_state, decimation)
+        except KeyboardInterrupt:
+            # Ctrl-C stops the task before the lease goes back, as the CLI does: the outcome is
+            # `stopped` and the robot holds where it is.
+            try:
+                self.stop()
+            except OsifError:
+                pass
+            raise
         finally:
             t._stream.close()
             if getattr(t, "_own_lease", False):

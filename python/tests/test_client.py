@@ -196,3 +196,18 @@ def test_a_lease_not_renewed_in_time_is_lost_and_reported(daemon: Daemon) -> Non
             with pytest.raises(osif.LeaseLost, match="renew-lease refused"):
                 robot.set_setpoint(f_ref=20.0)
         assert robot.state().lease_holder_id == 0
+
+
+def test_ctrl_c_during_a_probe_stops_it_and_gives_the_lease_back(daemon: Daemon) -> None:
+    def interrupt_when_holding(s: osif.StateV2) -> None:
+        if s.task_phase == TaskPhaseCode.HOLD:
+            raise KeyboardInterrupt
+
+    with osif.Client(daemon.prefix) as robot:
+        with pytest.raises(KeyboardInterrupt):
+            robot.probe(f_ref=20.0, hold=5.0, on_state=interrupt_when_holding)
+        assert not robot.holds_lease
+        s = robot.state()
+        assert s.task_outcome == TaskOutcomeCode.STOPPED
+        assert s.robot_state == osif.RobotStateCode.HOLDING
+        assert s.lease_holder_id == 0

@@ -8,6 +8,7 @@ import os
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -50,6 +51,8 @@ class Daemon:
 
     def __init__(self, prefix: str, scenario: str = "probe-10n", speed: float = 1.0):
         self.prefix = prefix
+        # Its log goes to a file, not a pipe nobody drains (a full pipe would block osifd).
+        self.log = tempfile.NamedTemporaryFile("w+", prefix="osifd-", suffix=".log")
         self.proc = subprocess.Popen(
             [
                 str(binary("osifd", "OSIFD_BIN")),
@@ -61,8 +64,7 @@ class Daemon:
             ],
             cwd=REPO,
             stdout=subprocess.DEVNULL,
-            stderr=subprocess.PIPE,
-            text=True,
+            stderr=self.log,
         )
         _children.append(self.proc)
 
@@ -71,7 +73,7 @@ class Daemon:
         deadline = time.monotonic() + limit
         while True:
             if self.proc.poll() is not None:
-                raise RuntimeError(f"osifd exited with {self.proc.returncode}: {self.proc.stderr.read()}")
+                raise RuntimeError(f"osifd exited with {self.proc.returncode}: {self.log_text()}")
             try:
                 with osif.Client(self.prefix) as c:
                     c.state()
@@ -80,6 +82,12 @@ class Daemon:
                 if time.monotonic() > deadline:
                     raise
                 time.sleep(0.1)
+
+    def log_text(self) -> str:
+        """What osifd logged so far."""
+        self.log.flush()
+        self.log.seek(0)
+        return self.log.read()
 
     def kill(self) -> None:
         """SIGKILL, as a crash."""
@@ -93,6 +101,7 @@ class Daemon:
                 self.proc.wait(10)
             except subprocess.TimeoutExpired:
                 self.kill()
+        self.log.close()
         return self.proc.returncode
 
 

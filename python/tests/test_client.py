@@ -114,8 +114,14 @@ def test_a_subscriber_keeps_up_with_the_1khz_stream(daemon: Daemon) -> None:
     """10 s of state during a probe, iterated in Python: the rate and the gap count are
     reported; the subscriber must have received nearly every sample."""
     seconds = 10.0
+    outcome = []
+
+    def run_probe() -> None:
+        with osif.Client(daemon.prefix) as other:
+            outcome.append(other.probe(f_ref=20.0, hold=3.0).outcome)
+
     with osif.Client(daemon.prefix) as robot:
-        probe = threading.Thread(target=lambda: osif.Client(daemon.prefix).probe(f_ref=20.0, hold=3.0))
+        probe = threading.Thread(target=run_probe)
         probe.start()
         with robot.states() as stream:
             first = stream.next()
@@ -125,6 +131,7 @@ def test_a_subscriber_keeps_up_with_the_1khz_stream(daemon: Daemon) -> None:
                 last = next(stream)
             wall = time.monotonic() - start
         probe.join()
+    assert outcome == [TaskOutcomeCode.COMPLETED]
     assert first is not None
     span = last.seq - first.seq
     rate = stream.received / wall

@@ -463,7 +463,7 @@ class Task:
         r = self.result
         if r.outcome == TaskOutcomeCode.COMPLETED:
             return r
-        if r.outcome == TaskOutcomeCode.FAULT or r.fault_code != 0:
+        if r.outcome == TaskOutcomeCode.FAULT:
             raise RobotFault(r.fault_code, r)
         if r.outcome is None:
             raise OsifError(f"{self.task.kebab} ended with unknown outcome code {r.outcome_code}")

@@ -218,3 +218,23 @@ def test_ctrl_c_during_a_probe_stops_it_and_gives_the_lease_back(daemon: Daemon)
         assert s.task_outcome == TaskOutcomeCode.STOPPED
         assert s.robot_state == osif.RobotStateCode.HOLDING
         assert s.lease_holder_id == 0
+
+
+def test_a_probe_without_contact_within_its_travel_is_aborted_with_the_reason(daemon: Daemon) -> None:
+    with osif.Client(daemon.prefix) as robot:
+        with pytest.raises(osif.TaskAborted) as aborted:
+            robot.probe(f_ref=20.0, max_travel=0.002)
+        assert aborted.value.outcome == TaskOutcomeCode.NO_CONTACT
+        assert "no-contact" in str(aborted.value)
+        assert aborted.value.result.max_travel_mm < 10.0
+        assert not robot.holds_lease
+
+
+def test_a_refused_start_names_the_field_and_gives_the_lease_back(daemon: Daemon) -> None:
+    with osif.Client(daemon.prefix) as robot:
+        with pytest.raises(osif.CommandRefused) as refused:
+            robot.probe(f_ref=math.inf)
+        assert refused.value.command == CommandKind.START_PROBE
+        assert (refused.value.reason, refused.value.field) == (RefusalReason.NOT_FINITE, FieldId.F_REF)
+        assert not robot.holds_lease
+        assert robot.state().lease_holder_id == 0

@@ -104,9 +104,13 @@ fn twenty_sigkill_restarts_leave_no_stale_shared_memory() {
         counts.push(iceoryx2_resources());
     }
     eprintln!("iceoryx2 resources: {baseline} with the first daemon, then {counts:?}");
-    let worst = *counts.iter().max().unwrap();
+    // The count is machine-wide: another process's daemon (a parallel test run, a developer's
+    // osifd) adds its resources while it runs. A leak grows with every restart, so the least
+    // count over the last five restarts would be above the baseline; another process's
+    // transient resources are not in every one of them.
+    let settled = *counts[counts.len() - 5..].iter().min().unwrap();
     assert!(
-        worst <= baseline,
+        settled <= baseline,
         "stale iceoryx2 resources accumulate over restarts: {baseline} -> {counts:?}"
     );
     assert_eq!(d.terminate(), Some(0));

@@ -305,6 +305,11 @@ pub struct TaskReport {
 
 /// Settling band and time, retract speed and tolerance, release time (module docs).
 const SETTLE_S: f64 = 0.1;
+/// Time constant of the force the settling test looks at, s: the estimate's noise (0.35-0.75 N
+/// RMS sensorless, correlated over ~10 ms) averaged down ~3×, so a reference is reached on
+/// its mean rather than on 100 consecutive noisy samples inside the band (with twice the
+/// encoder noise a 6 N probe never settled, issue 16); the rise it delays is ~0.1 s.
+const SETTLE_FILTER_S: f64 = 0.05;
 const RETRACT_SPEED: f64 = 0.02;
 const RETRACT_TOL: f64 = 1e-3;
 const RELEASE_S: f64 = 0.3;
@@ -325,6 +330,8 @@ pub struct TaskRunner {
     /// Reference height where the last contact was lost (the approach resumed).
     z_lost: f64,
     settled_for: f64,
+    /// The estimate through a first-order filter of `SETTLE_FILTER_S`, N (settling test).
+    f_settle: f64,
     hold_sum: f64,
     hold_n: u64,
     retract_z: f64,
@@ -346,6 +353,7 @@ impl TaskRunner {
             z_start,
             z_lost: z_start,
             settled_for: 0.0,
+            f_settle: 0.0,
             hold_sum: 0.0,
             hold_n: 0,
             retract_z: z_start,
@@ -486,6 +494,7 @@ impl TaskRunner {
                         self.report.first_contact_z = Some(input.z);
                     }
                     self.settled_for = 0.0;
+                    self.f_settle = f;
                     self.enter(TaskPhase::Contact);
                 } else {
                     let travel = match self.report.first_contact_z {
@@ -503,7 +512,10 @@ impl TaskRunner {
                     self.z_lost = input.z;
                     self.enter(TaskPhase::Approach);
                 } else {
-                    self.settled_for = if self.settled(f) {
+                    if f.is_finite() {
+                        self.f_settle += dt / SETTLE_FILTER_S.max(dt) * (f - self.f_settle);
+                    }
+                    self.settled_for = if self.settled(self.f_settle) {
                         self.settled_for + dt
                     } else {
                         0.0

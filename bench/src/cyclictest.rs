@@ -186,13 +186,17 @@ pub struct CyclictestRun {
     pub priority: i32,
     pub cpu: usize,
     pub buckets: usize,
+    /// `--laptop`: leave `/dev/cpu_dma_latency` alone. By default cyclictest holds it at 0 while
+    /// it runs, so idle cores poll instead of halting: a condition osifd does not get unless
+    /// `[rt] cpu-dma-latency-us = 0`.
+    pub laptop: bool,
 }
 
 impl CyclictestRun {
     /// The argument list: one thread, `-m` (mlockall), `-q` (summary only), `-h` histogram,
     /// `-l` loops (exactly `loops` wake-ups: a duration would count fewer after stalls).
     pub fn args(&self) -> Vec<String> {
-        vec![
+        let mut args: Vec<String> = vec![
             "-m".into(),
             "-q".into(),
             "-t".into(),
@@ -207,7 +211,11 @@ impl CyclictestRun {
             self.loops.to_string(),
             "-h".into(),
             self.buckets.to_string(),
-        ]
+        ];
+        if self.laptop {
+            args.push("--laptop".into());
+        }
+        args
     }
 
     /// Runs it: `Ok(None)` when cyclictest is not installed.
@@ -339,10 +347,13 @@ mod tests {
             priority: 80,
             cpu: 1,
             buckets: BUCKETS,
+            laptop: false,
         };
         assert_eq!(
             r.args().join(" "),
             "-m -q -t 1 -p 80 -a 1 -i 1000 -l 5000 -h 2000"
         );
+        let laptop = CyclictestRun { laptop: true, ..r };
+        assert!(laptop.args().join(" ").ends_with("-h 2000 --laptop"));
     }
 }

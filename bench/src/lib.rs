@@ -5,5 +5,6 @@ pub mod cyclictest;
 pub mod fll;
 pub mod math_check;
 pub mod model_check;
+pub mod osifd_process;
 pub mod probe_recording;
 pub mod rt_run;

@@ -287,7 +287,8 @@ mod tests {
         assert_eq!(
             c.pacing,
             osif_rt::LoopPacing::Nanosleep {
-                period_ns: 1_000_000
+                period_ns: 1_000_000,
+                spin_ns: 0
             }
         );
         assert_eq!(c.max_cycles, Some(5));

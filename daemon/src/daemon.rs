@@ -25,6 +25,9 @@ pub struct RunOptions {
     pub speed: f64,
     /// Stop after this many cycles (tests, benchmarks).
     pub max_cycles: Option<u64>,
+    /// Write the RT loop's timing (`osif_rt::timing::TimingStats::report`) here when it ends
+    /// (the `jitter` benchmark measures the real osifd process this way).
+    pub timing_report: Option<std::path::PathBuf>,
 }
 
 impl Default for RunOptions {
@@ -33,6 +36,7 @@ impl Default for RunOptions {
             prefix: String::new(),
             speed: 1.0,
             max_cycles: None,
+            timing_report: None,
         }
     }
 }
@@ -68,6 +72,44 @@ pub fn instance_id() -> u64 {
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| d.as_nanos() as u64);
     (t ^ (u64::from(std::process::id()) << 32)).wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1
+}
+
+/// `[rt] isolate-non-rt`: keeps the calling thread, and every thread it starts afterwards
+/// (they inherit its affinity), off the RT thread's core. The RT thread pins itself to its core
+/// in its own setup, so it is unaffected. `None` when not asked for, else whether the kernel
+/// accepted it. Setup; call it before the non-RT threads are spawned (osifd's `main` does,
+/// before its signal watcher; [`run`] does again, harmlessly).
+pub fn place_non_rt_threads(cfg: &DaemonConfig) -> Option<bool> {
+    if !cfg.rt.isolate_non_rt {
+        return None;
+    }
+    let rt_core = cfg.rt.cpu.or_else(osif_rt::last_core)?;
+    Some(osif_rt::keep_off_core(rt_core))
+}
+
+/// `[rt] cpu-dma-latency-us`: the PM QoS request, held while the returned file is open (the
+/// kernel drops it on close). `None` when not asked for; a refusal is logged, never fatal.
+fn hold_cpu_dma_latency(cfg: &DaemonConfig) -> Option<std::fs::File> {
+    use std::io::Write;
+    let us = cfg.rt.cpu_dma_latency_us?;
+    let opened = std::fs::OpenOptions::new()
+        .write(true)
+        .open("/dev/cpu_dma_latency")
+        .and_then(|mut f| {
+            // The device takes a binary s32 (a text "0x…" form exists too).
+            f.write_all(&(us.min(i32::MAX as u32) as i32).to_ne_bytes())?;
+            Ok(f)
+        });
+    match opened {
+        Ok(f) => {
+            tracing::info!(us, "holding /dev/cpu_dma_latency");
+            Some(f)
+        }
+        Err(e) => {
+            tracing::warn!("rt.cpu-dma-latency-us: /dev/cpu_dma_latency: {e} (not held)");
+            None
+        }
+    }
 }
 
 /// Builds everything from the config and runs until `stop` is set (or `max_cycles`).
@@ -128,6 +170,7 @@ pub fn sim_setup_with<H: Hal>(
             SimPacing::Caller,
             LoopPacing::Nanosleep {
                 period_ns: cfg.rt.period().as_nanos() as u64,
+                spin_ns: u64::from(cfg.rt.spin_us) * 1000,
             },
         ),
     };
@@ -273,6 +316,10 @@ where
         }
     }
 
+    if place_non_rt_threads(cfg) == Some(false) {
+        tracing::warn!("rt.isolate-non-rt: the kernel refused the affinity (threads not moved)");
+    }
+    let _dma_latency = hold_cpu_dma_latency(cfg);
     let ports = svc::Ports::open(&cfg.ipc.node_name, &opts.prefix)?;
     let (non_rt, rt_end) = channels::channels();
     let (state_tx, state_rx) = channels::state_channel(rt_end.shared.clone());
@@ -289,7 +336,8 @@ where
             "lockstep at full speed never sleeps: the RT thread keeps normal scheduling"
         );
     }
-    let (granted, rt_thread) = spawn_rt_thread(make, rt_end, state_tx, config, |_| ())?;
+    let (granted, rt_thread) =
+        spawn_rt_thread(make, rt_end, state_tx, config, |o| o.cycle.timing.clone())?;
     if granted.failures.is_empty() {
         tracing::info!(cpu = ?granted.cpu, "real-time: SCHED_FIFO, mlockall, pinned");
     } else {
@@ -298,9 +346,9 @@ where
             granted.failures.join("; ")
         );
     }
-    // The non-RT threads are not pinned: on a 2-core machine keeping them off the RT core
-    // (`osif_rt::keep_off_core`) halves the CPU they have under load, and command replies then
-    // miss the client's 500 ms timeout.
+    // The non-RT threads stay unpinned unless `[rt] isolate-non-rt`: on a 2-core VM moving
+    // them off the RT core did not improve the RT thread's timing (docs/rt-tuning.md) and
+    // halves the CPU they have when the other core is loaded.
     let non_rt_dropped_shared = non_rt.shared.clone();
     let non_rt_dropped = &non_rt_dropped_shared.states_dropped;
     let service = Service::new(
@@ -321,9 +369,14 @@ where
         tracing::warn!("{e} (commands and setpoints are forwarded at normal priority)");
     }
     let result = svc::run(service, ports, stop);
-    rt_thread
+    let timing = rt_thread
         .join()
         .map_err(|_| DaemonError::Thread("the RT thread panicked".into()))?;
+    if let (Some(path), Some(timing)) = (&opts.timing_report, timing)
+        && let Err(e) = std::fs::write(path, timing.report())
+    {
+        tracing::error!("timing report {}: {e}", path.display());
+    }
     match pub_thread.join() {
         Ok(Ok(())) => {}
         Ok(Err(e)) => tracing::error!("state publisher: {e}"),

@@ -46,7 +46,8 @@ fn the_reference_file_equals_the_defaults() {
 
 #[test]
 fn the_reference_file_writes_every_key() {
-    // Every key except the optional `rt.cpu` (absent = the last core) is written: changing
+    // Every key except the optional `rt.cpu` (absent = the last core) and
+    // `rt.cpu-dma-latency-us` (absent = the kernel's default) is written: changing
     // any value in the file must change the config, so a key the file forgot would show up
     // here as a line that cannot be found.
     let text = std::fs::read_to_string(reference_path()).unwrap();
@@ -58,6 +59,9 @@ fn the_reference_file_writes_every_key() {
         "period-us",
         "max-missed-run",
         "timer-slack-ns",
+        "service-priority",
+        "isolate-non-rt",
+        "spin-us",
         "kind",
         "scenario",
         "host",
@@ -703,4 +707,25 @@ fn errors_name_the_file_the_line_the_key_and_what_was_expected() {
         e.starts_with("test.toml:2: `controller.switching.f-l2` = 9.9: expected"),
         "{e}"
     );
+}
+
+/// The RT core's tuning keys (`docs/rt-tuning.md`): off by default, read when given, and
+/// refused with the key named when out of range.
+#[test]
+fn the_rt_core_keys_are_read_and_checked() {
+    let d = DaemonConfig::default();
+    assert!(!d.rt.isolate_non_rt);
+    assert_eq!((d.rt.spin_us, d.rt.cpu_dma_latency_us), (0, None));
+    let cfg = parse("[rt]\nisolate-non-rt = true\nspin-us = 50\ncpu-dma-latency-us = 0\n").unwrap();
+    assert!(cfg.rt.isolate_non_rt);
+    assert_eq!((cfg.rt.spin_us, cfg.rt.cpu_dma_latency_us), (50, Some(0)));
+    // At most half the period: a longer spin would leave the loop no time to sleep.
+    parse("[rt]\nperiod-us = 1000\nspin-us = 500\n").unwrap();
+    let e = assert_names("[rt]\nperiod-us = 1000\nspin-us = 501\n", "rt.spin-us");
+    assert!(e.to_string().contains("[0, 500]"), "{e}");
+    assert_names(
+        "[rt]\ncpu-dma-latency-us = 2000000\n",
+        "rt.cpu-dma-latency-us",
+    );
+    assert_names("[rt]\nisolate-non-rt = 1\n", "rt.isolate-non-rt");
 }

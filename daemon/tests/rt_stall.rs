@@ -89,6 +89,7 @@ fn run_with_stall(stall_ms: u64) -> Trace {
         &mut rt_end,
         LoopPacing::Nanosleep {
             period_ns: 1_000_000,
+            spin_ns: 0,
         },
         Some(CYCLES),
         &mut publish,

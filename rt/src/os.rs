@@ -192,6 +192,14 @@ pub(crate) fn sleep_until_ns(t: u64) {
     }
 }
 
+/// Busy-waits until the monotonic clock reaches `t` (ns); returns at once when it has. RT-safe:
+/// only the vDSO clock, no syscall.
+pub(crate) fn spin_until_ns(t: u64) {
+    while now_ns() < t {
+        std::hint::spin_loop();
+    }
+}
+
 /// A relative pause for non-RT code.
 pub fn pause(d: Duration) {
     std::thread::sleep(d);

@@ -4,7 +4,7 @@
 
 use crate::channels::{RtCommandKind, RtEnd, RtEvent};
 use crate::cycle::{Cycle, RobotState};
-use crate::os::{now_ns, sleep_until_ns};
+use crate::os::{now_ns, sleep_until_ns, spin_until_ns};
 use osif_hal::Hal;
 use osif_msgs::{RefusalReason, StateV2};
 
@@ -14,7 +14,11 @@ pub enum LoopPacing {
     /// The HAL's `read` blocks until the robot's next packet: no second sleeping loop.
     Hal,
     /// Absolute-deadline `clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME)` every `period_ns`.
-    Nanosleep { period_ns: u64 },
+    /// With `spin_ns > 0` the sleep ends `spin_ns` before the deadline and the thread spins on
+    /// the clock up to it: the wake-up's own latency (an idle vCPU's exit, the kernel's wake
+    /// path) is then spent before the deadline, at the price of `spin_ns` of CPU per cycle
+    /// (`[rt] spin-us`, `docs/rt-tuning.md`).
+    Nanosleep { period_ns: u64, spin_ns: u64 },
     /// Simulated time; the loop runs `speed` × faster than real time (0: as fast as it can).
     Lockstep { period_ns: u64, speed: f64 },
 }
@@ -40,7 +44,7 @@ pub fn run_loop<H: Hal>(
 ) -> LoopExit {
     let period = match pacing {
         LoopPacing::Hal => 0,
-        LoopPacing::Nanosleep { period_ns } => period_ns,
+        LoopPacing::Nanosleep { period_ns, .. } => period_ns,
         LoopPacing::Lockstep { period_ns, speed } => {
             if speed > 0.0 {
                 (period_ns as f64 / speed) as u64
@@ -49,6 +53,11 @@ pub fn run_loop<H: Hal>(
             }
         }
     };
+    // Never spin for a whole period (the config refuses it; this keeps the loop sound anyway).
+    let spin = match pacing {
+        LoopPacing::Nanosleep { spin_ns, .. } => spin_ns.min(period / 2),
+        _ => 0,
+    };
     let mut next = now_ns() + period;
     let mut shutdown_at: Option<u64> = None;
     let mut last_seq: Option<u64> = None;
@@ -56,7 +65,17 @@ pub fn run_loop<H: Hal>(
         cycle_s: period as f64 / 1e9,
     });
     loop {
-        if period > 0 {
+        if spin > 0 {
+            let early = next - spin;
+            sleep_until_ns(early);
+            // How late the sleep itself ended (against its own, early target): a value above
+            // `spin` means the margin did not cover this wake-up.
+            cycle
+                .timing
+                .spin_wake
+                .record(now_ns().saturating_sub(early));
+            spin_until_ns(next);
+        } else if period > 0 {
             sleep_until_ns(next);
         }
         let wake = now_ns();

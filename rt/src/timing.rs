@@ -121,6 +121,41 @@ impl<const BUCKET_NS: u64, const LINEAR: usize> BucketHistogram<BUCKET_NS, LINEA
     }
 }
 
+impl<const BUCKET_NS: u64, const LINEAR: usize> BucketHistogram<BUCKET_NS, LINEAR> {
+    /// The histogram as one line of text: `count min max sum`, then `bucket:count` for each
+    /// non-empty bucket (report code, not RT: it allocates). [`Self::from_line`] reads it.
+    pub fn to_line(&self) -> String {
+        use std::fmt::Write;
+        let mut out = format!(
+            "{} {} {} {}",
+            self.count, self.min_ns, self.max_ns, self.sum_ns
+        );
+        for (i, n) in self.buckets.iter().enumerate().filter(|(_, n)| **n > 0) {
+            let _ = write!(out, " {i}:{n}");
+        }
+        out
+    }
+
+    /// Reads [`Self::to_line`]'s text; `None` when malformed or of another resolution (a
+    /// bucket beyond this type's overflow bucket).
+    pub fn from_line(line: &str) -> Option<Self> {
+        let mut it = line.split_whitespace();
+        let mut h = Self::new();
+        h.count = it.next()?.parse().ok()?;
+        h.min_ns = it.next()?.parse().ok()?;
+        h.max_ns = it.next()?.parse().ok()?;
+        h.sum_ns = it.next()?.parse().ok()?;
+        let mut total = 0u64;
+        for pair in it {
+            let (i, n) = pair.split_once(':')?;
+            let (i, n): (usize, u64) = (i.parse().ok()?, n.parse().ok()?);
+            *h.buckets.get_mut(i)? = n;
+            total = total.checked_add(n)?;
+        }
+        (total == h.count).then_some(h)
+    }
+}
+
 /// The `p`-quantile (0..1, nearest rank) of `count` samples counted in linear `buckets` of
 /// `width` (any unit; bucket `i` holds `[i * width, (i + 1) * width)`), the samples beyond
 /// them in an overflow: the upper edge of the bucket holding the rank, capped at `max` (the
@@ -150,6 +185,9 @@ pub struct TimingStats {
     pub wake: Histogram,
     /// Work per cycle: from the wake-up to the end of the write and publish.
     pub compute: Histogram,
+    /// With a spin margin (`LoopPacing::Nanosleep { spin_ns > 0 }`): how late the early sleep
+    /// ended against its own target (deadline − margin). Empty without a margin.
+    pub spin_wake: Histogram,
     /// Cycles whose deadline passed before the loop got to them.
     pub missed_deadlines: u64,
     /// The current run of consecutive missed cycles.
@@ -191,6 +229,58 @@ impl TimingStats {
             self.window_cycles = 0;
             self.window_misses = 0;
         }
+    }
+}
+
+/// The first line of [`TimingStats::report`].
+pub const REPORT_SCHEMA: &str = "osif-timing/1";
+
+impl TimingStats {
+    /// The loop's timing as text, for a process that measures osifd from outside (`osifd
+    /// --timing-report FILE`, the `jitter` benchmark): [`REPORT_SCHEMA`], then one `name value`
+    /// line each (histograms as [`BucketHistogram::to_line`]). Report code: allocates.
+    pub fn report(&self) -> String {
+        format!(
+            "{REPORT_SCHEMA}\nwake {}\ncompute {}\nspin-wake {}\nmissed-deadlines {}\n\
+             longest-miss-run {}\nworst-success-rate-100 {}\n",
+            self.wake.to_line(),
+            self.compute.to_line(),
+            self.spin_wake.to_line(),
+            self.missed_deadlines,
+            self.longest_miss_run,
+            self.worst_success_rate_100
+        )
+    }
+
+    /// Reads [`Self::report`]'s text; the error names the line that is missing or malformed.
+    pub fn from_report(text: &str) -> Result<Self, String> {
+        let mut lines = text.lines();
+        if lines.next() != Some(REPORT_SCHEMA) {
+            return Err(format!("not an {REPORT_SCHEMA} report"));
+        }
+        let mut t = Self::new();
+        let mut seen = 0u32;
+        for line in lines.filter(|l| !l.trim().is_empty()) {
+            let (key, value) = line.split_once(' ').unwrap_or((line, ""));
+            let bad = || format!("timing report: malformed `{key}` line");
+            let hist = |v: &str| Histogram::from_line(v).ok_or_else(bad);
+            match key {
+                "wake" => t.wake = hist(value)?,
+                "compute" => t.compute = hist(value)?,
+                "spin-wake" => t.spin_wake = hist(value)?,
+                "missed-deadlines" => t.missed_deadlines = value.parse().map_err(|_| bad())?,
+                "longest-miss-run" => t.longest_miss_run = value.parse().map_err(|_| bad())?,
+                "worst-success-rate-100" => {
+                    t.worst_success_rate_100 = value.parse().map_err(|_| bad())?
+                }
+                _ => return Err(format!("timing report: unknown line `{key}`")),
+            }
+            seen += 1;
+        }
+        if seen < 6 {
+            return Err("timing report: lines missing".into());
+        }
+        Ok(t)
     }
 }
 
@@ -281,6 +371,33 @@ mod tests {
                 prop_assert_eq!(ha.quantile_us(p), all.quantile_us(p));
             }
         }
+    }
+
+    #[test]
+    fn a_timing_report_reads_back_as_the_same_figures() {
+        let mut t = TimingStats::new();
+        for (i, ns) in [3_500u64, 21_000, 21_400, 1_250_000, 5_000_000]
+            .iter()
+            .enumerate()
+        {
+            t.wake.record(*ns);
+            t.compute.record(ns / 3);
+            t.cycle(i as u64 % 2);
+        }
+        t.spin_wake.record(40_000);
+        let back = TimingStats::from_report(&t.report()).unwrap();
+        assert_eq!(back.report(), t.report());
+        for p in PS {
+            assert_eq!(back.wake.quantile_us(p), t.wake.quantile_us(p));
+            assert_eq!(back.compute.quantile_us(p), t.compute.quantile_us(p));
+        }
+        assert_eq!(back.wake.mean_us(), t.wake.mean_us());
+        assert_eq!(back.missed_deadlines, 2);
+        assert_eq!(back.spin_wake.count(), 1);
+        let empty = TimingStats::from_report(&TimingStats::new().report()).unwrap();
+        assert_eq!(empty.wake.count(), 0);
+        assert!(TimingStats::from_report("osif-timing/1\nwake 1 0 0 0 5:2\n").is_err());
+        assert!(TimingStats::from_report("something else").is_err());
     }
 
     #[test]

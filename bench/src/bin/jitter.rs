@@ -28,6 +28,7 @@
 
 use clap::Parser;
 use osif_bench::cyclictest::{self, CyclictestHistogram, CyclictestRun};
+use osif_bench::osifd_process::Variant;
 use osif_bench::rt_run::{self, PublisherLive, round3};
 use osif_control::task::TaskParams;
 use osif_daemon::config::DaemonConfig;
@@ -77,6 +78,27 @@ struct Args {
     /// alternating (quiet, flood, flood, quiet, …), pooled per condition.
     #[arg(long, default_value_t = 3)]
     segments: u64,
+    /// Measure the real osifd process (the `osifd` binary beside this one, or `--osifd-bin`):
+    /// each `--variant` and cyclictest take turns for `--rounds` rounds of N/rounds s each,
+    /// pooled per row, plus the tight-loop reference (the same cycles back to back).
+    #[arg(long)]
+    osifd: bool,
+    /// The osifd binary for `--osifd`.
+    #[arg(long)]
+    osifd_bin: Option<PathBuf>,
+    /// `--osifd`: a configuration to measure, `NAME` (the defaults) or
+    /// `NAME:KEY=VALUE,KEY=VALUE` (`[rt]` keys, TOML values); repeatable.
+    #[arg(long)]
+    variant: Vec<String>,
+    /// `--osifd`: rounds the N s of each row are split into (the rows take turns).
+    #[arg(long, default_value_t = 3)]
+    rounds: u64,
+    /// `--osifd`: also the in-process RT loop (this benchmark's classic mode) as a row.
+    #[arg(long)]
+    in_process: bool,
+    /// `--osifd`: also cyclictest `--laptop` (without its /dev/cpu_dma_latency = 0) as a row.
+    #[arg(long)]
+    ct_laptop: bool,
     /// Internal: run as a churning state client on this service prefix.
     #[arg(long, hide = true)]
     churn_client: Option<String>,
@@ -89,7 +111,9 @@ fn main() {
         churn_client(prefix);
         return;
     }
-    let result = if args.flood_hz.is_some() {
+    let result = if args.osifd {
+        run_process(&args)
+    } else if args.flood_hz.is_some() {
         run_flood(&args)
     } else {
         run(&args)
@@ -262,12 +286,24 @@ fn run_cyclictest(
     seconds_x1000: u64,
     cpu: usize,
 ) -> (Option<CyclictestHistogram>, Option<String>) {
+    run_cyclictest_with(cfg, label, seconds_x1000, cpu, false)
+}
+
+/// [`run_cyclictest`], `laptop`: with `--laptop`.
+fn run_cyclictest_with(
+    cfg: &DaemonConfig,
+    label: &str,
+    seconds_x1000: u64,
+    cpu: usize,
+    laptop: bool,
+) -> (Option<CyclictestHistogram>, Option<String>) {
     let run = CyclictestRun {
         loops: seconds_x1000.max(1),
         period_us: u64::from(cfg.rt.period_us),
         priority: i32::from(cfg.rt.priority),
         cpu,
         buckets: cyclictest::BUCKETS,
+        laptop,
     };
     if cyclictest::find().is_some() {
         eprintln!(
@@ -1049,4 +1085,343 @@ fn run_flood(args: &Args) -> Result<(), String> {
         eprintln!("wrote {}", path.display());
     }
     Ok(())
+}
+
+/// One row of the `--osifd` comparison.
+enum Row {
+    Cyclictest { laptop: bool },
+    Osifd(Variant),
+    InProcess,
+    Tight,
+}
+
+impl Row {
+    fn name(&self) -> String {
+        match self {
+            Row::Cyclictest { laptop: false } => "cyclictest".into(),
+            Row::Cyclictest { laptop: true } => "cyclictest --laptop".into(),
+            Row::Osifd(v) => format!("osifd {}", v.name),
+            Row::InProcess => "in-process loop".into(),
+            Row::Tight => "tight loop".into(),
+        }
+    }
+}
+
+/// A row's pooled runs.
+#[derive(Default)]
+struct Pooled {
+    timing: Option<TimingStats>,
+    ct: Option<CyclictestHistogram>,
+    runs: u32,
+    start_s: Vec<f64>,
+    error: Option<String>,
+}
+
+impl Pooled {
+    fn add_timing(&mut self, t: TimingStats) {
+        self.runs += 1;
+        match &mut self.timing {
+            None => self.timing = Some(t),
+            Some(p) => {
+                p.wake.merge(&t.wake);
+                p.compute.merge(&t.compute);
+                p.spin_wake.merge(&t.spin_wake);
+                p.missed_deadlines += t.missed_deadlines;
+                p.longest_miss_run = p.longest_miss_run.max(t.longest_miss_run);
+                p.worst_success_rate_100 = p.worst_success_rate_100.min(t.worst_success_rate_100);
+            }
+        }
+    }
+
+    fn add_ct(&mut self, h: CyclictestHistogram) {
+        self.runs += 1;
+        self.ct = Some(match &self.ct {
+            None => h,
+            Some(p) => p.merge(&h),
+        });
+    }
+}
+
+/// The tight-loop reference: the same cycle (osifd's setup from `cfg`, the probe queued before
+/// cycle 1) for `cycles` cycles back to back (lockstep at speed 0: no sleep, normal
+/// scheduling) on the RT core. Its compute histogram is the step without the sleep between.
+fn run_tight(cfg: &DaemonConfig, cycles: u64) -> Result<TimingStats, String> {
+    let mut cfg = cfg.clone();
+    cfg.rt.clock = osif_daemon::config::ClockKind::Lockstep;
+    let setup =
+        osif_daemon::daemon::sim_setup_with(&cfg, 0.0, |sim| sim).map_err(|e| e.to_string())?;
+    let config = osif_daemon::daemon::rt_thread_config(&cfg, setup.pacing, Some(cycles));
+    let (mut non_rt, rt_end) = channels();
+    let (states, mut rx) = state_channel(rt_end.shared.clone());
+    let shared = rt_end.shared.clone();
+    if !non_rt.write_from_non_rt(RtCommand {
+        id: 1,
+        kind: RtCommandKind::StartTask(TaskParams::probe()),
+    }) {
+        return Err("the command queue refused the probe".into());
+    }
+    let cycle = setup.cycle;
+    let (_, rt) = osif_rt::thread::spawn_rt_thread(
+        move || Ok(cycle),
+        rt_end,
+        states,
+        config,
+        |o| o.cycle.timing.clone(),
+    )
+    .map_err(|e| e.to_string())?;
+    osif_rt::thread::drain_states(&mut rx, &shared, |_| {});
+    while non_rt.event_from_rt().is_some() {}
+    rt.join()
+        .map_err(|_| "the tight loop panicked")?
+        .ok_or_else(|| "the tight loop did not run".to_string())
+}
+
+fn timing_json(t: &TimingStats) -> Value {
+    json!({
+        "wake_latency_us": osifd_wake(&t.wake),
+        "wake_mean_us": round3(t.wake.mean_us()),
+        "wake_over_1ms": osifd_over_1ms(&t.wake),
+        "compute_us": compute_json(&t.compute),
+        "missed_deadlines": t.missed_deadlines,
+        "longest_miss_run": t.longest_miss_run,
+        "worst_success_rate_100": t.worst_success_rate_100,
+        "spin_wake_us": (t.spin_wake.count() > 0).then(|| osifd_wake(&t.spin_wake)),
+        "cycles": t.compute.count(),
+    })
+}
+
+fn run_process(args: &Args) -> Result<(), String> {
+    use osif_bench::osifd_process::{Variant, find_osifd, run_osifd_process};
+    if args.seconds == 0 || args.rounds == 0 {
+        return Err("--seconds and --rounds must be at least 1".into());
+    }
+    let exe = args.osifd_bin.clone().or_else(find_osifd).ok_or(
+        "osifd not found beside this binary: cargo build --release -p osif-daemon, or --osifd-bin",
+    )?;
+    let mut rows = vec![Row::Cyclictest { laptop: false }];
+    if args.ct_laptop {
+        rows.push(Row::Cyclictest { laptop: true });
+    }
+    if args.variant.is_empty() {
+        rows.push(Row::Osifd(Variant::parse("default")?));
+    }
+    for v in &args.variant {
+        rows.push(Row::Osifd(Variant::parse(v)?));
+    }
+    if args.in_process {
+        rows.push(Row::InProcess);
+    }
+    rows.push(Row::Tight);
+    let date = rt_run::utc_now_iso();
+    let cfg = rt_run::daemon_config(args.scenario.as_deref());
+    let cpu = osif_rt::last_core().unwrap_or(0);
+    let cycles = (args.seconds * 1000 / args.rounds).max(1);
+    let dir = std::env::temp_dir();
+    let load_stop = Arc::new(AtomicBool::new(false));
+    let load = args.load.then(|| {
+        eprintln!("load: a busy arithmetic thread on core 0");
+        rt_run::spawn_load(0, load_stop.clone())
+    });
+    // The churning clients subscribe to every osifd run's prefix in turn: one prefix per run
+    // would leave them on a dead service, so every run uses the same one.
+    let prefix = rt_run::unique_prefix("jitter-osifd");
+    let clients = spawn_clients(args.clients, &prefix)?;
+    if args.clients > 0 {
+        eprintln!(
+            "clients: {} processes churning state subscribers at 10 Hz",
+            args.clients
+        );
+        std::thread::sleep(Duration::from_millis(300));
+    }
+    eprintln!(
+        "{} rows x {} rounds of {} cycles, osifd {}",
+        rows.len(),
+        args.rounds,
+        cycles,
+        exe.display()
+    );
+    let mut pools: Vec<Pooled> = rows.iter().map(|_| Pooled::default()).collect();
+    for round in 0..args.rounds {
+        for j in 0..rows.len() {
+            // The rows take turns, each round starting one further, so that slow drifts of
+            // the machine fall on all of them alike.
+            let i = (j + round as usize) % rows.len();
+            let (row, pool) = (&rows[i], &mut pools[i]);
+            eprintln!("round {}/{}: {}", round + 1, args.rounds, row.name());
+            match row {
+                Row::Cyclictest { laptop } => {
+                    match run_cyclictest_with(&cfg, &row.name(), cycles, cpu, *laptop) {
+                        (Some(h), _) => pool.add_ct(h),
+                        (None, e) => pool.error = e,
+                    }
+                }
+                Row::Osifd(v) => {
+                    match run_osifd_process(
+                        &exe,
+                        v,
+                        args.scenario.as_deref(),
+                        cycles,
+                        &prefix,
+                        &dir,
+                        cpu,
+                    ) {
+                        Ok(r) => {
+                            eprintln!(
+                                "  wake p50 {} µs, p99 {} µs, compute p50 {} µs, missed {}",
+                                r.timing.wake.quantile_us(0.5),
+                                r.timing.wake.quantile_us(0.99),
+                                r.timing.compute.quantile_us(0.5),
+                                r.timing.missed_deadlines
+                            );
+                            pool.start_s.push(r.start_s);
+                            pool.add_timing(r.timing);
+                        }
+                        Err(e) => {
+                            eprintln!("  failed: {e}");
+                            pool.error = Some(e);
+                        }
+                    }
+                }
+                Row::InProcess => {
+                    let a = Args {
+                        seconds: cycles.div_ceil(1000),
+                        scenario: args.scenario.clone(),
+                        ..Args::parse_from(["jitter"])
+                    };
+                    match run_osifd(&cfg, &a, &rt_run::unique_prefix("jitter-inproc")) {
+                        Ok(r) => pool.add_timing(r.timing),
+                        Err(e) => pool.error = Some(e),
+                    }
+                }
+                Row::Tight => match run_tight(&cfg, cycles) {
+                    Ok(t) => pool.add_timing(t),
+                    Err(e) => pool.error = Some(e),
+                },
+            }
+        }
+    }
+    load_stop.store(true, Ordering::Relaxed);
+    let load_iterations = load.map(|h| h.join().unwrap_or(0));
+    let client_reports = clients.finish();
+    let ct = pools[0].ct.clone();
+    let ct_q = |p: f64| ct.as_ref().map(|h| h.quantile_us(p));
+    let tight_p50 = rows
+        .iter()
+        .zip(&pools)
+        .find(|(r, _)| matches!(r, Row::Tight))
+        .and_then(|(_, p)| p.timing.as_ref())
+        .map(|t| t.compute.quantile_us(0.5));
+    let mut out_rows = Vec::new();
+    for (row, pool) in rows.iter().zip(&pools) {
+        let mut v = json!({"name": row.name(), "runs": pool.runs, "error": pool.error});
+        match row {
+            Row::Osifd(var) => v["rt"] = json!(var.describe()),
+            Row::Cyclictest { laptop } => v["laptop"] = json!(laptop),
+            _ => {}
+        }
+        if let Some(h) = &pool.ct {
+            v["wake_latency_us"] = ct_wake(h);
+            v["wake_mean_us"] = json!(round3(h.avg_us));
+            v["wake_over_1ms"] = json!(h.at_least_us(1000));
+            v["samples"] = json!(h.samples());
+        }
+        if let Some(t) = &pool.timing {
+            let tj = timing_json(t);
+            if let Value::Object(m) = tj {
+                for (k, x) in m {
+                    v[k] = x;
+                }
+            }
+            if !matches!(row, Row::Tight) {
+                v["ratio_p50"] = ratio(t.wake.quantile_us(0.5), ct_q(0.5));
+                v["ratio_p99"] = ratio(t.wake.quantile_us(0.99), ct_q(0.99));
+                v["ratio_p999"] = ratio(t.wake.quantile_us(0.999), ct_q(0.999));
+                v["compute_ratio_tight_p50"] = ratio(t.compute.quantile_us(0.5), tight_p50);
+            }
+        }
+        if !pool.start_s.is_empty() {
+            v["start_s"] = json!(pool.start_s.iter().map(|s| round3(*s)).collect::<Vec<_>>());
+        }
+        out_rows.push(v);
+    }
+    let report = json!({
+        "schema": "osif-jitter-osifd/1",
+        "date": date,
+        "seconds": args.seconds,
+        "rounds": args.rounds,
+        "cycles_per_run": cycles,
+        "load": args.load,
+        "clients": args.clients,
+        "cpu": cpu,
+        "priority": cfg.rt.priority,
+        "period_us": cfg.rt.period_us,
+        "osifd": exe.display().to_string(),
+        "loadavg_end": std::fs::read_to_string("/proc/loadavg").unwrap_or_default().trim(),
+        "rows": out_rows,
+        "load_iterations": load_iterations,
+        "client_reports": client_reports,
+    });
+    print_process_report(&report);
+    if let Some(path) = &args.json {
+        std::fs::write(path, serde_json::to_string_pretty(&report).unwrap() + "\n")
+            .map_err(|e| format!("{}: {e}", path.display()))?;
+        eprintln!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
+fn print_process_report(r: &Value) {
+    println!(
+        "jitter --osifd, {} s per row ({} rounds) at 1 kHz on core {}, load {}, clients {}",
+        r["seconds"], r["rounds"], r["cpu"], r["load"], r["clients"]
+    );
+    println!(
+        "  {:<24} {:>6} {:>6} {:>6} {:>7} {:>7} {:>6} {:>6} | {:>7} {:>7} | {:>5} {:>5} {:>6}",
+        "row",
+        "p50",
+        "p99",
+        "p99.9",
+        "max",
+        "mean",
+        ">1ms",
+        "missed",
+        "cpt p50",
+        "cpt p99",
+        "r50",
+        "r99",
+        "cpt/t"
+    );
+    if let Some(rows) = r["rows"].as_array() {
+        for v in rows {
+            let w = &v["wake_latency_us"];
+            println!(
+                "  {:<24} {:>6} {:>6} {:>6} {:>7} {:>7} {:>6} {:>6} | {:>7} {:>7} | {:>5} {:>5} {:>6}",
+                v["name"].as_str().unwrap_or(""),
+                cell(&w["p50"]),
+                cell(&w["p99"]),
+                cell(&w["p999"]),
+                cell(&w["max"]),
+                cell(&v["wake_mean_us"]),
+                cell(&v["wake_over_1ms"]),
+                cell(&v["missed_deadlines"]),
+                cell(&v["compute_us"]["p50"]),
+                cell(&v["compute_us"]["p99"]),
+                cell(&v["ratio_p50"]),
+                cell(&v["ratio_p99"]),
+                cell(&v["compute_ratio_tight_p50"]),
+            );
+            if let Some(s) = v["spin_wake_us"].as_object() {
+                println!(
+                    "  {:<24} early wake-up (spin) p50 {} p99 {} max {}",
+                    "",
+                    cell(&s["p50"]),
+                    cell(&s["p99"]),
+                    cell(&s["max"])
+                );
+            }
+        }
+    }
+    println!(
+        "(wake-up latency µs; cpt = compute per cycle µs; r50/r99 = ratio to cyclictest; cpt/t = compute p50 / tight loop's)"
+    );
 }

@@ -63,6 +63,9 @@ struct Args {
     /// Stop after this many cycles (tests, benchmarks).
     #[arg(long, hide = true)]
     cycles: Option<u64>,
+    /// Write the RT loop's timing histograms to this file when it ends (benchmarks).
+    #[arg(long, hide = true)]
+    timing_report: Option<PathBuf>,
 }
 
 static STOP: AtomicBool = AtomicBool::new(false);
@@ -148,6 +151,8 @@ fn main() {
         libc::signal(libc::SIGINT, on_signal as *const () as libc::sighandler_t);
         libc::signal(libc::SIGTERM, on_signal as *const () as libc::sighandler_t);
     }
+    // Before the first non-RT thread (the watcher below) starts, so all of them inherit it.
+    let _ = osif_daemon::daemon::place_non_rt_threads(&cfg);
     let stop = Arc::new(AtomicBool::new(false));
     let watcher = {
         let stop = stop.clone();
@@ -162,6 +167,7 @@ fn main() {
         prefix: args.prefix,
         speed: args.speed,
         max_cycles: args.cycles,
+        timing_report: args.timing_report,
     };
     let result = run(&cfg, &opts, stop);
     STOP.store(true, Ordering::Relaxed);

@@ -175,6 +175,16 @@ pub struct RtConfig {
     /// the other core is loaded. The thread sleeps between events (it never spins), so it
     /// cannot starve the machine. Refused without permission: a warning, never fatal.
     pub service_priority: u8,
+    /// Keep osifd's non-RT threads (service, state publisher, signal watcher, logging) off the
+    /// RT thread's core, on every other online core (`docs/rt-tuning.md` has the measurements).
+    pub isolate_non_rt: bool,
+    /// Wake this many µs before each deadline and spin on the clock up to it (0 = sleep to the
+    /// deadline). Below half the period. Costs that much CPU per cycle on the RT core.
+    pub spin_us: u32,
+    /// While osifd runs, hold `/dev/cpu_dma_latency` at this value, µs (0 = idle cores poll
+    /// instead of halting, as cyclictest does by default); absent = the kernel's default.
+    /// Needs root; refused: a warning.
+    pub cpu_dma_latency_us: Option<u32>,
 }
 
 impl Default for RtConfig {
@@ -189,6 +199,9 @@ impl Default for RtConfig {
             max_missed_run: SafetyLimits::default().max_missed_run,
             timer_slack_ns: 1,
             service_priority: 10,
+            isolate_non_rt: false,
+            spin_us: 0,
+            cpu_dma_latency_us: None,
         }
     }
 }

@@ -170,6 +170,10 @@ impl DaemonConfig {
                 format!("an integer in [1, {period_ns}) ns (below the period)"),
             ));
         }
+        cx.int("rt.spin-us", rt.spin_us, 0, rt.period_us / 2)?;
+        if let Some(v) = rt.cpu_dma_latency_us {
+            cx.int("rt.cpu-dma-latency-us", v, 0, 1_000_000)?;
+        }
         if rt.clock == ClockKind::Lockstep && self.hal.kind != HalKind::Sim {
             return Err(cx.invalid(
                 "rt.clock",

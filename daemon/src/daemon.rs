@@ -112,6 +112,45 @@ fn hold_cpu_dma_latency(cfg: &DaemonConfig) -> Option<std::fs::File> {
     }
 }
 
+/// `[rt] idle-poll`: the RT core's PM QoS resume latency held at "n/a" (the cpuidle governor
+/// then polls instead of halting on that core only), the previous value put back on drop.
+struct IdlePoll {
+    path: std::path::PathBuf,
+    previous: String,
+}
+
+impl IdlePoll {
+    fn hold(cfg: &DaemonConfig) -> Option<Self> {
+        if !cfg.rt.idle_poll {
+            return None;
+        }
+        let cpu = cfg.rt.cpu.or_else(osif_rt::last_core)?;
+        let path = std::path::PathBuf::from(format!(
+            "/sys/devices/system/cpu/cpu{cpu}/power/pm_qos_resume_latency_us"
+        ));
+        let held = std::fs::read_to_string(&path).and_then(|previous| {
+            std::fs::write(&path, "n/a")?;
+            Ok(previous.trim().to_string())
+        });
+        match held {
+            Ok(previous) => {
+                tracing::info!(cpu, "rt.idle-poll: the RT core polls when idle");
+                Some(Self { path, previous })
+            }
+            Err(e) => {
+                tracing::warn!("rt.idle-poll: {}: {e} (the core may halt)", path.display());
+                None
+            }
+        }
+    }
+}
+
+impl Drop for IdlePoll {
+    fn drop(&mut self) {
+        let _ = std::fs::write(&self.path, &self.previous);
+    }
+}
+
 /// Builds everything from the config and runs until `stop` is set (or `max_cycles`).
 pub fn run(
     cfg: &DaemonConfig,
@@ -320,6 +359,7 @@ where
         tracing::warn!("rt.isolate-non-rt: the kernel refused the affinity (threads not moved)");
     }
     let _dma_latency = hold_cpu_dma_latency(cfg);
+    let _idle_poll = IdlePoll::hold(cfg);
     let ports = svc::Ports::open(&cfg.ipc.node_name, &opts.prefix)?;
     let (non_rt, rt_end) = channels::channels();
     let (state_tx, state_rx) = channels::state_channel(rt_end.shared.clone());

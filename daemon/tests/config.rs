@@ -62,6 +62,7 @@ fn the_reference_file_writes_every_key() {
         "service-priority",
         "isolate-non-rt",
         "spin-us",
+        "idle-poll",
         "kind",
         "scenario",
         "host",
@@ -714,10 +715,13 @@ fn errors_name_the_file_the_line_the_key_and_what_was_expected() {
 #[test]
 fn the_rt_core_keys_are_read_and_checked() {
     let d = DaemonConfig::default();
-    assert!(!d.rt.isolate_non_rt);
+    assert!(!d.rt.isolate_non_rt && !d.rt.idle_poll);
     assert_eq!((d.rt.spin_us, d.rt.cpu_dma_latency_us), (0, None));
-    let cfg = parse("[rt]\nisolate-non-rt = true\nspin-us = 50\ncpu-dma-latency-us = 0\n").unwrap();
-    assert!(cfg.rt.isolate_non_rt);
+    let cfg = parse(
+        "[rt]\nisolate-non-rt = true\nspin-us = 50\ncpu-dma-latency-us = 0\nidle-poll = true\n",
+    )
+    .unwrap();
+    assert!(cfg.rt.isolate_non_rt && cfg.rt.idle_poll);
     assert_eq!((cfg.rt.spin_us, cfg.rt.cpu_dma_latency_us), (50, Some(0)));
     // At most half the period: a longer spin would leave the loop no time to sleep.
     parse("[rt]\nperiod-us = 1000\nspin-us = 500\n").unwrap();

@@ -185,6 +185,10 @@ pub struct RtConfig {
     /// instead of halting, as cyclictest does by default); absent = the kernel's default.
     /// Needs root; refused: a warning.
     pub cpu_dma_latency_us: Option<u32>,
+    /// While osifd runs, the RT core polls when idle instead of halting (its per-CPU PM QoS
+    /// resume latency set to "n/a", restored at exit): the RT core only, unlike
+    /// `cpu-dma-latency-us`. Needs root; refused: a warning.
+    pub idle_poll: bool,
 }
 
 impl Default for RtConfig {
@@ -202,6 +206,7 @@ impl Default for RtConfig {
             isolate_non_rt: false,
             spin_us: 0,
             cpu_dma_latency_us: None,
+            idle_poll: false,
         }
     }
 }

@@ -170,6 +170,103 @@ pub fn spawn_publisher(
         .map_err(|e| e.to_string())
 }
 
+/// Where a cycle's compute time goes, for the `jitter --osifd` attribution (in-process loop
+/// against the tight loop): the HAL read (the simulated Panda's physics up to this sample),
+/// commands + controller + guard (read end → write start), the HAL write, and the rest (the
+/// state message, the ring push, the timing records; write end → the next read's start, less
+/// the sleep, which [`PhasedHal`] cannot see, so this one is taken from the sink).
+#[derive(Debug, Clone, Default)]
+pub struct Phases {
+    pub read: NsHistogram,
+    pub control: NsHistogram,
+    pub write: NsHistogram,
+    /// Write end → the state handed to the sink, plus the sink's ring push.
+    pub publish: NsHistogram,
+}
+
+/// A pass-through HAL timing its `read` and `write` and the gap between them (RT-safe: the
+/// histograms are allocated at setup). The sink ([`PhasedSink`]) reads `write_end` to time
+/// the publish.
+pub struct PhasedHal<H> {
+    pub inner: H,
+    pub phases: Phases,
+    read_end: u64,
+    pub write_end: Arc<AtomicU64>,
+}
+
+impl<H> PhasedHal<H> {
+    pub fn new(inner: H) -> Self {
+        Self {
+            inner,
+            phases: Phases::default(),
+            read_end: 0,
+            write_end: Arc::new(AtomicU64::new(0)),
+        }
+    }
+}
+
+impl<H> std::fmt::Debug for PhasedHal<H> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("PhasedHal")
+    }
+}
+
+impl<H: Hal> Hal for PhasedHal<H> {
+    fn capabilities(&self) -> osif_hal::Capabilities {
+        self.inner.capabilities()
+    }
+    fn read(&mut self) -> Result<osif_hal::JointState, osif_hal::HalError> {
+        let t0 = now_ns();
+        let r = self.inner.read();
+        self.read_end = now_ns();
+        self.phases.read.record(self.read_end - t0);
+        r
+    }
+    fn write(&mut self, command: &osif_hal::TorqueCommand) -> Result<(), osif_hal::HalError> {
+        let t0 = now_ns();
+        self.phases.control.record(t0.saturating_sub(self.read_end));
+        let r = self.inner.write(command);
+        let t1 = now_ns();
+        self.phases.write.record(t1 - t0);
+        self.write_end.store(t1, Ordering::Relaxed);
+        r
+    }
+    fn ground_truth_wrench(&self) -> Option<[f64; 6]> {
+        self.inner.ground_truth_wrench()
+    }
+    fn robot_fault(&self) -> Option<osif_hal::RobotFault> {
+        self.inner.robot_fault()
+    }
+    fn robot_status(&self) -> Option<osif_hal::RobotStatus> {
+        self.inner.robot_status()
+    }
+    fn recover(&mut self) -> Result<(), osif_hal::HalError> {
+        self.inner.recover()
+    }
+}
+
+/// The daemon's sink (the SPSC ring) timing write end → push done into `publish`. RT-safe.
+pub struct PhasedSink {
+    pub tx: osif_rt::channels::StateTx,
+    pub write_end: Arc<AtomicU64>,
+    pub publish: NsHistogram,
+}
+
+impl std::fmt::Debug for PhasedSink {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("PhasedSink")
+    }
+}
+
+impl StateSink for PhasedSink {
+    fn publish(&mut self, s: &osif_msgs::StateV2) {
+        self.tx.write_from_rt(s);
+        let t = now_ns();
+        self.publish
+            .record(t.saturating_sub(self.write_end.load(Ordering::Relaxed)));
+    }
+}
+
 /// The benchmarks' histogram of nanosecond samples: the RT loop's histogram type at 10 ns
 /// buckets up to 200 µs, then one overflow bucket. Allocates once (setup); `record` is RT-safe.
 pub type NsHistogram = BucketHistogram<10, 20_000>;

@@ -1115,6 +1115,7 @@ struct Pooled {
     runs: u32,
     start_s: Vec<f64>,
     error: Option<String>,
+    phases: Option<rt_run::Phases>,
 }
 
 impl Pooled {
@@ -1133,6 +1134,18 @@ impl Pooled {
         }
     }
 
+    fn add_phases(&mut self, p: rt_run::Phases) {
+        match &mut self.phases {
+            None => self.phases = Some(p),
+            Some(q) => {
+                q.read.merge(&p.read);
+                q.control.merge(&p.control);
+                q.write.merge(&p.write);
+                q.publish.merge(&p.publish);
+            }
+        }
+    }
+
     fn add_ct(&mut self, h: CyclictestHistogram) {
         self.runs += 1;
         self.ct = Some(match &self.ct {
@@ -1142,17 +1155,27 @@ impl Pooled {
     }
 }
 
-/// The tight-loop reference: the same cycle (osifd's setup from `cfg`, the probe queued before
-/// cycle 1) for `cycles` cycles back to back (lockstep at speed 0: no sleep, normal
-/// scheduling) on the RT core. Its compute histogram is the step without the sleep between.
-fn run_tight(cfg: &DaemonConfig, cycles: u64) -> Result<TimingStats, String> {
+/// The in-process loop (`tight = false`: osifd's cycle and RT thread, nanosleep pacing, the
+/// publisher thread on iceoryx2, as the classic mode) or the tight-loop reference (`tight`:
+/// the same cycle back to back, lockstep at speed 0, no sleep, normal scheduling, the ring
+/// drained here) for `cycles` cycles from osifd's setup, the probe queued before cycle 1; the
+/// HAL and the sink time the phases of each cycle ([`rt_run::PhasedHal`]).
+fn run_phased(
+    cfg: &DaemonConfig,
+    cycles: u64,
+    tight: bool,
+    prefix: &str,
+) -> Result<(TimingStats, rt_run::Phases), String> {
     let mut cfg = cfg.clone();
-    cfg.rt.clock = osif_daemon::config::ClockKind::Lockstep;
-    let setup =
-        osif_daemon::daemon::sim_setup_with(&cfg, 0.0, |sim| sim).map_err(|e| e.to_string())?;
+    if tight {
+        cfg.rt.clock = osif_daemon::config::ClockKind::Lockstep;
+    }
+    let speed = if tight { 0.0 } else { 1.0 };
+    let setup = osif_daemon::daemon::sim_setup_with(&cfg, speed, rt_run::PhasedHal::new)
+        .map_err(|e| e.to_string())?;
     let config = osif_daemon::daemon::rt_thread_config(&cfg, setup.pacing, Some(cycles));
     let (mut non_rt, rt_end) = channels();
-    let (states, mut rx) = state_channel(rt_end.shared.clone());
+    let (tx, mut rx) = state_channel(rt_end.shared.clone());
     let shared = rt_end.shared.clone();
     if !non_rt.write_from_non_rt(RtCommand {
         id: 1,
@@ -1160,20 +1183,50 @@ fn run_tight(cfg: &DaemonConfig, cycles: u64) -> Result<TimingStats, String> {
     }) {
         return Err("the command queue refused the probe".into());
     }
+    let sink = rt_run::PhasedSink {
+        tx,
+        write_end: setup.cycle.hal.write_end.clone(),
+        publish: rt_run::NsHistogram::new(),
+    };
     let cycle = setup.cycle;
-    let (_, rt) = osif_rt::thread::spawn_rt_thread(
-        move || Ok(cycle),
-        rt_end,
-        states,
-        config,
-        |o| o.cycle.timing.clone(),
-    )
-    .map_err(|e| e.to_string())?;
-    osif_rt::thread::drain_states(&mut rx, &shared, |_| {});
+    let (_, rt) = osif_rt::thread::spawn_rt_thread(move || Ok(cycle), rt_end, sink, config, |o| o)
+        .map_err(|e| e.to_string())?;
+    if tight {
+        osif_rt::thread::drain_states(&mut rx, &shared, |_| {});
+    } else {
+        let publisher = rt_run::spawn_publisher(
+            rx,
+            shared.clone(),
+            prefix.to_string(),
+            1,
+            Arc::new(AtomicUsize::new(0)),
+            Arc::new(PublisherLive::default()),
+        )?;
+        while !shared.stopped.load(Ordering::Acquire) {
+            while non_rt.event_from_rt().is_some() {}
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        publisher
+            .join()
+            .map_err(|_| "the publisher thread panicked")??;
+    }
     while non_rt.event_from_rt().is_some() {}
-    rt.join()
-        .map_err(|_| "the tight loop panicked")?
-        .ok_or_else(|| "the tight loop did not run".to_string())
+    let out = rt
+        .join()
+        .map_err(|_| "the RT thread panicked")?
+        .ok_or("the RT thread did not run")?;
+    let mut phases = out.cycle.hal.phases.clone();
+    phases.publish = out.sink.publish.clone();
+    Ok((out.cycle.timing.clone(), phases))
+}
+
+fn phases_json(p: &rt_run::Phases) -> Value {
+    json!({
+        "read": rt_run::summary_us(&p.read),
+        "control": rt_run::summary_us(&p.control),
+        "write": rt_run::summary_us(&p.write),
+        "publish": rt_run::summary_us(&p.publish),
+    })
 }
 
 fn timing_json(t: &TimingStats) -> Value {
@@ -1282,21 +1335,16 @@ fn run_process(args: &Args) -> Result<(), String> {
                         }
                     }
                 }
-                Row::InProcess => {
-                    let a = Args {
-                        seconds: cycles.div_ceil(1000),
-                        scenario: args.scenario.clone(),
-                        ..Args::parse_from(["jitter"])
-                    };
-                    match run_osifd(&cfg, &a, &rt_run::unique_prefix("jitter-inproc")) {
-                        Ok(r) => pool.add_timing(r.timing),
+                Row::InProcess | Row::Tight => {
+                    let tight = matches!(row, Row::Tight);
+                    match run_phased(&cfg, cycles, tight, &rt_run::unique_prefix("jitter-inproc")) {
+                        Ok((t, p)) => {
+                            pool.add_timing(t);
+                            pool.add_phases(p);
+                        }
                         Err(e) => pool.error = Some(e),
                     }
                 }
-                Row::Tight => match run_tight(&cfg, cycles) {
-                    Ok(t) => pool.add_timing(t),
-                    Err(e) => pool.error = Some(e),
-                },
             }
         }
     }
@@ -1338,6 +1386,9 @@ fn run_process(args: &Args) -> Result<(), String> {
                 v["ratio_p999"] = ratio(t.wake.quantile_us(0.999), ct_q(0.999));
                 v["compute_ratio_tight_p50"] = ratio(t.compute.quantile_us(0.5), tight_p50);
             }
+        }
+        if let Some(p) = &pool.phases {
+            v["phases_us"] = phases_json(p);
         }
         if !pool.start_s.is_empty() {
             v["start_s"] = json!(pool.start_s.iter().map(|s| round3(*s)).collect::<Vec<_>>());
@@ -1410,6 +1461,21 @@ fn print_process_report(r: &Value) {
                 cell(&v["ratio_p99"]),
                 cell(&v["compute_ratio_tight_p50"]),
             );
+            if let Some(p) = v["phases_us"].as_object() {
+                let q = |k: &str, x: &str| cell(&p[k][x]);
+                println!(
+                    "  {:<24} phases p50 (p99) µs: read {} ({})  control {} ({})  write {} ({})  publish {} ({})",
+                    "",
+                    q("read", "p50"),
+                    q("read", "p99"),
+                    q("control", "p50"),
+                    q("control", "p99"),
+                    q("write", "p50"),
+                    q("write", "p99"),
+                    q("publish", "p50"),
+                    q("publish", "p99")
+                );
+            }
             if let Some(s) = v["spin_wake_us"].as_object() {
                 println!(
                     "  {:<24} early wake-up (spin) p50 {} p99 {} max {}",

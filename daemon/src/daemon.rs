@@ -75,15 +75,19 @@ pub fn instance_id() -> u64 {
 }
 
 /// `[rt] isolate-non-rt`: keeps the calling thread, and every thread it starts afterwards
-/// (they inherit its affinity), off the RT thread's core. The RT thread pins itself to its core
-/// in its own setup, so it is unaffected. `None` when not asked for, else whether the kernel
-/// accepted it. Setup; call it before the non-RT threads are spawned (osifd's `main` does,
-/// before its signal watcher; [`run`] does again, harmlessly).
-pub fn place_non_rt_threads(cfg: &DaemonConfig) -> Option<bool> {
+/// (they inherit its affinity), off the RT thread's core. The RT core is resolved first
+/// (`rt.cpu`, else the last core the process may use, written into `cfg.rt.cpu`): once this
+/// thread's affinity leaves it out, the RT thread, which inherits that affinity, could no
+/// longer find it as "the last core". The RT thread pins itself to it in its own setup. `None`
+/// when not asked for, else whether the kernel accepted it. Setup; call it before the non-RT
+/// threads are spawned (osifd's `main` does, before its signal watcher; [`run`] does again,
+/// harmlessly).
+pub fn place_non_rt_threads(cfg: &mut DaemonConfig) -> Option<bool> {
     if !cfg.rt.isolate_non_rt {
         return None;
     }
     let rt_core = cfg.rt.cpu.or_else(osif_rt::last_core)?;
+    cfg.rt.cpu = Some(rt_core);
     Some(osif_rt::keep_off_core(rt_core))
 }
 
@@ -157,9 +161,13 @@ pub fn run(
     opts: &RunOptions,
     stop: Arc<AtomicBool>,
 ) -> Result<(), DaemonError> {
+    let mut cfg = cfg.clone();
+    if place_non_rt_threads(&mut cfg) == Some(false) {
+        tracing::warn!("rt.isolate-non-rt: no other core to move the non-RT threads to");
+    }
     match cfg.hal.kind {
-        HalKind::Sim => run_sim(cfg, opts, stop),
-        HalKind::Franka => run_franka(cfg, opts, stop),
+        HalKind::Sim => run_sim(&cfg, opts, stop),
+        HalKind::Franka => run_franka(&cfg, opts, stop),
     }
 }
 
@@ -355,9 +363,6 @@ where
         }
     }
 
-    if place_non_rt_threads(cfg) == Some(false) {
-        tracing::warn!("rt.isolate-non-rt: the kernel refused the affinity (threads not moved)");
-    }
     let _dma_latency = hold_cpu_dma_latency(cfg);
     let _idle_poll = IdlePoll::hold(cfg);
     let ports = svc::Ports::open(&cfg.ipc.node_name, &opts.prefix)?;

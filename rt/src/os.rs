@@ -43,27 +43,26 @@ pub struct RtGranted {
 #[error("real-time setup failed (realtime = \"enforce\"): {0}")]
 pub struct RtSetupError(pub String);
 
-/// Keeps the calling (non-RT) thread off `rt_core`, on every other online core, so the service
-/// and publisher threads never compete with the RT thread for its core (setup; best effort:
-/// returns whether the kernel accepted it).
+/// Keeps the calling (non-RT) thread off `rt_core`: its affinity becomes the cores it may
+/// already use (a systemd unit's `CPUAffinity=`, `taskset`) less `rt_core`, so the threads it
+/// starts afterwards (they inherit it) never compete with the RT thread for its core, and none
+/// is moved to a core the process was kept from. Setup; best effort: returns whether the kernel
+/// accepted it, `false` when no other core is left (a 1-core machine).
 pub fn keep_off_core(rt_core: usize) -> bool {
-    let Some(ids) = core_affinity::get_core_ids() else {
+    if rt_core >= 1024 {
         return false;
-    };
-    // SAFETY: a zeroed cpu_set_t is a valid empty set; CPU_SET writes within it for ids below
-    // CPU_SETSIZE; sched_setaffinity reads it for the calling thread (pid 0).
+    }
+    // SAFETY: a zeroed cpu_set_t is a valid empty set; sched_getaffinity fills it for the
+    // calling thread (pid 0); CPU_CLR / CPU_COUNT stay within it (rt_core < CPU_SETSIZE);
+    // sched_setaffinity reads it.
     unsafe {
         let mut set: libc::cpu_set_t = std::mem::zeroed();
-        let mut any = false;
-        for c in ids
-            .iter()
-            .map(|c| c.id)
-            .filter(|&c| c != rt_core && c < 1024)
-        {
-            libc::CPU_SET(c, &mut set);
-            any = true;
+        let size = std::mem::size_of::<libc::cpu_set_t>();
+        if libc::sched_getaffinity(0, size, &mut set) != 0 {
+            return false;
         }
-        any && libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) == 0
+        libc::CPU_CLR(rt_core, &mut set);
+        libc::CPU_COUNT(&set) > 0 && libc::sched_setaffinity(0, size, &set) == 0
     }
 }
 

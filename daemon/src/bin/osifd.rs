@@ -152,7 +152,7 @@ fn main() {
         libc::signal(libc::SIGTERM, on_signal as *const () as libc::sighandler_t);
     }
     // Before the first non-RT thread (the watcher below) starts, so all of them inherit it.
-    let _ = osif_daemon::daemon::place_non_rt_threads(&cfg);
+    let _ = osif_daemon::daemon::place_non_rt_threads(&mut cfg);
     let stop = Arc::new(AtomicBool::new(false));
     let watcher = {
         let stop = stop.clone();

@@ -226,3 +226,45 @@ pub fn set_service_thread_priority(priority: u8) -> Result<(), String> {
         ))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn allowed() -> Vec<usize> {
+        // SAFETY: as in keep_off_core.
+        unsafe {
+            let mut set: libc::cpu_set_t = std::mem::zeroed();
+            assert_eq!(
+                libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set),
+                0
+            );
+            (0..1024).filter(|&c| libc::CPU_ISSET(c, &set)).collect()
+        }
+    }
+
+    /// On a thread of its own (the affinity is per thread): the core leaves the thread's set,
+    /// nothing else changes, and no core it did not have is added.
+    #[test]
+    fn keeping_off_a_core_narrows_the_threads_own_affinity() {
+        std::thread::spawn(|| {
+            let before = allowed();
+            let core = *before.iter().max().unwrap();
+            let kept = keep_off_core(core);
+            let after = allowed();
+            if before.len() < 2 {
+                assert!(!kept, "no other core to go to");
+                assert_eq!(after, before);
+            } else {
+                assert!(kept);
+                let expected: Vec<usize> = before.into_iter().filter(|&c| c != core).collect();
+                assert_eq!(after, expected);
+                // The RT thread's default core is found before narrowing (daemon's
+                // place_non_rt_threads): afterwards "the last core" is another one.
+                assert_ne!(last_core(), Some(core));
+            }
+        })
+        .join()
+        .unwrap();
+    }
+}

@@ -385,7 +385,8 @@ mod tests {
             c.pacing,
             osif_rt::LoopPacing::Nanosleep {
                 period_ns: 1_000_000,
-                spin_ns: 0
+                spin_ns: 0,
+                warm: false
             }
         );
         assert_eq!(c.max_cycles, Some(5));

@@ -218,6 +218,7 @@ pub fn sim_setup_with<H: Hal>(
             LoopPacing::Nanosleep {
                 period_ns: cfg.rt.period().as_nanos() as u64,
                 spin_ns: u64::from(cfg.rt.spin_us) * 1000,
+                warm: cfg.rt.warm_cache,
             },
         ),
     };

@@ -63,6 +63,7 @@ fn the_reference_file_writes_every_key() {
         "isolate-non-rt",
         "spin-us",
         "idle-poll",
+        "warm-cache",
         "kind",
         "scenario",
         "host",

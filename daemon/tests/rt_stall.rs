@@ -90,6 +90,7 @@ fn run_with_stall(stall_ms: u64) -> Trace {
         LoopPacing::Nanosleep {
             period_ns: 1_000_000,
             spin_ns: 0,
+            warm: false,
         },
         Some(CYCLES),
         &mut publish,

@@ -17,8 +17,13 @@ pub enum LoopPacing {
     /// With `spin_ns > 0` the sleep ends `spin_ns` before the deadline and the thread spins on
     /// the clock up to it: the wake-up's own latency (an idle vCPU's exit, the kernel's wake
     /// path) is then spent before the deadline, at the price of `spin_ns` of CPU per cycle
-    /// (`[rt] spin-us`, `docs/rt-tuning.md`).
-    Nanosleep { period_ns: u64, spin_ns: u64 },
+    /// (`[rt] spin-us`, `docs/rt-tuning.md`). With `warm` the spin first prefetches the
+    /// cycle's own memory (`[rt] warm-cache`).
+    Nanosleep {
+        period_ns: u64,
+        spin_ns: u64,
+        warm: bool,
+    },
     /// Simulated time; the loop runs `speed` × faster than real time (0: as fast as it can).
     Lockstep { period_ns: u64, speed: f64 },
 }
@@ -54,9 +59,9 @@ pub fn run_loop<H: Hal>(
         }
     };
     // Never spin for a whole period (the config refuses it; this keeps the loop sound anyway).
-    let spin = match pacing {
-        LoopPacing::Nanosleep { spin_ns, .. } => spin_ns.min(period / 2),
-        _ => 0,
+    let (spin, warm) = match pacing {
+        LoopPacing::Nanosleep { spin_ns, warm, .. } => (spin_ns.min(period / 2), warm),
+        _ => (0, false),
     };
     let mut next = now_ns() + period;
     let mut shutdown_at: Option<u64> = None;
@@ -74,6 +79,9 @@ pub fn run_loop<H: Hal>(
                 .timing
                 .spin_wake
                 .record(now_ns().saturating_sub(early));
+            if warm {
+                prefetch(cycle);
+            }
             spin_until_ns(next);
         } else if period > 0 {
             sleep_until_ns(next);
@@ -178,4 +186,27 @@ pub fn run_loop<H: Hal>(
             return LoopExit::Cycles;
         }
     }
+}
+
+/// Prefetches every cache line of `value`'s own bytes (not what it points to) into the caches,
+/// for the spin before a deadline: the cycle's state, the controller's and the HAL's inline
+/// data then meet the cycle warm. A hint only (x86-64; elsewhere nothing): no read, no fault.
+/// RT-safe.
+#[inline(never)]
+fn prefetch<T>(value: &T) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        let start = (value as *const T).cast::<i8>();
+        for offset in (0..std::mem::size_of::<T>()).step_by(64) {
+            // SAFETY: `_mm_prefetch` is a hint that never faults; the address is within (or at
+            // the line of) the live object `value`.
+            unsafe {
+                std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(
+                    start.wrapping_add(offset),
+                );
+            }
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = value;
 }

@@ -1407,6 +1407,8 @@ fn run_process(args: &Args) -> Result<(), String> {
         "priority": cfg.rt.priority,
         "period_us": cfg.rt.period_us,
         "osifd": exe.display().to_string(),
+        // What `[rt] warm-cache` prefetches: the cycle's own bytes.
+        "cycle_inline_bytes": std::mem::size_of::<osif_rt::cycle::Cycle<SimHal>>(),
         "loadavg_end": std::fs::read_to_string("/proc/loadavg").unwrap_or_default().trim(),
         "rows": out_rows,
         "load_iterations": load_iterations,

@@ -181,6 +181,9 @@ pub struct RtConfig {
     /// Wake this many µs before each deadline and spin on the clock up to it (0 = sleep to the
     /// deadline). Below half the period. Costs that much CPU per cycle on the RT core.
     pub spin_us: u32,
+    /// With `spin-us` > 0: before spinning, prefetch the RT cycle's own memory (its state, the
+    /// controller's and the HAL's inline data) into the caches.
+    pub warm_cache: bool,
     /// While osifd runs, hold `/dev/cpu_dma_latency` at this value, µs (0 = idle cores poll
     /// instead of halting, as cyclictest does by default); absent = the kernel's default.
     /// Needs root; refused: a warning.
@@ -205,6 +208,7 @@ impl Default for RtConfig {
             service_priority: 10,
             isolate_non_rt: false,
             spin_us: 0,
+            warm_cache: false,
             cpu_dma_latency_us: None,
             idle_poll: false,
         }

@@ -385,7 +385,7 @@ mod tests {
             c.pacing,
             osif_rt::LoopPacing::Nanosleep {
                 period_ns: 1_000_000,
-                spin_ns: 0,
+                spin_ns: 100_000,
                 warm: false
             }
         );

@@ -717,17 +717,20 @@ fn errors_name_the_file_the_line_the_key_and_what_was_expected() {
 fn the_rt_core_keys_are_read_and_checked() {
     let d = DaemonConfig::default();
     assert!(!d.rt.isolate_non_rt && !d.rt.idle_poll);
-    assert_eq!((d.rt.spin_us, d.rt.cpu_dma_latency_us), (0, None));
+    assert_eq!((d.rt.spin_us, d.rt.cpu_dma_latency_us), (100, None));
+    assert!(!d.rt.warm_cache);
     let cfg = parse(
         "[rt]\nisolate-non-rt = true\nspin-us = 50\ncpu-dma-latency-us = 0\nidle-poll = true\n",
     )
     .unwrap();
     assert!(cfg.rt.isolate_non_rt && cfg.rt.idle_poll);
     assert_eq!((cfg.rt.spin_us, cfg.rt.cpu_dma_latency_us), (50, Some(0)));
-    // At most half the period: a longer spin would leave the loop no time to sleep.
-    parse("[rt]\nperiod-us = 1000\nspin-us = 500\n").unwrap();
-    let e = assert_names("[rt]\nperiod-us = 1000\nspin-us = 501\n", "rt.spin-us");
-    assert!(e.to_string().contains("[0, 500]"), "{e}");
+    // Not tied to the period (the loop uses at most half of it): the shortest period keeps the
+    // default margin valid.
+    parse("[rt]\nperiod-us = 100\n").unwrap();
+    parse("[rt]\nspin-us = 0\n").unwrap();
+    let e = assert_names("[rt]\nspin-us = 1001\n", "rt.spin-us");
+    assert!(e.to_string().contains("[0, 1000]"), "{e}");
     assert_names(
         "[rt]\ncpu-dma-latency-us = 2000000\n",
         "rt.cpu-dma-latency-us",

@@ -179,7 +179,10 @@ pub struct RtConfig {
     /// RT thread's core, on every other online core (`docs/rt-tuning.md` has the measurements).
     pub isolate_non_rt: bool,
     /// Wake this many µs before each deadline and spin on the clock up to it (0 = sleep to the
-    /// deadline). Below half the period. Costs that much CPU per cycle on the RT core.
+    /// deadline), 0..=1000; the loop uses at most half the period. Costs that much CPU per
+    /// cycle on the RT core. 100: the cycle then starts within ~1 µs of its deadline unless
+    /// the early wake-up itself is more than 100 µs late (`docs/rt-tuning.md`). Only for the
+    /// daemon's own clock (`nanosleep` pacing): a robot's packets pace without it.
     pub spin_us: u32,
     /// With `spin-us` > 0: before spinning, prefetch the RT cycle's own memory (its state, the
     /// controller's and the HAL's inline data) into the caches.
@@ -207,7 +210,7 @@ impl Default for RtConfig {
             timer_slack_ns: 1,
             service_priority: 10,
             isolate_non_rt: false,
-            spin_us: 0,
+            spin_us: 100,
             warm_cache: false,
             cpu_dma_latency_us: None,
             idle_poll: false,

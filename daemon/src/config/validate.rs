@@ -170,7 +170,9 @@ impl DaemonConfig {
                 format!("an integer in [1, {period_ns}) ns (below the period)"),
             ));
         }
-        cx.int("rt.spin-us", rt.spin_us, 0, rt.period_us / 2)?;
+        // Not tied to the period: a shorter period must not make the default margin an error;
+        // the loop uses at most half the period.
+        cx.int("rt.spin-us", rt.spin_us, 0, 1000)?;
         if let Some(v) = rt.cpu_dma_latency_us {
             cx.int("rt.cpu-dma-latency-us", v, 0, 1_000_000)?;
         }

@@ -1,7 +1,8 @@
 //! The RT path allocates nothing: the real loop (`osif_rt::run_loop`: commands from the SPSC queue,
 //! controller, guard, HAL write, state handed to the publisher thread, timing, events) runs a whole
 //! probe on the simulated Panda under a counting global allocator, with live setpoints (each
-//! applied one rebuilds the SDRE) during the approach, the contact and the hold.
+//! applied one rebuilds the SDRE) during the approach, the contact and the hold, and then paced
+//! by osifd's own clock with a spin margin and cache warming.
 
 use osif_control::task::TaskParams;
 use osif_hal::Hal;
@@ -93,6 +94,17 @@ fn the_rt_loop_allocates_nothing_through_a_probe() {
                 &mut publish,
             );
         }
+        // osifd's own clock with its spin margin and the cache warming (`[rt] spin-us`,
+        // `warm-cache`): the sleep, the spin and the prefetch allocate nothing either.
+        stopped
+            .stopped
+            .store(false, std::sync::atomic::Ordering::Relaxed);
+        let spinning = LoopPacing::Nanosleep {
+            period_ns: 1_000_000,
+            spin_ns: 100_000,
+            warm: true,
+        };
+        run_loop(&mut cycle, &mut rt_end, spinning, Some(9_200), &mut publish);
     });
     assert_eq!(n, 0, "allocations on the RT path");
     let sp = rt_end.shared.setpoints.counts();
@@ -113,4 +125,9 @@ fn the_rt_loop_allocates_nothing_through_a_probe() {
         "every state was published or counted as dropped"
     );
     assert!(sent > 0);
+    assert_eq!(
+        cycle.timing.spin_wake.count(),
+        100,
+        "the spinning cycles ran"
+    );
 }

@@ -43,27 +43,26 @@ pub struct RtGranted {
 #[error("real-time setup failed (realtime = \"enforce\"): {0}")]
 pub struct RtSetupError(pub String);
 
-/// Keeps the calling (non-RT) thread off `rt_core`, on every other online core, so the service
-/// and publisher threads never compete with the RT thread for its core (setup; best effort:
-/// returns whether the kernel accepted it).
+/// Keeps the calling (non-RT) thread off `rt_core`: its affinity becomes the cores it may
+/// already use (a systemd unit's `CPUAffinity=`, `taskset`) less `rt_core`, so the threads it
+/// starts afterwards (they inherit it) never compete with the RT thread for its core, and none
+/// is moved to a core the process was kept from. Setup; best effort: returns whether the kernel
+/// accepted it, `false` when no other core is left (a 1-core machine).
 pub fn keep_off_core(rt_core: usize) -> bool {
-    let Some(ids) = core_affinity::get_core_ids() else {
+    if rt_core >= 1024 {
         return false;
-    };
-    // SAFETY: a zeroed cpu_set_t is a valid empty set; CPU_SET writes within it for ids below
-    // CPU_SETSIZE; sched_setaffinity reads it for the calling thread (pid 0).
+    }
+    // SAFETY: a zeroed cpu_set_t is a valid empty set; sched_getaffinity fills it for the
+    // calling thread (pid 0); CPU_CLR / CPU_COUNT stay within it (rt_core < CPU_SETSIZE);
+    // sched_setaffinity reads it.
     unsafe {
         let mut set: libc::cpu_set_t = std::mem::zeroed();
-        let mut any = false;
-        for c in ids
-            .iter()
-            .map(|c| c.id)
-            .filter(|&c| c != rt_core && c < 1024)
-        {
-            libc::CPU_SET(c, &mut set);
-            any = true;
+        let size = std::mem::size_of::<libc::cpu_set_t>();
+        if libc::sched_getaffinity(0, size, &mut set) != 0 {
+            return false;
         }
-        any && libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) == 0
+        libc::CPU_CLR(rt_core, &mut set);
+        libc::CPU_COUNT(&set) > 0 && libc::sched_setaffinity(0, size, &set) == 0
     }
 }
 
@@ -192,6 +191,14 @@ pub(crate) fn sleep_until_ns(t: u64) {
     }
 }
 
+/// Busy-waits until the monotonic clock reaches `t` (ns); returns at once when it has. RT-safe:
+/// only the vDSO clock, no syscall.
+pub(crate) fn spin_until_ns(t: u64) {
+    while now_ns() < t {
+        std::hint::spin_loop();
+    }
+}
+
 /// A relative pause for non-RT code.
 pub fn pause(d: Duration) {
     std::thread::sleep(d);
@@ -217,5 +224,47 @@ pub fn set_service_thread_priority(priority: u8) -> Result<(), String> {
             "SCHED_FIFO priority {priority} for the service thread: {}",
             std::io::Error::last_os_error()
         ))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn allowed() -> Vec<usize> {
+        // SAFETY: as in keep_off_core.
+        unsafe {
+            let mut set: libc::cpu_set_t = std::mem::zeroed();
+            assert_eq!(
+                libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set),
+                0
+            );
+            (0..1024).filter(|&c| libc::CPU_ISSET(c, &set)).collect()
+        }
+    }
+
+    /// On a thread of its own (the affinity is per thread): the core leaves the thread's set,
+    /// nothing else changes, and no core it did not have is added.
+    #[test]
+    fn keeping_off_a_core_narrows_the_threads_own_affinity() {
+        std::thread::spawn(|| {
+            let before = allowed();
+            let core = *before.iter().max().unwrap();
+            let kept = keep_off_core(core);
+            let after = allowed();
+            if before.len() < 2 {
+                assert!(!kept, "no other core to go to");
+                assert_eq!(after, before);
+            } else {
+                assert!(kept);
+                let expected: Vec<usize> = before.into_iter().filter(|&c| c != core).collect();
+                assert_eq!(after, expected);
+                // The RT thread's default core is found before narrowing (daemon's
+                // place_non_rt_threads): afterwards "the last core" is another one.
+                assert_ne!(last_core(), Some(core));
+            }
+        })
+        .join()
+        .unwrap();
     }
 }

@@ -175,6 +175,26 @@ pub struct RtConfig {
     /// the other core is loaded. The thread sleeps between events (it never spins), so it
     /// cannot starve the machine. Refused without permission: a warning, never fatal.
     pub service_priority: u8,
+    /// Keep osifd's non-RT threads (service, state publisher, signal watcher, logging) off the
+    /// RT thread's core, on every other online core (`docs/rt-tuning.md` has the measurements).
+    pub isolate_non_rt: bool,
+    /// Wake this many µs before each deadline and spin on the clock up to it (0 = sleep to the
+    /// deadline), 0..=1000; the loop uses at most half the period. Costs that much CPU per
+    /// cycle on the RT core. 100: the cycle then starts within ~1 µs of its deadline unless
+    /// the early wake-up itself is more than 100 µs late (`docs/rt-tuning.md`). Only for the
+    /// daemon's own clock (`nanosleep` pacing): a robot's packets pace without it.
+    pub spin_us: u32,
+    /// With `spin-us` > 0: before spinning, prefetch the RT cycle's own memory (its state, the
+    /// controller's and the HAL's inline data) into the caches.
+    pub warm_cache: bool,
+    /// While osifd runs, hold `/dev/cpu_dma_latency` at this value, µs (0 = idle cores poll
+    /// instead of halting, as cyclictest does by default); absent = the kernel's default.
+    /// Needs root; refused: a warning.
+    pub cpu_dma_latency_us: Option<u32>,
+    /// While osifd runs, the RT core polls when idle instead of halting (its per-CPU PM QoS
+    /// resume latency set to "n/a", restored at exit): the RT core only, unlike
+    /// `cpu-dma-latency-us`. Needs root; refused: a warning.
+    pub idle_poll: bool,
 }
 
 impl Default for RtConfig {
@@ -189,6 +209,11 @@ impl Default for RtConfig {
             max_missed_run: SafetyLimits::default().max_missed_run,
             timer_slack_ns: 1,
             service_priority: 10,
+            isolate_non_rt: false,
+            spin_us: 100,
+            warm_cache: false,
+            cpu_dma_latency_us: None,
+            idle_poll: false,
         }
     }
 }

@@ -92,15 +92,7 @@ pub struct ProcessRun {
 
 /// The default probe (osif-control's `TaskParams::probe()`, the paper's values), as sent.
 fn probe_params() -> TaskParamsV1 {
-    let p = osif_control::task::TaskParams::probe();
-    TaskParamsV1 {
-        f_imp_max: p.f_imp_max,
-        f_ref: p.f_ref,
-        hold_s: p.hold_s,
-        max_travel_m: p.max_travel_m,
-        timeout_s: p.timeout_s,
-        depth_m: p.depth_m,
-    }
+    osif_daemon::svc::wire_params(&osif_control::task::TaskParams::probe())
 }
 
 /// Runs `exe` for `cycles` cycles with `variant`'s config on `prefix`; the probe is started as

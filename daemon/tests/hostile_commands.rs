@@ -228,15 +228,7 @@ fn rule_command(c: &CommandV1, token: u64, l: &TaskLimits) -> Expect {
 
 /// In-range values for the fields `SetSetpoint` ignores.
 fn probe_v1() -> TaskParamsV1 {
-    let p = TaskParams::probe();
-    TaskParamsV1 {
-        f_imp_max: p.f_imp_max,
-        f_ref: p.f_ref,
-        hold_s: p.hold_s,
-        max_travel_m: p.max_travel_m,
-        timeout_s: p.timeout_s,
-        depth_m: p.depth_m,
-    }
+    osif_daemon::svc::wire_params(&TaskParams::probe())
 }
 
 /// The daemon's verdict on a setpoint sample, from the docs (svc/mod.rs, `SetpointV1`): the

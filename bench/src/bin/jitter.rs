@@ -578,11 +578,7 @@ fn run(args: &Args) -> Result<(), String> {
         "client_reports": client_reports,
     });
     print_report(&report);
-    if let Some(path) = &args.json {
-        std::fs::write(path, serde_json::to_string_pretty(&report).unwrap() + "\n")
-            .map_err(|e| format!("{}: {e}", path.display()))?;
-        eprintln!("wrote {}", path.display());
-    }
+    write_json(args.json.as_deref(), &report)?;
     if let Some(path) = &args.svg {
         plot(path, w, ct.as_ref()).map_err(|e| format!("{}: {e}", path.display()))?;
         eprintln!("wrote {}", path.display());
@@ -1079,11 +1075,7 @@ fn run_flood(args: &Args) -> Result<(), String> {
         "setpoints: sent {}  received {}  applied {}  refused {}  (applied ≤ 1 per cycle: {} cycles)",
         s["sent"], s["received"], s["applied"], s["refused"], report["flooded"]["cycles"]
     );
-    if let Some(path) = &args.json {
-        std::fs::write(path, serde_json::to_string_pretty(&report).unwrap() + "\n")
-            .map_err(|e| format!("{}: {e}", path.display()))?;
-        eprintln!("wrote {}", path.display());
-    }
+    write_json(args.json.as_deref(), &report)?;
     Ok(())
 }
 
@@ -1415,11 +1407,7 @@ fn run_process(args: &Args) -> Result<(), String> {
         "client_reports": client_reports,
     });
     print_process_report(&report);
-    if let Some(path) = &args.json {
-        std::fs::write(path, serde_json::to_string_pretty(&report).unwrap() + "\n")
-            .map_err(|e| format!("{}: {e}", path.display()))?;
-        eprintln!("wrote {}", path.display());
-    }
+    write_json(args.json.as_deref(), &report)?;
     Ok(())
 }
 
@@ -1492,4 +1480,14 @@ fn print_process_report(r: &Value) {
     println!(
         "(wake-up latency µs; cpt = compute per cycle µs; r50/r99 = ratio to cyclictest; cpt/t = compute p50 / tight loop's)"
     );
+}
+
+/// Writes `report` to `path` as pretty JSON (`--json`), when asked.
+fn write_json(path: Option<&std::path::Path>, report: &serde_json::Value) -> Result<(), String> {
+    if let Some(path) = path {
+        std::fs::write(path, serde_json::to_string_pretty(report).unwrap() + "\n")
+            .map_err(|e| format!("{}: {e}", path.display()))?;
+        eprintln!("wrote {}", path.display());
+    }
+    Ok(())
 }

@@ -74,6 +74,18 @@ pub struct Service {
     setpoint_in_flight: Option<u64>,
 }
 
+/// The wire's task parameters from the controller's (field by field; the kind is the command's).
+pub fn wire_params(p: &TaskParams) -> TaskParamsV1 {
+    TaskParamsV1 {
+        f_imp_max: p.f_imp_max,
+        f_ref: p.f_ref,
+        hold_s: p.hold_s,
+        max_travel_m: p.max_travel_m,
+        timeout_s: p.timeout_s,
+        depth_m: p.depth_m,
+    }
+}
+
 /// The controller's task parameters from the wire's (field by field, no checks).
 pub fn task_params(kind: TaskKind, p: &TaskParamsV1) -> TaskParams {
     TaskParams {
@@ -579,4 +591,16 @@ fn watchdog_interval() -> Option<Duration> {
 /// The state a client would see (for tests of the service logic).
 pub fn empty_state() -> StateV2 {
     StateV2::zeroed()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn task_parameters_round_trip_through_the_wire() {
+        for p in [TaskParams::probe(), TaskParams::assemble()] {
+            assert_eq!(task_params(p.kind, &wire_params(&p)), p);
+        }
+    }
 }

@@ -189,15 +189,21 @@ class Subscription:
         self._ready = threading.Event()
         self._args = (prefix, callback, decimation, silence_limit)
         self._thread = threading.Thread(target=self._run, name="osif-state-subscription", daemon=True)
+        self._setup_error: Optional[BaseException] = None
         self._thread.start()
         self._ready.wait(10.0)
-        if self.error is not None:
-            raise self.error
+        # Only a failure to open the stream is raised here; what ends a running subscription
+        # (the callback's exception, DaemonLost) is raised by stop(), even when it comes
+        # before this thread got to look.
+        if self._setup_error is not None:
+            raise self._setup_error
 
     def _run(self) -> None:
         prefix, callback, decimation, silence_limit = self._args
+        started = False
         try:
             with Client(prefix, silence_limit=silence_limit) as c, c.states(decimation) as stream:
+                started = True
                 self._ready.set()
                 while not self._stop.is_set():
                     s = stream.next(timeout=0.05)
@@ -207,6 +213,8 @@ class Subscription:
                         self.delivered += 1
         except BaseException as e:  # handed to the thread that calls stop()
             self.error = e
+            if not started:
+                self._setup_error = e
         finally:
             self._ready.set()
 

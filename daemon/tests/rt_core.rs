@@ -40,14 +40,18 @@ fn threads(pid: u32) -> Vec<(String, Vec<usize>)> {
     out
 }
 
-/// Waits until `pid`'s RT thread (`osif-rt`) has pinned itself (its setup ran: the thread
-/// exists a moment before); its threads then.
-fn once_running(pid: u32) -> Vec<(String, Vec<usize>)> {
+/// `pid`'s threads once `settled` holds for them (the RT thread pins itself, and the non-RT
+/// threads are narrowed, a moment after they exist: under load the moment is long), or after
+/// 60 s whatever they are (the assertions then say what is wrong).
+fn once_settled(
+    pid: u32,
+    settled: impl Fn(&[(String, Vec<usize>)]) -> bool,
+) -> Vec<(String, Vec<usize>)> {
     let start = Instant::now();
     loop {
         let t = threads(pid);
-        let pinned = t.iter().any(|(n, c)| n == "osif-rt" && c.len() == 1);
-        if pinned || start.elapsed() > Duration::from_secs(60) {
+        let rt_exists = t.iter().any(|(n, _)| n == "osif-rt");
+        if (rt_exists && settled(&t)) || start.elapsed() > Duration::from_secs(60) {
             return t;
         }
         std::thread::sleep(Duration::from_millis(20));
@@ -73,18 +77,28 @@ fn isolated_non_rt_threads_leave_the_rt_core_and_the_rt_thread_keeps_it() {
         1.0,
         "[rt]\nisolate-non-rt = true\n",
     );
-    let t = once_running(d.child.id());
+    let others: Vec<usize> = mine.iter().copied().filter(|&c| c != rt_core).collect();
+    let t = once_settled(d.child.id(), |t| {
+        t.iter().all(|(n, c)| {
+            if n == "osif-rt" {
+                c == &vec![rt_core]
+            } else {
+                c == &others
+            }
+        })
+    });
     assert_eq!(d.terminate(), Some(0), "clean shutdown");
     let rt: Vec<_> = t.iter().filter(|(n, _)| n == "osif-rt").collect();
     assert_eq!(rt.len(), 1, "{t:?}");
     assert_eq!(rt[0].1, vec![rt_core], "{t:?}");
-    let others: Vec<usize> = mine.iter().copied().filter(|&c| c != rt_core).collect();
     for (name, cores) in t.iter().filter(|(n, _)| n != "osif-rt") {
         assert_eq!(cores, &others, "{name} in {t:?}");
     }
     // The default: the RT thread pinned, the others on every core the process may use.
     let mut d = Daemon::start(&unique_prefix("noiso"), "probe-10n", 1.0);
-    let t = once_running(d.child.id());
+    let t = once_settled(d.child.id(), |t| {
+        t.iter().any(|(n, c)| n == "osif-rt" && c == &vec![rt_core])
+    });
     assert_eq!(d.terminate(), Some(0), "clean shutdown");
     for (name, cores) in &t {
         let expected = if name == "osif-rt" {

@@ -243,6 +243,7 @@ struct Clients {
     children: Vec<Child>,
 }
 
+/// Starts `k` churning client processes on `prefix` and gives them time to subscribe.
 fn spawn_clients(k: usize, prefix: &str) -> Result<Clients, String> {
     let exe = std::env::current_exe().map_err(|e| e.to_string())?;
     let mut children = Vec::new();
@@ -255,6 +256,11 @@ fn spawn_clients(k: usize, prefix: &str) -> Result<Clients, String> {
             .spawn()
             .map_err(|e| format!("client process: {e}"))?;
         children.push(c);
+    }
+    if k > 0 {
+        eprintln!("clients: {k} processes churning state subscribers at 10 Hz");
+        // Let them open their subscribers before the measurement starts.
+        std::thread::sleep(Duration::from_millis(300));
     }
     Ok(Clients { children })
 }
@@ -505,13 +511,6 @@ fn run(args: &Args) -> Result<(), String> {
         rt_run::spawn_load(0, load_stop.clone())
     });
     let clients = spawn_clients(args.clients, &prefix)?;
-    if args.clients > 0 {
-        eprintln!(
-            "clients: {} processes churning state subscribers at 10 Hz",
-            args.clients
-        );
-        std::thread::sleep(Duration::from_millis(300));
-    }
     let half = args.seconds * 500;
     let (before, before_err) = run_cyclictest(&cfg, "before", half, cpu);
     let osifd = run_osifd(&cfg, args, &prefix);
@@ -1271,13 +1270,6 @@ fn run_process(args: &Args) -> Result<(), String> {
     // would leave them on a dead service, so every run uses the same one.
     let prefix = rt_run::unique_prefix("jitter-osifd");
     let clients = spawn_clients(args.clients, &prefix)?;
-    if args.clients > 0 {
-        eprintln!(
-            "clients: {} processes churning state subscribers at 10 Hz",
-            args.clients
-        );
-        std::thread::sleep(Duration::from_millis(300));
-    }
     eprintln!(
         "{} rows x {} rounds of {} cycles, osifd {}",
         rows.len(),

@@ -21,7 +21,7 @@
 #endif
 
 /* Protocol constants (osif-msgs, msgs/src/lib.rs). */
-#define OSIF_WIRE_VERSION 2u
+#define OSIF_WIRE_VERSION 3u
 #define OSIF_DOF 7u
 #define OSIF_STATE_SERVICE "osif/state"
 #define OSIF_COMMAND_SERVICE "osif/command"
@@ -67,9 +67,9 @@
 #define OSIF_SETPOINT_F_REF_IMP_VALID 1u
 #define OSIF_SETPOINT_F_REF_VALID 2u
 
-/* osif::StateV2: 592 bytes, alignment 8. */
-#define OSIF_STATE_V2_TYPE_NAME "osif::StateV2"
-typedef struct osif_StateV2 {
+/* osif::StateV3: 688 bytes, alignment 8. */
+#define OSIF_STATE_V3_TYPE_NAME "osif::StateV3"
+typedef struct osif_StateV3 {
     uint64_t seq;
     uint64_t daemon_instance_id;
     double time_s;
@@ -88,6 +88,12 @@ typedef struct osif_StateV2 {
     double d_t;
     double z_c_latched;
     double f_ext_true_o[6];
+    double task_direction_o[3];
+    double contact_point_o[3];
+    double motion_progress;
+    double payload_mass_kg;
+    double payload_com_m[3];
+    double tare_payload_kg;
     uint64_t lease_holder_id;
     uint64_t cycles;
     uint64_t missed_deadlines;
@@ -117,57 +123,63 @@ typedef struct osif_StateV2 {
     uint8_t last_setpoint_refusal_field;
     uint8_t reserved[2];
 #ifdef __cplusplus
-    static constexpr const char *IOX2_TYPE_NAME = "osif::StateV2";
+    static constexpr const char *IOX2_TYPE_NAME = "osif::StateV3";
 #endif
-} osif_StateV2;
-OSIF_STATIC_ASSERT(sizeof(osif_StateV2) == 592, "osif_StateV2: size differs from the Rust type");
-OSIF_STATIC_ASSERT(OSIF_ALIGNOF(osif_StateV2) == 8, "osif_StateV2: alignment differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, seq) == 0, "osif_StateV2.seq: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, daemon_instance_id) == 8, "osif_StateV2.daemon_instance_id: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, time_s) == 16, "osif_StateV2.time_s: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, q) == 24, "osif_StateV2.q: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, dq) == 80, "osif_StateV2.dq: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, tau_cmd) == 136, "osif_StateV2.tau_cmd: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, o_p_tcp) == 192, "osif_StateV2.o_p_tcp: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, o_q_tcp) == 216, "osif_StateV2.o_q_tcp: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, o_v_tcp) == 248, "osif_StateV2.o_v_tcp: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, o_omega_tcp) == 272, "osif_StateV2.o_omega_tcp: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, f_ext_hat_o) == 296, "osif_StateV2.f_ext_hat_o: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, f_tare_o) == 344, "osif_StateV2.f_tare_o: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, f_hat) == 392, "osif_StateV2.f_hat: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, alpha) == 400, "osif_StateV2.alpha: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, k_t) == 408, "osif_StateV2.k_t: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, d_t) == 416, "osif_StateV2.d_t: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, z_c_latched) == 424, "osif_StateV2.z_c_latched: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, f_ext_true_o) == 432, "osif_StateV2.f_ext_true_o: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, lease_holder_id) == 480, "osif_StateV2.lease_holder_id: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, cycles) == 488, "osif_StateV2.cycles: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, missed_deadlines) == 496, "osif_StateV2.missed_deadlines: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, sdre_fallbacks) == 504, "osif_StateV2.sdre_fallbacks: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, last_setpoint_refused_seq) == 512, "osif_StateV2.last_setpoint_refused_seq: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, wire_version) == 520, "osif_StateV2.wire_version: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, robot_state) == 524, "osif_StateV2.robot_state: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, task_id) == 528, "osif_StateV2.task_id: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, task_phase) == 532, "osif_StateV2.task_phase: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, task_outcome) == 536, "osif_StateV2.task_outcome: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, fault_code) == 540, "osif_StateV2.fault_code: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, mode) == 544, "osif_StateV2.mode: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, longest_miss_run) == 548, "osif_StateV2.longest_miss_run: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, last_wake_latency_ns) == 552, "osif_StateV2.last_wake_latency_ns: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, last_compute_ns) == 556, "osif_StateV2.last_compute_ns: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, max_compute_ns) == 560, "osif_StateV2.max_compute_ns: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, phase_switches) == 564, "osif_StateV2.phase_switches: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, setpoints_received) == 568, "osif_StateV2.setpoints_received: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, setpoints_applied) == 572, "osif_StateV2.setpoints_applied: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, setpoints_refused) == 576, "osif_StateV2.setpoints_refused: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, last_setpoint_refusal) == 580, "osif_StateV2.last_setpoint_refusal: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, has_ground_truth) == 584, "osif_StateV2.has_ground_truth: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, robot_mode) == 585, "osif_StateV2.robot_mode: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, fci_version) == 586, "osif_StateV2.fci_version: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, command_success_pct) == 587, "osif_StateV2.command_success_pct: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, robot_fault) == 588, "osif_StateV2.robot_fault: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, last_setpoint_refusal_field) == 589, "osif_StateV2.last_setpoint_refusal_field: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_StateV2, reserved) == 590, "osif_StateV2.reserved: offset differs from the Rust type");
+} osif_StateV3;
+OSIF_STATIC_ASSERT(sizeof(osif_StateV3) == 688, "osif_StateV3: size differs from the Rust type");
+OSIF_STATIC_ASSERT(OSIF_ALIGNOF(osif_StateV3) == 8, "osif_StateV3: alignment differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, seq) == 0, "osif_StateV3.seq: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, daemon_instance_id) == 8, "osif_StateV3.daemon_instance_id: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, time_s) == 16, "osif_StateV3.time_s: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, q) == 24, "osif_StateV3.q: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, dq) == 80, "osif_StateV3.dq: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, tau_cmd) == 136, "osif_StateV3.tau_cmd: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, o_p_tcp) == 192, "osif_StateV3.o_p_tcp: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, o_q_tcp) == 216, "osif_StateV3.o_q_tcp: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, o_v_tcp) == 248, "osif_StateV3.o_v_tcp: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, o_omega_tcp) == 272, "osif_StateV3.o_omega_tcp: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, f_ext_hat_o) == 296, "osif_StateV3.f_ext_hat_o: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, f_tare_o) == 344, "osif_StateV3.f_tare_o: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, f_hat) == 392, "osif_StateV3.f_hat: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, alpha) == 400, "osif_StateV3.alpha: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, k_t) == 408, "osif_StateV3.k_t: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, d_t) == 416, "osif_StateV3.d_t: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, z_c_latched) == 424, "osif_StateV3.z_c_latched: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, f_ext_true_o) == 432, "osif_StateV3.f_ext_true_o: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, task_direction_o) == 480, "osif_StateV3.task_direction_o: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, contact_point_o) == 504, "osif_StateV3.contact_point_o: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, motion_progress) == 528, "osif_StateV3.motion_progress: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, payload_mass_kg) == 536, "osif_StateV3.payload_mass_kg: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, payload_com_m) == 544, "osif_StateV3.payload_com_m: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, tare_payload_kg) == 568, "osif_StateV3.tare_payload_kg: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, lease_holder_id) == 576, "osif_StateV3.lease_holder_id: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, cycles) == 584, "osif_StateV3.cycles: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, missed_deadlines) == 592, "osif_StateV3.missed_deadlines: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, sdre_fallbacks) == 600, "osif_StateV3.sdre_fallbacks: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, last_setpoint_refused_seq) == 608, "osif_StateV3.last_setpoint_refused_seq: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, wire_version) == 616, "osif_StateV3.wire_version: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, robot_state) == 620, "osif_StateV3.robot_state: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, task_id) == 624, "osif_StateV3.task_id: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, task_phase) == 628, "osif_StateV3.task_phase: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, task_outcome) == 632, "osif_StateV3.task_outcome: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, fault_code) == 636, "osif_StateV3.fault_code: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, mode) == 640, "osif_StateV3.mode: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, longest_miss_run) == 644, "osif_StateV3.longest_miss_run: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, last_wake_latency_ns) == 648, "osif_StateV3.last_wake_latency_ns: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, last_compute_ns) == 652, "osif_StateV3.last_compute_ns: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, max_compute_ns) == 656, "osif_StateV3.max_compute_ns: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, phase_switches) == 660, "osif_StateV3.phase_switches: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, setpoints_received) == 664, "osif_StateV3.setpoints_received: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, setpoints_applied) == 668, "osif_StateV3.setpoints_applied: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, setpoints_refused) == 672, "osif_StateV3.setpoints_refused: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, last_setpoint_refusal) == 676, "osif_StateV3.last_setpoint_refusal: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, has_ground_truth) == 680, "osif_StateV3.has_ground_truth: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, robot_mode) == 681, "osif_StateV3.robot_mode: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, fci_version) == 682, "osif_StateV3.fci_version: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, command_success_pct) == 683, "osif_StateV3.command_success_pct: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, robot_fault) == 684, "osif_StateV3.robot_fault: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, last_setpoint_refusal_field) == 685, "osif_StateV3.last_setpoint_refusal_field: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_StateV3, reserved) == 686, "osif_StateV3.reserved: offset differs from the Rust type");
 
 /* osif::SetpointV1: 40 bytes, alignment 8. */
 #define OSIF_SETPOINT_V1_TYPE_NAME "osif::SetpointV1"
@@ -191,49 +203,99 @@ OSIF_STATIC_ASSERT(offsetof(osif_SetpointV1, f_ref) == 24, "osif_SetpointV1.f_re
 OSIF_STATIC_ASSERT(offsetof(osif_SetpointV1, valid_mask) == 32, "osif_SetpointV1.valid_mask: offset differs from the Rust type");
 OSIF_STATIC_ASSERT(offsetof(osif_SetpointV1, wire_version) == 36, "osif_SetpointV1.wire_version: offset differs from the Rust type");
 
-/* osif::TaskParamsV1: 48 bytes, alignment 8. */
-#define OSIF_TASK_PARAMS_V1_TYPE_NAME "osif::TaskParamsV1"
-typedef struct osif_TaskParamsV1 {
+/* osif::TaskParamsV2: 88 bytes, alignment 8. */
+#define OSIF_TASK_PARAMS_V2_TYPE_NAME "osif::TaskParamsV2"
+typedef struct osif_TaskParamsV2 {
     double f_imp_max;
     double f_ref;
     double hold_s;
     double max_travel_m;
     double timeout_s;
     double depth_m;
+    double direction[3];
+    double clear_m;
+    uint32_t direction_frame;
+    uint32_t reserved;
 #ifdef __cplusplus
-    static constexpr const char *IOX2_TYPE_NAME = "osif::TaskParamsV1";
+    static constexpr const char *IOX2_TYPE_NAME = "osif::TaskParamsV2";
 #endif
-} osif_TaskParamsV1;
-OSIF_STATIC_ASSERT(sizeof(osif_TaskParamsV1) == 48, "osif_TaskParamsV1: size differs from the Rust type");
-OSIF_STATIC_ASSERT(OSIF_ALIGNOF(osif_TaskParamsV1) == 8, "osif_TaskParamsV1: alignment differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_TaskParamsV1, f_imp_max) == 0, "osif_TaskParamsV1.f_imp_max: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_TaskParamsV1, f_ref) == 8, "osif_TaskParamsV1.f_ref: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_TaskParamsV1, hold_s) == 16, "osif_TaskParamsV1.hold_s: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_TaskParamsV1, max_travel_m) == 24, "osif_TaskParamsV1.max_travel_m: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_TaskParamsV1, timeout_s) == 32, "osif_TaskParamsV1.timeout_s: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_TaskParamsV1, depth_m) == 40, "osif_TaskParamsV1.depth_m: offset differs from the Rust type");
+} osif_TaskParamsV2;
+OSIF_STATIC_ASSERT(sizeof(osif_TaskParamsV2) == 88, "osif_TaskParamsV2: size differs from the Rust type");
+OSIF_STATIC_ASSERT(OSIF_ALIGNOF(osif_TaskParamsV2) == 8, "osif_TaskParamsV2: alignment differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_TaskParamsV2, f_imp_max) == 0, "osif_TaskParamsV2.f_imp_max: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_TaskParamsV2, f_ref) == 8, "osif_TaskParamsV2.f_ref: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_TaskParamsV2, hold_s) == 16, "osif_TaskParamsV2.hold_s: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_TaskParamsV2, max_travel_m) == 24, "osif_TaskParamsV2.max_travel_m: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_TaskParamsV2, timeout_s) == 32, "osif_TaskParamsV2.timeout_s: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_TaskParamsV2, depth_m) == 40, "osif_TaskParamsV2.depth_m: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_TaskParamsV2, direction) == 48, "osif_TaskParamsV2.direction: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_TaskParamsV2, clear_m) == 72, "osif_TaskParamsV2.clear_m: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_TaskParamsV2, direction_frame) == 80, "osif_TaskParamsV2.direction_frame: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_TaskParamsV2, reserved) == 84, "osif_TaskParamsV2.reserved: offset differs from the Rust type");
 
-/* osif::CommandV1: 80 bytes, alignment 8. */
-#define OSIF_COMMAND_V1_TYPE_NAME "osif::CommandV1"
-typedef struct osif_CommandV1 {
+/* osif::MoveParamsV1: 136 bytes, alignment 8. */
+#define OSIF_MOVE_PARAMS_V1_TYPE_NAME "osif::MoveParamsV1"
+typedef struct osif_MoveParamsV1 {
+    double q[7];
+    double o_p[3];
+    double o_q[4];
+    double velocity_scale;
+    double contact_force_n;
+    uint32_t target;
+    uint32_t interpolation;
+#ifdef __cplusplus
+    static constexpr const char *IOX2_TYPE_NAME = "osif::MoveParamsV1";
+#endif
+} osif_MoveParamsV1;
+OSIF_STATIC_ASSERT(sizeof(osif_MoveParamsV1) == 136, "osif_MoveParamsV1: size differs from the Rust type");
+OSIF_STATIC_ASSERT(OSIF_ALIGNOF(osif_MoveParamsV1) == 8, "osif_MoveParamsV1: alignment differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_MoveParamsV1, q) == 0, "osif_MoveParamsV1.q: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_MoveParamsV1, o_p) == 56, "osif_MoveParamsV1.o_p: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_MoveParamsV1, o_q) == 80, "osif_MoveParamsV1.o_q: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_MoveParamsV1, velocity_scale) == 112, "osif_MoveParamsV1.velocity_scale: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_MoveParamsV1, contact_force_n) == 120, "osif_MoveParamsV1.contact_force_n: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_MoveParamsV1, target) == 128, "osif_MoveParamsV1.target: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_MoveParamsV1, interpolation) == 132, "osif_MoveParamsV1.interpolation: offset differs from the Rust type");
+
+/* osif::PayloadV1: 32 bytes, alignment 8. */
+#define OSIF_PAYLOAD_V1_TYPE_NAME "osif::PayloadV1"
+typedef struct osif_PayloadV1 {
+    double mass_kg;
+    double com_m[3];
+#ifdef __cplusplus
+    static constexpr const char *IOX2_TYPE_NAME = "osif::PayloadV1";
+#endif
+} osif_PayloadV1;
+OSIF_STATIC_ASSERT(sizeof(osif_PayloadV1) == 32, "osif_PayloadV1: size differs from the Rust type");
+OSIF_STATIC_ASSERT(OSIF_ALIGNOF(osif_PayloadV1) == 8, "osif_PayloadV1: alignment differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_PayloadV1, mass_kg) == 0, "osif_PayloadV1.mass_kg: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_PayloadV1, com_m) == 8, "osif_PayloadV1.com_m: offset differs from the Rust type");
+
+/* osif::CommandV2: 288 bytes, alignment 8. */
+#define OSIF_COMMAND_V2_TYPE_NAME "osif::CommandV2"
+typedef struct osif_CommandV2 {
     uint64_t client_id;
     uint64_t lease_token;
     uint64_t request_seq;
-    osif_TaskParamsV1 params;
+    osif_TaskParamsV2 params;
+    osif_MoveParamsV1 motion;
+    osif_PayloadV1 payload;
     uint32_t kind;
     uint32_t wire_version;
 #ifdef __cplusplus
-    static constexpr const char *IOX2_TYPE_NAME = "osif::CommandV1";
+    static constexpr const char *IOX2_TYPE_NAME = "osif::CommandV2";
 #endif
-} osif_CommandV1;
-OSIF_STATIC_ASSERT(sizeof(osif_CommandV1) == 80, "osif_CommandV1: size differs from the Rust type");
-OSIF_STATIC_ASSERT(OSIF_ALIGNOF(osif_CommandV1) == 8, "osif_CommandV1: alignment differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_CommandV1, client_id) == 0, "osif_CommandV1.client_id: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_CommandV1, lease_token) == 8, "osif_CommandV1.lease_token: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_CommandV1, request_seq) == 16, "osif_CommandV1.request_seq: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_CommandV1, params) == 24, "osif_CommandV1.params: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_CommandV1, kind) == 72, "osif_CommandV1.kind: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_CommandV1, wire_version) == 76, "osif_CommandV1.wire_version: offset differs from the Rust type");
+} osif_CommandV2;
+OSIF_STATIC_ASSERT(sizeof(osif_CommandV2) == 288, "osif_CommandV2: size differs from the Rust type");
+OSIF_STATIC_ASSERT(OSIF_ALIGNOF(osif_CommandV2) == 8, "osif_CommandV2: alignment differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_CommandV2, client_id) == 0, "osif_CommandV2.client_id: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_CommandV2, lease_token) == 8, "osif_CommandV2.lease_token: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_CommandV2, request_seq) == 16, "osif_CommandV2.request_seq: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_CommandV2, params) == 24, "osif_CommandV2.params: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_CommandV2, motion) == 112, "osif_CommandV2.motion: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_CommandV2, payload) == 248, "osif_CommandV2.payload: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_CommandV2, kind) == 280, "osif_CommandV2.kind: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_CommandV2, wire_version) == 284, "osif_CommandV2.wire_version: offset differs from the Rust type");
 
 /* osif::ReplyV1: 56 bytes, alignment 8. */
 #define OSIF_REPLY_V1_TYPE_NAME "osif::ReplyV1"
@@ -265,7 +327,7 @@ OSIF_STATIC_ASSERT(offsetof(osif_ReplyV1, wire_version) == 44, "osif_ReplyV1.wir
 OSIF_STATIC_ASSERT(offsetof(osif_ReplyV1, accepted) == 48, "osif_ReplyV1.accepted: offset differs from the Rust type");
 OSIF_STATIC_ASSERT(offsetof(osif_ReplyV1, reserved) == 49, "osif_ReplyV1.reserved: offset differs from the Rust type");
 
-/* RefusalReason: carried in ReplyV1.reason, StateV2.last_setpoint_refusal. */
+/* RefusalReason: carried in ReplyV1.reason, StateV3.last_setpoint_refusal. */
 #define OSIF_REFUSAL_ACCEPTED 0u /* accepted: the command was accepted */
 #define OSIF_REFUSAL_NOT_FINITE 1u /* not-finite: a parameter is NaN or infinite */
 #define OSIF_REFUSAL_OUT_OF_RANGE 2u /* out-of-range: a parameter is outside its allowed range */
@@ -277,8 +339,9 @@ OSIF_STATIC_ASSERT(offsetof(osif_ReplyV1, reserved) == 49, "osif_ReplyV1.reserve
 #define OSIF_REFUSAL_UNKNOWN_COMMAND 8u /* unknown-command: the command kind is unknown to the daemon */
 #define OSIF_REFUSAL_VERSION_MISMATCH 9u /* version-mismatch: the client's wire version differs from the daemon's */
 #define OSIF_REFUSAL_STALE_SEQUENCE 10u /* stale-sequence: the setpoint's seq is not newer than the last applied one */
+#define OSIF_REFUSAL_UNREACHABLE 11u /* unreachable: the move's target (or a point on its path) is outside the joint limits or the reachable workspace */
 
-/* FieldId: carried in ReplyV1.field, StateV2.last_setpoint_refusal_field. */
+/* FieldId: carried in ReplyV1.field, StateV3.last_setpoint_refusal_field. */
 #define OSIF_FIELD_NONE 0u /* none: no particular field */
 #define OSIF_FIELD_F_IMP_MAX 1u /* f-imp-max: the impact force limit f_imp_max (N) */
 #define OSIF_FIELD_F_REF 2u /* f-ref: the force-control reference f_ref (N) */
@@ -288,23 +351,37 @@ OSIF_STATIC_ASSERT(offsetof(osif_ReplyV1, reserved) == 49, "osif_ReplyV1.reserve
 #define OSIF_FIELD_DEPTH_M 6u /* depth-m: the insertion depth depth_m (m) */
 #define OSIF_FIELD_F_REF_IMP 7u /* f-ref-imp: the setpoint's impact force limit f_ref_imp (N) */
 #define OSIF_FIELD_VALID_MASK 8u /* valid-mask: the setpoint's valid mask (unknown bits or nothing set) */
+#define OSIF_FIELD_DIRECTION 9u /* direction: the task's approach direction (a unit vector) */
+#define OSIF_FIELD_DIRECTION_FRAME 10u /* direction-frame: the frame of the task's direction (base or tool) */
+#define OSIF_FIELD_CLEAR_M 11u /* clear-m: the free-space clearance clear_m (m) */
+#define OSIF_FIELD_MOVE_TARGET 12u /* move-target: the move's target kind (joints, pose or position) */
+#define OSIF_FIELD_MOVE_JOINTS 13u /* move-joints: the move's joint target q (rad) */
+#define OSIF_FIELD_MOVE_POSITION 14u /* move-position: the move's TCP position target (m) */
+#define OSIF_FIELD_MOVE_ORIENTATION 15u /* move-orientation: the move's TCP orientation target (a unit quaternion) */
+#define OSIF_FIELD_VELOCITY_SCALE 16u /* velocity-scale: the move's velocity scale, (0, 1] */
+#define OSIF_FIELD_CONTACT_FORCE_N 17u /* contact-force-n: the move's unexpected-contact threshold (N) */
+#define OSIF_FIELD_INTERPOLATION 18u /* interpolation: the move's interpolation (auto, joint or cartesian) */
+#define OSIF_FIELD_PAYLOAD_MASS 19u /* payload-mass: the payload mass (kg) */
+#define OSIF_FIELD_PAYLOAD_COM 20u /* payload-com: the payload centre of mass in the flange frame (m) */
 
-/* RobotStateCode: carried in StateV2.robot_state, ReplyV1.robot_state. */
+/* RobotStateCode: carried in StateV3.robot_state, ReplyV1.robot_state. */
 #define OSIF_ROBOT_STATE_IDLE 0u /* idle: no task is running */
 #define OSIF_ROBOT_STATE_HOLDING 1u /* holding: holding the current pose */
 #define OSIF_ROBOT_STATE_RUNNING 2u /* running: a task is running */
 #define OSIF_ROBOT_STATE_FAULT 3u /* fault: the safety guard tripped; a fault is latched until recover */
+#define OSIF_ROBOT_STATE_MOVING 4u /* moving: a move runs */
 
-/* TaskId: carried in StateV2.task_id. */
+/* TaskId: carried in StateV3.task_id. */
 #define OSIF_TASK_NONE 0u /* none: no task */
 #define OSIF_TASK_PROBE 1u /* probe: probe a surface */
 #define OSIF_TASK_ASSEMBLE 2u /* assemble: insert a carried part to a depth */
+#define OSIF_TASK_MOVE 3u /* move: move the arm to a joint configuration or a TCP pose */
 
-/* ModeCode: carried in StateV2.mode. */
+/* ModeCode: carried in StateV3.mode. */
 #define OSIF_MODE_IMPACT 0u /* impact: impact (approach) control */
 #define OSIF_MODE_FORCE 1u /* force: force control */
 
-/* CommandKind: carried in CommandV1.kind. */
+/* CommandKind: carried in CommandV2.kind. */
 #define OSIF_COMMAND_ACQUIRE_LEASE 1u /* acquire-lease: ask for the lease */
 #define OSIF_COMMAND_RENEW_LEASE 2u /* renew-lease: extend the held lease */
 #define OSIF_COMMAND_RELEASE_LEASE 3u /* release-lease: give the lease back */
@@ -315,8 +392,10 @@ OSIF_STATIC_ASSERT(offsetof(osif_ReplyV1, reserved) == 49, "osif_ReplyV1.reserve
 #define OSIF_COMMAND_RECOVER 8u /* recover: clear a latched fault */
 #define OSIF_COMMAND_SET_SETPOINT 9u /* set-setpoint: change the running task's force references */
 #define OSIF_COMMAND_STATUS 10u /* status: report the daemon's state */
+#define OSIF_COMMAND_MOVE 11u /* move: move the arm to a joint configuration or a TCP pose */
+#define OSIF_COMMAND_SET_PAYLOAD 12u /* set-payload: set the payload the model carries at the flange */
 
-/* TaskPhaseCode: carried in StateV2.task_phase. */
+/* TaskPhaseCode: carried in StateV3.task_phase. */
 #define OSIF_PHASE_NONE 0u /* none: no task runs */
 #define OSIF_PHASE_TARE 1u /* tare: taring the force estimate in free space */
 #define OSIF_PHASE_APPROACH 2u /* approach: approaching under impact control */
@@ -325,8 +404,25 @@ OSIF_STATIC_ASSERT(offsetof(osif_ReplyV1, reserved) == 49, "osif_ReplyV1.reserve
 #define OSIF_PHASE_RELEASE 5u /* release: releasing the force */
 #define OSIF_PHASE_RETRACT 6u /* retract: retracting to the start height */
 #define OSIF_PHASE_FINISHED 7u /* finished: the task finished */
+#define OSIF_PHASE_CLEAR 8u /* clear: crossing the declared free-space clearance */
+#define OSIF_PHASE_MOVING 9u /* moving: moving along the trajectory */
+#define OSIF_PHASE_STOPPING 10u /* stopping: bringing the move to rest */
 
-/* TaskOutcomeCode: carried in StateV2.task_outcome. */
+/* DirectionFrame: carried in TaskParamsV2.direction_frame. */
+#define OSIF_DIRECTION_FRAME_BASE 0u /* base: the robot base frame O */
+#define OSIF_DIRECTION_FRAME_TOOL 1u /* tool: the TCP frame at the task's start */
+
+/* MoveTarget: carried in MoveParamsV1.target. */
+#define OSIF_MOVE_TARGET_JOINTS 1u /* joints: a joint configuration */
+#define OSIF_MOVE_TARGET_POSE 2u /* pose: a TCP position and orientation */
+#define OSIF_MOVE_TARGET_POSITION 3u /* position: a TCP position, keeping the orientation */
+
+/* MoveInterpolation: carried in MoveParamsV1.interpolation. */
+#define OSIF_MOVE_INTERPOLATION_AUTO 0u /* auto: joint space for large motions, Cartesian for short ones */
+#define OSIF_MOVE_INTERPOLATION_JOINT 1u /* joint: joint space */
+#define OSIF_MOVE_INTERPOLATION_CARTESIAN 2u /* cartesian: a straight TCP line, orientation on SO(3) */
+
+/* TaskOutcomeCode: carried in StateV3.task_outcome. */
 #define OSIF_OUTCOME_RUNNING 0u /* running: the task is running */
 #define OSIF_OUTCOME_COMPLETED 1u /* completed: the task completed */
 #define OSIF_OUTCOME_NO_CONTACT 101u /* no-contact: no contact within max travel */
@@ -335,8 +431,10 @@ OSIF_STATIC_ASSERT(offsetof(osif_ReplyV1, reserved) == 49, "osif_ReplyV1.reserve
 #define OSIF_OUTCOME_FAULT 104u /* fault: the controller or the safety guard faulted */
 #define OSIF_OUTCOME_STOPPED 105u /* stopped: stopped by a stop command or a lost lease */
 #define OSIF_OUTCOME_TARE_IN_CONTACT 106u /* tare-in-contact: the tare measured a contact force: move the arm clear of the surface (after a payload change, send recover) */
+#define OSIF_OUTCOME_UNEXPECTED_CONTACT 107u /* unexpected-contact: a force above the contact threshold stopped the motion (a move, or a task's declared clearance); holding */
+#define OSIF_OUTCOME_PAYLOAD_DETECTED 108u /* payload-detected: the tare measured a steady force along gravity in free space: an undeclared payload (declare it: [robot] payload-mass-kg, or set-payload) */
 
-/* FaultKind: carried in StateV2.fault_code. */
+/* FaultKind: carried in StateV3.fault_code. */
 #define OSIF_FAULT_NONE 0u /* none: no fault */
 #define OSIF_FAULT_NON_FINITE_STATE 2u /* non-finite-state: the measured joint state was not finite */
 #define OSIF_FAULT_TCP_SPEED_LIMIT 3u /* tcp-speed-limit: the TCP moved faster than the speed limit */
@@ -368,7 +466,7 @@ OSIF_STATIC_ASSERT(offsetof(osif_ReplyV1, reserved) == 49, "osif_ReplyV1.reserve
 #define OSIF_FAULT_JOINT_VELOCITY_LIMIT_J6 35u /* joint-velocity-limit: a joint exceeded its velocity limit */
 #define OSIF_FAULT_JOINT_VELOCITY_LIMIT_J7 36u /* joint-velocity-limit: a joint exceeded its velocity limit */
 
-/* RobotModeCode: carried in StateV2.robot_mode (u8; 0 = not reported). */
+/* RobotModeCode: carried in StateV3.robot_mode (u8; 0 = not reported). */
 #define OSIF_ROBOT_MODE_OTHER 1u /* other: a mode the HAL does not model */
 #define OSIF_ROBOT_MODE_IDLE 2u /* idle: ready; no motion or external controller running */
 #define OSIF_ROBOT_MODE_MOVE 3u /* move: a motion or an external controller (osif) is running */
@@ -377,7 +475,7 @@ OSIF_STATIC_ASSERT(offsetof(osif_ReplyV1, reserved) == 49, "osif_ReplyV1.reserve
 #define OSIF_ROBOT_MODE_USER_STOPPED 6u /* user-stopped: the user stop is pressed */
 #define OSIF_ROBOT_MODE_AUTOMATIC_ERROR_RECOVERY 7u /* automatic-error-recovery: an error recovery is running */
 
-/* RobotFaultCode: carried in StateV2.robot_fault (u8; 0 = none). */
+/* RobotFaultCode: carried in StateV3.robot_fault (u8; 0 = none). */
 #define OSIF_ROBOT_FAULT_JOINT_POSITION_LIMIT 1u /* joint-position-limit: joint position limit */
 #define OSIF_ROBOT_FAULT_JOINT_VELOCITY_LIMIT 2u /* joint-velocity-limit: joint velocity limit */
 #define OSIF_ROBOT_FAULT_REFLEX 3u /* reflex: collision/torque reflex */
@@ -390,7 +488,7 @@ OSIF_STATIC_ASSERT(offsetof(osif_ReplyV1, reserved) == 49, "osif_ReplyV1.reserve
 #define OSIF_ROBOT_FAULT_USER_STOP 10u /* user-stop: user stop pressed */
 #define OSIF_ROBOT_FAULT_REJECTED 11u /* rejected: command rejected by the robot */
 
-/* ControllerFaultCode: carried in osifd's log of controller-fault events (not in StateV2). */
+/* ControllerFaultCode: carried in osifd's log of controller-fault events (not in StateV3). */
 #define OSIF_CONTROLLER_FAULT_NON_FINITE_INPUT 1u /* non-finite-input: non-finite input */
 #define OSIF_CONTROLLER_FAULT_ESTIMATOR 2u /* estimator: estimator step failed */
 #define OSIF_CONTROLLER_FAULT_WRENCH 3u /* wrench: wrench mapping failed */

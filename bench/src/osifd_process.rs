@@ -6,7 +6,7 @@
 //! reads back into the loop's own histograms.
 
 use osif_client::{Client, LeaseKeeper};
-use osif_msgs::TaskParamsV1;
+use osif_msgs::TaskParamsV2;
 use osif_rt::timing::TimingStats;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -91,7 +91,7 @@ pub struct ProcessRun {
 }
 
 /// The default probe (osif-control's `TaskParams::probe()`, the paper's values), as sent.
-fn probe_params() -> TaskParamsV1 {
+fn probe_params() -> TaskParamsV2 {
     osif_daemon::svc::wire_params(&osif_control::task::TaskParams::probe())
 }
 

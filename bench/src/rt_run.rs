@@ -259,7 +259,7 @@ impl std::fmt::Debug for PhasedSink {
 }
 
 impl StateSink for PhasedSink {
-    fn publish(&mut self, s: &osif_msgs::StateV2) {
+    fn publish(&mut self, s: &osif_msgs::StateV3) {
         self.tx.write_from_rt(s);
         let t = now_ns();
         self.publish

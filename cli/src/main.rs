@@ -23,7 +23,7 @@ use osif_control::task::TaskKind;
 use osif_lab as experiment;
 use osif_lab::plot::{PlotRefs, plot_svg};
 use osif_msgs::{
-    FaultKind, ModeCode, RobotStateCode, StateV2, TaskId, TaskOutcomeCode, TaskParamsV1,
+    FaultKind, ModeCode, RobotStateCode, StateV3, TaskId, TaskOutcomeCode, TaskParamsV2,
     TaskPhaseCode,
 };
 
@@ -41,7 +41,7 @@ Exit codes:
        renewal, lease dropped)
   130  interrupted (Ctrl-C / SIGTERM: the task was stopped and the lease released)
 
-Every duration the client reports is daemon time (StateV2::time_s), which in lockstep
+Every duration the client reports is daemon time (StateV3::time_s), which in lockstep
 simulation runs faster than the wall clock.";
 
 /// The osif command-line client: run probes and assemblies on osifd, watch, record and plot.
@@ -72,17 +72,73 @@ struct TaskArgs {
     /// Time limit of the whole task, s (daemon time).
     #[arg(long, default_value_t = 60.0)]
     timeout: f64,
+    /// Approach direction: a unit vector X,Y,Z in the base frame (e.g. -1,0,0 towards a wall
+    /// at -x), or `tool` for the TCP's z axis at the start. The force is controlled along it;
+    /// the other translations and the orientation are held compliantly.
+    #[arg(long, default_value = "0,0,-1", value_parser = parse_direction, allow_hyphen_values = true)]
+    direction: TaskDirection,
+    /// Free-space clearance along the direction, m: no contact is possible within it, so it is
+    /// crossed at the clearance speed ([controller.impact] clear-speed) before the approach.
+    #[arg(long, default_value_t = 0.0)]
+    clear: f64,
+}
+
+/// `--direction`: a base-frame vector or the tool's z axis.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum TaskDirection {
+    Base([f64; 3]),
+    Tool,
+}
+
+/// Parses `tool` or `X,Y,Z` (a unit vector within 1e-3; the daemon normalises it).
+fn parse_direction(s: &str) -> Result<TaskDirection, String> {
+    if s.trim() == "tool" {
+        return Ok(TaskDirection::Tool);
+    }
+    let v = parse_vector::<3>(s)?;
+    let n = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    if (n - 1.0).abs() > osif_msgs::UNIT_TOLERANCE {
+        return Err(format!(
+            "{s:?} has length {n:.4}: give a unit vector (e.g. 0,0,-1 or 0.7071,0,-0.7071) or `tool`"
+        ));
+    }
+    Ok(TaskDirection::Base(v))
+}
+
+/// Parses `N` comma-separated finite numbers.
+fn parse_vector<const N: usize>(s: &str) -> Result<[f64; N], String> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    if parts.len() != N {
+        return Err(format!("{s:?}: expected {N} comma-separated numbers"));
+    }
+    let mut v = [0.0; N];
+    for (x, p) in v.iter_mut().zip(&parts) {
+        *x = p
+            .parse::<f64>()
+            .ok()
+            .filter(|x| x.is_finite())
+            .ok_or_else(|| format!("{s:?}: {p:?} is not a finite number"))?;
+    }
+    Ok(v)
 }
 
 impl TaskArgs {
-    fn params(&self, depth_m: f64) -> TaskParamsV1 {
-        TaskParamsV1 {
+    fn params(&self, depth_m: f64) -> TaskParamsV2 {
+        let (direction, frame) = match self.direction {
+            TaskDirection::Base(d) => (d, osif_msgs::DirectionFrame::Base),
+            TaskDirection::Tool => ([0.0, 0.0, 1.0], osif_msgs::DirectionFrame::Tool),
+        };
+        TaskParamsV2 {
             f_imp_max: self.f_imp,
             f_ref: self.f_ref,
             hold_s: self.hold,
             max_travel_m: self.max_travel,
             timeout_s: self.timeout,
             depth_m,
+            direction,
+            clear_m: self.clear,
+            direction_frame: frame.as_u32(),
+            reserved: 0,
         }
     }
 }
@@ -397,7 +453,7 @@ fn print_summary(s: &TaskSummary) {
 fn run_task_printing(
     client: &mut Client,
     request: &TaskRequest,
-    mut also: impl FnMut(&StateV2, &Progress) -> Result<(), Error>,
+    mut also: impl FnMut(&StateV3, &Progress) -> Result<(), Error>,
 ) -> Result<TaskSummary, Error> {
     let mut printer = ProgressPrinter::new();
     let result = run_task(client, request, |s, p| {
@@ -789,15 +845,16 @@ fn demo(args: &DemoArgs) -> Result<i32, Error> {
         what: format!("create {}", args.out.display()),
         source: e,
     })?;
-    let probe = TaskParamsV1 {
+    let probe = TaskParamsV2 {
         f_imp_max: 10.0,
         f_ref: 30.0,
         hold_s: 2.0,
         max_travel_m: 0.1,
         timeout_s: 60.0,
         depth_m: 0.0,
+        ..TaskParamsV2::base_down()
     };
-    let assemble = TaskParamsV1 {
+    let assemble = TaskParamsV2 {
         depth_m: 0.05,
         ..probe
     };

@@ -15,8 +15,8 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 use osif_msgs::{
-    COMMAND_REPLY_TIMEOUT_MS, COMMAND_SERVICE, CommandKind, CommandV1, FieldId, RefusalReason,
-    ReplyV1, SETPOINT_SERVICE, STATE_EVENT_SERVICE, STATE_SERVICE, StateV2, TaskParamsV1,
+    COMMAND_REPLY_TIMEOUT_MS, COMMAND_SERVICE, CommandKind, CommandV2, FieldId, RefusalReason,
+    ReplyV1, SETPOINT_SERVICE, STATE_EVENT_SERVICE, STATE_SERVICE, StateV3, TaskParamsV2,
 };
 
 use crate::error::Error;
@@ -31,8 +31,8 @@ pub const DRAIN_BUDGET: Duration = Duration::from_millis(20);
 /// [`COMMAND_REPLY_TIMEOUT_MS`] as a `Duration`.
 pub const COMMAND_REPLY_TIMEOUT: Duration = Duration::from_millis(COMMAND_REPLY_TIMEOUT_MS);
 
-type CommandPort = IoxClient<ipc::Service, CommandV1, (), ReplyV1, ()>;
-type Pending = PendingResponse<ipc::Service, CommandV1, (), ReplyV1, ()>;
+type CommandPort = IoxClient<ipc::Service, CommandV2, (), ReplyV1, ()>;
+type Pending = PendingResponse<ipc::Service, CommandV2, (), ReplyV1, ()>;
 
 /// The iceoryx2 service names the client uses: the `osif-msgs` names behind an optional prefix
 /// (tests use `"test-<pid>-<n>/"` so they never meet a real daemon or each other).
@@ -101,7 +101,7 @@ pub struct Client {
     names: ServiceNames,
     command: CommandPort,
     wake: Option<osif_msgs::ipc::WakeNotifier>,
-    state: PubSubFactory<ipc::Service, StateV2, ()>,
+    state: PubSubFactory<ipc::Service, StateV3, ()>,
     client_id: u64,
     next_seq: u64,
     lease: Option<Lease>,
@@ -239,11 +239,11 @@ impl Client {
     }
 
     /// Sends `kind` with `params` and returns the pending response (not waiting).
-    fn send(&mut self, kind: CommandKind, params: TaskParamsV1) -> Result<Pending, Error> {
+    fn send(&mut self, kind: CommandKind, params: TaskParamsV2) -> Result<Pending, Error> {
         let seq = self.next_seq;
         self.next_seq += 1;
         let token = self.lease.map_or(0, |l| l.token);
-        let cmd = CommandV1::new(kind, self.client_id, token, seq).with_params(params);
+        let cmd = CommandV2::new(kind, self.client_id, token, seq).with_params(params);
         let pending = self
             .command
             .send_copy(cmd)
@@ -275,7 +275,7 @@ impl Client {
 
     /// Sends `kind` and waits (bounded by [`COMMAND_REPLY_TIMEOUT`], 1 ms polls) for the reply.
     /// A refusal is returned as a reply, not an error.
-    pub fn request(&mut self, kind: CommandKind, params: TaskParamsV1) -> Result<ReplyV1, Error> {
+    pub fn request(&mut self, kind: CommandKind, params: TaskParamsV2) -> Result<ReplyV1, Error> {
         let pending = self.send(kind, params)?;
         let start = Instant::now();
         loop {
@@ -294,7 +294,7 @@ impl Client {
     }
 
     /// As [`Client::request`], but a refusal becomes [`Error::Refused`].
-    pub fn command(&mut self, kind: CommandKind, params: TaskParamsV1) -> Result<ReplyV1, Error> {
+    pub fn command(&mut self, kind: CommandKind, params: TaskParamsV2) -> Result<ReplyV1, Error> {
         let reply = self.request(kind, params)?;
         check_accepted(kind, &reply)?;
         Ok(reply)
@@ -302,7 +302,7 @@ impl Client {
 
     /// Asks for the lease; on success every later command carries its token.
     pub fn acquire_lease(&mut self) -> Result<Lease, Error> {
-        let reply = self.command(CommandKind::AcquireLease, TaskParamsV1::zeroed())?;
+        let reply = self.command(CommandKind::AcquireLease, TaskParamsV2::zeroed())?;
         Ok(self.acquire_from_reply(&reply))
     }
 
@@ -318,7 +318,7 @@ impl Client {
 
     /// Renews the lease now (blocking; in a loop prefer [`LeaseKeeper`]).
     pub fn renew_lease(&mut self) -> Result<Lease, Error> {
-        let reply = self.request(CommandKind::RenewLease, TaskParamsV1::zeroed())?;
+        let reply = self.request(CommandKind::RenewLease, TaskParamsV2::zeroed())?;
         self.apply_renewal(&reply)
     }
 
@@ -342,53 +342,53 @@ impl Client {
         if self.lease.is_none() {
             return Ok(());
         }
-        let result = self.command(CommandKind::ReleaseLease, TaskParamsV1::zeroed());
+        let result = self.command(CommandKind::ReleaseLease, TaskParamsV2::zeroed());
         self.lease = None;
         result.map(|_| ())
     }
 
     /// Starts the probe task (needs the lease).
-    pub fn start_probe(&mut self, params: TaskParamsV1) -> Result<ReplyV1, Error> {
+    pub fn start_probe(&mut self, params: TaskParamsV2) -> Result<ReplyV1, Error> {
         self.command(CommandKind::StartProbe, params)
     }
 
     /// Starts the assemble task (needs the lease).
-    pub fn start_assemble(&mut self, params: TaskParamsV1) -> Result<ReplyV1, Error> {
+    pub fn start_assemble(&mut self, params: TaskParamsV2) -> Result<ReplyV1, Error> {
         self.command(CommandKind::StartAssemble, params)
     }
 
     /// Stops the running task (any client may).
     pub fn stop(&mut self) -> Result<ReplyV1, Error> {
-        self.command(CommandKind::Stop, TaskParamsV1::zeroed())
+        self.command(CommandKind::Stop, TaskParamsV2::zeroed())
     }
 
     /// Holds the current pose (any client may).
     pub fn hold(&mut self) -> Result<ReplyV1, Error> {
-        self.command(CommandKind::Hold, TaskParamsV1::zeroed())
+        self.command(CommandKind::Hold, TaskParamsV2::zeroed())
     }
 
     /// Clears a latched fault (needs the lease: acquire it first).
     pub fn recover(&mut self) -> Result<ReplyV1, Error> {
-        self.command(CommandKind::Recover, TaskParamsV1::zeroed())
+        self.command(CommandKind::Recover, TaskParamsV2::zeroed())
     }
 
     /// Changes the running task's f_ref_imp and f_ref (needs the lease).
     pub fn set_setpoint(&mut self, f_ref_imp: f64, f_ref: f64) -> Result<ReplyV1, Error> {
-        let params = TaskParamsV1 {
+        let params = TaskParamsV2 {
             f_imp_max: f_ref_imp,
             f_ref,
-            ..TaskParamsV1::zeroed()
+            ..TaskParamsV2::zeroed()
         };
         self.command(CommandKind::SetSetpoint, params)
     }
 
     /// The daemon's `Status` reply (robot state, instance id).
     pub fn status(&mut self) -> Result<ReplyV1, Error> {
-        self.command(CommandKind::Status, TaskParamsV1::zeroed())
+        self.command(CommandKind::Status, TaskParamsV2::zeroed())
     }
 
     /// A status reply and one state sample (waits at most [`STATE_SILENCE_LIMIT`] for it).
-    pub fn snapshot(&mut self) -> Result<(ReplyV1, StateV2), Error> {
+    pub fn snapshot(&mut self) -> Result<(ReplyV1, StateV3), Error> {
         let reply = self.status()?;
         let mut stream = self.state_stream()?;
         let state = stream.wait_for_sample(self, STATE_SILENCE_LIMIT)?;
@@ -422,7 +422,7 @@ pub fn check_accepted(kind: CommandKind, reply: &ReplyV1) -> Result<(), Error> {
 fn open_state_service(
     node: &Node<ipc::Service>,
     names: &ServiceNames,
-) -> Result<PubSubFactory<ipc::Service, StateV2, ()>, Error> {
+) -> Result<PubSubFactory<ipc::Service, StateV3, ()>, Error> {
     osif_msgs::ipc::state_service(node, names.prefix())
         .map_err(Error::ipc("open the state service"))
 }
@@ -495,7 +495,7 @@ impl LeaseKeeper {
             // The daemon that granted the lease is gone (killed, restarting): it was there, so
             // this is a lost daemon (exit 8), not a missing one.
             let pending = client
-                .send(CommandKind::RenewLease, TaskParamsV1::zeroed())
+                .send(CommandKind::RenewLease, TaskParamsV2::zeroed())
                 .map_err(|e| match e {
                     Error::NoDaemon(detail) => Error::DaemonLost(detail),
                     e => e,
@@ -516,7 +516,7 @@ impl LeaseKeeper {
 /// A state subscriber that keeps count: samples received, gaps in `seq` (samples overwritten
 /// before they were read), daemon restarts (instance id changes), time since the last sample.
 pub struct StateStream {
-    subscriber: Subscriber<ipc::Service, StateV2, ()>,
+    subscriber: Subscriber<ipc::Service, StateV3, ()>,
     last_seq: Option<u64>,
     instance_id: Option<u64>,
     received: u64,
@@ -539,7 +539,7 @@ impl std::fmt::Debug for StateStream {
 }
 
 impl StateStream {
-    fn new(subscriber: Subscriber<ipc::Service, StateV2, ()>) -> Self {
+    fn new(subscriber: Subscriber<ipc::Service, StateV3, ()>) -> Self {
         Self {
             subscriber,
             last_seq: None,
@@ -553,7 +553,7 @@ impl StateStream {
     }
 
     /// The next sample, if one is waiting (never blocks). Checks the wire version.
-    pub fn try_next(&mut self) -> Result<Option<StateV2>, Error> {
+    pub fn try_next(&mut self) -> Result<Option<StateV3>, Error> {
         let Some(sample) = self
             .subscriber
             .receive()
@@ -568,7 +568,7 @@ impl StateStream {
         Ok(Some(s))
     }
 
-    fn account(&mut self, s: &StateV2) {
+    fn account(&mut self, s: &StateV3) {
         self.received += 1;
         self.last_arrival = Instant::now();
         if self
@@ -596,7 +596,7 @@ impl StateStream {
     /// as gaps).
     pub fn drain(
         &mut self,
-        mut f: impl FnMut(&StateV2) -> Result<(), Error>,
+        mut f: impl FnMut(&StateV3) -> Result<(), Error>,
     ) -> Result<usize, Error> {
         let start = Instant::now();
         let mut n = 0;
@@ -616,7 +616,7 @@ impl StateStream {
         &mut self,
         client: &mut Client,
         timeout: Duration,
-    ) -> Result<StateV2, Error> {
+    ) -> Result<StateV3, Error> {
         let start = Instant::now();
         loop {
             if let Some(s) = self.try_next()? {

@@ -5,14 +5,14 @@ use std::io::{BufRead, BufReader, BufWriter, Write};
 use std::path::Path;
 use std::time::Instant;
 
-use osif_msgs::{DOF, StateV2};
+use osif_msgs::{DOF, StateV3};
 
 use crate::client::{Client, DRAIN_BUDGET, POLL_INTERVAL, StateStream};
 use crate::error::Error;
 
 /// The columns every file has, in order. Units: `_s` seconds, `_n` newtons, `_m` metres,
 /// `_n_per_m` N/m, `_n_s_per_m` N s/m, `_m_per_s` m/s, `_rad`, `_rad_per_s`, `_nm` N m, `_ns`
-/// nanoseconds; codes are the raw wire `u32`s (osif-msgs). Forces follow `StateV2`: the wrench
+/// nanoseconds; codes are the raw wire `u32`s (osif-msgs). Forces follow `StateV3`: the wrench
 /// the environment exerts on the robot, in the base frame O; `f_hat_n` is the scalar contact
 /// force (>= 0 pressing).
 pub const BASE_COLUMNS: &[&str] = &[
@@ -39,10 +39,23 @@ pub const BASE_COLUMNS: &[&str] = &[
     "tcp_vx_m_per_s",
     "tcp_vy_m_per_s",
     "tcp_vz_m_per_s",
+    "dir_x",
+    "dir_y",
+    "dir_z",
+    "axis_pos_m",
 ];
 
 /// The ground-truth columns, present when the first sample has a ground truth (simulation).
-pub const TRUTH_COLUMNS: &[&str] = &["f_true_x_n", "f_true_y_n", "f_true_z_n"];
+pub const TRUTH_COLUMNS: &[&str] = &["f_true_x_n", "f_true_y_n", "f_true_z_n", "f_true_axis_n"];
+
+/// The TCP's coordinate along the task axis, `-d · p` (m): "height" for the default direction
+/// (base -z), where it is the TCP's z.
+#[must_use]
+pub fn axis_position(s: &StateV3) -> f64 {
+    let d = s.task_direction_o;
+    let p = s.o_p_tcp;
+    -(d[0] * p[0] + d[1] * p[1] + d[2] * p[2])
+}
 
 /// The per-joint columns (`q1_rad` .. `q7_rad`, `dq1_rad_per_s` .., `tau_cmd1_nm` ..) and the
 /// timing counters, after the ground truth.
@@ -126,11 +139,11 @@ impl<W: Write> CsvWriter<W> {
     }
 
     /// Appends one sample.
-    pub fn write_state(&mut self, s: &StateV2) -> Result<(), Error> {
+    pub fn write_state(&mut self, s: &StateV3) -> Result<(), Error> {
         self.write_inner(s).map_err(Error::io(self.what.clone()))
     }
 
-    fn write_inner(&mut self, s: &StateV2) -> std::io::Result<()> {
+    fn write_inner(&mut self, s: &StateV3) -> std::io::Result<()> {
         let with_truth = match self.with_truth {
             Some(t) => t,
             None => {
@@ -169,6 +182,10 @@ impl<W: Write> CsvWriter<W> {
         for v in s.o_p_tcp.iter().chain(&s.o_v_tcp) {
             num(o, *v)?;
         }
+        for v in &s.task_direction_o {
+            num(o, *v)?;
+        }
+        num(o, axis_position(s))?;
         if with_truth {
             let t = if s.has_ground_truth {
                 s.f_ext_true_o
@@ -178,6 +195,7 @@ impl<W: Write> CsvWriter<W> {
             for v in &t[..3] {
                 num(o, *v)?;
             }
+            num(o, s.true_axis_force().unwrap_or(f64::NAN))?;
         }
         for v in s.q.iter().chain(&s.dq).chain(&s.tau_cmd) {
             num(o, *v)?;
@@ -213,7 +231,7 @@ impl<W: Write> CsvWriter<W> {
 /// Where [`record`] writes samples: [`CsvWriter`] or [`McapWriter`](crate::mcap::McapWriter).
 pub trait StateSink {
     /// Appends one sample.
-    fn write_state(&mut self, s: &StateV2) -> Result<(), Error>;
+    fn write_state(&mut self, s: &StateV3) -> Result<(), Error>;
     /// Samples written.
     fn rows(&self) -> u64;
     /// Pushes what was written to the file.
@@ -221,7 +239,7 @@ pub trait StateSink {
 }
 
 impl<W: Write> StateSink for CsvWriter<W> {
-    fn write_state(&mut self, s: &StateV2) -> Result<(), Error> {
+    fn write_state(&mut self, s: &StateV3) -> Result<(), Error> {
         CsvWriter::write_state(self, s)
     }
 
@@ -277,7 +295,7 @@ pub fn record<S: StateSink>(
     stream: &mut StateStream,
     csv: &mut S,
     limits: RecordLimits,
-    mut on_sample: impl FnMut(&StateV2),
+    mut on_sample: impl FnMut(&StateV3),
 ) -> Result<RecordSummary, Error> {
     let mut t0: Option<f64> = None;
     let mut last_t = 0.0;
@@ -347,11 +365,13 @@ pub struct Row {
     pub alpha: f64,
     /// f̂, N.
     pub f_hat: f64,
-    /// True contact force along z (`f_true_z_n`), N, when the file has ground truth.
+    /// True contact force along the task axis (`f_true_axis_n`; `f_true_z_n` in older files), N,
+    /// when the file has ground truth.
     pub f_true: Option<f64>,
     /// K_t, N/m.
     pub k_t: f64,
-    /// TCP z, m.
+    /// TCP position along the task axis (`axis_pos_m`, [`axis_position`]; `tcp_z_m` in older
+    /// files), m.
     pub tcp_z: f64,
 }
 
@@ -387,8 +407,10 @@ pub fn read_rows_from(reader: impl BufRead, name: &str) -> Result<Vec<Row>, Erro
     let i_alpha = need("alpha")?;
     let i_fhat = need("f_hat_n")?;
     let i_kt = need("k_t_n_per_m")?;
-    let i_z = need("tcp_z_m")?;
-    let i_true = find("f_true_z_n");
+    // Along the task axis; files written before the direction existed have z only (the same
+    // for the default direction).
+    let i_z = find("axis_pos_m").map_or_else(|| need("tcp_z_m"), Ok)?;
+    let i_true = find("f_true_axis_n").or_else(|| find("f_true_z_n"));
     let mut rows = Vec::new();
     for (n, line) in lines.enumerate() {
         let line_no = n + 2;
@@ -438,7 +460,7 @@ pub fn read_rows_from(reader: impl BufRead, name: &str) -> Result<Vec<Row>, Erro
 
 /// Converts a state to the [`Row`] a recorder would read back.
 #[must_use]
-pub fn row_of(s: &StateV2) -> Row {
+pub fn row_of(s: &StateV3) -> Row {
     Row {
         time_s: s.time_s,
         seq: s.seq,
@@ -448,8 +470,8 @@ pub fn row_of(s: &StateV2) -> Row {
         phase_switches: s.phase_switches,
         alpha: s.alpha,
         f_hat: s.f_hat,
-        f_true: s.ground_truth().map(|w| w[2]),
+        f_true: s.true_axis_force(),
         k_t: s.k_t,
-        tcp_z: s.o_p_tcp[2],
+        tcp_z: axis_position(s),
     }
 }

@@ -8,7 +8,7 @@ use std::collections::BTreeMap;
 use std::io::{BufWriter, Seek, Write};
 use std::path::Path;
 
-use osif_msgs::{RobotStateCode, StateV2, TaskPhaseCode, WIRE_VERSION};
+use osif_msgs::{RobotStateCode, StateV3, TaskPhaseCode, WIRE_VERSION};
 use serde_json::{Value, json};
 
 use crate::csv::StateSink;
@@ -17,7 +17,7 @@ use crate::error::Error;
 /// The channel's topic.
 pub const TOPIC: &str = "/osif/state";
 /// The schema's name (the wire type the messages carry, as JSON).
-pub const SCHEMA_NAME: &str = "osif.StateV2";
+pub const SCHEMA_NAME: &str = "osif.StateV3";
 
 /// A JSON Schema fragment for a number array of length `n`.
 fn array(n: usize, description: &str) -> Value {
@@ -37,7 +37,7 @@ fn int(description: &str) -> Value {
 pub fn schema() -> Value {
     json!({
         "title": SCHEMA_NAME,
-        "description": format!("osifd's state (osif-msgs StateV2, wire version {WIRE_VERSION}), one message per 1 ms control cycle. SI units; O is the robot base frame; wrenches are [fx, fy, fz, mx, my, mz] the environment exerts on the robot at the TCP, in O."),
+        "description": format!("osifd's state (osif-msgs StateV3, wire version {WIRE_VERSION}), one message per 1 ms control cycle. SI units; O is the robot base frame; wrenches are [fx, fy, fz, mx, my, mz] the environment exerts on the robot at the TCP, in O."),
         "type": "object",
         "properties": {
             "time_s": num("daemon time of the cycle, s"),
@@ -88,7 +88,7 @@ fn finite_all(v: &[f64]) -> Value {
 
 /// One sample as the JSON message [`schema`] describes.
 #[must_use]
-pub fn message(s: &StateV2) -> Value {
+pub fn message(s: &StateV3) -> Value {
     let name = |n: Option<&'static str>| n.unwrap_or("unknown");
     json!({
         "time_s": finite(s.time_s),
@@ -203,7 +203,7 @@ impl<W: Write + Seek> McapWriter<W> {
 }
 
 impl<W: Write + Seek> StateSink for McapWriter<W> {
-    fn write_state(&mut self, s: &StateV2) -> Result<(), Error> {
+    fn write_state(&mut self, s: &StateV3) -> Result<(), Error> {
         self.buf.clear();
         serde_json::to_writer(&mut self.buf, &message(s)).map_err(|e| Error::Io {
             what: self.what.clone(),

@@ -4,11 +4,12 @@
 use std::time::{Duration, Instant};
 
 use osif_msgs::{
-    CommandKind, ModeCode, RobotStateCode, StateV2, TaskId, TaskOutcomeCode, TaskParamsV1,
+    CommandKind, ModeCode, RobotStateCode, StateV3, TaskId, TaskOutcomeCode, TaskParamsV2,
     TaskPhaseCode,
 };
 
 use crate::client::{Client, LeaseKeeper, POLL_INTERVAL, STATE_SILENCE_LIMIT};
+use crate::csv::axis_position;
 use crate::error::Error;
 
 /// Margin on top of the task's `timeout_s` before the client gives up on its own (daemon
@@ -21,13 +22,13 @@ pub struct TaskRequest {
     /// [`TaskId::Probe`] or [`TaskId::Assemble`].
     pub task: TaskId,
     /// The parameters sent with the start command.
-    pub params: TaskParamsV1,
+    pub params: TaskParamsV2,
 }
 
 impl TaskRequest {
     /// A probe with `params` (`depth_m` is sent as given; a probe needs 0).
     #[must_use]
-    pub fn probe(params: TaskParamsV1) -> Self {
+    pub fn probe(params: TaskParamsV2) -> Self {
         Self {
             task: TaskId::Probe,
             params,
@@ -36,7 +37,7 @@ impl TaskRequest {
 
     /// An assembly with `params`.
     #[must_use]
-    pub fn assemble(params: TaskParamsV1) -> Self {
+    pub fn assemble(params: TaskParamsV2) -> Self {
         Self {
             task: TaskId::Assemble,
             params,
@@ -144,11 +145,11 @@ struct Tracker {
 }
 
 impl Tracker {
-    fn progress(&self, s: &StateV2) -> Progress {
+    fn progress(&self, s: &StateV3) -> Progress {
         let (t0, z0) = if self.started {
             (self.t0, self.z0)
         } else {
-            (s.time_s, s.o_p_tcp[2])
+            (s.time_s, axis_position(s))
         };
         Progress {
             started: self.started,
@@ -157,14 +158,14 @@ impl Tracker {
             alpha: s.alpha,
             f_hat: s.f_hat,
             mode: ModeCode::from_u32(s.mode),
-            travel_mm: (z0 - s.o_p_tcp[2]) * 1e3,
+            travel_mm: (z0 - axis_position(s)) * 1e3,
             elapsed_s: s.time_s - t0,
             switches: s.phase_switches,
         }
     }
 
     /// Feeds one sample; `true` once the task has ended.
-    fn feed(&mut self, s: &StateV2, start_wall: Instant) -> bool {
+    fn feed(&mut self, s: &StateV3, start_wall: Instant) -> bool {
         let ours = s.task_id == self.task.as_u32();
         if !self.started {
             let running = s.robot_state == RobotStateCode::Running.as_u32()
@@ -175,7 +176,7 @@ impl Tracker {
             if ours && (running || late_end) {
                 self.started = true;
                 self.t0 = s.time_s;
-                self.z0 = s.o_p_tcp[2];
+                self.z0 = axis_position(s);
             } else {
                 return false;
             }
@@ -187,7 +188,7 @@ impl Tracker {
         sm.switches = s.phase_switches;
         sm.fault_code = s.fault_code;
         sm.duration_s = s.time_s - self.t0;
-        sm.max_travel_mm = sm.max_travel_mm.max((self.z0 - s.o_p_tcp[2]) * 1e3);
+        sm.max_travel_mm = sm.max_travel_mm.max((self.z0 - axis_position(s)) * 1e3);
         let faulted = s.robot_state == RobotStateCode::Fault.as_u32();
         if s.task_outcome != 0 || faulted {
             sm.outcome_code = s.task_outcome;
@@ -214,12 +215,12 @@ impl Tracker {
 pub fn run_task(
     client: &mut Client,
     request: &TaskRequest,
-    mut on_sample: impl FnMut(&StateV2, &Progress) -> Result<(), Error>,
+    mut on_sample: impl FnMut(&StateV3, &Progress) -> Result<(), Error>,
 ) -> Result<TaskSummary, Error> {
     let mut stream = client.state_stream()?;
     let first = stream.wait_for_sample(client, STATE_SILENCE_LIMIT)?;
     let instance = first.daemon_instance_id;
-    let lease_reply = client.command(CommandKind::AcquireLease, TaskParamsV1::zeroed())?;
+    let lease_reply = client.command(CommandKind::AcquireLease, TaskParamsV2::zeroed())?;
     if lease_reply.daemon_instance_id != instance {
         return Err(Error::DaemonRestarted {
             old: instance,
@@ -237,7 +238,7 @@ pub fn run_task(
         task: request.task,
         started: false,
         t0: first.time_s,
-        z0: first.o_p_tcp[2],
+        z0: axis_position(&first),
         summary: TaskSummary::new(request.task),
     };
     let limit_s = request.params.timeout_s + TIMEOUT_MARGIN_S;

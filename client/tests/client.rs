@@ -16,14 +16,15 @@ use osif_msgs::*;
 use osif_testkit::states::synthetic_probe_states;
 use osif_testkit::unique_prefix;
 
-fn probe_params() -> TaskParamsV1 {
-    TaskParamsV1 {
+fn probe_params() -> TaskParamsV2 {
+    TaskParamsV2 {
         f_imp_max: 10.0,
         f_ref: 30.0,
         hold_s: 2.0,
         max_travel_m: 0.1,
         timeout_s: 60.0,
         depth_m: 0.0,
+        ..TaskParamsV2::base_down()
     }
 }
 
@@ -119,7 +120,7 @@ fn a_refused_start_names_the_reason_and_the_field() {
         Publishing::Continuous(Script::Complete),
     );
     let mut client = Client::connect_with_prefix(&fake.prefix).unwrap();
-    let params = TaskParamsV1 {
+    let params = TaskParamsV2 {
         f_ref: 100.0,
         ..probe_params()
     };

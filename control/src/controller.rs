@@ -66,7 +66,8 @@ use crate::observer::{
 use crate::osif::{AxisInput, AxisOutput, OsifAxis, OsifConfig, OsifConfigError};
 use crate::param::{Expected, Field, ParamError, joint_vector, non_negative, positive, within};
 use crate::task::{
-    AbortReason, TaskDirective, TaskInput, TaskOutcome, TaskParams, TaskPhase, TaskRunner,
+    AbortReason, ClearProfile, DirectionFrame, TaskDirective, TaskInput, TaskOutcome, TaskParams,
+    TaskPhase, TaskRunner,
 };
 use crate::wrench::{
     DEFAULT_TARE_MAX_FORCE_N, DEFAULT_TARE_MAX_SHIFT_N, TareLimits, TarePhase, WrenchConfig,
@@ -534,8 +535,13 @@ pub struct ControllerOutput {
     pub tare: Vector6<f64>,
     /// The tared wrench (what the impedance and the laws use).
     pub wrench: Vector6<f64>,
-    /// Contact force along the surface normal, tared, N (>= 0 pressing).
+    /// Contact force along the task axis (against the task direction), tared, N (>= 0 pressing).
     pub f_hat: f64,
+    /// The current (or last) task's approach direction, a unit vector in the base frame.
+    pub task_direction: Vector3<f64>,
+    /// The estimated undeformed surface point (the compliant reference moved along the task axis
+    /// to the latched z_c), base frame, m; NaN while not latched.
+    pub contact_point: Vector3<f64>,
     /// The task axis this cycle (meaningful while a task runs).
     pub axis: AxisOutput,
     pub activity: ControlActivity,
@@ -566,6 +572,8 @@ impl ControllerOutput {
             tare: Vector6::zeros(),
             wrench: Vector6::zeros(),
             f_hat: 0.0,
+            task_direction: Vector3::new(0.0, 0.0, -1.0),
+            contact_point: Vector3::repeat(f64::NAN),
             axis,
             activity: ControlActivity::Hold,
             task_phase: None,
@@ -645,6 +653,10 @@ pub struct Controller {
     /// Hold / task targets: start pose of the current activity.
     p_hold: Vector3<f64>,
     r_hold: Rotation3<f64>,
+    /// The task frame (base <- task): its z axis is the task axis, against the approach
+    /// direction (identity for base -z). Every "height" of the task and the OSIF axis is the
+    /// z coordinate in this frame; the impedance's gains are diagonal in it.
+    r_task: Rotation3<f64>,
     /// The hold feeds the wrench into the impedance (after a task or an explicit hold).
     compliant_hold: bool,
     comp_prev: JointVector,
@@ -724,6 +736,7 @@ impl Controller {
             task: None,
             p_hold: p0,
             r_hold: r0,
+            r_task: Rotation3::identity(),
             compliant_hold: false,
             comp_prev: JointVector::zeros(),
             first: true,
@@ -782,16 +795,25 @@ impl Controller {
     /// [`TaskParams::validate`]; the references are re-checked here). RT-safe; on error
     /// nothing changes.
     pub fn start_task(&mut self, params: TaskParams) -> Result<(), CommandError> {
+        let direction = match params.direction_frame {
+            DirectionFrame::Base => Vector3::from(params.direction),
+            DirectionFrame::Tool => self.last.tcp_rotation * Vector3::from(params.direction),
+        };
+        let r_task = task_frame(&direction).ok_or(CommandError::Params(
+            crate::task::TaskParamError::NotFinite(crate::task::TaskField::Direction),
+        ))?;
         self.axis.start(params.f_imp_max, params.f_ref)?;
+        // From here on every height is along the task axis.
+        self.r_task = r_task;
         let r = *self.impedance.reference();
         // After a task (or a hold) the arm rests at its commanded hold height, which the
         // compliant reference may still be settling towards (the retract ends within 1 mm):
         // starting the next task from the reference would walk repeated probes down by ~0.6 mm
         // each, into the surface after ~28 (`daemon/tests/soak.rs` checks the start heights).
         let z_start = if self.compliant_hold {
-            self.p_hold.z
+            self.axis_coord(&self.p_hold)
         } else {
-            r.p_c.z
+            self.axis_coord(&r.p_c)
         };
         // The tare phase holds the arm where it is (module docs): the compliant reference is
         // never below the arm (a reference inside a surface the arm rests on would press it
@@ -800,15 +822,18 @@ impl Controller {
         // would move it during the tare and bias the tare (the hold after each task would settle
         // up to 0.9 mm low). The hold target is the start height, but
         // never below the reference.
-        let arm_z = self.last.tcp_position.z;
-        let mut anchor = r.p_c;
-        anchor.z = r.p_c.z.max(arm_z);
+        let arm_z = self.axis_coord(&self.last.tcp_position);
+        let anchor_z = self.axis_coord(&r.p_c).max(arm_z);
+        let anchor = self.at_axis_coord(&r.p_c, anchor_z);
         self.impedance.reset(&anchor, &r.r_c);
-        self.p_hold = anchor;
-        self.p_hold.z = z_start.max(anchor.z);
+        self.p_hold = self.at_axis_coord(&anchor, z_start.max(anchor_z));
         self.r_hold = r.r_c;
         self.tare.reset();
-        self.task = Some(TaskRunner::new(params, z_start));
+        let clear = ClearProfile {
+            speed: self.cfg.impact.clear_speed,
+            accel: self.cfg.impact.clear_accel,
+        };
+        self.task = Some(TaskRunner::with_clear_profile(params, z_start, clear));
         self.approach_pending = true;
         Ok(())
     }
@@ -829,7 +854,7 @@ impl Controller {
     /// Stops the running task (`reason`: a stop command, a lost lease, a fault): in contact
     /// the task retracts first, otherwise it finishes at once and the arm holds. RT-safe.
     pub fn abort_task(&mut self, reason: AbortReason) {
-        let z = self.impedance.reference().p_c.z;
+        let z = self.axis_coord(&self.impedance.reference().p_c);
         if let Some(t) = self.task.as_mut() {
             t.abort(reason, z);
         }
@@ -915,9 +940,11 @@ impl Controller {
 
         // 2. Wrench, eq. (3), and the tare (spec §3) while a task is in its tare phase.
         let (wrench, tare_accepted) = self.tared_wrench(&jac, &tau_ext, out)?;
-        // Contact force along the surface normal (+z): see `osif` for the sign.
-        let f_hat = wrench[2];
+        // Contact force along the task axis (+z of the task frame, against the approach
+        // direction): see `osif` for the sign.
+        let f_hat = (self.r_task.inverse() * Vector3::new(wrench[0], wrench[1], wrench[2])).z;
         out.f_hat = f_hat;
+        out.task_direction = -(self.r_task * Vector3::z());
 
         // 3. Task and task axis (Secs. V-VIII).
         let target = self.task_and_axis(f_hat, tare_accepted, out)?;
@@ -934,6 +961,7 @@ impl Controller {
                 } else {
                     Vector6::zeros()
                 },
+                frame: self.r_task,
                 stiffness_t: target.stiffness,
                 damping_t: target.damping,
             })
@@ -960,8 +988,8 @@ impl Controller {
             ApproachSpeed::Fixed => Some(p.approach_speed),
             ApproachSpeed::ImpactModel => {
                 let m = self.model.mass_matrix_with(kin);
-                // The approach direction is base -z (the task axis).
-                let n = Vector3::new(0.0, 0.0, -1.0);
+                // The approach direction: against the task axis.
+                let n = -(self.r_task * Vector3::z());
                 let m_eff = apparent_mass(&m, jac, &n).ok_or(ControllerFault::Axis)?;
                 Some(impact_model_speed(f_imp, p, m_eff, self.cfg.adapt.d_min))
             }
@@ -1092,9 +1120,10 @@ impl Controller {
                 // Finishes the task this cycle, before any approach.
                 task.reject_tare();
             }
+            let z = (self.r_task.inverse() * reference.p_c).z;
             let directive = task.step(&TaskInput {
                 dt: self.cfg.dt,
-                z: reference.p_c.z,
+                z,
                 f_hat,
                 mode: self.axis.mode(),
                 tare_done: tare_accepted,
@@ -1108,7 +1137,7 @@ impl Controller {
                     // tasks do not walk down.
                     self.p_hold = reference.p_c;
                     if let Some(z) = task.hold_z() {
-                        self.p_hold.z = z;
+                        self.p_hold = at_axis_coord(&self.r_task, &reference.p_c, z);
                     }
                     self.r_hold = reference.r_c;
                     self.compliant_hold = true;
@@ -1122,13 +1151,24 @@ impl Controller {
                 if directive.axis_active {
                     self.axis_step(&directive, f_hat, &reference, &mut target, out)?;
                 } else if let Some(z) = directive.retract_z {
-                    target.p_d.z = z;
+                    target.p_d = at_axis_coord(&self.r_task, &target.p_d, z);
+                } else if let Some((z, zdot)) = directive.clear {
+                    target.p_d = at_axis_coord(&self.r_task, &target.p_d, z);
+                    let v = self.r_task * Vector3::new(0.0, 0.0, zdot);
+                    target.twist_d[0] = v.x;
+                    target.twist_d[1] = v.y;
+                    target.twist_d[2] = v.z;
                 }
             }
         }
         if self.task.is_none() || out.activity == ControlActivity::Hold {
-            out.axis = idle_axis_output(&self.cfg.adapt, reference.p_c.z);
+            out.axis = idle_axis_output(&self.cfg.adapt, self.axis_coord(&reference.p_c));
         }
+        out.contact_point = if out.axis.z_c.is_finite() {
+            at_axis_coord(&self.r_task, &reference.p_c, out.axis.z_c)
+        } else {
+            Vector3::repeat(f64::NAN)
+        };
         Ok(target)
     }
 
@@ -1148,12 +1188,19 @@ impl Controller {
                 .set_references(f_imp, directive.f_ref)
                 .map_err(|_| ControllerFault::Axis)?;
         }
+        let rt = self.r_task.inverse();
+        let v_c = rt
+            * Vector3::new(
+                reference.twist_c[0],
+                reference.twist_c[1],
+                reference.twist_c[2],
+            );
         let a = self
             .axis
             .step(&AxisInput {
                 f_hat,
-                z: reference.p_c.z,
-                zdot: reference.twist_c[2],
+                z: (rt * reference.p_c).z,
+                zdot: v_c.z,
             })
             .map_err(|_| ControllerFault::Axis)?;
         out.axis = a;
@@ -1162,9 +1209,22 @@ impl Controller {
         }
         target.stiffness.z = a.k_t;
         target.damping.z = a.d_t;
-        target.p_d.z = a.z_d;
-        target.twist_d[2] = a.zdot_d;
+        target.p_d = at_axis_coord(&self.r_task, &target.p_d, a.z_d);
+        let v = self.r_task * Vector3::new(0.0, 0.0, a.zdot_d);
+        target.twist_d[0] = v.x;
+        target.twist_d[1] = v.y;
+        target.twist_d[2] = v.z;
         Ok(())
+    }
+
+    /// The coordinate of `p` along the task axis (its z in the task frame), m.
+    fn axis_coord(&self, p: &Vector3<f64>) -> f64 {
+        (self.r_task.inverse() * p).z
+    }
+
+    /// `p` moved along the task axis to the coordinate `z`.
+    fn at_axis_coord(&self, p: &Vector3<f64>, z: f64) -> Vector3<f64> {
+        at_axis_coord(&self.r_task, p, z)
     }
 
     /// Steps 5-6: the joint reference of eq. (4) from the compliant reference, then the PID and
@@ -1212,6 +1272,38 @@ struct ImpedanceTarget {
     p_d: Vector3<f64>,
     twist_d: Vector6<f64>,
     feed_wrench: bool,
+}
+
+/// `p` moved along the z axis of the frame `r` (base <- task) to the task-frame coordinate `z`
+/// (its other task-frame coordinates kept). Exact for the identity frame.
+fn at_axis_coord(r: &Rotation3<f64>, p: &Vector3<f64>, z: f64) -> Vector3<f64> {
+    let mut t = r.inverse() * p;
+    t.z = z;
+    r * t
+}
+
+/// The task frame for an approach `direction` (base frame, any length > 0): the rotation
+/// (base <- task) whose z axis is `-direction`, the smallest one from the base frame (so the
+/// task frame's x, y stay close to the base's); exactly the identity for base -z. `None` for a
+/// zero or non-finite direction.
+pub fn task_frame(direction: &Vector3<f64>) -> Option<Rotation3<f64>> {
+    let n = direction.norm();
+    if !(n.is_finite() && n > 1e-9) {
+        return None;
+    }
+    let axis = -direction / n;
+    let z = Vector3::z();
+    if (axis - z).norm() <= 1e-12 {
+        return Some(Rotation3::identity());
+    }
+    if (axis + z).norm() <= 1e-9 {
+        // Straight up: a half turn about x (rotation_between is undefined for opposite vectors).
+        return Some(Rotation3::from_axis_angle(
+            &Vector3::x_axis(),
+            std::f64::consts::PI,
+        ));
+    }
+    Rotation3::rotation_between(&z, &axis)
 }
 
 fn idle_axis_output(adapt: &AdaptParams, z: f64) -> AxisOutput {

@@ -74,6 +74,12 @@ pub struct ImpactParams {
     /// Share of the impact limit the impact model's peak may use, η ∈ (0, 1]
     /// ([`impact_model_speed`]).
     pub impact_margin: f64,
+    /// Speed across a task's declared free-space clearance (`--clear`), m/s: no contact is
+    /// possible there, so it is crossed at a motion speed rather than the impact-limited one.
+    /// The default, 0.25 m/s, is a sixth of the Panda's 1.7 m/s Cartesian limit.
+    pub clear_speed: f64,
+    /// Acceleration and deceleration across the clearance, m/s² (the Panda's limit is 13).
+    pub clear_accel: f64,
 }
 
 /// How the impact law's approach speed v_ref is chosen.
@@ -105,6 +111,8 @@ impl Default for ImpactParams {
             approach_speed: 0.01,
             max_approach_speed: 0.05,
             impact_margin: 0.7,
+            clear_speed: 0.25,
+            clear_accel: 1.0,
         }
     }
 }
@@ -125,7 +133,10 @@ impl ImpactParams {
             1e-4,
             0.5,
         )?;
-        within(Field::new("impact_margin"), self.impact_margin, 0.05, 1.0)
+        within(Field::new("impact_margin"), self.impact_margin, 0.05, 1.0)?;
+        // Ceilings: the Panda's Cartesian limits (1.7 m/s, 13 m/s²).
+        within(Field::new("clear_speed"), self.clear_speed, 1e-3, 1.7)?;
+        within(Field::new("clear_accel"), self.clear_accel, 1e-2, 13.0)
     }
 }
 

@@ -115,9 +115,13 @@ pub struct ImpedanceInput {
     pub twist_d: Vector6<f64>,
     /// Estimated external wrench f_ext_hat (force N; moment N m), base frame.
     pub wrench: Vector6<f64>,
-    /// Translational stiffness K_t per axis, N/m (the adaptation law's on z; K_max on x, y).
+    /// The frame the translational gains are diagonal in (base <- task frame): the task frame's
+    /// z is the task axis. Identity: the base axes.
+    pub frame: Rotation3<f64>,
+    /// Translational stiffness K_t per axis of `frame`, N/m (the adaptation law's on z; K_max on
+    /// x, y).
     pub stiffness_t: Vector3<f64>,
-    /// Translational damping D_t per axis, N s/m.
+    /// Translational damping D_t per axis of `frame`, N s/m.
     pub damping_t: Vector3<f64>,
 }
 
@@ -236,17 +240,26 @@ impl CartesianImpedance {
         let dt = self.cfg.dt;
         let s = &self.state;
 
-        // Translation, eq. (1) top / eq. (2), per axis.
-        let mut p_c = s.p_c;
-        let mut v_c = Vector3::new(s.twist_c[0], s.twist_c[1], s.twist_c[2]);
+        // Translation, eq. (1) top / eq. (2), per axis of the task frame: with the isotropic
+        // mass, that is eq. (1) in the base frame with K = R diag(K_t) Rᵀ, D = R diag(D_t) Rᵀ.
+        // (With the identity frame the products are exact: the base-axis loop unchanged.)
+        let r = &input.frame;
+        let rt = r.inverse();
+        let mut p_c = rt * s.p_c;
+        let mut v_c = rt * Vector3::new(s.twist_c[0], s.twist_c[1], s.twist_c[2]);
+        let p_d = rt * input.p_d;
+        let v_d = rt * Vector3::new(input.twist_d[0], input.twist_d[1], input.twist_d[2]);
+        let f = rt * Vector3::new(input.wrench[0], input.wrench[1], input.wrench[2]);
         for i in 0..3 {
-            let acc = (input.wrench[i]
-                - input.damping_t[i] * (v_c[i] - input.twist_d[i])
-                - input.stiffness_t[i] * (p_c[i] - input.p_d[i]))
+            let acc = (f[i]
+                - input.damping_t[i] * (v_c[i] - v_d[i])
+                - input.stiffness_t[i] * (p_c[i] - p_d[i]))
                 / self.cfg.mass_t;
             v_c[i] += dt * acc;
             p_c[i] += dt * v_c[i];
         }
+        let p_c = r * p_c;
+        let v_c = r * v_c;
 
         // Rotation, eq. (1) bottom.
         let rd_t = input.r_d.inverse();

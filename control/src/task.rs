@@ -59,6 +59,21 @@ impl TaskKind {
     }
 }
 
+/// The frame a task's direction is given in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DirectionFrame {
+    /// The robot base frame O.
+    Base,
+    /// The TCP frame at the task's start (`(0, 0, 1)` is the TCP's z axis).
+    Tool,
+}
+
+/// Base -z: the approach direction of a task that names none.
+pub const BASE_DOWN: [f64; 3] = [0.0, 0.0, -1.0];
+
+/// How far from unit length a direction may be (it is normalised at the task start).
+pub const DIRECTION_TOLERANCE: f64 = 1e-3;
+
 /// A task request (validated by [`TaskParams::validate`] before it reaches the RT thread).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TaskParams {
@@ -77,6 +92,14 @@ pub struct TaskParams {
     /// task's start height (and the force has settled), m. (From the start, not from the
     /// first contact: with an aligned part the first contact the estimate sees is the bottom.)
     pub depth_m: f64,
+    /// The approach direction (unit within [`DIRECTION_TOLERANCE`], normalised at the start), in
+    /// `direction_frame`. Every height of this module ("below", z) is the coordinate along
+    /// `-direction`.
+    pub direction: [f64; 3],
+    pub direction_frame: DirectionFrame,
+    /// Declared free-space clearance along the direction, crossed first at the clearance speed
+    /// (`[controller.impact] clear-speed`), m; 0 = none; less than `max_travel_m`.
+    pub clear_m: f64,
 }
 
 impl TaskParams {
@@ -90,6 +113,18 @@ impl TaskParams {
             max_travel_m: 0.1,
             timeout_s: 60.0,
             depth_m: 0.0,
+            direction: BASE_DOWN,
+            direction_frame: DirectionFrame::Base,
+            clear_m: 0.0,
+        }
+    }
+
+    /// The same task along `direction` in `frame`.
+    pub fn along(self, direction: [f64; 3], frame: DirectionFrame) -> Self {
+        Self {
+            direction,
+            direction_frame: frame,
+            ..self
         }
     }
 
@@ -113,6 +148,8 @@ pub enum TaskField {
     MaxTravelM,
     TimeoutS,
     DepthM,
+    Direction,
+    ClearM,
 }
 
 impl TaskField {
@@ -124,6 +161,8 @@ impl TaskField {
             Self::MaxTravelM => "max_travel_m",
             Self::TimeoutS => "timeout_s",
             Self::DepthM => "depth_m",
+            Self::Direction => "direction",
+            Self::ClearM => "clear_m",
         }
     }
 }
@@ -161,6 +200,9 @@ impl TaskParams {
                 TaskKind::Probe => 0.0,
                 TaskKind::Assemble => limits.default_depth_m,
             },
+            direction: BASE_DOWN,
+            direction_frame: DirectionFrame::Base,
+            clear_m: 0.0,
         }
     }
 
@@ -184,6 +226,32 @@ impl TaskParams {
                 });
             }
         }
+        let d = self.direction;
+        if d.iter().any(|v| !v.is_finite()) {
+            return Err(TaskParamError::NotFinite(TaskField::Direction));
+        }
+        let norm = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+        let tol = DIRECTION_TOLERANCE;
+        if !(norm >= 1.0 - tol && norm <= 1.0 + tol) {
+            return Err(TaskParamError::OutOfRange {
+                field: TaskField::Direction,
+                value: norm,
+                min: 1.0 - tol,
+                max: 1.0 + tol,
+            });
+        }
+        if !self.clear_m.is_finite() {
+            return Err(TaskParamError::NotFinite(TaskField::ClearM));
+        }
+        // The clearance leaves travel to find the surface in (open upper bound).
+        if !(self.clear_m >= 0.0 && self.clear_m < self.max_travel_m) {
+            return Err(TaskParamError::OutOfRange {
+                field: TaskField::ClearM,
+                value: self.clear_m,
+                min: 0.0,
+                max: self.max_travel_m,
+            });
+        }
         Ok(())
     }
 }
@@ -206,6 +274,8 @@ fn field_checks(p: &TaskParams, l: &TaskLimits) -> [FieldCheck; 6] {
 pub enum TaskPhase {
     /// Free space, still: the estimator converges and the wrench is tared.
     Tare,
+    /// Crossing the declared free-space clearance at the clearance speed.
+    Clear,
     /// Moving down under impact control.
     Approach,
     /// In force control, not yet settled.
@@ -235,6 +305,8 @@ pub enum AbortReason {
     Stopped,
     /// The tare at the task start looked like contact (rejected): nothing moved.
     TareInContact,
+    /// A force above the threshold where none was expected (inside the declared clearance).
+    UnexpectedContact,
 }
 
 impl AbortReason {
@@ -246,6 +318,7 @@ impl AbortReason {
             Self::Fault => "fault",
             Self::Stopped => "stopped",
             Self::TareInContact => "the tare measured a contact force",
+            Self::UnexpectedContact => "a contact inside the declared clearance",
         }
     }
 }
@@ -284,6 +357,8 @@ pub struct TaskDirective {
     pub f_ref: f64,
     /// Retract target height, m (`Some` in the retract phase).
     pub retract_z: Option<f64>,
+    /// Clearance target height and its rate along z, m and m/s (`Some` in the clear phase).
+    pub clear: Option<(f64, f64)>,
     /// The tare should run (the task just started).
     pub tare: bool,
 }
@@ -313,6 +388,25 @@ const SETTLE_FILTER_S: f64 = 0.05;
 const RETRACT_SPEED: f64 = 0.02;
 const RETRACT_TOL: f64 = 1e-3;
 const RELEASE_S: f64 = 0.3;
+
+/// How the declared clearance is crossed: a trapezoidal speed profile from rest to rest (the
+/// impedance filters its corners), and the force that ends it as an unexpected contact.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ClearProfile {
+    /// Cruise speed, m/s.
+    pub speed: f64,
+    /// Acceleration and deceleration, m/s².
+    pub accel: f64,
+}
+
+impl Default for ClearProfile {
+    fn default() -> Self {
+        Self {
+            speed: 0.25,
+            accel: 1.0,
+        }
+    }
+}
 /// How close to the insertion depth counts as reached, m.
 const DEPTH_TOL: f64 = 1e-3;
 
@@ -337,12 +431,23 @@ pub struct TaskRunner {
     retract_z: f64,
     /// The task ended by completing its retract (the arm is meant to be back at `z_start`).
     retracted: bool,
+    clear: ClearProfile,
+    /// Distance covered in the clearance and the speed of its profile, m and m/s.
+    clear_s: f64,
+    clear_v: f64,
     report: TaskReport,
 }
 
 impl TaskRunner {
-    /// Starts a task at the height `z_start` (params already validated). RT-safe.
+    /// Starts a task at the height `z_start` (params already validated) with the default
+    /// clearance profile. RT-safe.
     pub fn new(params: TaskParams, z_start: f64) -> Self {
+        Self::with_clear_profile(params, z_start, ClearProfile::default())
+    }
+
+    /// Starts a task at the height `z_start` (params already validated); a declared clearance is
+    /// crossed with `clear`. RT-safe.
+    pub fn with_clear_profile(params: TaskParams, z_start: f64, clear: ClearProfile) -> Self {
         Self {
             params,
             phase: TaskPhase::Tare,
@@ -358,6 +463,9 @@ impl TaskRunner {
             hold_n: 0,
             retract_z: z_start,
             retracted: false,
+            clear,
+            clear_s: 0.0,
+            clear_v: 0.0,
             report: TaskReport {
                 elapsed_s: 0.0,
                 detection_time_s: None,
@@ -453,6 +561,27 @@ impl TaskRunner {
         (f - self.params.f_ref).abs() <= band
     }
 
+    /// Advances the clearance profile one cycle; true once it has covered `distance` and is at
+    /// rest. Trapezoidal: accelerate to the cruise speed, decelerate when the rest of the way is
+    /// the braking distance `v² / 2a`.
+    fn step_clear(&mut self, distance: f64, dt: f64) -> bool {
+        let ClearProfile { speed, accel } = self.clear;
+        let remaining = (distance - self.clear_s).max(0.0);
+        let braking = self.clear_v * self.clear_v / (2.0 * accel);
+        self.clear_v = if remaining <= braking {
+            // The speed that stops exactly at the end.
+            (2.0 * accel * remaining).sqrt()
+        } else {
+            (self.clear_v + accel * dt).min(speed)
+        };
+        self.clear_s = (self.clear_s + self.clear_v * dt).min(distance);
+        let done = self.clear_s >= distance;
+        if done {
+            self.clear_v = 0.0;
+        }
+        done
+    }
+
     /// One cycle. RT-safe: no allocation, bounded work.
     pub fn step(&mut self, input: &TaskInput) -> TaskDirective {
         let dt = input.dt;
@@ -468,7 +597,11 @@ impl TaskRunner {
         let p = self.params;
         let in_contact_phase = matches!(
             self.phase,
-            TaskPhase::Approach | TaskPhase::Contact | TaskPhase::Hold | TaskPhase::Release
+            TaskPhase::Clear
+                | TaskPhase::Approach
+                | TaskPhase::Contact
+                | TaskPhase::Hold
+                | TaskPhase::Release
         );
         if in_contact_phase {
             if f > (2.0 * p.f_ref).max(p.f_ref + 20.0) {
@@ -484,6 +617,20 @@ impl TaskRunner {
         match self.phase {
             TaskPhase::Tare => {
                 if input.tare_done {
+                    if p.clear_m > 0.0 {
+                        self.enter(TaskPhase::Clear);
+                    } else {
+                        self.enter(TaskPhase::Approach);
+                    }
+                }
+            }
+            TaskPhase::Clear => {
+                // The user declared free space: a force above the task's impact limit here is
+                // not the surface but something unexpected; stop at once and hold (compliantly:
+                // the hold releases what was pressed). Otherwise the next speed of the profile.
+                if f > p.f_imp_max {
+                    self.finish(TaskOutcome::Aborted(AbortReason::UnexpectedContact));
+                } else if self.step_clear(p.clear_m, dt) {
                     self.enter(TaskPhase::Approach);
                 }
             }
@@ -581,6 +728,8 @@ impl TaskRunner {
             ),
             f_ref,
             retract_z: (self.phase == TaskPhase::Retract).then_some(self.retract_z),
+            clear: (self.phase == TaskPhase::Clear)
+                .then_some((self.z_start - self.clear_s, -self.clear_v)),
             tare: self.phase == TaskPhase::Tare,
         }
     }

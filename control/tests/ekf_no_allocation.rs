@@ -6,7 +6,7 @@
 mod ekf_sim;
 
 use ekf_sim::{measure, panda, ready, sensors};
-use nalgebra::{Vector3, Vector6};
+use nalgebra::{Rotation3, Vector3, Vector6};
 use osif_control::ekf::{Ekf, EkfConfig, EkfForm, EkfInput};
 use osif_control::impedance::{CartesianImpedance, ImpedanceConfig, ImpedanceInput};
 use osif_control::joint::{
@@ -84,6 +84,7 @@ fn cycles_allocate_nothing(n: usize) {
                 r_d: r0,
                 twist_d: Vector6::zeros(),
                 wrench: force,
+                frame: Rotation3::identity(),
                 stiffness_t: Vector3::new(2000.0, 2000.0, 500.0),
                 damping_t: Vector3::new(2000.0, 2000.0, 400.0),
             })

@@ -40,9 +40,50 @@ fn input(wrench: Vector6<f64>, k: Vector3<f64>, d: Vector3<f64>) -> ImpedanceInp
         r_d,
         twist_d: Vector6::zeros(),
         wrench,
+        frame: Rotation3::identity(),
         stiffness_t: k,
         damping_t: d,
     }
+}
+
+/// A task frame tilted off the base axes is the base-axis impedance rotated: a force along the
+/// frame's z axis settles at `f / K_z` along that axis and nowhere else (eq. 1 with
+/// `K = R diag(K_t) Rᵀ`), and the trajectory is the base-frame one rotated by R.
+#[test]
+fn a_tilted_task_frame_is_the_base_impedance_rotated() {
+    let cfg = ImpedanceConfig::default();
+    let (p_d, r_d) = target();
+    let frame = Rotation3::from_axis_angle(&Vector3::y_axis(), 0.4)
+        * Rotation3::from_axis_angle(&Vector3::x_axis(), -0.25);
+    let k = Vector3::new(2000.0, 2000.0, 500.0);
+    let d = Vector3::new(2000.0, 2000.0, 400.0);
+    let f = 6.0;
+    let axis = frame * Vector3::z();
+    let mut base = CartesianImpedance::new(cfg, &p_d, &r_d).unwrap();
+    let mut tilted = CartesianImpedance::new(cfg, &p_d, &r_d).unwrap();
+    for _ in 0..20_000 {
+        let b = *base
+            .step(&input(Vector6::new(0.0, 0.0, f, 0.0, 0.0, 0.0), k, d))
+            .unwrap();
+        let force = axis * f;
+        let t = *tilted
+            .step(&ImpedanceInput {
+                frame,
+                wrench: Vector6::new(force.x, force.y, force.z, 0.0, 0.0, 0.0),
+                ..input(Vector6::zeros(), k, d)
+            })
+            .unwrap();
+        let expected = p_d + frame * (b.p_c - p_d);
+        assert!(
+            (t.p_c - expected).norm() < 1e-12,
+            "{:?} vs {:?}",
+            t.p_c,
+            expected
+        );
+    }
+    let dp = tilted.reference().p_c - p_d;
+    assert!((dp.dot(&axis) - f / k.z).abs() < 1e-6, "{dp:?}");
+    assert!((dp - axis * dp.dot(&axis)).norm() < 1e-9, "{dp:?}");
 }
 
 #[test]

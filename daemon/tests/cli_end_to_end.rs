@@ -18,7 +18,7 @@ use std::time::{Duration, Instant};
 fn start_cli_probe(
     prefix: &str,
     observer: &mut RawClient,
-    started: impl Fn(&osif_msgs::StateV2) -> bool,
+    started: impl Fn(&osif_msgs::StateV3) -> bool,
 ) -> std::process::Child {
     for attempt in 1..=3 {
         let mut child = Command::new(osif_bin())

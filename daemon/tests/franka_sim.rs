@@ -17,7 +17,7 @@
 mod common;
 
 use common::*;
-use osif_msgs::{RobotStateCode, StateV2};
+use osif_msgs::{RobotStateCode, StateV3};
 use osif_testkit::franka_sim::{SimEnv, SimServer, reflex_stall, sim_env_or_skip};
 use osif_testkit::paths::repo;
 use osif_testkit::watchdog::{KillOnAbort, kill_on_abort};
@@ -41,7 +41,7 @@ fn serial() -> std::sync::MutexGuard<'static, ()> {
 const COMM_REFLEX: &str = "communication constraints violation";
 
 /// The host stalled osifd long enough for franka-sim's reflex.
-fn host_stalled(s: &StateV2) -> bool {
+fn host_stalled(s: &StateV3) -> bool {
     osif_msgs::robot_fault_name(s.robot_fault) == Some(COMM_REFLEX)
 }
 
@@ -133,7 +133,7 @@ impl Drop for Osifd {
 }
 
 /// Waits for a state matching `f`.
-fn wait_for(c: &mut RawClient, limit: Duration, f: impl Fn(&StateV2) -> bool) -> Option<StateV2> {
+fn wait_for(c: &mut RawClient, limit: Duration, f: impl Fn(&StateV3) -> bool) -> Option<StateV3> {
     let t0 = Instant::now();
     while t0.elapsed() < limit {
         if let Some(s) = c.latest()

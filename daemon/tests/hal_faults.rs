@@ -43,7 +43,7 @@ fn run_daemon_loop(cycle: &mut Cycle<Sim>, n: u64) -> Seen {
         kind: RtCommandKind::StartTask(TaskParams::probe()),
     }));
     let mut seen = Seen::default();
-    let mut publish = |m: &osif_msgs::StateV2| {
+    let mut publish = |m: &osif_msgs::StateV3| {
         if m.robot_state == RobotStateCode::Fault as u32 {
             seen.first_fault_state.get_or_insert(m.cycles);
         } else if seen.first_fault_state.is_some() {

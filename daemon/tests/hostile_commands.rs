@@ -21,8 +21,8 @@ use osif_control::task::{TaskField, TaskKind, TaskLimits, TaskParamError, TaskPa
 use osif_daemon::svc::{Service, SvcSettings, task_params};
 use osif_hal::Hal;
 use osif_msgs::{
-    CommandKind, CommandV1, FieldId, RefusalReason, RobotStateCode, SetpointV1, TaskParamsV1,
-    WIRE_VERSION,
+    CommandKind, CommandV2, FieldId, MoveParamsV1, PayloadV1, RefusalReason, RobotStateCode,
+    SetpointV1, TaskParamsV2, WIRE_VERSION,
 };
 use osif_rt::channels::channels;
 use osif_rt::{LoopPacing, cycle::Cycle, run_loop};
@@ -98,19 +98,20 @@ fn wait_for(mut cond: impl FnMut() -> bool, what: &str) {
     }
 }
 
-fn cmd(kind: CommandKind, client: u64, token: u64, params: TaskParamsV1) -> CommandV1 {
-    CommandV1::new(kind, client, token, 1).with_params(params)
+fn cmd(kind: CommandKind, client: u64, token: u64, params: TaskParamsV2) -> CommandV2 {
+    CommandV2::new(kind, client, token, 1).with_params(params)
 }
 
 /// A valid probe that keeps the robot Running for the whole test (60 s hold).
-fn long_probe() -> TaskParamsV1 {
-    TaskParamsV1 {
+fn long_probe() -> TaskParamsV2 {
+    TaskParamsV2 {
         f_imp_max: 10.0,
         f_ref: 20.0,
         hold_s: 60.0,
         max_travel_m: 0.3,
         timeout_s: 300.0,
         depth_m: 0.0,
+        ..TaskParamsV2::base_down()
     }
 }
 
@@ -177,7 +178,7 @@ enum Expect {
     Skip,
 }
 
-fn rule_command(c: &CommandV1, token: u64, l: &TaskLimits) -> Expect {
+fn rule_command(c: &CommandV2, token: u64, l: &TaskLimits) -> Expect {
     use Expect::*;
     if c.wire_version != WIRE_VERSION {
         return Refused(RefusalReason::VersionMismatch, FieldId::None);
@@ -227,7 +228,7 @@ fn rule_command(c: &CommandV1, token: u64, l: &TaskLimits) -> Expect {
 }
 
 /// In-range values for the fields `SetSetpoint` ignores.
-fn probe_v1() -> TaskParamsV1 {
+fn probe_v1() -> TaskParamsV2 {
     osif_daemon::svc::wire_params(&TaskParams::probe())
 }
 
@@ -310,18 +311,34 @@ fn hostile_f64() -> impl Strategy<Value = f64> {
     ]
 }
 
-fn hostile_params() -> impl Strategy<Value = TaskParamsV1> {
-    prop::array::uniform6(hostile_f64()).prop_map(|p| TaskParamsV1 {
-        f_imp_max: p[0],
-        f_ref: p[1],
-        hold_s: p[2],
-        max_travel_m: p[3],
-        timeout_s: p[4],
-        depth_m: p[5],
-    })
+fn hostile_params() -> BoxedStrategy<TaskParamsV2> {
+    (
+        prop::array::uniform6(hostile_f64()),
+        // Mostly a valid direction (so the other fields are reached), sometimes a hostile one.
+        prop_oneof![
+            3 => Just(TaskParamsV2::BASE_DOWN),
+            1 => Just([1.0, 0.0, 0.0]),
+            1 => prop::array::uniform3(hostile_f64()),
+        ],
+        prop_oneof![3 => Just(0.0), 1 => hostile_f64()],
+        prop_oneof![4 => 0u32..=1, 1 => any::<u32>()],
+    )
+        .prop_map(|(p, direction, clear_m, direction_frame)| TaskParamsV2 {
+            f_imp_max: p[0],
+            f_ref: p[1],
+            hold_s: p[2],
+            max_travel_m: p[3],
+            timeout_s: p[4],
+            depth_m: p[5],
+            direction,
+            clear_m,
+            direction_frame,
+            reserved: 0,
+        })
+        .boxed()
 }
 
-fn hostile_command(token: u64) -> impl Strategy<Value = CommandV1> {
+fn hostile_command(token: u64) -> impl Strategy<Value = CommandV2> {
     (
         prop_oneof![2 => Just(A), 2 => Just(B), 1 => any::<u64>()],
         prop_oneof![2 => Just(token), 1 => Just(0u64), 1 => Just(token ^ 1), 1 => any::<u64>()],
@@ -331,11 +348,13 @@ fn hostile_command(token: u64) -> impl Strategy<Value = CommandV1> {
         prop_oneof![8 => Just(WIRE_VERSION), 1 => any::<u32>()],
     )
         .prop_map(
-            |(client_id, lease_token, request_seq, params, kind, wire_version)| CommandV1 {
+            |(client_id, lease_token, request_seq, params, kind, wire_version)| CommandV2 {
                 client_id,
                 lease_token,
                 request_seq,
                 params,
+                motion: MoveParamsV1::zeroed(),
+                payload: PayloadV1::zeroed(),
                 kind,
                 wire_version,
             },
@@ -378,7 +397,7 @@ fn hostile_commands_and_setpoints_change_nothing_and_one_lease_holder_at_a_time(
         CommandKind::AcquireLease,
         A,
         0,
-        TaskParamsV1::zeroed(),
+        TaskParamsV2::zeroed(),
     ));
     assert!(r.accepted, "{r:?}");
     let token = r.lease_token;
@@ -579,14 +598,14 @@ fn hostile_commands_and_setpoints_change_nothing_and_one_lease_holder_at_a_time(
         CommandKind::ReleaseLease,
         A,
         token,
-        TaskParamsV1::zeroed(),
+        TaskParamsV2::zeroed(),
     ));
     assert!(r.accepted);
     let r = svc.handle(&cmd(
         CommandKind::AcquireLease,
         B,
         0,
-        TaskParamsV1::zeroed(),
+        TaskParamsV2::zeroed(),
     ));
     assert!(r.accepted, "{r:?}");
     let tb = r.lease_token;
@@ -598,7 +617,7 @@ fn hostile_commands_and_setpoints_change_nothing_and_one_lease_holder_at_a_time(
         CommandKind::AcquireLease,
         A,
         token,
-        TaskParamsV1::zeroed(),
+        TaskParamsV2::zeroed(),
     ));
     assert_eq!(r.reason().unwrap(), RefusalReason::LeaseHeldByOther);
 
@@ -664,5 +683,7 @@ fn field(f: TaskField) -> FieldId {
         TaskField::MaxTravelM => FieldId::MaxTravelM,
         TaskField::TimeoutS => FieldId::TimeoutS,
         TaskField::DepthM => FieldId::DepthM,
+        TaskField::Direction => FieldId::Direction,
+        TaskField::ClearM => FieldId::ClearM,
     }
 }

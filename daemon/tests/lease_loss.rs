@@ -64,7 +64,7 @@ fn die_and_watch(prefix: &str, id: u64, dies: DiesAt) -> Observed {
         std::thread::sleep(Duration::from_millis(1));
     }
     // Dead: no more renewals. Watch every state for 1.5 s.
-    let mut states: Vec<StateV2> = Vec::new();
+    let mut states: Vec<StateV3> = Vec::new();
     let watch = Instant::now();
     while watch.elapsed() < Duration::from_millis(1500) {
         c.drain(|s| states.push(*s));

@@ -92,7 +92,7 @@ fn bad_commands_are_refused_with_their_reason_and_change_nothing() {
             FieldId::FRef,
         ),
         (
-            TaskParamsV1 {
+            TaskParamsV2 {
                 timeout_s: f64::INFINITY,
                 ..probe_params(10.0, 30.0)
             },
@@ -109,11 +109,11 @@ fn bad_commands_are_refused_with_their_reason_and_change_nothing() {
     }
     // Unknown kind, wrong version.
     a.simple(CommandKind::RenewLease);
-    let mut bad = CommandV1::zeroed();
+    let mut bad = CommandV2::zeroed();
     bad.client_id = 21;
     bad.kind = 999;
     bad.wire_version = WIRE_VERSION;
-    let reply = |c: &mut RawClient, cmd: CommandV1| {
+    let reply = |c: &mut RawClient, cmd: CommandV2| {
         let p = c.client.send_copy(cmd).unwrap();
         let start = std::time::Instant::now();
         loop {

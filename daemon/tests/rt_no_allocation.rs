@@ -51,7 +51,7 @@ fn the_rt_loop_allocates_nothing_through_a_probe() {
             std::thread::sleep(std::time::Duration::from_micros(100));
         }
     });
-    let mut publish = |s: &osif_msgs::StateV2| states.write_from_rt(s);
+    let mut publish = |s: &osif_msgs::StateV3| states.write_from_rt(s);
     let pacing = LoopPacing::Lockstep {
         period_ns: 1_000_000,
         speed: 0.0,

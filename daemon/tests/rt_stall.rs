@@ -17,7 +17,7 @@
 use std::time::Duration;
 
 use osif_hal::{Capabilities, Hal, HalError, JointState, RobotFault, TorqueCommand};
-use osif_msgs::{RobotStateCode, StateV2};
+use osif_msgs::{RobotStateCode, StateV3};
 use osif_rt::channels::{channels, state_channel};
 use osif_rt::{LoopPacing, Realtime, RtSettings, cycle::Cycle, run_loop};
 use osif_sim::{SimHal, SimPacing};
@@ -83,7 +83,7 @@ fn run_with_stall(stall_ms: u64) -> Trace {
     let (_non_rt, mut rt_end) = channels();
     let (_states, _rx) = state_channel(rt_end.shared.clone());
     let mut trace: Trace = Vec::with_capacity(CYCLES as usize + 1);
-    let mut publish = |s: &StateV2| trace.push((s.missed_deadlines, s.robot_state, s.fault_code));
+    let mut publish = |s: &StateV3| trace.push((s.missed_deadlines, s.robot_state, s.fault_code));
     run_loop(
         &mut cycle,
         &mut rt_end,

@@ -72,7 +72,7 @@ fn watch_for(
     c: &mut RawClient,
     last_renew: &mut Instant,
     d: Duration,
-    mut f: impl FnMut(&StateV2),
+    mut f: impl FnMut(&StateV3),
 ) {
     let start = Instant::now();
     while start.elapsed() < d {

@@ -19,7 +19,7 @@ use std::time::{Duration, Instant};
 use osif_control::task::TaskParams;
 use osif_hal::Hal;
 use osif_msgs::ipc;
-use osif_msgs::{RobotStateCode, StateV2, TaskOutcomeCode};
+use osif_msgs::{RobotStateCode, StateV3, TaskOutcomeCode};
 use osif_rt::channels::{RtCommand, RtCommandKind, RtEvent, channels, state_channel};
 use osif_rt::{LoopPacing, cycle::Cycle, run_loop};
 use osif_sim::{SimHal, SimPacing};
@@ -129,7 +129,7 @@ fn repeated_probes_and_assemblies_keep_memory_counters_and_the_estimate_steady()
         })
         .collect();
 
-    let mut publish = |s: &StateV2| states.write_from_rt(s);
+    let mut publish = |s: &StateV3| states.write_from_rt(s);
     let pacing = LoopPacing::Lockstep {
         period_ns: 1_000_000,
         speed: 0.0,

@@ -1,5 +1,5 @@
 //! The controller's values are what the wire says they are: osifd writes the osif-msgs code of
-//! each (osif-rt's `ToWire`) into `StateV2`, and clients decode them with osif-msgs. A value
+//! each (osif-rt's `ToWire`) into `StateV3`, and clients decode them with osif-msgs. A value
 //! added on one side only fails here, and so does a change of a published number.
 
 use osif_control::task::{AbortReason, TaskOutcome, TaskPhase};

@@ -36,10 +36,10 @@ use std::path::{Path, PathBuf};
 use osif_control::controller::{Controller, EstimatorKind};
 use osif_control::osif::Handoff;
 use osif_control::safety::Guard;
-use osif_control::task::{TaskKind, TaskOutcome, TaskParams};
+use osif_control::task::{BASE_DOWN, DirectionFrame, TaskKind, TaskOutcome, TaskParams};
 use osif_daemon::config::DaemonConfig;
 use osif_hal::Hal;
-use osif_msgs::{RefusalReason, StateV2, TaskOutcomeCode};
+use osif_msgs::{RefusalReason, StateV3, TaskOutcomeCode};
 use osif_rt::channels::{RtCommand, RtCommandKind, RtEvent};
 use osif_rt::codes::ToWire;
 use osif_rt::cycle::Cycle;
@@ -153,6 +153,12 @@ pub struct Inputs {
     /// `payload_com`).
     #[serde(default)]
     pub payload_mass_kg: Option<f64>,
+    /// The task's approach direction in the base frame (unit); absent: base -z.
+    #[serde(default)]
+    pub direction: Option<[f64; 3]>,
+    /// The task's declared free-space clearance, m; absent: none.
+    #[serde(default)]
+    pub clear_m: Option<f64>,
     /// The run ends at this simulated time at the latest, s.
     pub max_time_s: f64,
     /// Time recorded after the task outcome became final, s.
@@ -220,6 +226,8 @@ impl Inputs {
             mass_error_frac: None,
             friction: None,
             payload_mass_kg: None,
+            direction: None,
+            clear_m: None,
             max_time_s: 40.0,
             after_outcome_s: 0.5,
         }
@@ -251,6 +259,9 @@ impl Inputs {
             max_travel_m: self.max_travel_m,
             timeout_s: self.timeout_s,
             depth_m: self.depth_m,
+            direction: self.direction.unwrap_or(BASE_DOWN),
+            direction_frame: DirectionFrame::Base,
+            clear_m: self.clear_m.unwrap_or(0.0),
         })
     }
 
@@ -395,9 +406,12 @@ pub struct Sample {
     pub f_true_xyz: [f64; 3],
     pub k_t: f64,
     pub d_t: f64,
-    /// True TCP position z, m.
+    /// The task axis, against the task's approach direction (unit, base frame; +z for the
+    /// default direction base -z).
+    pub axis: [f64; 3],
+    /// True TCP position along the task axis (z for the default direction), m.
     pub z_true: f64,
-    /// True TCP velocity z, m/s.
+    /// True TCP velocity along the task axis, m/s.
     pub vz_true: f64,
     pub in_contact: bool,
     /// Largest penetration, m.
@@ -405,10 +419,10 @@ pub struct Sample {
 }
 
 impl Sample {
-    /// The true contact force along the task axis (+z on the robot: pressing down), N.
+    /// The true contact force along the task axis (against the approach: pressing), N.
     #[must_use]
     pub fn f_true(&self) -> f64 {
-        self.f_true_xyz[2]
+        dot3(&self.axis, &self.f_true_xyz)
     }
 }
 
@@ -490,7 +504,7 @@ pub fn run(inputs: &Inputs, record: bool) -> Result<Run, ExperimentError> {
             start_task(&mut cycle, params, &mut events)?;
         }
         cycle.compute_and_write(0, &mut events);
-        let m: &StateV2 = cycle.message();
+        let m: &StateV3 = cycle.message();
         let gt = cycle.hal.ground_truth();
         let s = sample_of(m, &gt);
         samples.push(s);
@@ -591,8 +605,14 @@ fn start_task(
     }
 }
 
+fn dot3(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
 /// One cycle's [`Sample`]: the state message and the simulator's ground truth.
-fn sample_of(m: &StateV2, gt: &osif_sim::GroundTruth) -> Sample {
+fn sample_of(m: &StateV3, gt: &osif_sim::GroundTruth) -> Sample {
+    let d = m.task_direction_o;
+    let axis = [-d[0], -d[1], -d[2]];
     Sample {
         t: m.time_s,
         robot_state: m.robot_state,
@@ -611,8 +631,9 @@ fn sample_of(m: &StateV2, gt: &osif_sim::GroundTruth) -> Sample {
         },
         k_t: m.k_t,
         d_t: m.d_t,
-        z_true: gt.tcp_position.z,
-        vz_true: gt.tcp_velocity.z,
+        axis,
+        z_true: dot3(&axis, &gt.tcp_position.into()),
+        vz_true: dot3(&axis, &gt.tcp_velocity.into()),
         in_contact: gt.in_contact,
         penetration: gt.penetration,
     }

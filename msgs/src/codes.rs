@@ -119,6 +119,8 @@ wire_code! {
         /// A setpoint's `seq` is not newer than the last one applied under this lease (a
         /// duplicate or a reordered sample).
         StaleSequence = 10, "stale-sequence", "the setpoint's seq is not newer than the last applied one";
+        /// The move's target (or a point on its path) is outside the joint limits or the reachable workspace.
+        Unreachable = 11, "unreachable", "the move's target (or a point on its path) is outside the joint limits or the reachable workspace";
     }
 }
 
@@ -135,27 +137,51 @@ wire_code! {
     FieldId {
         /// No particular field.
         None = 0, "none", "no particular field";
-        /// [`TaskParamsV1::f_imp_max`](crate::TaskParamsV1::f_imp_max).
+        /// [`TaskParamsV2::f_imp_max`](crate::TaskParamsV2::f_imp_max).
         FImpMax = 1, "f-imp-max", "the impact force limit f_imp_max (N)";
-        /// [`TaskParamsV1::f_ref`](crate::TaskParamsV1::f_ref).
+        /// [`TaskParamsV2::f_ref`](crate::TaskParamsV2::f_ref).
         FRef = 2, "f-ref", "the force-control reference f_ref (N)";
-        /// [`TaskParamsV1::hold_s`](crate::TaskParamsV1::hold_s).
+        /// [`TaskParamsV2::hold_s`](crate::TaskParamsV2::hold_s).
         HoldS = 3, "hold-s", "the hold time hold_s (s)";
-        /// [`TaskParamsV1::max_travel_m`](crate::TaskParamsV1::max_travel_m).
+        /// [`TaskParamsV2::max_travel_m`](crate::TaskParamsV2::max_travel_m).
         MaxTravelM = 4, "max-travel-m", "the maximum travel without contact max_travel_m (m)";
-        /// [`TaskParamsV1::timeout_s`](crate::TaskParamsV1::timeout_s).
+        /// [`TaskParamsV2::timeout_s`](crate::TaskParamsV2::timeout_s).
         TimeoutS = 5, "timeout-s", "the task timeout timeout_s (s)";
-        /// [`TaskParamsV1::depth_m`](crate::TaskParamsV1::depth_m).
+        /// [`TaskParamsV2::depth_m`](crate::TaskParamsV2::depth_m).
         DepthM = 6, "depth-m", "the insertion depth depth_m (m)";
         /// [`SetpointV1::f_ref_imp`](crate::SetpointV1::f_ref_imp).
         FRefImp = 7, "f-ref-imp", "the setpoint's impact force limit f_ref_imp (N)";
         /// [`SetpointV1::valid_mask`](crate::SetpointV1::valid_mask).
         ValidMask = 8, "valid-mask", "the setpoint's valid mask (unknown bits or nothing set)";
+        /// The task's approach direction (a unit vector).
+        Direction = 9, "direction", "the task's approach direction (a unit vector)";
+        /// The frame of the task's direction (base or tool).
+        DirectionFrame = 10, "direction-frame", "the frame of the task's direction (base or tool)";
+        /// The free-space clearance clear_m (m).
+        ClearM = 11, "clear-m", "the free-space clearance clear_m (m)";
+        /// The move's target kind (joints, pose or position).
+        MoveTarget = 12, "move-target", "the move's target kind (joints, pose or position)";
+        /// The move's joint target q (rad).
+        MoveJoints = 13, "move-joints", "the move's joint target q (rad)";
+        /// The move's TCP position target (m).
+        MovePosition = 14, "move-position", "the move's TCP position target (m)";
+        /// The move's TCP orientation target (a unit quaternion).
+        MoveOrientation = 15, "move-orientation", "the move's TCP orientation target (a unit quaternion)";
+        /// The move's velocity scale, (0, 1].
+        VelocityScale = 16, "velocity-scale", "the move's velocity scale, (0, 1]";
+        /// The move's unexpected-contact threshold (N).
+        ContactForceN = 17, "contact-force-n", "the move's unexpected-contact threshold (N)";
+        /// The move's interpolation (auto, joint or cartesian).
+        Interpolation = 18, "interpolation", "the move's interpolation (auto, joint or cartesian)";
+        /// The payload mass (kg).
+        PayloadMass = 19, "payload-mass", "the payload mass (kg)";
+        /// The payload centre of mass in the flange frame (m).
+        PayloadCom = 20, "payload-com", "the payload centre of mass in the flange frame (m)";
     }
 }
 
 wire_code! {
-    /// The daemon's robot state, carried in [`StateV2::robot_state`](crate::StateV2::robot_state)
+    /// The daemon's robot state, carried in [`StateV3::robot_state`](crate::StateV3::robot_state)
     /// and [`ReplyV1::robot_state`](crate::ReplyV1::robot_state).
     RobotStateCode {
         /// Not commanded by a task; the controller holds no task (the arm rests under the
@@ -167,12 +193,14 @@ wire_code! {
         Running = 2, "running", "a task is running";
         /// The safety guard tripped; a fault code is latched until `recover`.
         Fault = 3, "fault", "the safety guard tripped; a fault is latched until recover";
+        /// A move runs.
+        Moving = 4, "moving", "a move runs";
     }
 }
 
 wire_code! {
     /// Which task is (or was last) running, carried in
-    /// [`StateV2::task_id`](crate::StateV2::task_id).
+    /// [`StateV3::task_id`](crate::StateV3::task_id).
     TaskId {
         /// No task.
         None = 0, "none", "no task";
@@ -180,11 +208,13 @@ wire_code! {
         Probe = 1, "probe", "probe a surface";
         /// Insert a carried part onto its shaft to a depth.
         Assemble = 2, "assemble", "insert a carried part to a depth";
+        /// Move the arm to a joint configuration or a TCP pose.
+        Move = 3, "move", "move the arm to a joint configuration or a TCP pose";
     }
 }
 
 wire_code! {
-    /// The high-level control mode, carried in [`StateV2::mode`](crate::StateV2::mode).
+    /// The high-level control mode, carried in [`StateV3::mode`](crate::StateV3::mode).
     ModeCode {
         /// Impact (motion) control: approach until contact.
         Impact = 0, "impact", "impact (approach) control";
@@ -194,7 +224,41 @@ wire_code! {
 }
 
 wire_code! {
-    /// What a client asks the daemon to do, carried in [`CommandV1::kind`](crate::CommandV1::kind).
+    /// The frame of [`TaskParamsV2::direction`](crate::TaskParamsV2::direction).
+    DirectionFrame {
+        /// The robot base frame O.
+        Base = 0, "base", "the robot base frame O";
+        /// The TCP frame at the task's start.
+        Tool = 1, "tool", "the TCP frame at the task's start";
+    }
+}
+
+wire_code! {
+    /// What a move's target is ([`MoveParamsV1::target`](crate::MoveParamsV1::target)).
+    MoveTarget {
+        /// A joint configuration.
+        Joints = 1, "joints", "a joint configuration";
+        /// A TCP position and orientation.
+        Pose = 2, "pose", "a TCP position and orientation";
+        /// A TCP position, keeping the orientation.
+        Position = 3, "position", "a TCP position, keeping the orientation";
+    }
+}
+
+wire_code! {
+    /// How a move interpolates ([`MoveParamsV1::interpolation`](crate::MoveParamsV1::interpolation)).
+    MoveInterpolation {
+        /// Joint space for large motions, Cartesian for short ones.
+        Auto = 0, "auto", "joint space for large motions, Cartesian for short ones";
+        /// Joint space.
+        Joint = 1, "joint", "joint space";
+        /// A straight TCP line, orientation on SO(3).
+        Cartesian = 2, "cartesian", "a straight TCP line, orientation on SO(3)";
+    }
+}
+
+wire_code! {
+    /// What a client asks the daemon to do, carried in [`CommandV2::kind`](crate::CommandV2::kind).
     ///
     /// Code 0 is deliberately unused: an all-zero request is an unknown command, not a valid one.
     CommandKind {
@@ -204,9 +268,9 @@ wire_code! {
         RenewLease = 2, "renew-lease", "extend the held lease";
         /// Give the held lease back (the robot goes to a safe hold if a task runs).
         ReleaseLease = 3, "release-lease", "give the lease back";
-        /// Start the probe task with [`CommandV1::params`](crate::CommandV1::params).
+        /// Start the probe task with [`CommandV2::params`](crate::CommandV2::params).
         StartProbe = 4, "start-probe", "start the probe task";
-        /// Start the assemble task with [`CommandV1::params`](crate::CommandV1::params).
+        /// Start the assemble task with [`CommandV2::params`](crate::CommandV2::params).
         StartAssemble = 5, "start-assemble", "start the assemble task";
         /// Stop the running task (retract if the task defines it, then hold).
         Stop = 6, "stop", "stop the running task";
@@ -219,6 +283,10 @@ wire_code! {
         SetSetpoint = 9, "set-setpoint", "change the running task's force references";
         /// No-op; the daemon just replies with its state (needs no lease).
         Status = 10, "status", "report the daemon's state";
+        /// Move the arm to a joint configuration or a TCP pose.
+        Move = 11, "move", "move the arm to a joint configuration or a TCP pose";
+        /// Set the payload the model carries at the flange.
+        SetPayload = 12, "set-payload", "set the payload the model carries at the flange";
     }
 }
 
@@ -239,7 +307,7 @@ impl CommandKind {
 /// error.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum DecodeError {
-    /// [`CommandV1::kind`](crate::CommandV1::kind) is not a [`CommandKind`] code.
+    /// [`CommandV2::kind`](crate::CommandV2::kind) is not a [`CommandKind`] code.
     UnknownCommandKind(u32),
     /// A robot-state field is not a [`RobotStateCode`].
     UnknownRobotState(u32),
@@ -293,7 +361,7 @@ impl fmt::Display for DecodeError {
 impl core::error::Error for DecodeError {}
 
 wire_code! {
-    /// Phase of the current task, carried in [`StateV2::task_phase`](crate::StateV2::task_phase)
+    /// Phase of the current task, carried in [`StateV3::task_phase`](crate::StateV3::task_phase)
     /// (osif-rt converts osif-control's `TaskPhase` to it; `None` when no task runs).
     TaskPhaseCode {
         /// No task runs.
@@ -312,12 +380,18 @@ wire_code! {
         Retract = 6, "retract", "retracting to the start height";
         /// Finished (see the outcome).
         Finished = 7, "finished", "the task finished";
+        /// Crossing the declared free-space clearance.
+        Clear = 8, "clear", "crossing the declared free-space clearance";
+        /// Moving along the trajectory.
+        Moving = 9, "moving", "moving along the trajectory";
+        /// Bringing the move to rest.
+        Stopping = 10, "stopping", "bringing the move to rest";
     }
 }
 
 wire_code! {
     /// Outcome or abort reason of the current/last task, carried in
-    /// [`StateV2::task_outcome`](crate::StateV2::task_outcome) (osif-rt converts osif-control's
+    /// [`StateV3::task_outcome`](crate::StateV3::task_outcome) (osif-rt converts osif-control's
     /// `TaskOutcome` to it): 0 running, 1 completed, the abort reasons from 101.
     TaskOutcomeCode {
         /// The task is running (or no task ran).
@@ -337,6 +411,10 @@ wire_code! {
         /// Aborted before the approach: the free-space tare measured a force that looks like
         /// contact (the arm already touched something when the task started).
         TareInContact = 106, "tare-in-contact", "the tare measured a contact force: move the arm clear of the surface (after a payload change, send recover)";
+        /// A force above the contact threshold stopped the motion (a move, or a task's declared clearance); holding.
+        UnexpectedContact = 107, "unexpected-contact", "a force above the contact threshold stopped the motion (a move, or a task's declared clearance); holding";
+        /// The tare measured a steady force along gravity in free space: an undeclared payload (declare it: [robot] payload-mass-kg, or set-payload).
+        PayloadDetected = 108, "payload-detected", "the tare measured a steady force along gravity in free space: an undeclared payload (declare it: [robot] payload-mass-kg, or set-payload)";
     }
 }
 
@@ -459,7 +537,7 @@ macro_rules! fault_code_table {
 }
 
 fault_code_table! {
-    /// A latched safety fault, decoded from [`StateV2::fault_code`](crate::StateV2::fault_code).
+    /// A latched safety fault, decoded from [`StateV3::fault_code`](crate::StateV3::fault_code).
     /// Code 1 is unused; every code not in the table is unknown ([`FaultKind::from_u32`]
     /// returns `None`).
     FaultKind {
@@ -476,7 +554,7 @@ fault_code_table! {
         /// Too many consecutive cycles missed their deadline.
         DeadlineMissed = 6, "deadline-missed", "too many consecutive control cycles missed their deadline";
         /// The HAL (the robot) reported a fault (its own code is in
-        /// [`StateV2::robot_fault`](crate::StateV2::robot_fault), a [`RobotFaultCode`]).
+        /// [`StateV3::robot_fault`](crate::StateV3::robot_fault), a [`RobotFaultCode`]).
         RobotFault = 7, "robot-fault", "the robot (HAL) reported a fault";
         /// The controller failed (a numerical failure it could not hold through).
         ControllerFault = 8, "controller-fault", "the controller failed";
@@ -530,6 +608,9 @@ mod task_and_fault_code_tests {
             (TaskPhaseCode::Release, 5),
             (TaskPhaseCode::Retract, 6),
             (TaskPhaseCode::Finished, 7),
+            (TaskPhaseCode::Clear, 8),
+            (TaskPhaseCode::Moving, 9),
+            (TaskPhaseCode::Stopping, 10),
         ];
         assert_eq!(phases.len(), TaskPhaseCode::ALL.len());
         for (p, c) in phases {
@@ -537,7 +618,7 @@ mod task_and_fault_code_tests {
             assert_eq!(TaskPhaseCode::from_u32(c), Some(p));
             assert_eq!(TaskPhaseCode::from_name(p.as_str()), Some(p));
         }
-        assert_eq!(TaskPhaseCode::from_u32(8), None);
+        assert_eq!(TaskPhaseCode::from_u32(11), None);
         let outcomes = [
             (TaskOutcomeCode::Running, 0),
             (TaskOutcomeCode::Completed, 1),
@@ -547,6 +628,8 @@ mod task_and_fault_code_tests {
             (TaskOutcomeCode::Fault, 104),
             (TaskOutcomeCode::Stopped, 105),
             (TaskOutcomeCode::TareInContact, 106),
+            (TaskOutcomeCode::UnexpectedContact, 107),
+            (TaskOutcomeCode::PayloadDetected, 108),
         ];
         assert_eq!(outcomes.len(), TaskOutcomeCode::ALL.len());
         for (o, c) in outcomes {
@@ -565,7 +648,7 @@ mod task_and_fault_code_tests {
         );
         assert_eq!(TaskOutcomeCode::from_u32(2), None);
         assert_eq!(TaskOutcomeCode::from_u32(100), None);
-        assert_eq!(TaskOutcomeCode::from_u32(107), None);
+        assert_eq!(TaskOutcomeCode::from_u32(109), None);
     }
 
     #[test]
@@ -632,7 +715,7 @@ mod task_and_fault_code_tests {
 
 wire_code! {
     /// The robot's own mode (libfranka's robot modes), carried as a `u8` in
-    /// [`StateV2::robot_mode`](crate::StateV2::robot_mode); 0 there means not reported (a HAL
+    /// [`StateV3::robot_mode`](crate::StateV3::robot_mode); 0 there means not reported (a HAL
     /// without a robot status) and is no `RobotModeCode`.
     RobotModeCode {
         /// A mode the HAL does not model.
@@ -654,7 +737,7 @@ wire_code! {
 
 wire_code! {
     /// The fault the robot (the HAL) reports itself, carried as a `u8` in
-    /// [`StateV2::robot_fault`](crate::StateV2::robot_fault); 0 there means none and is no
+    /// [`StateV3::robot_fault`](crate::StateV3::robot_fault); 0 there means none and is no
     /// `RobotFaultCode`. While one is reported the latched fault is [`FaultKind::RobotFault`].
     RobotFaultCode {
         /// A joint reached its position limit.
@@ -704,7 +787,7 @@ macro_rules! byte_code {
 byte_code!(RobotModeCode);
 byte_code!(RobotFaultCode);
 
-/// The name of a [`StateV2::robot_mode`](crate::StateV2::robot_mode) code
+/// The name of a [`StateV3::robot_mode`](crate::StateV3::robot_mode) code
 /// ([`RobotModeCode::as_str`]); `None` for 0 (not reported) and unknown codes.
 pub const fn robot_mode_name(code: u8) -> Option<&'static str> {
     match RobotModeCode::from_u8(code) {
@@ -713,7 +796,7 @@ pub const fn robot_mode_name(code: u8) -> Option<&'static str> {
     }
 }
 
-/// What a [`StateV2::robot_fault`](crate::StateV2::robot_fault) code means
+/// What a [`StateV3::robot_fault`](crate::StateV3::robot_fault) code means
 /// ([`RobotFaultCode::describe`]); `None` for 0 (none) and unknown codes.
 pub const fn robot_fault_name(code: u8) -> Option<&'static str> {
     match RobotFaultCode::from_u8(code) {
@@ -725,7 +808,7 @@ pub const fn robot_fault_name(code: u8) -> Option<&'static str> {
 wire_code! {
     /// Why a control cycle failed (the controller held its last good command): the code of the
     /// RT side's controller-fault event, which osifd logs and the lab records (as 100 + the
-    /// code). Not latched and not in [`StateV2`](crate::StateV2): a fault that stops the robot
+    /// code). Not latched and not in [`StateV3`](crate::StateV3): a fault that stops the robot
     /// is a [`FaultKind`]. Code 0 is unused.
     ControllerFaultCode {
         /// The joint state or the last written torque was not finite.

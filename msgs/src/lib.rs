@@ -10,8 +10,8 @@
 //!
 //! | service | pattern | payload | writer → reader | rate |
 //! |---|---|---|---|---|
-//! | [`STATE_SERVICE`] `osif/state` | publish-subscribe | [`StateV2`] | daemon publisher thread → clients | every 1 ms cycle |
-//! | [`COMMAND_SERVICE`] `osif/command` | request-response | [`CommandV1`] → [`ReplyV1`] | client → daemon (non-RT thread) → client | on demand |
+//! | [`STATE_SERVICE`] `osif/state` | publish-subscribe | [`StateV3`] | daemon publisher thread → clients | every 1 ms cycle |
+//! | [`COMMAND_SERVICE`] `osif/command` | request-response | [`CommandV2`] → [`ReplyV1`] | client → daemon (non-RT thread) → client | on demand |
 //! | [`SETPOINT_SERVICE`] `osif/setpoint` | publish-subscribe, last value wins | [`SetpointV1`] | lease holder → daemon | while a task runs |
 //! | [`STATE_EVENT_SERVICE`] `osif/state-event` | event | — | daemon non-RT thread → clients | [`STATE_EVENT_RATE_HZ`] |
 //! | [`WAKE_SERVICE`] `osif/wake` | event | — | clients → daemon non-RT thread | after each setpoint or command |
@@ -39,7 +39,7 @@
 //! [`STATE_MAX_SUBSCRIBERS`] = 16 (CLI, plotters, recorders, tests at once),
 //! [`STATE_HISTORY_SIZE`] = 1 (a subscriber that joins gets the latest state at once),
 //! [`STATE_SUBSCRIBER_BUFFER_SIZE`] = 64 (64 ms of samples: a recorder polling every few ms
-//! loses none; a slower one just sees gaps in [`StateV2::seq`]), [`STATE_SUBSCRIBER_MAX_BORROWED_SAMPLES`] = 2,
+//! loses none; a slower one just sees gaps in [`StateV3::seq`]), [`STATE_SUBSCRIBER_MAX_BORROWED_SAMPLES`] = 2,
 //! [`STATE_PUBLISHER_MAX_LOANED_SAMPLES`] = 1 (the publisher thread loans, writes and sends one
 //! sample at a time), [`STATE_SAFE_OVERFLOW`] = true (a full subscriber buffer drops its oldest
 //! sample; the publisher never blocks on a slow client). Publisher side, additionally:
@@ -80,20 +80,22 @@
 //! TCP position in O, `o_q_tcp` its orientation, `o_v_tcp` / `o_omega_tcp` its twist; a `_o`
 //! suffix on a wrench (`f_ext_hat_o`) means "expressed in O". Wrenches are
 //! `[fx, fy, fz, mx, my, mz]`, the wrench the environment exerts on the robot, moments about the
-//! TCP. Quaternions are `[x, y, z, w]`. The task axis is z, the approach direction -z, and the
-//! scalar contact force `f_hat = +f_ext_hat_o[2]` (the surface pushes the robot up) is >= 0 when pressing.
+//! TCP. Quaternions are `[x, y, z, w]`. A task approaches along its direction d
+//! ([`StateV3::task_direction_o`], base -z by default); the scalar contact force
+//! `f_hat = -d · f_ext_hat_o[0..3]` (the surface pushes the robot back) is >= 0 when pressing, and
+//! heights (`z_c_latched`, the travel) are coordinates along -d.
 //!
 //! # Versioning
 //!
-//! Each payload has a versioned iceoryx2 type name (`osif::StateV2`, …) which iceoryx2 compares
+//! Each payload has a versioned iceoryx2 type name (`osif::StateV3`, …) which iceoryx2 compares
 //! when a port opens a service, together with size and alignment. Rules:
 //! - a change of layout (a field added, removed, reordered, resized or retyped) makes a new type
-//!   (`StateV1` became [`StateV2`], type name `osif::StateV2`, when the setpoint accounting was
+//!   (`StateV1` became `StateV2`, type name `osif::StateV2`, when the setpoint accounting was
 //!   added), and bumps [`WIRE_VERSION`];
 //! - a change of meaning without a layout change (a new code, a changed unit or range) bumps
 //!   [`WIRE_VERSION`] only. Every payload carries `wire_version`; the daemon refuses a command of
 //!   another version with [`RefusalReason::VersionMismatch`], and clients check
-//!   [`StateV2::check_version`].
+//!   [`StateV3::check_version`].
 //!
 //! Codes are raw `u32` on the wire and decoded with `from_u32` (an unknown code is a
 //! [`DecodeError`], never undefined behaviour).
@@ -119,27 +121,38 @@ mod payloads;
 mod validate;
 
 pub use codes::{
-    CommandKind, DecodeError, FieldId, ModeCode, RefusalReason, RobotStateCode, TaskId,
+    CommandKind, DecodeError, DirectionFrame, FieldId, ModeCode, MoveInterpolation, MoveTarget,
+    RefusalReason, RobotStateCode, TaskId,
 };
 pub use codes::{
     ControllerFaultCode, FaultKind, TaskOutcomeCode, TaskPhaseCode, fault_description,
 };
 pub use codes::{RobotFaultCode, RobotModeCode, robot_fault_name, robot_mode_name};
-pub use payloads::{CommandV1, ReplyV1, SetpointV1, StateV2, TaskParamsV1};
-pub use validate::{Refusal, TaskLimits};
+pub use payloads::{
+    CommandV2, MoveParamsV1, PayloadV1, ReplyV1, SetpointV1, StateV3, TaskParamsV2,
+};
+pub use validate::{
+    CONTACT_FORCE_RANGE, JOINT_RANGE, PAYLOAD_COM_RANGE, PAYLOAD_MASS_RANGE, POSITION_RANGE,
+    Refusal, TaskLimits, UNIT_TOLERANCE,
+};
 
 /// Version of the wire protocol (layouts and code meanings). See the crate docs, "Versioning".
 ///
 /// 2: `StateV2` (setpoint accounting), [`RefusalReason::StaleSequence`], task outcome
 /// `tare-in-contact`, closed parameter ranges in [`TaskLimits`].
-pub const WIRE_VERSION: u32 = 2;
+///
+/// 3: the task direction and clearance (`TaskParamsV2`), moves and payloads (`CommandV2` with
+/// [`MoveParamsV1`] and [`PayloadV1`], `Move`/`SetPayload`), [`StateV3`] (direction, contact point,
+/// move progress, payload), [`RefusalReason::Unreachable`], task phases `clear`/`moving`/
+/// `stopping`, outcomes `unexpected-contact`/`payload-detected`.
+pub const WIRE_VERSION: u32 = 3;
 
 /// Joints of the arm (Franka Panda).
 pub const DOF: usize = 7;
 
-/// Publish-subscribe service of [`StateV2`], published every control cycle.
+/// Publish-subscribe service of [`StateV3`], published every control cycle.
 pub const STATE_SERVICE: &str = "osif/state";
-/// Request-response service of [`CommandV1`] / [`ReplyV1`].
+/// Request-response service of [`CommandV2`] / [`ReplyV1`].
 pub const COMMAND_SERVICE: &str = "osif/command";
 /// Publish-subscribe service of [`SetpointV1`] (last value wins).
 pub const SETPOINT_SERVICE: &str = "osif/setpoint";

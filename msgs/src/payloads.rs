@@ -3,15 +3,16 @@
 //! Layout rules (checked by `tests/layout.rs`): fields are ordered 8-byte first, then 4-byte, then
 //! 1-byte, and every struct ends with explicit `reserved` bytes where needed, so there is no
 //! implicit padding anywhere and every size is a multiple of 8. Every bit pattern of the
-//! daemon-bound payloads ([`CommandV1`], [`TaskParamsV1`], [`SetpointV1`]) is a valid value (they
+//! daemon-bound payloads ([`CommandV2`], [`TaskParamsV2`], [`SetpointV1`]) is a valid value (they
 //! hold no `bool` and no Rust enum), so a misbehaving client can write anything into them without
-//! undefined behaviour on the daemon side. The daemon-written payloads ([`StateV2`], [`ReplyV1`])
+//! undefined behaviour on the daemon side. The daemon-written payloads ([`StateV3`], [`ReplyV1`])
 //! carry a `bool` or two; only the daemon writes them.
 
 use iceoryx2::prelude::ZeroCopySend;
 
 use crate::codes::{
-    CommandKind, DecodeError, FieldId, ModeCode, RefusalReason, RobotStateCode, TaskId,
+    CommandKind, DecodeError, DirectionFrame, FieldId, ModeCode, MoveInterpolation, MoveTarget,
+    RefusalReason, RobotStateCode, TaskId,
 };
 use crate::{DOF, WIRE_VERSION};
 
@@ -35,8 +36,8 @@ const fn check_version(found: u32) -> Result<(), DecodeError> {
 /// the TCP, expressed in O. Code fields are raw `u32`s: decode them with the accessor methods.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("osif::StateV2")]
-pub struct StateV2 {
+#[type_name("osif::StateV3")]
+pub struct StateV3 {
     /// Sequence number of this sample: 0 for the first sample a daemon instance publishes, +1 per
     /// sample. A gap means samples were overwritten before this subscriber read them.
     pub seq: u64,
@@ -66,8 +67,8 @@ pub struct StateV2 {
     /// Tare wrench (the estimator's bias at the last tare, subtracted from `f_ext_hat_o`), at the
     /// TCP, in O; N and N m.
     pub f_tare_o: [f64; 6],
-    /// Scalar contact force along the task axis, `+f_ext_hat_o[2]` (the surface pushes the robot
-    /// up), N; >= 0 when the robot presses down on the surface.
+    /// Scalar contact force along the task axis, `-task_direction_o · f_ext_hat_o[0..3]` (the
+    /// surface pushes the robot back), N; >= 0 when the robot presses on the surface.
     pub f_hat: f64,
     /// Fuzzy switching variable α in [0, 1] (dimensionless): 0 pure motion/impact, 1 pure contact.
     pub alpha: f64,
@@ -75,13 +76,33 @@ pub struct StateV2 {
     pub k_t: f64,
     /// Current (adapted) task-axis impedance damping D_t, N s/m.
     pub d_t: f64,
-    /// Estimated undeformed surface height z_c in O (z coordinate), m, latched at the first switch
-    /// to force mode of the current task; NaN when not latched. Read it with
-    /// [`StateV2::z_c_latched`].
+    /// Estimated undeformed surface height z_c along the task axis (the coordinate along
+    /// `-task_direction_o` in O; with the default direction the z coordinate), m, latched at the
+    /// first switch to force mode of the current task; NaN when not latched. Read it with
+    /// [`StateV3::z_c_latched`].
     pub z_c_latched: f64,
     /// Ground-truth external wrench at the TCP in O (simulation only), N and N m; meaningful only
     /// when `has_ground_truth` is true (all zero otherwise).
     pub f_ext_true_o: [f64; 6],
+    /// Approach direction of the current (or last) task or move's contact axis, a unit vector in
+    /// O; `(0, 0, -1)` (base -z) before any task. `f_hat`, `z_c_latched` and the task's travel are
+    /// measured along it.
+    pub task_direction_o: [f64; 3],
+    /// The estimated undeformed surface point in O, m: the compliant reference at the first switch
+    /// to force mode, moved along the task axis to z_c; NaN (all three) when not latched. Read it
+    /// with [`StateV3::contact_point`].
+    pub contact_point_o: [f64; 3],
+    /// Progress of the running move along its trajectory, 0..=1 (time fraction); NaN when no move
+    /// runs.
+    pub motion_progress: f64,
+    /// Payload mass the controller's model carries (declared in the configuration, applied from
+    /// a tare, or set with `SetPayload`), kg; 0 when none.
+    pub payload_mass_kg: f64,
+    /// That payload's centre of mass in the flange frame, m.
+    pub payload_com_m: [f64; 3],
+    /// Mass of the payload the last rejected tare diagnosed (a steady force along gravity in
+    /// free space), kg; NaN when the last tare diagnosed none.
+    pub tare_payload_kg: f64,
     /// Client id of the lease holder, 0 when nobody holds the lease.
     pub lease_holder_id: u64,
     /// Control cycles executed since the daemon started.
@@ -96,9 +117,9 @@ pub struct StateV2 {
     pub last_setpoint_refused_seq: u64,
     /// [`WIRE_VERSION`] of the daemon that wrote this sample.
     pub wire_version: u32,
-    /// Robot state, a [`RobotStateCode`] code; read it with [`StateV2::robot_state`].
+    /// Robot state, a [`RobotStateCode`] code; read it with [`StateV3::robot_state`].
     pub robot_state: u32,
-    /// Current (or last) task, a [`TaskId`] code; read it with [`StateV2::task`].
+    /// Current (or last) task, a [`TaskId`] code; read it with [`StateV3::task`].
     pub task_id: u32,
     /// Phase of the current task; the codes are defined by osif-control's task module (0 when no
     /// task runs).
@@ -108,7 +129,7 @@ pub struct StateV2 {
     pub task_outcome: u32,
     /// Latched safety fault, 0 for none; the codes are defined by osif-control's safety guard.
     pub fault_code: u32,
-    /// High-level control mode, a [`ModeCode`] code; read it with [`StateV2::mode`].
+    /// High-level control mode, a [`ModeCode`] code; read it with [`StateV3::mode`].
     pub mode: u32,
     /// Longest run of consecutive missed deadlines since the daemon started, cycles.
     pub longest_miss_run: u32,
@@ -130,7 +151,7 @@ pub struct StateV2 {
     pub setpoints_refused: u32,
     /// Why the most recent refused setpoint was refused, a [`RefusalReason`] code
     /// (`Accepted` = 0 while none was refused); read it with
-    /// [`StateV2::last_setpoint_refusal`].
+    /// [`StateV3::last_setpoint_refusal`].
     pub last_setpoint_refusal: u32,
     /// Whether `f_ext_true_o` carries a ground truth (simulation HAL).
     pub has_ground_truth: bool,
@@ -154,9 +175,9 @@ pub struct StateV2 {
     pub reserved: [u8; 2],
 }
 
-impl StateV2 {
+impl StateV3 {
     /// All fields zero (`z_c_latched` = 0.0, quaternion all zero): a placeholder, not a
-    /// meaningful state. Prefer [`StateV2::default`].
+    /// meaningful state. Prefer [`StateV3::default`].
     #[must_use]
     pub const fn zeroed() -> Self {
         Self {
@@ -178,6 +199,12 @@ impl StateV2 {
             d_t: 0.0,
             z_c_latched: 0.0,
             f_ext_true_o: [0.0; 6],
+            task_direction_o: [0.0; 3],
+            contact_point_o: [0.0; 3],
+            motion_progress: 0.0,
+            payload_mass_kg: 0.0,
+            payload_com_m: [0.0; 3],
+            tare_payload_kg: 0.0,
             lease_holder_id: 0,
             cycles: 0,
             missed_deadlines: 0,
@@ -216,6 +243,10 @@ impl StateV2 {
         let mut s = Self::zeroed();
         s.o_q_tcp = [0.0, 0.0, 0.0, 1.0];
         s.z_c_latched = f64::NAN;
+        s.task_direction_o = [0.0, 0.0, -1.0];
+        s.contact_point_o = [f64::NAN; 3];
+        s.motion_progress = f64::NAN;
+        s.tare_payload_kg = f64::NAN;
         s.wire_version = WIRE_VERSION;
         s
     }
@@ -225,7 +256,7 @@ impl StateV2 {
         check_version(self.wire_version)
     }
 
-    /// Decodes [`StateV2::robot_state`].
+    /// Decodes [`StateV3::robot_state`].
     pub const fn robot_state(&self) -> Result<RobotStateCode, DecodeError> {
         match RobotStateCode::from_u32(self.robot_state) {
             Some(v) => Ok(v),
@@ -233,7 +264,7 @@ impl StateV2 {
         }
     }
 
-    /// Decodes [`StateV2::task_id`].
+    /// Decodes [`StateV3::task_id`].
     pub const fn task(&self) -> Result<TaskId, DecodeError> {
         match TaskId::from_u32(self.task_id) {
             Some(v) => Ok(v),
@@ -241,7 +272,7 @@ impl StateV2 {
         }
     }
 
-    /// Decodes [`StateV2::mode`].
+    /// Decodes [`StateV3::mode`].
     pub const fn mode(&self) -> Result<ModeCode, DecodeError> {
         match ModeCode::from_u32(self.mode) {
             Some(v) => Ok(v),
@@ -255,6 +286,50 @@ impl StateV2 {
     pub const fn z_c_latched(&self) -> Option<f64> {
         if self.z_c_latched.is_finite() {
             Some(self.z_c_latched)
+        } else {
+            None
+        }
+    }
+
+    /// The latched surface point in O, m; `None` when not latched (any non-finite coordinate).
+    #[must_use]
+    pub const fn contact_point(&self) -> Option<[f64; 3]> {
+        let p = self.contact_point_o;
+        if p[0].is_finite() && p[1].is_finite() && p[2].is_finite() {
+            Some(p)
+        } else {
+            None
+        }
+    }
+
+    /// The running move's progress 0..=1, `None` when no move runs.
+    #[must_use]
+    pub const fn motion_progress(&self) -> Option<f64> {
+        if self.motion_progress.is_finite() {
+            Some(self.motion_progress)
+        } else {
+            None
+        }
+    }
+
+    /// The payload mass the last rejected tare diagnosed, kg; `None` when it diagnosed none.
+    #[must_use]
+    pub const fn tare_payload(&self) -> Option<f64> {
+        if self.tare_payload_kg.is_finite() {
+            Some(self.tare_payload_kg)
+        } else {
+            None
+        }
+    }
+
+    /// The contact force along the task direction from the ground truth, N (pressing >= 0, as
+    /// `f_hat`), when the HAL provides one.
+    #[must_use]
+    pub const fn true_axis_force(&self) -> Option<f64> {
+        if self.has_ground_truth {
+            let f = self.f_ext_true_o;
+            let d = self.task_direction_o;
+            Some(-(f[0] * d[0] + f[1] * d[1] + f[2] * d[2]))
         } else {
             None
         }
@@ -294,8 +369,8 @@ impl StateV2 {
     }
 }
 
-impl Default for StateV2 {
-    /// Same as [`StateV2::new`].
+impl Default for StateV3 {
+    /// Same as [`StateV3::new`].
     fn default() -> Self {
         Self::new()
     }
@@ -320,7 +395,7 @@ pub struct SetpointV1 {
     /// New impact force limit f_ref_imp (eq. 30), N; applied when
     /// [`SetpointV1::F_REF_IMP_VALID`] is set.
     pub f_ref_imp: f64,
-    /// New force-control reference f_ref, N (pressing, >= 0 convention of `StateV2::f_hat`);
+    /// New force-control reference f_ref, N (pressing, >= 0 convention of `StateV3::f_hat`);
     /// applied when [`SetpointV1::F_REF_VALID`] is set.
     pub f_ref: f64,
     /// Which fields are meant: a bit set of [`SetpointV1::F_REF_IMP_VALID`] and
@@ -410,18 +485,18 @@ impl Default for SetpointV1 {
     }
 }
 
-/// Task parameters, the parameter block of [`CommandV1`] (used by `StartProbe`, `StartAssemble`
+/// Task parameters, the parameter block of [`CommandV2`] (used by `StartProbe`, `StartAssemble`
 /// and, for `f_imp_max`/`f_ref` only, `SetSetpoint`). Validate with
-/// [`TaskParamsV1::validate_probe`] / [`TaskParamsV1::validate_assemble`] /
-/// [`TaskParamsV1::validate_setpoint`].
+/// [`TaskParamsV2::validate_probe`] / [`TaskParamsV2::validate_assemble`] /
+/// [`TaskParamsV2::validate_setpoint`].
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("osif::TaskParamsV1")]
-pub struct TaskParamsV1 {
+#[type_name("osif::TaskParamsV2")]
+pub struct TaskParamsV2 {
     /// Impact force limit f_ref_imp of the impact law (eq. 30), N; > 0. (For `SetSetpoint`: the
     /// new f_ref_imp.)
     pub f_imp_max: f64,
-    /// Force-control reference f_ref along the task axis, N (pressing >= 0, as `StateV2::f_hat`).
+    /// Force-control reference f_ref along the task axis, N (pressing >= 0, as `StateV3::f_hat`).
     pub f_ref: f64,
     /// Time to hold f_ref after the force has settled, s; >= 0.
     pub hold_s: f64,
@@ -432,9 +507,23 @@ pub struct TaskParamsV1 {
     pub timeout_s: f64,
     /// Assemble: insertion depth below the first contact, m, > 0. Probe: must be 0.
     pub depth_m: f64,
+    /// Approach direction, a unit vector (accepted within 1e-3 of unit length; the daemon
+    /// normalises it): in O when `direction_frame` is [`DirectionFrame::Base`], in the TCP frame
+    /// at the task's start when [`DirectionFrame::Tool`] (`(0, 0, 1)` is the TCP's z axis). Base
+    /// -z is `(0, 0, -1)`.
+    pub direction: [f64; 3],
+    /// Free-space clearance: the caller declares that no contact is possible within this distance
+    /// of the start along the direction, which is crossed at the clearance speed before the
+    /// impact-controlled approach; m, >= 0 (0: none), and less than `max_travel_m`. A force above
+    /// the contact threshold while crossing it stops the task (`unexpected-contact`).
+    pub clear_m: f64,
+    /// The frame of `direction`, a [`DirectionFrame`] code.
+    pub direction_frame: u32,
+    /// Always zero; keeps the size a multiple of 8 without implicit padding.
+    pub reserved: u32,
 }
 
-impl TaskParamsV1 {
+impl TaskParamsV2 {
     /// All fields zero (not valid for any task).
     #[must_use]
     pub const fn zeroed() -> Self {
@@ -445,12 +534,121 @@ impl TaskParamsV1 {
             max_travel_m: 0.0,
             timeout_s: 0.0,
             depth_m: 0.0,
+            direction: [0.0; 3],
+            clear_m: 0.0,
+            direction_frame: 0,
+            reserved: 0,
+        }
+    }
+
+    /// All fields zero but the direction, base -z (the start of a literal:
+    /// `TaskParamsV2 { f_ref: 30.0, .., ..TaskParamsV2::base_down() }`).
+    #[must_use]
+    pub const fn base_down() -> Self {
+        let mut p = Self::zeroed();
+        p.direction = Self::BASE_DOWN;
+        p
+    }
+
+    /// Base -z, the direction of every task before the wire carried one.
+    pub const BASE_DOWN: [f64; 3] = [0.0, 0.0, -1.0];
+
+    /// Decodes [`TaskParamsV2::direction_frame`].
+    #[must_use]
+    pub const fn frame(&self) -> Option<DirectionFrame> {
+        DirectionFrame::from_u32(self.direction_frame)
+    }
+}
+
+impl Default for TaskParamsV2 {
+    /// Same as [`TaskParamsV2::zeroed`].
+    fn default() -> Self {
+        Self::zeroed()
+    }
+}
+
+/// A move's target and options, the motion block of [`CommandV2`] (used by `Move`).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("osif::MoveParamsV1")]
+pub struct MoveParamsV1 {
+    /// Target joint positions, rad (`target` = [`MoveTarget::Joints`]).
+    pub q: [f64; DOF],
+    /// Target TCP position in O, m (`target` = `Pose` or `Position`).
+    pub o_p: [f64; 3],
+    /// Target TCP orientation in O, a unit quaternion `[x, y, z, w]` (`target` = `Pose`; accepted
+    /// within 1e-3 of unit norm and normalised).
+    pub o_q: [f64; 4],
+    /// Fraction of the configured velocity, acceleration and jerk limits, (0, 1].
+    pub velocity_scale: f64,
+    /// Unexpected-contact threshold: a tared estimated force above it stops the move and holds,
+    /// N; 0 = the configured default.
+    pub contact_force_n: f64,
+    /// What the target is, a [`MoveTarget`] code.
+    pub target: u32,
+    /// How to interpolate, a [`MoveInterpolation`] code.
+    pub interpolation: u32,
+}
+
+impl MoveParamsV1 {
+    /// All fields zero (not a valid move).
+    #[must_use]
+    pub const fn zeroed() -> Self {
+        Self {
+            q: [0.0; DOF],
+            o_p: [0.0; 3],
+            o_q: [0.0; 4],
+            velocity_scale: 0.0,
+            contact_force_n: 0.0,
+            target: 0,
+            interpolation: 0,
+        }
+    }
+
+    /// Decodes [`MoveParamsV1::target`].
+    #[must_use]
+    pub const fn target(&self) -> Option<MoveTarget> {
+        MoveTarget::from_u32(self.target)
+    }
+
+    /// Decodes [`MoveParamsV1::interpolation`].
+    #[must_use]
+    pub const fn interpolation(&self) -> Option<MoveInterpolation> {
+        MoveInterpolation::from_u32(self.interpolation)
+    }
+}
+
+impl Default for MoveParamsV1 {
+    /// Same as [`MoveParamsV1::zeroed`].
+    fn default() -> Self {
+        Self::zeroed()
+    }
+}
+
+/// A payload carried at the flange, the payload block of [`CommandV2`] (used by `SetPayload`).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("osif::PayloadV1")]
+pub struct PayloadV1 {
+    /// Mass, kg, 0 ..= the robot's rated payload (0 removes it).
+    pub mass_kg: f64,
+    /// Centre of mass in the flange frame, m (each within 0.3 m).
+    pub com_m: [f64; 3],
+}
+
+impl PayloadV1 {
+    /// No payload.
+    #[must_use]
+    pub const fn zeroed() -> Self {
+        Self {
+            mass_kg: 0.0,
+            com_m: [0.0; 3],
         }
     }
 }
 
-impl Default for TaskParamsV1 {
-    /// Same as [`TaskParamsV1::zeroed`].
+impl Default for PayloadV1 {
+    /// Same as [`PayloadV1::zeroed`].
     fn default() -> Self {
         Self::zeroed()
     }
@@ -460,10 +658,10 @@ impl Default for TaskParamsV1 {
 /// [`ReplyV1`].
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("osif::CommandV1")]
-pub struct CommandV1 {
+#[type_name("osif::CommandV2")]
+pub struct CommandV2 {
     /// The client's id: random per client process, never 0 (0 means "nobody" in
-    /// [`StateV2::lease_holder_id`]).
+    /// [`StateV3::lease_holder_id`]).
     pub client_id: u64,
     /// The client's lease token (0 when it holds none); required by every kind for which
     /// [`CommandKind::needs_lease`] is true.
@@ -472,14 +670,18 @@ pub struct CommandV1 {
     pub request_seq: u64,
     /// Parameters; meaningful for `StartProbe`, `StartAssemble` and `SetSetpoint`, ignored (write
     /// zeros) otherwise.
-    pub params: TaskParamsV1,
-    /// What to do, a [`CommandKind`] code; read it with [`CommandV1::kind`].
+    pub params: TaskParamsV2,
+    /// The move; meaningful for `Move` only (write zeros otherwise).
+    pub motion: MoveParamsV1,
+    /// The payload; meaningful for `SetPayload` only (write zeros otherwise).
+    pub payload: PayloadV1,
+    /// What to do, a [`CommandKind`] code; read it with [`CommandV2::kind`].
     pub kind: u32,
     /// [`WIRE_VERSION`] of the client; a mismatch is refused with `VersionMismatch`.
     pub wire_version: u32,
 }
 
-impl CommandV1 {
+impl CommandV2 {
     /// All fields zero (kind 0 is not a command).
     #[must_use]
     pub const fn zeroed() -> Self {
@@ -487,7 +689,9 @@ impl CommandV1 {
             client_id: 0,
             lease_token: 0,
             request_seq: 0,
-            params: TaskParamsV1::zeroed(),
+            params: TaskParamsV2::zeroed(),
+            motion: MoveParamsV1::zeroed(),
+            payload: PayloadV1::zeroed(),
             kind: 0,
             wire_version: 0,
         }
@@ -505,7 +709,9 @@ impl CommandV1 {
             client_id,
             lease_token,
             request_seq,
-            params: TaskParamsV1::zeroed(),
+            params: TaskParamsV2::zeroed(),
+            motion: MoveParamsV1::zeroed(),
+            payload: PayloadV1::zeroed(),
             kind: kind.as_u32(),
             wire_version: WIRE_VERSION,
         }
@@ -513,12 +719,26 @@ impl CommandV1 {
 
     /// The same command with `params`.
     #[must_use]
-    pub const fn with_params(mut self, params: TaskParamsV1) -> Self {
+    pub const fn with_params(mut self, params: TaskParamsV2) -> Self {
         self.params = params;
         self
     }
 
-    /// Decodes [`CommandV1::kind`].
+    /// The same command with the move `motion`.
+    #[must_use]
+    pub const fn with_motion(mut self, motion: MoveParamsV1) -> Self {
+        self.motion = motion;
+        self
+    }
+
+    /// The same command with `payload`.
+    #[must_use]
+    pub const fn with_payload(mut self, payload: PayloadV1) -> Self {
+        self.payload = payload;
+        self
+    }
+
+    /// Decodes [`CommandV2::kind`].
     pub const fn kind(&self) -> Result<CommandKind, DecodeError> {
         match CommandKind::from_u32(self.kind) {
             Some(v) => Ok(v),
@@ -541,19 +761,19 @@ impl CommandV1 {
     }
 }
 
-impl Default for CommandV1 {
-    /// Same as [`CommandV1::zeroed`].
+impl Default for CommandV2 {
+    /// Same as [`CommandV2::zeroed`].
     fn default() -> Self {
         Self::zeroed()
     }
 }
 
-/// The daemon's response to one [`CommandV1`].
+/// The daemon's response to one [`CommandV2`].
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[type_name("osif::ReplyV1")]
 pub struct ReplyV1 {
-    /// [`CommandV1::request_seq`] of the request this answers.
+    /// [`CommandV2::request_seq`] of the request this answers.
     pub request_seq: u64,
     /// The lease token the client must use: granted by `AcquireLease`, kept by `RenewLease`; 0
     /// when the client holds no lease (after `ReleaseLease`, or on refusal).
@@ -561,7 +781,7 @@ pub struct ReplyV1 {
     /// Remaining lifetime of the client's lease when the reply was sent, ms (0 when no lease).
     /// Renew well before it elapses.
     pub lease_expires_in_ms: u64,
-    /// The daemon's instance id (as [`StateV2::daemon_instance_id`]).
+    /// The daemon's instance id (as [`StateV3::daemon_instance_id`]).
     pub daemon_instance_id: u64,
     /// Why the command was refused, a [`RefusalReason`] code (0 = accepted); read it with
     /// [`ReplyV1::reason`].

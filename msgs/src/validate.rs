@@ -1,11 +1,25 @@
 //! Pure, allocation-free validation of the daemon-bound payloads.
 //!
-//! Fields are checked in declaration order; for each field first finiteness (`NotFinite`), then
-//! the range (`OutOfRange`). The first failing field is reported, with its [`FieldId`]. Every
+//! Fields are checked in declaration order (a move's `target` first: it decides which fields are
+//! meant); for each field first finiteness (`NotFinite`), then the range (`OutOfRange`). The first failing field is reported, with its [`FieldId`]. Every
 //! comparison is written so that a NaN limit refuses instead of accepting.
 
-use crate::codes::{CommandKind, FieldId, RefusalReason};
-use crate::payloads::{CommandV1, SetpointV1, TaskParamsV1};
+use crate::codes::{CommandKind, FieldId, MoveTarget, RefusalReason};
+use crate::payloads::{CommandV2, MoveParamsV1, PayloadV1, SetpointV1, TaskParamsV2};
+
+/// How far from unit length a direction or a quaternion may be (the daemon normalises).
+pub const UNIT_TOLERANCE: f64 = 1e-3;
+/// The move's unexpected-contact threshold when not the default (0), N.
+pub const CONTACT_FORCE_RANGE: [f64; 2] = [1.0, 100.0];
+/// A TCP position target's coordinates, m: far beyond the arm's reach (the daemon checks the
+/// reachable workspace).
+pub const POSITION_RANGE: [f64; 2] = [-2.0, 2.0];
+/// A joint target's values, rad: beyond any joint's range (the daemon checks the joint limits).
+pub const JOINT_RANGE: [f64; 2] = [-7.0, 7.0];
+/// The payload mass, kg: up to the Panda's rated 3 kg.
+pub const PAYLOAD_MASS_RANGE: [f64; 2] = [0.0, 3.0];
+/// Each coordinate of the payload's centre of mass in the flange frame, m.
+pub const PAYLOAD_COM_RANGE: [f64; 2] = [-0.3, 0.3];
 
 /// A refusal: why, and which field (or [`FieldId::None`]). This is what [`ReplyV1::refuse`]
 /// takes.
@@ -29,6 +43,43 @@ const fn within(v: f64, range: [f64; 2], field: FieldId) -> Result<(), Refusal> 
     }
 }
 
+/// Each of `v` in `range` (finite first).
+const fn all_within<const N: usize>(
+    v: &[f64; N],
+    range: [f64; 2],
+    field: FieldId,
+) -> Result<(), Refusal> {
+    let mut i = 0;
+    while i < N {
+        if let Err(e) = within(v[i], range, field) {
+            return Err(e);
+        }
+        i += 1;
+    }
+    Ok(())
+}
+
+/// `v` finite and of unit length within [`UNIT_TOLERANCE`].
+const fn unit<const N: usize>(v: &[f64; N], field: FieldId) -> Result<(), Refusal> {
+    let mut i = 0;
+    let mut n2 = 0.0;
+    while i < N {
+        if !v[i].is_finite() {
+            return Err((RefusalReason::NotFinite, field));
+        }
+        n2 += v[i] * v[i];
+        i += 1;
+    }
+    // |v|² within (1 ± tol)² ⇔ |v| within 1 ± tol.
+    let lo = (1.0 - UNIT_TOLERANCE) * (1.0 - UNIT_TOLERANCE);
+    let hi = (1.0 + UNIT_TOLERANCE) * (1.0 + UNIT_TOLERANCE);
+    if n2 >= lo && n2 <= hi {
+        Ok(())
+    } else {
+        Err((RefusalReason::OutOfRange, field))
+    }
+}
+
 /// `?` for `const fn`.
 macro_rules! check {
     ($e:expr) => {
@@ -38,7 +89,7 @@ macro_rules! check {
     };
 }
 
-impl TaskParamsV1 {
+impl TaskParamsV2 {
     /// The fields both tasks share, in declaration order (f_imp_max .. timeout_s).
     const fn validate_common(&self, limits: &TaskLimits) -> Result<(), Refusal> {
         check!(within(self.f_imp_max, limits.f_imp_max, FieldId::FImpMax));
@@ -53,20 +104,37 @@ impl TaskParamsV1 {
         Ok(())
     }
 
+    /// The axis fields both tasks share, after `depth_m` (direction, clear_m, direction_frame).
+    const fn validate_axis(&self) -> Result<(), Refusal> {
+        check!(unit(&self.direction, FieldId::Direction));
+        // The clearance is crossed before the approach: it must leave some travel to find the
+        // surface in.
+        if !self.clear_m.is_finite() {
+            return Err((RefusalReason::NotFinite, FieldId::ClearM));
+        }
+        if !(self.clear_m >= 0.0 && self.clear_m < self.max_travel_m) {
+            return Err((RefusalReason::OutOfRange, FieldId::ClearM));
+        }
+        if self.frame().is_none() {
+            return Err((RefusalReason::OutOfRange, FieldId::DirectionFrame));
+        }
+        Ok(())
+    }
+
     /// Validates the parameters of a probe: each field in its range, depth_m exactly 0 (a probe
     /// has no depth; a non-zero one means the client mixed up the tasks).
     pub const fn validate_probe(&self, limits: &TaskLimits) -> Result<(), Refusal> {
         check!(self.validate_common(limits));
         check!(within(self.depth_m, [0.0, 0.0], FieldId::DepthM));
-        Ok(())
+        self.validate_axis()
     }
 
-    /// Validates the parameters of an assembly: as [`TaskParamsV1::validate_probe`], but depth_m
+    /// Validates the parameters of an assembly: as [`TaskParamsV2::validate_probe`], but depth_m
     /// in its range.
     pub const fn validate_assemble(&self, limits: &TaskLimits) -> Result<(), Refusal> {
         check!(self.validate_common(limits));
         check!(within(self.depth_m, limits.depth_m, FieldId::DepthM));
-        Ok(())
+        self.validate_axis()
     }
 
     /// Validates the parameters of `SetSetpoint`: f_imp_max (the new f_ref_imp) and f_ref in
@@ -74,6 +142,67 @@ impl TaskParamsV1 {
     pub const fn validate_setpoint(&self, limits: &TaskLimits) -> Result<(), Refusal> {
         check!(within(self.f_imp_max, limits.f_imp_max, FieldId::FImpMax));
         check!(within(self.f_ref, limits.f_ref, FieldId::FRef));
+        Ok(())
+    }
+}
+
+impl MoveParamsV1 {
+    /// Validates a move's content: the target kind, the fields that kind uses (finite, in the
+    /// coarse ranges above; the quaternion unit), the velocity scale in (0, 1], the contact
+    /// threshold 0 (default) or in [`CONTACT_FORCE_RANGE`], the interpolation code. The joint
+    /// limits and the reachable workspace are the daemon's to check (`Unreachable`).
+    pub const fn validate(&self) -> Result<MoveTarget, Refusal> {
+        let target = match self.target() {
+            Some(t) => t,
+            None => return Err((RefusalReason::OutOfRange, FieldId::MoveTarget)),
+        };
+        match target {
+            MoveTarget::Joints => check!(all_within(&self.q, JOINT_RANGE, FieldId::MoveJoints)),
+            MoveTarget::Pose => {
+                check!(all_within(&self.o_p, POSITION_RANGE, FieldId::MovePosition));
+                check!(unit(&self.o_q, FieldId::MoveOrientation));
+            }
+            MoveTarget::Position => {
+                check!(all_within(&self.o_p, POSITION_RANGE, FieldId::MovePosition))
+            }
+        }
+        if !self.velocity_scale.is_finite() {
+            return Err((RefusalReason::NotFinite, FieldId::VelocityScale));
+        }
+        if !(self.velocity_scale > 0.0 && self.velocity_scale <= 1.0) {
+            return Err((RefusalReason::OutOfRange, FieldId::VelocityScale));
+        }
+        if !self.contact_force_n.is_finite() {
+            return Err((RefusalReason::NotFinite, FieldId::ContactForceN));
+        }
+        if self.contact_force_n != 0.0 {
+            check!(within(
+                self.contact_force_n,
+                CONTACT_FORCE_RANGE,
+                FieldId::ContactForceN
+            ));
+        }
+        if self.interpolation().is_none() {
+            return Err((RefusalReason::OutOfRange, FieldId::Interpolation));
+        }
+        Ok(target)
+    }
+}
+
+impl PayloadV1 {
+    /// Validates a payload: mass in [`PAYLOAD_MASS_RANGE`], each COM coordinate in
+    /// [`PAYLOAD_COM_RANGE`].
+    pub const fn validate(&self) -> Result<(), Refusal> {
+        check!(within(
+            self.mass_kg,
+            PAYLOAD_MASS_RANGE,
+            FieldId::PayloadMass
+        ));
+        check!(all_within(
+            &self.com_m,
+            PAYLOAD_COM_RANGE,
+            FieldId::PayloadCom
+        ));
         Ok(())
     }
 }
@@ -100,10 +229,10 @@ impl SetpointV1 {
     }
 }
 
-impl CommandV1 {
+impl CommandV2 {
     /// Everything about a command that does not depend on the daemon's state: wire version
     /// (`VersionMismatch`), kind (`UnknownCommand`), and the parameters of `StartProbe`,
-    /// `StartAssemble` and `SetSetpoint`. Lease and robot-state checks are the daemon's.
+    /// `StartAssemble`, `SetSetpoint`, `Move` and `SetPayload`. Lease and robot-state checks are the daemon's.
     pub const fn validate(&self, limits: &TaskLimits) -> Result<CommandKind, Refusal> {
         let kind = match self.decode() {
             Ok(k) => k,
@@ -113,6 +242,11 @@ impl CommandV1 {
             CommandKind::StartProbe => self.params.validate_probe(limits),
             CommandKind::StartAssemble => self.params.validate_assemble(limits),
             CommandKind::SetSetpoint => self.params.validate_setpoint(limits),
+            CommandKind::Move => match self.motion.validate() {
+                Ok(_) => Ok(()),
+                Err(e) => Err(e),
+            },
+            CommandKind::SetPayload => self.payload.validate(),
             _ => Ok(()),
         };
         match params {

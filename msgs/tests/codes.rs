@@ -1,7 +1,8 @@
 //! The code enums: stable numbers, stable names, round trips, and the documented numbering.
 
 use osif_msgs::{
-    CommandKind, DecodeError, FieldId, ModeCode, RefusalReason, RobotStateCode, TaskId,
+    CommandKind, DecodeError, DirectionFrame, FieldId, ModeCode, MoveInterpolation, MoveTarget,
+    RefusalReason, RobotStateCode, TaskId,
 };
 
 macro_rules! round_trips {
@@ -34,6 +35,9 @@ fn every_code_round_trips_through_u32_and_name() {
     round_trips!(TaskId);
     round_trips!(ModeCode);
     round_trips!(CommandKind);
+    round_trips!(DirectionFrame);
+    round_trips!(MoveTarget);
+    round_trips!(MoveInterpolation);
 }
 
 #[test]
@@ -51,6 +55,7 @@ fn codes_have_the_documented_numbers() {
         (R::UnknownCommand, 8, "unknown-command"),
         (R::VersionMismatch, 9, "version-mismatch"),
         (R::StaleSequence, 10, "stale-sequence"),
+        (R::Unreachable, 11, "unreachable"),
     ];
     assert_eq!(reasons.len(), R::ALL.len());
     for (r, code, name) in reasons {
@@ -71,16 +76,28 @@ fn codes_have_the_documented_numbers() {
     );
     assert_eq!(CommandKind::AcquireLease.as_u32(), 1);
     assert_eq!(CommandKind::Status.as_u32(), 10);
+    assert_eq!(CommandKind::Move.as_u32(), 11);
+    assert_eq!(CommandKind::SetPayload.as_u32(), 12);
+    assert_eq!(FieldId::Direction.as_u32(), 9);
+    assert_eq!(FieldId::PayloadCom.as_u32(), 20);
+    assert_eq!(RobotStateCode::Moving.as_u32(), 4);
+    assert_eq!(TaskId::Move.as_u32(), 3);
+    assert_eq!(DirectionFrame::Tool.as_u32(), 1);
+    assert_eq!(MoveTarget::Position.as_u32(), 3);
+    assert_eq!(MoveInterpolation::Cartesian.as_u32(), 2);
 }
 
 #[test]
 fn unknown_codes_decode_to_none() {
-    assert_eq!(RefusalReason::from_u32(11), None);
-    assert_eq!(FieldId::from_u32(9), None);
-    assert_eq!(RobotStateCode::from_u32(4), None);
-    assert_eq!(TaskId::from_u32(3), None);
+    assert_eq!(RefusalReason::from_u32(12), None);
+    assert_eq!(FieldId::from_u32(21), None);
+    assert_eq!(RobotStateCode::from_u32(5), None);
+    assert_eq!(TaskId::from_u32(4), None);
     assert_eq!(ModeCode::from_u32(2), None);
-    assert_eq!(CommandKind::from_u32(11), None);
+    assert_eq!(CommandKind::from_u32(13), None);
+    assert_eq!(DirectionFrame::from_u32(2), None);
+    assert_eq!(MoveTarget::from_u32(0), None);
+    assert_eq!(MoveInterpolation::from_u32(3), None);
     assert_eq!(CommandKind::from_u32(u32::MAX), None);
     assert_eq!(RefusalReason::from_name("Accepted"), None);
 }

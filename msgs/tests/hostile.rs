@@ -12,7 +12,7 @@
 
 mod oracle;
 
-use osif_msgs::{CommandV1, SetpointV1, TaskParamsV1, WIRE_VERSION};
+use osif_msgs::{CommandV2, MoveParamsV1, PayloadV1, SetpointV1, TaskParamsV2, WIRE_VERSION};
 use proptest::prelude::*;
 
 /// Cases per property (required: at least 1e5).
@@ -48,15 +48,66 @@ fn hostile_f64() -> impl Strategy<Value = f64> {
     ]
 }
 
-fn hostile_params() -> impl Strategy<Value = TaskParamsV1> {
-    prop::array::uniform6(hostile_f64()).prop_map(|p| TaskParamsV1 {
-        f_imp_max: p[0],
-        f_ref: p[1],
-        hold_s: p[2],
-        max_travel_m: p[3],
-        timeout_s: p[4],
-        depth_m: p[5],
-    })
+fn hostile_params() -> BoxedStrategy<TaskParamsV2> {
+    (
+        prop::array::uniform6(hostile_f64()),
+        // Mostly a valid direction (so the other fields are reached), sometimes a hostile one.
+        prop_oneof![
+            3 => Just(TaskParamsV2::BASE_DOWN),
+            1 => Just([1.0, 0.0, 0.0]),
+            1 => prop::array::uniform3(hostile_f64()),
+        ],
+        prop_oneof![3 => Just(0.0), 1 => hostile_f64()],
+        prop_oneof![4 => 0u32..=1, 1 => any::<u32>()],
+    )
+        .prop_map(|(p, direction, clear_m, direction_frame)| TaskParamsV2 {
+            f_imp_max: p[0],
+            f_ref: p[1],
+            hold_s: p[2],
+            max_travel_m: p[3],
+            timeout_s: p[4],
+            depth_m: p[5],
+            direction,
+            clear_m,
+            direction_frame,
+            reserved: 0,
+        })
+        .boxed()
+}
+
+/// `CommandV2`'s size in 8-byte words.
+const COMMAND_WORDS: usize = core::mem::size_of::<CommandV2>() / 8;
+
+/// A move: hostile numbers in every field, mostly-valid codes (so the fields behind them are
+/// reached), mostly-unit quaternions.
+fn hostile_motion() -> BoxedStrategy<MoveParamsV1> {
+    (
+        prop::array::uniform7(hostile_f64()),
+        prop::array::uniform3(hostile_f64()),
+        prop_oneof![2 => Just([0.0, 0.0, 0.0, 1.0]), 1 => prop::array::uniform4(hostile_f64())],
+        prop_oneof![2 => Just(0.5), 1 => hostile_f64()],
+        prop_oneof![2 => Just(0.0), 1 => hostile_f64()],
+        hostile_u32_code(1..=3),
+        hostile_u32_code(0..=2),
+    )
+        .prop_map(
+            |(q, o_p, o_q, velocity_scale, contact_force_n, target, interpolation)| MoveParamsV1 {
+                q,
+                o_p,
+                o_q,
+                velocity_scale,
+                contact_force_n,
+                target,
+                interpolation,
+            },
+        )
+        .boxed()
+}
+
+fn hostile_payload() -> BoxedStrategy<PayloadV1> {
+    (hostile_f64(), prop::array::uniform3(hostile_f64()))
+        .prop_map(|(mass_kg, com_m)| PayloadV1 { mass_kg, com_m })
+        .boxed()
 }
 
 fn hostile_u32_code(valid: core::ops::RangeInclusive<u32>) -> impl Strategy<Value = u32> {
@@ -69,29 +120,37 @@ fn hostile_u32_code(valid: core::ops::RangeInclusive<u32>) -> impl Strategy<Valu
 }
 
 /// A command: raw bytes, or adversarial field values.
-fn hostile_command() -> impl Strategy<Value = CommandV1> {
+fn hostile_command() -> impl Strategy<Value = CommandV2> {
     prop_oneof![
-        1 => prop::array::uniform10(any::<u64>())
-            // SAFETY: CommandV1 holds only u64/u32/f64 fields and no padding.
-            .prop_map(|w| unsafe { from_words::<CommandV1, 10>(w) }),
+        1 => prop::collection::vec(any::<u64>(), COMMAND_WORDS)
+            .prop_map(|w| {
+                let bytes: Vec<u8> = w.iter().flat_map(|x| x.to_ne_bytes()).collect();
+                // SAFETY: CommandV2 holds only u64/u32/f64 fields and no padding.
+                unsafe { oracle::from_bytes::<CommandV2>(&bytes) }
+            }),
         4 => (
             any::<u64>(),
             any::<u64>(),
             any::<u64>(),
             hostile_params(),
-            hostile_u32_code(0..=11),
+            (hostile_motion(), hostile_payload()),
+            hostile_u32_code(0..=13),
             prop_oneof![4 => Just(WIRE_VERSION), 1 => any::<u32>()],
         )
-            .prop_map(|(client_id, lease_token, request_seq, params, kind, wire_version)| {
-                CommandV1 {
-                    client_id,
-                    lease_token,
-                    request_seq,
-                    params,
-                    kind,
-                    wire_version,
-                }
-            }),
+            .prop_map(
+                |(client_id, lease_token, request_seq, params, (motion, payload), kind, wire_version)| {
+                    CommandV2 {
+                        client_id,
+                        lease_token,
+                        request_seq,
+                        params,
+                        motion,
+                        payload,
+                        kind,
+                        wire_version,
+                    }
+                },
+            ),
     ]
 }
 
@@ -124,7 +183,7 @@ fn hostile_setpoint() -> impl Strategy<Value = SetpointV1> {
 proptest! {
     #![proptest_config(config())]
 
-    /// `CommandV1::validate` (and the decoders it is built from) on hostile commands.
+    /// `CommandV2::validate` (and the decoders it is built from) on hostile commands.
     #[test]
     fn hostile_commands_are_refused_with_a_reason(c in hostile_command()) {
         oracle::check_command(&c);

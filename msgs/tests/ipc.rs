@@ -40,8 +40,8 @@ fn poll<T>(
     }
 }
 
-fn sample_state(seq: u64) -> StateV2 {
-    let mut s = StateV2::new();
+fn sample_state(seq: u64) -> StateV3 {
+    let mut s = StateV3::new();
     s.seq = seq;
     s.daemon_instance_id = 0xDEAD_BEEF;
     s.time_s = seq as f64 * 1e-3;
@@ -53,7 +53,11 @@ fn sample_state(seq: u64) -> StateV2 {
     s.mode = ModeCode::Force.as_u32();
     s.robot_state = RobotStateCode::Running.as_u32();
     s.task_id = TaskId::Probe.as_u32();
-    s.z_c_latched = 0.4801; // finite, so the sample compares equal to itself
+    // Finite, so the sample compares equal to itself.
+    s.z_c_latched = 0.4801;
+    s.contact_point_o = [0.3069, 0.0, 0.4801];
+    s.motion_progress = 0.0;
+    s.tare_payload_kg = 0.0;
     s.has_ground_truth = true;
     s.f_ext_true_o = [0.0, 0.0, -12.4, 0.0, 0.0, 0.0];
     s.cycles = seq + 1;
@@ -141,7 +145,7 @@ fn a_command_is_answered_over_request_response() -> TestResult {
     let daemon_id = 0x0123_4567_89AB_CDEF;
     let limits = TaskLimits::DEFAULT;
     // a daemon stand-in: validate, then answer
-    let answer = |cmd: &CommandV1| -> ReplyV1 {
+    let answer = |cmd: &CommandV2| -> ReplyV1 {
         match cmd.validate(&limits) {
             Ok(CommandKind::AcquireLease) => {
                 ReplyV1::accept(cmd.request_seq, daemon_id, RobotStateCode::Idle)
@@ -159,7 +163,7 @@ fn a_command_is_answered_over_request_response() -> TestResult {
         }
     };
 
-    let exchange = |cmd: CommandV1| -> Result<ReplyV1, Box<dyn core::error::Error>> {
+    let exchange = |cmd: CommandV2| -> Result<ReplyV1, Box<dyn core::error::Error>> {
         let request = client.loan_uninit()?;
         let request = request.write_payload(cmd);
         let pending = request.send()?;
@@ -173,7 +177,7 @@ fn a_command_is_answered_over_request_response() -> TestResult {
         Ok(reply)
     };
 
-    let reply = exchange(CommandV1::new(CommandKind::AcquireLease, 7, 0, 1))?;
+    let reply = exchange(CommandV2::new(CommandKind::AcquireLease, 7, 0, 1))?;
     assert!(reply.accepted);
     assert_eq!(reply.request_seq, 1);
     assert_eq!(reply.lease_token, 42);
@@ -181,20 +185,21 @@ fn a_command_is_answered_over_request_response() -> TestResult {
     assert_eq!(reply.daemon_instance_id, daemon_id);
     assert_eq!(reply.reason(), Ok(RefusalReason::Accepted));
 
-    let params = TaskParamsV1 {
+    let params = TaskParamsV2 {
         f_imp_max: 10.0,
         f_ref: 30.0,
         hold_s: 2.0,
         max_travel_m: 0.15,
         timeout_s: 60.0,
         depth_m: 0.0,
+        ..TaskParamsV2::base_down()
     };
-    let start = CommandV1::new(CommandKind::StartProbe, 7, 42, 2).with_params(params);
+    let start = CommandV2::new(CommandKind::StartProbe, 7, 42, 2).with_params(params);
     let reply = exchange(start)?;
     assert!(reply.accepted);
     assert_eq!(reply.robot_state(), Ok(RobotStateCode::Running));
 
-    let bad = CommandV1::new(CommandKind::StartProbe, 7, 42, 3).with_params(TaskParamsV1 {
+    let bad = CommandV2::new(CommandKind::StartProbe, 7, 42, 3).with_params(TaskParamsV2 {
         timeout_s: f64::INFINITY,
         ..params
     });

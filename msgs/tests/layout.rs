@@ -5,7 +5,7 @@
 use core::mem::{align_of, offset_of, size_of};
 
 use iceoryx2::prelude::ZeroCopySend;
-use osif_msgs::{CommandV1, ReplyV1, SetpointV1, StateV2, TaskParamsV1};
+use osif_msgs::{CommandV2, MoveParamsV1, PayloadV1, ReplyV1, SetpointV1, StateV3, TaskParamsV2};
 
 /// Asserts that the listed fields (all of them, in declaration order) tile the struct exactly.
 macro_rules! assert_no_padding {
@@ -27,16 +27,20 @@ macro_rules! assert_no_padding {
 
 #[test]
 fn sizes_and_alignments_are_pinned() {
-    assert_eq!(size_of::<StateV2>(), 592);
+    assert_eq!(size_of::<StateV3>(), 688);
     assert_eq!(size_of::<SetpointV1>(), 40);
-    assert_eq!(size_of::<TaskParamsV1>(), 48);
-    assert_eq!(size_of::<CommandV1>(), 80);
+    assert_eq!(size_of::<TaskParamsV2>(), 88);
+    assert_eq!(size_of::<MoveParamsV1>(), 136);
+    assert_eq!(size_of::<PayloadV1>(), 32);
+    assert_eq!(size_of::<CommandV2>(), 288);
     assert_eq!(size_of::<ReplyV1>(), 56);
     for align in [
-        align_of::<StateV2>(),
+        align_of::<StateV3>(),
         align_of::<SetpointV1>(),
-        align_of::<TaskParamsV1>(),
-        align_of::<CommandV1>(),
+        align_of::<TaskParamsV2>(),
+        align_of::<MoveParamsV1>(),
+        align_of::<PayloadV1>(),
+        align_of::<CommandV2>(),
         align_of::<ReplyV1>(),
     ] {
         assert_eq!(align, 8);
@@ -46,10 +50,12 @@ fn sizes_and_alignments_are_pinned() {
 #[test]
 fn every_size_is_a_multiple_of_8() {
     for size in [
-        size_of::<StateV2>(),
+        size_of::<StateV3>(),
         size_of::<SetpointV1>(),
-        size_of::<TaskParamsV1>(),
-        size_of::<CommandV1>(),
+        size_of::<TaskParamsV2>(),
+        size_of::<MoveParamsV1>(),
+        size_of::<PayloadV1>(),
+        size_of::<CommandV2>(),
         size_of::<ReplyV1>(),
     ] {
         assert_eq!(size % 8, 0, "size {size}");
@@ -59,8 +65,8 @@ fn every_size_is_a_multiple_of_8() {
 #[test]
 fn state_has_no_padding() {
     assert_no_padding!(
-        StateV2,
-        StateV2::zeroed(),
+        StateV3,
+        StateV3::zeroed(),
         [
             seq,
             daemon_instance_id,
@@ -80,6 +86,12 @@ fn state_has_no_padding() {
             d_t,
             z_c_latched,
             f_ext_true_o,
+            task_direction_o,
+            contact_point_o,
+            motion_progress,
+            payload_mass_kg,
+            payload_com_m,
+            tare_payload_kg,
             lease_holder_id,
             cycles,
             missed_deadlines,
@@ -124,22 +136,53 @@ fn setpoint_has_no_padding() {
 #[test]
 fn task_params_have_no_padding() {
     assert_no_padding!(
-        TaskParamsV1,
-        TaskParamsV1::zeroed(),
-        [f_imp_max, f_ref, hold_s, max_travel_m, timeout_s, depth_m]
+        TaskParamsV2,
+        TaskParamsV2::zeroed(),
+        [
+            f_imp_max,
+            f_ref,
+            hold_s,
+            max_travel_m,
+            timeout_s,
+            depth_m,
+            direction,
+            clear_m,
+            direction_frame,
+            reserved
+        ]
     );
+}
+
+#[test]
+fn move_and_payload_have_no_padding() {
+    assert_no_padding!(
+        MoveParamsV1,
+        MoveParamsV1::zeroed(),
+        [
+            q,
+            o_p,
+            o_q,
+            velocity_scale,
+            contact_force_n,
+            target,
+            interpolation
+        ]
+    );
+    assert_no_padding!(PayloadV1, PayloadV1::zeroed(), [mass_kg, com_m]);
 }
 
 #[test]
 fn command_has_no_padding() {
     assert_no_padding!(
-        CommandV1,
-        CommandV1::zeroed(),
+        CommandV2,
+        CommandV2::zeroed(),
         [
             client_id,
             lease_token,
             request_seq,
             params,
+            motion,
+            payload,
             kind,
             wire_version
         ]
@@ -171,23 +214,23 @@ fn type_names_are_versioned() {
     // SAFETY: `type_name` is an `unsafe fn` only because implementing it wrongly is unsafe;
     // calling it has no precondition.
     unsafe {
-        assert_eq!(<StateV2 as ZeroCopySend>::type_name(), "osif::StateV2");
+        assert_eq!(<StateV3 as ZeroCopySend>::type_name(), "osif::StateV3");
         assert_eq!(
             <SetpointV1 as ZeroCopySend>::type_name(),
             "osif::SetpointV1"
         );
         assert_eq!(
-            <TaskParamsV1 as ZeroCopySend>::type_name(),
-            "osif::TaskParamsV1"
+            <TaskParamsV2 as ZeroCopySend>::type_name(),
+            "osif::TaskParamsV2"
         );
-        assert_eq!(<CommandV1 as ZeroCopySend>::type_name(), "osif::CommandV1");
+        assert_eq!(<CommandV2 as ZeroCopySend>::type_name(), "osif::CommandV2");
         assert_eq!(<ReplyV1 as ZeroCopySend>::type_name(), "osif::ReplyV1");
     }
 }
 
 #[test]
 fn constructors_give_well_formed_values() {
-    let s = StateV2::default();
+    let s = StateV3::default();
     assert_eq!(s.wire_version, osif_msgs::WIRE_VERSION);
     assert!(s.check_version().is_ok());
     assert_eq!(s.o_q_tcp, [0.0, 0.0, 0.0, 1.0]);
@@ -199,10 +242,10 @@ fn constructors_give_well_formed_values() {
     assert_eq!(s.task(), Ok(osif_msgs::TaskId::None));
     assert_eq!(s.mode(), Ok(osif_msgs::ModeCode::Impact));
     // zeroed is all-zero bytes, padding-free, so it compares equal to itself
-    assert_eq!(StateV2::zeroed(), StateV2::zeroed());
-    assert_eq!(CommandV1::default(), CommandV1::zeroed());
-    assert!(CommandV1::zeroed().kind().is_err());
+    assert_eq!(StateV3::zeroed(), StateV3::zeroed());
+    assert_eq!(CommandV2::default(), CommandV2::zeroed());
+    assert!(CommandV2::zeroed().kind().is_err());
     assert_eq!(SetpointV1::default(), SetpointV1::zeroed());
     assert_eq!(ReplyV1::default(), ReplyV1::zeroed());
-    assert_eq!(TaskParamsV1::default(), TaskParamsV1::zeroed());
+    assert_eq!(TaskParamsV2::default(), TaskParamsV2::zeroed());
 }

@@ -5,8 +5,8 @@
 use core::mem::{offset_of, size_of};
 
 use osif_msgs::{
-    CommandKind, CommandV1, FieldId, ModeCode, RefusalReason, ReplyV1, RobotStateCode, SetpointV1,
-    StateV2, TaskId, TaskLimits, TaskParamsV1, WIRE_VERSION,
+    CommandKind, CommandV2, FieldId, ModeCode, MoveParamsV1, PayloadV1, RefusalReason, ReplyV1,
+    RobotStateCode, SetpointV1, StateV3, TaskId, TaskLimits, TaskParamsV2, WIRE_VERSION,
 };
 use proptest::prelude::*;
 
@@ -50,7 +50,7 @@ fn any_f64_bits() -> impl Strategy<Value = f64> {
 
 /// A command from field values: every kind code near the valid ones or anywhere, the right or a
 /// wrong version, any parameter bits.
-fn any_command() -> impl Strategy<Value = CommandV1> {
+fn any_command() -> impl Strategy<Value = CommandV2> {
     (
         any::<u64>(),
         any::<u64>(),
@@ -60,25 +60,28 @@ fn any_command() -> impl Strategy<Value = CommandV1> {
         prop_oneof![3 => Just(WIRE_VERSION), 1 => any::<u32>()],
     )
         .prop_map(
-            |(client_id, lease_token, request_seq, p, kind, wire_version)| CommandV1 {
+            |(client_id, lease_token, request_seq, p, kind, wire_version)| CommandV2 {
                 client_id,
                 lease_token,
                 request_seq,
                 params: params_from(p),
+                motion: MoveParamsV1::zeroed(),
+                payload: PayloadV1::zeroed(),
                 kind,
                 wire_version,
             },
         )
 }
 
-fn params_from(p: [f64; 6]) -> TaskParamsV1 {
-    TaskParamsV1 {
+fn params_from(p: [f64; 6]) -> TaskParamsV2 {
+    TaskParamsV2 {
         f_imp_max: p[0],
         f_ref: p[1],
         hold_s: p[2],
         max_travel_m: p[3],
         timeout_s: p[4],
         depth_m: p[5],
+        ..TaskParamsV2::base_down()
     }
 }
 
@@ -189,7 +192,7 @@ fn valid_params(assemble: bool) -> impl Strategy<Value = [f64; 6]> {
     ]
 }
 
-fn validate(assemble: bool, p: &TaskParamsV1) -> Result<(), (RefusalReason, FieldId)> {
+fn validate(assemble: bool, p: &TaskParamsV2) -> Result<(), (RefusalReason, FieldId)> {
     if assemble {
         p.validate_assemble(&L)
     } else {
@@ -241,9 +244,9 @@ proptest! {
     #![proptest_config(config())]
 
     #[test]
-    fn command_decoders_never_panic_on_arbitrary_bytes(bytes in bytes_of::<CommandV1>()) {
-        // SAFETY: CommandV1 holds only u64/u32/f64 and no padding.
-        let c: CommandV1 = unsafe { from_bytes(&bytes) };
+    fn command_decoders_never_panic_on_arbitrary_bytes(bytes in bytes_of::<CommandV2>()) {
+        // SAFETY: CommandV2 holds only u64/u32/f64 and no padding.
+        let c: CommandV2 = unsafe { from_bytes(&bytes) };
         let kind = c.kind();
         let decoded = c.decode();
         let validated = c.validate(&L);
@@ -271,16 +274,16 @@ proptest! {
 
     #[test]
     fn state_and_reply_decoders_never_panic_on_arbitrary_bytes(
-        state_bytes in bytes_of::<StateV2>(),
+        state_bytes in bytes_of::<StateV3>(),
         reply_bytes in bytes_of::<ReplyV1>(),
     ) {
         let mut state_bytes = state_bytes;
         let mut reply_bytes = reply_bytes;
         // the bools are the only fields with invalid bit patterns; the daemon writes them
-        state_bytes[offset_of!(StateV2, has_ground_truth)] &= 1;
+        state_bytes[offset_of!(StateV3, has_ground_truth)] &= 1;
         reply_bytes[offset_of!(ReplyV1, accepted)] &= 1;
         // SAFETY: after masking the bool bytes every field holds a valid bit pattern.
-        let s: StateV2 = unsafe { from_bytes(&state_bytes) };
+        let s: StateV3 = unsafe { from_bytes(&state_bytes) };
         // SAFETY: as above.
         let r: ReplyV1 = unsafe { from_bytes(&reply_bytes) };
         prop_assert_eq!(s.robot_state().ok(), RobotStateCode::from_u32(s.robot_state));
@@ -352,7 +355,7 @@ proptest! {
         prop_assert_eq!(validate(assemble, &params), Ok(()));
         prop_assert_eq!(params.validate_setpoint(&L), Ok(()));
         let kind = if assemble { CommandKind::StartAssemble } else { CommandKind::StartProbe };
-        let cmd = CommandV1::new(kind, 7, 9, 11).with_params(params);
+        let cmd = CommandV2::new(kind, 7, 9, 11).with_params(params);
         prop_assert_eq!(cmd.validate(&L), Ok(kind));
     }
 
@@ -364,7 +367,7 @@ proptest! {
         let expected = Err((reason, specs(assemble)[i].id));
         prop_assert_eq!(validate(assemble, &params), expected);
         let kind = if assemble { CommandKind::StartAssemble } else { CommandKind::StartProbe };
-        let cmd = CommandV1::new(kind, 1, 2, 3).with_params(params);
+        let cmd = CommandV2::new(kind, 1, 2, 3).with_params(params);
         prop_assert_eq!(cmd.validate(&L).map(|_| ()), expected);
     }
 
@@ -430,13 +433,14 @@ fn limits_that_are_nan_refuse_everything() {
         f_imp_max: [1.0, f64::NAN],
         ..TaskLimits::DEFAULT
     };
-    let p = TaskParamsV1 {
+    let p = TaskParamsV2 {
         f_imp_max: 10.0,
         f_ref: 30.0,
         hold_s: 2.0,
         max_travel_m: 0.2,
         timeout_s: 30.0,
         depth_m: 0.0,
+        ..TaskParamsV2::base_down()
     };
     assert_eq!(p.validate_probe(&TaskLimits::DEFAULT), Ok(()));
     assert_eq!(
@@ -447,13 +451,14 @@ fn limits_that_are_nan_refuse_everything() {
 
 #[test]
 fn a_probe_with_a_depth_and_an_assembly_without_one_are_refused() {
-    let mut p = TaskParamsV1 {
+    let mut p = TaskParamsV2 {
         f_imp_max: 20.0,
         f_ref: 30.0,
         hold_s: 0.0,
         max_travel_m: 0.3,
         timeout_s: 60.0,
         depth_m: 0.01,
+        ..TaskParamsV2::base_down()
     };
     assert_eq!(
         p.validate_probe(&L),
@@ -470,24 +475,25 @@ fn a_probe_with_a_depth_and_an_assembly_without_one_are_refused() {
 
 #[test]
 fn f_ref_below_the_switching_force_is_refused() {
-    let p = TaskParamsV1 {
+    let p = TaskParamsV2 {
         f_imp_max: 10.0,
         f_ref: 5.0,
         hold_s: 1.0,
         max_travel_m: 0.1,
         timeout_s: 10.0,
         depth_m: 0.0,
+        ..TaskParamsV2::base_down()
     };
     assert_eq!(
         p.validate_probe(&L),
         Err((RefusalReason::OutOfRange, FieldId::FRef))
     );
-    assert_eq!(TaskParamsV1 { f_ref: 6.0, ..p }.validate_probe(&L), Ok(()));
+    assert_eq!(TaskParamsV2 { f_ref: 6.0, ..p }.validate_probe(&L), Ok(()));
 }
 
 #[test]
 fn commands_of_another_version_or_kind_are_refused_first() {
-    let mut c = CommandV1::new(CommandKind::StartProbe, 1, 2, 3); // zero params: invalid
+    let mut c = CommandV2::new(CommandKind::StartProbe, 1, 2, 3); // zero params: invalid
     assert_eq!(
         c.validate(&L),
         Err((RefusalReason::OutOfRange, FieldId::FImpMax))
@@ -504,7 +510,7 @@ fn commands_of_another_version_or_kind_are_refused_first() {
         Err((RefusalReason::UnknownCommand, FieldId::None))
     );
     // kinds without parameters ignore them, even NaN ones
-    let mut status = CommandV1::new(CommandKind::Status, 1, 0, 4);
+    let mut status = CommandV2::new(CommandKind::Status, 1, 0, 4);
     status.params.f_ref = f64::NAN;
     assert_eq!(status.validate(&L), Ok(CommandKind::Status));
 }

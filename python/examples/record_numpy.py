@@ -19,13 +19,13 @@ def main() -> int:
     ap.add_argument("--out", default="probe.npz")
     args = ap.parse_args()
 
-    rows = []  # one raw 592-byte StateV2 per sample: cheap to keep at 1 kHz
+    rows = []  # one raw 592-byte StateV3 per sample: cheap to keep at 1 kHz
     with osif.Client(args.prefix) as robot:
         result = robot.probe(f_ref=args.f_ref, hold=args.hold, on_state=lambda s: rows.append(bytes(s)))
 
     # numpy reads the ctypes structure's layout (names, offsets, 592-byte items) itself.
-    dtype = np.dtype(osif.StateV2)
-    assert dtype.itemsize == osif.SIZES["StateV2"]
+    dtype = np.dtype(osif.StateV3)
+    assert dtype.itemsize == osif.SIZES["StateV3"]
     states = np.frombuffer(b"".join(rows), dtype=dtype)
     np.savez(
         args.out,

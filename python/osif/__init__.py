@@ -8,7 +8,7 @@ iceoryx2's own Python bindings (the exact version of the daemon's crate):
         result = robot.probe(f_ref=30.0, f_imp=10.0, hold=1.0)
         print(result.outcome, f"{result.final_f_hat:.1f} N")
 
-The wire types (`StateV2`, `CommandV1`, ...), the code tables (`RefusalReason`, `FieldId`,
+The wire types (`StateV3`, `CommandV2`, ...), the code tables (`RefusalReason`, `FieldId`,
 `TaskPhaseCode`, `TaskOutcomeCode`, `FaultKind`, ...) and the protocol constants are generated
 from the Rust types into `osif._wire` (`cargo run -p osif-wiregen`).
 """

@@ -57,7 +57,7 @@ def state_service(n: Any, prefix: str) -> Any:
     """`osif/state` (msgs `state_service`)."""
     return (
         n.service_builder(service_name(prefix, w.STATE_SERVICE))
-        .publish_subscribe(w.StateV2)
+        .publish_subscribe(w.StateV3)
         .max_publishers(w.STATE_MAX_PUBLISHERS)
         .max_subscribers(w.STATE_MAX_SUBSCRIBERS)
         .history_size(w.STATE_HISTORY_SIZE)
@@ -73,7 +73,7 @@ def command_service(n: Any, prefix: str) -> Any:
     """`osif/command` (msgs `command_service`)."""
     return (
         n.service_builder(service_name(prefix, w.COMMAND_SERVICE))
-        .request_response(w.CommandV1, w.ReplyV1)
+        .request_response(w.CommandV2, w.ReplyV1)
         .max_servers(w.COMMAND_MAX_SERVERS)
         .max_clients(w.COMMAND_MAX_CLIENTS)
         .max_active_requests_per_client(w.COMMAND_MAX_ACTIVE_REQUESTS_PER_CLIENT)
@@ -142,7 +142,7 @@ def copy_payload(cls: Type[T], sample: Any) -> T:
         sample.delete()
 
 
-def roundtrip(port: Any, wake: Optional[Any], cmd: w.CommandV1, what: str) -> w.ReplyV1:
+def roundtrip(port: Any, wake: Optional[Any], cmd: w.CommandV2, what: str) -> w.ReplyV1:
     """Sends `cmd` on the command client `port` and waits (bounded by `REPLY_TIMEOUT_S`) for the
     reply. Raises NoDaemon when no daemon is connected or none replies in time."""
     try:
@@ -170,10 +170,10 @@ def roundtrip(port: Any, wake: Optional[Any], cmd: w.CommandV1, what: str) -> w.
 
 
 def command(
-    client_id: int, token: int, seq: int, kind: w.CommandKind, params: Optional[w.TaskParamsV1] = None
-) -> w.CommandV1:
-    """A `CommandV1` of this package's wire version."""
-    c = w.CommandV1()
+    client_id: int, token: int, seq: int, kind: w.CommandKind, params: Optional[w.TaskParamsV2] = None
+) -> w.CommandV2:
+    """A `CommandV2` of this package's wire version."""
+    c = w.CommandV2()
     c.client_id = client_id
     c.lease_token = token
     c.request_seq = seq

@@ -2,7 +2,7 @@
 # edit: osif-wiregen's tests fail when this file and the Rust layout (sizes, offsets, type names,
 # code values) differ. Field meanings and units: msgs/src/payloads.rs.
 """osif's wire types: ctypes mirrors of the iceoryx2 payloads, the code tables and the protocol
-constants (service names, QoS) of osif-msgs, wire version 2."""
+constants (service names, QoS) of osif-msgs, wire version 3."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import enum
 from typing import Dict, Optional, Tuple, Type, TypeVar
 
 # Protocol constants (osif-msgs, msgs/src/lib.rs).
-WIRE_VERSION = 2
+WIRE_VERSION = 3
 DOF = 7
 STATE_SERVICE = "osif/state"
 COMMAND_SERVICE = "osif/command"
@@ -58,8 +58,8 @@ SETPOINT_F_REF_IMP_VALID = 1
 SETPOINT_F_REF_VALID = 2
 
 
-class StateV2(ctypes.Structure):
-    """`osif::StateV2`: 592 bytes, alignment 8 (msgs/src/payloads.rs)."""
+class StateV3(ctypes.Structure):
+    """`osif::StateV3`: 688 bytes, alignment 8 (msgs/src/payloads.rs)."""
 
     _fields_ = [
         ("seq", ctypes.c_uint64),
@@ -80,6 +80,12 @@ class StateV2(ctypes.Structure):
         ("d_t", ctypes.c_double),
         ("z_c_latched", ctypes.c_double),
         ("f_ext_true_o", ctypes.c_double * 6),
+        ("task_direction_o", ctypes.c_double * 3),
+        ("contact_point_o", ctypes.c_double * 3),
+        ("motion_progress", ctypes.c_double),
+        ("payload_mass_kg", ctypes.c_double),
+        ("payload_com_m", ctypes.c_double * 3),
+        ("tare_payload_kg", ctypes.c_double),
         ("lease_holder_id", ctypes.c_uint64),
         ("cycles", ctypes.c_uint64),
         ("missed_deadlines", ctypes.c_uint64),
@@ -113,7 +119,7 @@ class StateV2(ctypes.Structure):
     @staticmethod
     def type_name() -> str:
         """The iceoryx2 type name the daemon's service compares on open."""
-        return "osif::StateV2"
+        return "osif::StateV3"
 
 
 class SetpointV1(ctypes.Structure):
@@ -134,8 +140,8 @@ class SetpointV1(ctypes.Structure):
         return "osif::SetpointV1"
 
 
-class TaskParamsV1(ctypes.Structure):
-    """`osif::TaskParamsV1`: 48 bytes, alignment 8 (msgs/src/payloads.rs)."""
+class TaskParamsV2(ctypes.Structure):
+    """`osif::TaskParamsV2`: 88 bytes, alignment 8 (msgs/src/payloads.rs)."""
 
     _fields_ = [
         ("f_imp_max", ctypes.c_double),
@@ -144,22 +150,61 @@ class TaskParamsV1(ctypes.Structure):
         ("max_travel_m", ctypes.c_double),
         ("timeout_s", ctypes.c_double),
         ("depth_m", ctypes.c_double),
+        ("direction", ctypes.c_double * 3),
+        ("clear_m", ctypes.c_double),
+        ("direction_frame", ctypes.c_uint32),
+        ("reserved", ctypes.c_uint32),
     ]
 
     @staticmethod
     def type_name() -> str:
         """The iceoryx2 type name the daemon's service compares on open."""
-        return "osif::TaskParamsV1"
+        return "osif::TaskParamsV2"
 
 
-class CommandV1(ctypes.Structure):
-    """`osif::CommandV1`: 80 bytes, alignment 8 (msgs/src/payloads.rs)."""
+class MoveParamsV1(ctypes.Structure):
+    """`osif::MoveParamsV1`: 136 bytes, alignment 8 (msgs/src/payloads.rs)."""
+
+    _fields_ = [
+        ("q", ctypes.c_double * 7),
+        ("o_p", ctypes.c_double * 3),
+        ("o_q", ctypes.c_double * 4),
+        ("velocity_scale", ctypes.c_double),
+        ("contact_force_n", ctypes.c_double),
+        ("target", ctypes.c_uint32),
+        ("interpolation", ctypes.c_uint32),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        """The iceoryx2 type name the daemon's service compares on open."""
+        return "osif::MoveParamsV1"
+
+
+class PayloadV1(ctypes.Structure):
+    """`osif::PayloadV1`: 32 bytes, alignment 8 (msgs/src/payloads.rs)."""
+
+    _fields_ = [
+        ("mass_kg", ctypes.c_double),
+        ("com_m", ctypes.c_double * 3),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        """The iceoryx2 type name the daemon's service compares on open."""
+        return "osif::PayloadV1"
+
+
+class CommandV2(ctypes.Structure):
+    """`osif::CommandV2`: 288 bytes, alignment 8 (msgs/src/payloads.rs)."""
 
     _fields_ = [
         ("client_id", ctypes.c_uint64),
         ("lease_token", ctypes.c_uint64),
         ("request_seq", ctypes.c_uint64),
-        ("params", TaskParamsV1),
+        ("params", TaskParamsV2),
+        ("motion", MoveParamsV1),
+        ("payload", PayloadV1),
         ("kind", ctypes.c_uint32),
         ("wire_version", ctypes.c_uint32),
     ]
@@ -167,7 +212,7 @@ class CommandV1(ctypes.Structure):
     @staticmethod
     def type_name() -> str:
         """The iceoryx2 type name the daemon's service compares on open."""
-        return "osif::CommandV1"
+        return "osif::CommandV2"
 
 
 class ReplyV1(ctypes.Structure):
@@ -193,19 +238,23 @@ class ReplyV1(ctypes.Structure):
 
 
 # The Rust layout, checked against ctypes' at import.
-PAYLOADS = (StateV2, SetpointV1, TaskParamsV1, CommandV1, ReplyV1, )
+PAYLOADS = (StateV3, SetpointV1, TaskParamsV2, MoveParamsV1, PayloadV1, CommandV2, ReplyV1, )
 SIZES: Dict[str, int] = {
-    "StateV2": 592,
+    "StateV3": 688,
     "SetpointV1": 40,
-    "TaskParamsV1": 48,
-    "CommandV1": 80,
+    "TaskParamsV2": 88,
+    "MoveParamsV1": 136,
+    "PayloadV1": 32,
+    "CommandV2": 288,
     "ReplyV1": 56,
 }
 OFFSETS: Dict[str, Dict[str, int]] = {
-    "StateV2": {"seq": 0, "daemon_instance_id": 8, "time_s": 16, "q": 24, "dq": 80, "tau_cmd": 136, "o_p_tcp": 192, "o_q_tcp": 216, "o_v_tcp": 248, "o_omega_tcp": 272, "f_ext_hat_o": 296, "f_tare_o": 344, "f_hat": 392, "alpha": 400, "k_t": 408, "d_t": 416, "z_c_latched": 424, "f_ext_true_o": 432, "lease_holder_id": 480, "cycles": 488, "missed_deadlines": 496, "sdre_fallbacks": 504, "last_setpoint_refused_seq": 512, "wire_version": 520, "robot_state": 524, "task_id": 528, "task_phase": 532, "task_outcome": 536, "fault_code": 540, "mode": 544, "longest_miss_run": 548, "last_wake_latency_ns": 552, "last_compute_ns": 556, "max_compute_ns": 560, "phase_switches": 564, "setpoints_received": 568, "setpoints_applied": 572, "setpoints_refused": 576, "last_setpoint_refusal": 580, "has_ground_truth": 584, "robot_mode": 585, "fci_version": 586, "command_success_pct": 587, "robot_fault": 588, "last_setpoint_refusal_field": 589, "reserved": 590, },
+    "StateV3": {"seq": 0, "daemon_instance_id": 8, "time_s": 16, "q": 24, "dq": 80, "tau_cmd": 136, "o_p_tcp": 192, "o_q_tcp": 216, "o_v_tcp": 248, "o_omega_tcp": 272, "f_ext_hat_o": 296, "f_tare_o": 344, "f_hat": 392, "alpha": 400, "k_t": 408, "d_t": 416, "z_c_latched": 424, "f_ext_true_o": 432, "task_direction_o": 480, "contact_point_o": 504, "motion_progress": 528, "payload_mass_kg": 536, "payload_com_m": 544, "tare_payload_kg": 568, "lease_holder_id": 576, "cycles": 584, "missed_deadlines": 592, "sdre_fallbacks": 600, "last_setpoint_refused_seq": 608, "wire_version": 616, "robot_state": 620, "task_id": 624, "task_phase": 628, "task_outcome": 632, "fault_code": 636, "mode": 640, "longest_miss_run": 644, "last_wake_latency_ns": 648, "last_compute_ns": 652, "max_compute_ns": 656, "phase_switches": 660, "setpoints_received": 664, "setpoints_applied": 668, "setpoints_refused": 672, "last_setpoint_refusal": 676, "has_ground_truth": 680, "robot_mode": 681, "fci_version": 682, "command_success_pct": 683, "robot_fault": 684, "last_setpoint_refusal_field": 685, "reserved": 686, },
     "SetpointV1": {"lease_token": 0, "seq": 8, "f_ref_imp": 16, "f_ref": 24, "valid_mask": 32, "wire_version": 36, },
-    "TaskParamsV1": {"f_imp_max": 0, "f_ref": 8, "hold_s": 16, "max_travel_m": 24, "timeout_s": 32, "depth_m": 40, },
-    "CommandV1": {"client_id": 0, "lease_token": 8, "request_seq": 16, "params": 24, "kind": 72, "wire_version": 76, },
+    "TaskParamsV2": {"f_imp_max": 0, "f_ref": 8, "hold_s": 16, "max_travel_m": 24, "timeout_s": 32, "depth_m": 40, "direction": 48, "clear_m": 72, "direction_frame": 80, "reserved": 84, },
+    "MoveParamsV1": {"q": 0, "o_p": 56, "o_q": 80, "velocity_scale": 112, "contact_force_n": 120, "target": 128, "interpolation": 132, },
+    "PayloadV1": {"mass_kg": 0, "com_m": 8, },
+    "CommandV2": {"client_id": 0, "lease_token": 8, "request_seq": 16, "params": 24, "motion": 112, "payload": 248, "kind": 280, "wire_version": 284, },
     "ReplyV1": {"request_seq": 0, "lease_token": 8, "lease_expires_in_ms": 16, "daemon_instance_id": 24, "reason": 32, "field": 36, "robot_state": 40, "wire_version": 44, "accepted": 48, "reserved": 49, },
 }
 
@@ -259,7 +308,7 @@ _CODE_TEXT: Dict[str, Dict[int, Tuple[str, str]]] = {}
 
 
 class RefusalReason(WireCode):
-    """Carried in ReplyV1.reason, StateV2.last_setpoint_refusal."""
+    """Carried in ReplyV1.reason, StateV3.last_setpoint_refusal."""
 
     ACCEPTED = 0
     NOT_FINITE = 1
@@ -272,6 +321,7 @@ class RefusalReason(WireCode):
     UNKNOWN_COMMAND = 8
     VERSION_MISMATCH = 9
     STALE_SEQUENCE = 10
+    UNREACHABLE = 11
 
 
 _CODE_TEXT["RefusalReason"] = {
@@ -286,11 +336,12 @@ _CODE_TEXT["RefusalReason"] = {
     8: ("unknown-command", "the command kind is unknown to the daemon"),
     9: ("version-mismatch", "the client's wire version differs from the daemon's"),
     10: ("stale-sequence", "the setpoint's seq is not newer than the last applied one"),
+    11: ("unreachable", "the move's target (or a point on its path) is outside the joint limits or the reachable workspace"),
 }
 
 
 class FieldId(WireCode):
-    """Carried in ReplyV1.field, StateV2.last_setpoint_refusal_field."""
+    """Carried in ReplyV1.field, StateV3.last_setpoint_refusal_field."""
 
     NONE = 0
     F_IMP_MAX = 1
@@ -301,6 +352,18 @@ class FieldId(WireCode):
     DEPTH_M = 6
     F_REF_IMP = 7
     VALID_MASK = 8
+    DIRECTION = 9
+    DIRECTION_FRAME = 10
+    CLEAR_M = 11
+    MOVE_TARGET = 12
+    MOVE_JOINTS = 13
+    MOVE_POSITION = 14
+    MOVE_ORIENTATION = 15
+    VELOCITY_SCALE = 16
+    CONTACT_FORCE_N = 17
+    INTERPOLATION = 18
+    PAYLOAD_MASS = 19
+    PAYLOAD_COM = 20
 
 
 _CODE_TEXT["FieldId"] = {
@@ -313,16 +376,29 @@ _CODE_TEXT["FieldId"] = {
     6: ("depth-m", "the insertion depth depth_m (m)"),
     7: ("f-ref-imp", "the setpoint's impact force limit f_ref_imp (N)"),
     8: ("valid-mask", "the setpoint's valid mask (unknown bits or nothing set)"),
+    9: ("direction", "the task's approach direction (a unit vector)"),
+    10: ("direction-frame", "the frame of the task's direction (base or tool)"),
+    11: ("clear-m", "the free-space clearance clear_m (m)"),
+    12: ("move-target", "the move's target kind (joints, pose or position)"),
+    13: ("move-joints", "the move's joint target q (rad)"),
+    14: ("move-position", "the move's TCP position target (m)"),
+    15: ("move-orientation", "the move's TCP orientation target (a unit quaternion)"),
+    16: ("velocity-scale", "the move's velocity scale, (0, 1]"),
+    17: ("contact-force-n", "the move's unexpected-contact threshold (N)"),
+    18: ("interpolation", "the move's interpolation (auto, joint or cartesian)"),
+    19: ("payload-mass", "the payload mass (kg)"),
+    20: ("payload-com", "the payload centre of mass in the flange frame (m)"),
 }
 
 
 class RobotStateCode(WireCode):
-    """Carried in StateV2.robot_state, ReplyV1.robot_state."""
+    """Carried in StateV3.robot_state, ReplyV1.robot_state."""
 
     IDLE = 0
     HOLDING = 1
     RUNNING = 2
     FAULT = 3
+    MOVING = 4
 
 
 _CODE_TEXT["RobotStateCode"] = {
@@ -330,26 +406,29 @@ _CODE_TEXT["RobotStateCode"] = {
     1: ("holding", "holding the current pose"),
     2: ("running", "a task is running"),
     3: ("fault", "the safety guard tripped; a fault is latched until recover"),
+    4: ("moving", "a move runs"),
 }
 
 
 class TaskId(WireCode):
-    """Carried in StateV2.task_id."""
+    """Carried in StateV3.task_id."""
 
     NONE = 0
     PROBE = 1
     ASSEMBLE = 2
+    MOVE = 3
 
 
 _CODE_TEXT["TaskId"] = {
     0: ("none", "no task"),
     1: ("probe", "probe a surface"),
     2: ("assemble", "insert a carried part to a depth"),
+    3: ("move", "move the arm to a joint configuration or a TCP pose"),
 }
 
 
 class ModeCode(WireCode):
-    """Carried in StateV2.mode."""
+    """Carried in StateV3.mode."""
 
     IMPACT = 0
     FORCE = 1
@@ -362,7 +441,7 @@ _CODE_TEXT["ModeCode"] = {
 
 
 class CommandKind(WireCode):
-    """Carried in CommandV1.kind."""
+    """Carried in CommandV2.kind."""
 
     ACQUIRE_LEASE = 1
     RENEW_LEASE = 2
@@ -374,6 +453,8 @@ class CommandKind(WireCode):
     RECOVER = 8
     SET_SETPOINT = 9
     STATUS = 10
+    MOVE = 11
+    SET_PAYLOAD = 12
 
 
 _CODE_TEXT["CommandKind"] = {
@@ -387,6 +468,8 @@ _CODE_TEXT["CommandKind"] = {
     8: ("recover", "clear a latched fault"),
     9: ("set-setpoint", "change the running task's force references"),
     10: ("status", "report the daemon's state"),
+    11: ("move", "move the arm to a joint configuration or a TCP pose"),
+    12: ("set-payload", "set the payload the model carries at the flange"),
 }
 
 # Whether the daemon requires the lease (a matching token) for the command.
@@ -401,11 +484,13 @@ COMMAND_NEEDS_LEASE: Dict[int, bool] = {
     8: True,
     9: True,
     10: False,
+    11: True,
+    12: True,
 }
 
 
 class TaskPhaseCode(WireCode):
-    """Carried in StateV2.task_phase."""
+    """Carried in StateV3.task_phase."""
 
     NONE = 0
     TARE = 1
@@ -415,6 +500,9 @@ class TaskPhaseCode(WireCode):
     RELEASE = 5
     RETRACT = 6
     FINISHED = 7
+    CLEAR = 8
+    MOVING = 9
+    STOPPING = 10
 
 
 _CODE_TEXT["TaskPhaseCode"] = {
@@ -426,11 +514,57 @@ _CODE_TEXT["TaskPhaseCode"] = {
     5: ("release", "releasing the force"),
     6: ("retract", "retracting to the start height"),
     7: ("finished", "the task finished"),
+    8: ("clear", "crossing the declared free-space clearance"),
+    9: ("moving", "moving along the trajectory"),
+    10: ("stopping", "bringing the move to rest"),
+}
+
+
+class DirectionFrame(WireCode):
+    """Carried in TaskParamsV2.direction_frame."""
+
+    BASE = 0
+    TOOL = 1
+
+
+_CODE_TEXT["DirectionFrame"] = {
+    0: ("base", "the robot base frame O"),
+    1: ("tool", "the TCP frame at the task's start"),
+}
+
+
+class MoveTarget(WireCode):
+    """Carried in MoveParamsV1.target."""
+
+    JOINTS = 1
+    POSE = 2
+    POSITION = 3
+
+
+_CODE_TEXT["MoveTarget"] = {
+    1: ("joints", "a joint configuration"),
+    2: ("pose", "a TCP position and orientation"),
+    3: ("position", "a TCP position, keeping the orientation"),
+}
+
+
+class MoveInterpolation(WireCode):
+    """Carried in MoveParamsV1.interpolation."""
+
+    AUTO = 0
+    JOINT = 1
+    CARTESIAN = 2
+
+
+_CODE_TEXT["MoveInterpolation"] = {
+    0: ("auto", "joint space for large motions, Cartesian for short ones"),
+    1: ("joint", "joint space"),
+    2: ("cartesian", "a straight TCP line, orientation on SO(3)"),
 }
 
 
 class TaskOutcomeCode(WireCode):
-    """Carried in StateV2.task_outcome."""
+    """Carried in StateV3.task_outcome."""
 
     RUNNING = 0
     COMPLETED = 1
@@ -440,6 +574,8 @@ class TaskOutcomeCode(WireCode):
     FAULT = 104
     STOPPED = 105
     TARE_IN_CONTACT = 106
+    UNEXPECTED_CONTACT = 107
+    PAYLOAD_DETECTED = 108
 
 
 _CODE_TEXT["TaskOutcomeCode"] = {
@@ -451,11 +587,13 @@ _CODE_TEXT["TaskOutcomeCode"] = {
     104: ("fault", "the controller or the safety guard faulted"),
     105: ("stopped", "stopped by a stop command or a lost lease"),
     106: ("tare-in-contact", "the tare measured a contact force: move the arm clear of the surface (after a payload change, send recover)"),
+    107: ("unexpected-contact", "a force above the contact threshold stopped the motion (a move, or a task's declared clearance); holding"),
+    108: ("payload-detected", "the tare measured a steady force along gravity in free space: an undeclared payload (declare it: [robot] payload-mass-kg, or set-payload)"),
 }
 
 
 class FaultKind(WireCode):
-    """Carried in StateV2.fault_code."""
+    """Carried in StateV3.fault_code."""
 
     NONE = 0
     NON_FINITE_STATE = 2
@@ -557,7 +695,7 @@ def fault_description(code: int) -> Optional[Tuple[str, Optional[int]]]:
 
 
 class RobotModeCode(WireCode):
-    """Carried in StateV2.robot_mode (u8; 0 = not reported)."""
+    """Carried in StateV3.robot_mode (u8; 0 = not reported)."""
 
     OTHER = 1
     IDLE = 2
@@ -580,7 +718,7 @@ _CODE_TEXT["RobotModeCode"] = {
 
 
 class RobotFaultCode(WireCode):
-    """Carried in StateV2.robot_fault (u8; 0 = none)."""
+    """Carried in StateV3.robot_fault (u8; 0 = none)."""
 
     JOINT_POSITION_LIMIT = 1
     JOINT_VELOCITY_LIMIT = 2
@@ -611,7 +749,7 @@ _CODE_TEXT["RobotFaultCode"] = {
 
 
 class ControllerFaultCode(WireCode):
-    """Carried in osifd's log of controller-fault events (not in StateV2)."""
+    """Carried in osifd's log of controller-fault events (not in StateV3)."""
 
     NON_FINITE_INPUT = 1
     ESTIMATOR = 2

@@ -14,18 +14,19 @@ import random
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable, Iterator, List, Optional, Tuple
+from typing import Any, Callable, Iterator, List, Optional, Sequence, Tuple, Union
 
 from . import _ipc
 from . import _wire as w
 from ._wire import (
     CommandKind,
+    DirectionFrame,
     FaultKind,
     FieldId,
     ModeCode,
     RefusalReason,
     RobotStateCode,
-    StateV2,
+    StateV3,
     TaskId,
     TaskOutcomeCode,
     TaskPhaseCode,
@@ -42,6 +43,11 @@ from .errors import (
     TaskTimeout,
     VersionMismatch,
 )
+
+#: A task direction: a unit vector (x, y, z) in the base frame, or "tool" (the TCP's z axis).
+Direction = Union[Sequence[float], str]
+#: Base -z, the default approach direction.
+BASE_DOWN: Tuple[float, float, float] = (0.0, 0.0, -1.0)
 
 #: No state sample for this long means the daemon is gone, s (the Rust client's limit).
 STATE_SILENCE_LIMIT_S = 1.0
@@ -70,7 +76,7 @@ def _random_id() -> int:
 
 
 class StateStream:
-    """An iterator over `StateV2` samples (copies) of one subscriber, keeping count: samples
+    """An iterator over `StateV3` samples (copies) of one subscriber, keeping count: samples
     received, gaps in `seq` (samples overwritten before they were read: the subscriber buffer
     holds `STATE_SUBSCRIBER_BUFFER_SIZE` = 64 ms), samples lost, daemon restarts.
 
@@ -94,18 +100,18 @@ class StateStream:
         self.last_seq: Optional[int] = None
         self._last_arrival = time.monotonic()
 
-    def try_next(self) -> Optional[StateV2]:
+    def try_next(self) -> Optional[StateV3]:
         """The next waiting sample (whatever the decimation), or None; never blocks."""
         sample = self._sub.receive()
         if sample is None:
             return None
-        s = _ipc.copy_payload(StateV2, sample)
+        s = _ipc.copy_payload(StateV3, sample)
         if s.wire_version != w.WIRE_VERSION:
             raise VersionMismatch(w.WIRE_VERSION, s.wire_version)
         self._account(s)
         return s
 
-    def _account(self, s: StateV2) -> None:
+    def _account(self, s: StateV3) -> None:
         self.received += 1
         self._last_arrival = time.monotonic()
         if self.instance_id is not None and self.instance_id != s.daemon_instance_id:
@@ -130,7 +136,7 @@ class StateStream:
                 "osifd was stopped or crashed"
             )
 
-    def next(self, timeout: Optional[float] = None) -> Optional[StateV2]:
+    def next(self, timeout: Optional[float] = None) -> Optional[StateV3]:
         """The next sample at the stream's decimation, waiting at most `timeout` s (None: until
         the silence limit raises DaemonLost). Returns None when `timeout` passed without one."""
         deadline = None if timeout is None else time.monotonic() + timeout
@@ -145,19 +151,19 @@ class StateStream:
                 return None
             time.sleep(_ipc.POLL_S)
 
-    def drain(self) -> List[StateV2]:
+    def drain(self) -> List[StateV3]:
         """Every sample waiting now, in order (whatever the decimation)."""
-        out: List[StateV2] = []
+        out: List[StateV3] = []
         while True:
             s = self.try_next()
             if s is None:
                 return out
             out.append(s)
 
-    def __iter__(self) -> Iterator[StateV2]:
+    def __iter__(self) -> Iterator[StateV3]:
         return self
 
-    def __next__(self) -> StateV2:
+    def __next__(self) -> StateV3:
         s = self.next()
         assert s is not None  # without a timeout, next() returns a sample or raises
         return s
@@ -179,7 +185,7 @@ class Subscription:
     """A state stream delivered to a callback on a background thread (`Client.subscribe`).
     `stop()` ends it and re-raises what ended it early (the callback's exception, DaemonLost)."""
 
-    def __init__(self, prefix: str, callback: Callable[[StateV2], Any], decimation: int, silence_limit: float):
+    def __init__(self, prefix: str, callback: Callable[[StateV3], Any], decimation: int, silence_limit: float):
         self.received = 0
         self.delivered = 0
         self.gaps = 0
@@ -373,7 +379,7 @@ class Status:
     missed_deadlines: int
     f_hat: float
     alpha: float
-    state: StateV2 = field(repr=False)
+    state: StateV3 = field(repr=False)
 
 
 class Task:
@@ -395,7 +401,7 @@ class Task:
         self._first_time: Optional[float] = None
         self._counters0: Optional[Tuple[int, int]] = None
 
-    def _feed(self, s: StateV2) -> bool:
+    def _feed(self, s: StateV3) -> bool:
         """Accounts one sample; True once the task has ended (the same rules as the Rust
         client: samples before the task is seen running belong to the previous state)."""
         if self._first_time is None:
@@ -427,7 +433,7 @@ class Task:
             return True
         return False
 
-    def _check_limits(self, s: StateV2) -> None:
+    def _check_limits(self, s: StateV3) -> None:
         base = self._t0 if self.started else (self._first_time or s.time_s)
         waited = s.time_s - base
         limit = self._timeout_s + TIMEOUT_MARGIN_S
@@ -439,7 +445,7 @@ class Task:
                 self.result,
             )
 
-    def states(self, decimation: int = 1) -> Iterator[StateV2]:
+    def states(self, decimation: int = 1) -> Iterator[StateV3]:
         """The task's state samples (every `decimation`-th by `seq`), ending with the one that
         carries the outcome. Raises DaemonLost, LeaseLost, TaskTimeout on the way."""
         instance = None
@@ -461,7 +467,7 @@ class Task:
                     break
         self.result.gaps, self.result.lost = self._stream.gaps, self._stream.lost
 
-    def wait(self, on_state: Optional[Callable[[StateV2], Any]] = None, decimation: int = 1) -> TaskResult:
+    def wait(self, on_state: Optional[Callable[[StateV3], Any]] = None, decimation: int = 1) -> TaskResult:
         """Follows the task to its outcome, calling `on_state` for every `decimation`-th sample.
         Returns the result when the task completed; raises TaskAborted (another outcome),
         RobotFault (a fault), TaskTimeout, DaemonLost, LeaseLost."""
@@ -520,13 +526,13 @@ class Client:
     def _token(self) -> int:
         return self._lease.token if self._lease is not None else 0
 
-    def request(self, kind: CommandKind, params: Optional[w.TaskParamsV1] = None, token: Optional[int] = None) -> w.ReplyV1:
+    def request(self, kind: CommandKind, params: Optional[w.TaskParamsV2] = None, token: Optional[int] = None) -> w.ReplyV1:
         """Sends any command and returns the daemon's reply, refused or not (the raw protocol;
         the methods below raise on refusal)."""
         cmd = _ipc.command(self.client_id, self._token() if token is None else token, self._next_seq(), kind, params)
         return _ipc.roundtrip(self._port, self._wake, cmd, kind.kebab)
 
-    def _command(self, kind: CommandKind, params: Optional[w.TaskParamsV1] = None, token: Optional[int] = None) -> w.ReplyV1:
+    def _command(self, kind: CommandKind, params: Optional[w.TaskParamsV2] = None, token: Optional[int] = None) -> w.ReplyV1:
         reply = self.request(kind, params, token)
         if not reply.accepted:
             raise CommandRefused(kind, _refusal(reply.reason), _field(reply.field))
@@ -545,12 +551,12 @@ class Client:
         `next(timeout)`); see `StateStream`."""
         return StateStream(self, decimation)
 
-    def subscribe(self, callback: Callable[[StateV2], Any], decimation: int = 1) -> Subscription:
+    def subscribe(self, callback: Callable[[StateV3], Any], decimation: int = 1) -> Subscription:
         """Calls `callback(state)` for every `decimation`-th sample on a background thread
         until `stop()` (or the end of a `with` block)."""
         return Subscription(self.prefix, callback, decimation, self.silence_limit)
 
-    def state(self) -> StateV2:
+    def state(self) -> StateV3:
         """One current state sample (waits at most the silence limit)."""
         with self.states() as stream:
             # The first sample is the history one, up to a cycle older than this call: a
@@ -617,7 +623,7 @@ class Client:
         answered at once (refusals raise CommandRefused with reason and field). Needs the
         lease. The streaming path is `set_setpoint`."""
         self._leased()
-        params = w.TaskParamsV1()
+        params = w.TaskParamsV2()
         params.f_imp_max, params.f_ref = float(f_imp), float(f_ref)
         return self._command(CommandKind.SET_SETPOINT, params)
 
@@ -630,7 +636,7 @@ class Client:
 
         With `wait`, follows the state stream (at most `timeout` s) for the daemon's verdict and
         raises SetpointRefused with its reason and field if it was refused (NaN, out of range,
-        no task running, ...). Without, the verdict shows in `StateV2.last_setpoint_refused_seq`.
+        no task running, ...). Without, the verdict shows in `StateV3.last_setpoint_refused_seq`.
         """
         if f_ref is None and f_imp is None:
             raise ValueError("set_setpoint needs f_ref and/or f_imp")
@@ -639,7 +645,7 @@ class Client:
             self._setpoints = _ipc.setpoint_service(self._node, self.prefix).publisher_builder().create()
         if wait and self._verdicts is None:
             self._verdicts = self.states()
-        before: Optional[StateV2] = None
+        before: Optional[StateV3] = None
         if wait:
             assert self._verdicts is not None
             self._verdicts.drain()
@@ -655,7 +661,7 @@ class Client:
             self._await_verdict(seq, before, timeout)
         return seq
 
-    def _await_verdict(self, seq: int, before: StateV2, timeout: float) -> None:
+    def _await_verdict(self, seq: int, before: StateV3, timeout: float) -> None:
         assert self._verdicts is not None
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
@@ -674,7 +680,7 @@ class Client:
 
     # -- tasks ------------------------------------------------------------------------------
 
-    def _start(self, kind: CommandKind, task: TaskId, params: w.TaskParamsV1) -> Task:
+    def _start(self, kind: CommandKind, task: TaskId, params: w.TaskParamsV2) -> Task:
         own_lease = self._lease is None
         lease = self.lease().__enter__() if own_lease else self._leased()
         try:
@@ -688,18 +694,20 @@ class Client:
         t._own_lease = own_lease  # type: ignore[attr-defined]
         return t
 
-    def start_probe(self, f_ref: float = 30.0, f_imp: float = 10.0, hold: float = 2.0, max_travel: float = 0.1, timeout: float = 60.0) -> Task:
-        """Starts a probe: impact control down -z at the speed that bounds the impact force to
-        `f_imp` N, force control at `f_ref` N on contact, hold `hold` s, retract. Fails after
+    def start_probe(self, f_ref: float = 30.0, f_imp: float = 10.0, hold: float = 2.0, max_travel: float = 0.1, timeout: float = 60.0, *, direction: Direction = BASE_DOWN, clear: float = 0.0) -> Task:
+        """Starts a probe: impact control along `direction` (a unit vector in the base frame,
+        or "tool" for the TCP's z axis; default base -z) at the speed that bounds the impact
+        force to `f_imp` N, force control at `f_ref` N on contact, hold `hold` s, retract.
+        `clear` m of declared free space are crossed first at the clearance speed. Fails after
         `max_travel` m without contact or `timeout` s. Holds the lease until the task is
         followed to its end (`Task.wait`) unless a `with client.lease()` block holds it."""
-        return self._start(CommandKind.START_PROBE, TaskId.PROBE, _params(f_imp, f_ref, hold, max_travel, timeout, 0.0))
+        return self._start(CommandKind.START_PROBE, TaskId.PROBE, _params(f_imp, f_ref, hold, max_travel, timeout, 0.0, direction, clear))
 
-    def start_assemble(self, depth: float = 0.05, f_ref: float = 30.0, f_imp: float = 10.0, hold: float = 2.0, max_travel: float = 0.1, timeout: float = 60.0) -> Task:
-        """Starts an assembly: as a probe, inserting to `depth` m below the first contact."""
-        return self._start(CommandKind.START_ASSEMBLE, TaskId.ASSEMBLE, _params(f_imp, f_ref, hold, max_travel, timeout, depth))
+    def start_assemble(self, depth: float = 0.05, f_ref: float = 30.0, f_imp: float = 10.0, hold: float = 2.0, max_travel: float = 0.1, timeout: float = 60.0, *, direction: Direction = BASE_DOWN, clear: float = 0.0) -> Task:
+        """Starts an assembly: as a probe, inserting to `depth` m along the direction."""
+        return self._start(CommandKind.START_ASSEMBLE, TaskId.ASSEMBLE, _params(f_imp, f_ref, hold, max_travel, timeout, depth, direction, clear))
 
-    def _run(self, t: Task, on_state: Optional[Callable[[StateV2], Any]], decimation: int) -> TaskResult:
+    def _run(self, t: Task, on_state: Optional[Callable[[StateV3], Any]], decimation: int) -> TaskResult:
         try:
             return t.wait(on_state, decimation)
         except KeyboardInterrupt:
@@ -715,15 +723,15 @@ class Client:
             if getattr(t, "_own_lease", False):
                 t._lease.release()
 
-    def probe(self, f_ref: float = 30.0, f_imp: float = 10.0, hold: float = 2.0, max_travel: float = 0.1, timeout: float = 60.0, on_state: Optional[Callable[[StateV2], Any]] = None, decimation: int = 1) -> TaskResult:
+    def probe(self, f_ref: float = 30.0, f_imp: float = 10.0, hold: float = 2.0, max_travel: float = 0.1, timeout: float = 60.0, on_state: Optional[Callable[[StateV3], Any]] = None, decimation: int = 1, *, direction: Direction = BASE_DOWN, clear: float = 0.0) -> TaskResult:
         """Runs a probe to its outcome (see `start_probe`); `on_state` sees every
         `decimation`-th state sample. Returns the TaskResult when it completed; raises
         TaskAborted, RobotFault, TaskTimeout, DaemonLost, LeaseLost, CommandRefused."""
-        return self._run(self.start_probe(f_ref, f_imp, hold, max_travel, timeout), on_state, decimation)
+        return self._run(self.start_probe(f_ref, f_imp, hold, max_travel, timeout, direction=direction, clear=clear), on_state, decimation)
 
-    def assemble(self, depth: float = 0.05, f_ref: float = 30.0, f_imp: float = 10.0, hold: float = 2.0, max_travel: float = 0.1, timeout: float = 60.0, on_state: Optional[Callable[[StateV2], Any]] = None, decimation: int = 1) -> TaskResult:
+    def assemble(self, depth: float = 0.05, f_ref: float = 30.0, f_imp: float = 10.0, hold: float = 2.0, max_travel: float = 0.1, timeout: float = 60.0, on_state: Optional[Callable[[StateV3], Any]] = None, decimation: int = 1, *, direction: Direction = BASE_DOWN, clear: float = 0.0) -> TaskResult:
         """Runs an assembly to its outcome (see `start_assemble` and `probe`)."""
-        return self._run(self.start_assemble(depth, f_ref, f_imp, hold, max_travel, timeout), on_state, decimation)
+        return self._run(self.start_assemble(depth, f_ref, f_imp, hold, max_travel, timeout, direction=direction, clear=clear), on_state, decimation)
 
     # -- lifetime ---------------------------------------------------------------------------
 
@@ -746,10 +754,22 @@ class Client:
         self.close()
 
 
-def _params(f_imp: float, f_ref: float, hold: float, max_travel: float, timeout: float, depth: float) -> w.TaskParamsV1:
-    p = w.TaskParamsV1()
+def _params(f_imp: float, f_ref: float, hold: float, max_travel: float, timeout: float, depth: float, direction: Direction = BASE_DOWN, clear: float = 0.0) -> w.TaskParamsV2:
+    p = w.TaskParamsV2()
     p.f_imp_max, p.f_ref, p.hold_s = float(f_imp), float(f_ref), float(hold)
     p.max_travel_m, p.timeout_s, p.depth_m = float(max_travel), float(timeout), float(depth)
+    if isinstance(direction, str):
+        if direction != "tool":
+            raise ValueError(f"direction {direction!r}: give a unit vector (x, y, z) or 'tool'")
+        p.direction[0], p.direction[1], p.direction[2] = 0.0, 0.0, 1.0
+        p.direction_frame = int(DirectionFrame.TOOL)
+    else:
+        d = [float(x) for x in direction]
+        if len(d) != 3:
+            raise ValueError(f"direction {direction!r}: expected three numbers")
+        p.direction[0], p.direction[1], p.direction[2] = d
+        p.direction_frame = int(DirectionFrame.BASE)
+    p.clear_m = float(clear)
     return p
 
 

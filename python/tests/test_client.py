@@ -94,7 +94,7 @@ def test_a_nan_setpoint_is_refused_with_its_reason_and_field(daemon: Daemon) -> 
 def test_a_daemon_killed_mid_task_raises_a_clear_error(daemon: Daemon) -> None:
     killed = threading.Event()
 
-    def kill_once_approaching(s: osif.StateV2) -> None:
+    def kill_once_approaching(s: osif.StateV3) -> None:
         if s.task_phase == TaskPhaseCode.APPROACH and not killed.is_set():
             killed.set()
             daemon.kill()
@@ -153,7 +153,7 @@ def test_a_callback_subscription_gets_every_nth_sample(daemon: Daemon) -> None:
 
 
 def test_a_callback_that_raises_ends_its_subscription_with_that_error(daemon: Daemon) -> None:
-    def boom(s: osif.StateV2) -> None:
+    def boom(s: osif.StateV3) -> None:
         raise ValueError("callback failed")
 
     with osif.Client(daemon.prefix) as robot:
@@ -206,7 +206,7 @@ def test_a_lease_not_renewed_in_time_is_lost_and_reported(daemon: Daemon) -> Non
 
 
 def test_ctrl_c_during_a_probe_stops_it_and_gives_the_lease_back(daemon: Daemon) -> None:
-    def interrupt_when_holding(s: osif.StateV2) -> None:
+    def interrupt_when_holding(s: osif.StateV3) -> None:
         if s.task_phase == TaskPhaseCode.HOLD:
             raise KeyboardInterrupt
 

@@ -42,7 +42,7 @@ def test_an_mcap_recording_of_a_probe_reads_back_with_its_json_schema(daemon: Da
         (channel,) = summary.channels.values()
         schema = summary.schemas[channel.schema_id]
         assert (channel.topic, channel.message_encoding) == ("/osif/state", "json")
-        assert (schema.name, schema.encoding) == ("osif.StateV2", "jsonschema")
+        assert (schema.name, schema.encoding) == ("osif.StateV3", "jsonschema")
         properties = json.loads(schema.data)["properties"]
         messages = [json.loads(m.data) for _, _, m in reader.iter_messages()]
 

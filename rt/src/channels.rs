@@ -6,7 +6,7 @@
 //! * RT → non-RT: one [`RtAck`] per command (the verdict the service thread replies with), and
 //!   [`RtEvent`]s for logging, in two more SPSC queues; the non-RT side drains them and logs with
 //!   `tracing` (the RT thread never logs).
-//! * RT → publisher thread: every cycle's [`StateV2`] in an SPSC ring ([`StateTx`] /
+//! * RT → publisher thread: every cycle's [`StateV3`] in an SPSC ring ([`StateTx`] /
 //!   [`StateRx`]). The RT thread does not call iceoryx2 itself: iceoryx2 0.10 allocates a
 //!   reference-counted cell per loaned sample (measured: one allocation per publish), and a
 //!   subscriber joining makes `send` update connections; both stay off the RT thread. A full
@@ -15,7 +15,7 @@
 //!   thread reads to pre-check commands and to feed the systemd watchdog.
 
 use osif_control::task::TaskParams;
-use osif_msgs::{RefusalReason, StateV2};
+use osif_msgs::{RefusalReason, StateV3};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
 
@@ -143,7 +143,7 @@ pub struct RtShared {
     pub setpoints: SetpointStats,
 }
 
-/// What happened to the setpoint samples (`StateV2`'s setpoint fields). Counters wrap.
+/// What happened to the setpoint samples (`StateV3`'s setpoint fields). Counters wrap.
 #[derive(Debug, Default)]
 pub struct SetpointStats {
     received: AtomicU32,
@@ -255,19 +255,19 @@ pub struct NonRtEnd {
 /// The RT side of the state ring.
 #[derive(Debug)]
 pub struct StateTx {
-    tx: rtrb::Producer<StateV2>,
+    tx: rtrb::Producer<StateV3>,
     shared: Arc<RtShared>,
 }
 
 /// The publisher thread's side of the state ring.
 #[derive(Debug)]
 pub struct StateRx {
-    rx: rtrb::Consumer<StateV2>,
+    rx: rtrb::Consumer<StateV3>,
 }
 
 impl StateTx {
     /// Hands one sample to the publisher thread. RT-safe (wait-free); a full ring drops it.
-    pub fn write_from_rt(&mut self, s: &StateV2) {
+    pub fn write_from_rt(&mut self, s: &StateV3) {
         if self.tx.push(*s).is_err() {
             self.shared.states_dropped.fetch_add(1, Ordering::Relaxed);
         }
@@ -276,7 +276,7 @@ impl StateTx {
 
 impl StateRx {
     /// The next sample, oldest first.
-    pub fn read_from_non_rt(&mut self) -> Option<StateV2> {
+    pub fn read_from_non_rt(&mut self) -> Option<StateV3> {
         self.rx.pop().ok()
     }
 }

@@ -45,7 +45,7 @@ impl ToWire for FaultCode {
     }
 }
 
-/// The robot's own fault (`StateV2::robot_fault`; the joint of a limit fault is not on the
+/// The robot's own fault (`StateV3::robot_fault`; the joint of a limit fault is not on the
 /// wire). The latched fault it causes is [`FaultKind::RobotFault`].
 impl ToWire for RobotFault {
     type Wire = RobotFaultCode;
@@ -68,7 +68,7 @@ impl ToWire for RobotFault {
     }
 }
 
-/// The robot's own mode (`StateV2::robot_mode`).
+/// The robot's own mode (`StateV3::robot_mode`).
 impl ToWire for RobotMode {
     type Wire = RobotModeCode;
     fn to_wire(self) -> RobotModeCode {
@@ -105,6 +105,7 @@ impl ToWire for TaskPhase {
     fn to_wire(self) -> TaskPhaseCode {
         match self {
             Self::Tare => TaskPhaseCode::Tare,
+            Self::Clear => TaskPhaseCode::Clear,
             Self::Approach => TaskPhaseCode::Approach,
             Self::Contact => TaskPhaseCode::Contact,
             Self::Hold => TaskPhaseCode::Hold,
@@ -134,6 +135,7 @@ impl ToWire for AbortReason {
             Self::Fault => TaskOutcomeCode::Fault,
             Self::Stopped => TaskOutcomeCode::Stopped,
             Self::TareInContact => TaskOutcomeCode::TareInContact,
+            Self::UnexpectedContact => TaskOutcomeCode::UnexpectedContact,
         }
     }
 }
@@ -167,7 +169,7 @@ impl ToWire for Option<TaskKind> {
     }
 }
 
-/// The task-axis controller's mode (`StateV2::mode`).
+/// The task-axis controller's mode (`StateV3::mode`).
 impl ToWire for Mode {
     type Wire = ModeCode;
     fn to_wire(self) -> ModeCode {
@@ -332,6 +334,7 @@ mod tests {
         use TaskPhase as P;
         let phases = [
             P::Tare,
+            P::Clear,
             P::Approach,
             P::Contact,
             P::Hold,
@@ -339,7 +342,13 @@ mod tests {
             P::Retract,
             P::Finished,
         ];
-        assert_eq!(phases.len() + 1, TaskPhaseCode::ALL.len(), "+ None");
+        // The wire's other phases: none, and the move's (its own layer maps them).
+        let not_task = [
+            TaskPhaseCode::None,
+            TaskPhaseCode::Moving,
+            TaskPhaseCode::Stopping,
+        ];
+        assert_eq!(phases.len() + not_task.len(), TaskPhaseCode::ALL.len());
         for p in phases {
             assert_eq!(p.to_wire().as_str(), kebab(p));
             assert_eq!(Some(p).to_wire(), p.to_wire());
@@ -355,8 +364,11 @@ mod tests {
             TaskOutcome::Aborted(A::Fault),
             TaskOutcome::Aborted(A::Stopped),
             TaskOutcome::Aborted(A::TareInContact),
+            TaskOutcome::Aborted(A::UnexpectedContact),
         ];
-        assert_eq!(outcomes.len(), TaskOutcomeCode::ALL.len());
+        // The wire's payload diagnosis comes from the tare's own layer.
+        let not_task = [TaskOutcomeCode::PayloadDetected];
+        assert_eq!(outcomes.len() + not_task.len(), TaskOutcomeCode::ALL.len());
         for o in outcomes {
             let w = o.to_wire();
             match o {

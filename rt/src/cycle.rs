@@ -17,7 +17,7 @@ use osif_control::controller::{Controller, ControllerInput, ControllerOutput};
 use osif_control::safety::{Guard, GuardInput};
 use osif_control::task::{AbortReason, TaskOutcome};
 use osif_hal::{Hal, JointState, JointVector, TorqueCommand};
-use osif_msgs::{FaultKind, RefusalReason, RobotStateCode, StateV2};
+use osif_msgs::{FaultKind, RefusalReason, RobotStateCode, StateV3};
 
 /// The robot state (wire codes of [`RobotStateCode`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -52,7 +52,7 @@ pub struct Cycle<H: Hal> {
     state: JointState,
     out: ControllerOutput,
     written: JointVector,
-    msg: StateV2,
+    msg: StateV3,
     cycles: u64,
     instance_id: u64,
     lease_holder: u64,
@@ -97,7 +97,7 @@ impl<H: Hal> Cycle<H> {
         state: JointState,
     ) -> Result<Self, CycleError> {
         let out = *controller.last_output();
-        let mut msg = StateV2::zeroed();
+        let mut msg = StateV3::zeroed();
         msg.daemon_instance_id = instance_id;
         Ok(Self {
             hal,
@@ -364,7 +364,7 @@ impl<H: Hal> Cycle<H> {
     }
 
     /// The state message of the last cycle.
-    pub fn message(&self) -> &StateV2 {
+    pub fn message(&self) -> &StateV3 {
         &self.msg
     }
 
@@ -390,6 +390,13 @@ impl<H: Hal> Cycle<H> {
         m.k_t = o.axis.k_t;
         m.d_t = o.axis.d_t;
         m.z_c_latched = o.axis.z_c;
+        m.task_direction_o = o.task_direction.into();
+        m.contact_point_o = o.contact_point.into();
+        // Filled by the move and payload layers once they exist on the RT side (wire v3).
+        m.motion_progress = f64::NAN;
+        m.payload_mass_kg = 0.0;
+        m.payload_com_m = [0.0; 3];
+        m.tare_payload_kg = f64::NAN;
         match self.hal.ground_truth_wrench() {
             Some(w) => {
                 m.f_ext_true_o = w;

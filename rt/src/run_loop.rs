@@ -6,7 +6,7 @@ use crate::channels::{RtCommandKind, RtEnd, RtEvent};
 use crate::cycle::{Cycle, RobotState};
 use crate::os::{now_ns, sleep_until_ns, spin_until_ns};
 use osif_hal::Hal;
-use osif_msgs::{RefusalReason, StateV2};
+use osif_msgs::{RefusalReason, StateV3};
 
 /// How the loop is paced.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -45,7 +45,7 @@ pub fn run_loop<H: Hal>(
     end: &mut RtEnd,
     pacing: LoopPacing,
     max_cycles: Option<u64>,
-    publish: &mut impl FnMut(&StateV2),
+    publish: &mut impl FnMut(&StateV3),
 ) -> LoopExit {
     let period = match pacing {
         LoopPacing::Hal => 0,

@@ -8,7 +8,7 @@ use crate::cycle::Cycle;
 use crate::os::{RtGranted, RtSettings, setup_current_thread};
 use crate::run_loop::{LoopExit, LoopPacing, run_loop};
 use osif_hal::Hal;
-use osif_msgs::StateV2;
+use osif_msgs::StateV3;
 use osif_msgs::ipc::{self, IpcError, StatePublisher};
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
@@ -21,12 +21,12 @@ pub const RT_START_TIMEOUT: Duration = Duration::from_secs(10);
 /// Where the RT thread puts each cycle's state (called on the RT thread: must be RT-safe).
 pub trait StateSink: Send + 'static {
     /// Hands one state sample on. RT-safe.
-    fn publish(&mut self, s: &StateV2);
+    fn publish(&mut self, s: &StateV3);
 }
 
 /// osifd's path: the SPSC ring to the publisher thread.
 impl StateSink for StateTx {
-    fn publish(&mut self, s: &StateV2) {
+    fn publish(&mut self, s: &StateV3) {
         self.write_from_rt(s);
     }
 }
@@ -106,7 +106,7 @@ where
             };
             let _ = ready_tx.send(Ok(granted));
             // The loop only borrows what was built above (architecture rule 2).
-            let mut publish = |s: &StateV2| sink.publish(s);
+            let mut publish = |s: &StateV3| sink.publish(s);
             let exit = run_loop(
                 &mut cycle,
                 &mut end,
@@ -138,7 +138,7 @@ pub const PUBLISHER_POLL: Duration = Duration::from_micros(200);
 
 /// The publisher thread's loop (non-RT): drains the RT thread's state ring into `publish` every
 /// [`PUBLISHER_POLL`] until the RT side has stopped and the ring is empty.
-pub fn drain_states(rx: &mut StateRx, shared: &RtShared, mut publish: impl FnMut(&StateV2)) {
+pub fn drain_states(rx: &mut StateRx, shared: &RtShared, mut publish: impl FnMut(&StateV3)) {
     loop {
         let mut any = false;
         while let Some(s) = rx.read_from_non_rt() {

@@ -214,14 +214,20 @@ impl<H: Hal> Rig<H> {
 #[derive(Debug, Clone, Copy)]
 pub struct Sample {
     pub t: f64,
-    /// True contact force (ground truth, +z on the robot), N.
+    /// True contact force along the task axis (ground truth; against the task direction, +z on
+    /// the robot for base -z), N.
     pub f_true: f64,
+    /// True contact force on the robot, base frame, N.
+    pub f_true_xyz: [f64; 3],
     pub f_hat: f64,
     pub alpha: f64,
     pub mode: Mode,
     pub k_t: f64,
     pub phase: Option<TaskPhase>,
+    /// True TCP position along the task axis (z for base -z), m.
     pub tcp_z_true: f64,
+    /// True TCP position, base frame, m.
+    pub tcp_true: [f64; 3],
     pub in_contact: bool,
     pub sdre_fallback: bool,
 }
@@ -323,15 +329,23 @@ pub fn run_task(
                 out.fault, out.task_phase
             );
         }
+        let axis = -out.task_direction;
+        let f = nalgebra::Vector3::new(
+            truth.contact_wrench[0],
+            truth.contact_wrench[1],
+            truth.contact_wrench[2],
+        );
         log.push(Sample {
             t: truth.time_s,
-            f_true: truth.contact_wrench[2],
+            f_true: axis.dot(&f),
+            f_true_xyz: f.into(),
             f_hat: out.f_hat,
             alpha: out.axis.alpha,
             mode: out.axis.mode,
             k_t: out.axis.k_t,
             phase: out.task_phase,
-            tcp_z_true: truth.tcp_position.z,
+            tcp_z_true: axis.dot(&truth.tcp_position),
+            tcp_true: truth.tcp_position.into(),
             in_contact: truth.in_contact,
             sdre_fallback: out.axis.sdre_fallback.is_some(),
         });

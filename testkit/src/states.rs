@@ -1,16 +1,16 @@
 //! State streams with a known shape, for tests of what consumes them.
 
-use osif_msgs::{StateV2, TaskPhaseCode};
+use osif_msgs::{StateV3, TaskPhaseCode};
 
 /// A synthetic 2 s probe as the daemon would publish it (1 kHz): free space, contact at 0.5 s
 /// (the true force ramps at 200 N/s to 30 N), force mode from 0.52 s (α 0.9, K_t rising to
 /// 2000 N/m over 1 s), hold from 0.8 s; the estimate reads 0.1 N above the truth. For the
 /// recorder, metric and plot tests, which need a known trace.
-pub fn synthetic_probe_states() -> Vec<StateV2> {
+pub fn synthetic_probe_states() -> Vec<StateV3> {
     (0..2000u64)
         .map(|i| {
             let t = i as f64 * 1e-3;
-            let mut s = StateV2::new();
+            let mut s = StateV3::new();
             s.seq = i;
             s.daemon_instance_id = 7;
             s.time_s = 10.0 + t;

@@ -16,7 +16,7 @@ fn ctype(s: Scalar) -> &'static str {
     }
 }
 
-/// `StateV2` → `STATE_V2` (the macro spelling of a payload name).
+/// `StateV3` → `STATE_V3` (the macro spelling of a payload name).
 fn upper(name: &str) -> String {
     let mut out = String::new();
     for (i, ch) in name.chars().enumerate() {
@@ -138,8 +138,9 @@ pub fn render(layouts: &[Layout], tables: &[Table], consts: &[Constant]) -> Stri
 mod tests {
     #[test]
     fn payload_names_become_macro_names() {
-        assert_eq!(super::upper("StateV2"), "STATE_V2");
-        assert_eq!(super::upper("TaskParamsV1"), "TASK_PARAMS_V1");
-        assert_eq!(super::upper("CommandV1"), "COMMAND_V1");
+        assert_eq!(super::upper("StateV3"), "STATE_V3");
+        assert_eq!(super::upper("TaskParamsV2"), "TASK_PARAMS_V2");
+        assert_eq!(super::upper("CommandV2"), "COMMAND_V2");
+        assert_eq!(super::upper("MoveParamsV1"), "MOVE_PARAMS_V1");
     }
 }

@@ -9,7 +9,7 @@ use core::mem::{align_of, offset_of, size_of};
 use std::fmt;
 
 use iceoryx2::prelude::ZeroCopySend;
-use osif_msgs::{CommandV1, ReplyV1, SetpointV1, StateV2, TaskParamsV1};
+use osif_msgs::{CommandV2, MoveParamsV1, PayloadV1, ReplyV1, SetpointV1, StateV3, TaskParamsV2};
 
 /// A scalar wire type.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -64,8 +64,14 @@ impl<const N: usize> WireType for [f64; N] {
 impl<const N: usize> WireType for [u8; N] {
     const KIND: Kind = Kind::Array(Scalar::U8, N);
 }
-impl WireType for TaskParamsV1 {
-    const KIND: Kind = Kind::Struct("TaskParamsV1");
+impl WireType for TaskParamsV2 {
+    const KIND: Kind = Kind::Struct("TaskParamsV2");
+}
+impl WireType for MoveParamsV1 {
+    const KIND: Kind = Kind::Struct("MoveParamsV1");
+}
+impl WireType for PayloadV1 {
+    const KIND: Kind = Kind::Struct("PayloadV1");
 }
 
 /// One field of a payload.
@@ -84,9 +90,9 @@ pub struct Field {
 /// One payload struct.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Layout {
-    /// The Rust name (`StateV2`).
+    /// The Rust name (`StateV3`).
     pub name: &'static str,
-    /// The iceoryx2 type name both sides compare on open (`osif::StateV2`).
+    /// The iceoryx2 type name both sides compare on open (`osif::StateV3`).
     pub type_name: &'static str,
     /// `size_of`.
     pub size: usize,
@@ -183,11 +189,11 @@ impl Layout {
     }
 }
 
-/// Every payload, nested types first (`TaskParamsV1` before `CommandV1`), each checked.
+/// Every payload, nested types first (`TaskParamsV2` before `CommandV2`), each checked.
 pub fn layouts() -> Result<Vec<Layout>, LayoutError> {
     let all = vec![
         layout!(
-            StateV2,
+            StateV3,
             [
                 seq,
                 daemon_instance_id,
@@ -207,6 +213,12 @@ pub fn layouts() -> Result<Vec<Layout>, LayoutError> {
                 d_t,
                 z_c_latched,
                 f_ext_true_o,
+                task_direction_o,
+                contact_point_o,
+                motion_progress,
+                payload_mass_kg,
+                payload_com_m,
+                tare_payload_kg,
                 lease_holder_id,
                 cycles,
                 missed_deadlines,
@@ -242,16 +254,42 @@ pub fn layouts() -> Result<Vec<Layout>, LayoutError> {
             [lease_token, seq, f_ref_imp, f_ref, valid_mask, wire_version]
         ),
         layout!(
-            TaskParamsV1,
-            [f_imp_max, f_ref, hold_s, max_travel_m, timeout_s, depth_m]
+            TaskParamsV2,
+            [
+                f_imp_max,
+                f_ref,
+                hold_s,
+                max_travel_m,
+                timeout_s,
+                depth_m,
+                direction,
+                clear_m,
+                direction_frame,
+                reserved
+            ]
         ),
         layout!(
-            CommandV1,
+            MoveParamsV1,
+            [
+                q,
+                o_p,
+                o_q,
+                velocity_scale,
+                contact_force_n,
+                target,
+                interpolation
+            ]
+        ),
+        layout!(PayloadV1, [mass_kg, com_m]),
+        layout!(
+            CommandV2,
             [
                 client_id,
                 lease_token,
                 request_seq,
                 params,
+                motion,
+                payload,
                 kind,
                 wire_version
             ]

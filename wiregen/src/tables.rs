@@ -3,8 +3,9 @@
 
 use osif_msgs as m;
 use osif_msgs::{
-    CommandKind, ControllerFaultCode, FaultKind, FieldId, ModeCode, RefusalReason, RobotFaultCode,
-    RobotModeCode, RobotStateCode, SetpointV1, TaskId, TaskOutcomeCode, TaskPhaseCode,
+    CommandKind, ControllerFaultCode, DirectionFrame, FaultKind, FieldId, ModeCode,
+    MoveInterpolation, MoveTarget, RefusalReason, RobotFaultCode, RobotModeCode, RobotStateCode,
+    SetpointV1, TaskId, TaskOutcomeCode, TaskPhaseCode,
 };
 
 /// One code of a table.
@@ -87,7 +88,7 @@ fn faults() -> Table {
     Table {
         name: "FaultKind",
         c_prefix: "OSIF_FAULT",
-        carried_in: "StateV2.fault_code",
+        carried_in: "StateV3.fault_code",
         codes,
     }
 }
@@ -99,43 +100,54 @@ pub fn tables() -> Vec<Table> {
         table!(
             RefusalReason,
             "OSIF_REFUSAL",
-            "ReplyV1.reason, StateV2.last_setpoint_refusal"
+            "ReplyV1.reason, StateV3.last_setpoint_refusal"
         ),
         table!(
             FieldId,
             "OSIF_FIELD",
-            "ReplyV1.field, StateV2.last_setpoint_refusal_field"
+            "ReplyV1.field, StateV3.last_setpoint_refusal_field"
         ),
         table!(
             RobotStateCode,
             "OSIF_ROBOT_STATE",
-            "StateV2.robot_state, ReplyV1.robot_state"
+            "StateV3.robot_state, ReplyV1.robot_state"
         ),
-        table!(TaskId, "OSIF_TASK", "StateV2.task_id"),
-        table!(ModeCode, "OSIF_MODE", "StateV2.mode"),
+        table!(TaskId, "OSIF_TASK", "StateV3.task_id"),
+        table!(ModeCode, "OSIF_MODE", "StateV3.mode"),
         table!(
             CommandKind,
             "OSIF_COMMAND",
-            "CommandV1.kind",
+            "CommandV2.kind",
             |c: CommandKind| Some(c.needs_lease())
         ),
-        table!(TaskPhaseCode, "OSIF_PHASE", "StateV2.task_phase"),
-        table!(TaskOutcomeCode, "OSIF_OUTCOME", "StateV2.task_outcome"),
+        table!(TaskPhaseCode, "OSIF_PHASE", "StateV3.task_phase"),
+        table!(
+            DirectionFrame,
+            "OSIF_DIRECTION_FRAME",
+            "TaskParamsV2.direction_frame"
+        ),
+        table!(MoveTarget, "OSIF_MOVE_TARGET", "MoveParamsV1.target"),
+        table!(
+            MoveInterpolation,
+            "OSIF_MOVE_INTERPOLATION",
+            "MoveParamsV1.interpolation"
+        ),
+        table!(TaskOutcomeCode, "OSIF_OUTCOME", "StateV3.task_outcome"),
         faults(),
         table!(
             RobotModeCode,
             "OSIF_ROBOT_MODE",
-            "StateV2.robot_mode (u8; 0 = not reported)"
+            "StateV3.robot_mode (u8; 0 = not reported)"
         ),
         table!(
             RobotFaultCode,
             "OSIF_ROBOT_FAULT",
-            "StateV2.robot_fault (u8; 0 = none)"
+            "StateV3.robot_fault (u8; 0 = none)"
         ),
         table!(
             ControllerFaultCode,
             "OSIF_CONTROLLER_FAULT",
-            "osifd's log of controller-fault events (not in StateV2)"
+            "osifd's log of controller-fault events (not in StateV3)"
         ),
     ]
 }

@@ -27,10 +27,12 @@ fn the_layouts_are_the_pinned_wire_layouts() {
     assert_eq!(
         sizes,
         [
-            ("StateV2", "osif::StateV2", 592),
+            ("StateV3", "osif::StateV3", 688),
             ("SetpointV1", "osif::SetpointV1", 40),
-            ("TaskParamsV1", "osif::TaskParamsV1", 48),
-            ("CommandV1", "osif::CommandV1", 80),
+            ("TaskParamsV2", "osif::TaskParamsV2", 88),
+            ("MoveParamsV1", "osif::MoveParamsV1", 136),
+            ("PayloadV1", "osif::PayloadV1", 32),
+            ("CommandV2", "osif::CommandV2", 288),
             ("ReplyV1", "osif::ReplyV1", 56),
         ]
     );
@@ -40,10 +42,10 @@ fn the_layouts_are_the_pinned_wire_layouts() {
         (q.offset, q.size, q.kind),
         (24, 56, Kind::Array(Scalar::F64, 7))
     );
-    let params = all[3].fields.iter().find(|f| f.name == "params").unwrap();
+    let params = all[5].fields.iter().find(|f| f.name == "params").unwrap();
     assert_eq!(
         (params.offset, params.kind),
-        (24, Kind::Struct("TaskParamsV1"))
+        (24, Kind::Struct("TaskParamsV2"))
     );
 }
 
@@ -54,14 +56,14 @@ fn a_field_list_that_misses_a_field_is_refused_naming_it() {
     state.fields.remove(3);
     let e = state.check().unwrap_err().to_string();
     assert!(
-        e.contains("StateV2") && e.contains("field `dq` starts at byte 80"),
+        e.contains("StateV3") && e.contains("field `dq` starts at byte 80"),
         "{e}"
     );
     assert!(e.contains("wiregen/src/layout.rs"), "{e}");
     let mut state: Layout = layouts().unwrap().remove(0);
     state.fields.pop();
     let e = state.check().unwrap_err().to_string();
-    assert!(e.contains("cover 590 of its 592 bytes"), "{e}");
+    assert!(e.contains("cover 686 of its 688 bytes"), "{e}");
 }
 
 fn have(tool: &str) -> bool {
@@ -74,7 +76,7 @@ fn compile(compiler: &str, std: &str, ext: &str) {
     let src = dir.join(format!("use_header.{ext}"));
     std::fs::write(
         &src,
-        "#include \"osif.h\"\nint main(void) { osif_StateV2 s; s.seq = OSIF_WIRE_VERSION; return (int)(s.seq - 2u); }\n",
+        "#include \"osif.h\"\nint main(void) { osif_StateV3 s; s.seq = OSIF_WIRE_VERSION; return (int)(s.seq - 3u); }\n",
     )
     .unwrap();
     let include = repo_root().join(Path::new(C_HEADER_PATH).parent().unwrap());

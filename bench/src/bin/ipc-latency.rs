@@ -29,7 +29,7 @@ use osif_bench::rt_run::{
 use osif_control::task::TaskLimits;
 use osif_daemon::svc::{Service, SvcSettings};
 use osif_hal::{Capabilities, Hal, HalError, JointState, RobotFault, TorqueCommand};
-use osif_msgs::{CommandKind, CommandV1, SetpointV1, StateV2, TaskParamsV1};
+use osif_msgs::{CommandKind, CommandV2, SetpointV1, StateV3, TaskParamsV2};
 use osif_rt::RtGranted;
 use osif_rt::channels::{NonRtEnd, RtEnd, RtShared, StateTx, channels, state_channel};
 use osif_sim::SimHal;
@@ -134,7 +134,7 @@ struct TimedPush {
 }
 
 impl StateSink for TimedPush {
-    fn publish(&mut self, s: &StateV2) {
+    fn publish(&mut self, s: &StateV3) {
         let t0 = now_ns();
         self.tx.write_from_rt(s);
         let dt = now_ns() - t0;
@@ -153,14 +153,15 @@ struct Forwarded {
     running: bool,
 }
 
-fn probe_params() -> TaskParamsV1 {
-    TaskParamsV1 {
+fn probe_params() -> TaskParamsV2 {
+    TaskParamsV2 {
         f_imp_max: 10.0,
         f_ref: 30.0,
         hold_s: 60.0,
         max_travel_m: 0.1,
         timeout_s: 600.0,
         depth_m: 0.0,
+        ..TaskParamsV2::base_down()
     }
 }
 
@@ -245,7 +246,7 @@ struct LeaseHolder {
 impl LeaseHolder {
     fn acquire(svc: &mut Service) -> Result<Self, String> {
         let seq = 1;
-        let lease = svc.handle(&CommandV1::new(
+        let lease = svc.handle(&CommandV2::new(
             CommandKind::AcquireLease,
             CLIENT_ID,
             0,
@@ -264,7 +265,7 @@ impl LeaseHolder {
     fn start_probe(&mut self, svc: &mut Service) -> Result<(), String> {
         self.seq += 1;
         let r = svc.handle(
-            &CommandV1::new(CommandKind::StartProbe, CLIENT_ID, self.token, self.seq)
+            &CommandV2::new(CommandKind::StartProbe, CLIENT_ID, self.token, self.seq)
                 .with_params(probe_params()),
         );
         self.probe_starts += 1;
@@ -279,7 +280,7 @@ impl LeaseHolder {
     /// task).
     fn renew(&mut self, svc: &mut Service) {
         self.seq += 1;
-        let _ = svc.handle(&CommandV1::new(
+        let _ = svc.handle(&CommandV2::new(
             CommandKind::RenewLease,
             CLIENT_ID,
             self.token,

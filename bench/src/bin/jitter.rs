@@ -725,14 +725,15 @@ fn plot(
 const FLOOD_CLIENT: u64 = 0xF100D;
 
 /// A probe that holds for longer than any run (setpoints need a running task).
-fn long_probe() -> osif_msgs::TaskParamsV1 {
-    osif_msgs::TaskParamsV1 {
+fn long_probe() -> osif_msgs::TaskParamsV2 {
+    osif_msgs::TaskParamsV2 {
         f_imp_max: 10.0,
         f_ref: 30.0,
         hold_s: 60.0,
         max_travel_m: 0.3,
         timeout_s: 600.0,
         depth_m: 0.0,
+        ..osif_msgs::TaskParamsV2::base_down()
     }
 }
 
@@ -758,7 +759,7 @@ fn flood_service(
     stop: Arc<AtomicBool>,
 ) {
     use osif_daemon::svc::{Ports, Service, SvcSettings};
-    use osif_msgs::{CommandKind, CommandV1};
+    use osif_msgs::{CommandKind, CommandV2};
     let fail = |e: String| {
         let _ = token_tx.send(Err(e));
     };
@@ -784,7 +785,7 @@ fn flood_service(
         non_rt,
         1,
     );
-    let lease = svc.handle(&CommandV1::new(
+    let lease = svc.handle(&CommandV2::new(
         CommandKind::AcquireLease,
         FLOOD_CLIENT,
         0,
@@ -795,7 +796,7 @@ fn flood_service(
     }
     let token = lease.lease_token;
     let start = svc.handle(
-        &CommandV1::new(CommandKind::StartProbe, FLOOD_CLIENT, token, 2).with_params(long_probe()),
+        &CommandV2::new(CommandKind::StartProbe, FLOOD_CLIENT, token, 2).with_params(long_probe()),
     );
     if !start.accepted {
         return fail(format!("probe refused (reason {})", start.reason));

@@ -133,15 +133,15 @@ struct Fake {
 const Z0: f64 = 0.4869;
 
 impl Fake {
-    fn reply(&self, cmd: &CommandV1) -> ReplyV1 {
+    fn reply(&self, cmd: &CommandV2) -> ReplyV1 {
         ReplyV1::accept(cmd.request_seq, self.instance, self.robot)
     }
 
-    fn refuse(&self, cmd: &CommandV1, reason: RefusalReason, field: FieldId) -> ReplyV1 {
+    fn refuse(&self, cmd: &CommandV2, reason: RefusalReason, field: FieldId) -> ReplyV1 {
         ReplyV1::refuse(cmd.request_seq, reason, field, self.instance, self.robot)
     }
 
-    fn lease_ok(&self, cmd: &CommandV1) -> Result<(), RefusalReason> {
+    fn lease_ok(&self, cmd: &CommandV2) -> Result<(), RefusalReason> {
         match &self.lease {
             None => Err(RefusalReason::NoLease),
             Some(l) if l.holder != cmd.client_id => Err(RefusalReason::LeaseHeldByOther),
@@ -150,7 +150,7 @@ impl Fake {
         }
     }
 
-    fn handle(&mut self, cmd: &CommandV1) -> ReplyV1 {
+    fn handle(&mut self, cmd: &CommandV2) -> ReplyV1 {
         let kind = match cmd.decode() {
             Ok(k) => k,
             Err(e) => return self.refuse(cmd, e.refusal(), FieldId::None),
@@ -226,7 +226,7 @@ impl Fake {
         }
     }
 
-    fn token_of(&self, cmd: &CommandV1) -> ReplyV1 {
+    fn token_of(&self, cmd: &CommandV2) -> ReplyV1 {
         let r = self.reply(cmd);
         match &self.lease {
             Some(l) => r.with_lease(l.token, LEASE_MS),
@@ -241,8 +241,8 @@ impl Fake {
     }
 
     /// Advances the task one sample and returns the state to publish.
-    fn state(&mut self) -> StateV2 {
-        let mut s = StateV2::new();
+    fn state(&mut self) -> StateV3 {
+        let mut s = StateV3::new();
         s.daemon_instance_id = self.instance;
         s.seq = self.seq;
         s.time_s = self.cycles as f64 * 1e-3;

@@ -4,13 +4,13 @@
 //! Every command is checked here first (wire version, kind, lease, every parameter finite and
 //! in range) and then handed to the RT thread, whose verdict (it alone knows the robot state at
 //! that cycle) is the reply: either the whole command takes effect or nothing changes. The
-//! parameters are checked by osif-msgs' validators ([`CommandV1::validate`],
+//! parameters are checked by osif-msgs' validators ([`CommandV2::validate`],
 //! [`SetpointV1::validate`]) with the config's ranges, so a client that validates with the same
 //! limits gets the daemon's verdict.
 //!
 //! Setpoint samples (the setpoint service, last value wins) have no reply: each one is counted
 //! as received, and as refused (with reason, field and seq) or applied in the state stream
-//! (`StateV2::setpoints_*`). They are a mailbox: the newest valid one is forwarded, at most one
+//! (`StateV3::setpoints_*`). They are a mailbox: the newest valid one is forwarded, at most one
 //! is in the RT queue at a time, so a flood costs the RT thread at most one setpoint per cycle
 //! and never fills the queue a `Stop` must get through.
 //!
@@ -19,10 +19,10 @@
 //! `Stop` and `Hold` from any client (anyone may stop the arm); `Status` from anyone. A lease
 //! not renewed within `lease_timeout` expires; if a task was running the arm holds its pose.
 
-use osif_control::task::{TaskKind, TaskLimits, TaskParams};
+use osif_control::task::{DirectionFrame, TaskKind, TaskLimits, TaskParams};
 use osif_msgs::ipc;
 use osif_msgs::{
-    CommandKind, CommandV1, FieldId, RefusalReason, ReplyV1, SetpointV1, StateV2, TaskParamsV1,
+    CommandKind, CommandV2, FieldId, RefusalReason, ReplyV1, SetpointV1, StateV3, TaskParamsV2,
     WIRE_VERSION,
 };
 use osif_rt::channels::{NonRtEnd, RtCommand, RtCommandKind, RtEvent};
@@ -75,19 +75,28 @@ pub struct Service {
 }
 
 /// The wire's task parameters from the controller's (field by field; the kind is the command's).
-pub fn wire_params(p: &TaskParams) -> TaskParamsV1 {
-    TaskParamsV1 {
+pub fn wire_params(p: &TaskParams) -> TaskParamsV2 {
+    TaskParamsV2 {
         f_imp_max: p.f_imp_max,
         f_ref: p.f_ref,
         hold_s: p.hold_s,
         max_travel_m: p.max_travel_m,
         timeout_s: p.timeout_s,
         depth_m: p.depth_m,
+        direction: p.direction,
+        clear_m: p.clear_m,
+        direction_frame: match p.direction_frame {
+            DirectionFrame::Base => osif_msgs::DirectionFrame::Base,
+            DirectionFrame::Tool => osif_msgs::DirectionFrame::Tool,
+        }
+        .as_u32(),
+        reserved: 0,
     }
 }
 
-/// The controller's task parameters from the wire's (field by field, no checks).
-pub fn task_params(kind: TaskKind, p: &TaskParamsV1) -> TaskParams {
+/// The controller's task parameters from the wire's (field by field, no checks; an unknown
+/// frame code, refused by the validation, reads as the base frame).
+pub fn task_params(kind: TaskKind, p: &TaskParamsV2) -> TaskParams {
     TaskParams {
         kind,
         f_imp_max: p.f_imp_max,
@@ -96,6 +105,12 @@ pub fn task_params(kind: TaskKind, p: &TaskParamsV1) -> TaskParams {
         max_travel_m: p.max_travel_m,
         timeout_s: p.timeout_s,
         depth_m: p.depth_m,
+        direction: p.direction,
+        direction_frame: match p.frame() {
+            Some(osif_msgs::DirectionFrame::Tool) => DirectionFrame::Tool,
+            _ => DirectionFrame::Base,
+        },
+        clear_m: p.clear_m,
     }
 }
 
@@ -123,7 +138,7 @@ impl Service {
         }
     }
 
-    fn reply(&self, cmd: &CommandV1, reason: RefusalReason, field: FieldId) -> ReplyV1 {
+    fn reply(&self, cmd: &CommandV2, reason: RefusalReason, field: FieldId) -> ReplyV1 {
         let mut r = ReplyV1::zeroed();
         r.request_seq = cmd.request_seq;
         r.accepted = reason == RefusalReason::Accepted;
@@ -142,7 +157,7 @@ impl Service {
         r
     }
 
-    fn lease_ok(&self, cmd: &CommandV1, now: Instant) -> Result<(), RefusalReason> {
+    fn lease_ok(&self, cmd: &CommandV2, now: Instant) -> Result<(), RefusalReason> {
         match self.lease {
             None => Err(RefusalReason::NoLease),
             Some(l) if l.expires <= now => Err(RefusalReason::NoLease),
@@ -180,7 +195,7 @@ impl Service {
     }
 
     /// Answers one command. Public for tests.
-    pub fn handle(&mut self, cmd: &CommandV1) -> ReplyV1 {
+    pub fn handle(&mut self, cmd: &CommandV2) -> ReplyV1 {
         let now = Instant::now();
         if cmd.check_version().is_err() {
             return self.reply(cmd, RefusalReason::VersionMismatch, FieldId::None);
@@ -270,6 +285,14 @@ impl Service {
             CommandKind::Hold => (self.send_to_rt(RtCommandKind::Hold), FieldId::None),
             CommandKind::Recover => (self.send_to_rt(RtCommandKind::Recover), FieldId::None),
             CommandKind::Status => (RefusalReason::Accepted, FieldId::None),
+            // Wire v3 carries them; the RT side that runs them lands next (issue 17): until
+            // then they are refused, with their content checked first.
+            CommandKind::Move | CommandKind::SetPayload => {
+                match cmd.validate(&self.settings.task_limits) {
+                    Err((r, f)) => (r, f),
+                    Ok(_) => (RefusalReason::UnknownCommand, FieldId::None),
+                }
+            }
         };
         if reason != RefusalReason::Accepted {
             tracing::info!(
@@ -589,8 +612,8 @@ fn watchdog_interval() -> Option<Duration> {
 }
 
 /// The state a client would see (for tests of the service logic).
-pub fn empty_state() -> StateV2 {
-    StateV2::zeroed()
+pub fn empty_state() -> StateV3 {
+    StateV3::zeroed()
 }
 
 #[cfg(test)]

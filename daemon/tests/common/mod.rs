@@ -121,8 +121,8 @@ impl Drop for Daemon {
 
 pub struct RawClient {
     pub node: Node<osif_msgs::ipc::Ipc>,
-    pub client: iceoryx2::port::client::Client<osif_msgs::ipc::Ipc, CommandV1, (), ReplyV1, ()>,
-    pub state: iceoryx2::port::subscriber::Subscriber<osif_msgs::ipc::Ipc, StateV2, ()>,
+    pub client: iceoryx2::port::client::Client<osif_msgs::ipc::Ipc, CommandV2, (), ReplyV1, ()>,
+    pub state: iceoryx2::port::subscriber::Subscriber<osif_msgs::ipc::Ipc, StateV3, ()>,
     pub id: u64,
     pub token: u64,
     seq: u64,
@@ -156,9 +156,9 @@ impl RawClient {
     }
 
     /// Sends a command and waits for its reply (None: no reply in time).
-    pub fn command(&mut self, kind: CommandKind, params: TaskParamsV1) -> Option<ReplyV1> {
+    pub fn command(&mut self, kind: CommandKind, params: TaskParamsV2) -> Option<ReplyV1> {
         self.seq += 1;
-        let mut c = CommandV1::zeroed();
+        let mut c = CommandV2::zeroed();
         c.client_id = self.id;
         c.lease_token = self.token;
         c.request_seq = self.seq;
@@ -191,11 +191,11 @@ impl RawClient {
     }
 
     pub fn simple(&mut self, kind: CommandKind) -> Option<ReplyV1> {
-        self.command(kind, TaskParamsV1::zeroed())
+        self.command(kind, TaskParamsV2::zeroed())
     }
 
     /// Waits for the daemon to publish (bounded).
-    pub fn wait_for_state(&mut self, limit: Duration) -> Option<StateV2> {
+    pub fn wait_for_state(&mut self, limit: Duration) -> Option<StateV3> {
         let start = Instant::now();
         while start.elapsed() < limit {
             if let Some(s) = self.latest() {
@@ -207,7 +207,7 @@ impl RawClient {
     }
 
     /// Drains the subscriber, returns the newest sample.
-    pub fn latest(&mut self) -> Option<StateV2> {
+    pub fn latest(&mut self) -> Option<StateV3> {
         let mut last = None;
         while let Ok(Some(s)) = self.state.receive() {
             last = Some(*s.payload());
@@ -218,7 +218,7 @@ impl RawClient {
     /// Drains the available samples into `f`, for at most [`DRAIN_BUDGET`] (as the client's
     /// `StateStream::drain`: a caller that renews a lease between drains keeps it even when the
     /// daemon publishes faster than `f` consumes).
-    pub fn drain(&mut self, mut f: impl FnMut(&StateV2)) {
+    pub fn drain(&mut self, mut f: impl FnMut(&StateV3)) {
         let start = Instant::now();
         while let Ok(Some(s)) = self.state.receive() {
             f(s.payload());
@@ -229,8 +229,8 @@ impl RawClient {
     }
 }
 
-pub fn probe_params(f_imp: f64, f_ref: f64) -> TaskParamsV1 {
-    let mut p = TaskParamsV1::zeroed();
+pub fn probe_params(f_imp: f64, f_ref: f64) -> TaskParamsV2 {
+    let mut p = TaskParamsV2::zeroed();
     p.f_imp_max = f_imp;
     p.f_ref = f_ref;
     p.hold_s = 1.0;
@@ -249,7 +249,7 @@ pub struct Watched {
     pub peak_true_before_switch: f64,
     pub hold_true_mean: f64,
     pub switched: bool,
-    pub last: Option<StateV2>,
+    pub last: Option<StateV3>,
 }
 
 /// Renews the lease and watches the state until the task ends (bounded by `limit`).

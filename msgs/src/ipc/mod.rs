@@ -55,15 +55,15 @@ pub fn cleanup_dead_nodes(node: &Node<Ipc>) -> (u64, u64) {
 }
 
 /// The daemon's state publisher.
-pub type StatePublisher = Publisher<Ipc, StateV2, ()>;
+pub type StatePublisher = Publisher<Ipc, StateV3, ()>;
 /// The opened `osif/state` service.
 pub type StateService =
-    iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, StateV2, ()>;
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, StateV3, ()>;
 
 /// The state service with the msgs QoS (both sides of it open it this way).
 pub fn state_service(node: &Node<Ipc>, prefix: &str) -> Result<StateService, IpcError> {
     node.service_builder(&service_name(prefix, STATE_SERVICE)?)
-        .publish_subscribe::<StateV2>()
+        .publish_subscribe::<StateV3>()
         .max_publishers(STATE_MAX_PUBLISHERS)
         .max_subscribers(STATE_MAX_SUBSCRIBERS)
         .history_size(STATE_HISTORY_SIZE)
@@ -87,7 +87,7 @@ pub fn state_publisher(node: &Node<Ipc>, prefix: &str) -> Result<StatePublisher,
 
 /// Publishes one state sample in place. RT-safe (iceoryx2 `loan_uninit` + `send`: no
 /// allocation, no syscall on the hot path); a failure is counted by the caller.
-pub fn publish_state(publisher: &StatePublisher, state: &StateV2) -> bool {
+pub fn publish_state(publisher: &StatePublisher, state: &StateV3) -> bool {
     match publisher.loan_uninit() {
         Ok(sample) => sample.write_payload(*state).send().is_ok(),
         Err(_) => false,
@@ -95,7 +95,7 @@ pub fn publish_state(publisher: &StatePublisher, state: &StateV2) -> bool {
 }
 
 /// A client's state subscriber.
-pub type StateSubscriber = iceoryx2::port::subscriber::Subscriber<Ipc, StateV2, ()>;
+pub type StateSubscriber = iceoryx2::port::subscriber::Subscriber<Ipc, StateV3, ()>;
 
 /// A state subscriber (a client's): the latest sample at once (history), then every sample,
 /// [`STATE_SUBSCRIBER_BUFFER_SIZE`] deep.
@@ -107,15 +107,15 @@ pub fn state_subscriber(node: &Node<Ipc>, prefix: &str) -> Result<StateSubscribe
 }
 
 /// The daemon's command server.
-pub type CommandServer = iceoryx2::port::server::Server<Ipc, CommandV1, (), ReplyV1, ()>;
+pub type CommandServer = iceoryx2::port::server::Server<Ipc, CommandV2, (), ReplyV1, ()>;
 /// The opened `osif/command` service.
 pub type CommandService =
-    iceoryx2::service::port_factory::request_response::PortFactory<Ipc, CommandV1, (), ReplyV1, ()>;
+    iceoryx2::service::port_factory::request_response::PortFactory<Ipc, CommandV2, (), ReplyV1, ()>;
 
 /// The command service with the msgs QoS (both sides of it open it this way).
 pub fn command_service(node: &Node<Ipc>, prefix: &str) -> Result<CommandService, IpcError> {
     node.service_builder(&service_name(prefix, COMMAND_SERVICE)?)
-        .request_response::<CommandV1, ReplyV1>()
+        .request_response::<CommandV2, ReplyV1>()
         .max_servers(COMMAND_MAX_SERVERS)
         .max_clients(COMMAND_MAX_CLIENTS)
         .max_active_requests_per_client(COMMAND_MAX_ACTIVE_REQUESTS_PER_CLIENT)
@@ -142,7 +142,7 @@ pub fn command_server(node: &Node<Ipc>, prefix: &str) -> Result<CommandServer, I
 }
 
 /// A client's command client.
-pub type CommandClient = iceoryx2::port::client::Client<Ipc, CommandV1, (), ReplyV1, ()>;
+pub type CommandClient = iceoryx2::port::client::Client<Ipc, CommandV2, (), ReplyV1, ()>;
 
 /// A command client. Only send once the server exists (a request sent before reaches nobody).
 pub fn command_client(node: &Node<Ipc>, prefix: &str) -> Result<CommandClient, IpcError> {

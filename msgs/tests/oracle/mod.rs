@@ -10,9 +10,10 @@
 use core::mem::size_of;
 
 use osif_msgs::{
-    CommandKind, CommandV1, DecodeError, FaultKind, FieldId, ModeCode, Refusal, RefusalReason,
-    ReplyV1, RobotStateCode, SetpointV1, TaskId, TaskLimits, TaskOutcomeCode, TaskParamsV1,
-    TaskPhaseCode, WIRE_VERSION, fault_description, robot_fault_name, robot_mode_name,
+    CommandKind, CommandV2, DecodeError, FaultKind, FieldId, ModeCode, MoveParamsV1, PayloadV1,
+    Refusal, RefusalReason, ReplyV1, RobotStateCode, SetpointV1, TaskId, TaskLimits,
+    TaskOutcomeCode, TaskParamsV2, TaskPhaseCode, WIRE_VERSION, fault_description,
+    robot_fault_name, robot_mode_name,
 };
 
 /// The limits every check uses: the daemon's defaults (a test in osif-daemon pins them to the
@@ -63,8 +64,8 @@ pub fn edge_f64s() -> Vec<f64> {
 /// `data` is shorter (the fuzzers' and the corpus replay's view of "any bytes on the wire").
 ///
 /// # Safety
-/// Every bit pattern must be a valid `T`: true for `CommandV1`, `SetpointV1` and
-/// `TaskParamsV1` (only integers and floats, no padding; `tests/layout.rs` checks the layout).
+/// Every bit pattern must be a valid `T`: true for `CommandV2`, `SetpointV1` and
+/// `TaskParamsV2` (only integers and floats, no padding; `tests/layout.rs` checks the layout).
 pub unsafe fn from_bytes<T: Copy>(data: &[u8]) -> T {
     let mut buf = vec![0u8; size_of::<T>()];
     let n = data.len().min(buf.len());
@@ -93,7 +94,7 @@ fn closed(v: f64, [lo, hi]: [f64; 2], f: FieldId) -> Result<(), Refusal> {
     }
 }
 
-pub fn oracle_params(p: &TaskParamsV1, kind: CommandKind) -> Result<(), Refusal> {
+pub fn oracle_params(p: &TaskParamsV2, kind: CommandKind) -> Result<(), Refusal> {
     closed(p.f_imp_max, L.f_imp_max, FieldId::FImpMax)?;
     closed(p.f_ref, L.f_ref, FieldId::FRef)?;
     if kind == CommandKind::SetSetpoint {
@@ -103,13 +104,71 @@ pub fn oracle_params(p: &TaskParamsV1, kind: CommandKind) -> Result<(), Refusal>
     closed(p.max_travel_m, L.max_travel_m, FieldId::MaxTravelM)?;
     closed(p.timeout_s, L.timeout_s, FieldId::TimeoutS)?;
     if kind == CommandKind::StartAssemble {
-        closed(p.depth_m, L.depth_m, FieldId::DepthM)
+        closed(p.depth_m, L.depth_m, FieldId::DepthM)?;
     } else {
-        closed(p.depth_m, [0.0, 0.0], FieldId::DepthM)
+        closed(p.depth_m, [0.0, 0.0], FieldId::DepthM)?;
     }
+    // A unit vector within 1e-3, then a clearance that leaves travel, then a known frame.
+    if p.direction.iter().any(|v| !v.is_finite()) {
+        return Err((RefusalReason::NotFinite, FieldId::Direction));
+    }
+    let norm = p.direction.iter().map(|v| v * v).sum::<f64>().sqrt();
+    if !(0.999..=1.001).contains(&norm) {
+        return Err((RefusalReason::OutOfRange, FieldId::Direction));
+    }
+    if !p.clear_m.is_finite() {
+        return Err((RefusalReason::NotFinite, FieldId::ClearM));
+    }
+    if p.clear_m < 0.0 || p.clear_m >= p.max_travel_m {
+        return Err((RefusalReason::OutOfRange, FieldId::ClearM));
+    }
+    if p.direction_frame > 1 {
+        return Err((RefusalReason::OutOfRange, FieldId::DirectionFrame));
+    }
+    Ok(())
 }
 
-pub fn oracle_command(c: &CommandV1) -> Result<CommandKind, Refusal> {
+fn each(v: &[f64], range: [f64; 2], f: FieldId) -> Result<(), Refusal> {
+    v.iter().try_for_each(|&x| closed(x, range, f))
+}
+
+pub fn oracle_move(m: &MoveParamsV1) -> Result<(), Refusal> {
+    match m.target {
+        1 => each(&m.q, [-7.0, 7.0], FieldId::MoveJoints)?,
+        2 => {
+            each(&m.o_p, [-2.0, 2.0], FieldId::MovePosition)?;
+            if m.o_q.iter().any(|v| !v.is_finite()) {
+                return Err((RefusalReason::NotFinite, FieldId::MoveOrientation));
+            }
+            let norm = m.o_q.iter().map(|v| v * v).sum::<f64>().sqrt();
+            if !(0.999..=1.001).contains(&norm) {
+                return Err((RefusalReason::OutOfRange, FieldId::MoveOrientation));
+            }
+        }
+        3 => each(&m.o_p, [-2.0, 2.0], FieldId::MovePosition)?,
+        _ => return Err((RefusalReason::OutOfRange, FieldId::MoveTarget)),
+    }
+    if !m.velocity_scale.is_finite() {
+        return Err((RefusalReason::NotFinite, FieldId::VelocityScale));
+    }
+    if !(m.velocity_scale > 0.0 && m.velocity_scale <= 1.0) {
+        return Err((RefusalReason::OutOfRange, FieldId::VelocityScale));
+    }
+    if m.contact_force_n != 0.0 {
+        closed(m.contact_force_n, [1.0, 100.0], FieldId::ContactForceN)?;
+    }
+    if m.interpolation > 2 {
+        return Err((RefusalReason::OutOfRange, FieldId::Interpolation));
+    }
+    Ok(())
+}
+
+pub fn oracle_payload(p: &PayloadV1) -> Result<(), Refusal> {
+    closed(p.mass_kg, [0.0, 3.0], FieldId::PayloadMass)?;
+    each(&p.com_m, [-0.3, 0.3], FieldId::PayloadCom)
+}
+
+pub fn oracle_command(c: &CommandV2) -> Result<CommandKind, Refusal> {
     if c.wire_version != WIRE_VERSION {
         return Err((RefusalReason::VersionMismatch, FieldId::None));
     }
@@ -124,12 +183,16 @@ pub fn oracle_command(c: &CommandV1) -> Result<CommandKind, Refusal> {
         8 => CommandKind::Recover,
         9 => CommandKind::SetSetpoint,
         10 => CommandKind::Status,
+        11 => CommandKind::Move,
+        12 => CommandKind::SetPayload,
         _ => return Err((RefusalReason::UnknownCommand, FieldId::None)),
     };
     match kind {
         CommandKind::StartProbe | CommandKind::StartAssemble | CommandKind::SetSetpoint => {
             oracle_params(&c.params, kind).map(|()| kind)
         }
+        CommandKind::Move => oracle_move(&c.motion).map(|()| kind),
+        CommandKind::SetPayload => oracle_payload(&c.payload).map(|()| kind),
         _ => Ok(kind),
     }
 }
@@ -169,9 +232,9 @@ pub fn assert_well_formed_refusal((reason, field): Refusal, request_seq: u64) {
     assert_eq!(r.request_seq, request_seq);
 }
 
-/// `CommandV1::validate` (and the decoders it is built from) on one command: the oracle's
+/// `CommandV2::validate` (and the decoders it is built from) on one command: the oracle's
 /// verdict, pure, a well-formed refusal, and an accepted task's parameters finite and in range.
-pub fn check_command(c: &CommandV1) {
+pub fn check_command(c: &CommandV2) {
     let before = bits(c);
     let got = c.validate(&L);
     assert_eq!(bits(c), before, "validate changed the command");
@@ -213,7 +276,7 @@ pub fn check_command(c: &CommandV1) {
 }
 
 /// The three parameter validators on their own, for every task kind.
-pub fn check_params(p: &TaskParamsV1) {
+pub fn check_params(p: &TaskParamsV2) {
     for (kind, got) in [
         (CommandKind::StartProbe, p.validate_probe(&L)),
         (CommandKind::StartAssemble, p.validate_assemble(&L)),
@@ -364,14 +427,58 @@ impl<'a> Bytes<'a> {
         }
     }
 
-    pub fn params(&mut self) -> TaskParamsV1 {
-        TaskParamsV1 {
+    pub fn params(&mut self) -> TaskParamsV2 {
+        TaskParamsV2 {
             f_imp_max: self.f64(),
             f_ref: self.f64(),
             hold_s: self.f64(),
             max_travel_m: self.f64(),
             timeout_s: self.f64(),
             depth_m: self.f64(),
+            direction: self.direction(),
+            clear_m: if self.u8() < 192 { 0.0 } else { self.f64() },
+            direction_frame: self.code(1),
+            reserved: 0,
+        }
+    }
+
+    /// Mostly a unit vector (base -z or +x), sometimes three hostile numbers.
+    fn direction(&mut self) -> [f64; 3] {
+        match self.u8() % 4 {
+            0 | 1 => TaskParamsV2::BASE_DOWN,
+            2 => [1.0, 0.0, 0.0],
+            _ => [self.f64(), self.f64(), self.f64()],
+        }
+    }
+
+    pub fn motion(&mut self) -> MoveParamsV1 {
+        let mut m = MoveParamsV1::zeroed();
+        for v in &mut m.q {
+            *v = self.f64() / 100.0;
+        }
+        for v in &mut m.o_p {
+            *v = self.f64() / 500.0;
+        }
+        m.o_q = if self.u8() < 128 {
+            [0.0, 0.0, 0.0, 1.0]
+        } else {
+            [self.f64(), self.f64(), self.f64(), self.f64()]
+        };
+        m.velocity_scale = if self.u8() < 128 { 0.5 } else { self.f64() };
+        m.contact_force_n = if self.u8() < 128 { 0.0 } else { self.f64() };
+        m.target = self.code(3);
+        m.interpolation = self.code(2);
+        m
+    }
+
+    pub fn payload(&mut self) -> PayloadV1 {
+        PayloadV1 {
+            mass_kg: self.f64() / 100.0,
+            com_m: [
+                self.f64() / 1000.0,
+                self.f64() / 1000.0,
+                self.f64() / 1000.0,
+            ],
         }
     }
 
@@ -382,18 +489,20 @@ impl<'a> Bytes<'a> {
 
 /// A command from a fuzzer's input: the raw bytes after an even first byte, else field by
 /// field.
-pub fn command_from(data: &[u8]) -> CommandV1 {
+pub fn command_from(data: &[u8]) -> CommandV2 {
     let mut b = Bytes::new(data);
     if b.u8().is_multiple_of(2) {
-        // SAFETY: CommandV1 holds only u64/u32/f64 fields and no padding.
+        // SAFETY: CommandV2 holds only u64/u32/f64 fields and no padding.
         return unsafe { from_bytes(b.rest()) };
     }
-    CommandV1 {
+    CommandV2 {
         client_id: b.u64(),
         lease_token: b.u64(),
         request_seq: b.u64(),
         params: b.params(),
-        kind: b.code(10),
+        motion: b.motion(),
+        payload: b.payload(),
+        kind: b.code(12),
         wire_version: b.wire_version(),
     }
 }
@@ -416,10 +525,10 @@ pub fn setpoint_from(data: &[u8]) -> SetpointV1 {
 }
 
 /// Task parameters from a fuzzer's input, as [`command_from`].
-pub fn params_from(data: &[u8]) -> TaskParamsV1 {
+pub fn params_from(data: &[u8]) -> TaskParamsV2 {
     let mut b = Bytes::new(data);
     if b.u8().is_multiple_of(2) {
-        // SAFETY: TaskParamsV1 holds only f64 fields.
+        // SAFETY: TaskParamsV2 holds only f64 fields.
         return unsafe { from_bytes(b.rest()) };
     }
     b.params()

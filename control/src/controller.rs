@@ -2,7 +2,7 @@
 //!
 //! ```text
 //! joint state ─► estimator (EKF | momentum observer | sensor) ─► τ̂_ext
-//!             ─► wrench, eq. (3) ─► tare (spec §3) ─► f̂ = +f̂_ext,z
+//!             ─► wrench, eq. (3) ─► tare (spec §3) ─► f̂ = -d · f̂_ext (task direction d)
 //!             ─► task (spec §5) ─► OSIF axis: fuzzy α (eq. 21), impact law (eq. 32) or
 //!                force law (eq. 39-51), adaptation (eqs. 52-53)
 //!             ─► Cartesian impedance, eqs. (1)-(2) ─► joint reference, eq. (4)
@@ -34,9 +34,16 @@
 //!   +19 % at 15-25 s, +14 % at most after 50 s; bounded at 25 % by
 //!   `the_hold_after_a_rejected_tare_presses_at_most_25_percent_harder`).
 //!   [`Controller::reset_to`] forgets the last accepted tare.
-//! * **Axis state** for the high-level laws is the compliant reference `x_c` on z (see
-//!   [`crate::osif`]); x, y run at K_max, D_max towards the start pose, rotation at 100 N m/rad,
-//!   ζ = 1 (spec §2).
+//! * **Axis state** for the high-level laws is the compliant reference `x_c` along the task
+//!   axis (see [`crate::osif`]); the other two translations run at K_max, D_max towards the
+//!   start pose, rotation at 100 N m/rad, ζ = 1 (spec §2).
+//! * **Task direction** (beyond the paper, which probes along base -z only): a task approaches
+//!   along a unit vector d (base frame, or the TCP frame at the start). The controller works in
+//!   a task frame R (base <- task) whose z is -d, the smallest rotation from the base (exactly
+//!   the identity for base -z, so the default is the paper's arrangement bit for bit): every
+//!   "height" of the task and the axis laws is the z coordinate in R, f̂ = -d · f̂_ext, and the
+//!   impedance's translational gains are diagonal in R (eq. 1 with `K = R diag(K_t) Rᵀ`). The
+//!   impact model's apparent mass is taken along d.
 //! * **Faults**: a failed block holds its last good value and the step reports the first
 //!   failure in [`ControllerOutput::fault`]; the command is the last good command (the guard
 //!   then latches and damps).
@@ -657,6 +664,12 @@ pub struct Controller {
     /// direction (identity for base -z). Every "height" of the task and the OSIF axis is the
     /// z coordinate in this frame; the impedance's gains are diagonal in it.
     r_task: Rotation3<f64>,
+    /// The task direction as requested (normalised, base frame): `-z` of `r_task` up to rounding,
+    /// published exactly.
+    task_direction: Vector3<f64>,
+    /// The current (or last) task's estimated surface point, latched at its first switch to
+    /// force mode (NaN until then); kept after the task for the client (scan, probe --at).
+    contact_point: Vector3<f64>,
     /// The hold feeds the wrench into the impedance (after a task or an explicit hold).
     compliant_hold: bool,
     comp_prev: JointVector,
@@ -737,6 +750,8 @@ impl Controller {
             p_hold: p0,
             r_hold: r0,
             r_task: Rotation3::identity(),
+            task_direction: Vector3::new(0.0, 0.0, -1.0),
+            contact_point: Vector3::repeat(f64::NAN),
             compliant_hold: false,
             comp_prev: JointVector::zeros(),
             first: true,
@@ -805,6 +820,8 @@ impl Controller {
         self.axis.start(params.f_imp_max, params.f_ref)?;
         // From here on every height is along the task axis.
         self.r_task = r_task;
+        self.task_direction = direction.normalize();
+        self.contact_point = Vector3::repeat(f64::NAN);
         let r = *self.impedance.reference();
         // After a task (or a hold) the arm rests at its commanded hold height, which the
         // compliant reference may still be settling towards (the retract ends within 1 mm):
@@ -944,7 +961,7 @@ impl Controller {
         // direction): see `osif` for the sign.
         let f_hat = (self.r_task.inverse() * Vector3::new(wrench[0], wrench[1], wrench[2])).z;
         out.f_hat = f_hat;
-        out.task_direction = -(self.r_task * Vector3::z());
+        out.task_direction = self.task_direction;
 
         // 3. Task and task axis (Secs. V-VIII).
         let target = self.task_and_axis(f_hat, tare_accepted, out)?;
@@ -1164,11 +1181,10 @@ impl Controller {
         if self.task.is_none() || out.activity == ControlActivity::Hold {
             out.axis = idle_axis_output(&self.cfg.adapt, self.axis_coord(&reference.p_c));
         }
-        out.contact_point = if out.axis.z_c.is_finite() {
-            at_axis_coord(&self.r_task, &reference.p_c, out.axis.z_c)
-        } else {
-            Vector3::repeat(f64::NAN)
-        };
+        if out.axis.z_c.is_finite() && !self.contact_point.x.is_finite() {
+            self.contact_point = at_axis_coord(&self.r_task, &reference.p_c, out.axis.z_c);
+        }
+        out.contact_point = self.contact_point;
         Ok(target)
     }
 

@@ -140,7 +140,13 @@ fn snapshot(svc: &Service) -> Snapshot {
 
 // ---- the rules, written from the docs (svc/mod.rs, msgs CommandKind::needs_lease) ----
 
-fn rule_params(p: &TaskParams, l: &TaskLimits) -> Result<(), (RefusalReason, FieldId)> {
+/// The parameter rules, from the controller's view of the parameters plus the wire's raw frame
+/// code (the conversion reads an unknown code as the base frame).
+fn rule_params(
+    p: &TaskParams,
+    frame_code: u32,
+    l: &TaskLimits,
+) -> Result<(), (RefusalReason, FieldId)> {
     let mut fields = vec![
         (p.f_imp_max, l.f_imp_max, FieldId::FImpMax),
         (p.f_ref, l.f_ref, FieldId::FRef),
@@ -165,6 +171,23 @@ fn rule_params(p: &TaskParams, l: &TaskLimits) -> Result<(), (RefusalReason, Fie
         if v < lo || v > hi {
             return Err((RefusalReason::OutOfRange, f));
         }
+    }
+    // Then the axis: a unit direction (within 1e-3), a clearance in [0, max travel), a frame.
+    if p.direction.iter().any(|v| !v.is_finite()) {
+        return Err((RefusalReason::NotFinite, FieldId::Direction));
+    }
+    let norm = p.direction.iter().map(|v| v * v).sum::<f64>().sqrt();
+    if !(0.999..=1.001).contains(&norm) {
+        return Err((RefusalReason::OutOfRange, FieldId::Direction));
+    }
+    if !p.clear_m.is_finite() {
+        return Err((RefusalReason::NotFinite, FieldId::ClearM));
+    }
+    if !(0.0..p.max_travel_m).contains(&p.clear_m) {
+        return Err((RefusalReason::OutOfRange, FieldId::ClearM));
+    }
+    if frame_code > 1 {
+        return Err((RefusalReason::OutOfRange, FieldId::DirectionFrame));
     }
     Ok(())
 }
@@ -209,7 +232,7 @@ fn rule_command(c: &CommandV2, token: u64, l: &TaskLimits) -> Expect {
             } else {
                 TaskKind::Assemble
             };
-            match rule_params(&task_params(k, &c.params), l) {
+            match rule_params(&task_params(k, &c.params), c.params.direction_frame, l) {
                 Err((r, f)) => Refused(r, f),
                 Ok(()) => Skip,
             }
@@ -218,7 +241,7 @@ fn rule_command(c: &CommandV2, token: u64, l: &TaskLimits) -> Expect {
             let mut p = task_params(TaskKind::Probe, &probe_v1());
             p.f_imp_max = c.params.f_imp_max;
             p.f_ref = c.params.f_ref;
-            match rule_params(&p, l) {
+            match rule_params(&p, 0, l) {
                 Err((r, f)) => Refused(r, f),
                 Ok(()) => Skip,
             }
@@ -643,7 +666,12 @@ fn the_daemons_parameter_check_refuses_every_hostile_set_with_its_field() {
             } else {
                 p.validate_probe(&limits)
             };
-            prop_assert_eq!(got_wire, rule_params(&tp, &limits), "{:?}", tp);
+            prop_assert_eq!(
+                got_wire,
+                rule_params(&tp, p.direction_frame, &limits),
+                "{:?}",
+                tp
+            );
             // The controller's own check (defence in depth) checks the same fields in the same
             // order, except a probe's depth: it never refuses what the service accepted, and
             // when it refuses, the service refused the same field for the same reason.

@@ -88,9 +88,10 @@ pub struct StateV3 {
     /// O; `(0, 0, -1)` (base -z) before any task. `f_hat`, `z_c_latched` and the task's travel are
     /// measured along it.
     pub task_direction_o: [f64; 3],
-    /// The estimated undeformed surface point in O, m: the compliant reference at the first switch
-    /// to force mode, moved along the task axis to z_c; NaN (all three) when not latched. Read it
-    /// with [`StateV3::contact_point`].
+    /// The estimated undeformed surface point in O, m: the compliant reference at the current (or
+    /// last) task's first switch to force mode, moved along the task axis to z_c; kept after the
+    /// task ends, NaN (all three) from a task's start until its first switch. Read it with
+    /// [`StateV3::contact_point`].
     pub contact_point_o: [f64; 3],
     /// Progress of the running move along its trajectory, 0..=1 (time fraction); NaN when no move
     /// runs.

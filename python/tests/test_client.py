@@ -238,3 +238,20 @@ def test_a_refused_start_names_the_field_and_gives_the_lease_back(daemon: Daemon
         assert (refused.value.reason, refused.value.field) == (RefusalReason.NOT_FINITE, FieldId.F_REF)
         assert not robot.holds_lease
         assert robot.state().lease_holder_id == 0
+
+
+def test_a_direction_and_a_clearance_reach_the_daemon_and_bad_ones_are_refused(daemon: Daemon) -> None:
+    with osif.Client(daemon.prefix) as robot:
+        # The shipped surface is 3 cm below: 1 cm declared free, then the approach along -z.
+        result = robot.probe(f_ref=20.0, hold=0.3, direction=(0.0, 0.0, -1.0), clear=0.01)
+        assert result.outcome == TaskOutcomeCode.COMPLETED
+        state = robot.state()
+        assert tuple(state.task_direction_o) == (0.0, 0.0, -1.0)
+        assert all(math.isfinite(v) for v in state.contact_point_o)
+        with pytest.raises(osif.CommandRefused) as refused:
+            robot.probe(direction=(1.0, 1.0, 0.0))
+        assert (refused.value.reason, refused.value.field) == (RefusalReason.OUT_OF_RANGE, FieldId.DIRECTION)
+        with pytest.raises(osif.CommandRefused) as refused:
+            robot.probe(clear=0.5, max_travel=0.1)
+        assert (refused.value.reason, refused.value.field) == (RefusalReason.OUT_OF_RANGE, FieldId.CLEAR_M)
+        assert not robot.holds_lease

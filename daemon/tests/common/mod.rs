@@ -70,7 +70,12 @@ impl Daemon {
                 "--hal",
                 "sim",
                 "--scenario",
-                &format!("config/scenarios/{scenario}.toml"),
+                // A shipped scenario's name, or a path to a file (with a slash in it).
+                &if scenario.contains('/') {
+                    scenario.to_string()
+                } else {
+                    format!("config/scenarios/{scenario}.toml")
+                },
                 "--clock",
                 "lockstep",
                 "--speed",

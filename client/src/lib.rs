@@ -28,6 +28,7 @@ pub mod csv;
 pub mod error;
 pub mod mcap;
 pub mod metrics;
+pub mod scan;
 pub mod task;
 
 pub use client::{

@@ -692,7 +692,13 @@ fn the_daemons_parameter_check_refuses_every_hostile_set_with_its_field() {
                 prop_assert_eq!(got, Ok(()), "{:?}", tp);
             }
             if got.is_err() {
-                prop_assert_eq!(got, got_wire, "{:?}", tp);
+                // The same refusal, except that the service checks a probe's depth (exactly 0)
+                // before the axis fields and the controller does not check it at all.
+                let probe_depth = !assemble && got_wire.map_err(|e| e.1) == Err(FieldId::DepthM);
+                if !probe_depth {
+                    prop_assert_eq!(got, got_wire, "{:?}", tp);
+                }
+                prop_assert!(got_wire.is_err());
             }
             Ok(())
         })

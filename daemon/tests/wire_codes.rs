@@ -24,9 +24,15 @@ fn every_task_outcome_decodes_to_the_same_outcome_on_the_wire() {
             W::TareInContact,
             106,
         ),
+        (
+            TaskOutcome::Aborted(A::UnexpectedContact),
+            W::UnexpectedContact,
+            107,
+        ),
     ];
-    // Every wire outcome is produced by exactly one controller outcome.
-    assert_eq!(pairs.len(), W::ALL.len());
+    // Every wire outcome is produced by exactly one controller outcome (the payload diagnosis
+    // by the tare's layer).
+    assert_eq!(pairs.len() + 1, W::ALL.len());
     for (ctl, wire, code) in pairs {
         assert_eq!(ctl.to_wire(), wire, "{ctl:?}");
         assert_eq!(TaskOutcomeCode::from_u32(code), Some(wire), "{ctl:?}");
@@ -37,6 +43,7 @@ fn every_task_outcome_decodes_to_the_same_outcome_on_the_wire() {
 fn every_task_phase_decodes_to_the_same_phase_on_the_wire() {
     let phases = [
         (TaskPhase::Tare, TaskPhaseCode::Tare, 1),
+        (TaskPhase::Clear, TaskPhaseCode::Clear, 8),
         (TaskPhase::Approach, TaskPhaseCode::Approach, 2),
         (TaskPhase::Contact, TaskPhaseCode::Contact, 3),
         (TaskPhase::Hold, TaskPhaseCode::Hold, 4),
@@ -44,7 +51,8 @@ fn every_task_phase_decodes_to_the_same_phase_on_the_wire() {
         (TaskPhase::Retract, TaskPhaseCode::Retract, 6),
         (TaskPhase::Finished, TaskPhaseCode::Finished, 7),
     ];
-    assert_eq!(phases.len() + 1, TaskPhaseCode::ALL.len(), "+ None");
+    // + None, and the move's moving / stopping (their own layer maps them).
+    assert_eq!(phases.len() + 3, TaskPhaseCode::ALL.len());
     for (ctl, wire, code) in phases {
         assert_eq!(ctl.to_wire(), wire, "{ctl:?}");
         assert_eq!(TaskPhaseCode::from_u32(code), Some(wire), "{ctl:?}");

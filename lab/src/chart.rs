@@ -92,3 +92,69 @@ pub fn xy_svg(
     root.present().map_err(perr)?;
     Ok(())
 }
+
+/// A scan's height map: one cell per probed point (base x, y in mm), coloured by its contact
+/// height relative to the lowest (blue low, red high), labelled with the height in mm; points
+/// without a contact are grey crosses. `step` is the grid pitch, m.
+pub fn height_map_svg(
+    out: &Path,
+    title: &str,
+    points: &[([f64; 2], Option<f64>)],
+    step: f64,
+) -> Result<(), ExperimentError> {
+    let mm = |v: f64| v * 1e3;
+    let half = mm(step.max(1e-4)) / 2.0;
+    let (x0, x1) = span(points.iter().map(|p| mm(p.0[0])));
+    let (y0, y1) = span(points.iter().map(|p| mm(p.0[1])));
+    let (z0, z1) = span(points.iter().filter_map(|p| p.1));
+    let root = SVGBackend::new(out, (760, 640)).into_drawing_area();
+    root.fill(&WHITE).map_err(perr)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 20))
+        .margin(16)
+        .x_label_area_size(40)
+        .y_label_area_size(64)
+        .build_cartesian_2d((x0 - half)..(x1 + half), (y0 - half)..(y1 + half))
+        .map_err(perr)?;
+    chart
+        .configure_mesh()
+        .x_desc("base x, mm")
+        .y_desc("base y, mm")
+        .draw()
+        .map_err(perr)?;
+    let colour = |z: f64| {
+        let t = ((z - z0) / (z1 - z0).max(1e-12)).clamp(0.0, 1.0);
+        RGBColor((40.0 + 215.0 * t) as u8, 90, (255.0 - 215.0 * t) as u8)
+    };
+    for (xy, z) in points {
+        let (x, y) = (mm(xy[0]), mm(xy[1]));
+        match z {
+            Some(z) => {
+                chart
+                    .draw_series(std::iter::once(Rectangle::new(
+                        [(x - half, y - half), (x + half, y + half)],
+                        colour(*z).filled(),
+                    )))
+                    .map_err(perr)?;
+                chart
+                    .draw_series(std::iter::once(Text::new(
+                        format!("{:.2}", mm(*z)),
+                        (x - half * 0.6, y),
+                        ("sans-serif", 14).into_font().color(&WHITE),
+                    )))
+                    .map_err(perr)?;
+            }
+            None => {
+                chart
+                    .draw_series(std::iter::once(Cross::new(
+                        (x, y),
+                        8,
+                        RGBColor(128, 128, 128),
+                    )))
+                    .map_err(perr)?;
+            }
+        }
+    }
+    root.present().map_err(perr)?;
+    Ok(())
+}

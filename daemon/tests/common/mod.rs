@@ -235,7 +235,7 @@ impl RawClient {
 }
 
 pub fn probe_params(f_imp: f64, f_ref: f64) -> TaskParamsV2 {
-    let mut p = TaskParamsV2::zeroed();
+    let mut p = TaskParamsV2::base_down();
     p.f_imp_max = f_imp;
     p.f_ref = f_ref;
     p.hold_s = 1.0;

@@ -69,11 +69,11 @@ use crate::task::{
     AbortReason, TaskDirective, TaskInput, TaskOutcome, TaskParams, TaskPhase, TaskRunner,
 };
 use crate::wrench::{
-    DEFAULT_TARE_MAX_FORCE_N, DEFAULT_TARE_MAX_SHIFT_N, TareLimits, TarePhase, WrenchConfig,
-    WrenchConfigError, WrenchEstimator, WrenchTare,
+    DEFAULT_TARE_MAX_FORCE_N, DEFAULT_TARE_MAX_SHIFT_N, PayloadCheck, PayloadDiagnosis,
+    TareLimits, TarePhase, WrenchConfig, WrenchConfigError, WrenchEstimator, WrenchTare,
 };
 use nalgebra::{Rotation3, Vector3, Vector6};
-use osif_hal::model::{Kinematics, PandaModel};
+use osif_hal::model::{InertiaProblem, Kinematics, PandaModel, RigidInertia};
 use osif_hal::{Capabilities, DOF, JointState, JointVector, TorqueConvention};
 use serde::Deserialize;
 use std::time::Duration;
@@ -100,6 +100,35 @@ impl EstimatorKind {
         }
     }
 }
+
+/// What a task does when its tare is rejected and the wrench is an undeclared payload
+/// ([`crate::wrench::PayloadCheck`]): the `[controller]` key `tare-payload`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum TarePayload {
+    /// The task ends with [`AbortReason::PayloadDetected`] (the default: a model change is the
+    /// user's decision).
+    #[default]
+    Refuse,
+    /// The estimated mass (a point mass at the estimated COM, see
+    /// [`Controller::apply_tare_payload`]) is added to the model and the tare runs again, once
+    /// per task.
+    Apply,
+}
+
+impl TarePayload {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Refuse => "refuse",
+            Self::Apply => "apply",
+        }
+    }
+}
+
+/// The largest declared payload, kg (the Panda's rated payload is 3 kg).
+pub const MAX_PAYLOAD_KG: f64 = 3.0;
+/// The largest declared COM coordinate (flange frame), m.
+pub const MAX_PAYLOAD_COM_M: f64 = 0.3;
 
 /// Everything the controller needs at setup, the config's `[controller]` table: its own keys
 /// (the estimator, the EKF's noise and health, the observer's gain, the tare) and one field per
@@ -135,6 +164,16 @@ pub struct ControllerConfig {
     /// [`crate::wrench::TareLimits`].
     pub tare_max_force_n: f64,
     pub tare_max_shift_n: f64,
+    /// What a task does when its tare measured an undeclared payload: "refuse" (the task ends
+    /// with `payload-detected`) or "apply" (the estimate goes into the model, the tare runs
+    /// again).
+    pub tare_payload: TarePayload,
+    /// The payload the gripper carries, declared: its mass, kg ([0, 3]), and its COM in the
+    /// flange frame, m (each within ±0.3). Added to the model (on top of whatever the HAL's
+    /// model carries, the hand and the Franka's `[hal.franka] load-*`), and its gravity is
+    /// compensated by the controller (the robot does not know it). A point mass.
+    pub payload_mass_kg: f64,
+    pub payload_com_m: [f64; 3],
     /// `[controller.impedance]`: the Cartesian impedance, eqs. (1)-(2).
     pub impedance: ImpedanceConfig,
     /// `[controller.joint]`: joint reference (eq. 4) and PID (eq. 5).
@@ -218,6 +257,9 @@ impl Default for ControllerConfig {
             tare_average_ms: 100,
             tare_max_force_n: DEFAULT_TARE_MAX_FORCE_N,
             tare_max_shift_n: DEFAULT_TARE_MAX_SHIFT_N,
+            tare_payload: TarePayload::Refuse,
+            payload_mass_kg: 0.0,
+            payload_com_m: [0.0; 3],
             impedance: ImpedanceConfig::default(),
             joint: JointConfig::default(),
             switching: SwitchingParams::default(),
@@ -347,6 +389,11 @@ impl ControllerConfig {
                 let expected = Expected::Text("a number > 0 (inf disables the check)");
                 return Err(ParamError::number(f(name), v, expected));
             }
+        }
+        within(f("payload_mass_kg"), self.payload_mass_kg, 0.0, MAX_PAYLOAD_KG)?;
+        for (i, &c) in self.payload_com_m.iter().enumerate() {
+            let m = MAX_PAYLOAD_COM_M;
+            within(f("payload_com_m").at(i), c, -m, m)?;
         }
         let tables: [(&'static str, Result<(), ParamError>); 6] = [
             ("impedance", self.impedance.validate()),
@@ -654,6 +701,15 @@ pub struct Controller {
     /// The approach speed is to be chosen at the next cycle (from its pose): set when a task
     /// starts or its impact limit changes.
     approach_pending: bool,
+    /// The payload the HAL's model carried at setup (the robot compensates its gravity).
+    hal_payload: RigidInertia,
+    /// The payload the controller added on top (declared, or applied by a tare), flange frame:
+    /// the controller compensates its gravity.
+    added_payload: RigidInertia,
+    /// Its COM in the TCP frame, m (precomputed for the per-cycle gravity torque).
+    added_com_tcp: Vector3<f64>,
+    /// The running task's tare applied a payload already (once per task).
+    tare_payload_applied: bool,
 }
 
 impl Controller {
@@ -730,8 +786,24 @@ impl Controller {
             last: ControllerOutput::idle(idle_axis),
             sdre_fallbacks: 0,
             approach_pending: false,
+            hal_payload: *model.payload(),
+            added_payload: RigidInertia::ZERO,
+            added_com_tcp: Vector3::zeros(),
+            tare_payload_applied: false,
             model,
         };
+        c.tare = c.tare.clone().with_payload_check(PayloadCheck {
+            gravity: c.model.gravity(),
+            ..PayloadCheck::default()
+        });
+        if c.cfg.payload_mass_kg > 0.0 {
+            let declared = RigidInertia::point_mass(
+                c.cfg.payload_mass_kg,
+                Vector3::from(c.cfg.payload_com_m),
+            );
+            c.set_payload(declared)
+                .map_err(|_| ControllerConfigError::Inconsistent("payload is not physical"))?;
+        }
         c.last.tcp_position = p0;
         c.last.tcp_rotation = r0;
         c.last.p_c = p0;
@@ -766,6 +838,89 @@ impl Controller {
     /// RT-safe.
     pub fn forget_tare(&mut self) {
         self.tare.clear_history();
+    }
+
+    /// The payload the controller carries on top of the HAL's model (declared or applied by a
+    /// tare), flange frame.
+    pub fn added_payload(&self) -> &RigidInertia {
+        &self.added_payload
+    }
+
+    /// Sets the payload the controller adds to the HAL's model (flange frame; replaces the
+    /// last one): the model's payload becomes the HAL's combined with it
+    /// ([`PandaModel::set_payload`], in place), and from the next cycle the controller
+    /// compensates its gravity (under [`TorqueConvention::ExcludesGravityAndFriction`] the
+    /// robot compensates only what it knows, the HAL's payload; under `Full` the model's
+    /// gravity has it). A non-physical payload is refused and nothing changes. RT-safe: no
+    /// allocation (a 3×3 eigen-decomposition validates it).
+    pub fn set_payload(&mut self, added: RigidInertia) -> Result<(), InertiaProblem> {
+        added.validate()?;
+        self.model
+            .set_payload(self.hal_payload.combined(&added))?;
+        self.added_payload = added;
+        self.added_com_tcp = self.model.tcp_in_flange().inverse_transform_point(
+            &nalgebra::Point3::from(added.com),
+        ).coords;
+        Ok(())
+    }
+
+    /// The joint torque that holds the added payload's weight at this pose (zero without
+    /// one): `-Jᵀ [F; r × F]` with `F = m g` at the COM `r` from the TCP (the gravity torque
+    /// of a body on the flange, from the TCP Jacobian). RT-safe.
+    pub fn added_payload_gravity(&self, kin: &Kinematics<DOF>, jac: &Jacobian) -> JointVector {
+        let m = self.added_payload.mass;
+        if m <= 0.0 {
+            return JointVector::zeros();
+        }
+        let f = self.model.gravity() * m;
+        let r = kin.tcp.rotation * self.added_com_tcp;
+        let moment = r.cross(&f);
+        let w = Vector6::new(f.x, f.y, f.z, moment.x, moment.y, moment.z);
+        -(jac.transpose() * w)
+    }
+
+    /// `tare-payload = "apply"`: a point mass of the diagnosed mass at the diagnosed COM,
+    /// added to what the controller carries. The COM's offset along gravity is not observable
+    /// in one orientation: it is put at the TCP's height (a part held in the gripper hangs at
+    /// the TCP; at this orientation the gravity torque is exact wherever it is). RT-safe.
+    fn apply_tare_payload(
+        &mut self,
+        d: &PayloadDiagnosis,
+        tcp_rotation: &Rotation3<f64>,
+    ) -> Result<(), InertiaProblem> {
+        // COM in the TCP frame, then in the flange frame.
+        let com_tcp = tcp_rotation.inverse() * d.com_offset_m;
+        let com_flange = self
+            .model
+            .tcp_in_flange()
+            .transform_point(&nalgebra::Point3::from(com_tcp))
+            .coords;
+        let part = RigidInertia::point_mass(d.mass_kg, com_flange);
+        self.set_payload(self.added_payload.combined(&part))
+    }
+
+    /// A rejected tare: with `tare-payload = "apply"` and a payload diagnosed, once per task,
+    /// the payload goes into the model and the tare runs again (the task stays in its tare
+    /// phase); otherwise the task finishes this cycle, before any approach, as a payload or
+    /// as a contact. RT-safe.
+    fn tare_rejected(&mut self, tcp_rotation: &Rotation3<f64>) {
+        let Some(phase) = self.task.as_ref().map(TaskRunner::phase) else {
+            return;
+        };
+        let payload = self.tare.payload_diagnosis().copied();
+        let apply = self.cfg.tare_payload == TarePayload::Apply
+            && !self.tare_payload_applied
+            && phase == TaskPhase::Tare;
+        if let (Some(d), true) = (payload, apply) {
+            self.tare_payload_applied = true;
+            if self.apply_tare_payload(&d, tcp_rotation).is_ok() {
+                self.tare.reset();
+                return;
+            }
+        }
+        if let Some(task) = self.task.as_mut() {
+            task.reject_tare(payload.is_some());
+        }
     }
 
     /// The last output.
@@ -808,6 +963,7 @@ impl Controller {
         self.p_hold.z = z_start.max(anchor.z);
         self.r_hold = r.r_c;
         self.tare.reset();
+        self.tare_payload_applied = false;
         self.task = Some(TaskRunner::new(params, z_start));
         self.approach_pending = true;
         Ok(())
@@ -909,8 +1065,16 @@ impl Controller {
             self.choose_approach_speed(&kin, &jac)?;
         }
 
+        // The added payload's weight, which the robot does not compensate (`set_payload`).
+        let g_payload = match self.comp.convention {
+            TorqueConvention::ExcludesGravityAndFriction => {
+                self.added_payload_gravity(&kin, &jac)
+            }
+            TorqueConvention::Full => JointVector::zeros(),
+        };
+
         // 1. External torque (Sec. IV).
-        let tau_ext = self.external_torque(input, &kin, &jac, out)?;
+        let tau_ext = self.external_torque(input, &kin, &jac, &g_payload, out)?;
         out.tau_ext = tau_ext;
 
         // 2. Wrench, eq. (3), and the tare (spec §3) while a task is in its tare phase.
@@ -942,7 +1106,7 @@ impl Controller {
         out.twist_c = c.twist_c;
 
         // 5. Joint reference, eq. (4); 6. PID + compensation, eqs. (5), (7).
-        self.joint_torque(s, &kin, &jac, &c, out)
+        self.joint_torque(s, &kin, &jac, &c, &g_payload, out)
     }
 
     /// The impact law's approach speed for the task's limit at this pose
@@ -979,6 +1143,7 @@ impl Controller {
         input: &ControllerInput,
         kin: &Kinematics<DOF>,
         jac: &Jacobian,
+        g_payload: &JointVector,
         out: &mut ControllerOutput,
     ) -> Result<JointVector, ControllerFault> {
         let s = &input.state;
@@ -1020,7 +1185,10 @@ impl Controller {
                     let tau_m = match self.comp.convention {
                         TorqueConvention::ExcludesGravityAndFriction => {
                             // This cycle's kinematics: no second set of sines and cosines.
+                            // The robot added the gravity it knows: the model's but the
+                            // payload the controller compensates itself (in the command).
                             input.tau_written_prev + self.model.gravity_torque_with(kin)
+                                - g_payload
                         }
                         TorqueConvention::Full => {
                             let f = self.comp.friction.map(|f| f.torque(&s.dq));
@@ -1087,11 +1255,10 @@ impl Controller {
         out.activity = ControlActivity::Hold;
         out.task_phase = None;
         out.task_outcome = None;
+        if self.tare.phase() == TarePhase::Rejected {
+            self.tare_rejected(&out.tcp_rotation);
+        }
         if let Some(task) = self.task.as_mut() {
-            if self.tare.phase() == TarePhase::Rejected {
-                // Finishes the task this cycle, before any approach.
-                task.reject_tare();
-            }
             let directive = task.step(&TaskInput {
                 dt: self.cfg.dt,
                 z: reference.p_c.z,
@@ -1175,6 +1342,7 @@ impl Controller {
         kin: &Kinematics<DOF>,
         jac: &Jacobian,
         c: &CompliantReference,
+        g_payload: &JointVector,
         out: &mut ControllerOutput,
     ) -> Result<(), ControllerFault> {
         let sp = *self
@@ -1191,7 +1359,7 @@ impl Controller {
             .map_err(|_| ControllerFault::JointReference)?;
         // From this cycle's kinematics (bit-identical to `torque(q, dq)`): the RNEA reuses the
         // controller's sines and cosines instead of computing its own.
-        let comp = self.comp.torque_with(&self.model, kin, &s.dq);
+        let comp = self.comp.torque_with(&self.model, kin, &s.dq) + g_payload;
         let torque = *self
             .pid
             .step(&sp, &s.q, &s.dq, &comp)

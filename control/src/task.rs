@@ -23,7 +23,11 @@
 //!   (a HAL with a gripper would open it here; the simulated one has none).
 //! * **Tare in contact**: when the controller rejects the tare (the average looked like
 //!   contact, see [`crate::wrench::TareLimits`]) the task finishes at once with
-//!   [`AbortReason::TareInContact`], without an approach: the arm holds where it is.
+//!   [`AbortReason::TareInContact`], without an approach: the arm holds where it is. When the
+//!   rejected average is a weight hanging at the TCP ([`crate::wrench::PayloadCheck`]) the
+//!   reason is [`AbortReason::PayloadDetected`] instead (or, with `tare-payload = "apply"`, the
+//!   controller adds the estimated payload to its model and tares again, see
+//!   [`crate::controller`]).
 
 // Runs on the RT thread: no heap types, allocating conversions or formatting (clippy.toml).
 #![deny(
@@ -235,6 +239,11 @@ pub enum AbortReason {
     Stopped,
     /// The tare at the task start looked like contact (rejected): nothing moved.
     TareInContact,
+    /// The tare at the task start measured a weight hanging at the TCP in free space, an
+    /// undeclared payload (rejected, not a contact; `crate::wrench::PayloadDiagnosis`, the
+    /// mass in `Controller::wrench_tare`): nothing moved. Declare it (`[controller]
+    /// payload-mass-kg`, `payload-com-m`) or let the tare apply it (`tare-payload = "apply"`).
+    PayloadDetected,
 }
 
 impl AbortReason {
@@ -246,6 +255,10 @@ impl AbortReason {
             Self::Fault => "fault",
             Self::Stopped => "stopped",
             Self::TareInContact => "the tare measured a contact force",
+            Self::PayloadDetected => {
+                "the tare measured an undeclared payload: set [controller] payload-mass-kg \
+                 (and payload-com-m), or tare-payload = \"apply\""
+            }
         }
     }
 }
@@ -416,12 +429,18 @@ impl TaskRunner {
         }
     }
 
-    /// The tare was rejected (it looked like contact): in the tare phase the task finishes at
-    /// once with [`AbortReason::TareInContact`], before any approach; in any other phase
-    /// (no tare runs there) nothing changes. RT-safe.
-    pub fn reject_tare(&mut self) {
+    /// The tare was rejected (it looked like contact, or like an undeclared payload when
+    /// `payload`): in the tare phase the task finishes at once with
+    /// [`AbortReason::TareInContact`] (or [`AbortReason::PayloadDetected`]), before any
+    /// approach; in any other phase (no tare runs there) nothing changes. RT-safe.
+    pub fn reject_tare(&mut self, payload: bool) {
         if self.phase == TaskPhase::Tare {
-            self.finish(TaskOutcome::Aborted(AbortReason::TareInContact));
+            let reason = if payload {
+                AbortReason::PayloadDetected
+            } else {
+                AbortReason::TareInContact
+            };
+            self.finish(TaskOutcome::Aborted(reason));
         }
     }
 

@@ -217,6 +217,100 @@ pub enum TareRejection {
     NonFinite,
 }
 
+/// What a rejected tare's wrench looks like when it is a payload (see [`PayloadCheck`]).
+///
+/// The wrench judged is the rejected average minus the last accepted tare's (force and
+/// moment) when one was accepted since [`WrenchTare::clear_history`] (a part picked up since:
+/// the estimator's pose-dependent model-error bias cancels), else the average itself (the
+/// bias, ~1-2 N, stays in: the mass is then good to ~±0.15 kg).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PayloadDiagnosis {
+    /// `|f · ĝ| / |g|`, kg.
+    pub mass_kg: f64,
+    /// Horizontal offset of the payload's COM from the TCP, base frame, m (⟂ gravity: the
+    /// offset along gravity is not observable at one orientation).
+    pub com_offset_m: Vector3<f64>,
+    /// Force across gravity, N (what the check bounded).
+    pub cross_force_n: f64,
+    /// Moment about the gravity axis, N m (what the check bounded).
+    pub vertical_moment_nm: f64,
+    /// Judged against the last accepted tare (`true`) or absolutely (`false`).
+    pub relative: bool,
+}
+
+/// When a rejected tare is a payload rather than a contact: the force points along gravity
+/// and the moment is that of a weight hanging at a point near the TCP. With `w = f · ĝ`
+/// (ĝ the unit gravity vector, base −z):
+/// * `w >= min_mass_kg |g|` (it pulls down: a surface under the TCP pushes up);
+/// * `|f - w ĝ| <= cross_force_n + cross_force_frac w` (a push has a horizontal part);
+/// * `|m · ĝ| <= vertical_moment_nm` (a weight has no moment about the vertical);
+/// * the COM's horizontal offset `|ĝ × m| / w <= max_offset_m`.
+///
+/// ## Defaults (a decision, from measurements on the simulated Panda)
+/// `control/tests/payload.rs` (`measure_free_space_wrench_bias`, ignored, prints them): the
+/// free-space tare (100-cycle average) without payload, EKF, arm mass errors 2-6 %, COM errors
+/// 2 mm, at the ready pose and 40 random reachable poses: the force across gravity ≤ 1.9 N,
+/// the vertical moment ≤ 0.09 N m; tare to tare at one pose ≤ 0.3 N. So `cross_force_n` =
+/// 3 N (1.5× the bias), `cross_force_frac` = 0.1 (5.7°: the bias scales with nothing, this is
+/// margin for a tilted estimate), `vertical_moment_nm` = 0.3 N m (3×), `max_offset_m` =
+/// 0.15 m (a part in the gripper; a lever beyond it is a contact), `min_mass_kg` = 0.1.
+/// A push at the TCP straight down (along gravity, no moment) cannot be told from a payload:
+/// from below, in free space, nothing pushes down, and a hand pushing from above is refused
+/// either way (the task does not run).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PayloadCheck {
+    /// Gravity in the base frame, m/s² (the model's).
+    pub gravity: Vector3<f64>,
+    pub min_mass_kg: f64,
+    pub cross_force_n: f64,
+    pub cross_force_frac: f64,
+    pub vertical_moment_nm: f64,
+    pub max_offset_m: f64,
+}
+
+impl Default for PayloadCheck {
+    fn default() -> Self {
+        Self {
+            gravity: Vector3::new(0.0, 0.0, -9.81),
+            min_mass_kg: 0.1,
+            cross_force_n: 3.0,
+            cross_force_frac: 0.1,
+            vertical_moment_nm: 0.3,
+            max_offset_m: 0.15,
+        }
+    }
+}
+
+/// The payload test of [`PayloadCheck`] on one wrench (on the robot, at the TCP, base frame):
+/// `Some` when it looks like a weight hanging near the TCP. Pure, RT-safe; NaN never passes.
+pub fn diagnose_payload(wrench: &Vector6<f64>, check: &PayloadCheck) -> Option<PayloadDiagnosis> {
+    let g = check.gravity.norm();
+    if !(g.is_finite() && g > 0.0) || !wrench.iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    let down = check.gravity / g;
+    let f = Vector3::new(wrench[0], wrench[1], wrench[2]);
+    let m = Vector3::new(wrench[3], wrench[4], wrench[5]);
+    let w = f.dot(&down);
+    if !(w >= check.min_mass_kg * g) {
+        return None;
+    }
+    let cross_force_n = (f - down * w).norm();
+    let vertical_moment_nm = m.dot(&down).abs();
+    // m = r × (w ĝ) ⇒ ĝ × m = w r⊥.
+    let com_offset_m = down.cross(&m) / w;
+    let plausible = cross_force_n <= check.cross_force_n + check.cross_force_frac * w
+        && vertical_moment_nm <= check.vertical_moment_nm
+        && com_offset_m.norm() <= check.max_offset_m;
+    plausible.then_some(PayloadDiagnosis {
+        mass_kg: w / g,
+        com_offset_m,
+        cross_force_n,
+        vertical_moment_nm,
+        relative: false,
+    })
+}
+
 /// The tare's contact checks, N. Both are `> 0`; infinity disables a check.
 ///
 /// ## Defaults (a decision, from measurements on the simulated Panda)
@@ -287,6 +381,11 @@ pub struct WrenchTare {
     rejection: Option<TareRejection>,
     /// Force of the last accepted tare (the relative check's reference).
     accepted: Option<Vector3<f64>>,
+    /// Moment of the last accepted tare (the payload diagnosis' reference).
+    accepted_moment: Vector3<f64>,
+    payload_check: PayloadCheck,
+    /// The rejected average judged as a payload ([`PayloadCheck`]).
+    payload: Option<PayloadDiagnosis>,
 }
 
 impl WrenchTare {
@@ -304,6 +403,9 @@ impl WrenchTare {
             tare: Vector6::zeros(),
             rejection: None,
             accepted: None,
+            accepted_moment: Vector3::zeros(),
+            payload_check: PayloadCheck::default(),
+            payload: None,
         })
     }
 
@@ -321,6 +423,12 @@ impl WrenchTare {
         Ok(self)
     }
 
+    /// Replaces the payload test of a rejected tare (its gravity: the model's). Setup.
+    pub fn with_payload_check(mut self, check: PayloadCheck) -> Self {
+        self.payload_check = check;
+        self
+    }
+
     /// The contact checks.
     pub fn limits(&self) -> &TareLimits {
         &self.limits
@@ -333,6 +441,7 @@ impl WrenchTare {
         self.sum = Vector6::zeros();
         self.tare = Vector6::zeros();
         self.rejection = None;
+        self.payload = None;
     }
 
     /// Forgets the last accepted tare: the next one gets the absolute check only (after a
@@ -364,6 +473,11 @@ impl WrenchTare {
         self.rejection
     }
 
+    /// The rejected tare looked like a payload, not a contact ([`PayloadCheck`]).
+    pub fn payload_diagnosis(&self) -> Option<&PayloadDiagnosis> {
+        self.payload.as_ref()
+    }
+
     /// The force of the last accepted tare since [`WrenchTare::clear_history`].
     pub fn accepted_force(&self) -> Option<&Vector3<f64>> {
         self.accepted.as_ref()
@@ -387,11 +501,15 @@ impl WrenchTare {
                             Ok(force) => {
                                 self.tare = tare;
                                 self.accepted = Some(force);
+                                self.accepted_moment = Vector3::new(tare[3], tare[4], tare[5]);
                                 // Tared from the cycle it completes on: the caller switches
                                 // its logic on `phase() == Done` after this call.
                                 return wrench - self.tare;
                             }
-                            Err(r) => self.rejection = Some(r),
+                            Err(r) => {
+                                self.rejection = Some(r);
+                                self.payload = self.diagnose(&tare);
+                            }
                         }
                     }
                 }
@@ -400,6 +518,20 @@ impl WrenchTare {
             TarePhase::Done => wrench - self.tare,
             TarePhase::Rejected => *wrench,
         }
+    }
+
+    /// The payload test on a rejected average: against the last accepted tare when there is
+    /// one (its model-error bias cancels), else absolutely.
+    fn diagnose(&self, tare: &Vector6<f64>) -> Option<PayloadDiagnosis> {
+        let (wrench, relative) = match &self.accepted {
+            Some(f) => {
+                let m = &self.accepted_moment;
+                let reference = Vector6::new(f.x, f.y, f.z, m.x, m.y, m.z);
+                (tare - reference, true)
+            }
+            None => (*tare, false),
+        };
+        diagnose_payload(&wrench, &self.payload_check).map(|d| PayloadDiagnosis { relative, ..d })
     }
 
     /// The contact checks on a completed average; the accepted force on success.

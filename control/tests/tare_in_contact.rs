@@ -758,7 +758,7 @@ fn a_rejected_tare_finishes_the_task_in_its_tare_phase_only() {
     let mut t = TaskRunner::new(TaskParams::probe(), 0.0);
     t.step(&input(false));
     assert_eq!(t.phase(), TaskPhase::Tare);
-    t.reject_tare();
+    t.reject_tare(false);
     assert_eq!(t.phase(), TaskPhase::Finished);
     assert_eq!(
         t.outcome(),
@@ -772,7 +772,7 @@ fn a_rejected_tare_finishes_the_task_in_its_tare_phase_only() {
     let mut t = TaskRunner::new(TaskParams::probe(), 0.0);
     t.step(&input(true));
     assert_eq!(t.phase(), TaskPhase::Approach);
-    t.reject_tare();
+    t.reject_tare(false);
     assert_eq!(t.phase(), TaskPhase::Approach);
     assert_eq!(t.outcome(), TaskOutcome::Running);
     assert_eq!(

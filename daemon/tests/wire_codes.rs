@@ -24,6 +24,11 @@ fn every_task_outcome_decodes_to_the_same_outcome_on_the_wire() {
             W::TareInContact,
             106,
         ),
+        (
+            TaskOutcome::Aborted(A::PayloadDetected),
+            W::PayloadDetected,
+            107,
+        ),
     ];
     // Every wire outcome is produced by exactly one controller outcome.
     assert_eq!(pairs.len(), W::ALL.len());

@@ -337,6 +337,9 @@ wire_code! {
         /// Aborted before the approach: the free-space tare measured a force that looks like
         /// contact (the arm already touched something when the task started).
         TareInContact = 106, "tare-in-contact", "the tare measured a contact force: move the arm clear of the surface (after a payload change, send recover)";
+        /// Aborted before the approach: the free-space tare measured a weight hanging at the
+        /// TCP, an undeclared payload (not a contact).
+        PayloadDetected = 107, "payload-detected", "the tare measured an undeclared payload: declare it ([controller] payload-mass-kg, payload-com-m) or set tare-payload = \"apply\"";
     }
 }
 
@@ -547,6 +550,7 @@ mod task_and_fault_code_tests {
             (TaskOutcomeCode::Fault, 104),
             (TaskOutcomeCode::Stopped, 105),
             (TaskOutcomeCode::TareInContact, 106),
+            (TaskOutcomeCode::PayloadDetected, 107),
         ];
         assert_eq!(outcomes.len(), TaskOutcomeCode::ALL.len());
         for (o, c) in outcomes {
@@ -565,7 +569,7 @@ mod task_and_fault_code_tests {
         );
         assert_eq!(TaskOutcomeCode::from_u32(2), None);
         assert_eq!(TaskOutcomeCode::from_u32(100), None);
-        assert_eq!(TaskOutcomeCode::from_u32(107), None);
+        assert_eq!(TaskOutcomeCode::from_u32(108), None);
     }
 
     #[test]

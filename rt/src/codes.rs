@@ -134,6 +134,7 @@ impl ToWire for AbortReason {
             Self::Fault => TaskOutcomeCode::Fault,
             Self::Stopped => TaskOutcomeCode::Stopped,
             Self::TareInContact => TaskOutcomeCode::TareInContact,
+            Self::PayloadDetected => TaskOutcomeCode::PayloadDetected,
         }
     }
 }
@@ -355,6 +356,7 @@ mod tests {
             TaskOutcome::Aborted(A::Fault),
             TaskOutcome::Aborted(A::Stopped),
             TaskOutcome::Aborted(A::TareInContact),
+            TaskOutcome::Aborted(A::PayloadDetected),
         ];
         assert_eq!(outcomes.len(), TaskOutcomeCode::ALL.len());
         for o in outcomes {

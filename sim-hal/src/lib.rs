@@ -55,7 +55,7 @@ pub use scenario::{Scenario, ScenarioError};
 pub use sensors::{SensorChain, SensorConfig};
 
 use nalgebra::{Vector3, Vector6};
-use osif_hal::model::PandaModel;
+use osif_hal::model::{InertiaProblem, PandaModel, RigidInertia};
 use osif_hal::{
     Capabilities, DOF, Hal, HalError, JointState, JointVector, Pacing, RobotFault, TorqueCommand,
     TorqueConvention,
@@ -201,6 +201,8 @@ pub struct SimHal {
     read_pending: bool,
     missed: u64,
     pushes: PushSchedule,
+    /// The scenario's hand (flange frame), what the true arm carries beside a part.
+    hand: RigidInertia,
 }
 
 impl SimHal {
@@ -236,6 +238,7 @@ impl SimHal {
             read_pending: false,
             missed: 0,
             pushes: PushSchedule::new(scenario.pushes.clone()),
+            hand: scenario.hand_inertia(),
         })
     }
 
@@ -269,6 +272,14 @@ impl SimHal {
     /// afresh; the arm and the command are untouched. RT-safe.
     pub fn set_environment(&mut self, kind: EnvironmentKind) {
         self.plant.set_environment(kind);
+    }
+
+    /// The true arm picks up (or drops) an undeclared part: `part` (flange frame) is what it
+    /// carries beside the hand from now on (replacing the scenario's `payload_mass`). The
+    /// firmware's nominal model is unchanged. A non-physical part is refused and nothing
+    /// changes. RT-safe.
+    pub fn set_true_part(&mut self, part: RigidInertia) -> Result<(), InertiaProblem> {
+        self.plant.set_payload(self.hand.combined(&part))
     }
 
     /// Physics steps per control cycle.

@@ -373,6 +373,16 @@ impl Plant {
         fault
     }
 
+    /// Changes what the true arm carries at the flange (flange frame, the hand included, as
+    /// the true model's payload): the gripper picked up or dropped a part. A non-physical
+    /// payload is refused and nothing changes. RT-safe.
+    pub fn set_payload(
+        &mut self,
+        payload: osif_hal::model::RigidInertia,
+    ) -> Result<(), osif_hal::model::InertiaProblem> {
+        self.model.set_payload(payload)
+    }
+
     /// The external push at the TCP (base frame, N) for the next steps (held until changed).
     /// RT-safe.
     pub fn set_push(&mut self, f: Vector3<f64>) {

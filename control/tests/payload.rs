@@ -156,3 +156,325 @@ fn measure_free_space_wrench_bias() {
         );
     }
 }
+
+// =============================================================================================
+// The diagnosis: a payload is a payload, a contact is a contact
+// =============================================================================================
+
+/// The true horizontal offset of the part's COM from the TCP (base frame) at the arm's true
+/// pose, m.
+fn true_offset(r: &Rig, com_flange: [f64; 3]) -> Vector3<f64> {
+    let model = r.cycle.hal.nominal_model();
+    let kin = model.forward_kinematics(&r.truth().q);
+    let c_tcp = model
+        .tcp_in_flange()
+        .inverse_transform_point(&nalgebra::Point3::from(Vector3::from(com_flange)))
+        .coords;
+    let mut off = kin.tcp.rotation * c_tcp;
+    off.z = 0.0;
+    off
+}
+
+/// One payload case: (mass kg, COM in the flange frame m, arm mass error).
+const PAYLOADS: [(f64, [f64; 3], f64); 8] = [
+    (0.2, [0.05, 0.0, 0.02], 0.02),
+    (0.2, [0.0, -0.035, 0.05], 0.06),
+    (0.5, [0.035, 0.035, 0.0], 0.02),
+    (0.8, [-0.05, 0.0, 0.05], 0.04),
+    (1.2, [0.0, 0.0, 0.03], 0.02),
+    (1.2, [0.03, -0.04, 0.04], 0.06),
+    (2.0, [0.0, 0.05, 0.05], 0.02),
+    (2.0, [-0.035, -0.035, 0.02], 0.04),
+];
+
+/// The diagnosis of a measured tare with the part, absolutely and against a tare taken at the
+/// same pose before the part was picked up; the true offset.
+fn diagnose_measured(
+    mass: f64,
+    com: [f64; 3],
+    mass_error: f64,
+) -> (Option<PayloadDiagnosis>, Option<PayloadDiagnosis>, Vector3<f64>) {
+    let mut r = Rig::new(&free(mass_error, 0.0, [0.0; 3], 3), never_rejecting());
+    r.run(50);
+    let empty = tare_average(&mut r);
+    r.cycle
+        .hal
+        .set_true_part(RigidInertia::point_mass(mass, Vector3::from(com)))
+        .unwrap();
+    r.run(1500);
+    let loaded = tare_average(&mut r);
+    let check = PayloadCheck::default();
+    let absolute = diagnose_payload(&loaded, &check);
+    let relative = diagnose_payload(&(loaded - empty), &check);
+    (absolute, relative, true_offset(&r, com))
+}
+
+#[test]
+fn measured_payloads_of_0_2_to_2_kg_are_diagnosed_with_their_mass_and_com_offset() {
+    println!(
+        "{:>5} {:>22} {:>5} | {:>9} {:>9} | {:>9} {:>9}",
+        "kg", "COM flange (m)", "err", "abs dm kg", "abs dr mm", "rel dm kg", "rel dr mm"
+    );
+    for (mass, com, mass_error) in PAYLOADS {
+        let (absolute, relative, offset) = diagnose_measured(mass, com, mass_error);
+        let what = format!("{mass} kg at {com:?}, arm mass error {mass_error}");
+        let rel = relative.unwrap_or_else(|| panic!("{what}: relative: not a payload"));
+        let abs = absolute.unwrap_or_else(|| panic!("{what}: absolute: not a payload"));
+        let dm = |d: &PayloadDiagnosis| d.mass_kg - mass;
+        let dr = |d: &PayloadDiagnosis| (d.com_offset_m - offset).norm() * 1e3;
+        println!(
+            "{mass:5.1} {:>22} {:4.0}% | {:+9.3} {:9.1} | {:+9.4} {:9.1}",
+            format!("{com:?}"),
+            mass_error * 100.0,
+            dm(&abs),
+            dr(&abs),
+            dm(&rel),
+            dr(&rel)
+        );
+        // Against the empty-gripper tare the bias cancels: 5 % (or 10 g), 5 mm.
+        assert!(dm(&rel).abs() <= (0.05 * mass).max(0.01), "{what}: {rel:?}");
+        assert!(dr(&rel) <= 5.0, "{what}: {rel:?} vs {offset:?}");
+        // Absolutely the free-space bias stays in (≤ 5 N at 6 % mass error).
+        assert!(dm(&abs).abs() <= 0.55, "{what}: {abs:?}");
+    }
+}
+
+/// Raises a 10 kN/m surface under the TCP at 2 mm/s until it presses with `target_n` (true
+/// force), then lets the arm settle for 2 s. The settled true force.
+fn press(r: &mut Rig, target_n: f64) -> f64 {
+    let material = ContactMaterial::new(1e4, 0.5, 0.3);
+    let mut height = r.truth().tcp_position.z - 1e-3;
+    for _ in 0..20_000 {
+        r.cycle
+            .hal
+            .set_environment(EnvironmentKind::Surface(Surface {
+                normal: Vector3::z(),
+                height,
+                material,
+            }));
+        if r.step_truth().contact_wrench[2] >= target_n {
+            return r.run(2000).contact_wrench[2];
+        }
+        height += 2e-6;
+    }
+    panic!("the surface never pressed with {target_n} N");
+}
+
+/// A constant push at the TCP (base frame, N) from the start on.
+fn pushed(force: [f64; 3]) -> Scenario {
+    Scenario {
+        pushes: vec![Push {
+            start_s: 0.0,
+            duration_s: 1e3,
+            force: Vector3::from(force),
+            profile: PushProfile::Step,
+            ramp_s: 0.0,
+        }],
+        ..free(0.02, 0.0, [0.0; 3], 5)
+    }
+}
+
+#[test]
+fn an_undeclared_payload_ends_the_task_as_payload_detected_with_its_mass() {
+    // Absolutely (the first task: above the tare's 10 N), and against an accepted tare (a
+    // part picked up since: above its 2 N shift).
+    for (mass, com, mass_error) in PAYLOADS {
+        let what = format!("{mass} kg at {com:?}, arm mass error {mass_error}");
+        if mass >= 1.2 {
+            let mut r = Rig::new(&free(mass_error, mass, com, 4), ControllerConfig::default());
+            r.run(50);
+            let outcome = tare(&mut r);
+            assert_eq!(
+                outcome,
+                Some(TaskOutcome::Aborted(AbortReason::PayloadDetected)),
+                "{what}, absolute"
+            );
+            let d = *r.controller().wrench_tare().payload_diagnosis().unwrap();
+            assert!(!d.relative);
+            assert!((d.mass_kg - mass).abs() <= 0.55, "{what}: {d:?}");
+            println!("absolute {what}: {:.3} kg", d.mass_kg);
+        }
+        if mass >= 0.5 {
+            let mut r = Rig::new(&free(mass_error, 0.0, [0.0; 3], 4), ControllerConfig::default());
+            r.run(50);
+            assert_eq!(tare(&mut r), None, "{what}: the empty tare");
+            r.cycle
+                .hal
+                .set_true_part(RigidInertia::point_mass(mass, Vector3::from(com)))
+                .unwrap();
+            r.run(1500);
+            let outcome = tare(&mut r);
+            assert_eq!(
+                outcome,
+                Some(TaskOutcome::Aborted(AbortReason::PayloadDetected)),
+                "{what}, relative"
+            );
+            let d = *r.controller().wrench_tare().payload_diagnosis().unwrap();
+            assert!(d.relative);
+            assert!((d.mass_kg - mass).abs() <= 0.05 * mass, "{what}: {d:?}");
+            println!("relative {what}: {:.3} kg", d.mass_kg);
+        }
+    }
+}
+
+#[test]
+fn a_contact_is_still_refused_as_a_contact() {
+    let contact = Some(TaskOutcome::Aborted(AbortReason::TareInContact));
+    // A surface pressing the TCP from below, absolutely and against an accepted tare.
+    for (target, history) in [(20.0, false), (8.0, true), (4.0, true)] {
+        let mut r = Rig::new(&free(0.02, 0.0, [0.0; 3], 6), ControllerConfig::default());
+        r.run(50);
+        if history {
+            assert_eq!(tare(&mut r), None);
+        }
+        let f = press(&mut r, target);
+        assert_eq!(tare(&mut r), contact, "pressing {f:.1} N (history {history})");
+        assert!(r.controller().wrench_tare().payload_diagnosis().is_none());
+    }
+    // Pushes with a horizontal part (30° and more from the vertical), also downwards.
+    for force in [
+        [8.0, 0.0, -12.0],
+        [0.0, -10.0, -10.0],
+        [6.0, 6.0, -12.0],
+        [12.0, 0.0, 0.0],
+    ] {
+        let mut r = Rig::new(&pushed(force), ControllerConfig::default());
+        r.run(500);
+        assert_eq!(tare(&mut r), contact, "push {force:?}");
+    }
+    // The same pushes arriving after an accepted tare.
+    for force in [[5.0, 0.0, -5.0], [0.0, 4.0, -3.0]] {
+        let mut sc = pushed(force);
+        sc.pushes[0].start_s = 1.0;
+        let mut r = Rig::new(&sc, ControllerConfig::default());
+        r.run(50);
+        assert_eq!(tare(&mut r), None);
+        r.run(1500);
+        assert_eq!(tare(&mut r), contact, "push {force:?} after a tare");
+    }
+}
+
+// =============================================================================================
+// A declared or applied payload: the task runs
+// =============================================================================================
+
+/// A probe on `probe-10n` carrying the undeclared part: outcome, peak true impact force before
+/// the first switch, the mean true force over the hold, and the controller's added payload.
+fn probe_with_part(
+    mass: f64,
+    com: [f64; 3],
+    cfg: ControllerConfig,
+) -> (Option<TaskOutcome>, f64, f64, RigidInertia) {
+    let sc = Scenario {
+        payload_mass: mass,
+        payload_com: Vector3::from(com),
+        ..scenario("probe-10n")
+    };
+    let p = TaskParams {
+        hold_s: 1.0,
+        max_travel_m: 0.05,
+        timeout_s: 20.0,
+        ..TaskParams::probe()
+    };
+    let mut r = Rig::new(&sc, cfg);
+    r.run(50);
+    r.start_task(p);
+    let (mut peak, mut hold_sum, mut hold_n) = (0.0f64, 0.0, 0u32);
+    let mut switched = false;
+    for _ in 0..25_000 {
+        let t = r.step_truth();
+        let out = r.output();
+        switched |= out.task_phase == Some(TaskPhase::Contact);
+        if !switched {
+            peak = peak.max(t.contact_wrench[2]);
+        }
+        if out.task_phase == Some(TaskPhase::Hold) {
+            hold_sum += t.contact_wrench[2];
+            hold_n += 1;
+        }
+        if out.task_phase == Some(TaskPhase::Finished) {
+            break;
+        }
+    }
+    assert!(!r.faulted(), "fault {:?}", r.guard_fault());
+    let hold = hold_sum / f64::from(hold_n.max(1));
+    (r.outcome(), peak, hold, *r.controller().added_payload())
+}
+
+#[test]
+fn a_probe_carrying_1_2_kg_is_refused_undeclared_and_completes_declared_or_applied() {
+    let (mass, com) = (1.2, [0.03, 0.0, 0.04]);
+    let (outcome, ..) = probe_with_part(mass, com, ControllerConfig::default());
+    assert_eq!(
+        outcome,
+        Some(TaskOutcome::Aborted(AbortReason::PayloadDetected))
+    );
+    let declared = ControllerConfig {
+        payload_mass_kg: mass,
+        payload_com_m: com,
+        ..ControllerConfig::default()
+    };
+    let applied = ControllerConfig {
+        tare_payload: TarePayload::Apply,
+        ..ControllerConfig::default()
+    };
+    for (what, cfg) in [("declared", declared), ("applied", applied)] {
+        let (outcome, peak, hold, added) = probe_with_part(mass, com, cfg);
+        println!(
+            "{what}: {outcome:?}, impact {peak:.2} N, hold {hold:.2} N, model carries {:.3} kg \
+             at {:?}",
+            added.mass, added.com
+        );
+        assert_eq!(outcome, Some(TaskOutcome::Completed), "{what}");
+        assert!(peak <= 10.0, "{what}: impact {peak} N");
+        assert!((hold - 30.0).abs() <= 1.5, "{what}: hold {hold} N");
+        assert!((added.mass - mass).abs() <= 0.2, "{what}: {added:?}");
+    }
+}
+
+#[test]
+fn set_payload_gives_the_true_models_gravity_torque_in_place_without_allocating() {
+    let (mass, com) = (1.5, Vector3::new(0.04, -0.03, 0.05));
+    let sc = Scenario {
+        mass_error_frac: 0.0,
+        com_error_m: 0.0,
+        payload_mass: mass,
+        payload_com: com,
+        ..free(0.0, 0.0, [0.0; 3], 1)
+    };
+    let truth = sc.true_model().unwrap();
+    let mut r = Rig::new(&sc, ControllerConfig::default());
+    r.run(5);
+    let cfg = *r.controller().config();
+    let sim = SimHal::from_scenario(&sc, SimPacing::Lockstep).unwrap();
+    let nominal = sim.nominal_model().clone();
+    let mut c = osif_control::controller::Controller::new(
+        cfg,
+        nominal.clone(),
+        &osif_hal::Hal::capabilities(&sim),
+        r.state(),
+    )
+    .unwrap();
+    let part = RigidInertia::point_mass(mass, com);
+    let allocations = osif_testkit::alloc::allocations_in(|| c.set_payload(part).unwrap());
+    assert_eq!(allocations, 0);
+    assert_eq!(c.added_payload(), &part);
+    for q in poses(20, 3) {
+        let kin = c.model().forward_kinematics(&q);
+        let jac = c.model().tcp_jacobian(&kin);
+        let g = c.model().gravity_torque(&q);
+        let g_true = truth.gravity_torque(&q);
+        assert!((g - g_true).norm() <= 1e-9, "model {g} vs true {g_true}");
+        // What the controller compensates: the part's share alone.
+        let g_part = c.added_payload_gravity(&kin, &jac);
+        let g_nom = nominal.gravity_torque(&q);
+        assert!((g_part - (g_true - g_nom)).norm() <= 1e-9, "{g_part} vs {}", g_true - g_nom);
+    }
+    // Back to nothing.
+    c.set_payload(RigidInertia::ZERO).unwrap();
+    let q = sc.q0;
+    assert!((c.model().gravity_torque(&q) - nominal.gravity_torque(&q)).norm() <= 1e-12);
+    // A non-physical payload is refused and changes nothing.
+    assert!(c.set_payload(RigidInertia::point_mass(-1.0, com)).is_err());
+    assert_eq!(c.added_payload(), &RigidInertia::ZERO);
+}

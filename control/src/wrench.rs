@@ -222,7 +222,8 @@ pub enum TareRejection {
 /// The wrench judged is the rejected average minus the last accepted tare's (force and
 /// moment) when one was accepted since [`WrenchTare::clear_history`] (a part picked up since:
 /// the estimator's pose-dependent model-error bias cancels), else the average itself (the
-/// bias, ~1-2 N, stays in: the mass is then good to ~±0.15 kg).
+/// bias stays in: measured +0.11 kg at 2 % arm mass error, +0.32 kg at 6 %, the offset off by
+/// up to 8-13 cm for 0.2 kg, 1-2 cm for 2 kg).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PayloadDiagnosis {
     /// `|f · ĝ| / |g|`, kg.
@@ -246,17 +247,29 @@ pub struct PayloadDiagnosis {
 /// * `|m · ĝ| <= vertical_moment_nm` (a weight has no moment about the vertical);
 /// * the COM's horizontal offset `|ĝ × m| / w <= max_offset_m`.
 ///
+/// Judged against the last accepted tare (a part picked up since, [`PayloadDiagnosis`]) the
+/// estimator's bias cancels and the `relative_*` bounds apply.
+///
 /// ## Defaults (a decision, from measurements on the simulated Panda)
 /// `control/tests/payload.rs` (`measure_free_space_wrench_bias`, ignored, prints them): the
-/// free-space tare (100-cycle average) without payload, EKF, arm mass errors 2-6 %, COM errors
-/// 2 mm, at the ready pose and 40 random reachable poses: the force across gravity ≤ 1.9 N,
-/// the vertical moment ≤ 0.09 N m; tare to tare at one pose ≤ 0.3 N. So `cross_force_n` =
-/// 3 N (1.5× the bias), `cross_force_frac` = 0.1 (5.7°: the bias scales with nothing, this is
-/// margin for a tilted estimate), `vertical_moment_nm` = 0.3 N m (3×), `max_offset_m` =
-/// 0.15 m (a part in the gripper; a lever beyond it is a contact), `min_mass_kg` = 0.1.
-/// A push at the TCP straight down (along gravity, no moment) cannot be told from a payload:
-/// from below, in free space, nothing pushes down, and a hand pushing from above is refused
-/// either way (the task does not run).
+/// free-space tare (100-cycle average) without payload, EKF, the ready pose and 29 random
+/// reachable poses, 2 tares each, arm mass errors 2 / 4 / 6 % (COM errors 2 mm): `|f|` ≤
+/// 1.90 / 3.47 / 5.04 N, the force across gravity ≤ 1.13 / 2.05 / 2.96 N, the moment about
+/// the vertical ≤ 0.30 / 0.54 / 0.79 N m. The bias scales with the arm's model error, not
+/// with the payload.
+/// * `cross_force_n` = 4.5 N and `vertical_moment_nm` = 1.2 N m: 1.5× the bias at 6 %;
+///   `cross_force_frac` = 0.1 (5.7°, margin for the estimate's direction);
+/// * `relative_cross_force_n` = 1.5 N, `relative_vertical_moment_nm` = 0.3 N m: the change
+///   from tare to tare is ≤ 0.93 N also after the arm moved 10 cm
+///   ([`TareLimits`]' measurements); with the part the relative estimate's mass is within
+///   10 g, its offset within 3 mm (the test's table);
+/// * `max_offset_m` = 0.25 m (a part in the gripper, plus the absolute bias: the moment bias
+///   ≤ 1.7 N m at 6 % over the smallest rejected weight, 10 N; a longer lever is a contact),
+///   `min_mass_kg` = 0.1.
+///
+/// So a push at the TCP within ~6° (+ 4.5 N) of straight down cannot be told from a payload
+/// (1.5 N against an accepted tare). From below, in free space, nothing pushes down, and the
+/// task does not run either way: it is refused, only under another name.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PayloadCheck {
     /// Gravity in the base frame, m/s² (the model's).
@@ -265,6 +278,8 @@ pub struct PayloadCheck {
     pub cross_force_n: f64,
     pub cross_force_frac: f64,
     pub vertical_moment_nm: f64,
+    pub relative_cross_force_n: f64,
+    pub relative_vertical_moment_nm: f64,
     pub max_offset_m: f64,
 }
 
@@ -273,21 +288,33 @@ impl Default for PayloadCheck {
         Self {
             gravity: Vector3::new(0.0, 0.0, -9.81),
             min_mass_kg: 0.1,
-            cross_force_n: 3.0,
+            cross_force_n: 4.5,
             cross_force_frac: 0.1,
-            vertical_moment_nm: 0.3,
-            max_offset_m: 0.15,
+            vertical_moment_nm: 1.2,
+            relative_cross_force_n: 1.5,
+            relative_vertical_moment_nm: 0.3,
+            max_offset_m: 0.25,
         }
     }
 }
 
-/// The payload test of [`PayloadCheck`] on one wrench (on the robot, at the TCP, base frame):
-/// `Some` when it looks like a weight hanging near the TCP. Pure, RT-safe; NaN never passes.
-pub fn diagnose_payload(wrench: &Vector6<f64>, check: &PayloadCheck) -> Option<PayloadDiagnosis> {
+/// The payload test of [`PayloadCheck`] on one wrench (on the robot, at the TCP, base frame;
+/// `relative`: the change since an accepted tare): `Some` when it looks like a weight hanging
+/// near the TCP. Pure, RT-safe; NaN never passes.
+pub fn diagnose_payload(
+    wrench: &Vector6<f64>,
+    check: &PayloadCheck,
+    relative: bool,
+) -> Option<PayloadDiagnosis> {
     let g = check.gravity.norm();
     if !(g.is_finite() && g > 0.0) || !wrench.iter().all(|v| v.is_finite()) {
         return None;
     }
+    let (cross_n, vertical_nm) = if relative {
+        (check.relative_cross_force_n, check.relative_vertical_moment_nm)
+    } else {
+        (check.cross_force_n, check.vertical_moment_nm)
+    };
     let down = check.gravity / g;
     let f = Vector3::new(wrench[0], wrench[1], wrench[2]);
     let m = Vector3::new(wrench[3], wrench[4], wrench[5]);
@@ -299,15 +326,15 @@ pub fn diagnose_payload(wrench: &Vector6<f64>, check: &PayloadCheck) -> Option<P
     let vertical_moment_nm = m.dot(&down).abs();
     // m = r × (w ĝ) ⇒ ĝ × m = w r⊥.
     let com_offset_m = down.cross(&m) / w;
-    let plausible = cross_force_n <= check.cross_force_n + check.cross_force_frac * w
-        && vertical_moment_nm <= check.vertical_moment_nm
+    let plausible = cross_force_n <= cross_n + check.cross_force_frac * w
+        && vertical_moment_nm <= vertical_nm
         && com_offset_m.norm() <= check.max_offset_m;
     plausible.then_some(PayloadDiagnosis {
         mass_kg: w / g,
         com_offset_m,
         cross_force_n,
         vertical_moment_nm,
-        relative: false,
+        relative,
     })
 }
 
@@ -531,7 +558,7 @@ impl WrenchTare {
             }
             None => (*tare, false),
         };
-        diagnose_payload(&wrench, &self.payload_check).map(|d| PayloadDiagnosis { relative, ..d })
+        diagnose_payload(&wrench, &self.payload_check, relative)
     }
 
     /// The contact checks on a completed average; the accepted force on success.

@@ -204,8 +204,8 @@ fn diagnose_measured(
     r.run(1500);
     let loaded = tare_average(&mut r);
     let check = PayloadCheck::default();
-    let absolute = diagnose_payload(&loaded, &check);
-    let relative = diagnose_payload(&(loaded - empty), &check);
+    let absolute = diagnose_payload(&loaded, &check, false);
+    let relative = diagnose_payload(&(loaded - empty), &check, true);
     (absolute, relative, true_offset(&r, com))
 }
 

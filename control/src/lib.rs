@@ -19,6 +19,8 @@
 //! * [`task`]: the probe and assemble state machines (spec §5).
 //! * [`controller`]: [`controller::Controller::step`], the whole Figure-2 chain.
 //! * [`safety`]: the guard of osif-spec §6, the single choke point before the HAL.
+//! * [`payload`]: payload identification (mass, COM) from static wrenches at a few wrist
+//!   orientations (not per cycle; the tare's payload diagnosis is in [`wrench`]).
 //! * [`param`]: what the parameter types share: their validators' error, which names the
 //!   field, and the serde form they have as the tables of the daemon's config.
 
@@ -37,6 +39,7 @@ pub mod joint;
 pub mod observer;
 pub mod osif;
 pub mod param;
+pub mod payload;
 pub mod safety;
 pub mod task;
 pub mod wrench;

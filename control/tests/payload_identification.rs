@@ -87,48 +87,41 @@ fn identification_finds_0_2_to_2_kg_within_5_percent_and_the_com_within_5_mm() {
         (2.0, [-0.035, -0.035, 0.06]),
     ];
     println!(
-        "{:>4} {:>20} | {:>8} {:>7} {:>6} {:>5} | {:>8} {:>7} {:>7} | cond",
-        "kg", "COM flange (m)", "ref dm", "dm %", "dc mm", "rms", "raw dm", "dm %", "dc mm"
+        "{:>4} {:>22} | per-pose ref: {:>7} {:>6} {:>6} | one ref: {:>7} {:>6} | raw: {:>7} {:>6} | cond",
+        "kg", "COM flange (m)", "dm g", "dm %", "dc mm", "dm %", "dc mm", "dm %", "dc mm"
     );
     for (mass, com) in cases {
         let s = samples(mass, com, 0.02);
         let referenced = identify(&s);
-        let raw: Vec<PayloadSample> = s
-            .iter()
-            .map(|x| PayloadSample {
-                reference: None,
-                ..*x
-            })
-            .collect();
-        let raw = identify(&raw);
-        let one_ref: Vec<PayloadSample> = s
-            .iter()
-            .map(|x| PayloadSample {
-                reference: s[0].reference,
-                ..*x
-            })
-            .collect();
-        let one = identify_fitting_moment_bias(&one_ref);
-        println!(
-            "  one reference (the ready pose's): dm {:+.4} kg, dc {:.1} mm",
-            one.mass_kg - mass,
-            (one.com_flange_m - Vector3::from(com)).norm() * 1e3
-        );
+        let with = |reference: Option<Vector6<f64>>| -> Vec<PayloadSample> {
+            s.iter()
+                .map(|x| PayloadSample { reference, ..*x })
+                .collect()
+        };
+        let raw = identify(&with(None));
+        // One reference for every pose: the empty gripper's tare at the start pose.
+        let one = identify_fitting_moment_bias(&with(s[0].reference));
         let c = Vector3::from(com);
         let dm = |e: &PayloadEstimate| e.mass_kg - mass;
+        let pct = |e: &PayloadEstimate| 100.0 * dm(e) / mass;
         let dc = |e: &PayloadEstimate| (e.com_flange_m - c).norm() * 1e3;
         println!(
-            "{mass:4.1} {:>20} | {:+8.4} {:+7.2} {:6.2} {:5.2} | {:+8.4} {:+7.1} {:7.1} | {:.2}",
+            "{mass:4.1} {:>22} | {:>13} {:+7.1} {:+6.2} {:6.2} | {:>8} {:+7.2} {:6.1} | {:>4} {:+7.1} {:6.1} | {:.2}",
             format!("{com:?}"),
-            dm(&referenced),
-            100.0 * dm(&referenced) / mass,
+            "",
+            1e3 * dm(&referenced),
+            pct(&referenced),
             dc(&referenced),
-            referenced.force_rms_n,
-            dm(&raw),
-            100.0 * dm(&raw) / mass,
+            "",
+            pct(&one),
+            dc(&one),
+            "",
+            pct(&raw),
             dc(&raw),
             referenced.com_condition
         );
+        let what = format!("{mass} kg at {com:?}: {one:?}");
+        assert!(dm(&one).abs() <= 0.05 * mass, "mass, one reference: {what}");
         let what = format!("{mass} kg at {com:?}: {referenced:?}");
         assert!(dm(&referenced).abs() <= 0.05 * mass, "mass: {what}");
         assert!(dc(&referenced) <= 5.0, "COM: {what}");

@@ -335,6 +335,7 @@ OSIF_STATIC_ASSERT(offsetof(osif_ReplyV1, reserved) == 49, "osif_ReplyV1.reserve
 #define OSIF_OUTCOME_FAULT 104u /* fault: the controller or the safety guard faulted */
 #define OSIF_OUTCOME_STOPPED 105u /* stopped: stopped by a stop command or a lost lease */
 #define OSIF_OUTCOME_TARE_IN_CONTACT 106u /* tare-in-contact: the tare measured a contact force: move the arm clear of the surface (after a payload change, send recover) */
+#define OSIF_OUTCOME_PAYLOAD_DETECTED 107u /* payload-detected: the tare measured an undeclared payload: declare it ([controller] payload-mass-kg, payload-com-m) or set tare-payload = "apply" */
 
 /* FaultKind: carried in StateV2.fault_code. */
 #define OSIF_FAULT_NONE 0u /* none: no fault */

@@ -69,8 +69,8 @@ use crate::task::{
     AbortReason, TaskDirective, TaskInput, TaskOutcome, TaskParams, TaskPhase, TaskRunner,
 };
 use crate::wrench::{
-    DEFAULT_TARE_MAX_FORCE_N, DEFAULT_TARE_MAX_SHIFT_N, PayloadCheck, PayloadDiagnosis,
-    TareLimits, TarePhase, WrenchConfig, WrenchConfigError, WrenchEstimator, WrenchTare,
+    DEFAULT_TARE_MAX_FORCE_N, DEFAULT_TARE_MAX_SHIFT_N, PayloadCheck, PayloadDiagnosis, TareLimits,
+    TarePhase, WrenchConfig, WrenchConfigError, WrenchEstimator, WrenchTare,
 };
 use nalgebra::{Rotation3, Vector3, Vector6};
 use osif_hal::model::{InertiaProblem, Kinematics, PandaModel, RigidInertia};
@@ -390,7 +390,12 @@ impl ControllerConfig {
                 return Err(ParamError::number(f(name), v, expected));
             }
         }
-        within(f("payload_mass_kg"), self.payload_mass_kg, 0.0, MAX_PAYLOAD_KG)?;
+        within(
+            f("payload_mass_kg"),
+            self.payload_mass_kg,
+            0.0,
+            MAX_PAYLOAD_KG,
+        )?;
         for (i, &c) in self.payload_com_m.iter().enumerate() {
             let m = MAX_PAYLOAD_COM_M;
             within(f("payload_com_m").at(i), c, -m, m)?;
@@ -710,6 +715,9 @@ pub struct Controller {
     added_com_tcp: Vector3<f64>,
     /// The running task's tare applied a payload already (once per task).
     tare_payload_applied: bool,
+    /// The last payload a tare diagnosed, and whether it was applied; how many so far.
+    tare_payload: Option<(PayloadDiagnosis, bool)>,
+    tare_payloads: u64,
 }
 
 impl Controller {
@@ -790,6 +798,8 @@ impl Controller {
             added_payload: RigidInertia::ZERO,
             added_com_tcp: Vector3::zeros(),
             tare_payload_applied: false,
+            tare_payload: None,
+            tare_payloads: 0,
             model,
         };
         c.tare = c.tare.clone().with_payload_check(PayloadCheck {
@@ -797,10 +807,8 @@ impl Controller {
             ..PayloadCheck::default()
         });
         if c.cfg.payload_mass_kg > 0.0 {
-            let declared = RigidInertia::point_mass(
-                c.cfg.payload_mass_kg,
-                Vector3::from(c.cfg.payload_com_m),
-            );
+            let declared =
+                RigidInertia::point_mass(c.cfg.payload_mass_kg, Vector3::from(c.cfg.payload_com_m));
             c.set_payload(declared)
                 .map_err(|_| ControllerConfigError::Inconsistent("payload is not physical"))?;
         }
@@ -855,12 +863,13 @@ impl Controller {
     /// allocation (a 3×3 eigen-decomposition validates it).
     pub fn set_payload(&mut self, added: RigidInertia) -> Result<(), InertiaProblem> {
         added.validate()?;
-        self.model
-            .set_payload(self.hal_payload.combined(&added))?;
+        self.model.set_payload(self.hal_payload.combined(&added))?;
         self.added_payload = added;
-        self.added_com_tcp = self.model.tcp_in_flange().inverse_transform_point(
-            &nalgebra::Point3::from(added.com),
-        ).coords;
+        self.added_com_tcp = self
+            .model
+            .tcp_in_flange()
+            .inverse_transform_point(&nalgebra::Point3::from(added.com))
+            .coords;
         Ok(())
     }
 
@@ -911,16 +920,27 @@ impl Controller {
         let apply = self.cfg.tare_payload == TarePayload::Apply
             && !self.tare_payload_applied
             && phase == TaskPhase::Tare;
-        if let (Some(d), true) = (payload, apply) {
-            self.tare_payload_applied = true;
-            if self.apply_tare_payload(&d, tcp_rotation).is_ok() {
-                self.tare.reset();
-                return;
+        if let Some(d) = payload {
+            self.tare_payloads += 1;
+            self.tare_payload = Some((d, false));
+            if apply {
+                self.tare_payload_applied = true;
+                if self.apply_tare_payload(&d, tcp_rotation).is_ok() {
+                    self.tare_payload = Some((d, true));
+                    self.tare.reset();
+                    return;
+                }
             }
         }
         if let Some(task) = self.task.as_mut() {
             task.reject_tare(payload.is_some());
         }
+    }
+
+    /// The last payload a rejected tare diagnosed (the task refused it, or applied it:
+    /// `true`), and how many were diagnosed since setup (a new one when it grows).
+    pub fn tare_payload(&self) -> (Option<&(PayloadDiagnosis, bool)>, u64) {
+        (self.tare_payload.as_ref(), self.tare_payloads)
     }
 
     /// The last output.
@@ -1067,9 +1087,7 @@ impl Controller {
 
         // The added payload's weight, which the robot does not compensate (`set_payload`).
         let g_payload = match self.comp.convention {
-            TorqueConvention::ExcludesGravityAndFriction => {
-                self.added_payload_gravity(&kin, &jac)
-            }
+            TorqueConvention::ExcludesGravityAndFriction => self.added_payload_gravity(&kin, &jac),
             TorqueConvention::Full => JointVector::zeros(),
         };
 
@@ -1187,8 +1205,7 @@ impl Controller {
                             // This cycle's kinematics: no second set of sines and cosines.
                             // The robot added the gravity it knows: the model's but the
                             // payload the controller compensates itself (in the command).
-                            input.tau_written_prev + self.model.gravity_torque_with(kin)
-                                - g_payload
+                            input.tau_written_prev + self.model.gravity_torque_with(kin) - g_payload
                         }
                         TorqueConvention::Full => {
                             let f = self.comp.friction.map(|f| f.torque(&s.dq));

@@ -44,8 +44,7 @@
 )]
 
 use nalgebra::{
-    IsometryMatrix3, Matrix3, Point3, Rotation3, SMatrix, SVector, SymmetricEigen, Vector3,
-    Vector6,
+    IsometryMatrix3, Matrix3, Point3, Rotation3, SMatrix, SVector, SymmetricEigen, Vector3, Vector6,
 };
 use osif_hal::JointVector;
 
@@ -221,7 +220,8 @@ pub fn identify_payload_with(
         let mut r = SMatrix::<f64, 3, 6>::zeros();
         r.fixed_view_mut::<3, 3>(0, 0).copy_from(&a);
         if fit_moment_bias {
-            r.fixed_view_mut::<3, 3>(0, 3).copy_from(&Matrix3::identity());
+            r.fixed_view_mut::<3, 3>(0, 3)
+                .copy_from(&Matrix3::identity());
         }
         r
     };
@@ -256,7 +256,9 @@ pub fn identify_payload_with(
         / nf)
         .sqrt();
     let com_tcp_m = h / mass_kg;
-    let com_flange_m = flange_t_tcp.transform_point(&Point3::from(com_tcp_m)).coords;
+    let com_flange_m = flange_t_tcp
+        .transform_point(&Point3::from(com_tcp_m))
+        .coords;
     Ok(PayloadEstimate {
         mass_kg,
         com_flange_m,

@@ -311,7 +311,10 @@ pub fn diagnose_payload(
         return None;
     }
     let (cross_n, vertical_nm) = if relative {
-        (check.relative_cross_force_n, check.relative_vertical_moment_nm)
+        (
+            check.relative_cross_force_n,
+            check.relative_vertical_moment_nm,
+        )
     } else {
         (check.cross_force_n, check.vertical_moment_nm)
     };

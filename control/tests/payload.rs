@@ -193,7 +193,11 @@ fn diagnose_measured(
     mass: f64,
     com: [f64; 3],
     mass_error: f64,
-) -> (Option<PayloadDiagnosis>, Option<PayloadDiagnosis>, Vector3<f64>) {
+) -> (
+    Option<PayloadDiagnosis>,
+    Option<PayloadDiagnosis>,
+    Vector3<f64>,
+) {
     let mut r = Rig::new(&free(mass_error, 0.0, [0.0; 3], 3), never_rejecting());
     r.run(50);
     let empty = tare_average(&mut r);
@@ -295,7 +299,10 @@ fn an_undeclared_payload_ends_the_task_as_payload_detected_with_its_mass() {
             println!("absolute {what}: {:.3} kg", d.mass_kg);
         }
         if mass >= 0.5 {
-            let mut r = Rig::new(&free(mass_error, 0.0, [0.0; 3], 4), ControllerConfig::default());
+            let mut r = Rig::new(
+                &free(mass_error, 0.0, [0.0; 3], 4),
+                ControllerConfig::default(),
+            );
             r.run(50);
             assert_eq!(tare(&mut r), None, "{what}: the empty tare");
             r.cycle
@@ -328,7 +335,11 @@ fn a_contact_is_still_refused_as_a_contact() {
             assert_eq!(tare(&mut r), None);
         }
         let f = press(&mut r, target);
-        assert_eq!(tare(&mut r), contact, "pressing {f:.1} N (history {history})");
+        assert_eq!(
+            tare(&mut r),
+            contact,
+            "pressing {f:.1} N (history {history})"
+        );
         assert!(r.controller().wrench_tare().payload_diagnosis().is_none());
     }
     // Pushes with a horizontal part (30° and more from the vertical), also downwards.
@@ -468,7 +479,11 @@ fn set_payload_gives_the_true_models_gravity_torque_in_place_without_allocating(
         // What the controller compensates: the part's share alone.
         let g_part = c.added_payload_gravity(&kin, &jac);
         let g_nom = nominal.gravity_torque(&q);
-        assert!((g_part - (g_true - g_nom)).norm() <= 1e-9, "{g_part} vs {}", g_true - g_nom);
+        assert!(
+            (g_part - (g_true - g_nom)).norm() <= 1e-9,
+            "{g_part} vs {}",
+            g_true - g_nom
+        );
     }
     // Back to nothing.
     c.set_payload(RigidInertia::ZERO).unwrap();

@@ -79,6 +79,9 @@ fn the_reference_file_writes_every_key() {
         "tare-average-ms",
         "tare-max-force-n",
         "tare-max-shift-n",
+        "tare-payload",
+        "payload-mass-kg",
+        "payload-com-m",
         "mass-t",
         "mass-r",
         "stiffness-r",
@@ -329,6 +332,38 @@ fn the_tare_contact_limits_reach_the_controller_and_are_checked() {
     }
     // A number, not a string.
     let (e, shown) = refused("[controller]\ntare-max-shift-n = \"2\"\n");
+    assert!(matches!(e, ConfigError::Schema { .. }), "{shown}");
+}
+
+#[test]
+fn the_payload_keys_reach_the_controller_and_are_checked() {
+    use osif_control::controller::TarePayload;
+    let d = ControllerConfig::default();
+    assert_eq!(d.tare_payload, TarePayload::Refuse);
+    assert_eq!((d.payload_mass_kg, d.payload_com_m), (0.0, [0.0; 3]));
+    let c = parse(
+        "[controller]\ntare-payload = \"apply\"\npayload-mass-kg = 1.2\n\
+         payload-com-m = [0.01, -0.02, 0.05]\n",
+    )
+    .unwrap()
+    .controller_config();
+    assert_eq!(c.tare_payload, TarePayload::Apply);
+    assert_eq!(
+        (c.payload_mass_kg, c.payload_com_m),
+        (1.2, [0.01, -0.02, 0.05])
+    );
+    for (text, key) in [
+        ("payload-mass-kg = -0.1", "controller.payload-mass-kg"),
+        ("payload-mass-kg = 3.5", "controller.payload-mass-kg"),
+        ("payload-mass-kg = nan", "controller.payload-mass-kg"),
+        (
+            "payload-com-m = [0.0, 0.4, 0.0]",
+            "controller.payload-com-m[1]",
+        ),
+    ] {
+        assert_names(&format!("[controller]\n{text}\n"), key);
+    }
+    let (e, shown) = refused("[controller]\ntare-payload = \"ignore\"\n");
     assert!(matches!(e, ConfigError::Schema { .. }), "{shown}");
 }
 

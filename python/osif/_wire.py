@@ -440,6 +440,7 @@ class TaskOutcomeCode(WireCode):
     FAULT = 104
     STOPPED = 105
     TARE_IN_CONTACT = 106
+    PAYLOAD_DETECTED = 107
 
 
 _CODE_TEXT["TaskOutcomeCode"] = {
@@ -451,6 +452,7 @@ _CODE_TEXT["TaskOutcomeCode"] = {
     104: ("fault", "the controller or the safety guard faulted"),
     105: ("stopped", "stopped by a stop command or a lost lease"),
     106: ("tare-in-contact", "the tare measured a contact force: move the arm clear of the surface (after a payload change, send recover)"),
+    107: ("payload-detected", "the tare measured an undeclared payload: declare it ([controller] payload-mass-kg, payload-com-m) or set tare-payload = \"apply\""),
 }
 
 

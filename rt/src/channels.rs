@@ -100,6 +100,15 @@ pub enum RtEvent {
         force_mode: bool,
         f_hat: f64,
     },
+    /// A rejected tare measured an undeclared payload (`osif_control::wrench::PayloadCheck`):
+    /// its mass, kg, the COM's horizontal offset from the TCP (base frame), m, and whether
+    /// the controller applied it (`tare-payload = "apply"`) or the task refused.
+    PayloadDetected {
+        cycle: u64,
+        mass_kg: f64,
+        com_offset_m: [f64; 3],
+        applied: bool,
+    },
     Fault {
         cycle: u64,
         code: u32,

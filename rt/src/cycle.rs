@@ -59,6 +59,8 @@ pub struct Cycle<H: Hal> {
     setpoints: SetpointCounts,
     last_phase: u32,
     last_mode: Mode,
+    /// Payload diagnoses reported so far (`Controller::tare_payload`).
+    payloads_seen: u64,
     fault: u32,
     hal_errors: u64,
     /// Consecutive reads that repeated the previous sample's `seq` (a frozen state packet).
@@ -114,6 +116,7 @@ impl<H: Hal> Cycle<H> {
             setpoints: SetpointCounts::default(),
             last_phase: 0,
             last_mode: Mode::Impact,
+            payloads_seen: 0,
             fault: 0,
             hal_errors: 0,
             stale_run: 0,
@@ -328,6 +331,18 @@ impl<H: Hal> Cycle<H> {
             events(RtEvent::TaskFinished {
                 cycle: self.cycles,
                 outcome: out.task_outcome.map_or(0, |o| o.to_wire().as_u32()),
+            });
+        }
+        if let (Some((d, applied)), n) = self.controller.tare_payload()
+            && n != self.payloads_seen
+        {
+            self.payloads_seen = n;
+            let o = &d.com_offset_m;
+            events(RtEvent::PayloadDetected {
+                cycle: self.cycles,
+                mass_kg: d.mass_kg,
+                com_offset_m: [o.x, o.y, o.z],
+                applied: *applied,
             });
         }
         let phase = out.task_phase.to_wire().as_u32();

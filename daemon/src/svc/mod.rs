@@ -438,6 +438,34 @@ fn log_event(e: &RtEvent) {
             force_mode,
             f_hat,
         } => tracing::debug!(cycle, force_mode, f_hat, "mode switch"),
+        RtEvent::PayloadDetected {
+            cycle,
+            mass_kg,
+            com_offset_m,
+            applied,
+        } => {
+            let [x, y, _] = com_offset_m;
+            if applied {
+                tracing::warn!(
+                    cycle,
+                    mass_kg,
+                    com_offset_x_m = x,
+                    com_offset_y_m = y,
+                    "the tare measured an undeclared payload: applied to the model \
+                     (tare-payload = \"apply\")"
+                )
+            } else {
+                tracing::warn!(
+                    cycle,
+                    mass_kg,
+                    com_offset_x_m = x,
+                    com_offset_y_m = y,
+                    "the tare measured an undeclared payload: task refused; declare it with \
+                     [controller] payload-mass-kg (and payload-com-m, flange frame), or set \
+                     tare-payload = \"apply\""
+                )
+            }
+        }
         RtEvent::Fault { cycle, code } => tracing::error!(cycle, code, "fault latched"),
         RtEvent::Recovered { cycle } => tracing::info!(cycle, "recovered"),
         RtEvent::DeadlineMissed { cycle, run } => {

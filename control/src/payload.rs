@@ -195,7 +195,8 @@ pub fn identify_payload_with(
         .map(|s| wrench(s).fixed_rows::<3>(0).dot(gravity))
         .sum::<f64>()
         / (nf * g2);
-    if !(mass_kg >= MIN_MASS_KG) {
+    // NaN is refused too.
+    if mass_kg.is_nan() || mass_kg < MIN_MASS_KG {
         return Err(PayloadIdError::NoPayload {
             mass_kg,
             min_kg: MIN_MASS_KG,
@@ -234,7 +235,7 @@ pub fn identify_payload_with(
     // The COM's conditioning: the h block (the bias columns are well conditioned by
     // construction, the identity; their coupling shows in the full problem's).
     let com_condition = condition(&ata, k);
-    if !(com_condition <= MAX_COM_CONDITION) {
+    if com_condition.is_nan() || com_condition > MAX_COM_CONDITION {
         return Err(PayloadIdError::IllConditioned {
             condition: com_condition,
             max: MAX_COM_CONDITION,

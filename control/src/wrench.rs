@@ -307,7 +307,7 @@ pub fn diagnose_payload(
     relative: bool,
 ) -> Option<PayloadDiagnosis> {
     let g = check.gravity.norm();
-    if !(g.is_finite() && g > 0.0) || !wrench.iter().all(|v| v.is_finite()) {
+    if !(g.is_finite() && g > 0.0 && wrench.iter().all(|v| v.is_finite())) {
         return None;
     }
     let (cross_n, vertical_nm) = if relative {
@@ -322,7 +322,8 @@ pub fn diagnose_payload(
     let f = Vector3::new(wrench[0], wrench[1], wrench[2]);
     let m = Vector3::new(wrench[3], wrench[4], wrench[5]);
     let w = f.dot(&down);
-    if !(w >= check.min_mass_kg * g) {
+    // (w is finite: the wrench is.)
+    if w < check.min_mass_kg * g {
         return None;
     }
     let cross_force_n = (f - down * w).norm();

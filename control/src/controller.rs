@@ -34,6 +34,15 @@
 //!   +19 % at 15-25 s, +14 % at most after 50 s; bounded at 25 % by
 //!   `the_hold_after_a_rejected_tare_presses_at_most_25_percent_harder`).
 //!   [`Controller::reset_to`] forgets the last accepted tare.
+//! * **Payload** (`docs/payload.md`): a rejected tare whose wrench is a weight hanging at the
+//!   TCP ([`crate::wrench::PayloadCheck`]) ends the task with [`AbortReason::PayloadDetected`],
+//!   or with `tare-payload = "apply"` is added to the model as a point mass (at the diagnosed
+//!   horizontal offset, at the TCP's height: the offset along gravity is not observable) and the
+//!   tare runs again, once per task. The payload the controller adds (that, and the declared
+//!   `payload-mass-kg` / `payload-com-m`) sits on top of the HAL's model's payload, which the
+//!   robot compensates itself ([`Controller::set_payload`]); the controller adds its gravity
+//!   torque to the command under [`TorqueConvention::ExcludesGravityAndFriction`], and the
+//!   momentum observer's applied torque does not count it as the robot's.
 //! * **Axis state** for the high-level laws is the compliant reference `x_c` on z (see
 //!   [`crate::osif`]); x, y run at K_max, D_max towards the start pose, rotation at 100 N m/rad,
 //!   ζ = 1 (spec §2).

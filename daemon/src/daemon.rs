@@ -298,7 +298,22 @@ fn run_franka(
             "rt.clock = \"nanosleep\" with hal.kind = \"franka\": the robot paces the loop; use \"auto\"".into(),
         ));
     }
-    let fcfg = cfg.hal.franka.hal_config();
+    let mut fcfg = cfg.hal.franka.hal_config();
+    let mut ctl_cfg = cfg.controller_config();
+    // The declared payload goes to the robot with `set_load` (with `[hal.franka] load-*`, if
+    // any): the robot compensates it, and the HAL's model carries it (`load_model`), so the
+    // controller does not add it again.
+    if ctl_cfg.payload_mass_kg > 0.0 {
+        let load = franka_load_with(fcfg.load, ctl_cfg.payload_mass_kg, ctl_cfg.payload_com_m);
+        tracing::info!(
+            mass_kg = load.mass,
+            com_m = ?load.com,
+            "the declared payload is sent to the robot (set_load)"
+        );
+        fcfg.load = Some(load);
+        ctl_cfg.payload_mass_kg = 0.0;
+        ctl_cfg.payload_com_m = [0.0; 3];
+    }
     let connection = osif_franka::connect(&fcfg);
     match &connection {
         Ok(c) => {
@@ -319,7 +334,6 @@ fn run_franka(
         let l = model.limits();
         (l.lower + l.upper) * 0.5
     };
-    let ctl_cfg = cfg.controller_config();
     let guard = Guard::new(cfg.safety_limits()).map_err(|e| DaemonError::Safety(e.to_string()))?;
     let id = instance_id();
     tracing::info!(
@@ -337,6 +351,42 @@ fn run_franka(
             Controller::new(ctl_cfg, model, &caps, &initial).map_err(|e| e.to_string())?;
         Cycle::new(hal, controller, guard, id, initial).map_err(|e| e.to_string())
     })
+}
+
+/// The load `set_load` sends: `[hal.franka] load-*` (if any) combined with the declared
+/// point-mass payload (`[controller] payload-mass-kg` at `payload-com-m`, flange frame).
+pub fn franka_load_with(
+    load: Option<osif_franka::Load>,
+    mass_kg: f64,
+    com_m: [f64; 3],
+) -> osif_franka::Load {
+    use osif_hal::model::RigidInertia;
+    let part = RigidInertia::point_mass(mass_kg, nalgebra::Vector3::from(com_m));
+    let total = match load {
+        None => part,
+        Some(l) => RigidInertia::new(
+            l.mass,
+            nalgebra::Vector3::from(l.com),
+            nalgebra::Matrix3::from_row_slice(&l.inertia),
+        )
+        .combined(&part),
+    };
+    let i = total.inertia;
+    osif_franka::Load {
+        mass: total.mass,
+        com: [total.com.x, total.com.y, total.com.z],
+        inertia: [
+            i[(0, 0)],
+            i[(0, 1)],
+            i[(0, 2)],
+            i[(1, 0)],
+            i[(1, 1)],
+            i[(1, 2)],
+            i[(2, 0)],
+            i[(2, 1)],
+            i[(2, 2)],
+        ],
+    }
 }
 
 /// The services, the publisher and the RT thread around a cycle built by `make` on the RT
@@ -437,4 +487,30 @@ where
     }
     tracing::info!("osifd stopped");
     result.map_err(DaemonError::from)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_declared_payload_is_combined_with_the_franka_load() {
+        let alone = franka_load_with(None, 1.2, [0.01, 0.0, 0.05]);
+        assert_eq!(
+            (alone.mass, alone.com, alone.inertia),
+            (1.2, [0.01, 0.0, 0.05], [0.0; 9])
+        );
+        let load = osif_franka::Load {
+            mass: 0.5,
+            com: [0.0, 0.0, 0.1],
+            inertia: [0.0; 9],
+        };
+        let both = franka_load_with(Some(load), 1.0, [0.0, 0.0, 0.04]);
+        assert!((both.mass - 1.5).abs() < 1e-12);
+        assert!((both.com[2] - 0.06).abs() < 1e-12, "{both:?}");
+        // The parallel-axis terms about the combined COM: 0.5 * 0.04² + 1 * 0.02².
+        assert!((both.inertia[0] - 0.0012).abs() < 1e-12, "{both:?}");
+        assert!((both.inertia[4] - 0.0012).abs() < 1e-12, "{both:?}");
+        assert!(both.inertia[8].abs() < 1e-12, "{both:?}");
+    }
 }

@@ -922,13 +922,12 @@ impl Controller {
     /// phase); otherwise the task finishes this cycle, before any approach, as a payload or
     /// as a contact. RT-safe.
     fn tare_rejected(&mut self, tcp_rotation: &Rotation3<f64>) {
-        let Some(phase) = self.task.as_ref().map(TaskRunner::phase) else {
+        // Once: the task leaves its tare phase now (the rejection stays until the next tare).
+        if self.task.as_ref().map(TaskRunner::phase) != Some(TaskPhase::Tare) {
             return;
-        };
+        }
         let payload = self.tare.payload_diagnosis().copied();
-        let apply = self.cfg.tare_payload == TarePayload::Apply
-            && !self.tare_payload_applied
-            && phase == TaskPhase::Tare;
+        let apply = self.cfg.tare_payload == TarePayload::Apply && !self.tare_payload_applied;
         if let Some(d) = payload {
             self.tare_payloads += 1;
             self.tare_payload = Some((d, false));

@@ -295,6 +295,10 @@ fn an_undeclared_payload_ends_the_task_as_payload_detected_with_its_mass() {
             );
             let d = *r.controller().wrench_tare().payload_diagnosis().unwrap();
             assert!(!d.relative);
+            // Reported once (osifd logs each new one), the task ended.
+            r.run(100);
+            let (last, count) = r.controller().tare_payload();
+            assert_eq!((last.map(|l| l.1), count), (Some(false), 1), "{what}");
             assert!((d.mass_kg - mass).abs() <= 0.55, "{what}: {d:?}");
             println!("absolute {what}: {:.3} kg", d.mass_kg);
         }

@@ -59,7 +59,38 @@ impl Daemon {
         Self::spawn(prefix, scenario, speed, Some(&path))
     }
 
+    /// As [`Daemon::start_with_config`], on the scenario file at `scenario_path` (a test's
+    /// own world, e.g. a shipped scenario with an undeclared payload).
+    pub fn start_on_scenario_file(
+        prefix: &str,
+        scenario_path: &std::path::Path,
+        speed: f64,
+        config: &str,
+    ) -> Self {
+        let path = std::env::temp_dir().join(format!(
+            "osif-test-{}-{}.toml",
+            std::process::id(),
+            prefix.replace('/', "_")
+        ));
+        std::fs::write(&path, config).unwrap();
+        Self::spawn_at(prefix, &scenario_path.to_string_lossy(), speed, Some(&path))
+    }
+
     fn spawn(prefix: &str, scenario: &str, speed: f64, config: Option<&std::path::Path>) -> Self {
+        Self::spawn_at(
+            prefix,
+            &format!("config/scenarios/{scenario}.toml"),
+            speed,
+            config,
+        )
+    }
+
+    fn spawn_at(
+        prefix: &str,
+        scenario_path: &str,
+        speed: f64,
+        config: Option<&std::path::Path>,
+    ) -> Self {
         let mut cmd = Command::new(env!("CARGO_BIN_EXE_osifd"));
         if let Some(path) = config {
             cmd.arg("--config").arg(path);
@@ -70,7 +101,7 @@ impl Daemon {
                 "--hal",
                 "sim",
                 "--scenario",
-                &format!("config/scenarios/{scenario}.toml"),
+                scenario_path,
                 "--clock",
                 "lockstep",
                 "--speed",

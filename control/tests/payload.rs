@@ -14,7 +14,7 @@
 //! behind `PayloadCheck`'s defaults.
 
 use nalgebra::{Vector3, Vector6};
-use osif_control::controller::{ControllerConfig, TarePayload};
+use osif_control::controller::{ControllerConfig, EstimatorKind, TarePayload};
 use osif_control::task::{AbortReason, TaskOutcome, TaskParams, TaskPhase};
 use osif_control::wrench::{PayloadCheck, PayloadDiagnosis, diagnose_payload};
 use osif_hal::JointVector;
@@ -412,6 +412,8 @@ fn probe_with_part(
         }
     }
     assert!(!r.faulted(), "fault {:?}", r.guard_fault());
+    // The RT path allocates nothing, also where the tare applies a payload.
+    assert_eq!(r.allocations, 0);
     let hold = hold_sum / f64::from(hold_n.max(1));
     (r.outcome(), peak, hold, *r.controller().added_payload())
 }
@@ -433,7 +435,14 @@ fn a_probe_carrying_1_2_kg_is_refused_undeclared_and_completes_declared_or_appli
         tare_payload: TarePayload::Apply,
         ..ControllerConfig::default()
     };
-    for (what, cfg) in [("declared", declared), ("applied", applied)] {
+    let cases = [EstimatorKind::Ekf, EstimatorKind::Observer, EstimatorKind::Sensor]
+        .into_iter()
+        .flat_map(|estimator| {
+            [("declared", declared), ("applied", applied)]
+                .map(|(what, cfg)| (what, ControllerConfig { estimator, ..cfg }))
+        });
+    for (what, cfg) in cases {
+        let what = format!("{what} {}", cfg.estimator.as_str());
         let (outcome, peak, hold, added) = probe_with_part(mass, com, cfg);
         println!(
             "{what}: {outcome:?}, impact {peak:.2} N, hold {hold:.2} N, model carries {:.3} kg \
@@ -443,7 +452,11 @@ fn a_probe_carrying_1_2_kg_is_refused_undeclared_and_completes_declared_or_appli
         assert_eq!(outcome, Some(TaskOutcome::Completed), "{what}");
         assert!(peak <= 10.0, "{what}: impact {peak} N");
         assert!((hold - 30.0).abs() <= 1.5, "{what}: hold {hold} N");
-        assert!((added.mass - mass).abs() <= 0.2, "{what}: {added:?}");
+        // The simulated torque sensors report the true contact torque only: they never see the
+        // part, so there is nothing to apply.
+        let seen = cfg.estimator != EstimatorKind::Sensor || what.starts_with("declared");
+        let expected = if seen { mass } else { 0.0 };
+        assert!((added.mass - expected).abs() <= 0.2, "{what}: {added:?}");
     }
 }
 

@@ -872,7 +872,16 @@ impl Controller {
     /// allocation (a 3×3 eigen-decomposition validates it).
     pub fn set_payload(&mut self, added: RigidInertia) -> Result<(), InertiaProblem> {
         added.validate()?;
-        self.model.set_payload(self.hal_payload.combined(&added))?;
+        // Combined only when both have mass: `combined` with a massless side rounds the COM
+        // by an ulp, which gives a point mass a tensor that is not positive definite.
+        let total = if added.mass == 0.0 {
+            self.hal_payload
+        } else if self.hal_payload.mass == 0.0 {
+            added
+        } else {
+            self.hal_payload.combined(&added)
+        };
+        self.model.set_payload(total)?;
         self.added_payload = added;
         self.added_com_tcp = self
             .model
@@ -898,7 +907,7 @@ impl Controller {
     }
 
     /// `tare-payload = "apply"`: a point mass of the diagnosed mass at the diagnosed COM,
-    /// added to what the controller carries. The COM's offset along gravity is not observable
+    /// added to what the controller carries (mass and COM combined, the tensor kept). The COM's offset along gravity is not observable
     /// in one orientation: it is put at the TCP's height (a part held in the gripper hangs at
     /// the TCP; at this orientation the gravity torque is exact wherever it is). RT-safe.
     fn apply_tare_payload(
@@ -913,8 +922,12 @@ impl Controller {
             .tcp_in_flange()
             .transform_point(&nalgebra::Point3::from(com_tcp))
             .coords;
-        let part = RigidInertia::point_mass(d.mass_kg, com_flange);
-        self.set_payload(self.added_payload.combined(&part))
+        // Added as a point mass: `combined` would give two point masses the inertia of a rod,
+        // which is not positive definite (refused); what was added before keeps its tensor.
+        let a = self.added_payload;
+        let mass = a.mass + d.mass_kg;
+        let com = (a.com * a.mass + com_flange * d.mass_kg) / mass;
+        self.set_payload(RigidInertia::new(mass, com, a.inertia))
     }
 
     /// A rejected tare: with `tare-payload = "apply"` and a payload diagnosed, once per task,

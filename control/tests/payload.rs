@@ -435,12 +435,16 @@ fn a_probe_carrying_1_2_kg_is_refused_undeclared_and_completes_declared_or_appli
         tare_payload: TarePayload::Apply,
         ..ControllerConfig::default()
     };
-    let cases = [EstimatorKind::Ekf, EstimatorKind::Observer, EstimatorKind::Sensor]
-        .into_iter()
-        .flat_map(|estimator| {
-            [("declared", declared), ("applied", applied)]
-                .map(|(what, cfg)| (what, ControllerConfig { estimator, ..cfg }))
-        });
+    let cases = [
+        EstimatorKind::Ekf,
+        EstimatorKind::Observer,
+        EstimatorKind::Sensor,
+    ]
+    .into_iter()
+    .flat_map(|estimator| {
+        [("declared", declared), ("applied", applied)]
+            .map(|(what, cfg)| (what, ControllerConfig { estimator, ..cfg }))
+    });
     for (what, cfg) in cases {
         let what = format!("{what} {}", cfg.estimator.as_str());
         let (outcome, peak, hold, added) = probe_with_part(mass, com, cfg);
@@ -509,4 +513,61 @@ fn set_payload_gives_the_true_models_gravity_torque_in_place_without_allocating(
     // A non-physical payload is refused and changes nothing.
     assert!(c.set_payload(RigidInertia::point_mass(-1.0, com)).is_err());
     assert_eq!(c.added_payload(), &RigidInertia::ZERO);
+}
+
+#[test]
+fn a_part_picked_up_after_a_tare_is_applied_with_its_mass_and_the_task_proceeds() {
+    let apply = ControllerConfig {
+        tare_payload: TarePayload::Apply,
+        ..ControllerConfig::default()
+    };
+    for (mass, com, mass_error) in PAYLOADS.into_iter().filter(|p| p.0 >= 0.5) {
+        let what = format!("{mass} kg at {com:?}, arm mass error {mass_error}");
+        let mut r = Rig::new(&free(mass_error, 0.0, [0.0; 3], 4), apply);
+        r.run(50);
+        assert_eq!(tare(&mut r), None, "{what}: the empty tare");
+        r.cycle
+            .hal
+            .set_true_part(RigidInertia::point_mass(mass, Vector3::from(com)))
+            .unwrap();
+        r.run(1500);
+        // Applied, tared again against the empty tare, accepted: the approach starts.
+        assert_eq!(tare(&mut r), None, "{what}: the tare with the part");
+        let added = *r.controller().added_payload();
+        let (last, count) = r.controller().tare_payload();
+        assert_eq!((last.map(|l| l.1), count), (Some(true), 1), "{what}");
+        println!("{what}: applied {:.3} kg", added.mass);
+        assert!(
+            (added.mass - mass).abs() <= 0.05 * mass,
+            "{what}: {added:?}"
+        );
+        assert_eq!(r.allocations, 0);
+    }
+}
+
+#[test]
+fn point_mass_payloads_are_accepted_without_a_hand_and_applied_twice() {
+    // No hand: the HAL's model carries nothing; a point mass alone is the whole payload.
+    let sc = Scenario {
+        hand: false,
+        ..free(0.02, 0.0, [0.0; 3], 2)
+    };
+    let sim = SimHal::from_scenario(&sc, SimPacing::Lockstep).unwrap();
+    let mut c = osif_control::controller::Controller::new(
+        ControllerConfig {
+            payload_mass_kg: 1.2,
+            payload_com_m: [0.013, -0.007, 0.031],
+            ..ControllerConfig::default()
+        },
+        sim.nominal_model().clone(),
+        &osif_hal::Hal::capabilities(&sim),
+        &osif_hal::JointState::at_rest(sc.q0),
+    )
+    .expect("a declared point mass without a hand");
+    assert_eq!(c.model().payload().mass, 1.2);
+    for com in [[0.0, 0.0, 0.0], [0.031, 0.017, -0.02], [-0.05, 0.05, 0.1]] {
+        let p = RigidInertia::point_mass(0.7, Vector3::from(com));
+        c.set_payload(p).expect("a point mass");
+        assert_eq!(c.model().payload(), &p);
+    }
 }

@@ -119,9 +119,8 @@ pub enum TarePayload {
     /// user's decision).
     #[default]
     Refuse,
-    /// The estimated mass (a point mass at the estimated COM, see
-    /// [`Controller::apply_tare_payload`]) is added to the model and the tare runs again, once
-    /// per task.
+    /// The estimated mass (a point mass at the estimated horizontal offset, at the TCP's
+    /// height) is added to the model and the tare runs again, once per task.
     Apply,
 }
 
@@ -178,9 +177,10 @@ pub struct ControllerConfig {
     /// again).
     pub tare_payload: TarePayload,
     /// The payload the gripper carries, declared: its mass, kg ([0, 3]), and its COM in the
-    /// flange frame, m (each within ±0.3). Added to the model (on top of whatever the HAL's
-    /// model carries, the hand and the Franka's `[hal.franka] load-*`), and its gravity is
-    /// compensated by the controller (the robot does not know it). A point mass.
+    /// flange frame, m (each within ±0.3). A point mass, added to the model on top of whatever
+    /// the HAL's model carries (the hand, the Franka's `[hal.franka] load-*`); the controller
+    /// compensates its gravity ([`Controller::set_payload`]). osifd sends it to a Franka with
+    /// `set_load` instead (the robot compensates it, the HAL's model carries it).
     pub payload_mass_kg: f64,
     pub payload_com_m: [f64; 3],
     /// `[controller.impedance]`: the Cartesian impedance, eqs. (1)-(2).

@@ -12,6 +12,12 @@
 //! `λ² = λ_max² (1 - (σ_min / σ_threshold)²)`, up to `λ_max` (default 0.05) at the singularity:
 //! the wrench component along the singular direction (which the joints cannot feel) is
 //! attenuated as `σ / (σ² + λ²)` instead of blowing up as `1/σ`; the output stays finite.
+//!
+//! ## A payload at the tare
+//! A rejected tare ([`TareLimits`]) is tested for an undeclared payload ([`PayloadCheck`]): a
+//! force along gravity with the moment of a weight hanging near the TCP, judged against the
+//! last accepted tare when there is one. [`WrenchTare::payload_diagnosis`] then gives its mass
+//! and the COM's horizontal offset (`docs/payload.md`).
 
 // Runs on the RT thread: no heap types, allocating conversions or formatting (clippy.toml).
 #![deny(

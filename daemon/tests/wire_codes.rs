@@ -29,10 +29,14 @@ fn every_task_outcome_decodes_to_the_same_outcome_on_the_wire() {
             W::UnexpectedContact,
             107,
         ),
+        (
+            TaskOutcome::Aborted(A::PayloadDetected),
+            W::PayloadDetected,
+            108,
+        ),
     ];
-    // Every wire outcome is produced by exactly one controller outcome (the payload diagnosis
-    // by the tare's layer).
-    assert_eq!(pairs.len() + 1, W::ALL.len());
+    // Every wire outcome is produced by exactly one controller outcome.
+    assert_eq!(pairs.len(), W::ALL.len());
     for (ctl, wire, code) in pairs {
         assert_eq!(ctl.to_wire(), wire, "{ctl:?}");
         assert_eq!(TaskOutcomeCode::from_u32(code), Some(wire), "{ctl:?}");

@@ -588,7 +588,7 @@ _CODE_TEXT["TaskOutcomeCode"] = {
     105: ("stopped", "stopped by a stop command or a lost lease"),
     106: ("tare-in-contact", "the tare measured a contact force: move the arm clear of the surface (after a payload change, send recover)"),
     107: ("unexpected-contact", "a force above the contact threshold stopped the motion (a move, or a task's declared clearance); holding"),
-    108: ("payload-detected", "the tare measured a steady force along gravity in free space: an undeclared payload (declare it: [robot] payload-mass-kg, or set-payload)"),
+    108: ("payload-detected", "the tare measured an undeclared payload: declare it ([controller] payload-mass-kg, payload-com-m) or set tare-payload = \"apply\""),
 }
 
 

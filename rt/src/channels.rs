@@ -53,6 +53,13 @@ pub enum RtCommandKind {
         f_ref_imp: Option<f64>,
         f_ref: Option<f64>,
     },
+    /// Set the payload the model carries at the flange (a point mass; mass 0 removes it), not
+    /// while a task runs; forgets the remembered free-space tare (the next one is judged
+    /// afresh).
+    SetPayload {
+        mass_kg: f64,
+        com_m: [f64; 3],
+    },
     /// The lease holder vanished: safe hold at the current pose.
     LeaseLost,
     /// Hold, then leave the loop.
@@ -99,6 +106,15 @@ pub enum RtEvent {
         cycle: u64,
         force_mode: bool,
         f_hat: f64,
+    },
+    /// A rejected tare measured an undeclared payload (`osif_control::wrench::PayloadCheck`):
+    /// its mass, kg, the COM's horizontal offset from the TCP (base frame), m, and whether
+    /// the controller applied it (`tare-payload = "apply"`) or the task refused.
+    PayloadDetected {
+        cycle: u64,
+        mass_kg: f64,
+        com_offset_m: [f64; 3],
+        applied: bool,
     },
     Fault {
         cycle: u64,

@@ -136,6 +136,7 @@ impl ToWire for AbortReason {
             Self::Stopped => TaskOutcomeCode::Stopped,
             Self::TareInContact => TaskOutcomeCode::TareInContact,
             Self::UnexpectedContact => TaskOutcomeCode::UnexpectedContact,
+            Self::PayloadDetected => TaskOutcomeCode::PayloadDetected,
         }
     }
 }
@@ -365,10 +366,9 @@ mod tests {
             TaskOutcome::Aborted(A::Stopped),
             TaskOutcome::Aborted(A::TareInContact),
             TaskOutcome::Aborted(A::UnexpectedContact),
+            TaskOutcome::Aborted(A::PayloadDetected),
         ];
-        // The wire's payload diagnosis comes from the tare's own layer.
-        let not_task = [TaskOutcomeCode::PayloadDetected];
-        assert_eq!(outcomes.len() + not_task.len(), TaskOutcomeCode::ALL.len());
+        assert_eq!(outcomes.len(), TaskOutcomeCode::ALL.len());
         for o in outcomes {
             let w = o.to_wire();
             match o {

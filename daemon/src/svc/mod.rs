@@ -285,14 +285,22 @@ impl Service {
             CommandKind::Hold => (self.send_to_rt(RtCommandKind::Hold), FieldId::None),
             CommandKind::Recover => (self.send_to_rt(RtCommandKind::Recover), FieldId::None),
             CommandKind::Status => (RefusalReason::Accepted, FieldId::None),
-            // Wire v3 carries them; the RT side that runs them lands next (issue 17): until
-            // then they are refused, with their content checked first.
-            CommandKind::Move | CommandKind::SetPayload => {
-                match cmd.validate(&self.settings.task_limits) {
-                    Err((r, f)) => (r, f),
-                    Ok(_) => (RefusalReason::UnknownCommand, FieldId::None),
-                }
-            }
+            // Wire v3 carries `Move`; its RT side lands next (issue 17): until then it is
+            // refused, with its content checked first.
+            CommandKind::SetPayload => match cmd.validate(&self.settings.task_limits) {
+                Err((r, f)) => (r, f),
+                Ok(_) => (
+                    self.send_to_rt(RtCommandKind::SetPayload {
+                        mass_kg: cmd.payload.mass_kg,
+                        com_m: cmd.payload.com_m,
+                    }),
+                    FieldId::None,
+                ),
+            },
+            CommandKind::Move => match cmd.validate(&self.settings.task_limits) {
+                Err((r, f)) => (r, f),
+                Ok(_) => (RefusalReason::UnknownCommand, FieldId::None),
+            },
         };
         if reason != RefusalReason::Accepted {
             tracing::info!(
@@ -461,6 +469,34 @@ fn log_event(e: &RtEvent) {
             force_mode,
             f_hat,
         } => tracing::debug!(cycle, force_mode, f_hat, "mode switch"),
+        RtEvent::PayloadDetected {
+            cycle,
+            mass_kg,
+            com_offset_m,
+            applied,
+        } => {
+            let [x, y, _] = com_offset_m;
+            if applied {
+                tracing::warn!(
+                    cycle,
+                    mass_kg,
+                    com_offset_x_m = x,
+                    com_offset_y_m = y,
+                    "the tare measured an undeclared payload: applied to the model \
+                     (tare-payload = \"apply\")"
+                )
+            } else {
+                tracing::warn!(
+                    cycle,
+                    mass_kg,
+                    com_offset_x_m = x,
+                    com_offset_y_m = y,
+                    "the tare measured an undeclared payload: task refused; declare it with \
+                     [controller] payload-mass-kg (and payload-com-m, flange frame), or set \
+                     tare-payload = \"apply\""
+                )
+            }
+        }
         RtEvent::Fault { cycle, code } => tracing::error!(cycle, code, "fault latched"),
         RtEvent::Recovered { cycle } => tracing::info!(cycle, "recovered"),
         RtEvent::DeadlineMissed { cycle, run } => {

@@ -176,6 +176,17 @@ enum Cmd {
     Hold,
     /// Clear a latched fault (acquires the lease for the command).
     Recover,
+    /// Declare the payload the arm carries at the flange (a point mass; --mass 0 removes it):
+    /// the model compensates its weight and the next tare is judged afresh. Not while a task
+    /// runs. For a permanent one, set [controller] payload-mass-kg / payload-com-m.
+    SetPayload {
+        /// Mass, kg (0 ..= 3).
+        #[arg(long)]
+        mass: f64,
+        /// Centre of mass in the flange frame X,Y,Z, m (each within 0.3 m).
+        #[arg(long, default_value = "0,0,0", value_parser = parse_vector::<3>, allow_hyphen_values = true)]
+        com: [f64; 3],
+    },
     /// Record every state sample to CSV or MCAP (PlotJuggler, Foxglove) until Ctrl-C or a limit.
     #[command(group(clap::ArgGroup::new("format").required(true).args(["csv", "mcap"])))]
     Record {
@@ -296,6 +307,19 @@ fn run(cli: Cli) -> Result<i32, Error> {
             let r = result?;
             released?;
             println!("recovered (robot {})", robot_state_name(r.robot_state));
+            Ok(exit::OK)
+        }
+        Cmd::SetPayload { mass, com } => {
+            let mut c = connect()?;
+            c.acquire_lease()?;
+            let result = c.set_payload(mass, com);
+            let released = c.release_lease();
+            result?;
+            released?;
+            println!(
+                "payload set: {mass} kg at ({}, {}, {}) m in the flange frame",
+                com[0], com[1], com[2]
+            );
             Ok(exit::OK)
         }
         Cmd::Record {

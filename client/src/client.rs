@@ -15,8 +15,9 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 use osif_msgs::{
-    COMMAND_REPLY_TIMEOUT_MS, COMMAND_SERVICE, CommandKind, CommandV2, FieldId, RefusalReason,
-    ReplyV1, SETPOINT_SERVICE, STATE_EVENT_SERVICE, STATE_SERVICE, StateV3, TaskParamsV2,
+    COMMAND_REPLY_TIMEOUT_MS, COMMAND_SERVICE, CommandKind, CommandV2, FieldId, PayloadV1,
+    RefusalReason, ReplyV1, SETPOINT_SERVICE, STATE_EVENT_SERVICE, STATE_SERVICE, StateV3,
+    TaskParamsV2,
 };
 
 use crate::error::Error;
@@ -240,10 +241,20 @@ impl Client {
 
     /// Sends `kind` with `params` and returns the pending response (not waiting).
     fn send(&mut self, kind: CommandKind, params: TaskParamsV2) -> Result<Pending, Error> {
+        self.send_with(kind, |c| c.with_params(params))
+    }
+
+    /// Sends a command of `kind` whose blocks `body` fills in (id, lease token and sequence
+    /// number are this client's).
+    fn send_with(
+        &mut self,
+        kind: CommandKind,
+        body: impl FnOnce(CommandV2) -> CommandV2,
+    ) -> Result<Pending, Error> {
         let seq = self.next_seq;
         self.next_seq += 1;
         let token = self.lease.map_or(0, |l| l.token);
-        let cmd = CommandV2::new(kind, self.client_id, token, seq).with_params(params);
+        let cmd = body(CommandV2::new(kind, self.client_id, token, seq));
         let pending = self
             .command
             .send_copy(cmd)
@@ -276,7 +287,17 @@ impl Client {
     /// Sends `kind` and waits (bounded by [`COMMAND_REPLY_TIMEOUT`], 1 ms polls) for the reply.
     /// A refusal is returned as a reply, not an error.
     pub fn request(&mut self, kind: CommandKind, params: TaskParamsV2) -> Result<ReplyV1, Error> {
-        let pending = self.send(kind, params)?;
+        self.request_with(kind, |c| c.with_params(params))
+    }
+
+    /// As [`Client::request`], with the command's blocks filled in by `body` (the move of
+    /// `Move`, the payload of `SetPayload`).
+    pub fn request_with(
+        &mut self,
+        kind: CommandKind,
+        body: impl FnOnce(CommandV2) -> CommandV2,
+    ) -> Result<ReplyV1, Error> {
+        let pending = self.send_with(kind, body)?;
         let start = Instant::now();
         loop {
             if let Some(reply) = Self::poll(&pending)? {
@@ -295,9 +316,27 @@ impl Client {
 
     /// As [`Client::request`], but a refusal becomes [`Error::Refused`].
     pub fn command(&mut self, kind: CommandKind, params: TaskParamsV2) -> Result<ReplyV1, Error> {
-        let reply = self.request(kind, params)?;
+        self.command_with(kind, |c| c.with_params(params))
+    }
+
+    /// As [`Client::request_with`], but a refusal becomes [`Error::Refused`].
+    pub fn command_with(
+        &mut self,
+        kind: CommandKind,
+        body: impl FnOnce(CommandV2) -> CommandV2,
+    ) -> Result<ReplyV1, Error> {
+        let reply = self.request_with(kind, body)?;
         check_accepted(kind, &reply)?;
         Ok(reply)
+    }
+
+    /// Sets the payload the daemon's model carries at the flange: `mass_kg` at `com_m` (flange
+    /// frame), a point mass; 0 kg removes it. Needs the lease, refused while a task runs. The
+    /// next tare is judged afresh (the payload changed the free-space wrench).
+    pub fn set_payload(&mut self, mass_kg: f64, com_m: [f64; 3]) -> Result<ReplyV1, Error> {
+        self.command_with(CommandKind::SetPayload, |c| {
+            c.with_payload(PayloadV1 { mass_kg, com_m })
+        })
     }
 
     /// Asks for the lease; on success every later command carries its token.

@@ -79,3 +79,58 @@ fn an_undeclared_payload_is_refused_as_a_payload_and_a_declared_or_applied_one_p
         assert!((hold - 30.0).abs() <= 1.5, "{name}: hold {hold} N");
     }
 }
+
+/// `osif set-payload` as a user runs it: the undeclared part makes the probe end
+/// `payload-detected` (exit 4); declaring it with `osif set-payload` lets the next probe complete;
+/// an out-of-range mass is refused with its field (exit 3) and changes nothing.
+#[test]
+fn osif_set_payload_declares_the_part_at_run_time() {
+    let _w = Watchdog::arm(
+        "osif_set_payload_declares_the_part_at_run_time",
+        Duration::from_secs(400),
+    );
+    let prefix = unique_prefix("payload-cli");
+    let mut d =
+        Daemon::start_on_scenario_file(&prefix, &scenario_with_part("payload-cli"), 0.0, "");
+    let mut c = RawClient::connect(&prefix, 0x9B);
+    assert!(c.wait_for_state(Duration::from_secs(30)).is_some());
+    let osif = |args: &[&str]| {
+        std::process::Command::new(osif_bin())
+            .current_dir(std::env::temp_dir())
+            .args(["--service-prefix", &prefix])
+            .args(args)
+            .output()
+            .unwrap()
+    };
+    let o = osif(&["probe", "--hold", "0.5"]);
+    assert_eq!(o.status.code(), Some(4), "{o:?}");
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("payload-detected"),
+        "{o:?}"
+    );
+    let s = c.wait_for_state(Duration::from_secs(5)).unwrap();
+    let diagnosed = s.tare_payload().expect("the diagnosed mass is published");
+    assert!((diagnosed - 1.2).abs() < 0.3, "diagnosed {diagnosed} kg");
+
+    let o = osif(&["set-payload", "--mass", "5", "--com", "0.03,0,0.04"]);
+    assert_eq!(o.status.code(), Some(3), "{o:?}");
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("payload-mass"),
+        "{o:?}"
+    );
+    let o = osif(&["set-payload", "--mass", "1.2", "--com", "0.03,0,0.04"]);
+    assert_eq!(o.status.code(), Some(0), "{o:?}");
+    let s = c.wait_for_state(Duration::from_secs(5)).unwrap();
+    assert_eq!(s.payload_mass_kg, 1.2);
+    assert_eq!(s.payload_com_m, [0.03, 0.0, 0.04]);
+
+    let o = osif(&["probe", "--hold", "0.5"]);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert_eq!(d.terminate(), Some(0));
+}

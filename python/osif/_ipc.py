@@ -170,7 +170,13 @@ def roundtrip(port: Any, wake: Optional[Any], cmd: w.CommandV2, what: str) -> w.
 
 
 def command(
-    client_id: int, token: int, seq: int, kind: w.CommandKind, params: Optional[w.TaskParamsV2] = None
+    client_id: int,
+    token: int,
+    seq: int,
+    kind: w.CommandKind,
+    params: Optional[w.TaskParamsV2] = None,
+    motion: Optional[w.MoveParamsV1] = None,
+    payload: Optional[w.PayloadV1] = None,
 ) -> w.CommandV2:
     """A `CommandV2` of this package's wire version."""
     c = w.CommandV2()
@@ -181,6 +187,10 @@ def command(
     c.wire_version = w.WIRE_VERSION
     if params is not None:
         c.params = params
+    if motion is not None:
+        c.motion = motion
+    if payload is not None:
+        c.payload = payload
     return c
 
 

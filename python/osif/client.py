@@ -526,14 +526,14 @@ class Client:
     def _token(self) -> int:
         return self._lease.token if self._lease is not None else 0
 
-    def request(self, kind: CommandKind, params: Optional[w.TaskParamsV2] = None, token: Optional[int] = None) -> w.ReplyV1:
+    def request(self, kind: CommandKind, params: Optional[w.TaskParamsV2] = None, token: Optional[int] = None, *, motion: Optional[w.MoveParamsV1] = None, payload: Optional[w.PayloadV1] = None) -> w.ReplyV1:
         """Sends any command and returns the daemon's reply, refused or not (the raw protocol;
         the methods below raise on refusal)."""
-        cmd = _ipc.command(self.client_id, self._token() if token is None else token, self._next_seq(), kind, params)
+        cmd = _ipc.command(self.client_id, self._token() if token is None else token, self._next_seq(), kind, params, motion, payload)
         return _ipc.roundtrip(self._port, self._wake, cmd, kind.kebab)
 
-    def _command(self, kind: CommandKind, params: Optional[w.TaskParamsV2] = None, token: Optional[int] = None) -> w.ReplyV1:
-        reply = self.request(kind, params, token)
+    def _command(self, kind: CommandKind, params: Optional[w.TaskParamsV2] = None, token: Optional[int] = None, *, motion: Optional[w.MoveParamsV1] = None, payload: Optional[w.PayloadV1] = None) -> w.ReplyV1:
+        reply = self.request(kind, params, token, motion=motion, payload=payload)
         if not reply.accepted:
             raise CommandRefused(kind, _refusal(reply.reason), _field(reply.field))
         return reply
@@ -626,6 +626,24 @@ class Client:
         params = w.TaskParamsV2()
         params.f_imp_max, params.f_ref = float(f_imp), float(f_ref)
         return self._command(CommandKind.SET_SETPOINT, params)
+
+    def set_payload(self, mass: float, com: Sequence[float] = (0.0, 0.0, 0.0)) -> w.ReplyV1:
+        """Declares the payload the arm carries at the flange: `mass` kg at `com` (flange frame,
+        m), a point mass; 0 kg removes it. The model compensates its weight and the next tare
+        is judged afresh. Refused while a task runs (CommandRefused with reason and field, e.g.
+        an out-of-range mass: FieldId.PAYLOAD_MASS). Takes the lease for the command unless a
+        `with client.lease()` block holds it."""
+        p = w.PayloadV1()
+        p.mass_kg = float(mass)
+        c = [float(x) for x in com]
+        if len(c) != 3:
+            raise ValueError(f"com {com!r}: expected three numbers")
+        p.com_m[0], p.com_m[1], p.com_m[2] = c
+        if self._lease is not None:
+            self._leased()
+            return self._command(CommandKind.SET_PAYLOAD, payload=p)
+        with self.lease():
+            return self._command(CommandKind.SET_PAYLOAD, payload=p)
 
     # -- live setpoints ---------------------------------------------------------------------
 

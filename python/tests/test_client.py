@@ -255,3 +255,29 @@ def test_a_direction_and_a_clearance_reach_the_daemon_and_bad_ones_are_refused(d
             robot.probe(clear=0.5, max_travel=0.1)
         assert (refused.value.reason, refused.value.field) == (RefusalReason.OUT_OF_RANGE, FieldId.CLEAR_M)
         assert not robot.holds_lease
+
+
+def _payload_after(robot: osif.Client, mass: float) -> osif.StateV3:
+    """The first state sample (within 1 s) that carries `mass`: the sample published in the
+    cycle that applied the command may be older than the reply."""
+    deadline = time.monotonic() + 1.0
+    while True:
+        state = robot.state()
+        if state.payload_mass_kg == mass or time.monotonic() > deadline:
+            return state
+        time.sleep(0.01)
+
+
+def test_a_payload_is_declared_at_run_time_and_a_bad_one_is_refused(daemon: Daemon) -> None:
+    with osif.Client(daemon.prefix) as robot:
+        robot.set_payload(0.5, (0.0, 0.0, 0.05))
+        state = _payload_after(robot, 0.5)
+        assert state.payload_mass_kg == 0.5
+        assert tuple(state.payload_com_m) == (0.0, 0.0, 0.05)
+        with pytest.raises(osif.CommandRefused) as refused:
+            robot.set_payload(5.0)
+        assert (refused.value.reason, refused.value.field) == (RefusalReason.OUT_OF_RANGE, FieldId.PAYLOAD_MASS)
+        assert robot.state().payload_mass_kg == 0.5
+        robot.set_payload(0.0)
+        assert _payload_after(robot, 0.0).payload_mass_kg == 0.0
+        assert not robot.holds_lease

@@ -18,6 +18,7 @@
 //! * [`osif`]: the eq. (20) switch on the task axis with the runtime rules and the handoff.
 //! * [`task`]: the probe and assemble state machines (spec §5).
 //! * [`controller`]: [`controller::Controller::step`], the whole Figure-2 chain.
+//! * [`motion`]: the jerk-limited trajectories of `osif move` (Ruckig), stepped per cycle.
 //! * [`safety`]: the guard of osif-spec §6, the single choke point before the HAL.
 //! * [`param`]: what the parameter types share: their validators' error, which names the
 //!   field, and the serde form they have as the tables of the daemon's config.
@@ -34,6 +35,7 @@ pub mod fuzzy;
 pub mod impact;
 pub mod impedance;
 pub mod joint;
+pub mod motion;
 pub mod observer;
 pub mod osif;
 pub mod param;

@@ -19,6 +19,7 @@
 //! * [`task`]: the probe and assemble state machines (spec §5).
 //! * [`controller`]: [`controller::Controller::step`], the whole Figure-2 chain.
 //! * [`motion`]: the jerk-limited trajectories of `osif move` (Ruckig), stepped per cycle.
+//! * [`reach`]: before a move: inverse kinematics, joint limits, the Cartesian line (not RT).
 //! * [`safety`]: the guard of osif-spec §6, the single choke point before the HAL.
 //! * [`param`]: what the parameter types share: their validators' error, which names the
 //!   field, and the serde form they have as the tables of the daemon's config.
@@ -39,6 +40,7 @@ pub mod motion;
 pub mod observer;
 pub mod osif;
 pub mod param;
+pub mod reach;
 pub mod safety;
 pub mod task;
 pub mod wrench;

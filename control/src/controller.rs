@@ -60,11 +60,14 @@ use crate::joint::{
     DynamicsCompensation, Jacobian, JointConfig, JointConfigError, JointFriction, JointPid,
     JointReference, JointReferenceInput,
 };
+use crate::motion::{MotionGenerator, MotionPhase};
+use crate::moving::{MoveOutcome, MovePhase, MoveRequest, MoveRunner, MoveStatus, MoveTracking};
 use crate::observer::{
     MomentumObserver, MomentumObserverConfig, ObserverConfigError, SensorPassthrough,
 };
 use crate::osif::{AxisInput, AxisOutput, OsifAxis, OsifConfig, OsifConfigError};
 use crate::param::{Expected, Field, ParamError, joint_vector, non_negative, positive, within};
+use crate::reach::MovePlan;
 use crate::task::{
     AbortReason, TaskDirective, TaskInput, TaskOutcome, TaskParams, TaskPhase, TaskRunner,
 };
@@ -512,6 +515,8 @@ pub enum ControlActivity {
     Hold,
     /// Running a task (see [`ControllerOutput::task_phase`]).
     Task,
+    /// Moving (see [`ControllerOutput::motion`]).
+    Move,
 }
 
 /// One cycle's output: the command and the telemetry.
@@ -549,6 +554,8 @@ pub struct ControllerOutput {
     pub nis_average: f64,
     /// The wrench mapping is near a singularity.
     pub near_singular: bool,
+    /// The current (or last) move: phase, outcome, progress.
+    pub motion: Option<MoveStatus>,
     /// The first failure this cycle.
     pub fault: Option<ControllerFault>,
 }
@@ -575,6 +582,7 @@ impl ControllerOutput {
             estimator_healthy: true,
             nis_average: 0.0,
             near_singular: false,
+            motion: None,
             fault: None,
         }
     }
@@ -626,6 +634,10 @@ pub enum CommandError {
     References(#[from] crate::osif::OsifStepError),
     #[error("NoTask: no task is running")]
     NoTask,
+    #[error("Busy: a task or a move is running")]
+    Busy,
+    #[error("move: {0}")]
+    Move(&'static str),
 }
 
 /// The controller (built at setup; [`Controller::step`] is RT-safe).
@@ -654,6 +666,13 @@ pub struct Controller {
     /// The approach speed is to be chosen at the next cycle (from its pose): set when a task
     /// starts or its impact limit changes.
     approach_pending: bool,
+    /// The trajectory generator of moves (built at setup).
+    motion: MotionGenerator,
+    /// The current (or last) move.
+    moving: Option<MoveRunner>,
+    /// Why the last move's trajectory could not start (validated at `start_move`: `None` unless
+    /// the generator refused what the checks let through).
+    last_move_error: Option<crate::motion::MotionError>,
 }
 
 impl Controller {
@@ -709,6 +728,8 @@ impl Controller {
         let p0 = kin.tcp.translation.vector;
         let r0 = kin.tcp.rotation;
         let axis = OsifAxis::new(cfg.osif())?;
+        let motion = MotionGenerator::new(dt)
+            .map_err(|_| ControllerConfigError::Inconsistent("dt must be finite and > 0"))?;
         let idle_axis = idle_axis_output(&cfg.adapt, p0.z);
         let mut c = Self {
             cfg,
@@ -730,6 +751,9 @@ impl Controller {
             last: ControllerOutput::idle(idle_axis),
             sdre_fallbacks: 0,
             approach_pending: false,
+            motion,
+            moving: None,
+            last_move_error: None,
             model,
         };
         c.last.tcp_position = p0;
@@ -782,6 +806,9 @@ impl Controller {
     /// [`TaskParams::validate`]; the references are re-checked here). RT-safe; on error
     /// nothing changes.
     pub fn start_task(&mut self, params: TaskParams) -> Result<(), CommandError> {
+        if self.moving.as_ref().is_some_and(MoveRunner::active) {
+            return Err(CommandError::Busy);
+        }
         self.axis.start(params.f_imp_max, params.f_ref)?;
         let r = *self.impedance.reference();
         // After a task (or a hold) the arm rests at its commanded hold height, which the
@@ -810,7 +837,89 @@ impl Controller {
         self.tare.reset();
         self.task = Some(TaskRunner::new(params, z_start));
         self.approach_pending = true;
+        self.moving = None;
         Ok(())
+    }
+
+    /// Starts a move (checked beforehand with [`crate::reach::plan_move`]; see
+    /// [`crate::moving`]): the tare, then the trajectory from the current reference. Refused
+    /// while a task or another move runs. RT-safe; on error nothing changes.
+    pub fn start_move(&mut self, request: MoveRequest) -> Result<(), CommandError> {
+        if self.moving.as_ref().is_some_and(MoveRunner::active)
+            || self
+                .task
+                .as_ref()
+                .is_some_and(|t| t.phase() != TaskPhase::Finished)
+        {
+            return Err(CommandError::Busy);
+        }
+        if !(request.contact_force_n.is_finite() && request.contact_force_n > 0.0) {
+            return Err(CommandError::Move("contact_force_n must be finite and > 0"));
+        }
+        let finite = |v: &JointVector| v.iter().all(|x| x.is_finite());
+        match &request.plan {
+            MovePlan::Joint {
+                q_target,
+                speed_scale,
+            } => {
+                if !(speed_scale.is_finite() && *speed_scale > 0.0 && *speed_scale <= 1.0) {
+                    return Err(CommandError::Move("speed_scale must be in (0, 1]"));
+                }
+                if !finite(q_target) {
+                    return Err(CommandError::Move("non-finite joint target"));
+                }
+                if !request.joint_limits.is_valid() {
+                    return Err(CommandError::Move("joint limits must be finite and > 0"));
+                }
+            }
+            MovePlan::Cartesian {
+                position,
+                orientation,
+                ..
+            } => {
+                if !(position.iter().chain(orientation.matrix().iter())).all(|v| v.is_finite()) {
+                    return Err(CommandError::Move("non-finite target pose"));
+                }
+                if !request.cartesian_limits.is_valid() {
+                    return Err(CommandError::Move(
+                        "Cartesian limits must be finite and > 0",
+                    ));
+                }
+            }
+        }
+        let r = *self.impedance.reference();
+        self.p_hold = r.p_c;
+        self.r_hold = r.r_c;
+        self.compliant_hold = false;
+        self.tare.reset();
+        self.task = None;
+        self.moving = Some(MoveRunner::new(request));
+        Ok(())
+    }
+
+    /// The current (or last) move.
+    pub fn current_move(&self) -> Option<&MoveRunner> {
+        self.moving.as_ref()
+    }
+
+    /// Why the last move's trajectory could not start (see the field).
+    pub fn last_move_error(&self) -> Option<crate::motion::MotionError> {
+        self.last_move_error
+    }
+
+    /// A stop or hold during a move: the trajectory brakes (as fast as its limits allow), then
+    /// the arm holds. Returns whether a move was running.
+    fn stop_move(&mut self) -> bool {
+        let Some(m) = self.moving.as_mut() else {
+            return false;
+        };
+        if !m.active() {
+            return false;
+        }
+        if m.request_stop() {
+            self.motion.stop();
+        }
+        true
     }
 
     /// Live references for the running task (last value wins). RT-safe; on error nothing
@@ -829,6 +938,9 @@ impl Controller {
     /// Stops the running task (`reason`: a stop command, a lost lease, a fault): in contact
     /// the task retracts first, otherwise it finishes at once and the arm holds. RT-safe.
     pub fn abort_task(&mut self, reason: AbortReason) {
+        if self.stop_move() {
+            return;
+        }
         let z = self.impedance.reference().p_c.z;
         if let Some(t) = self.task.as_mut() {
             t.abort(reason, z);
@@ -838,6 +950,9 @@ impl Controller {
     /// Holds the current compliant pose (compliant: a pressed force is released; stiff when
     /// no tare was accepted, see the module docs). Aborts a running task. RT-safe.
     pub fn hold(&mut self) {
+        if self.stop_move() {
+            return;
+        }
         if let Some(t) = self.task.as_mut() {
             t.stop_now(AbortReason::Stopped);
         }
@@ -860,6 +975,7 @@ impl Controller {
         self.tare.reset();
         self.tare.clear_history();
         self.task = None;
+        self.moving = None;
         self.p_hold = p;
         self.r_hold = r;
         self.compliant_hold = false;
@@ -919,30 +1035,230 @@ impl Controller {
         let f_hat = wrench[2];
         out.f_hat = f_hat;
 
-        // 3. Task and task axis (Secs. V-VIII).
-        let target = self.task_and_axis(f_hat, tare_accepted, out)?;
+        // 3. Task and task axis (Secs. V-VIII), or the move (`moving`).
+        let tracking = if self.moving.as_ref().is_some_and(MoveRunner::active) {
+            self.move_step(&wrench, tare_accepted, out)?
+        } else {
+            out.motion = self.moving.map(|m| m.status);
+            Tracking::Impedance(self.task_and_axis(f_hat, tare_accepted, out)?)
+        };
 
-        // 4. Cartesian impedance, eqs. (1)-(2).
-        let c = *self
-            .impedance
-            .step(&ImpedanceInput {
-                p_d: target.p_d,
-                r_d: self.r_hold,
-                twist_d: target.twist_d,
-                wrench: if target.feed_wrench {
-                    wrench
-                } else {
-                    Vector6::zeros()
-                },
-                stiffness_t: target.stiffness,
-                damping_t: target.damping,
-            })
-            .map_err(|_| ControllerFault::Impedance)?;
+        // 4. Cartesian impedance, eqs. (1)-(2) (or a move's sample as the reference).
+        let c = match &tracking {
+            Tracking::Impedance(target) => *self
+                .impedance
+                .step(&ImpedanceInput {
+                    p_d: target.p_d,
+                    r_d: self.r_hold,
+                    twist_d: target.twist_d,
+                    wrench: if target.feed_wrench {
+                        wrench
+                    } else {
+                        Vector6::zeros()
+                    },
+                    stiffness_t: target.stiffness,
+                    damping_t: target.damping,
+                })
+                .map_err(|_| ControllerFault::Impedance)?,
+            Tracking::Reference(c) | Tracking::Joint { reference: c, .. } => {
+                self.impedance
+                    .set_state(c)
+                    .map_err(|_| ControllerFault::Impedance)?;
+                *c
+            }
+        };
         out.p_c = c.p_c;
         out.twist_c = c.twist_c;
 
-        // 5. Joint reference, eq. (4); 6. PID + compensation, eqs. (5), (7).
-        self.joint_torque(s, &kin, &jac, &c, out)
+        // 5. Joint reference, eq. (4) (or a joint move's sample); 6. PID + compensation,
+        // eqs. (5), (7).
+        let direct = match &tracking {
+            Tracking::Joint { q, dq, .. } => Some((*q, *dq)),
+            _ => None,
+        };
+        self.joint_torque(s, &kin, &jac, &c, direct, out)
+    }
+
+    /// Step 3 during a move ([`crate::moving`]): the tare, then one trajectory sample per
+    /// cycle and how it is tracked; an unexpected contact (tared force norm above the move's
+    /// threshold) holds compliantly at once while the generator brakes.
+    fn move_step(
+        &mut self,
+        wrench: &Vector6<f64>,
+        tare_accepted: bool,
+        out: &mut ControllerOutput,
+    ) -> Result<Tracking, ControllerFault> {
+        out.activity = ControlActivity::Move;
+        out.task_phase = None;
+        out.task_outcome = None;
+        let reference = *self.impedance.reference();
+        out.axis = idle_axis_output(&self.cfg.adapt, reference.p_c.z);
+        let stiff_hold = ImpedanceTarget {
+            stiffness: Vector3::repeat(self.cfg.adapt.k_max),
+            damping: Vector3::repeat(self.cfg.adapt.d_max),
+            p_d: self.p_hold,
+            twist_d: Vector6::zeros(),
+            feed_wrench: false,
+        };
+        let Some(mut m) = self.moving else {
+            return Ok(Tracking::Impedance(stiff_hold));
+        };
+        if m.status.phase == MovePhase::Tare {
+            if self.tare.phase() == TarePhase::Rejected {
+                m.finish(MoveOutcome::TareInContact);
+                self.moving = Some(m);
+                out.motion = Some(m.status);
+                // Stiff: no accepted tare (the module docs of `controller`).
+                self.compliant_hold = true;
+                return Ok(Tracking::Impedance(stiff_hold));
+            }
+            if !tare_accepted {
+                self.moving = Some(m);
+                out.motion = Some(m.status);
+                return Ok(Tracking::Impedance(stiff_hold));
+            }
+            let started = match &m.request.plan {
+                MovePlan::Joint {
+                    q_target,
+                    speed_scale,
+                } => self.motion.start_joint(
+                    &self.joint_ref.setpoint().q_d,
+                    q_target,
+                    &m.request.joint_limits.scaled(*speed_scale),
+                ),
+                MovePlan::Cartesian {
+                    position,
+                    orientation,
+                    ..
+                } => self.motion.start_cartesian(
+                    &reference.p_c,
+                    &reference.r_c,
+                    position,
+                    orientation,
+                    &m.request.cartesian_limits,
+                ),
+            };
+            match started {
+                Ok(d) => m.started(d),
+                Err(e) => {
+                    self.last_move_error = Some(e);
+                    // Validated at `start_move`: not reached; end the move where it is.
+                    m.finish(MoveOutcome::Stopped);
+                    self.moving = Some(m);
+                    out.motion = Some(m.status);
+                    self.compliant_hold = true;
+                    return Ok(Tracking::Impedance(stiff_hold));
+                }
+            }
+        }
+        let force = wrench.fixed_rows::<3>(0).norm();
+        let contact = m.watch_force(force);
+        if contact {
+            self.motion.stop();
+        }
+        let in_contact = m.status.outcome == Some(MoveOutcome::ContactStop);
+        let sample = *self.motion.step();
+        m.status.progress = self.motion.progress();
+        if self.motion.is_done() {
+            let outcome = if self.motion.phase() == MotionPhase::Reached {
+                MoveOutcome::Reached
+            } else {
+                m.status.outcome.unwrap_or(MoveOutcome::Stopped)
+            };
+            m.finish(outcome);
+        }
+        self.moving = Some(m);
+        out.motion = Some(m.status);
+        if in_contact {
+            // The contact reaction: a compliant hold at the reference from this cycle on (the
+            // generator's stop only brings it to rest); the tared wrench pushes the reference
+            // back out of the contact.
+            if contact {
+                self.p_hold = reference.p_c;
+                self.r_hold = reference.r_c;
+                self.compliant_hold = true;
+                // The reference stops dead (its twist zeroed): the joint PID brakes the arm as
+                // hard as its gains allow, instead of the reference coasting on at the move's
+                // speed while the impedance's damping slows it.
+                self.impedance
+                    .set_state(&CompliantReference {
+                        twist_c: Vector6::zeros(),
+                        ..reference
+                    })
+                    .map_err(|_| ControllerFault::Impedance)?;
+            }
+            if !m.active() {
+                self.end_move_hold(&reference);
+            }
+            return Ok(Tracking::Impedance(ImpedanceTarget {
+                p_d: self.p_hold,
+                feed_wrench: true,
+                ..stiff_hold
+            }));
+        }
+        let tracking = match (sample.kind, m.request.tracking) {
+            (crate::motion::MotionKind::Cartesian, MoveTracking::Direct) => {
+                Tracking::Reference(CompliantReference {
+                    p_c: sample.position,
+                    r_c: sample.orientation,
+                    twist_c: twist(&sample.linear_velocity, &sample.angular_velocity),
+                })
+            }
+            (crate::motion::MotionKind::Cartesian, MoveTracking::ImpedanceTarget) => {
+                self.r_hold = sample.orientation;
+                Tracking::Impedance(ImpedanceTarget {
+                    p_d: sample.position,
+                    twist_d: twist(&sample.linear_velocity, &sample.angular_velocity),
+                    ..stiff_hold
+                })
+            }
+            (crate::motion::MotionKind::Joint, tracking) => {
+                let kin = self.model.forward_kinematics(&sample.q);
+                let jac = self.model.tcp_jacobian(&kin);
+                let c = CompliantReference {
+                    p_c: kin.tcp.translation.vector,
+                    r_c: kin.tcp.rotation,
+                    twist_c: jac * sample.dq,
+                };
+                if tracking == MoveTracking::Direct {
+                    Tracking::Joint {
+                        q: sample.q,
+                        dq: sample.dq,
+                        reference: c,
+                    }
+                } else {
+                    self.r_hold = c.r_c;
+                    Tracking::Impedance(ImpedanceTarget {
+                        p_d: c.p_c,
+                        twist_d: c.twist_c,
+                        ..stiff_hold
+                    })
+                }
+            }
+        };
+        if !m.active() {
+            let end = match &tracking {
+                Tracking::Reference(c) | Tracking::Joint { reference: c, .. } => *c,
+                Tracking::Impedance(t) => CompliantReference {
+                    p_c: t.p_d,
+                    r_c: self.r_hold,
+                    twist_c: Vector6::zeros(),
+                },
+            };
+            self.end_move_hold(&end);
+            if sample.kind == crate::motion::MotionKind::Joint {
+                self.joint_ref.set_posture(&sample.q);
+            }
+        }
+        Ok(tracking)
+    }
+
+    /// The hold after a move: where the trajectory came to rest, compliantly (feeding the
+    /// wrench only with an accepted tare, as after a task).
+    fn end_move_hold(&mut self, end: &CompliantReference) {
+        self.p_hold = end.p_c;
+        self.r_hold = end.r_c;
+        self.compliant_hold = true;
     }
 
     /// The impact law's approach speed for the task's limit at this pose
@@ -1056,7 +1372,11 @@ impl Controller {
         let task_taring = self
             .task
             .as_ref()
-            .is_some_and(|t| t.phase() == TaskPhase::Tare);
+            .is_some_and(|t| t.phase() == TaskPhase::Tare)
+            || self
+                .moving
+                .as_ref()
+                .is_some_and(|m| m.status.phase == MovePhase::Tare);
         let wrench = if task_taring || self.tare.phase() == TarePhase::Done {
             self.tare.step(&w.wrench)
         } else {
@@ -1175,20 +1495,27 @@ impl Controller {
         kin: &Kinematics<DOF>,
         jac: &Jacobian,
         c: &CompliantReference,
+        direct: Option<(JointVector, JointVector)>,
         out: &mut ControllerOutput,
     ) -> Result<(), ControllerFault> {
-        let sp = *self
-            .joint_ref
-            .step(&JointReferenceInput {
-                q: s.q,
-                p: kin.tcp.translation.vector,
-                r: kin.tcp.rotation,
-                jacobian: *jac,
-                p_c: c.p_c,
-                r_c: c.r_c,
-                twist_c: c.twist_c,
-            })
-            .map_err(|_| ControllerFault::JointReference)?;
+        let sp = match direct {
+            Some((q_d, dq_d)) => *self
+                .joint_ref
+                .set_setpoint(&q_d, &dq_d)
+                .map_err(|_| ControllerFault::JointReference)?,
+            None => *self
+                .joint_ref
+                .step(&JointReferenceInput {
+                    q: s.q,
+                    p: kin.tcp.translation.vector,
+                    r: kin.tcp.rotation,
+                    jacobian: *jac,
+                    p_c: c.p_c,
+                    r_c: c.r_c,
+                    twist_c: c.twist_c,
+                })
+                .map_err(|_| ControllerFault::JointReference)?,
+        };
         // From this cycle's kinematics (bit-identical to `torque(q, dq)`): the RNEA reuses the
         // controller's sines and cosines instead of computing its own.
         let comp = self.comp.torque_with(&self.model, kin, &s.dq);
@@ -1201,6 +1528,25 @@ impl Controller {
         out.tau_pid = torque.tau_pid;
         Ok(())
     }
+}
+
+/// How this cycle's compliant reference comes about.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Tracking {
+    /// The impedance of eqs. (1)-(2) towards a target (holds, tasks).
+    Impedance(ImpedanceTarget),
+    /// A Cartesian move's sample is the reference.
+    Reference(CompliantReference),
+    /// A joint move's sample is the joint setpoint; the reference follows its kinematics.
+    Joint {
+        q: JointVector,
+        dq: JointVector,
+        reference: CompliantReference,
+    },
+}
+
+fn twist(v: &Vector3<f64>, w: &Vector3<f64>) -> Vector6<f64> {
+    Vector6::new(v.x, v.y, v.z, w.x, w.y, w.z)
 }
 
 /// What the Cartesian impedance tracks this cycle (eqs. 1-2): the adapted stiffness and

@@ -198,6 +198,22 @@ impl CartesianImpedance {
         };
     }
 
+    /// Sets the compliant reference itself (pose and twist): a move's trajectory sample
+    /// ([`crate::moving`]). RT-safe; a non-finite state is refused and nothing changes.
+    pub fn set_state(&mut self, state: &CompliantReference) -> Result<(), ImpedanceStepError> {
+        let finite = state
+            .p_c
+            .iter()
+            .chain(state.r_c.matrix().iter())
+            .chain(state.twist_c.iter())
+            .all(|v| v.is_finite());
+        if !finite {
+            return Err(ImpedanceStepError::NonFiniteInput);
+        }
+        self.state = *state;
+        Ok(())
+    }
+
     /// The current compliant reference.
     pub fn reference(&self) -> &CompliantReference {
         &self.state

@@ -236,6 +236,34 @@ impl JointReference {
         };
     }
 
+    /// Sets the setpoint itself (`q_d`, `q̇_d`; `∫q_d` integrates on): a joint move's
+    /// trajectory sample ([`crate::moving`]), bypassing eq. (4). RT-safe; a non-finite input is
+    /// refused and nothing changes.
+    pub fn set_setpoint(
+        &mut self,
+        q_d: &JointVector,
+        dq_d: &JointVector,
+    ) -> Result<&JointSetpoint, JointReferenceError> {
+        let int_q_d = self.last.int_q_d + q_d * self.cfg.dt;
+        if !(q_d.iter().chain(dq_d.iter()).chain(int_q_d.iter())).all(|v| v.is_finite()) {
+            return Err(JointReferenceError::NonFiniteInput);
+        }
+        self.last = JointSetpoint {
+            q_d: *q_d,
+            dq_d: *dq_d,
+            int_q_d,
+        };
+        Ok(&self.last)
+    }
+
+    /// Takes `q_ns` as the null-space posture (after a joint move: its target), without
+    /// touching the setpoint. RT-safe.
+    pub fn set_posture(&mut self, q_ns: &JointVector) {
+        if q_ns.iter().all(|v| v.is_finite()) {
+            self.q_ns = *q_ns;
+        }
+    }
+
     /// The last setpoint (held across failed steps).
     pub fn setpoint(&self) -> &JointSetpoint {
         &self.last

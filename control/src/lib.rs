@@ -19,6 +19,7 @@
 //! * [`task`]: the probe and assemble state machines (spec §5).
 //! * [`controller`]: [`controller::Controller::step`], the whole Figure-2 chain.
 //! * [`motion`]: the jerk-limited trajectories of `osif move` (Ruckig), stepped per cycle.
+//! * [`moving`]: the controller's move activity (tare, move, contact stop, hold).
 //! * [`reach`]: before a move: inverse kinematics, joint limits, the Cartesian line (not RT).
 //! * [`safety`]: the guard of osif-spec §6, the single choke point before the HAL.
 //! * [`param`]: what the parameter types share: their validators' error, which names the
@@ -37,6 +38,7 @@ pub mod impact;
 pub mod impedance;
 pub mod joint;
 pub mod motion;
+pub mod moving;
 pub mod observer;
 pub mod osif;
 pub mod param;

@@ -70,8 +70,8 @@ use crate::param::{Field, ParamError, positive, within};
 use nalgebra::{Rotation3, Vector3};
 use osif_hal::{DOF, JointVector};
 use rsruckig::prelude::{
-    ControlInterface, IgnoreErrorHandler, InputParameter, Ruckig, RuckigResult, Synchronization,
-    Trajectory,
+    ControlInterface, InputParameter, Ruckig, RuckigError, RuckigErrorHandler, RuckigResult,
+    Synchronization, Trajectory,
 };
 use serde::Deserialize;
 
@@ -114,7 +114,8 @@ impl AxisLimits {
         }
     }
 
-    fn valid(&self) -> bool {
+    /// Every limit finite and > 0.
+    pub fn is_valid(&self) -> bool {
         [self.velocity, self.acceleration, self.jerk]
             .iter()
             .all(|v| v.is_finite() && *v > 0.0)
@@ -148,7 +149,8 @@ impl JointMotionLimits {
         }
     }
 
-    fn valid(&self) -> bool {
+    /// Every limit finite and > 0.
+    pub fn is_valid(&self) -> bool {
         self.velocity
             .iter()
             .chain(self.acceleration.iter())
@@ -166,6 +168,11 @@ pub struct CartesianMotionLimits {
 }
 
 impl CartesianMotionLimits {
+    /// Every limit finite and > 0.
+    pub fn is_valid(&self) -> bool {
+        self.linear.is_valid() && self.angular.is_valid()
+    }
+
     /// Both scaled by k (see [`AxisLimits::scaled`]).
     pub fn scaled(&self, k: f64) -> Self {
         Self {
@@ -213,12 +220,13 @@ impl JointLimit {
 /// The daemon's `[motion]` table: the limits of `osif move`, the unexpected-contact threshold
 /// and the rule that picks joint or Cartesian interpolation. `Default` is the shipped config.
 ///
-/// The defaults (decisions): Cartesian 0.5 m/s, 2 m/s², 20 m/s³ (29 %, 15 % and 0.3 % of the
-/// Panda's), rotation 1 rad/s, 4 rad/s², 40 rad/s³: a 0.3 m straight move takes 0.95 s (goal
-/// ≤ 1.5 s) and the impedance's tracking lag `M a / K` stays ≤ 10 mm during the acceleration
-/// (it is zero at rest: the move ends at the target). Joint moves: 40 % of the Panda's velocity,
-/// 20 % of its acceleration, 1 % of its jerk (75 rad/s³ on J1): a 1 rad move of J1 takes ~1.6 s.
-/// Jerk far below the robot's keeps the torque rates small for the joint PID. Contact: 10 N.
+/// The defaults (decisions): Cartesian 0.4 m/s, 2 m/s², 20 m/s³ (24 %, 15 % and 0.3 % of the
+/// Panda's; the speed 20 % below the safety guard's TCP speed limit of 0.5 m/s, which a
+/// 0.5 m/s move tripped in simulation), rotation 1 rad/s, 4 rad/s², 40 rad/s³: a 0.3 m straight
+/// move takes 1.05 s (goal ≤ 1.5 s). Joint moves: 25 % of the Panda's velocity, 20 % of its
+/// acceleration, 1 % of its jerk (75 rad/s³ on J1), slowed as a whole when the TCP would pass
+/// 0.4 m/s. Jerk far below the robot's keeps the torque rates small for the joint PID (the
+/// guard limits them to 1000 N m/s). Contact: 10 N.
 /// Moves whose TCP travels at most 0.2 m and turns at most 0.5 rad are Cartesian (straight, as
 /// near a workpiece one expects), longer ones joint-space (no singularity on the way, the
 /// joints' own limits).
@@ -252,15 +260,19 @@ pub struct MotionConfig {
     pub cartesian_max_rotation_rad: f64,
     /// A joint target must be at least this far inside the joint limits, rad.
     pub joint_limit_margin_rad: f64,
+    /// The TCP's speed cap on a joint move, m/s: a joint move whose path would be faster is
+    /// slowed down as a whole ([`crate::reach::joint_speed_scale`]). Keep it, and
+    /// `linear-velocity`, below the safety guard's `tcp-speed-max` (0.5 m/s by default).
+    pub max_tcp_speed_m_s: f64,
 }
 
 impl Default for MotionConfig {
     fn default() -> Self {
         Self {
-            joint_velocity: JointLimit::Fraction(0.4),
+            joint_velocity: JointLimit::Fraction(0.25),
             joint_acceleration: JointLimit::Fraction(0.2),
             joint_jerk: JointLimit::Fraction(0.01),
-            linear_velocity: 0.5,
+            linear_velocity: 0.4,
             linear_acceleration: 2.0,
             linear_jerk: 20.0,
             angular_velocity: 1.0,
@@ -270,6 +282,7 @@ impl Default for MotionConfig {
             cartesian_max_distance_m: 0.2,
             cartesian_max_rotation_rad: 0.5,
             joint_limit_margin_rad: 0.02,
+            max_tcp_speed_m_s: 0.4,
         }
     }
 }
@@ -324,6 +337,13 @@ impl MotionConfig {
             self.joint_limit_margin_rad,
             0.0,
             0.5,
+        )?;
+        positive(Field::new("max_tcp_speed_m_s"), self.max_tcp_speed_m_s)?;
+        within(
+            Field::new("max_tcp_speed_m_s"),
+            self.max_tcp_speed_m_s,
+            0.0,
+            PANDA_LINEAR.velocity,
         )
     }
 
@@ -455,11 +475,27 @@ struct Line {
     axis: Vector3<f64>,
 }
 
+/// Ruckig's error handler here: ignore (Ruckig then returns its error result, which
+/// [`MotionGenerator`] turns into [`MotionError::Ruckig`]); inputs are validated first, so its
+/// message-formatting error paths are not reached. `Clone`, unlike rsruckig's
+/// `IgnoreErrorHandler`, so the controller that owns the generator stays `Clone`.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct RtErrors;
+
+impl RuckigErrorHandler for RtErrors {
+    fn handle_validation_error(_message: &str) -> Result<(), RuckigError> {
+        Ok(())
+    }
+    fn handle_calculator_error(_message: &str) -> Result<(), RuckigError> {
+        Ok(())
+    }
+}
+
 /// Ruckig on the RT thread: errors are results, never formatted (inputs are validated first).
-type Otg<const N: usize> = Ruckig<N, IgnoreErrorHandler>;
+type Otg<const N: usize> = Ruckig<N, RtErrors>;
 
 /// The generator (built at setup; every other method is RT-safe: no allocation, bounded work).
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 pub struct MotionGenerator {
     dt: f64,
     joint_otg: Otg<DOF>,
@@ -560,7 +596,7 @@ impl MotionGenerator {
         if !q_target.iter().all(|v| v.is_finite()) {
             return Err(MotionError::NonFinite("q_target"));
         }
-        if !limits.valid() {
+        if !limits.is_valid() {
             return Err(MotionError::BadLimits("joint limits"));
         }
         let inp = &mut self.joint_input;
@@ -609,7 +645,7 @@ impl MotionGenerator {
         if !is_rotation(r_target) {
             return Err(MotionError::NotARotation("r_target"));
         }
-        if !(limits.linear.valid() && limits.angular.valid()) {
+        if !limits.is_valid() {
             return Err(MotionError::BadLimits("Cartesian limits"));
         }
         let d = p_target - p0;

@@ -304,6 +304,9 @@ pub enum Interpolation {
 pub enum MovePlan {
     Joint {
         q_target: JointVector,
+        /// The joint limits' time scale (≤ 1) that keeps the TCP's speed along the joint-space
+        /// path within [`MotionConfig::max_tcp_speed_m_s`] ([`joint_speed_scale`]).
+        speed_scale: f64,
     },
     Cartesian {
         position: Vector3<f64>,
@@ -313,14 +316,52 @@ pub enum MovePlan {
     },
 }
 
+/// The TCP's peak speed along the joint move `q0 → q1` with the config's joint limits scaled by
+/// `velocity_scale` (the trajectory computed and sampled every 5 ms: `|J(q) q̇|`), and the time
+/// scale `k ≤ 1` that brings it within [`MotionConfig::max_tcp_speed_m_s`]: limits scaled by
+/// (k, k², k³) give the same path `k` times slower, so its speeds scale by exactly `k`.
+/// Not for the RT thread (builds a generator).
+pub fn joint_speed_scale(
+    model: &PandaModel,
+    cfg: &MotionConfig,
+    q0: &JointVector,
+    q1: &JointVector,
+    velocity_scale: f64,
+) -> Result<f64, ReachError> {
+    let limits = cfg.joint_limits().scaled(velocity_scale);
+    let mut g =
+        crate::motion::MotionGenerator::new(0.005).map_err(|_| ReachError::NonFinite("dt"))?;
+    g.start_joint(q0, q1, &limits)
+        .map_err(|_| ReachError::NonFinite("joint target"))?;
+    let mut peak: f64 = 0.0;
+    // Bounded: the trajectory's duration in 5 ms steps (at most ~10 min of a move).
+    for _ in 0..120_000 {
+        if g.is_done() {
+            break;
+        }
+        let s = *g.step();
+        let kin = model.forward_kinematics(&s.q);
+        let v = model.tcp_jacobian(&kin) * s.dq;
+        peak = peak.max(v.fixed_rows::<3>(0).norm());
+    }
+    Ok(if peak > cfg.max_tcp_speed_m_s {
+        cfg.max_tcp_speed_m_s / peak
+    } else {
+        1.0
+    })
+}
+
 /// Checks one move from the configuration `q0` (module docs): a joint target inside the limits
-/// less the margin; a pose through IK; a Cartesian move's line. Not for the RT thread.
+/// less the margin; a pose through IK; a Cartesian move's line; for a joint move, the time scale
+/// that keeps the TCP within the speed cap ([`joint_speed_scale`]; `velocity_scale` is the
+/// move's own, applied by the caller to the limits). Not for the RT thread.
 pub fn plan_move(
     model: &PandaModel,
     cfg: &MotionConfig,
     q0: &JointVector,
     goal: &MoveGoal,
     interpolation: Interpolation,
+    velocity_scale: f64,
 ) -> Result<MovePlan, ReachError> {
     let limits = model.limits();
     let margin = cfg.joint_limit_margin_rad;
@@ -339,7 +380,10 @@ pub fn plan_move(
                     q_end: *q,
                 });
             }
-            Ok(MovePlan::Joint { q_target: *q })
+            Ok(MovePlan::Joint {
+                q_target: *q,
+                speed_scale: joint_speed_scale(model, cfg, q0, q, velocity_scale)?,
+            })
         }
         MoveGoal::Pose {
             position,
@@ -362,7 +406,10 @@ pub fn plan_move(
                     q_end,
                 })
             } else {
-                Ok(MovePlan::Joint { q_target: q1 })
+                Ok(MovePlan::Joint {
+                    q_target: q1,
+                    speed_scale: joint_speed_scale(model, cfg, q0, &q1, velocity_scale)?,
+                })
             }
         }
     }

@@ -142,7 +142,8 @@ fn out_of_limit_joint_targets_are_refused_naming_the_joint_and_how_far() {
             &cfg,
             &ready_q(),
             &MoveGoal::Joints(q),
-            Interpolation::Auto
+            Interpolation::Auto,
+            1.0
         ),
         Err(ReachError::JointLimit { joint: 1, .. })
     ));
@@ -178,7 +179,7 @@ fn a_line_through_the_shoulder_is_refused_and_a_short_one_is_planned_cartesian()
         position: p0 - Vector3::new(0.0, 0.0, 0.1),
         orientation: None,
     };
-    match plan_move(&model, &cfg, &q0, &goal, Interpolation::Auto).unwrap() {
+    match plan_move(&model, &cfg, &q0, &goal, Interpolation::Auto, 1.0).unwrap() {
         MovePlan::Cartesian {
             position,
             orientation,
@@ -197,7 +198,7 @@ fn a_line_through_the_shoulder_is_refused_and_a_short_one_is_planned_cartesian()
         orientation: None,
     };
     assert!(matches!(
-        plan_move(&model, &cfg, &q0, &goal, Interpolation::Auto).unwrap(),
+        plan_move(&model, &cfg, &q0, &goal, Interpolation::Auto, 1.0).unwrap(),
         MovePlan::Joint { .. }
     ));
     let _ = JointVector::zeros();

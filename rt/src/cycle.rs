@@ -129,6 +129,12 @@ impl<H: Hal> Cycle<H> {
         &self.controller
     }
 
+    /// The controller, to drive it directly in-process (tests and experiments: commands that
+    /// have no wire form yet, such as a move).
+    pub fn controller_mut(&mut self) -> &mut Controller {
+        &mut self.controller
+    }
+
     pub fn guard(&self) -> &Guard {
         &self.guard
     }

@@ -17,7 +17,7 @@ use osif_control::controller::{Controller, ControllerInput, ControllerOutput};
 use osif_control::safety::{Guard, GuardInput};
 use osif_control::task::{AbortReason, TaskOutcome};
 use osif_hal::{Hal, JointState, JointVector, TorqueCommand};
-use osif_msgs::{FaultKind, RefusalReason, RobotStateCode, StateV2};
+use osif_msgs::{FaultKind, RefusalReason, RobotStateCode, StateV3};
 
 /// The robot state (wire codes of [`RobotStateCode`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -26,6 +26,8 @@ pub enum RobotState {
     Holding,
     Running,
     Fault,
+    /// A move runs (`osif move`); it ends holding.
+    Moving,
 }
 
 impl RobotState {
@@ -52,7 +54,7 @@ pub struct Cycle<H: Hal> {
     state: JointState,
     out: ControllerOutput,
     written: JointVector,
-    msg: StateV2,
+    msg: StateV3,
     cycles: u64,
     instance_id: u64,
     lease_holder: u64,
@@ -97,7 +99,7 @@ impl<H: Hal> Cycle<H> {
         state: JointState,
     ) -> Result<Self, CycleError> {
         let out = *controller.last_output();
-        let mut msg = StateV2::zeroed();
+        let mut msg = StateV3::zeroed();
         msg.daemon_instance_id = instance_id;
         Ok(Self {
             hal,
@@ -208,7 +210,20 @@ impl<H: Hal> Cycle<H> {
         use RobotState as S;
         match (*kind, self.robot_state) {
             (RtCommandKind::StartTask(_), S::Fault) => RefusalReason::Faulted,
-            (RtCommandKind::StartTask(_), S::Running) => RefusalReason::WrongState,
+            (RtCommandKind::StartTask(_), S::Running | S::Moving) => RefusalReason::WrongState,
+            (RtCommandKind::Move(_), S::Fault) => RefusalReason::Faulted,
+            (RtCommandKind::Move(_), S::Running | S::Moving) => RefusalReason::WrongState,
+            (RtCommandKind::Move(req), _) => match self.controller.start_move(req) {
+                Ok(()) => {
+                    self.robot_state = S::Moving;
+                    events(RtEvent::TaskStarted {
+                        cycle: self.cycles,
+                        task: osif_msgs::TaskId::Move.as_u32(),
+                    });
+                    RefusalReason::Accepted
+                }
+                Err(_) => RefusalReason::OutOfRange,
+            },
             (RtCommandKind::StartTask(p), _) => match self.controller.start_task(p) {
                 Ok(()) => {
                     self.robot_state = S::Running;
@@ -220,7 +235,7 @@ impl<H: Hal> Cycle<H> {
                 }
                 Err(_) => RefusalReason::OutOfRange,
             },
-            (RtCommandKind::Stop, S::Running) => {
+            (RtCommandKind::Stop, S::Running | S::Moving) => {
                 self.controller.abort_task(AbortReason::Stopped);
                 RefusalReason::Accepted
             }
@@ -229,6 +244,15 @@ impl<H: Hal> Cycle<H> {
                 RtCommandKind::Hold | RtCommandKind::LeaseLost | RtCommandKind::Shutdown,
                 S::Fault,
             ) => RefusalReason::Accepted,
+            // A move brakes to rest first (as fast as its limits allow), then holds: the
+            // state becomes Holding when it has.
+            (
+                RtCommandKind::Hold | RtCommandKind::LeaseLost | RtCommandKind::Shutdown,
+                S::Moving,
+            ) => {
+                self.controller.hold();
+                RefusalReason::Accepted
+            }
             (RtCommandKind::Hold | RtCommandKind::LeaseLost | RtCommandKind::Shutdown, _) => {
                 self.controller.hold();
                 self.robot_state = S::Holding;
@@ -249,7 +273,7 @@ impl<H: Hal> Cycle<H> {
             // Not faulted: `recover` forgets the remembered free-space tare (a deliberate
             // payload change would otherwise be refused as tare-in-contact); a running task's
             // tare is left alone.
-            (RtCommandKind::Recover, S::Running) => RefusalReason::Accepted,
+            (RtCommandKind::Recover, S::Running | S::Moving) => RefusalReason::Accepted,
             (RtCommandKind::Recover, _) => {
                 self.controller.forget_tare();
                 RefusalReason::Accepted
@@ -327,6 +351,19 @@ impl<H: Hal> Cycle<H> {
                     code,
                 });
             }
+        } else if self.robot_state == RobotState::Moving
+            && out
+                .motion
+                .is_some_and(|m| m.phase == osif_control::moving::MovePhase::Finished)
+        {
+            self.robot_state = RobotState::Holding;
+            events(RtEvent::TaskFinished {
+                cycle: self.cycles,
+                outcome: out
+                    .motion
+                    .and_then(|m| m.outcome)
+                    .map_or(0, |o| o.to_wire().as_u32()),
+            });
         } else if self.robot_state == RobotState::Running
             && out.task_outcome.is_some_and(|o| o != TaskOutcome::Running)
         {
@@ -336,7 +373,10 @@ impl<H: Hal> Cycle<H> {
                 outcome: out.task_outcome.map_or(0, |o| o.to_wire().as_u32()),
             });
         }
-        let phase = out.task_phase.to_wire().as_u32();
+        let phase = match out.motion {
+            Some(m) => m.phase.to_wire().as_u32(),
+            None => out.task_phase.to_wire().as_u32(),
+        };
         if phase != self.last_phase {
             self.last_phase = phase;
             events(RtEvent::PhaseChanged {
@@ -370,7 +410,7 @@ impl<H: Hal> Cycle<H> {
     }
 
     /// The state message of the last cycle.
-    pub fn message(&self) -> &StateV2 {
+    pub fn message(&self) -> &StateV3 {
         &self.msg
     }
 
@@ -396,6 +436,14 @@ impl<H: Hal> Cycle<H> {
         m.k_t = o.axis.k_t;
         m.d_t = o.axis.d_t;
         m.z_c_latched = o.axis.z_c;
+        m.task_direction_o = o.task_direction.into();
+        m.contact_point_o = o.contact_point.into();
+        // The move's progress (NaN when the last activity was not a move); the payload layer
+        // fills the rest once it exists on the RT side (wire v3).
+        m.motion_progress = o.motion.map_or(f64::NAN, |s| s.progress);
+        m.payload_mass_kg = 0.0;
+        m.payload_com_m = [0.0; 3];
+        m.tare_payload_kg = f64::NAN;
         match self.hal.ground_truth_wrench() {
             Some(w) => {
                 m.f_ext_true_o = w;
@@ -427,9 +475,16 @@ impl<H: Hal> Cycle<H> {
         m.sdre_fallbacks = self.controller.sdre_fallbacks();
         m.robot_state = self.robot_state.code() as u32;
         let task = self.controller.task();
-        m.task_id = task.map(|t| t.params().kind).to_wire().as_u32();
-        m.task_phase = o.task_phase.to_wire().as_u32();
-        m.task_outcome = task.map_or(0, |t| t.outcome().to_wire().as_u32());
+        if let Some(mv) = o.motion {
+            // The current or last activity is a move (a task start forgets it).
+            m.task_id = osif_msgs::TaskId::Move.as_u32();
+            m.task_phase = mv.phase.to_wire().as_u32();
+            m.task_outcome = mv.outcome.map_or(0, |x| x.to_wire().as_u32());
+        } else {
+            m.task_id = task.map(|t| t.params().kind).to_wire().as_u32();
+            m.task_phase = o.task_phase.to_wire().as_u32();
+            m.task_outcome = task.map_or(0, |t| t.outcome().to_wire().as_u32());
+        }
         m.fault_code = self.fault;
         m.mode = o.axis.mode.to_wire().as_u32();
         m.longest_miss_run = self.timing.longest_miss_run;

@@ -143,8 +143,104 @@ impl TaskArgs {
     }
 }
 
+/// `osif move`: a joint target or a TCP pose (base frame).
+#[derive(Debug, Clone, Args)]
+#[command(group(clap::ArgGroup::new("target").required(true).args(["joints", "to"])))]
+struct MoveArgs {
+    /// Joint target, rad: seven comma-separated numbers.
+    #[arg(long, value_parser = parse_vector::<7>, allow_hyphen_values = true)]
+    joints: Option<[f64; 7]>,
+    /// TCP position target in the base frame, m: X,Y,Z (without --rpy/--quat the orientation
+    /// is kept).
+    #[arg(long, value_parser = parse_vector::<3>, allow_hyphen_values = true)]
+    to: Option<[f64; 3]>,
+    /// TCP orientation target as roll, pitch, yaw, rad (R = Rz(yaw) Ry(pitch) Rx(roll)).
+    #[arg(long, value_parser = parse_vector::<3>, allow_hyphen_values = true, requires = "to", conflicts_with = "quat")]
+    rpy: Option<[f64; 3]>,
+    /// TCP orientation target as a unit quaternion X,Y,Z,W.
+    #[arg(long, value_parser = parse_unit_quaternion, allow_hyphen_values = true, requires = "to")]
+    quat: Option<[f64; 4]>,
+    /// Fraction of the configured velocity, acceleration and jerk limits, (0, 1].
+    #[arg(long, default_value_t = 1.0)]
+    speed: f64,
+    /// Unexpected-contact threshold, N (0: the daemon's `[motion] contact-force-n`).
+    #[arg(long, default_value_t = 0.0)]
+    contact_force: f64,
+    /// Interpolation: auto (joint space for large motions, Cartesian for short ones, by the
+    /// daemon's `[motion]` rule), joint, or cartesian (a straight TCP line).
+    #[arg(long, value_enum, default_value_t = MoveInterp::Auto)]
+    interpolation: MoveInterp,
+    /// Give up after this long (daemon time), s.
+    #[arg(long, default_value_t = 60.0)]
+    timeout: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum MoveInterp {
+    Auto,
+    Joint,
+    Cartesian,
+}
+
+/// Parses X,Y,Z,W as a unit quaternion (within the wire's tolerance).
+fn parse_unit_quaternion(s: &str) -> Result<[f64; 4], String> {
+    let q = parse_vector::<4>(s)?;
+    let n = q.iter().map(|x| x * x).sum::<f64>().sqrt();
+    if (n - 1.0).abs() > osif_msgs::UNIT_TOLERANCE {
+        return Err(format!(
+            "{s:?} has norm {n:.4}: give a unit quaternion X,Y,Z,W"
+        ));
+    }
+    Ok(q)
+}
+
+impl MoveArgs {
+    fn params(&self) -> osif_msgs::MoveParamsV1 {
+        use osif_msgs::{MoveInterpolation, MoveTarget};
+        let interpolation = match self.interpolation {
+            MoveInterp::Auto => MoveInterpolation::Auto,
+            MoveInterp::Joint => MoveInterpolation::Joint,
+            MoveInterp::Cartesian => MoveInterpolation::Cartesian,
+        };
+        let mut m = osif_msgs::MoveParamsV1 {
+            velocity_scale: self.speed,
+            contact_force_n: self.contact_force,
+            interpolation: interpolation.as_u32(),
+            ..osif_msgs::MoveParamsV1::zeroed()
+        };
+        if let Some(q) = self.joints {
+            m.q = q;
+            m.target = MoveTarget::Joints.as_u32();
+            return m;
+        }
+        // clap requires one of --joints and --to.
+        m.o_p = self.to.unwrap_or_default();
+        let q = if let Some([r, pi, y]) = self.rpy {
+            Some(nalgebra::UnitQuaternion::from_euler_angles(r, pi, y))
+        } else if let Some([x, y, z, w]) = self.quat {
+            Some(nalgebra::UnitQuaternion::from_quaternion(
+                nalgebra::Quaternion::new(w, x, y, z),
+            ))
+        } else {
+            None
+        };
+        match q {
+            Some(q) => {
+                m.o_q = [q.i, q.j, q.k, q.w];
+                m.target = MoveTarget::Pose.as_u32();
+            }
+            None => m.target = MoveTarget::Position.as_u32(),
+        }
+        m
+    }
+}
+
 #[derive(Debug, Subcommand)]
 enum Cmd {
+    /// Move the arm to a joint configuration (--joints) or a TCP pose (--to, with --rpy or
+    /// --quat; base frame) along a jerk-limited, time-optimal trajectory; an unexpected contact
+    /// stops it and holds.
+    Move(MoveArgs),
     /// Probe the surface below the TCP: approach, contact, hold f_ref, retract.
     Probe(TaskArgs),
     /// Insert the carried part onto its shaft: as probe, to a depth below the start.
@@ -273,6 +369,7 @@ fn run(cli: Cli) -> Result<i32, Error> {
     let connect = || Client::connect_with_prefix(prefix);
     match cli.cmd {
         Cmd::Probe(task) => run_one(&mut connect()?, TaskRequest::probe(task.params(0.0))),
+        Cmd::Move(args) => run_move(&mut connect()?, args.params(), args.timeout),
         Cmd::Assemble { task, depth } => {
             run_one(&mut connect()?, TaskRequest::assemble(task.params(depth)))
         }
@@ -468,6 +565,93 @@ fn run_one(client: &mut Client, request: TaskRequest) -> Result<i32, Error> {
     let summary = run_task_printing(client, &request, |_, _| Ok(()))?;
     print_summary(&summary);
     Ok(exit::OK)
+}
+
+/// `osif move`: runs the move with a progress line, then the summary: duration, the final
+/// error against the target, peak speeds and force.
+fn run_move(client: &mut Client, m: osif_msgs::MoveParamsV1, timeout: f64) -> Result<i32, Error> {
+    let mut last: Option<StateV3> = None;
+    let (mut peak_v, mut peak_w) = (0.0f64, 0.0f64);
+    let mut last_print = -1.0;
+    let request = TaskRequest::moving(m, timeout);
+    let result = run_task(client, &request, |s, p| {
+        if p.started {
+            let v = s.o_v_tcp.iter().map(|x| x * x).sum::<f64>().sqrt();
+            let w = s.o_omega_tcp.iter().map(|x| x * x).sum::<f64>().sqrt();
+            peak_v = peak_v.max(v);
+            peak_w = peak_w.max(w);
+            if p.elapsed_s - last_print >= 0.1 {
+                last_print = p.elapsed_s;
+                eprint!(
+                    "\rmove {:>8} {:>5.1} %  v {:.3} m/s  f {:.1} N  t {:.2} s   ",
+                    phase_name(s.task_phase),
+                    if s.motion_progress.is_finite() {
+                        s.motion_progress * 100.0
+                    } else {
+                        0.0
+                    },
+                    v,
+                    s.f_ext_hat_o[..3].iter().map(|x| x * x).sum::<f64>().sqrt(),
+                    p.elapsed_s
+                );
+            }
+            last = Some(*s);
+        }
+        Ok(())
+    });
+    eprintln!();
+    let print = |summary: &TaskSummary| {
+        print_summary(summary);
+        if let Some(s) = &last {
+            print_move_errors(&m, s);
+        }
+        println!("peak speed {peak_v:.3} m/s, {peak_w:.3} rad/s");
+    };
+    match result {
+        Ok(summary) => {
+            print(&summary);
+            Ok(exit::OK)
+        }
+        Err(e) => {
+            if let Some(s) = e.summary() {
+                print(s);
+            }
+            Err(e)
+        }
+    }
+}
+
+fn print_move_errors(m: &osif_msgs::MoveParamsV1, s: &StateV3) {
+    use osif_msgs::MoveTarget;
+    let p = nalgebra::Vector3::from(s.o_p_tcp);
+    println!("final TCP  {:.4}, {:.4}, {:.4} m", p.x, p.y, p.z);
+    match m.target() {
+        Some(MoveTarget::Joints) => {
+            let e =
+                s.q.iter()
+                    .zip(&m.q)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0f64, f64::max);
+            println!("error      {:.5} rad (largest joint)", e);
+        }
+        Some(t) => {
+            let dp = (p - nalgebra::Vector3::from(m.o_p)).norm();
+            if t == MoveTarget::Pose {
+                let [x, y, z, w] = s.o_q_tcp;
+                let a = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                    w, x, y, z,
+                ));
+                let [x, y, z, w] = m.o_q;
+                let b = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                    w, x, y, z,
+                ));
+                println!("error      {:.2} mm, {:.4} rad", dp * 1e3, a.angle_to(&b));
+            } else {
+                println!("error      {:.2} mm", dp * 1e3);
+            }
+        }
+        None => {}
+    }
 }
 
 fn status(client: &mut Client, json: bool) -> Result<i32, Error> {

@@ -240,10 +240,23 @@ impl Client {
 
     /// Sends `kind` with `params` and returns the pending response (not waiting).
     fn send(&mut self, kind: CommandKind, params: TaskParamsV2) -> Result<Pending, Error> {
+        self.send_with(kind, params, None)
+    }
+
+    /// [`Client::send`] with a move's parameters (the command's motion block).
+    fn send_with(
+        &mut self,
+        kind: CommandKind,
+        params: TaskParamsV2,
+        motion: Option<osif_msgs::MoveParamsV1>,
+    ) -> Result<Pending, Error> {
         let seq = self.next_seq;
         self.next_seq += 1;
         let token = self.lease.map_or(0, |l| l.token);
-        let cmd = CommandV2::new(kind, self.client_id, token, seq).with_params(params);
+        let mut cmd = CommandV2::new(kind, self.client_id, token, seq).with_params(params);
+        if let Some(m) = motion {
+            cmd = cmd.with_motion(m);
+        }
         let pending = self
             .command
             .send_copy(cmd)
@@ -276,7 +289,17 @@ impl Client {
     /// Sends `kind` and waits (bounded by [`COMMAND_REPLY_TIMEOUT`], 1 ms polls) for the reply.
     /// A refusal is returned as a reply, not an error.
     pub fn request(&mut self, kind: CommandKind, params: TaskParamsV2) -> Result<ReplyV1, Error> {
-        let pending = self.send(kind, params)?;
+        self.request_with(kind, params, None)
+    }
+
+    /// [`Client::request`] with a move's parameters (`Move`).
+    pub fn request_with(
+        &mut self,
+        kind: CommandKind,
+        params: TaskParamsV2,
+        motion: Option<osif_msgs::MoveParamsV1>,
+    ) -> Result<ReplyV1, Error> {
+        let pending = self.send_with(kind, params, motion)?;
         let start = Instant::now();
         loop {
             if let Some(reply) = Self::poll(&pending)? {
@@ -297,6 +320,13 @@ impl Client {
     pub fn command(&mut self, kind: CommandKind, params: TaskParamsV2) -> Result<ReplyV1, Error> {
         let reply = self.request(kind, params)?;
         check_accepted(kind, &reply)?;
+        Ok(reply)
+    }
+
+    /// Starts a move (needs the lease); a refusal becomes [`Error::Refused`].
+    pub fn start_move(&mut self, motion: osif_msgs::MoveParamsV1) -> Result<ReplyV1, Error> {
+        let reply = self.request_with(CommandKind::Move, TaskParamsV2::zeroed(), Some(motion))?;
+        check_accepted(CommandKind::Move, &reply)?;
         Ok(reply)
     }
 

@@ -21,8 +21,11 @@ pub const TIMEOUT_MARGIN_S: f64 = 5.0;
 pub struct TaskRequest {
     /// [`TaskId::Probe`] or [`TaskId::Assemble`].
     pub task: TaskId,
-    /// The parameters sent with the start command.
+    /// The parameters sent with the start command (a move: only `timeout_s`, the client's own
+    /// limit).
     pub params: TaskParamsV2,
+    /// A move's target and options ([`TaskId::Move`]).
+    pub motion: Option<osif_msgs::MoveParamsV1>,
 }
 
 impl TaskRequest {
@@ -32,6 +35,7 @@ impl TaskRequest {
         Self {
             task: TaskId::Probe,
             params,
+            motion: None,
         }
     }
 
@@ -41,12 +45,27 @@ impl TaskRequest {
         Self {
             task: TaskId::Assemble,
             params,
+            motion: None,
+        }
+    }
+
+    /// A move (`osif move`), given up on by the client after `timeout_s` of daemon time.
+    #[must_use]
+    pub fn moving(motion: osif_msgs::MoveParamsV1, timeout_s: f64) -> Self {
+        Self {
+            task: TaskId::Move,
+            params: TaskParamsV2 {
+                timeout_s,
+                ..TaskParamsV2::zeroed()
+            },
+            motion: Some(motion),
         }
     }
 
     fn command(&self) -> CommandKind {
         match self.task {
             TaskId::Assemble => CommandKind::StartAssemble,
+            TaskId::Move => CommandKind::Move,
             _ => CommandKind::StartProbe,
         }
     }
@@ -168,7 +187,8 @@ impl Tracker {
     fn feed(&mut self, s: &StateV3, start_wall: Instant) -> bool {
         let ours = s.task_id == self.task.as_u32();
         if !self.started {
-            let running = s.robot_state == RobotStateCode::Running.as_u32()
+            let running = (s.robot_state == RobotStateCode::Running.as_u32()
+                || s.robot_state == RobotStateCode::Moving.as_u32())
                 && s.task_outcome == TaskOutcomeCode::Running.as_u32();
             // A task that ended before this client saw it running still reports its outcome,
             // but only after a grace period, so an old outcome is never taken for the new one.
@@ -228,7 +248,13 @@ pub fn run_task(
         });
     }
     client.acquire_from_reply(&lease_reply);
-    if let Err(e) = client.command(request.command(), request.params) {
+    let started = match request.motion {
+        Some(m) => client.start_move(m).map(|_| ()),
+        None => client
+            .command(request.command(), request.params)
+            .map(|_| ()),
+    };
+    if let Err(e) = started {
         let _ = client.release_lease();
         return Err(e);
     }

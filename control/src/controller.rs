@@ -691,8 +691,14 @@ pub struct Controller {
     /// The approach speed is to be chosen at the next cycle (from its pose): set when a task
     /// starts or its impact limit changes.
     approach_pending: bool,
-    /// The trajectory generator of moves (built at setup).
-    motion: MotionGenerator,
+    /// The trajectory generator of moves (built and boxed at setup: its Ruckig state is
+    /// ~55 KiB, which the RT thread's stack would otherwise carry through every move of the
+    /// controller by value).
+    #[allow(
+        clippy::disallowed_types,
+        reason = "boxed once at setup; the step only borrows"
+    )]
+    motion: Box<MotionGenerator>,
     /// The current (or last) move.
     moving: Option<MoveRunner>,
     /// Why the last move's trajectory could not start (validated at `start_move`: `None` unless
@@ -753,8 +759,14 @@ impl Controller {
         let p0 = kin.tcp.translation.vector;
         let r0 = kin.tcp.rotation;
         let axis = OsifAxis::new(cfg.osif())?;
-        let motion = MotionGenerator::new(dt)
-            .map_err(|_| ControllerConfigError::Inconsistent("dt must be finite and > 0"))?;
+        #[allow(
+            clippy::disallowed_types,
+            reason = "boxed once at setup; the step only borrows"
+        )]
+        let motion = Box::new(
+            MotionGenerator::new(dt)
+                .map_err(|_| ControllerConfigError::Inconsistent("dt must be finite and > 0"))?,
+        );
         let idle_axis = idle_axis_output(&cfg.adapt, p0.z);
         let mut c = Self {
             cfg,

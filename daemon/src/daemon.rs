@@ -282,7 +282,11 @@ fn run_sim(
         instance = format!("{id:016x}"),
         "osifd starting"
     );
-    serve(cfg, opts, stop, id, pacing, move || Ok(cycle))
+    let moves = svc::MoveSettings {
+        model: cycle.controller().model().clone(),
+        config: cfg.motion,
+    };
+    serve(cfg, opts, stop, id, pacing, Some(moves), move || Ok(cycle))
 }
 
 /// A real Franka arm: connect here (typed errors reported; the daemon still starts, faulted,
@@ -329,14 +333,26 @@ fn run_franka(
         instance = format!("{id:016x}"),
         "osifd starting (hal franka)"
     );
-    serve(cfg, opts, stop, id, LoopPacing::Hal, move || {
-        let mut hal = FrankaHal::start(fcfg, connection).with_placeholder_q(placeholder);
-        let caps = hal.capabilities();
-        let initial = hal.read().map_err(|e| e.to_string())?;
-        let controller =
-            Controller::new(ctl_cfg, model, &caps, &initial).map_err(|e| e.to_string())?;
-        Cycle::new(hal, controller, guard, id, initial).map_err(|e| e.to_string())
-    })
+    let moves = svc::MoveSettings {
+        model: model.clone(),
+        config: cfg.motion,
+    };
+    serve(
+        cfg,
+        opts,
+        stop,
+        id,
+        LoopPacing::Hal,
+        Some(moves),
+        move || {
+            let mut hal = FrankaHal::start(fcfg, connection).with_placeholder_q(placeholder);
+            let caps = hal.capabilities();
+            let initial = hal.read().map_err(|e| e.to_string())?;
+            let controller =
+                Controller::new(ctl_cfg, model, &caps, &initial).map_err(|e| e.to_string())?;
+            Cycle::new(hal, controller, guard, id, initial).map_err(|e| e.to_string())
+        },
+    )
 }
 
 /// The services, the publisher and the RT thread around a cycle built by `make` on the RT
@@ -347,6 +363,7 @@ fn serve<H, F>(
     stop: Arc<AtomicBool>,
     id: u64,
     pacing: LoopPacing,
+    moves: Option<svc::MoveSettings>,
     make: F,
 ) -> Result<(), DaemonError>
 where
@@ -405,6 +422,7 @@ where
             state_event_hz: f64::from(cfg.ipc.state_event_hz),
             task_limits: cfg.tasks,
             ack_timeout: Duration::from_millis(500),
+            moves,
         },
         non_rt,
         id,

@@ -74,6 +74,7 @@ fn start_daemon() -> (Service, std::thread::JoinHandle<()>) {
             state_event_hz: 0.0,
             task_limits: TaskLimits::default(),
             ack_timeout: Duration::from_secs(5),
+            moves: None,
         },
         non_rt,
         7,

@@ -144,6 +144,50 @@ pub struct RtShared {
     pub states_dropped: AtomicU64,
     /// Setpoint accounting, written by both sides.
     pub setpoints: SetpointStats,
+    /// The measured joint positions of the last cycle (a seqlock: the service thread plans a
+    /// move from them).
+    pub joints: JointSeqlock,
+}
+
+/// Seven `f64` written by the RT thread each cycle, read consistently by another thread (a
+/// seqlock: the sequence is odd while a write is under way). Writing is wait-free.
+#[derive(Debug, Default)]
+pub struct JointSeqlock {
+    seq: AtomicU64,
+    q: [AtomicU64; 7],
+}
+
+impl JointSeqlock {
+    /// RT-safe.
+    pub fn write(&self, q: &[f64; 7]) {
+        let s = self.seq.load(Ordering::Relaxed);
+        self.seq.store(s.wrapping_add(1), Ordering::Relaxed);
+        std::sync::atomic::fence(Ordering::Release);
+        for (a, v) in self.q.iter().zip(q) {
+            a.store(v.to_bits(), Ordering::Relaxed);
+        }
+        self.seq.store(s.wrapping_add(2), Ordering::Release);
+    }
+
+    /// A consistent copy (`None` before the first write or when every try met a write).
+    pub fn read(&self) -> Option<[f64; 7]> {
+        for _ in 0..1000 {
+            let s1 = self.seq.load(Ordering::Acquire);
+            if s1 == 0 || s1 % 2 == 1 {
+                std::hint::spin_loop();
+                continue;
+            }
+            let mut q = [0.0; 7];
+            for (v, a) in q.iter_mut().zip(&self.q) {
+                *v = f64::from_bits(a.load(Ordering::Relaxed));
+            }
+            std::sync::atomic::fence(Ordering::Acquire);
+            if self.seq.load(Ordering::Relaxed) == s1 {
+                return Some(q);
+            }
+        }
+        None
+    }
 }
 
 /// What happened to the setpoint samples (`StateV3`'s setpoint fields). Counters wrap.

@@ -479,7 +479,13 @@ impl<H: Hal> Cycle<H> {
             // The current or last activity is a move (a task start forgets it).
             m.task_id = osif_msgs::TaskId::Move.as_u32();
             m.task_phase = mv.phase.to_wire().as_u32();
-            m.task_outcome = mv.outcome.map_or(0, |x| x.to_wire().as_u32());
+            // The outcome once it has ended (a contact stop knows its outcome while it
+            // brakes: a client must not take a braking move for a finished one).
+            m.task_outcome = if mv.phase == osif_control::moving::MovePhase::Finished {
+                mv.outcome.map_or(0, |x| x.to_wire().as_u32())
+            } else {
+                0
+            };
         } else {
             m.task_id = task.map(|t| t.params().kind).to_wire().as_u32();
             m.task_phase = o.task_phase.to_wire().as_u32();

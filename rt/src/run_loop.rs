@@ -168,8 +168,12 @@ pub fn run_loop<H: Hal>(
             cycle.robot_state().code() as u32,
             cycle.cycles(),
             cycle.fault(),
-            cycle.robot_state() == RobotState::Running,
+            matches!(
+                cycle.robot_state(),
+                RobotState::Running | RobotState::Moving
+            ),
         );
+        end.shared.joints.write(&cycle.message().q);
         if shutdown_at.is_some_and(|at| cycle.cycles() >= at + SHUTDOWN_HOLD_CYCLES) {
             end.event_from_rt(RtEvent::Stopped {
                 cycle: cycle.cycles(),

@@ -454,6 +454,7 @@ fn start_setpoints(
             state_event_hz: 0.0,
             task_limits: TaskLimits::default(),
             ack_timeout: Duration::from_millis(500),
+            moves: None,
         },
         non_rt,
         osif_daemon::daemon::instance_id(),

@@ -781,6 +781,7 @@ fn flood_service(
             state_event_hz: 0.0,
             task_limits: osif_control::task::TaskLimits::default(),
             ack_timeout: Duration::from_secs(5),
+            moves: None,
         },
         non_rt,
         1,

@@ -136,6 +136,8 @@ pub struct DaemonConfig {
     pub safety: SafetyLimits,
     /// `[tasks]`: accepted task parameter ranges and the defaults the daemon reports.
     pub tasks: TaskLimits,
+    /// `[motion]`: the limits of `osif move`, its contact threshold and interpolation rule.
+    pub motion: osif_control::motion::MotionConfig,
     /// `[lease]`: the commanding client's lease.
     pub lease: LeaseConfig,
     /// `[ipc]`: iceoryx2 services.

@@ -146,6 +146,7 @@ impl DaemonConfig {
             .map_err(|e| cx.param("controller", e))?;
         self.check_safety(cx)?;
         self.tasks.validate().map_err(|e| cx.param("tasks", e))?;
+        self.check_motion(cx)?;
         let f_switch = controller.check_design().map_err(|e| cx.design(&e))?;
         self.check_task_forces(cx, f_switch)?;
         self.check_service(cx)?;
@@ -285,6 +286,26 @@ impl DaemonConfig {
                         ));
                     }
                 }
+            }
+        }
+        Ok(())
+    }
+
+    /// `[motion]`: its own ranges (the Panda's ceilings), and its speeds below the guard's
+    /// TCP speed limit (a move at the guard's limit trips it).
+    fn check_motion(&self, cx: &Ctx<'_>) -> Result<(), ConfigError> {
+        self.motion.validate().map_err(|e| cx.param("motion", e))?;
+        let cap = self.safety.tcp_speed_max;
+        for (key, v) in [
+            ("motion.linear-velocity", self.motion.linear_velocity),
+            ("motion.max-tcp-speed-m-s", self.motion.max_tcp_speed_m_s),
+        ] {
+            if v >= cap {
+                return Err(cx.invalid(
+                    key,
+                    v,
+                    format!("a speed below safety.tcp-speed-max ({cap} m/s)"),
+                ));
             }
         }
         Ok(())

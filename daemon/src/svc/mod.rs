@@ -41,6 +41,87 @@ pub struct SvcSettings {
     pub task_limits: TaskLimits,
     /// How long to wait for the RT thread's verdict.
     pub ack_timeout: Duration,
+    /// What a move is planned with (`None`: moves are refused as unknown).
+    pub moves: Option<MoveSettings>,
+}
+
+/// The robot model and the `[motion]` table: the service thread checks every move's
+/// reachability with them before it reaches the RT thread (`osif_control::reach`).
+#[derive(Debug, Clone)]
+pub struct MoveSettings {
+    pub model: osif_hal::model::PandaModel,
+    pub config: osif_control::motion::MotionConfig,
+}
+
+/// A move command's content as the controller's request, planned from the measured joint
+/// positions `q0` (the joint limits, IK, the straight line; `Err`: the refusal, its field and
+/// the reason in words, for the log).
+pub fn plan_wire_move(
+    moves: &MoveSettings,
+    q0: &[f64; 7],
+    m: &osif_msgs::MoveParamsV1,
+) -> Result<osif_control::moving::MoveRequest, (RefusalReason, FieldId, String)> {
+    use osif_control::reach::{Interpolation, MoveGoal, plan_move};
+    use osif_msgs::{MoveInterpolation, MoveTarget};
+    let cfg = &moves.config;
+    let (goal, field) = match m.target() {
+        Some(MoveTarget::Joints) => (
+            MoveGoal::Joints(osif_hal::JointVector::from(m.q)),
+            FieldId::MoveJoints,
+        ),
+        Some(MoveTarget::Pose) => {
+            let [x, y, z, w] = m.o_q;
+            let q =
+                nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z));
+            (
+                MoveGoal::Pose {
+                    position: nalgebra::Vector3::from(m.o_p),
+                    orientation: Some(q.to_rotation_matrix()),
+                },
+                FieldId::MovePosition,
+            )
+        }
+        Some(MoveTarget::Position) => (
+            MoveGoal::Pose {
+                position: nalgebra::Vector3::from(m.o_p),
+                orientation: None,
+            },
+            FieldId::MovePosition,
+        ),
+        None => {
+            return Err((
+                RefusalReason::OutOfRange,
+                FieldId::MoveTarget,
+                "unknown target kind".into(),
+            ));
+        }
+    };
+    let interpolation = match m.interpolation() {
+        Some(MoveInterpolation::Joint) => Interpolation::Joint,
+        Some(MoveInterpolation::Cartesian) => Interpolation::Cartesian,
+        _ => Interpolation::Auto,
+    };
+    let q0 = osif_hal::JointVector::from(*q0);
+    let plan = plan_move(
+        &moves.model,
+        cfg,
+        &q0,
+        &goal,
+        interpolation,
+        m.velocity_scale,
+    )
+    .map_err(|e| (RefusalReason::Unreachable, field, e.to_string()))?;
+    Ok(osif_control::moving::MoveRequest {
+        plan,
+        joint_limits: cfg.joint_limits().scaled(m.velocity_scale),
+        cartesian_limits: cfg.cartesian_limits().scaled(m.velocity_scale),
+        contact_force_n: if m.contact_force_n > 0.0 {
+            m.contact_force_n
+        } else {
+            cfg.contact_force_n
+        },
+        tracking: osif_control::moving::MoveTracking::Direct,
+    })
 }
 
 /// The lease.
@@ -194,6 +275,37 @@ impl Service {
         RefusalReason::WrongState
     }
 
+    /// A validated move: planned here (the reachability check: refused with `Unreachable` and
+    /// the target's field, the reason logged), then handed to the RT thread.
+    fn start_move(&mut self, m: &osif_msgs::MoveParamsV1) -> (RefusalReason, FieldId) {
+        let Some(moves) = self.settings.moves.as_ref() else {
+            return (RefusalReason::UnknownCommand, FieldId::None);
+        };
+        let state = self.rt.shared.robot_state_from_non_rt();
+        if state == osif_msgs::RobotStateCode::Fault as u32 {
+            return (RefusalReason::Faulted, FieldId::None);
+        }
+        if state == osif_msgs::RobotStateCode::Running as u32
+            || state == osif_msgs::RobotStateCode::Moving as u32
+        {
+            return (RefusalReason::WrongState, FieldId::None);
+        }
+        let Some(q0) = self.rt.shared.joints.read() else {
+            return (RefusalReason::WrongState, FieldId::None);
+        };
+        match plan_wire_move(moves, &q0, m) {
+            Ok(req) => (self.send_to_rt(RtCommandKind::Move(req)), FieldId::None),
+            Err((reason, field, why)) => {
+                tracing::info!(
+                    reason = reason.as_str(),
+                    field = field.as_str(),
+                    "move refused: {why}"
+                );
+                (reason, field)
+            }
+        }
+    }
+
     /// Answers one command. Public for tests.
     pub fn handle(&mut self, cmd: &CommandV2) -> ReplyV1 {
         let now = Instant::now();
@@ -285,14 +397,16 @@ impl Service {
             CommandKind::Hold => (self.send_to_rt(RtCommandKind::Hold), FieldId::None),
             CommandKind::Recover => (self.send_to_rt(RtCommandKind::Recover), FieldId::None),
             CommandKind::Status => (RefusalReason::Accepted, FieldId::None),
-            // Wire v3 carries them; the RT side that runs them lands next (issue 17): until
-            // then they are refused, with their content checked first.
-            CommandKind::Move | CommandKind::SetPayload => {
-                match cmd.validate(&self.settings.task_limits) {
-                    Err((r, f)) => (r, f),
-                    Ok(_) => (RefusalReason::UnknownCommand, FieldId::None),
-                }
-            }
+            CommandKind::Move => match cmd.validate(&self.settings.task_limits) {
+                Err((r, f)) => (r, f),
+                Ok(_) => self.start_move(&cmd.motion),
+            },
+            // Wire v3 carries it; the RT side that runs it lands next (issue 17): until then it
+            // is refused, with its content checked first.
+            CommandKind::SetPayload => match cmd.validate(&self.settings.task_limits) {
+                Err((r, f)) => (r, f),
+                Ok(_) => (RefusalReason::UnknownCommand, FieldId::None),
+            },
         };
         if reason != RefusalReason::Accepted {
             tracing::info!(

@@ -339,6 +339,11 @@ impl Client {
         })
     }
 
+    /// Starts a move (needs the lease); a refusal becomes [`Error::Refused`].
+    pub fn start_move(&mut self, motion: osif_msgs::MoveParamsV1) -> Result<ReplyV1, Error> {
+        self.command_with(CommandKind::Move, |c| c.with_motion(motion))
+    }
+
     /// Asks for the lease; on success every later command carries its token.
     pub fn acquire_lease(&mut self) -> Result<Lease, Error> {
         let reply = self.command(CommandKind::AcquireLease, TaskParamsV2::zeroed())?;

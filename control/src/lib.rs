@@ -18,6 +18,9 @@
 //! * [`osif`]: the eq. (20) switch on the task axis with the runtime rules and the handoff.
 //! * [`task`]: the probe and assemble state machines (spec §5).
 //! * [`controller`]: [`controller::Controller::step`], the whole Figure-2 chain.
+//! * [`motion`]: the jerk-limited trajectories of `osif move` (Ruckig), stepped per cycle.
+//! * [`moving`]: the controller's move activity (tare, move, contact stop, hold).
+//! * [`reach`]: before a move: inverse kinematics, joint limits, the Cartesian line (not RT).
 //! * [`safety`]: the guard of osif-spec §6, the single choke point before the HAL.
 //! * [`payload`]: payload identification (mass, COM) from static wrenches at a few wrist
 //!   orientations (not per cycle; the tare's payload diagnosis is in [`wrench`]).
@@ -36,10 +39,13 @@ pub mod fuzzy;
 pub mod impact;
 pub mod impedance;
 pub mod joint;
+pub mod motion;
+pub mod moving;
 pub mod observer;
 pub mod osif;
 pub mod param;
 pub mod payload;
+pub mod reach;
 pub mod safety;
 pub mod task;
 pub mod wrench;

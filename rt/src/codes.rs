@@ -188,6 +188,35 @@ impl From<RobotState> for RobotStateCode {
             RobotState::Holding => Self::Holding,
             RobotState::Running => Self::Running,
             RobotState::Fault => Self::Fault,
+            RobotState::Moving => Self::Moving,
+        }
+    }
+}
+
+/// A move's phase on the wire (`StateV3::task_phase`, with `task_id` = move).
+impl ToWire for osif_control::moving::MovePhase {
+    type Wire = TaskPhaseCode;
+    fn to_wire(self) -> TaskPhaseCode {
+        use osif_control::moving::MovePhase as P;
+        match self {
+            P::Tare => TaskPhaseCode::Tare,
+            P::Moving => TaskPhaseCode::Moving,
+            P::Stopping => TaskPhaseCode::Stopping,
+            P::Finished => TaskPhaseCode::Finished,
+        }
+    }
+}
+
+/// A move's outcome on the wire (`StateV3::task_outcome`): reached = completed.
+impl ToWire for osif_control::moving::MoveOutcome {
+    type Wire = TaskOutcomeCode;
+    fn to_wire(self) -> TaskOutcomeCode {
+        use osif_control::moving::MoveOutcome as O;
+        match self {
+            O::Reached => TaskOutcomeCode::Completed,
+            O::ContactStop => TaskOutcomeCode::UnexpectedContact,
+            O::Stopped => TaskOutcomeCode::Stopped,
+            O::TareInContact => TaskOutcomeCode::TareInContact,
         }
     }
 }
@@ -396,6 +425,7 @@ mod tests {
             RobotState::Holding,
             RobotState::Running,
             RobotState::Fault,
+            RobotState::Moving,
         ] {
             assert_eq!(RobotStateCode::from(s).as_str(), kebab(s));
         }

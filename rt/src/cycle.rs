@@ -27,6 +27,8 @@ pub enum RobotState {
     Holding,
     Running,
     Fault,
+    /// A move runs (`osif move`); it ends holding.
+    Moving,
 }
 
 impl RobotState {
@@ -133,6 +135,12 @@ impl<H: Hal> Cycle<H> {
         &self.controller
     }
 
+    /// The controller, to drive it directly in-process (tests and experiments: commands that
+    /// have no wire form yet, such as a move).
+    pub fn controller_mut(&mut self) -> &mut Controller {
+        &mut self.controller
+    }
+
     pub fn guard(&self) -> &Guard {
         &self.guard
     }
@@ -206,7 +214,20 @@ impl<H: Hal> Cycle<H> {
         use RobotState as S;
         match (*kind, self.robot_state) {
             (RtCommandKind::StartTask(_), S::Fault) => RefusalReason::Faulted,
-            (RtCommandKind::StartTask(_), S::Running) => RefusalReason::WrongState,
+            (RtCommandKind::StartTask(_), S::Running | S::Moving) => RefusalReason::WrongState,
+            (RtCommandKind::Move(_), S::Fault) => RefusalReason::Faulted,
+            (RtCommandKind::Move(_), S::Running | S::Moving) => RefusalReason::WrongState,
+            (RtCommandKind::Move(req), _) => match self.controller.start_move(req) {
+                Ok(()) => {
+                    self.robot_state = S::Moving;
+                    events(RtEvent::TaskStarted {
+                        cycle: self.cycles,
+                        task: osif_msgs::TaskId::Move.as_u32(),
+                    });
+                    RefusalReason::Accepted
+                }
+                Err(_) => RefusalReason::OutOfRange,
+            },
             (RtCommandKind::StartTask(p), _) => match self.controller.start_task(p) {
                 Ok(()) => {
                     self.robot_state = S::Running;
@@ -218,7 +239,7 @@ impl<H: Hal> Cycle<H> {
                 }
                 Err(_) => RefusalReason::OutOfRange,
             },
-            (RtCommandKind::Stop, S::Running) => {
+            (RtCommandKind::Stop, S::Running | S::Moving) => {
                 self.controller.abort_task(AbortReason::Stopped);
                 RefusalReason::Accepted
             }
@@ -227,6 +248,15 @@ impl<H: Hal> Cycle<H> {
                 RtCommandKind::Hold | RtCommandKind::LeaseLost | RtCommandKind::Shutdown,
                 S::Fault,
             ) => RefusalReason::Accepted,
+            // A move brakes to rest first (as fast as its limits allow), then holds: the
+            // state becomes Holding when it has.
+            (
+                RtCommandKind::Hold | RtCommandKind::LeaseLost | RtCommandKind::Shutdown,
+                S::Moving,
+            ) => {
+                self.controller.hold();
+                RefusalReason::Accepted
+            }
             (RtCommandKind::Hold | RtCommandKind::LeaseLost | RtCommandKind::Shutdown, _) => {
                 self.controller.hold();
                 self.robot_state = S::Holding;
@@ -247,7 +277,7 @@ impl<H: Hal> Cycle<H> {
             // Not faulted: `recover` forgets the remembered free-space tare (a deliberate
             // payload change would otherwise be refused as tare-in-contact); a running task's
             // tare is left alone.
-            (RtCommandKind::Recover, S::Running) => RefusalReason::Accepted,
+            (RtCommandKind::Recover, S::Running | S::Moving) => RefusalReason::Accepted,
             (RtCommandKind::Recover, _) => {
                 self.controller.forget_tare();
                 RefusalReason::Accepted
@@ -337,6 +367,19 @@ impl<H: Hal> Cycle<H> {
                     code,
                 });
             }
+        } else if self.robot_state == RobotState::Moving
+            && out
+                .motion
+                .is_some_and(|m| m.phase == osif_control::moving::MovePhase::Finished)
+        {
+            self.robot_state = RobotState::Holding;
+            events(RtEvent::TaskFinished {
+                cycle: self.cycles,
+                outcome: out
+                    .motion
+                    .and_then(|m| m.outcome)
+                    .map_or(0, |o| o.to_wire().as_u32()),
+            });
         } else if self.robot_state == RobotState::Running
             && out.task_outcome.is_some_and(|o| o != TaskOutcome::Running)
         {
@@ -358,7 +401,10 @@ impl<H: Hal> Cycle<H> {
                 applied: *applied,
             });
         }
-        let phase = out.task_phase.to_wire().as_u32();
+        let phase = match out.motion {
+            Some(m) => m.phase.to_wire().as_u32(),
+            None => out.task_phase.to_wire().as_u32(),
+        };
         if phase != self.last_phase {
             self.last_phase = phase;
             events(RtEvent::PhaseChanged {
@@ -420,8 +466,8 @@ impl<H: Hal> Cycle<H> {
         m.z_c_latched = o.axis.z_c;
         m.task_direction_o = o.task_direction.into();
         m.contact_point_o = o.contact_point.into();
-        // Filled by the move layer once it exists on the RT side (wire v3).
-        m.motion_progress = f64::NAN;
+        // The move's progress (NaN when the last activity was not a move).
+        m.motion_progress = o.motion.map_or(f64::NAN, |s| s.progress);
         let payload = self.controller.added_payload();
         m.payload_mass_kg = payload.mass;
         m.payload_com_m = payload.com.into();
@@ -461,9 +507,22 @@ impl<H: Hal> Cycle<H> {
         m.sdre_fallbacks = self.controller.sdre_fallbacks();
         m.robot_state = self.robot_state.code() as u32;
         let task = self.controller.task();
-        m.task_id = task.map(|t| t.params().kind).to_wire().as_u32();
-        m.task_phase = o.task_phase.to_wire().as_u32();
-        m.task_outcome = task.map_or(0, |t| t.outcome().to_wire().as_u32());
+        if let Some(mv) = o.motion {
+            // The current or last activity is a move (a task start forgets it).
+            m.task_id = osif_msgs::TaskId::Move.as_u32();
+            m.task_phase = mv.phase.to_wire().as_u32();
+            // The outcome once it has ended (a contact stop knows its outcome while it
+            // brakes: a client must not take a braking move for a finished one).
+            m.task_outcome = if mv.phase == osif_control::moving::MovePhase::Finished {
+                mv.outcome.map_or(0, |x| x.to_wire().as_u32())
+            } else {
+                0
+            };
+        } else {
+            m.task_id = task.map(|t| t.params().kind).to_wire().as_u32();
+            m.task_phase = o.task_phase.to_wire().as_u32();
+            m.task_outcome = task.map_or(0, |t| t.outcome().to_wire().as_u32());
+        }
         m.fault_code = self.fault;
         m.mode = o.axis.mode.to_wire().as_u32();
         m.longest_miss_run = self.timing.longest_miss_run;

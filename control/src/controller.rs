@@ -1332,11 +1332,11 @@ impl Controller {
 
         // 5. Joint reference, eq. (4) (or a joint move's sample); 6. PID + compensation,
         // eqs. (5), (7).
-        let direct = match &tracking {
-            Tracking::Joint { q, dq, .. } => Some((*q, *dq)),
-            _ => None,
+        let target = match &tracking {
+            Tracking::Joint { q, dq, .. } => JointTarget::Direct(*q, *dq),
+            _ => JointTarget::Compliant(&c),
         };
-        self.joint_torque(s, &kin, &jac, &c, &g_payload, direct, out)
+        self.joint_torque(s, &kin, &jac, target, &g_payload, out)
     }
 
     /// Step 3 during a move ([`crate::moving`]): the tare, then one trajectory sample per
@@ -1787,17 +1787,16 @@ impl Controller {
         s: &JointState,
         kin: &Kinematics<DOF>,
         jac: &Jacobian,
-        c: &CompliantReference,
+        target: JointTarget<'_>,
         g_payload: &JointVector,
-        direct: Option<(JointVector, JointVector)>,
         out: &mut ControllerOutput,
     ) -> Result<(), ControllerFault> {
-        let sp = match direct {
-            Some((q_d, dq_d)) => *self
+        let sp = match target {
+            JointTarget::Direct(q_d, dq_d) => *self
                 .joint_ref
                 .set_setpoint(&q_d, &dq_d)
                 .map_err(|_| ControllerFault::JointReference)?,
-            None => *self
+            JointTarget::Compliant(c) => *self
                 .joint_ref
                 .step(&JointReferenceInput {
                     q: s.q,
@@ -1822,6 +1821,15 @@ impl Controller {
         out.tau_pid = torque.tau_pid;
         Ok(())
     }
+}
+
+/// Where this cycle's joint setpoint comes from: eq. (4) from the compliant reference, or a
+/// joint move's sample itself.
+#[derive(Debug, Clone, Copy)]
+enum JointTarget<'a> {
+    Compliant(&'a CompliantReference),
+    /// q_d, q̇_d.
+    Direct(JointVector, JointVector),
 }
 
 /// How this cycle's compliant reference comes about.

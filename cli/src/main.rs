@@ -2,6 +2,7 @@
 
 mod builtin_cmd;
 mod daemon_proc;
+mod scan_cmd;
 
 use std::ffi::OsString;
 use std::io::{IsTerminal, Write};
@@ -241,8 +242,48 @@ enum Cmd {
     /// --quat; base frame) along a jerk-limited, time-optimal trajectory; an unexpected contact
     /// stops it and holds.
     Move(MoveArgs),
-    /// Probe the surface below the TCP: approach, contact, hold f_ref, retract.
-    Probe(TaskArgs),
+    /// Probe the surface below the TCP (or along --direction): approach, contact, hold f_ref,
+    /// retract. With --at, move to --standoff before the point first and report where the
+    /// surface was touched.
+    Probe {
+        #[command(flatten)]
+        task: TaskArgs,
+        /// Probe at this point of the surface, base frame X,Y,Z, m: move to `--standoff` before it
+        /// along the direction (orientation kept), probe, retract, print the contact point.
+        #[arg(long, value_parser = parse_vector::<3>, allow_hyphen_values = true)]
+        at: Option<[f64; 3]>,
+        /// With --at: the start's distance before the point along the direction, m (below
+        /// --max-travel).
+        #[arg(long, default_value_t = 0.03, requires = "at")]
+        standoff: f64,
+        /// With --at: the move's fraction of the configured motion limits, (0, 1].
+        #[arg(long, default_value_t = 1.0, requires = "at")]
+        speed: f64,
+    },
+    /// Probe a grid of points and fit a plane: from --origin (the first probe's start, base
+    /// frame) over --size in base x and y at --step; each point: move there (orientation
+    /// kept), probe along the direction, retract. Writes OUT/scan.csv (the contact points) and
+    /// OUT/heightmap.svg, prints a line per point and the fitted plane (height, normal,
+    /// residual).
+    Scan {
+        #[command(flatten)]
+        task: TaskArgs,
+        /// The first start position, base frame X,Y,Z, m.
+        #[arg(long, value_parser = parse_vector::<3>, allow_hyphen_values = true)]
+        origin: [f64; 3],
+        /// The grid's extent along base x and y, SX,SY, m.
+        #[arg(long, value_parser = parse_vector::<2>)]
+        size: [f64; 2],
+        /// The grid pitch, m.
+        #[arg(long)]
+        step: f64,
+        /// The moves' fraction of the configured motion limits, (0, 1].
+        #[arg(long, default_value_t = 1.0)]
+        speed: f64,
+        /// Output directory.
+        #[arg(long, default_value = "osif-scan")]
+        out: PathBuf,
+    },
     /// Insert the carried part onto its shaft: as probe, to a depth below the start.
     Assemble {
         #[command(flatten)]
@@ -379,7 +420,29 @@ fn run(cli: Cli) -> Result<i32, Error> {
     let prefix = cli.service_prefix.as_str();
     let connect = || Client::connect_with_prefix(prefix);
     match cli.cmd {
-        Cmd::Probe(task) => run_one(&mut connect()?, TaskRequest::probe(task.params(0.0))),
+        Cmd::Probe { task, at: None, .. } => {
+            run_one(&mut connect()?, TaskRequest::probe(task.params(0.0)))
+        }
+        Cmd::Probe {
+            task,
+            at: Some(at),
+            standoff,
+            speed,
+        } => scan_cmd::probe_at(&mut connect()?, task.params(0.0), at, standoff, speed),
+        Cmd::Scan {
+            task,
+            origin,
+            size,
+            step,
+            speed,
+            out,
+        } => scan_cmd::scan(
+            &mut connect()?,
+            task.params(0.0),
+            osif_client::scan::Grid { origin, size, step },
+            speed,
+            &out,
+        ),
         Cmd::Move(args) => run_move(&mut connect()?, args.params(), args.timeout),
         Cmd::Assemble { task, depth } => {
             run_one(&mut connect()?, TaskRequest::assemble(task.params(depth)))

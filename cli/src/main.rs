@@ -2,6 +2,7 @@
 
 mod builtin_cmd;
 mod daemon_proc;
+mod payload_cmd;
 mod scan_cmd;
 
 use std::ffi::OsString;
@@ -316,6 +317,31 @@ enum Cmd {
     /// Declare the payload the arm carries at the flange (a point mass; --mass 0 removes it):
     /// the model compensates its weight and the next tare is judged afresh. Not while a task
     /// runs. For a permanent one, set [controller] payload-mass-kg / payload-com-m.
+    /// Identify the carried part: move the wrist through 6 orientations from where the arm is,
+    /// hold each (--settle), average the estimated wrench (--average), come back, and fit the
+    /// mass and the centre of mass. Record the same poses once with the gripper empty
+    /// (--record-reference FILE) and pass it (--reference FILE): the sensorless estimate's
+    /// model bias is then subtracted pose by pose. --apply sets the result in the daemon's model.
+    IdentifyPayload {
+        /// Measure the poses with the gripper empty and write them to FILE (JSON), nothing else.
+        #[arg(long, conflicts_with_all = ["reference", "apply"])]
+        record_reference: Option<PathBuf>,
+        /// The empty-gripper measurement of the same poses (from --record-reference).
+        #[arg(long)]
+        reference: Option<PathBuf>,
+        /// Set the identified payload in the daemon's model (as set-payload).
+        #[arg(long)]
+        apply: bool,
+        /// The moves' fraction of the configured motion limits, (0, 1].
+        #[arg(long, default_value_t = 0.5)]
+        speed: f64,
+        /// Settling time at each pose before averaging, s (daemon time).
+        #[arg(long, default_value_t = 1.0)]
+        settle: f64,
+        /// Averaging time at each pose, s (daemon time).
+        #[arg(long, default_value_t = 0.5)]
+        average: f64,
+    },
     SetPayload {
         /// Mass, kg (0 ..= 3).
         #[arg(long)]
@@ -468,6 +494,30 @@ fn run(cli: Cli) -> Result<i32, Error> {
             released?;
             println!("recovered (robot {})", robot_state_name(r.robot_state));
             Ok(exit::OK)
+        }
+        Cmd::IdentifyPayload {
+            record_reference,
+            reference,
+            apply,
+            speed,
+            settle,
+            average,
+        } => {
+            if !(settle.is_finite() && settle >= 0.0 && average.is_finite() && average > 0.0) {
+                eprintln!("--settle must be >= 0 and --average > 0");
+                return Ok(exit::USAGE);
+            }
+            payload_cmd::identify(
+                &mut connect()?,
+                record_reference.as_deref(),
+                reference.as_deref(),
+                apply,
+                speed,
+                payload_cmd::Timing {
+                    settle_s: settle,
+                    average_s: average,
+                },
+            )
         }
         Cmd::SetPayload { mass, com } => {
             let mut c = connect()?;

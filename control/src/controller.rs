@@ -1364,6 +1364,14 @@ impl Controller {
             return Ok(Tracking::Impedance(stiff_hold));
         };
         if m.status.phase == MovePhase::Tare {
+            // A part in the gripper that the model does not carry (diagnosed as a payload, not a
+            // contact) does not stop a move: its weight is the tare (`osif identify-payload`
+            // moves the wrist with it to measure it).
+            if self.tare.phase() == TarePhase::Rejected && self.tare.accept_payload() {
+                self.moving = Some(m);
+                out.motion = Some(m.status);
+                return Ok(Tracking::Impedance(stiff_hold));
+            }
             if self.tare.phase() == TarePhase::Rejected {
                 m.finish(MoveOutcome::TareInContact);
                 self.moving = Some(m);

@@ -423,6 +423,8 @@ pub struct WrenchTare {
     payload_check: PayloadCheck,
     /// The rejected average judged as a payload ([`PayloadCheck`]).
     payload: Option<PayloadDiagnosis>,
+    /// The last completed average that was rejected (for [`WrenchTare::accept_payload`]).
+    rejected_average: Vector6<f64>,
 }
 
 impl WrenchTare {
@@ -443,6 +445,7 @@ impl WrenchTare {
             accepted_moment: Vector3::zeros(),
             payload_check: PayloadCheck::default(),
             payload: None,
+            rejected_average: Vector6::zeros(),
         })
     }
 
@@ -515,6 +518,20 @@ impl WrenchTare {
         self.payload.as_ref()
     }
 
+    /// Takes a rejected average that was diagnosed as a payload as this tare after all (a move
+    /// carries the part: its weight is not a contact, and the move's contact watch then sees
+    /// changes from it). It does not become the free-space reference of the relative check or
+    /// of the payload diagnosis (a task's tare still refuses or applies the part). False, and
+    /// nothing changes, unless the tare is rejected with a payload diagnosis. RT-safe.
+    pub fn accept_payload(&mut self) -> bool {
+        if self.rejection.is_none() || self.payload.is_none() {
+            return false;
+        }
+        self.tare = self.rejected_average;
+        self.rejection = None;
+        true
+    }
+
     /// The force of the last accepted tare since [`WrenchTare::clear_history`].
     pub fn accepted_force(&self) -> Option<&Vector3<f64>> {
         self.accepted.as_ref()
@@ -546,6 +563,7 @@ impl WrenchTare {
                             Err(r) => {
                                 self.rejection = Some(r);
                                 self.payload = self.diagnose(&tare);
+                                self.rejected_average = tare;
                             }
                         }
                     }

@@ -290,7 +290,19 @@ impl Service {
         {
             return (RefusalReason::WrongState, FieldId::None);
         }
-        let Some(q0) = self.rt.shared.joints.read() else {
+        // The RT thread rewrites the joints every cycle; a lockstep daemon running flat out
+        // keeps the seqlock busy for most of each cycle, so one burst of retries can miss.
+        // This thread may wait: up to ~20 ms of further bursts.
+        let mut q0 = self.rt.shared.joints.read();
+        for _ in 0..200 {
+            if q0.is_some() {
+                break;
+            }
+            std::thread::sleep(Duration::from_micros(100));
+            q0 = self.rt.shared.joints.read();
+        }
+        let Some(q0) = q0 else {
+            tracing::error!("the RT thread's joint positions could not be read: move refused");
             return (RefusalReason::WrongState, FieldId::None);
         };
         match plan_wire_move(moves, &q0, m) {

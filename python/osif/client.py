@@ -22,6 +22,8 @@ from ._wire import (
     CommandKind,
     DirectionFrame,
     FaultKind,
+    MoveInterpolation,
+    MoveTarget,
     FieldId,
     ModeCode,
     RefusalReason,
@@ -409,12 +411,12 @@ class Task:
             self._counters0 = (s.setpoints_applied, s.setpoints_refused)
         if not self.started:
             ours = s.task_id == int(self.task)
-            running = s.robot_state == RobotStateCode.RUNNING and s.task_outcome == TaskOutcomeCode.RUNNING
+            running = s.robot_state in (RobotStateCode.RUNNING, RobotStateCode.MOVING) and s.task_outcome == TaskOutcomeCode.RUNNING
             late_end = s.task_outcome != 0 and time.monotonic() - self._start_wall > 2.0
             if not (ours and (running or late_end)):
                 return False
             self.started = True
-            self._t0, self._z0 = s.time_s, s.o_p_tcp[2]
+            self._t0, self._z0 = s.time_s, _axis_position(s)
         r = self.result
         r.samples += 1
         r.peak_f_hat = max(r.peak_f_hat, s.f_hat)
@@ -422,7 +424,7 @@ class Task:
         r.switches = s.phase_switches
         r.fault_code = s.fault_code
         r.duration_s = s.time_s - self._t0
-        r.max_travel_mm = max(r.max_travel_mm, (self._z0 - s.o_p_tcp[2]) * 1e3)
+        r.max_travel_mm = max(r.max_travel_mm, (self._z0 - _axis_position(s)) * 1e3)
         assert self._counters0 is not None
         r.setpoints_applied = s.setpoints_applied - self._counters0[0]
         r.setpoints_refused = s.setpoints_refused - self._counters0[1]
@@ -698,12 +700,12 @@ class Client:
 
     # -- tasks ------------------------------------------------------------------------------
 
-    def _start(self, kind: CommandKind, task: TaskId, params: w.TaskParamsV2) -> Task:
+    def _start(self, kind: CommandKind, task: TaskId, params: w.TaskParamsV2, motion: Optional[w.MoveParamsV1] = None) -> Task:
         own_lease = self._lease is None
         lease = self.lease().__enter__() if own_lease else self._leased()
         try:
             stream = self.states()
-            self._command(kind, params)
+            self._command(kind, params, motion=motion)
         except BaseException:
             if own_lease:
                 lease.release()
@@ -724,6 +726,54 @@ class Client:
     def start_assemble(self, depth: float = 0.05, f_ref: float = 30.0, f_imp: float = 10.0, hold: float = 2.0, max_travel: float = 0.1, timeout: float = 60.0, *, direction: Direction = BASE_DOWN, clear: float = 0.0) -> Task:
         """Starts an assembly: as a probe, inserting to `depth` m along the direction."""
         return self._start(CommandKind.START_ASSEMBLE, TaskId.ASSEMBLE, _params(f_imp, f_ref, hold, max_travel, timeout, depth, direction, clear))
+
+    def start_move(self, *, joints: Optional[Sequence[float]] = None, position: Optional[Sequence[float]] = None, orientation: Optional[Sequence[float]] = None, speed: float = 1.0, contact_force: float = 0.0, interpolation: str = "auto", timeout: float = 60.0) -> Task:
+        """Starts a move along a jerk-limited, time-optimal trajectory: to `joints` (rad, seven),
+        or the TCP to `position` (base frame, m) with `orientation` (a unit quaternion
+        (x, y, z, w); None keeps the current one). `speed` scales the daemon's `[motion]`
+        limits, (0, 1]; a tared force above `contact_force` N (0: the daemon's default) stops
+        the move and holds; `interpolation` is "auto", "joint" or "cartesian". Refused with
+        CommandRefused (e.g. RefusalReason.UNREACHABLE and the target's field) before anything
+        moves."""
+        m = w.MoveParamsV1()
+        if (joints is None) == (position is None):
+            raise ValueError("give either joints or position")
+        if joints is not None:
+            q = [float(x) for x in joints]
+            if len(q) != 7:
+                raise ValueError(f"joints {joints!r}: expected seven numbers")
+            for i, v in enumerate(q):
+                m.q[i] = v
+            m.target = int(MoveTarget.JOINTS)
+        else:
+            assert position is not None
+            p = [float(x) for x in position]
+            if len(p) != 3:
+                raise ValueError(f"position {position!r}: expected three numbers")
+            m.o_p[0], m.o_p[1], m.o_p[2] = p
+            if orientation is None:
+                m.target = int(MoveTarget.POSITION)
+            else:
+                o = [float(x) for x in orientation]
+                if len(o) != 4:
+                    raise ValueError(f"orientation {orientation!r}: expected a quaternion (x, y, z, w)")
+                m.o_q[0], m.o_q[1], m.o_q[2], m.o_q[3] = o
+                m.target = int(MoveTarget.POSE)
+        m.velocity_scale = float(speed)
+        m.contact_force_n = float(contact_force)
+        names = {c.kebab: c for c in MoveInterpolation}
+        if interpolation not in names:
+            raise ValueError(f"interpolation {interpolation!r}: one of {sorted(names)}")
+        m.interpolation = int(names[interpolation])
+        params = w.TaskParamsV2()
+        params.timeout_s = float(timeout)
+        return self._start(CommandKind.MOVE, TaskId.MOVE, params, motion=m)
+
+    def move(self, *, joints: Optional[Sequence[float]] = None, position: Optional[Sequence[float]] = None, orientation: Optional[Sequence[float]] = None, speed: float = 1.0, contact_force: float = 0.0, interpolation: str = "auto", timeout: float = 60.0, on_state: Optional[Callable[[StateV3], Any]] = None, decimation: int = 1) -> TaskResult:
+        """Runs a move to its outcome (see `start_move`): returns the TaskResult when it
+        reached the target; raises TaskAborted (e.g. outcome unexpected-contact: it met
+        something and holds), CommandRefused, RobotFault, TaskTimeout."""
+        return self._run(self.start_move(joints=joints, position=position, orientation=orientation, speed=speed, contact_force=contact_force, interpolation=interpolation, timeout=timeout), on_state, decimation)
 
     def _run(self, t: Task, on_state: Optional[Callable[[StateV3], Any]], decimation: int) -> TaskResult:
         try:
@@ -770,6 +820,12 @@ class Client:
 
     def __exit__(self, *exc: Any) -> None:
         self.close()
+
+
+def _axis_position(s: StateV3) -> float:
+    """The TCP's coordinate along the task axis (-d . p; its z for the default direction)."""
+    d, p = s.task_direction_o, s.o_p_tcp
+    return -float(d[0] * p[0] + d[1] * p[1] + d[2] * p[2])
 
 
 def _params(f_imp: float, f_ref: float, hold: float, max_travel: float, timeout: float, depth: float, direction: Direction = BASE_DOWN, clear: float = 0.0) -> w.TaskParamsV2:

@@ -281,3 +281,19 @@ def test_a_payload_is_declared_at_run_time_and_a_bad_one_is_refused(daemon: Daem
         robot.set_payload(0.0)
         assert _payload_after(robot, 0.0).payload_mass_kg == 0.0
         assert not robot.holds_lease
+
+
+def test_a_move_reaches_its_target_and_an_unreachable_one_is_refused(daemon: Daemon) -> None:
+    with osif.Client(daemon.prefix) as robot:
+        start = robot.state()
+        target = (start.o_p_tcp[0] + 0.05, start.o_p_tcp[1] - 0.03, start.o_p_tcp[2] + 0.02)
+        result = robot.move(position=target, speed=0.5)
+        assert result.outcome == TaskOutcomeCode.COMPLETED
+        end = robot.state().o_p_tcp
+        assert math.dist(end, target) < 2e-3, (end, target)
+        with pytest.raises(osif.CommandRefused) as refused:
+            robot.move(position=(1.5, 0.0, 0.5))
+        assert refused.value.reason == RefusalReason.UNREACHABLE
+        with pytest.raises(ValueError):
+            robot.move(position=target, interpolation="spline")
+        assert not robot.holds_lease

@@ -251,8 +251,10 @@ fn approach_and_contact(r: &RunResult) -> (f64, f64) {
 
 #[test]
 fn a_declared_clearance_is_crossed_fast_and_a_contact_inside_it_stops_the_task() {
-    // 4 cm above the surface: 3 cm declared free, the last centimetre under impact control.
-    let scn = plane_scenario(Vector3::z(), 0.04);
+    // Issue 16's case: 5 cm above the surface, 3 cm declared free, the last 2 cm under impact
+    // control (f_imp 10 N, K_e,max 50 kN/m: the default approach speed). Goals: contact within
+    // 5 s of the tare without the clearance, within 2.5 s with it.
+    let scn = plane_scenario(Vector3::z(), 0.05);
     let p = TaskParams {
         hold_s: 0.5,
         ..probe_along(-Vector3::z())
@@ -272,7 +274,7 @@ fn a_declared_clearance_is_crossed_fast_and_a_contact_inside_it_stops_the_task()
         .find(|s| s.phase != Some(TaskPhase::Tare) && s.phase.is_some())
         .map_or(f64::NAN, |s| s.t);
     println!(
-        "4 cm standoff: contact {:.2} s after the tare without a clearance, {:.2} s with 3 cm \
+        "5 cm standoff: contact {:.2} s after the tare without a clearance, {:.2} s with 3 cm \
          declared (approach starts {:.2} s / {:.2} s)",
         c0 - tare_end,
         c1 - tare_end,
@@ -284,17 +286,15 @@ fn a_declared_clearance_is_crossed_fast_and_a_contact_inside_it_stops_the_task()
         assert!(r.peak_impact_force() <= p.f_imp_max, "{name}");
         assert_eq!(r.switches, 1, "{name}");
     }
-    assert!(
-        c1 - tare_end < 0.6 * (c0 - tare_end),
-        "the clearance did not shorten the approach"
-    );
+    assert!(c0 - tare_end <= 5.0, "time to contact {} s", c0 - tare_end);
+    assert!(c1 - tare_end <= 2.5, "time to contact with the clearance {} s", c1 - tare_end);
 
     // A clearance that reaches into the surface: stopped as an unexpected contact, and the
     // hold then lets go of what it pressed.
     let wrong = run_task(
         &scn,
         EstimatorKind::Ekf,
-        TaskParams { clear_m: 0.05, ..p },
+        TaskParams { clear_m: 0.055, ..p },
         6.0,
     );
     assert_eq!(

@@ -432,7 +432,7 @@ OSIF_STATIC_ASSERT(offsetof(osif_ReplyV1, reserved) == 49, "osif_ReplyV1.reserve
 #define OSIF_OUTCOME_STOPPED 105u /* stopped: stopped by a stop command or a lost lease */
 #define OSIF_OUTCOME_TARE_IN_CONTACT 106u /* tare-in-contact: the tare measured a contact force: move the arm clear of the surface (after a payload change, send recover) */
 #define OSIF_OUTCOME_UNEXPECTED_CONTACT 107u /* unexpected-contact: a force above the contact threshold stopped the motion (a move, or a task's declared clearance); holding */
-#define OSIF_OUTCOME_PAYLOAD_DETECTED 108u /* payload-detected: the tare measured a steady force along gravity in free space: an undeclared payload (declare it: [robot] payload-mass-kg, or set-payload) */
+#define OSIF_OUTCOME_PAYLOAD_DETECTED 108u /* payload-detected: the tare measured an undeclared payload: declare it ([controller] payload-mass-kg, payload-com-m) or set tare-payload = "apply" */
 
 /* FaultKind: carried in StateV3.fault_code. */
 #define OSIF_FAULT_NONE 0u /* none: no fault */

@@ -22,6 +22,8 @@
 //! * [`moving`]: the controller's move activity (tare, move, contact stop, hold).
 //! * [`reach`]: before a move: inverse kinematics, joint limits, the Cartesian line (not RT).
 //! * [`safety`]: the guard of osif-spec §6, the single choke point before the HAL.
+//! * [`payload`]: payload identification (mass, COM) from static wrenches at a few wrist
+//!   orientations (not per cycle; the tare's payload diagnosis is in [`wrench`]).
 //! * [`param`]: what the parameter types share: their validators' error, which names the
 //!   field, and the serde form they have as the tables of the daemon's config.
 
@@ -42,6 +44,7 @@ pub mod moving;
 pub mod observer;
 pub mod osif;
 pub mod param;
+pub mod payload;
 pub mod reach;
 pub mod safety;
 pub mod task;

@@ -12,6 +12,12 @@
 //! `λ² = λ_max² (1 - (σ_min / σ_threshold)²)`, up to `λ_max` (default 0.05) at the singularity:
 //! the wrench component along the singular direction (which the joints cannot feel) is
 //! attenuated as `σ / (σ² + λ²)` instead of blowing up as `1/σ`; the output stays finite.
+//!
+//! ## A payload at the tare
+//! A rejected tare ([`TareLimits`]) is tested for an undeclared payload ([`PayloadCheck`]): a
+//! force along gravity with the moment of a weight hanging near the TCP, judged against the
+//! last accepted tare when there is one. [`WrenchTare::payload_diagnosis`] then gives its mass
+//! and the COM's horizontal offset (`docs/payload.md`).
 
 // Runs on the RT thread: no heap types, allocating conversions or formatting (clippy.toml).
 #![deny(
@@ -217,6 +223,131 @@ pub enum TareRejection {
     NonFinite,
 }
 
+/// What a rejected tare's wrench looks like when it is a payload (see [`PayloadCheck`]).
+///
+/// The wrench judged is the rejected average minus the last accepted tare's (force and
+/// moment) when one was accepted since [`WrenchTare::clear_history`] (a part picked up since:
+/// the estimator's pose-dependent model-error bias cancels), else the average itself (the
+/// bias stays in: measured +0.11 kg at 2 % arm mass error, +0.32 kg at 6 %, the offset off by
+/// up to 8-13 cm for 0.2 kg, 1-2 cm for 2 kg).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PayloadDiagnosis {
+    /// `|f · ĝ| / |g|`, kg.
+    pub mass_kg: f64,
+    /// Horizontal offset of the payload's COM from the TCP, base frame, m (⟂ gravity: the
+    /// offset along gravity is not observable at one orientation).
+    pub com_offset_m: Vector3<f64>,
+    /// Force across gravity, N (what the check bounded).
+    pub cross_force_n: f64,
+    /// Moment about the gravity axis, N m (what the check bounded).
+    pub vertical_moment_nm: f64,
+    /// Judged against the last accepted tare (`true`) or absolutely (`false`).
+    pub relative: bool,
+}
+
+/// When a rejected tare is a payload rather than a contact: the force points along gravity
+/// and the moment is that of a weight hanging at a point near the TCP. With `w = f · ĝ`
+/// (ĝ the unit gravity vector, base −z):
+/// * `w >= min_mass_kg |g|` (it pulls down: a surface under the TCP pushes up);
+/// * `|f - w ĝ| <= cross_force_n + cross_force_frac w` (a push has a horizontal part);
+/// * `|m · ĝ| <= vertical_moment_nm` (a weight has no moment about the vertical);
+/// * the COM's horizontal offset `|ĝ × m| / w <= max_offset_m`.
+///
+/// Judged against the last accepted tare (a part picked up since, [`PayloadDiagnosis`]) the
+/// estimator's bias cancels and the `relative_*` bounds apply.
+///
+/// ## Defaults (a decision, from measurements on the simulated Panda)
+/// `control/tests/payload.rs` (`measure_free_space_wrench_bias`, ignored, prints them): the
+/// free-space tare (100-cycle average) without payload, EKF, the ready pose and 29 random
+/// reachable poses, 2 tares each, arm mass errors 2 / 4 / 6 % (COM errors 2 mm): `|f|` ≤
+/// 1.90 / 3.47 / 5.04 N, the force across gravity ≤ 1.13 / 2.05 / 2.96 N, the moment about
+/// the vertical ≤ 0.30 / 0.54 / 0.79 N m. The bias scales with the arm's model error, not
+/// with the payload.
+/// * `cross_force_n` = 4.5 N and `vertical_moment_nm` = 1.2 N m: 1.5× the bias at 6 %;
+///   `cross_force_frac` = 0.1 (5.7°, margin for the estimate's direction);
+/// * `relative_cross_force_n` = 1.5 N, `relative_vertical_moment_nm` = 0.3 N m: the change
+///   from tare to tare is ≤ 0.93 N also after the arm moved 10 cm
+///   ([`TareLimits`]' measurements); with the part the relative estimate's mass is within
+///   10 g, its offset within 3 mm (the test's table);
+/// * `max_offset_m` = 0.25 m (a part in the gripper, plus the absolute bias: the moment bias
+///   ≤ 1.7 N m at 6 % over the smallest rejected weight, 10 N; a longer lever is a contact),
+///   `min_mass_kg` = 0.1.
+///
+/// So a push at the TCP within ~6° (+ 4.5 N) of straight down cannot be told from a payload
+/// (1.5 N against an accepted tare). From below, in free space, nothing pushes down, and the
+/// task does not run either way: it is refused, only under another name.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PayloadCheck {
+    /// Gravity in the base frame, m/s² (the model's).
+    pub gravity: Vector3<f64>,
+    pub min_mass_kg: f64,
+    pub cross_force_n: f64,
+    pub cross_force_frac: f64,
+    pub vertical_moment_nm: f64,
+    pub relative_cross_force_n: f64,
+    pub relative_vertical_moment_nm: f64,
+    pub max_offset_m: f64,
+}
+
+impl Default for PayloadCheck {
+    fn default() -> Self {
+        Self {
+            gravity: Vector3::new(0.0, 0.0, -9.81),
+            min_mass_kg: 0.1,
+            cross_force_n: 4.5,
+            cross_force_frac: 0.1,
+            vertical_moment_nm: 1.2,
+            relative_cross_force_n: 1.5,
+            relative_vertical_moment_nm: 0.3,
+            max_offset_m: 0.25,
+        }
+    }
+}
+
+/// The payload test of [`PayloadCheck`] on one wrench (on the robot, at the TCP, base frame;
+/// `relative`: the change since an accepted tare): `Some` when it looks like a weight hanging
+/// near the TCP. Pure, RT-safe; NaN never passes.
+pub fn diagnose_payload(
+    wrench: &Vector6<f64>,
+    check: &PayloadCheck,
+    relative: bool,
+) -> Option<PayloadDiagnosis> {
+    let g = check.gravity.norm();
+    if !(g.is_finite() && g > 0.0 && wrench.iter().all(|v| v.is_finite())) {
+        return None;
+    }
+    let (cross_n, vertical_nm) = if relative {
+        (
+            check.relative_cross_force_n,
+            check.relative_vertical_moment_nm,
+        )
+    } else {
+        (check.cross_force_n, check.vertical_moment_nm)
+    };
+    let down = check.gravity / g;
+    let f = Vector3::new(wrench[0], wrench[1], wrench[2]);
+    let m = Vector3::new(wrench[3], wrench[4], wrench[5]);
+    let w = f.dot(&down);
+    // (w is finite: the wrench is.)
+    if w < check.min_mass_kg * g {
+        return None;
+    }
+    let cross_force_n = (f - down * w).norm();
+    let vertical_moment_nm = m.dot(&down).abs();
+    // m = r × (w ĝ) ⇒ ĝ × m = w r⊥.
+    let com_offset_m = down.cross(&m) / w;
+    let plausible = cross_force_n <= cross_n + check.cross_force_frac * w
+        && vertical_moment_nm <= vertical_nm
+        && com_offset_m.norm() <= check.max_offset_m;
+    plausible.then_some(PayloadDiagnosis {
+        mass_kg: w / g,
+        com_offset_m,
+        cross_force_n,
+        vertical_moment_nm,
+        relative,
+    })
+}
+
 /// The tare's contact checks, N. Both are `> 0`; infinity disables a check.
 ///
 /// ## Defaults (a decision, from measurements on the simulated Panda)
@@ -287,6 +418,11 @@ pub struct WrenchTare {
     rejection: Option<TareRejection>,
     /// Force of the last accepted tare (the relative check's reference).
     accepted: Option<Vector3<f64>>,
+    /// Moment of the last accepted tare (the payload diagnosis' reference).
+    accepted_moment: Vector3<f64>,
+    payload_check: PayloadCheck,
+    /// The rejected average judged as a payload ([`PayloadCheck`]).
+    payload: Option<PayloadDiagnosis>,
 }
 
 impl WrenchTare {
@@ -304,6 +440,9 @@ impl WrenchTare {
             tare: Vector6::zeros(),
             rejection: None,
             accepted: None,
+            accepted_moment: Vector3::zeros(),
+            payload_check: PayloadCheck::default(),
+            payload: None,
         })
     }
 
@@ -321,6 +460,12 @@ impl WrenchTare {
         Ok(self)
     }
 
+    /// Replaces the payload test of a rejected tare (its gravity: the model's). Setup.
+    pub fn with_payload_check(mut self, check: PayloadCheck) -> Self {
+        self.payload_check = check;
+        self
+    }
+
     /// The contact checks.
     pub fn limits(&self) -> &TareLimits {
         &self.limits
@@ -333,6 +478,7 @@ impl WrenchTare {
         self.sum = Vector6::zeros();
         self.tare = Vector6::zeros();
         self.rejection = None;
+        self.payload = None;
     }
 
     /// Forgets the last accepted tare: the next one gets the absolute check only (after a
@@ -364,6 +510,11 @@ impl WrenchTare {
         self.rejection
     }
 
+    /// The rejected tare looked like a payload, not a contact ([`PayloadCheck`]).
+    pub fn payload_diagnosis(&self) -> Option<&PayloadDiagnosis> {
+        self.payload.as_ref()
+    }
+
     /// The force of the last accepted tare since [`WrenchTare::clear_history`].
     pub fn accepted_force(&self) -> Option<&Vector3<f64>> {
         self.accepted.as_ref()
@@ -387,11 +538,15 @@ impl WrenchTare {
                             Ok(force) => {
                                 self.tare = tare;
                                 self.accepted = Some(force);
+                                self.accepted_moment = Vector3::new(tare[3], tare[4], tare[5]);
                                 // Tared from the cycle it completes on: the caller switches
                                 // its logic on `phase() == Done` after this call.
                                 return wrench - self.tare;
                             }
-                            Err(r) => self.rejection = Some(r),
+                            Err(r) => {
+                                self.rejection = Some(r);
+                                self.payload = self.diagnose(&tare);
+                            }
                         }
                     }
                 }
@@ -400,6 +555,20 @@ impl WrenchTare {
             TarePhase::Done => wrench - self.tare,
             TarePhase::Rejected => *wrench,
         }
+    }
+
+    /// The payload test on a rejected average: against the last accepted tare when there is
+    /// one (its model-error bias cancels), else absolutely.
+    fn diagnose(&self, tare: &Vector6<f64>) -> Option<PayloadDiagnosis> {
+        let (wrench, relative) = match &self.accepted {
+            Some(f) => {
+                let m = &self.accepted_moment;
+                let reference = Vector6::new(f.x, f.y, f.z, m.x, m.y, m.z);
+                (tare - reference, true)
+            }
+            None => (*tare, false),
+        };
+        diagnose_payload(&wrench, &self.payload_check, relative)
     }
 
     /// The contact checks on a completed average; the accepted force on success.

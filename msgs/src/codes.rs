@@ -413,8 +413,9 @@ wire_code! {
         TareInContact = 106, "tare-in-contact", "the tare measured a contact force: move the arm clear of the surface (after a payload change, send recover)";
         /// A force above the contact threshold stopped the motion (a move, or a task's declared clearance); holding.
         UnexpectedContact = 107, "unexpected-contact", "a force above the contact threshold stopped the motion (a move, or a task's declared clearance); holding";
-        /// The tare measured a steady force along gravity in free space: an undeclared payload (declare it: [robot] payload-mass-kg, or set-payload).
-        PayloadDetected = 108, "payload-detected", "the tare measured a steady force along gravity in free space: an undeclared payload (declare it: [robot] payload-mass-kg, or set-payload)";
+        /// Aborted before the approach: the free-space tare measured a weight hanging at the
+        /// TCP, an undeclared payload (not a contact).
+        PayloadDetected = 108, "payload-detected", "the tare measured an undeclared payload: declare it ([controller] payload-mass-kg, payload-com-m) or set tare-payload = \"apply\"";
     }
 }
 

@@ -11,11 +11,12 @@
 use crate::channels::{RtAck, RtCommand, RtCommandKind, RtEvent, SetpointCounts};
 use crate::codes::ToWire;
 use crate::timing::TimingStats;
-use nalgebra::UnitQuaternion;
+use nalgebra::{UnitQuaternion, Vector3};
 use osif_control::adapt::Mode;
 use osif_control::controller::{Controller, ControllerInput, ControllerOutput};
 use osif_control::safety::{Guard, GuardInput};
 use osif_control::task::{AbortReason, TaskOutcome};
+use osif_hal::model::RigidInertia;
 use osif_hal::{Hal, JointState, JointVector, TorqueCommand};
 use osif_msgs::{FaultKind, RefusalReason, RobotStateCode, StateV3};
 
@@ -61,6 +62,8 @@ pub struct Cycle<H: Hal> {
     setpoints: SetpointCounts,
     last_phase: u32,
     last_mode: Mode,
+    /// Payload diagnoses reported so far (`Controller::tare_payload`).
+    payloads_seen: u64,
     fault: u32,
     hal_errors: u64,
     /// Consecutive reads that repeated the previous sample's `seq` (a frozen state packet).
@@ -116,6 +119,7 @@ impl<H: Hal> Cycle<H> {
             setpoints: SetpointCounts::default(),
             last_phase: 0,
             last_mode: Mode::Impact,
+            payloads_seen: 0,
             fault: 0,
             hal_errors: 0,
             stale_run: 0,
@@ -285,6 +289,18 @@ impl<H: Hal> Cycle<H> {
                 }
             }
             (RtCommandKind::SetReferences { .. }, _) => RefusalReason::WrongState,
+            (RtCommandKind::SetPayload { .. }, S::Fault) => RefusalReason::Faulted,
+            (RtCommandKind::SetPayload { .. }, S::Running | S::Moving) => RefusalReason::WrongState,
+            (RtCommandKind::SetPayload { mass_kg, com_m }, _) => {
+                let part = RigidInertia::point_mass(mass_kg, Vector3::from(com_m));
+                match self.controller.set_payload(part) {
+                    Ok(()) => {
+                        self.controller.forget_tare();
+                        RefusalReason::Accepted
+                    }
+                    Err(_) => RefusalReason::OutOfRange,
+                }
+            }
             (
                 RtCommandKind::Setpoint {
                     f_ref_imp, f_ref, ..
@@ -373,6 +389,18 @@ impl<H: Hal> Cycle<H> {
                 outcome: out.task_outcome.map_or(0, |o| o.to_wire().as_u32()),
             });
         }
+        if let (Some((d, applied)), n) = self.controller.tare_payload()
+            && n != self.payloads_seen
+        {
+            self.payloads_seen = n;
+            let o = &d.com_offset_m;
+            events(RtEvent::PayloadDetected {
+                cycle: self.cycles,
+                mass_kg: d.mass_kg,
+                com_offset_m: [o.x, o.y, o.z],
+                applied: *applied,
+            });
+        }
         let phase = match out.motion {
             Some(m) => m.phase.to_wire().as_u32(),
             None => out.task_phase.to_wire().as_u32(),
@@ -438,12 +466,16 @@ impl<H: Hal> Cycle<H> {
         m.z_c_latched = o.axis.z_c;
         m.task_direction_o = o.task_direction.into();
         m.contact_point_o = o.contact_point.into();
-        // The move's progress (NaN when the last activity was not a move); the payload layer
-        // fills the rest once it exists on the RT side (wire v3).
+        // The move's progress (NaN when the last activity was not a move).
         m.motion_progress = o.motion.map_or(f64::NAN, |s| s.progress);
-        m.payload_mass_kg = 0.0;
-        m.payload_com_m = [0.0; 3];
-        m.tare_payload_kg = f64::NAN;
+        let payload = self.controller.added_payload();
+        m.payload_mass_kg = payload.mass;
+        m.payload_com_m = payload.com.into();
+        m.tare_payload_kg = self
+            .controller
+            .wrench_tare()
+            .payload_diagnosis()
+            .map_or(f64::NAN, |d| d.mass_kg);
         match self.hal.ground_truth_wrench() {
             Some(w) => {
                 m.f_ext_true_o = w;

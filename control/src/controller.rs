@@ -1332,11 +1332,11 @@ impl Controller {
 
         // 5. Joint reference, eq. (4) (or a joint move's sample); 6. PID + compensation,
         // eqs. (5), (7).
-        let direct = match &tracking {
-            Tracking::Joint { q, dq, .. } => Some((*q, *dq)),
-            _ => None,
+        let setpoint = match &tracking {
+            Tracking::Joint { q, dq, .. } => Setpoint::Direct(*q, *dq),
+            _ => Setpoint::Reference(&c),
         };
-        self.joint_torque(s, &kin, &jac, &c, direct, &g_payload, out)
+        self.joint_torque(s, &kin, &jac, setpoint, &g_payload, out)
     }
 
     /// Step 3 during a move ([`crate::moving`]): the tare, then one trajectory sample per
@@ -1787,17 +1787,16 @@ impl Controller {
         s: &JointState,
         kin: &Kinematics<DOF>,
         jac: &Jacobian,
-        c: &CompliantReference,
-        direct: Option<(JointVector, JointVector)>,
+        setpoint: Setpoint<'_>,
         g_payload: &JointVector,
         out: &mut ControllerOutput,
     ) -> Result<(), ControllerFault> {
-        let sp = match direct {
-            Some((q_d, dq_d)) => *self
+        let sp = match setpoint {
+            Setpoint::Direct(q_d, dq_d) => *self
                 .joint_ref
                 .set_setpoint(&q_d, &dq_d)
                 .map_err(|_| ControllerFault::JointReference)?,
-            None => *self
+            Setpoint::Reference(c) => *self
                 .joint_ref
                 .step(&JointReferenceInput {
                     q: s.q,
@@ -1837,6 +1836,15 @@ enum Tracking {
         dq: JointVector,
         reference: CompliantReference,
     },
+}
+
+/// Where this cycle's joint setpoint comes from.
+#[derive(Debug, Clone, Copy)]
+enum Setpoint<'a> {
+    /// Eq. (4) from the compliant reference.
+    Reference(&'a CompliantReference),
+    /// A joint move's sample: `q_d`, `q̇_d`.
+    Direct(JointVector, JointVector),
 }
 
 fn twist(v: &Vector3<f64>, w: &Vector3<f64>) -> Vector6<f64> {

@@ -29,6 +29,10 @@ pub const STATE_QUEUE: usize = 64;
 
 /// A command for the RT thread (validated on the non-RT side first).
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[allow(
+    clippy::large_enum_variant,
+    reason = "the queue's slots are preallocated; boxing a move would make the RT thread free it"
+)]
 pub enum RtCommandKind {
     StartTask(TaskParams),
     /// Stop the task (in contact it retracts first).

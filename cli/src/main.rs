@@ -597,6 +597,8 @@ fn run_move(client: &mut Client, m: osif_msgs::MoveParamsV1, timeout: f64) -> Re
     let mut last: Option<StateV3> = None;
     let (mut peak_v, mut peak_w) = (0.0f64, 0.0f64);
     let mut last_print = -1.0;
+    // Daemon time of the first and last samples on the trajectory (after the tare).
+    let mut on_path: Option<(f64, f64)> = None;
     let request = TaskRequest::moving(m, timeout);
     let result = run_task(client, &request, |s, p| {
         if p.started {
@@ -604,6 +606,11 @@ fn run_move(client: &mut Client, m: osif_msgs::MoveParamsV1, timeout: f64) -> Re
             let w = s.o_omega_tcp.iter().map(|x| x * x).sum::<f64>().sqrt();
             peak_v = peak_v.max(v);
             peak_w = peak_w.max(w);
+            let phase = TaskPhaseCode::from_u32(s.task_phase);
+            if matches!(phase, Some(TaskPhaseCode::Moving | TaskPhaseCode::Stopping)) {
+                let t0 = on_path.map_or(s.time_s, |(t0, _)| t0);
+                on_path = Some((t0, s.time_s));
+            }
             if p.elapsed_s - last_print >= 0.1 {
                 last_print = p.elapsed_s;
                 eprint!(
@@ -628,6 +635,9 @@ fn run_move(client: &mut Client, m: osif_msgs::MoveParamsV1, timeout: f64) -> Re
         print_summary(summary);
         if let Some(s) = &last {
             print_move_errors(&m, s);
+        }
+        if let Some((t0, t1)) = on_path {
+            println!("trajectory {:.3} s (after the tare)", t1 - t0 + 0.001);
         }
         println!("peak speed {peak_v:.3} m/s, {peak_w:.3} rad/s");
     };

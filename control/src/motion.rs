@@ -496,12 +496,18 @@ type Otg<const N: usize> = Ruckig<N, RtErrors>;
 
 /// The generator (built at setup; every other method is RT-safe: no allocation, bounded work).
 #[derive(Debug, Clone)]
+#[allow(
+    clippy::disallowed_types,
+    reason = "the Ruckig instances are boxed once at setup; stepping only borrows them"
+)]
 pub struct MotionGenerator {
     dt: f64,
-    joint_otg: Otg<DOF>,
+    /// Boxed: 35 KiB and 16 KiB of Ruckig state each, which would otherwise sit on (and be
+    /// copied through) the RT thread's stack wherever the generator or its owner moves.
+    joint_otg: Box<Otg<DOF>>,
     joint_input: InputParameter<DOF>,
     joint_traj: Trajectory<DOF>,
-    cart_otg: Otg<2>,
+    cart_otg: Box<Otg<2>>,
     cart_input: InputParameter<2>,
     cart_traj: Trajectory<2>,
     kind: MotionKind,
@@ -547,6 +553,10 @@ fn is_rotation(r: &Rotation3<f64>) -> bool {
 
 impl MotionGenerator {
     /// A generator for control period `dt` (s, finite and > 0). Setup: allocates.
+    #[allow(
+        clippy::disallowed_types,
+        reason = "the Ruckig instances are boxed once at setup"
+    )]
     pub fn new(dt: f64) -> Result<Self, MotionError> {
         if !(dt.is_finite() && dt > 0.0) {
             return Err(MotionError::BadLimits("dt"));
@@ -557,10 +567,10 @@ impl MotionGenerator {
         cart_input.synchronization = Synchronization::Phase;
         Ok(Self {
             dt,
-            joint_otg: Otg::new(None, dt),
+            joint_otg: Box::new(Otg::new(None, dt)),
             joint_input,
             joint_traj: Trajectory::new(None),
-            cart_otg: Otg::new(None, dt),
+            cart_otg: Box::new(Otg::new(None, dt)),
             cart_input,
             cart_traj: Trajectory::new(None),
             kind: MotionKind::Joint,

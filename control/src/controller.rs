@@ -752,6 +752,18 @@ pub struct Controller {
     /// The approach speed is to be chosen at the next cycle (from its pose): set when a task
     /// starts or its impact limit changes.
     approach_pending: bool,
+    /// The payload the HAL's model carried at setup (the robot compensates its gravity).
+    hal_payload: RigidInertia,
+    /// The payload the controller added on top (declared, or applied by a tare), flange frame:
+    /// the controller compensates its gravity.
+    added_payload: RigidInertia,
+    /// Its COM in the TCP frame, m (precomputed for the per-cycle gravity torque).
+    added_com_tcp: Vector3<f64>,
+    /// The running task's tare applied a payload already (once per task).
+    tare_payload_applied: bool,
+    /// The last payload a tare diagnosed, and whether it was applied; how many so far.
+    tare_payload: Option<(PayloadDiagnosis, bool)>,
+    tare_payloads: u64,
     /// The trajectory generator of moves (built and boxed at setup: its Ruckig state is
     /// ~55 KiB, which the RT thread's stack would otherwise carry through every move of the
     /// controller by value).
@@ -765,18 +777,6 @@ pub struct Controller {
     /// Why the last move's trajectory could not start (validated at `start_move`: `None` unless
     /// the generator refused what the checks let through).
     last_move_error: Option<crate::motion::MotionError>,
-    /// The payload the HAL's model carried at setup (the robot compensates its gravity).
-    hal_payload: RigidInertia,
-    /// The payload the controller added on top (declared, or applied by a tare), flange frame:
-    /// the controller compensates its gravity.
-    added_payload: RigidInertia,
-    /// Its COM in the TCP frame, m (precomputed for the per-cycle gravity torque).
-    added_com_tcp: Vector3<f64>,
-    /// The running task's tare applied a payload already (once per task).
-    tare_payload_applied: bool,
-    /// The last payload a tare diagnosed, and whether it was applied; how many so far.
-    tare_payload: Option<(PayloadDiagnosis, bool)>,
-    tare_payloads: u64,
 }
 
 impl Controller {
@@ -864,15 +864,15 @@ impl Controller {
             last: ControllerOutput::idle(idle_axis),
             sdre_fallbacks: 0,
             approach_pending: false,
-            motion,
-            moving: None,
-            last_move_error: None,
             hal_payload: *model.payload(),
             added_payload: RigidInertia::ZERO,
             added_com_tcp: Vector3::zeros(),
             tare_payload_applied: false,
             tare_payload: None,
             tare_payloads: 0,
+            motion,
+            moving: None,
+            last_move_error: None,
             model,
         };
         c.tare = c.tare.clone().with_payload_check(PayloadCheck {
@@ -1332,11 +1332,11 @@ impl Controller {
 
         // 5. Joint reference, eq. (4) (or a joint move's sample); 6. PID + compensation,
         // eqs. (5), (7).
-        let setpoint = match &tracking {
-            Tracking::Joint { q, dq, .. } => Setpoint::Direct(*q, *dq),
-            _ => Setpoint::Reference(&c),
+        let target = match &tracking {
+            Tracking::Joint { q, dq, .. } => JointTarget::Direct(*q, *dq),
+            _ => JointTarget::Compliant(&c),
         };
-        self.joint_torque(s, &kin, &jac, setpoint, &g_payload, out)
+        self.joint_torque(s, &kin, &jac, target, &g_payload, out)
     }
 
     /// Step 3 during a move ([`crate::moving`]): the tare, then one trajectory sample per
@@ -1787,16 +1787,16 @@ impl Controller {
         s: &JointState,
         kin: &Kinematics<DOF>,
         jac: &Jacobian,
-        setpoint: Setpoint<'_>,
+        target: JointTarget<'_>,
         g_payload: &JointVector,
         out: &mut ControllerOutput,
     ) -> Result<(), ControllerFault> {
-        let sp = match setpoint {
-            Setpoint::Direct(q_d, dq_d) => *self
+        let sp = match target {
+            JointTarget::Direct(q_d, dq_d) => *self
                 .joint_ref
                 .set_setpoint(&q_d, &dq_d)
                 .map_err(|_| ControllerFault::JointReference)?,
-            Setpoint::Reference(c) => *self
+            JointTarget::Compliant(c) => *self
                 .joint_ref
                 .step(&JointReferenceInput {
                     q: s.q,
@@ -1823,6 +1823,15 @@ impl Controller {
     }
 }
 
+/// Where this cycle's joint setpoint comes from: eq. (4) from the compliant reference, or a
+/// joint move's sample itself.
+#[derive(Debug, Clone, Copy)]
+enum JointTarget<'a> {
+    Compliant(&'a CompliantReference),
+    /// q_d, q̇_d.
+    Direct(JointVector, JointVector),
+}
+
 /// How this cycle's compliant reference comes about.
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Tracking {
@@ -1836,15 +1845,6 @@ enum Tracking {
         dq: JointVector,
         reference: CompliantReference,
     },
-}
-
-/// Where this cycle's joint setpoint comes from.
-#[derive(Debug, Clone, Copy)]
-enum Setpoint<'a> {
-    /// Eq. (4) from the compliant reference.
-    Reference(&'a CompliantReference),
-    /// A joint move's sample: `q_d`, `q̇_d`.
-    Direct(JointVector, JointVector),
 }
 
 fn twist(v: &Vector3<f64>, w: &Vector3<f64>) -> Vector6<f64> {

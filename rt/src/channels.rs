@@ -57,9 +57,6 @@ pub enum RtCommandKind {
         f_ref_imp: Option<f64>,
         f_ref: Option<f64>,
     },
-    /// Start a move (checked for reachability by the service thread, which built the
-    /// request: `osif_control::reach::plan_move`).
-    Move(osif_control::moving::MoveRequest),
     /// Set the payload the model carries at the flange (a point mass; mass 0 removes it), not
     /// while a task runs; forgets the remembered free-space tare (the next one is judged
     /// afresh).
@@ -67,6 +64,9 @@ pub enum RtCommandKind {
         mass_kg: f64,
         com_m: [f64; 3],
     },
+    /// Start a move (checked for reachability by the service thread, which built the
+    /// request: `osif_control::reach::plan_move`).
+    Move(osif_control::moving::MoveRequest),
     /// The lease holder vanished: safe hold at the current pose.
     LeaseLost,
     /// Hold, then leave the loop.

@@ -306,3 +306,55 @@ fn a_move_into_an_obstacle_stops_on_the_contact_and_holds() {
         }
     }
 }
+
+#[test]
+fn moves_and_tasks_refuse_each_other_and_a_stop_during_the_tare_ends_the_move_unmoved() {
+    use osif_control::controller::CommandError;
+    use osif_control::task::TaskParams;
+    let mut rig = free_rig();
+    let p0 = rig.truth().tcp_position;
+    let (plan, _) = cartesian_target(&rig, Vector3::new(0.0, 0.1, 0.0));
+    let req = request(plan, 1.0, MoveTracking::Direct);
+    rig.cycle.controller_mut().start_move(req).unwrap();
+    // While it runs: another move and a task are refused, nothing changes.
+    assert_eq!(
+        rig.cycle.controller_mut().start_move(req),
+        Err(CommandError::Busy)
+    );
+    assert_eq!(
+        rig.cycle.controller_mut().start_task(TaskParams::probe()),
+        Err(CommandError::Busy)
+    );
+    // A hold during the tare: the move ends at once, stopped, without moving.
+    rig.run(50);
+    assert_eq!(rig.output().motion.unwrap().phase, MovePhase::Tare);
+    rig.cycle.controller_mut().hold();
+    rig.run(300);
+    let s = rig.output().motion.unwrap();
+    assert_eq!(
+        (s.phase, s.outcome),
+        (MovePhase::Finished, Some(MoveOutcome::Stopped))
+    );
+    assert!((rig.truth().tcp_position - p0).norm() < 1e-3);
+    // Refused requests: a non-positive contact threshold, non-finite targets.
+    let mut bad = req;
+    bad.contact_force_n = 0.0;
+    assert!(matches!(
+        rig.cycle.controller_mut().start_move(bad),
+        Err(CommandError::Move(_))
+    ));
+    let mut bad = req;
+    bad.plan = MovePlan::Joint {
+        q_target: JointVector::repeat(f64::NAN),
+        speed_scale: 1.0,
+    };
+    assert!(matches!(
+        rig.cycle.controller_mut().start_move(bad),
+        Err(CommandError::Move(_))
+    ));
+    // After the move a task starts.
+    rig.cycle
+        .controller_mut()
+        .start_task(TaskParams::probe())
+        .unwrap();
+}

@@ -713,6 +713,16 @@ fn run_move(client: &mut Client, m: osif_msgs::MoveParamsV1, timeout: f64) -> Re
             if let Some(s) = e.summary() {
                 print(s);
             }
+            if let Error::Refused {
+                reason: osif_msgs::RefusalReason::Unreachable,
+                ..
+            } = &e
+            {
+                eprintln!(
+                    "osif: osifd's log says why (which joint and how far beyond its limit, the \
+                     inverse kinematics' residual, or where the straight line leaves the workspace)"
+                );
+            }
             Err(e)
         }
     }

@@ -290,7 +290,7 @@ impl<H: Hal> Cycle<H> {
             }
             (RtCommandKind::SetReferences { .. }, _) => RefusalReason::WrongState,
             (RtCommandKind::SetPayload { .. }, S::Fault) => RefusalReason::Faulted,
-            (RtCommandKind::SetPayload { .. }, S::Running) => RefusalReason::WrongState,
+            (RtCommandKind::SetPayload { .. }, S::Running | S::Moving) => RefusalReason::WrongState,
             (RtCommandKind::SetPayload { mass_kg, com_m }, _) => {
                 let part = RigidInertia::point_mass(mass_kg, Vector3::from(com_m));
                 match self.controller.set_payload(part) {

@@ -89,7 +89,15 @@ pub fn osifd_rt<H: Hal>(
 pub use osif_rt::thread::{RtOutcome, StateSink};
 
 /// The RT thread's handle: its outcome, `None` only when its start failed.
-pub type RtJoin<H, S> = JoinHandle<Option<RtOutcome<H, S>>>;
+///
+/// Boxed, as the cycle is going in: the thread's closure and its result pass through a dozen
+/// frames of `std::thread` unoptimised, each holding its own copy (a 37 KiB cycle overflowed the
+/// 1 MiB RT stack of a debug build before the loop ran).
+#[allow(
+    clippy::disallowed_types,
+    reason = "the cycle crosses the thread boundary once, at setup"
+)]
+pub type RtJoin<H, S> = JoinHandle<Option<Box<RtOutcome<H, S>>>>;
 
 /// Starts the RT thread as osifd does ([`osif_rt::thread::spawn_rt_thread`]: setup first,
 /// then `run_loop`), every state to `sink`. Returns once the setup is done, with what the OS
@@ -104,8 +112,8 @@ where
     S: StateSink,
 {
     let OsifdRt { cycle, config } = rt;
-    spawn_rt_thread(move || Ok(cycle), end, sink, config, |outcome| outcome)
-        .map_err(|e| e.to_string())
+    let cycle = Box::new(cycle);
+    spawn_rt_thread(move || Ok(*cycle), end, sink, config, Box::new).map_err(|e| e.to_string())
 }
 
 /// What the publisher thread did.

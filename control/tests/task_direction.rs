@@ -287,14 +287,21 @@ fn a_declared_clearance_is_crossed_fast_and_a_contact_inside_it_stops_the_task()
         assert_eq!(r.switches, 1, "{name}");
     }
     assert!(c0 - tare_end <= 5.0, "time to contact {} s", c0 - tare_end);
-    assert!(c1 - tare_end <= 2.5, "time to contact with the clearance {} s", c1 - tare_end);
+    assert!(
+        c1 - tare_end <= 2.5,
+        "time to contact with the clearance {} s",
+        c1 - tare_end
+    );
 
     // A clearance that reaches into the surface: stopped as an unexpected contact, and the
     // hold then lets go of what it pressed.
     let wrong = run_task(
         &scn,
         EstimatorKind::Ekf,
-        TaskParams { clear_m: 0.055, ..p },
+        TaskParams {
+            clear_m: 0.055,
+            ..p
+        },
         6.0,
     );
     assert_eq!(

@@ -42,8 +42,41 @@
 //!    the exit conditions (rules 2 and 7) have held for `min_contact_loss_s` (40 ms): with the
 //!    fast approach the arm rebounds off a stiff surface for 10-20 ms after the impact
 //!    (restitution), which is not a lost contact (3 switches per probe at 30-50 kN/m without
-//!    it, `docs/approach-model.md`). A contact lost later leaves at once (the push
-//!    is released before the arm lunges into the gap).
+//!    it, `docs/approach-model.md`). Later a loss must hold for only `LOSS_CONFIRM_S` (10 ms,
+//!    about the EKF's noise correlation time), so the push is released before the arm lunges
+//!    into the gap, but a single noisy sample of a contact that is still there does not end
+//!    it: on the worst plant of the sweep (encoder noise ×2, σ̂ ≈ 0.6 N, the band capped at
+//!    2.46 N) one sample of a 3-4 N contact dipped below the band and the probe switched 3
+//!    times (17 of 288 sweep cases with rule 9; none with the 10 ms).
+//! 9. (Ours, Bumpless) **The force law's impedance is scheduled on α at the reference.** In
+//!    force mode K_t and D_t (eqs. 52-53) are taken at `α(f_ref)`, the operating point the
+//!    force law regulates to, instead of `α(f̂)`; impact mode keeps `α(f̂)` (eq. 20 and the
+//!    switch itself are unchanged, and so is the reported α). Why, measured on the sweep's
+//!    impact-dominated runs (f_ref 6 and 8 N: in the middle of eq. 52's ramp, which goes from
+//!    K_min at f_switch = 4.92 N to K_max at ~10 N):
+//!    * `α(f̂)` is at its floor, so K_t = K_min = 0, whenever the estimate is below f_switch,
+//!      and after the rebound of a stiff impact the force settles there (true 4.07 N on
+//!      50 kN/m, push 4.07 N): the SDRE is below its floor (rule 4), the push is held, the
+//!      force integral is frozen, and the probe stays at 4 N in force mode until it times out
+//!      (26 135 fallbacks). The paper's schedule assumes force mode ⇔ f̂ > f_switch, which
+//!      rules 6-8 (kept for the switching's sake) do not give.
+//!    * In the velocity form (below) the increments are taken at this cycle's gains, so a
+//!      gain that follows the estimate's noise rectifies it: K_t is high when f̂ is high, i.e.
+//!      when the position term's increment `K_t G2 Δx` (x = -f̂/K_e) is negative, and low
+//!      when it is positive. On the worst plant (f̂ noise ~0.6 N) the push fell from 6.9 N to
+//!      4.4 N in 0.7 s with the true force at 5 N < f_ref, until a dip left force mode: 69
+//!      switches and a timeout. A gain-scheduled law is scheduled on a slowly varying
+//!      variable, not on its own noisy output.
+//!
+//!    With f_ref 30 N `α(f_ref)` is 1: K_max and D_max from the switch (they were reached at
+//!    ~10 N before); the shipped probes' overshoot and error moved by ≤ 0.2 % and ≤ 0.01 N.
+//! 10. (Ours, Bumpless) **Anti-windup against a lost contact.** While the exit conditions
+//!    hold (α ≤ α_min − hysteresis and `|f̂|` within the exit band: the estimate reads zero
+//!    force) the push is not raised. A part that slides (assembly: the contact is genuinely
+//!    lost, the reference travels without force) then does not wind the integral up while
+//!    rules 6-8 confirm the loss, whereas a force that sags but stays in contact (above the
+//!    band) keeps the integral gain of rule 9 and is restored. With `α(f̂)` the same freeze
+//!    came from K_t → 0, which also froze the sagging force.
 //!
 //! ## The impact → force handoff ([`Handoff`])
 //! With the paper's laws alone ([`Handoff::Paper`]) the only push in impact mode once the surface
@@ -135,6 +168,12 @@ pub const APPROACH_HEADROOM: f64 = 1.25;
 /// (a 10-20 ms flight after 10-15 ms of contact on 30-50 kN/m surfaces, measured) are over by
 /// then.
 const IMPACT_TRANSIENT_S: f64 = 0.15;
+
+/// After the impact transient, the exit conditions must hold this long before force mode is
+/// left (rule 8), s: about the EKF's noise correlation time (~10 ms), so that one noisy sample
+/// of a contact still there is not a loss, while the push of a contact really lost is released
+/// within 10 ms (0.3 mm of travel at the 30 mm/s a sliding part reaches in assembly trial 2).
+const LOSS_CONFIRM_S: f64 = 0.01;
 
 /// Exit band of force mode in standard deviations of the force estimate's free-space noise
 /// (Bumpless): a Gaussian estimate dips 4 σ below its mean with probability 3e-5 per
@@ -302,6 +341,8 @@ pub struct OsifAxis {
     engine: Engine,
     /// The last α defuzzification (see [`Engine::evaluate1_memo`]).
     alpha_memo: CentroidMemo,
+    /// The last defuzzification of α at the force reference (rule 9).
+    sched_memo: CentroidMemo,
     impact: ImpactLqr,
     sdre: Sdre,
     switch: ModeSwitch,
@@ -339,6 +380,9 @@ pub struct OsifAxis {
     z_c: f64,
     latched: bool,
     last_push: f64,
+    /// This cycle the exit conditions hold in force mode: the estimate reads a lost contact
+    /// (rule 10).
+    contact_lost: bool,
     counters: AxisCounters,
 }
 
@@ -381,6 +425,7 @@ impl OsifAxis {
             cfg,
             engine,
             alpha_memo: CentroidMemo::default(),
+            sched_memo: CentroidMemo::default(),
             impact,
             sdre,
             switch,
@@ -408,6 +453,7 @@ impl OsifAxis {
             z_c: f64::NAN,
             latched: false,
             last_push: 0.0,
+            contact_lost: false,
             counters: AxisCounters::default(),
         };
         axis.start(10.0, cfg.sdre.f_ref)
@@ -479,6 +525,7 @@ impl OsifAxis {
         self.z_c = f64::NAN;
         self.latched = false;
         self.last_push = 0.0;
+        self.contact_lost = false;
         self.counters = AxisCounters::default();
         Ok(())
     }
@@ -582,21 +629,27 @@ impl OsifAxis {
             && f.abs() > self.exit_force();
         // Rule 8 (ours): the exit conditions must hold for `min_contact_loss_s` before force mode
         // is left, so that the rebound of a fast impact (the arm leaves a stiff surface for
-        // ~10-20 ms, the estimate lags it) is not a lost contact.
-        // Only over the impact transient (`IMPACT_TRANSIENT_S` after the entry): a contact lost
-        // later (the surface gave way, the part slid off a chamfer) must release the push at
-        // once, or the arm lunges into the gap.
-        let exit_wanted = before == Mode::Force
-            && !dwelling
+        // ~10-20 ms, the estimate lags it) is not a lost contact. After the impact transient
+        // (`IMPACT_TRANSIENT_S` after the entry) for `LOSS_CONFIRM_S` only: a contact lost then
+        // (the surface gave way, the part slid off a chamfer) must release the push quickly,
+        // or the arm lunges into the gap, but one noisy sample is no loss.
+        let lost = before == Mode::Force
             && !in_band
-            && self.t_force < IMPACT_TRANSIENT_S
             && alpha <= self.cfg.adapt.alpha_min - self.cfg.switching.hysteresis;
+        // Rule 10: the force law does not raise the push while the estimate reads zero force.
+        self.contact_lost = lost;
+        let exit_wanted = lost && !dwelling;
         self.t_loss = if exit_wanted {
             self.t_loss + self.cfg.dt
         } else {
             0.0
         };
-        let debouncing = exit_wanted && self.t_loss < self.cfg.switching.min_contact_loss_s;
+        let confirm = if self.t_force < IMPACT_TRANSIENT_S {
+            self.cfg.switching.min_contact_loss_s
+        } else {
+            LOSS_CONFIRM_S
+        };
+        let debouncing = exit_wanted && self.t_loss < confirm;
         let mode = if self.cfg.switching.impact_only {
             Mode::Impact
         } else if dwelling || in_band || debouncing {
@@ -616,7 +669,22 @@ impl OsifAxis {
             self.counters.phase_switches = self.counters.phase_switches.saturating_add(1);
         }
         self.counters.steps = self.counters.steps.saturating_add(1);
-        let imp = self.cfg.adapt.impedance(alpha);
+        // Rule 9: in force mode (Bumpless) the impedance of eqs. 52-53 is taken at α(f_ref),
+        // the force law's operating point, not at the noisy α(f̂).
+        let imp = if mode == Mode::Force && self.cfg.sdre.handoff == Handoff::Bumpless {
+            let a = match self.cfg.switching.fuzzy_inputs {
+                FuzzyInputs::ForceOnly => self
+                    .engine
+                    .evaluate1_memo(&[self.f_ref], &mut self.sched_memo),
+                FuzzyInputs::ForceAndVelocity => self
+                    .engine
+                    .evaluate1_memo(&[self.f_ref, input.zdot.abs()], &mut self.sched_memo),
+            }
+            .map_err(OsifStepError::Fuzzy)?;
+            self.cfg.adapt.impedance(a)
+        } else {
+            self.cfg.adapt.impedance(alpha)
+        };
         let dt = self.cfg.dt;
         let out = match mode {
             Mode::Impact => self.impact_step(input, alpha, imp.d_t.max(self.cfg.adapt.d_min), dt),
@@ -826,6 +894,13 @@ impl OsifAxis {
                 // with α moves nothing by itself.
                 let delta = k_used * (g1 * (input.zdot - self.prev_zdot) + g2 * (x - self.prev_x))
                     + dt * k_used * g3 * (self.f_shaped - f);
+                // Rule 10: while the estimate reads a lost contact the push is not raised (a
+                // sliding part must not wind the integral up while the loss is confirmed).
+                let delta = if self.contact_lost {
+                    delta.min(0.0)
+                } else {
+                    delta
+                };
                 let next = self.push_integral + delta;
                 if next.is_finite() {
                     // Anti-windup: never pull on the surface, never push more than 2 f_ref.

@@ -452,6 +452,17 @@ tcp_true_x_m,tcp_true_y_m,tcp_true_z_m,tcp_true_vx_m_per_s,tcp_true_vy_m_per_s,t
 
 /// Runs one experiment. `record` keeps the CSV bytes (the sweep does not need them).
 pub fn run(inputs: &Inputs, record: bool) -> Result<Run, ExperimentError> {
+    run_observed(inputs, record, |_, _| {})
+}
+
+/// As [`run`], calling `observe` after every cycle with the cycle's [`Sample`] and the
+/// controller (its last output has the task axis's internals: the force integral, K_t, the
+/// SDRE's state), for traces of a run (`lab/examples/trace_case.rs`).
+pub fn run_observed(
+    inputs: &Inputs,
+    record: bool,
+    mut observe: impl FnMut(&Sample, &Controller),
+) -> Result<Run, ExperimentError> {
     let params = if inputs.is_hold() {
         None
     } else {
@@ -493,6 +504,7 @@ pub fn run(inputs: &Inputs, record: bool) -> Result<Run, ExperimentError> {
         let m: &StateV2 = cycle.message();
         let gt = cycle.hal.ground_truth();
         let s = sample_of(m, &gt);
+        observe(&s, cycle.controller());
         samples.push(s);
         rows.push(row_of(m));
         if let Some(w) = csv.as_mut() {

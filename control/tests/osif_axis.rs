@@ -137,9 +137,20 @@ struct PandaLike {
 /// inner loop (`x_r = y + f/K_r`, `ẏ = ż_c + K_pc (z_c - x_r)`, eq. 4), the surface 1 cm
 /// below, and an estimate = true force through a 5 ms lag plus white noise (`sigma`, N).
 fn simulate_panda_like(cfg: OsifConfig, k_e: f64, sigma: f64, seed: u64) -> PandaLike {
+    simulate_panda_like_at(cfg, k_e, sigma, seed, 30.0)
+}
+
+/// [`simulate_panda_like`] with the force reference `f_ref` (the impact limit 10 N).
+fn simulate_panda_like_at(
+    cfg: OsifConfig,
+    k_e: f64,
+    sigma: f64,
+    seed: u64,
+    f_ref: f64,
+) -> PandaLike {
     let (k_r, k_pc) = (4800.0, 0.25);
     let mut axis = OsifAxis::new(cfg).unwrap();
-    axis.start(10.0, 30.0).unwrap();
+    axis.start(10.0, f_ref).unwrap();
     let surface = -0.01;
     let (mut z, mut zd, mut y) = (0.0_f64, 0.0_f64, 0.0_f64);
     let mut x_r: f64;
@@ -169,7 +180,7 @@ fn simulate_panda_like(cfg: OsifConfig, k_e: f64, sigma: f64, seed: u64) -> Pand
         if let Some(ts) = first_switch {
             peak = peak.max(f_true);
             if (2.5..3.5).contains(&(t - ts)) {
-                err += (f_true - 30.0).abs();
+                err += (f_true - f_ref).abs();
                 n += 1;
             }
         }
@@ -275,4 +286,104 @@ fn paper_handoff_is_kept_for_comparison() {
             assert!(r.switches > 1, "{r:?}");
         }
     }
+}
+
+/// Rule 9 (`control/src/osif.rs`): the impact-dominated task of the sweep, f_ref 6 N (in the
+/// middle of eq. 52's ramp) with twice the estimate noise (0.74 N RMS, the sweep's worst
+/// plant). With K_t scheduled on α(f̂) the force law had no gain below the switching force
+/// and a noise-rectifying one above it: on the simulated Panda 61-77 switches and a timeout.
+#[test]
+fn an_impact_dominated_task_on_a_noisy_estimate_switches_once_and_settles() {
+    for k_e in STIFFNESSES {
+        for seed in [1, 2, 3] {
+            let r = simulate_panda_like_at(OsifConfig::default(), k_e, 0.74, seed, 6.0);
+            println!("panda-like f_ref 6 N, K_e {k_e:>6} seed {seed}: {r:?}");
+            assert_eq!(r.switches, 1, "K_e {k_e} seed {seed}: {r:?}");
+            assert!(r.ss_error <= 0.3, "K_e {k_e} seed {seed}: {r:?}");
+            assert!(r.peak <= 10.0, "the impact limit: {r:?}");
+        }
+    }
+}
+
+/// The axis in force mode after a contact at `f_contact` for 0.3 s (past the impact
+/// transient), the first approach's noise measured on a quiet estimate (exit band 0.98 N).
+fn in_force_mode(f_ref: f64, f_contact: f64) -> OsifAxis {
+    let mut axis = OsifAxis::new(OsifConfig::default()).unwrap();
+    axis.start(10.0, f_ref).unwrap();
+    let mut noise = Gauss(3);
+    for _ in 0..1000 {
+        let f_hat = 0.1 * noise.next();
+        axis.step(&AxisInput {
+            f_hat,
+            z: 0.0,
+            zdot: -0.004,
+        })
+        .unwrap();
+    }
+    for _ in 0..300 {
+        let out = axis
+            .step(&AxisInput {
+                f_hat: f_contact,
+                z: -0.001,
+                zdot: 0.0,
+            })
+            .unwrap();
+        assert_eq!(out.mode, Mode::Force);
+    }
+    axis
+}
+
+/// Rules 9 and 10: a force that sags below the switching force but stays in contact (above
+/// the exit band) is pushed back up by the force integral (with α(f̂) scheduling K_t was 0
+/// there and the push was held for ever), whereas an estimate that reads zero force does not
+/// raise the push while the loss is confirmed (10 ms), and then leaves force mode.
+#[test]
+fn a_sagging_force_is_restored_and_a_lost_contact_does_not_wind_the_push_up() {
+    let f_switch = OsifAxis::new(OsifConfig::default())
+        .unwrap()
+        .switching_force();
+    // Sagging: 3.5 N (below f_switch 4.92 N, above the band) at the same position.
+    let mut axis = in_force_mode(6.0, 6.0);
+    assert!(3.5 < f_switch && 3.5 > axis.exit_force());
+    let mut pushes = Vec::new();
+    for _ in 0..500 {
+        let out = axis
+            .step(&AxisInput {
+                f_hat: 3.5,
+                z: -0.001,
+                zdot: 0.0,
+            })
+            .unwrap();
+        assert_eq!(out.mode, Mode::Force);
+        pushes.push(out.push);
+    }
+    let rise = pushes[499] - pushes[0];
+    println!("sagging at 3.5 N for 0.5 s: the push rose by {rise:.3} N");
+    assert!(rise > 1.0, "the push is held on a sagging force: +{rise} N");
+    // Lost: the estimate at 0.2 N (inside the band).
+    let mut axis = in_force_mode(30.0, 30.0);
+    let mut last = f64::NAN;
+    let mut left_at = None;
+    for k in 0..20 {
+        let out = axis
+            .step(&AxisInput {
+                f_hat: 0.2,
+                z: -0.001,
+                zdot: 0.0,
+            })
+            .unwrap();
+        if out.mode == Mode::Impact {
+            left_at.get_or_insert(k);
+            continue;
+        }
+        if last.is_finite() {
+            assert!(out.push <= last + 1e-12, "push raised while lost: {out:?}");
+        }
+        last = out.push;
+    }
+    // Confirmed after 10 ms of loss (rule 8 after the impact transient).
+    assert!(
+        left_at.is_some_and(|k| (9..=11).contains(&k)),
+        "left force mode at cycle {left_at:?}"
+    );
 }

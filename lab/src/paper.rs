@@ -361,7 +361,8 @@ fn write_assembly(r: &mut String, res: &Results<'_>) -> Result<(), ExperimentErr
         "## 4. Assembly, trials 1 and 2 (§IX-G, Figs. 7–9)\n\n\
 Trial 1: `assemble-aligned` (the gear slides onto the shaft); trial 2: `assemble-precollision` \
 (the gear hits the chamfer first, slides, engages, bottoms). The force panel is Fig. 7, the α \
-panel Fig. 8, the K_t panel Fig. 9 (stiffness adaptation).\n\n{METRICS_HEAD}\n{}\n{}\n{}\n\n\
+panel Fig. 8, the K_t panel Fig. 9 (stiffness adaptation: K_min in impact mode, in force mode \
+eqs. 52-53 at α(f_ref), which is K_max at 30 N; the paper's α(f̂) reaches it at ~10 N).\n\n{METRICS_HEAD}\n{}\n{}\n{}\n\n\
 | | switches (ours) | paper |\n|---|---|---|\n\
 | trial 1 | {} | one switching event |\n| trial 2 | {} | multiple transitions |\n\n\
 ![trial 1](fig7-assembly-trial1/force.svg)\n![trial 2](fig7-assembly-trial2/force.svg)\n",
@@ -425,9 +426,11 @@ fn write_handoff(r: &mut String, handoff_cases: &[HandoffCase], handoff_runs: &[
 `probe-10n` with the surface stiffness changed in memory, EKF, f_ref = 30 N. `paper`: the \
 paper's laws with the spec's runtime rules only; `bumpless` (default): bounded blocked push \
 carried across the switch, velocity-form SDRE, 50 ms force-mode dwell, force mode left only \
-when the estimate is back within 4 σ of its measured free-space noise (contact lost), and the \
-force model's \
-deformation (x = -f̂/K_e) in the position term once f_ref is reached.\n\n\
+when the estimate is back within 4 σ of its measured free-space noise (contact lost) and that \
+has lasted (40 ms over the impact transient, 10 ms after it), the force-mode impedance (eqs. \
+52-53) taken at α(f_ref) rather than at the noisy α(f̂), the push not raised while the \
+estimate reads a lost contact, and the force model's deformation (x = -f̂/K_e) in the \
+position term once f_ref is reached.\n\n\
 | K_e (kN/m) | limit (N) | handoff | outcome | impact peak (N) | switches | overshoot (%) | ss error (N) | all goals |\n|---|---|---|---|---|---|---|---|---|"
     );
     for ((f_imp, k, h, _), run) in handoff_cases.iter().zip(handoff_runs) {

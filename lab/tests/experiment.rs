@@ -253,16 +253,21 @@ fn metrics_json_has_exactly_the_documented_keys() {
     let _ = std::fs::remove_dir_all(&tmp);
 }
 
-/// The goals the sweep meets (issue 16's table), asserted over `results`: the impact limit, no
-/// faults, no false switch, the estimate lag and the time to contact from 5 cm in every run;
-/// completion, one switch, the steady-state error and the overshoot in the force-tracking runs
-/// of the nominal plant; the impact ratio on the stiffest surface. Not asserted (open, issue
-/// 16 item 4, `docs/sweep/sweep.md`): the impact-dominated runs (f_ref 6 and 8 N) on the worst
-/// plant do not settle, and the worst plant's tracking error reaches 0.31 N.
+/// The goals the whole sweep meets (issue 16's table), asserted over `results`: completion, one
+/// switch, the impact limit, no faults, no false switch, the estimate lag and the time to
+/// contact from 5 cm in every run; the steady-state error and the overshoot in the
+/// force-tracking runs of the nominal plant; the impact ratio on the stiffest surface. Not
+/// asserted (open, `docs/sweep/sweep.md`): the worst plant's force-tracking runs miss the
+/// steady-state error (0.30-0.31 N) or the overshoot (5.2-5.7 %) in 8 of 72.
 fn assert_sweep_goals(results: &[sweep::CaseResult]) {
     for r in results {
         let (m, v) = (&r.metrics, sweep::Verdict::of(&r.metrics));
         let name = format!("{:?}", r.case);
+        assert!(
+            v.completed && v.single_switch,
+            "{name}: {} {m:?}",
+            r.outcome
+        );
         assert!(v.no_faults, "{name}: faults");
         assert!(v.impact_limit, "{name}: impact limit: {m:?}");
         assert!(v.no_false_switch, "{name}: false switches");
@@ -273,11 +278,6 @@ fn assert_sweep_goals(results: &[sweep::CaseResult]) {
             m.time_to_contact_s
         );
         if r.case.f_ref > r.case.f_imp && r.case.plant.name == "nominal" {
-            assert!(
-                v.completed && v.single_switch,
-                "{name}: {} {m:?}",
-                r.outcome
-            );
             assert!(v.ss_error && v.overshoot, "{name}: {m:?}");
         }
     }
@@ -298,6 +298,16 @@ fn the_quick_sweep_meets_the_goals() {
     println!("{}", std::fs::read_to_string(tmp.join("sweep.md")).unwrap());
     assert_eq!(res.len(), 12);
     assert_sweep_goals(&res);
+    // The quick subset (seed 1) meets every per-run goal, the worst plant's tracking included.
+    for r in &res {
+        assert!(
+            sweep::Verdict::of(&r.metrics).all(),
+            "{:?}: {} {:?}",
+            r.case,
+            r.outcome,
+            r.metrics
+        );
+    }
     let _ = std::fs::remove_dir_all(&tmp);
 }
 

@@ -109,10 +109,14 @@
 //!   SDRE's `K_t G2 x` (x = reference − latched surface) reads that as a deformation and
 //!   pushes against it; the integral balances it only with a steady error `(G2/G3) ẋ`
 //!   (1087 s·N/m × ~1 mm/s: the 0.85-1.5 N measured, creeping up through the hold). So from the
-//!   first cycle f̂ ≥ f_ref of each contact, x is the force model's own deformation
-//!   `x = -f̂/K_e` (eq. 40; offset so it is continuous, through a 20 ms complementary filter
-//!   that keeps the reference's x above 50 rad/s and only removes noise). Before that, while
-//!   the force rises, the reference's travel *is* the deformation (environment plus inner
+//!   first cycle the force has reached f_ref in each contact, x is the force model's own
+//!   deformation `x = -f̂/K_e` (eq. 40; offset so it is continuous, through a 20 ms
+//!   complementary filter that keeps the reference's x above 50 rad/s and only removes noise).
+//!   "Reached" is the estimate through the same 20 ms filter: on the first raw sample at f_ref
+//!   the true force was still 2 N short at twice the encoder noise (28.0 N, f̂ 0.7 N RMS), the
+//!   position term's damping went early and the force overshot to 31.3 N (20 ms mean; 30.7 N
+//!   with the filter: overshoot ≤ 5 % in 72/72 of the sweep's worst-plant tracking runs, 68/72
+//!   before). Before that, while the force rises, the reference's travel *is* the deformation (environment plus inner
 //!   loop) and its position feedback is what damps the rise (ζ ≈ 1 for series stiffnesses of
 //!   2.5-4.4 kN/m; the force-model x alone would give ζ ≈ 0.45 there and ~20 % overshoot).
 //!   Measured on the simulated Panda: steady-state error 0.09-0.19 N and overshoot 1.9-3.4 %
@@ -367,6 +371,8 @@ pub struct OsifAxis {
     x_bias: f64,
     /// The mismatch when the force first reached f_ref in this contact (NaN before).
     x_bias0: f64,
+    /// The estimate through `DEFORMATION_FILTER_S` in force mode, for "f_ref reached", N.
+    f_reached: f64,
     /// Welford statistics of f̂ over the first approach: count, mean, sum of squares.
     noise_n: u32,
     noise_mean: f64,
@@ -442,6 +448,7 @@ impl OsifAxis {
             push_integral: 0.0,
             x_bias: 0.0,
             x_bias0: f64::NAN,
+            f_reached: 0.0,
             noise_n: 0,
             noise_mean: 0.0,
             noise_m2: 0.0,
@@ -516,6 +523,7 @@ impl OsifAxis {
         self.push_integral = 0.0;
         self.x_bias = 0.0;
         self.x_bias0 = f64::NAN;
+        self.f_reached = 0.0;
         self.noise_n = 0;
         self.noise_mean = 0.0;
         self.noise_m2 = 0.0;
@@ -866,8 +874,11 @@ impl OsifAxis {
                 if switched {
                     self.x_bias = 0.0;
                     self.x_bias0 = f64::NAN;
+                    self.f_reached = f;
                 }
-                if self.x_bias0.is_nan() && f >= self.f_ref {
+                // "Reached" on the filtered estimate: a single noisy sample is not the force.
+                self.f_reached += dt / DEFORMATION_FILTER_S * (f - self.f_reached);
+                if self.x_bias0.is_nan() && self.f_reached >= self.f_ref {
                     self.x_bias0 = mismatch;
                 }
                 if !self.x_bias0.is_nan() {

@@ -112,11 +112,12 @@
 //!   first cycle the force has reached f_ref in each contact, x is the force model's own
 //!   deformation `x = -f̂/K_e` (eq. 40; offset so it is continuous, through a 20 ms
 //!   complementary filter that keeps the reference's x above 50 rad/s and only removes noise).
-//!   "Reached" is the estimate through the same 20 ms filter: on the first raw sample at f_ref
-//!   the true force was still 2 N short at twice the encoder noise (28.0 N, f̂ 0.7 N RMS), the
-//!   position term's damping went early and the force overshot to 31.3 N (20 ms mean; 30.7 N
-//!   with the filter: overshoot ≤ 5 % in 72/72 of the sweep's worst-plant tracking runs, 68/72
-//!   before). Before that, while the force rises, the reference's travel *is* the deformation (environment plus inner
+//!   "Reached" is the estimate through a 10 ms filter (`REACHED_FILTER_S`): on the first raw
+//!   sample at f_ref the true force was still 2 N short at twice the encoder noise (28.0 N, f̂
+//!   0.7 N RMS), the position term's damping went early and the force overshot to 31.3 N
+//!   (20 ms mean; 30.6 N with the filter: overshoot ≤ 5 % in 71/72 of the sweep's worst-plant
+//!   tracking runs, 68/72 before; the one left is a 0.6 N spike of the true force's jitter on
+//!   a 3 % overshoot). Before that, while the force rises, the reference's travel *is* the deformation (environment plus inner
 //!   loop) and its position feedback is what damps the rise (ζ ≈ 1 for series stiffnesses of
 //!   2.5-4.4 kN/m; the force-model x alone would give ζ ≈ 0.45 there and ~20 % overshoot).
 //!   Measured on the simulated Panda: steady-state error 0.09-0.19 N and overshoot 1.9-3.4 %
@@ -162,6 +163,14 @@ use serde::Deserialize;
 /// loop's closed-loop poles (2.5-25 rad/s for K_e 5-50 kN/m on the Panda), so it only filters
 /// the estimate's noise out of the position term.
 const DEFORMATION_FILTER_S: f64 = 0.02;
+
+/// Bumpless force law: time constant of the estimate that decides when the force has reached
+/// f_ref (the position term then uses the force model's deformation), s: the EKF's noise
+/// correlation time (~10 ms, as `LOSS_CONFIRM_S`), so that one noisy sample is not the force,
+/// with a lag of 10 ms × the force's rate. (20 ms, the deformation filter's, gave the same on
+/// the sweep but 5.003 % overshoot on the noise-free 1-DoF plant of `control/tests/osif_axis.rs`
+/// at 30 kN/m, where the force rises fastest.)
+const REACHED_FILTER_S: f64 = 0.01;
 
 /// The bounded blocked push (Bumpless) lets the impact law command up to this multiple of the
 /// approach speed: the u_pi law overshoots v_ref by a few per cent while it accelerates the
@@ -371,7 +380,7 @@ pub struct OsifAxis {
     x_bias: f64,
     /// The mismatch when the force first reached f_ref in this contact (NaN before).
     x_bias0: f64,
-    /// The estimate through `DEFORMATION_FILTER_S` in force mode, for "f_ref reached", N.
+    /// The estimate through `REACHED_FILTER_S` in force mode, for "f_ref reached", N.
     f_reached: f64,
     /// Welford statistics of f̂ over the first approach: count, mean, sum of squares.
     noise_n: u32,
@@ -877,7 +886,7 @@ impl OsifAxis {
                     self.f_reached = f;
                 }
                 // "Reached" on the filtered estimate: a single noisy sample is not the force.
-                self.f_reached += dt / DEFORMATION_FILTER_S * (f - self.f_reached);
+                self.f_reached += dt / REACHED_FILTER_S * (f - self.f_reached);
                 if self.x_bias0.is_nan() && self.f_reached >= self.f_ref {
                     self.x_bias0 = mismatch;
                 }

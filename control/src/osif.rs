@@ -71,12 +71,12 @@
 //!    With f_ref 30 N `α(f_ref)` is 1: K_max and D_max from the switch (they were reached at
 //!    ~10 N before); the shipped probes' overshoot and error moved by ≤ 0.2 % and ≤ 0.01 N.
 //! 10. (Ours, Bumpless) **Anti-windup against a lost contact.** While the exit conditions
-//!    hold (α ≤ α_min − hysteresis and `|f̂|` within the exit band: the estimate reads zero
-//!    force) the push is not raised. A part that slides (assembly: the contact is genuinely
-//!    lost, the reference travels without force) then does not wind the integral up while
-//!    rules 6-8 confirm the loss, whereas a force that sags but stays in contact (above the
-//!    band) keeps the integral gain of rule 9 and is restored. With `α(f̂)` the same freeze
-//!    came from K_t → 0, which also froze the sagging force.
+//!     hold (α ≤ α_min − hysteresis and `|f̂|` within the exit band: the estimate reads zero
+//!     force) the push is not raised. A part that slides (assembly: the contact is genuinely
+//!     lost, the reference travels without force) then does not wind the integral up while
+//!     rules 6-8 confirm the loss, whereas a force that sags but stays in contact (above the
+//!     band) keeps the integral gain of rule 9 and is restored. With `α(f̂)` the same freeze
+//!     came from K_t → 0, which also froze the sagging force.
 //!
 //! ## The impact → force handoff ([`Handoff`])
 //! With the paper's laws alone ([`Handoff::Paper`]) the only push in impact mode once the surface

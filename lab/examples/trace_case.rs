@@ -55,7 +55,7 @@ fn main() {
         exit_band = c.axis().exit_force();
         let switched = ax.mode != prev_mode;
         prev_mode = ax.mode;
-        if s.t >= t_from && s.t <= t_to && (k % every == 0 || switched) {
+        if s.t >= t_from && s.t <= t_to && (k.is_multiple_of(every) || switched) {
             println!(
                 "{:8.3} {} {:7.3} {:7.3} {:7.3} {:7.3} {:8.1} {:8.1} {:10.3} {:8.2} {:5} {}{}",
                 s.t,

@@ -70,13 +70,17 @@
 //!
 //!    With f_ref 30 N `α(f_ref)` is 1: K_max and D_max from the switch (they were reached at
 //!    ~10 N before); the shipped probes' overshoot and error moved by ≤ 0.2 % and ≤ 0.01 N.
-//! 10. (Ours, Bumpless) **Anti-windup against a lost contact.** While the exit conditions
-//!     hold (α ≤ α_min − hysteresis and `|f̂|` within the exit band: the estimate reads zero
-//!     force) the push is not raised. A part that slides (assembly: the contact is genuinely
-//!     lost, the reference travels without force) then does not wind the integral up while
-//!     rules 6-8 confirm the loss, whereas a force that sags but stays in contact (above the
-//!     band) keeps the integral gain of rule 9 and is restored. With `α(f̂)` the same freeze
-//!     came from K_t → 0, which also froze the sagging force.
+//! 10. (Ours, Bumpless) **Anti-windup against a lost contact.** The push is not raised while
+//!     the exit conditions hold (α ≤ α_min − hysteresis and `|f̂|` within the exit band: the
+//!     estimate reads zero force), nor while the force is below the switching force and the
+//!     compliant reference travels into the surface faster than the free-space approach speed
+//!     (travel without force: nothing resists, the part slides). A sliding part then does not
+//!     wind the integral up while rules 6-8 confirm the loss, whereas a force that sags while
+//!     the position stays keeps the integral gain of rule 9 and is restored. With `α(f̂)` the
+//!     same freeze came from K_t → 0, which also froze the sagging force. In assembly trial 2
+//!     the estimate reads ~2 N (above the 1.5 N band) for 25 ms while the part falls at 20-46
+//!     mm/s after the chamfer: the travel criterion holds the push at 44.0 N from 6 ms after
+//!     the slide (it rose to 45.5 N without it).
 //!
 //! ## The impact → force handoff ([`Handoff`])
 //! With the paper's laws alone ([`Handoff::Paper`]) the only push in impact mode once the surface
@@ -653,8 +657,12 @@ impl OsifAxis {
         let lost = before == Mode::Force
             && !in_band
             && alpha <= self.cfg.adapt.alpha_min - self.cfg.switching.hysteresis;
-        // Rule 10: the force law does not raise the push while the estimate reads zero force.
-        self.contact_lost = lost;
+        // Rule 10: the force law does not raise the push while the estimate reads zero force,
+        // nor while the reference travels into the surface at the free-space approach speed
+        // with the force below the switching force (the part slides: travel without force).
+        let sliding =
+            before == Mode::Force && f.abs() < self.f_switch && input.zdot < self.v_ref.min(0.0);
+        self.contact_lost = lost || sliding;
         let exit_wanted = lost && !dwelling;
         self.t_loss = if exit_wanted {
             self.t_loss + self.cfg.dt

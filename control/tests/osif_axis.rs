@@ -334,9 +334,11 @@ fn in_force_mode(f_ref: f64, f_contact: f64) -> OsifAxis {
 }
 
 /// Rules 9 and 10: a force that sags below the switching force but stays in contact (above
-/// the exit band) is pushed back up by the force integral (with α(f̂) scheduling K_t was 0
-/// there and the push was held for ever), whereas an estimate that reads zero force does not
-/// raise the push while the loss is confirmed (10 ms), and then leaves force mode.
+/// the exit band, the position still) is pushed back up by the force integral (with α(f̂)
+/// scheduling K_t was 0 there and the push was held for ever); the same force while the
+/// reference travels into the surface (a sliding part) does not raise the push, nor does an
+/// estimate that reads zero force while the loss is confirmed (10 ms, then force mode is
+/// left).
 #[test]
 fn a_sagging_force_is_restored_and_a_lost_contact_does_not_wind_the_push_up() {
     let f_switch = OsifAxis::new(OsifConfig::default())
@@ -360,6 +362,27 @@ fn a_sagging_force_is_restored_and_a_lost_contact_does_not_wind_the_push_up() {
     let rise = pushes[499] - pushes[0];
     println!("sagging at 3.5 N for 0.5 s: the push rose by {rise:.3} N");
     assert!(rise > 1.0, "the push is held on a sagging force: +{rise} N");
+    // Sliding: the same 3.5 N while the reference travels into the surface at 30 mm/s (faster
+    // than the approach speed: travel without force).
+    let mut axis = in_force_mode(6.0, 6.0);
+    let mut last = f64::NAN;
+    for k in 0..100 {
+        let out = axis
+            .step(&AxisInput {
+                f_hat: 3.5,
+                z: -0.001 - 0.03e-3 * f64::from(k),
+                zdot: -0.03,
+            })
+            .unwrap();
+        assert_eq!(out.mode, Mode::Force);
+        if last.is_finite() {
+            assert!(
+                out.push <= last + 1e-12,
+                "push raised while sliding: {out:?}"
+            );
+        }
+        last = out.push;
+    }
     // Lost: the estimate at 0.2 N (inside the band).
     let mut axis = in_force_mode(30.0, 30.0);
     let mut last = f64::NAN;

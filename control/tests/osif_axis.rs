@@ -291,7 +291,8 @@ fn paper_handoff_is_kept_for_comparison() {
 /// Rule 9 (`control/src/osif.rs`): the impact-dominated task of the sweep, f_ref 6 N (in the
 /// middle of eq. 52's ramp) with twice the estimate noise (0.74 N RMS, the sweep's worst
 /// plant). With K_t scheduled on α(f̂) the force law had no gain below the switching force
-/// and a noise-rectifying one above it: on the simulated Panda 61-77 switches and a timeout.
+/// and a noise-rectifying one above it: on the simulated Panda 61-77 switches and a timeout,
+/// on this plant 17 switches and 0.88 N error (K_e 5 kN/m, seed 1).
 #[test]
 fn an_impact_dominated_task_on_a_noisy_estimate_switches_once_and_settles() {
     for k_e in STIFFNESSES {

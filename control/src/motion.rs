@@ -264,6 +264,30 @@ pub struct MotionConfig {
     /// slowed down as a whole ([`crate::reach::joint_speed_scale`]). Keep it, and
     /// `linear-velocity`, below the safety guard's `tcp-speed-max` (0.5 m/s by default).
     pub max_tcp_speed_m_s: f64,
+    /// `guard-speed`: `"off"` (default) or `"impact-model"`: every move's TCP speed limited at
+    /// planning time so that an obstacle of stiffness `guard_k_e_max` met on the way peaks at
+    /// most the move's contact threshold + [`crate::reach::GUARD_HEADROOM_N`]
+    /// ([`crate::reach::guard_speed`]).
+    pub guard_speed: GuardSpeed,
+    /// The guard's stiffest surface, N/m (not a `[motion]` key: the daemon copies
+    /// `controller.impact.k-e-max`).
+    #[serde(skip)]
+    pub guard_k_e_max: f64,
+    /// The guard's share of the force budget the modelled peak may use, in (0, 1] (not a key:
+    /// the daemon copies `controller.impact.impact-margin`).
+    #[serde(skip)]
+    pub guard_margin: f64,
+}
+
+/// Whether moves are slowed for an unexpected obstacle (`[motion] guard-speed`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum GuardSpeed {
+    /// The configured limits only.
+    #[default]
+    Off,
+    /// The impact model's speed: `η (f_threshold + 5 N) / √(K_e,max m_eff)`.
+    ImpactModel,
 }
 
 impl Default for MotionConfig {
@@ -283,6 +307,9 @@ impl Default for MotionConfig {
             cartesian_max_rotation_rad: 0.5,
             joint_limit_margin_rad: 0.02,
             max_tcp_speed_m_s: 0.4,
+            guard_speed: GuardSpeed::Off,
+            guard_k_e_max: crate::impact::ImpactParams::default().k_e_max,
+            guard_margin: crate::impact::ImpactParams::default().impact_margin,
         }
     }
 }
@@ -344,7 +371,9 @@ impl MotionConfig {
             self.max_tcp_speed_m_s,
             0.0,
             PANDA_LINEAR.velocity,
-        )
+        )?;
+        within(Field::new("guard_k_e_max"), self.guard_k_e_max, 100.0, 1e7)?;
+        within(Field::new("guard_margin"), self.guard_margin, 0.05, 1.0)
     }
 
     /// The joint limits (resolved against the Panda's).

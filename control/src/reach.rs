@@ -16,6 +16,10 @@
 //!   limit forces another branch).
 //! * [`plan_move`]: the whole check of one move, from the current configuration: what the
 //!   generator is started with.
+//! * [`guard_speed`], [`plan_guarded_move`]: with `[motion] guard-speed = "impact-model"`, the
+//!   TCP speed at which an obstacle of the stiffest expected surface, met anywhere on the way,
+//!   peaks at most the move's contact threshold + [`GUARD_HEADROOM_N`]; the plan and the limits
+//!   slowed to it.
 
 #![deny(
     clippy::disallowed_types,
@@ -23,7 +27,7 @@
     clippy::disallowed_macros
 )]
 
-use crate::motion::MotionConfig;
+use crate::motion::{CartesianMotionLimits, GuardSpeed, MotionConfig};
 use nalgebra::{Rotation3, SMatrix, SVector, Vector3};
 use osif_hal::model::{JointLimits, PandaModel};
 use osif_hal::{DOF, JointVector};
@@ -411,6 +415,137 @@ pub fn plan_move(
                     speed_scale: joint_speed_scale(model, cfg, q0, &q1, velocity_scale)?,
                 })
             }
+        }
+    }
+}
+
+/// The force a guarded move's impact may add to its contact threshold, N (the goal: the
+/// true force at most the threshold + 5 N).
+pub const GUARD_HEADROOM_N: f64 = 5.0;
+
+/// The arm's largest apparent mass at the TCP over every direction at `q`, kg: the largest
+/// eigenvalue of `(J_v M⁻¹ J_vᵀ)⁻¹` (`None`: M not positive definite or J_v singular).
+fn largest_apparent_mass(model: &PandaModel, q: &JointVector) -> Option<f64> {
+    let kin = model.forward_kinematics(q);
+    let jv: SMatrix<f64, 3, DOF> = model.tcp_jacobian(&kin).fixed_rows::<3>(0).into_owned();
+    let chol = nalgebra::Cholesky::new(model.mass_matrix(q))?;
+    let m_inv_jt = chol.solve(&jv.transpose());
+    let inv_lambda = jv * m_inv_jt;
+    let smallest = inv_lambda.symmetric_eigenvalues().min();
+    (smallest.is_finite() && smallest > 0.0).then(|| 1.0 / smallest)
+}
+
+/// The apparent mass a move's impact is designed for, kg: along the line's direction at the
+/// start and at the end configuration (the larger: the conservative one; the mass changes
+/// smoothly along a line that [`check_line`] accepted), or, when the direction is not known in
+/// advance (a joint-space path, a rotation in place), the largest over every direction at both.
+pub fn guard_apparent_mass(
+    model: &PandaModel,
+    q_start: &JointVector,
+    q_end: &JointVector,
+    direction: Option<&Vector3<f64>>,
+) -> Result<f64, ReachError> {
+    let mut m: f64 = 0.0;
+    for q in [q_start, q_end] {
+        let this = match direction {
+            Some(n) => {
+                let kin = model.forward_kinematics(q);
+                crate::impact::apparent_mass(&model.mass_matrix(q), &model.tcp_jacobian(&kin), n)
+            }
+            None => largest_apparent_mass(model, q),
+        };
+        m = m.max(this.ok_or(ReachError::NonFinite("apparent mass"))?);
+    }
+    Ok(m)
+}
+
+/// The guarded TCP speed, m/s: `v = η (f_threshold + 5 N) / √(K_e,max m_eff)`
+/// ([`crate::impact::impact_model_speed`]'s inertial term with the move's budget): a mass
+/// `m_eff` meeting a spring `K_e,max` at `v` peaks at `v √(K_e,max m_eff)`; η
+/// (`MotionConfig::guard_margin`, the daemon's `controller.impact.impact-margin`, 0.7) covers
+/// the reaction (the reference keeps pushing until the estimate crosses the threshold, then the
+/// brake) and the model's error. The 5 N are the headroom over the threshold, not the whole
+/// budget: the contact is detected at the threshold, while the impact's peak is the momentum's.
+pub fn guard_speed(cfg: &MotionConfig, contact_force_n: f64, m_eff: f64) -> f64 {
+    cfg.guard_margin * (contact_force_n + GUARD_HEADROOM_N) / (cfg.guard_k_e_max * m_eff).sqrt()
+}
+
+/// A planned move with the guard applied.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GuardedPlan {
+    /// The plan (a joint move's `speed_scale` includes the guard's cap).
+    pub plan: MovePlan,
+    /// The guard's TCP speed cap, m/s (`None`: `guard-speed = "off"`).
+    pub speed_cap: Option<f64>,
+    /// The apparent mass it was designed for, kg (0 when off).
+    pub m_eff: f64,
+}
+
+impl GuardedPlan {
+    /// A Cartesian move's limits (already scaled by the move's velocity scale) with the linear
+    /// speed capped at the guard's (acceleration and jerk kept: the move reaches the slower
+    /// speed sooner, it is not slowed as a whole).
+    pub fn cartesian_limits(&self, limits: &CartesianMotionLimits) -> CartesianMotionLimits {
+        let mut l = *limits;
+        if let Some(v) = self.speed_cap {
+            l.linear.velocity = l.linear.velocity.min(v);
+        }
+        l
+    }
+}
+
+/// [`plan_move`], then with `cfg.guard_speed` on the guard's speed for the move's
+/// `contact_force_n` ([`guard_speed`], the apparent mass by [`guard_apparent_mass`]): a joint
+/// move is slowed as a whole until its TCP stays under it (the TCP cap lowered to it); a
+/// Cartesian move's line speed is capped ([`GuardedPlan::cartesian_limits`]). Not for the RT
+/// thread.
+pub fn plan_guarded_move(
+    model: &PandaModel,
+    cfg: &MotionConfig,
+    q0: &JointVector,
+    goal: &MoveGoal,
+    interpolation: Interpolation,
+    velocity_scale: f64,
+    contact_force_n: f64,
+) -> Result<GuardedPlan, ReachError> {
+    let plan = plan_move(model, cfg, q0, goal, interpolation, velocity_scale)?;
+    if cfg.guard_speed == GuardSpeed::Off {
+        return Ok(GuardedPlan {
+            plan,
+            speed_cap: None,
+            m_eff: 0.0,
+        });
+    }
+    match plan {
+        MovePlan::Joint { q_target, .. } => {
+            let m_eff = guard_apparent_mass(model, q0, &q_target, None)?;
+            let v = guard_speed(cfg, contact_force_n, m_eff);
+            let capped = MotionConfig {
+                max_tcp_speed_m_s: cfg.max_tcp_speed_m_s.min(v),
+                ..*cfg
+            };
+            Ok(GuardedPlan {
+                plan: MovePlan::Joint {
+                    q_target,
+                    speed_scale: joint_speed_scale(model, &capped, q0, &q_target, velocity_scale)?,
+                },
+                speed_cap: Some(v),
+                m_eff,
+            })
+        }
+        MovePlan::Cartesian {
+            position, q_end, ..
+        } => {
+            let p0 = model.forward_kinematics(q0).tcp.translation.vector;
+            let d = position - p0;
+            let n = d.norm();
+            let dir = (n > 1e-6).then(|| d / n);
+            let m_eff = guard_apparent_mass(model, q0, &q_end, dir.as_ref())?;
+            Ok(GuardedPlan {
+                plan,
+                speed_cap: Some(guard_speed(cfg, contact_force_n, m_eff)),
+                m_eff,
+            })
         }
     }
 }

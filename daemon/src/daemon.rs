@@ -284,7 +284,7 @@ fn run_sim(
     );
     let moves = svc::MoveSettings {
         model: cycle.controller().model().clone(),
-        config: cfg.motion,
+        config: cfg.motion_config(),
     };
     serve(cfg, opts, stop, id, pacing, Some(moves), move || Ok(cycle))
 }
@@ -349,7 +349,7 @@ fn run_franka(
     );
     let moves = svc::MoveSettings {
         model: model.clone(),
-        config: cfg.motion,
+        config: cfg.motion_config(),
     };
     serve(
         cfg,

@@ -191,6 +191,16 @@ impl DaemonConfig {
 
     // ---- the configurations the blocks run --------------------------------------------
 
+    /// `[motion]` with the speed guard's surface and margin filled in from `[controller.impact]`
+    /// (`k-e-max`, `impact-margin`).
+    pub fn motion_config(&self) -> osif_control::motion::MotionConfig {
+        osif_control::motion::MotionConfig {
+            guard_k_e_max: self.controller.impact.k_e_max,
+            guard_margin: self.controller.impact.impact_margin,
+            ..self.motion
+        }
+    }
+
     /// The controller's configuration: `[controller]` with every value that comes from another
     /// table filled in ([`ControllerConfig::resolved`]: the period, `safety.tau-max`,
     /// `tasks.default-f-ref`). Equal to `ControllerConfig::default()` for the default file.

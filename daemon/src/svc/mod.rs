@@ -61,7 +61,7 @@ pub fn plan_wire_move(
     q0: &[f64; 7],
     m: &osif_msgs::MoveParamsV1,
 ) -> Result<osif_control::moving::MoveRequest, (RefusalReason, FieldId, String)> {
-    use osif_control::reach::{Interpolation, MoveGoal, plan_move};
+    use osif_control::reach::{Interpolation, MoveGoal, plan_guarded_move};
     use osif_msgs::{MoveInterpolation, MoveTarget};
     let cfg = &moves.config;
     let (goal, field) = match m.target() {
@@ -102,24 +102,27 @@ pub fn plan_wire_move(
         _ => Interpolation::Auto,
     };
     let q0 = osif_hal::JointVector::from(*q0);
-    let plan = plan_move(
+    let contact_force_n = if m.contact_force_n > 0.0 {
+        m.contact_force_n
+    } else {
+        cfg.contact_force_n
+    };
+    // `[motion] guard-speed`: the speed capped for the move's own threshold.
+    let guarded = plan_guarded_move(
         &moves.model,
         cfg,
         &q0,
         &goal,
         interpolation,
         m.velocity_scale,
+        contact_force_n,
     )
     .map_err(|e| (RefusalReason::Unreachable, field, e.to_string()))?;
     Ok(osif_control::moving::MoveRequest {
-        plan,
+        plan: guarded.plan,
         joint_limits: cfg.joint_limits().scaled(m.velocity_scale),
-        cartesian_limits: cfg.cartesian_limits().scaled(m.velocity_scale),
-        contact_force_n: if m.contact_force_n > 0.0 {
-            m.contact_force_n
-        } else {
-            cfg.contact_force_n
-        },
+        cartesian_limits: guarded.cartesian_limits(&cfg.cartesian_limits().scaled(m.velocity_scale)),
+        contact_force_n,
         tracking: osif_control::moving::MoveTracking::Direct,
     })
 }

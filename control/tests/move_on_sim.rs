@@ -4,13 +4,17 @@
 //! trajectory (plus the 200 ms tare); a joint move ends at its joint target; the two tracking
 //! options compared (the numbers behind `moving`'s decision); a stop brakes and holds; a move
 //! into a surface stops on the contact and holds, with the true peak force reported per speed
-//! and surface stiffness.
+//! and surface stiffness; with `guard-speed = "impact-model"` the same obstacle, 5 and 50 kN/m,
+//! peaks at most the threshold + 5 N, and what the guard costs a 0.3 m move.
 
 use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 use osif_control::controller::{ControlActivity, ControllerConfig};
+use osif_control::motion::GuardSpeed;
 use osif_control::motion::MotionConfig;
 use osif_control::moving::{MoveOutcome, MovePhase, MoveRequest, MoveTracking};
-use osif_control::reach::{Interpolation, MoveGoal, MovePlan, plan_move};
+use osif_control::reach::{
+    GuardedPlan, Interpolation, MoveGoal, MovePlan, plan_guarded_move, plan_move,
+};
 use osif_hal::JointVector;
 use osif_sim::Scenario;
 use osif_testkit::closed_loop::Rig;
@@ -357,4 +361,190 @@ fn moves_and_tasks_refuse_each_other_and_a_stop_during_the_tare_ends_the_move_un
         .controller_mut()
         .start_task(TaskParams::probe())
         .unwrap();
+}
+
+fn guarded_config() -> MotionConfig {
+    MotionConfig {
+        guard_speed: GuardSpeed::ImpactModel,
+        ..MotionConfig::default()
+    }
+}
+
+/// A guarded Cartesian move by `offset` from the rig's TCP: the plan, its request (default
+/// limits, default threshold) and the target.
+fn guarded_move(
+    rig: &Rig,
+    cfg: &MotionConfig,
+    offset: Vector3<f64>,
+) -> (GuardedPlan, MoveRequest, (Vector3<f64>, Rotation3<f64>)) {
+    let c = rig.controller();
+    let q0 = rig.state().q;
+    let goal = MoveGoal::Pose {
+        position: c.last_output().tcp_position + offset,
+        orientation: None,
+    };
+    let g = plan_guarded_move(
+        c.model(),
+        cfg,
+        &q0,
+        &goal,
+        Interpolation::Cartesian,
+        1.0,
+        cfg.contact_force_n,
+    )
+    .unwrap();
+    let MovePlan::Cartesian {
+        position,
+        orientation,
+        ..
+    } = g.plan
+    else {
+        panic!("not Cartesian: {:?}", g.plan)
+    };
+    let req = MoveRequest {
+        plan: g.plan,
+        joint_limits: cfg.joint_limits(),
+        cartesian_limits: g.cartesian_limits(&cfg.cartesian_limits()),
+        contact_force_n: cfg.contact_force_n,
+        tracking: MoveTracking::Direct,
+    };
+    (g, req, (position, orientation))
+}
+
+#[test]
+fn a_guarded_move_into_an_obstacle_peaks_at_most_the_threshold_plus_5_n() {
+    let cfg = guarded_config();
+    println!(
+        "| K_e N/m | m_eff kg | guard speed m/s | outcome | peak true force N | hold force N |"
+    );
+    for stiffness in [5e3, 5e4] {
+        let mut rig = Rig::new(
+            &surface_scenario(0.3869, stiffness),
+            ControllerConfig::default(),
+        );
+        rig.run(300);
+        let (g, req, target) = guarded_move(&rig, &cfg, Vector3::new(0.0, 0.0, -0.2));
+        let cap = g.speed_cap.unwrap();
+        let r = run_move(&mut rig, req, target);
+        let hold = rig.truth().contact_wrench.fixed_rows::<3>(0).norm();
+        println!(
+            "| {stiffness:.0} | {:.2} | {cap:.4} | {:?} | {:.1} | {hold:.1} | peak speed {:.4} |",
+            g.m_eff, r.outcome, r.peak_true_force, r.peak_speed
+        );
+        assert_eq!(r.outcome, Some(MoveOutcome::ContactStop), "K_e {stiffness}");
+        assert_eq!(r.faults, 0, "K_e {stiffness}");
+        // The compliant tracking overshoots the slow line speed at the start (the acceleration
+        // and jerk are the unguarded ones): the force below is what the guard answers for.
+        assert!(
+            r.peak_speed <= cap * 1.5,
+            "K_e {stiffness}: {} m/s",
+            r.peak_speed
+        );
+        // The goal, by the ground truth.
+        assert!(
+            r.peak_true_force <= cfg.contact_force_n + 5.0,
+            "K_e {stiffness}: peak {} N",
+            r.peak_true_force
+        );
+        assert!(hold <= cfg.contact_force_n + 5.0, "hold force {hold} N");
+    }
+}
+
+#[test]
+fn a_guarded_move_reaches_its_target_slower_and_off_changes_nothing() {
+    let guarded = guarded_config();
+    println!("| 0.3 m move | guard speed m/s | trajectory s | peak speed m/s | end error mm |");
+    for (name, dir) in [
+        ("sideways (+y)", Vector3::new(0.0, 1.0, 0.0)),
+        ("down (−z)", Vector3::new(0.0, 0.0, -1.0)),
+    ] {
+        let mut durations = [0.0; 2];
+        for (i, cfg) in [MotionConfig::default(), guarded].iter().enumerate() {
+            let mut rig = free_rig();
+            let (g, req, target) = guarded_move(&rig, cfg, dir * 0.3);
+            if cfg.guard_speed == GuardSpeed::Off {
+                assert_eq!(g.speed_cap, None);
+                assert_eq!(req.cartesian_limits, cfg.cartesian_limits());
+            }
+            let r = run_move(&mut rig, req, target);
+            println!(
+                "| {name}, guard {:?} | {} | {:.2} | {:.4} | {:.2} |",
+                cfg.guard_speed,
+                g.speed_cap.map_or("-".into(), |v| format!("{v:.4}")),
+                r.duration,
+                r.peak_speed,
+                r.settled_error.0 * 1e3
+            );
+            println!(
+                "  end error {:?}, settled {:?}",
+                r.end_error, r.settled_error
+            );
+            assert_eq!(r.outcome, Some(MoveOutcome::Reached), "{name}");
+            assert_eq!(r.faults, 0);
+            // Unguarded within 1 mm (the goal); a guarded move runs 10-15 s and its
+            // compliant end drifts a little further (1.7 mm down, the hold on the tared wrench).
+            let tolerance = if g.speed_cap.is_some() { 2e-3 } else { 1e-3 };
+            assert!(
+                r.settled_error.0 <= tolerance && r.settled_error.1 <= 0.01,
+                "{name}: {:?}",
+                r.settled_error
+            );
+            if let Some(cap) = g.speed_cap {
+                assert!(r.peak_speed <= cap * 1.5, "{name}: {} m/s", r.peak_speed);
+            }
+            durations[i] = r.duration;
+        }
+        assert!(durations[1] > durations[0], "{name}: {durations:?}");
+    }
+}
+
+#[test]
+fn a_guarded_joint_move_keeps_its_tcp_under_the_guard_speed() {
+    let rig = free_rig();
+    let model = rig.controller().model().clone();
+    let q0 = rig.state().q;
+    let q1 = q0 + JointVector::from([0.3, 0.1, -0.2, 0.2, 0.1, -0.1, 0.2]);
+    let goal = MoveGoal::Joints(q1);
+    let cfg = guarded_config();
+    let off = plan_guarded_move(
+        &model,
+        &MotionConfig::default(),
+        &q0,
+        &goal,
+        Interpolation::Auto,
+        1.0,
+        10.0,
+    )
+    .unwrap();
+    let g = plan_guarded_move(&model, &cfg, &q0, &goal, Interpolation::Auto, 1.0, 10.0).unwrap();
+    let (
+        MovePlan::Joint {
+            speed_scale: k_off, ..
+        },
+        MovePlan::Joint { speed_scale: k, .. },
+    ) = (off.plan, g.plan)
+    else {
+        panic!("not joint moves")
+    };
+    let cap = g.speed_cap.unwrap();
+    assert!(k < k_off, "guarded {k}, unguarded {k_off}");
+    // The trajectory the controller will run, sampled: its TCP speed stays under the cap.
+    let mut traj = osif_control::motion::MotionGenerator::new(0.001).unwrap();
+    traj.start_joint(&q0, &q1, &cfg.joint_limits().scaled(k))
+        .unwrap();
+    let mut peak: f64 = 0.0;
+    while !traj.is_done() {
+        let s = *traj.step();
+        let v = model.tcp_jacobian(&model.forward_kinematics(&s.q)) * s.dq;
+        peak = peak.max(v.fixed_rows::<3>(0).norm());
+    }
+    println!(
+        "guarded joint move: cap {cap:.4} m/s, peak {peak:.4} m/s, m_eff {:.2} kg, scale {k:.4} (unguarded {k_off:.4}), {:.1} s",
+        g.m_eff,
+        traj.duration()
+    );
+    assert!(
+        peak <= cap * 1.02,
+        "peak {peak} m/s over the guard's {cap} m/s"
+    );
 }

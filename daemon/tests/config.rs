@@ -434,6 +434,27 @@ fn an_impact_limit_the_switch_cannot_meet_is_refused_with_its_key() {
 }
 
 #[test]
+fn the_move_speed_guard_is_a_motion_key_refused_with_its_name() {
+    let cfg = parse("[motion]\nguard-speed = \"impact-model\"\n").unwrap();
+    assert_eq!(
+        cfg.motion.guard_speed,
+        osif_control::motion::GuardSpeed::ImpactModel
+    );
+    // The guard designs for the impact model's surface and margin.
+    let m = parse("[motion]\nguard-speed = \"impact-model\"\n[controller.impact]\nk-e-max = 20000.0\nimpact-margin = 0.5\n")
+        .unwrap()
+        .motion_config();
+    assert_eq!((m.guard_k_e_max, m.guard_margin), (20_000.0, 0.5));
+    assert_eq!(
+        DaemonConfig::default().motion.guard_speed,
+        osif_control::motion::GuardSpeed::Off
+    );
+    let e = assert_names("[motion]\nguard-speed = \"fast\"\n", "motion.guard-speed");
+    assert!(e.to_string().contains("impact-model"), "{e}");
+    assert_names("[motion]\nguard-speed = true\n", "motion.guard-speed");
+}
+
+#[test]
 fn a_missing_file_is_named() {
     let e = DaemonConfig::from_file("/nonexistent/osifd.toml").unwrap_err();
     assert!(matches!(e, ConfigError::Io { .. }), "{e:?}");

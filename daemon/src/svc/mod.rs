@@ -121,7 +121,8 @@ pub fn plan_wire_move(
     Ok(osif_control::moving::MoveRequest {
         plan: guarded.plan,
         joint_limits: cfg.joint_limits().scaled(m.velocity_scale),
-        cartesian_limits: guarded.cartesian_limits(&cfg.cartesian_limits().scaled(m.velocity_scale)),
+        cartesian_limits: guarded
+            .cartesian_limits(&cfg.cartesian_limits().scaled(m.velocity_scale)),
         contact_force_n,
         tracking: osif_control::moving::MoveTracking::Direct,
     })

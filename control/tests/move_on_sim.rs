@@ -413,11 +413,17 @@ fn guarded_move(
 
 #[test]
 fn a_guarded_move_into_an_obstacle_peaks_at_most_the_threshold_plus_5_n() {
-    let cfg = guarded_config();
     println!(
-        "| K_e N/m | m_eff kg | guard speed m/s | outcome | peak true force N | hold force N |"
+        "| threshold N | K_e N/m | m_eff kg | guard speed m/s | outcome | peak true force N | \
+         hold force N | peak speed m/s |"
     );
-    for stiffness in [5e3, 5e4] {
+    // The default threshold on both surfaces, and a move's own lower and higher one on the
+    // stiffest.
+    for (threshold, stiffness) in [(10.0, 5e3), (10.0, 5e4), (5.0, 5e4), (20.0, 5e4)] {
+        let cfg = MotionConfig {
+            contact_force_n: threshold,
+            ..guarded_config()
+        };
         let mut rig = Rig::new(
             &surface_scenario(0.3869, stiffness),
             ControllerConfig::default(),
@@ -428,25 +434,22 @@ fn a_guarded_move_into_an_obstacle_peaks_at_most_the_threshold_plus_5_n() {
         let r = run_move(&mut rig, req, target);
         let hold = rig.truth().contact_wrench.fixed_rows::<3>(0).norm();
         println!(
-            "| {stiffness:.0} | {:.2} | {cap:.4} | {:?} | {:.1} | {hold:.1} | peak speed {:.4} |",
+            "| {threshold} | {stiffness:.0} | {:.2} | {cap:.4} | {:?} | {:.1} | {hold:.1} | {:.4} |",
             g.m_eff, r.outcome, r.peak_true_force, r.peak_speed
         );
-        assert_eq!(r.outcome, Some(MoveOutcome::ContactStop), "K_e {stiffness}");
-        assert_eq!(r.faults, 0, "K_e {stiffness}");
+        let case = format!("threshold {threshold} N, K_e {stiffness}");
+        assert_eq!(r.outcome, Some(MoveOutcome::ContactStop), "{case}");
+        assert_eq!(r.faults, 0, "{case}");
         // The compliant tracking overshoots the slow line speed at the start (the acceleration
         // and jerk are the unguarded ones): the force below is what the guard answers for.
-        assert!(
-            r.peak_speed <= cap * 1.5,
-            "K_e {stiffness}: {} m/s",
-            r.peak_speed
-        );
+        assert!(r.peak_speed <= cap * 1.5, "{case}: {} m/s", r.peak_speed);
         // The issue's goal, by the ground truth.
         assert!(
-            r.peak_true_force <= cfg.contact_force_n + 5.0,
-            "K_e {stiffness}: peak {} N",
+            r.peak_true_force <= threshold + 5.0,
+            "{case}: peak {} N",
             r.peak_true_force
         );
-        assert!(hold <= cfg.contact_force_n + 5.0, "hold force {hold} N");
+        assert!(hold <= threshold + 5.0, "{case}: hold force {hold} N");
     }
 }
 

@@ -542,9 +542,11 @@ fn a_guarded_joint_move_keeps_its_tcp_under_the_guard_speed() {
         peak = peak.max(v.fixed_rows::<3>(0).norm());
     }
     println!(
-        "guarded joint move: cap {cap:.4} m/s, peak {peak:.4} m/s, m_eff {:.2} kg, scale {k:.4} (unguarded {k_off:.4}), {:.1} s",
+        "guarded joint move: cap {cap:.4} m/s, peak {peak:.4} m/s, m_eff {:.2} kg, scale \
+         {k:.4} (unguarded {k_off:.4}), {:.2} s (unguarded {:.2} s)",
         g.m_eff,
-        traj.duration()
+        traj.duration(),
+        traj.duration() * k / k_off
     );
     assert!(
         peak <= cap * 1.02,

@@ -7,36 +7,17 @@ mod common;
 
 use common::*;
 use osif_msgs::RobotStateCode;
-use osif_testkit::paths::repo;
 use osif_testkit::{Watchdog, unique_prefix};
-use std::process::{Command, Output};
 use std::time::Duration;
 
 /// The shipped probe scenario with the surface turned into a wall 3 cm in front of the TCP
 /// along -x (normal +x; the ready pose's TCP is at x = 0.3069 m).
 fn wall_scenario() -> std::path::PathBuf {
-    let base = std::fs::read_to_string(repo().join("config/scenarios/probe-10n.toml")).unwrap();
-    let text: String = base
-        .lines()
-        .map(|l| match l.split('=').next().map(str::trim) {
-            Some("height") => "height = 0.2769".to_string(),
-            Some("normal") => "normal = [1.0, 0.0, 0.0]".to_string(),
-            _ => l.to_string(),
-        })
-        .collect::<Vec<_>>()
-        .join("\n");
-    let path = std::env::temp_dir().join(format!("osif-wall-{}.toml", std::process::id()));
-    std::fs::write(&path, text).unwrap();
-    path
+    plane_scenario("wall", [1.0, 0.0, 0.0], 0.2769)
 }
 
-fn osif(prefix: &str, args: &[&str]) -> Output {
-    Command::new(osif_bin())
-        .current_dir(std::env::temp_dir())
-        .args(["--service-prefix", prefix])
-        .args(args)
-        .output()
-        .unwrap()
+fn osif(prefix: &str, args: &[&str]) -> std::process::Output {
+    osif_cli(prefix, args)
 }
 
 #[test]

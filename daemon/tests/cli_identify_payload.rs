@@ -8,7 +8,6 @@ mod common;
 use common::*;
 use osif_testkit::paths::repo;
 use osif_testkit::{Watchdog, unique_prefix};
-use std::process::{Command, Output};
 use std::time::Duration;
 
 fn scenario(name: &str, mass: f64, com: [f64; 3]) -> std::path::PathBuf {
@@ -24,29 +23,10 @@ fn scenario(name: &str, mass: f64, com: [f64; 3]) -> std::path::PathBuf {
     path
 }
 
-fn osif(prefix: &str, args: &[&str]) -> Output {
-    let o = Command::new(osif_bin())
-        .current_dir(std::env::temp_dir())
-        .args(["--service-prefix", prefix])
-        .args(args)
-        .output()
-        .unwrap();
+fn osif(prefix: &str, args: &[&str]) -> std::process::Output {
+    let o = osif_cli(prefix, args);
     println!("{}", String::from_utf8_lossy(&o.stdout));
     o
-}
-
-/// The numbers after `key` in `text` (up to `n`).
-fn numbers_after(text: &str, key: &str, n: usize) -> Vec<f64> {
-    let i = text
-        .find(key)
-        .unwrap_or_else(|| panic!("{key:?} in {text}"))
-        + key.len();
-    text[i..]
-        .split(|c: char| !(c.is_ascii_digit() || c == '.' || c == '-' || c == '+'))
-        .filter(|s| !s.is_empty() && *s != "-" && *s != "+")
-        .take(n)
-        .map(|s| s.parse().unwrap())
-        .collect()
 }
 
 #[test]

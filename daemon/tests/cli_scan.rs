@@ -6,9 +6,7 @@
 mod common;
 
 use common::*;
-use osif_testkit::paths::repo;
 use osif_testkit::{Watchdog, unique_prefix};
-use std::process::{Command, Output};
 use std::time::Duration;
 
 /// The TCP at the ready pose (flange (0.3069, 0, 0.5903) pointing down, hand 0.1034 m).
@@ -25,28 +23,11 @@ fn plane() -> ([f64; 3], f64) {
 
 fn tilted_scenario() -> std::path::PathBuf {
     let (n, h) = plane();
-    let base = std::fs::read_to_string(repo().join("config/scenarios/probe-10n.toml")).unwrap();
-    let text: String = base
-        .lines()
-        .map(|l| match l.split('=').next().map(str::trim) {
-            Some("height") => format!("height = {h}"),
-            Some("normal") => format!("normal = [{}, {}, {}]", n[0], n[1], n[2]),
-            _ => l.to_string(),
-        })
-        .collect::<Vec<_>>()
-        .join("\n");
-    let path = std::env::temp_dir().join(format!("osif-tilted-{}.toml", std::process::id()));
-    std::fs::write(&path, text).unwrap();
-    path
+    plane_scenario("tilted", n, h)
 }
 
-fn osif(prefix: &str, args: &[&str]) -> Output {
-    Command::new(osif_bin())
-        .current_dir(std::env::temp_dir())
-        .args(["--service-prefix", prefix])
-        .args(args)
-        .output()
-        .unwrap()
+fn osif(prefix: &str, args: &[&str]) -> std::process::Output {
+    osif_cli(prefix, args)
 }
 
 /// The plane's z at (x, y).
@@ -57,16 +38,7 @@ fn plane_z(x: f64, y: f64) -> f64 {
 
 /// The number after `key` in `text` (e.g. "height " → 0.45).
 fn number_after(text: &str, key: &str) -> f64 {
-    let i = text
-        .find(key)
-        .unwrap_or_else(|| panic!("{key:?} in {text}"))
-        + key.len();
-    text[i..]
-        .split(|c: char| !(c.is_ascii_digit() || c == '.' || c == '-' || c == '+'))
-        .find(|s| !s.is_empty())
-        .unwrap()
-        .parse()
-        .unwrap()
+    numbers_after(text, key, 1)[0]
 }
 
 #[test]

@@ -331,3 +331,48 @@ pub fn run_until_done(c: &mut RawClient, limit: Duration) -> Watched {
     w.hold_true_mean = hold_sum / hold_n.max(1) as f64;
     w
 }
+
+/// The shipped `probe-10n` scenario with its surface replaced by the plane `normal · p = height`
+/// (normal unit, base frame), written to a temporary file named after `name`.
+#[allow(dead_code)]
+pub fn plane_scenario(name: &str, normal: [f64; 3], height: f64) -> std::path::PathBuf {
+    let base = std::fs::read_to_string(repo().join("config/scenarios/probe-10n.toml")).unwrap();
+    let text: String = base
+        .lines()
+        .map(|l| match l.split('=').next().map(str::trim) {
+            Some("height") => format!("height = {height}"),
+            Some("normal") => format!("normal = [{}, {}, {}]", normal[0], normal[1], normal[2]),
+            _ => l.to_string(),
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    let path = std::env::temp_dir().join(format!("osif-{name}-{}.toml", std::process::id()));
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// Runs the `osif` CLI on `prefix` from a directory outside the repository; its output.
+#[allow(dead_code)]
+pub fn osif_cli(prefix: &str, args: &[&str]) -> std::process::Output {
+    Command::new(osif_bin())
+        .current_dir(std::env::temp_dir())
+        .args(["--service-prefix", prefix])
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+/// The first `n` numbers after `key` in `text` (a CLI summary line).
+#[allow(dead_code)]
+pub fn numbers_after(text: &str, key: &str, n: usize) -> Vec<f64> {
+    let i = text
+        .find(key)
+        .unwrap_or_else(|| panic!("{key:?} in {text}"))
+        + key.len();
+    text[i..]
+        .split(|c: char| !(c.is_ascii_digit() || c == '.' || c == '-' || c == '+'))
+        .filter(|s| !s.is_empty() && *s != "-" && *s != "+")
+        .take(n)
+        .map(|s| s.parse().unwrap())
+        .collect()
+}

@@ -787,11 +787,25 @@ proptest! {
             }
             Err(e) => {
                 let full = format!("{table}.{key}");
-                prop_assert!(
-                    e.key() == Some(full.as_str()),
-                    "{} = {}: {}", full, v, e
+                // A key the switching force depends on (or the handoff's push) may move it above
+                // what the task limits' smallest impact limit allows: that cross-key check names
+                // `tasks.f-imp-max`, whose range is then violated, and says why.
+                let moves_the_switch = matches!(
+                    table,
+                    "controller.switching" | "controller.adapt" | "controller.force"
                 );
-                prop_assert_eq!(e.line(), Some(2));
+                if moves_the_switch && e.key() == Some("tasks.f-imp-max") {
+                    prop_assert!(
+                        e.to_string().contains("switching force"),
+                        "{} = {}: {}", full, v, e
+                    );
+                } else {
+                    prop_assert!(
+                        e.key() == Some(full.as_str()),
+                        "{} = {}: {}", full, v, e
+                    );
+                    prop_assert_eq!(e.line(), Some(2));
+                }
             }
         }
     }
@@ -848,4 +862,19 @@ fn the_rt_core_keys_are_read_and_checked() {
         "rt.cpu-dma-latency-us",
     );
     assert_names("[rt]\nisolate-non-rt = 1\n", "rt.isolate-non-rt");
+}
+
+/// Found by the float-key property: a switching threshold that raises the switching force above
+/// what the default impact-limit range allows is refused, naming `tasks.f-imp-max` and why.
+#[test]
+fn a_switching_force_above_the_impact_limit_range_names_the_range() {
+    let e = parse("[controller.switching]\nf-l2 = 4.678973721578027\n").unwrap_err();
+    assert_eq!(e.key(), Some("tasks.f-imp-max"), "{e}");
+    assert!(e.to_string().contains("switching force 5.49 N"), "{e}");
+    // Raising the range's minimum with it makes the configuration valid.
+    let cfg = parse(
+        "[controller.switching]\nf-l2 = 4.678973721578027\n[tasks]\nf-imp-max = [7.5, 30.0]\n",
+    )
+    .unwrap();
+    cfg.validate().unwrap();
 }

@@ -62,10 +62,6 @@ pub struct Timing {
     pub average_s: f64,
 }
 
-fn io(what: String) -> impl FnOnce(std::io::Error) -> Error {
-    move |source| Error::Io { what, source }
-}
-
 fn move_joints(client: &mut Client, q: &JointVector, speed: f64) -> Result<(), Error> {
     let mut m = MoveParamsV1::zeroed();
     m.target = MoveTarget::Joints.as_u32();
@@ -106,7 +102,8 @@ fn measure(client: &mut Client, t: Timing) -> Result<PoseWrench, Error> {
     })
 }
 
-fn rotation(q: &[f64; 4]) -> Rotation3<f64> {
+/// A state's `[x, y, z, w]` quaternion as a rotation (base <- TCP).
+pub(crate) fn rotation(q: &[f64; 4]) -> Rotation3<f64> {
     UnitQuaternion::from_quaternion(Quaternion::new(q[3], q[0], q[1], q[2])).to_rotation_matrix()
 }
 
@@ -148,8 +145,8 @@ pub fn identify(
 ) -> Result<i32, Error> {
     let reference = match reference {
         Some(path) => {
-            let text =
-                std::fs::read_to_string(path).map_err(io(format!("read {}", path.display())))?;
+            let text = std::fs::read_to_string(path)
+                .map_err(Error::io(format!("read {}", path.display())))?;
             let r: Reference = match serde_json::from_str(&text) {
                 Ok(r) => r,
                 Err(e) => {
@@ -179,7 +176,7 @@ pub fn identify(
             what: "encode the reference".into(),
             source: std::io::Error::other(e.to_string()),
         })?;
-        std::fs::write(path, text).map_err(io(format!("write {}", path.display())))?;
+        std::fs::write(path, text).map_err(Error::io(format!("write {}", path.display())))?;
         println!(
             "reference of {} poses written to {} (run identify-payload --reference {} with the part, from the same start pose)",
             r.poses.len(),

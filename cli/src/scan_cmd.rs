@@ -11,7 +11,7 @@
 use std::io::Write;
 use std::path::Path;
 
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::Vector3;
 use osif_client::scan::{
     ContactPoint, Grid, PlaneFit, ProbeSample, SCAN_CSV_HEADER, ScanPoint, contact_point,
     fit_plane, scan_csv_line,
@@ -29,12 +29,7 @@ pub const MAX_SCAN_POINTS: usize = 400;
 fn base_direction(params: &TaskParamsV2, state: &StateV3) -> Vector3<f64> {
     let d = Vector3::from(params.direction).normalize();
     match params.frame() {
-        Some(DirectionFrame::Tool) => {
-            let q = state.o_q_tcp;
-            let r =
-                UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[3], q[0], q[1], q[2]));
-            r * d
-        }
+        Some(DirectionFrame::Tool) => crate::payload_cmd::rotation(&state.o_q_tcp) * d,
         _ => d,
     }
 }
@@ -93,11 +88,6 @@ fn probe_once(client: &mut Client, params: TaskParamsV2) -> Result<Probed, Error
         }
         Err(e) => Err(e),
     }
-}
-
-/// An I/O error about `what` (names the file).
-fn io(what: String) -> impl FnOnce(std::io::Error) -> Error {
-    move |source| Error::Io { what, source }
 }
 
 fn fmt_point(p: &[f64; 3]) -> String {
@@ -181,7 +171,7 @@ pub fn scan(
         eprintln!("{e}");
         return Ok(exit::USAGE);
     }
-    std::fs::create_dir_all(out).map_err(io(format!("create {}", out.display())))?;
+    std::fs::create_dir_all(out).map_err(Error::io(format!("create {}", out.display())))?;
     let (_, state) = client.snapshot()?;
     let d = base_direction(&params, &state);
     let params = TaskParamsV2 {
@@ -289,7 +279,8 @@ fn write_outputs(
     d: &Vector3<f64>,
 ) -> Result<(), Error> {
     let csv = out.join("scan.csv");
-    let mut f = std::fs::File::create(&csv).map_err(io(format!("create {}", csv.display())))?;
+    let mut f =
+        std::fs::File::create(&csv).map_err(Error::io(format!("create {}", csv.display())))?;
     let mut text = String::from(SCAN_CSV_HEADER);
     text.push('\n');
     for p in points {
@@ -297,7 +288,7 @@ fn write_outputs(
         text.push('\n');
     }
     f.write_all(text.as_bytes())
-        .map_err(io(format!("write {}", csv.display())))?;
+        .map_err(Error::io(format!("write {}", csv.display())))?;
     // The map shows the contact's coordinate along the axis against the approach (its height
     // for the default direction).
     let cells: Vec<([f64; 2], Option<f64>)> = points

@@ -48,15 +48,6 @@ pub const BASE_COLUMNS: &[&str] = &[
 /// The ground-truth columns, present when the first sample has a ground truth (simulation).
 pub const TRUTH_COLUMNS: &[&str] = &["f_true_x_n", "f_true_y_n", "f_true_z_n", "f_true_axis_n"];
 
-/// The TCP's coordinate along the task axis, `-d · p` (m): "height" for the default direction
-/// (base -z), where it is the TCP's z.
-#[must_use]
-pub fn axis_position(s: &StateV3) -> f64 {
-    let d = s.task_direction_o;
-    let p = s.o_p_tcp;
-    -(d[0] * p[0] + d[1] * p[1] + d[2] * p[2])
-}
-
 /// The per-joint columns (`q1_rad` .. `q7_rad`, `dq1_rad_per_s` .., `tau_cmd1_nm` ..) and the
 /// timing counters, after the ground truth.
 fn tail_columns() -> Vec<String> {
@@ -185,7 +176,7 @@ impl<W: Write> CsvWriter<W> {
         for v in &s.task_direction_o {
             num(o, *v)?;
         }
-        num(o, axis_position(s))?;
+        num(o, s.axis_position())?;
         if with_truth {
             let t = if s.has_ground_truth {
                 s.f_ext_true_o
@@ -370,7 +361,7 @@ pub struct Row {
     pub f_true: Option<f64>,
     /// K_t, N/m.
     pub k_t: f64,
-    /// TCP position along the task axis (`axis_pos_m`, [`axis_position`]; `tcp_z_m` in older
+    /// TCP position along the task axis (`axis_pos_m`, [`StateV3::axis_position`]; `tcp_z_m` in older
     /// files), m.
     pub tcp_z: f64,
 }
@@ -472,6 +463,6 @@ pub fn row_of(s: &StateV3) -> Row {
         f_hat: s.f_hat,
         f_true: s.true_axis_force(),
         k_t: s.k_t,
-        tcp_z: axis_position(s),
+        tcp_z: s.axis_position(),
     }
 }

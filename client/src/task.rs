@@ -9,7 +9,6 @@ use osif_msgs::{
 };
 
 use crate::client::{Client, LeaseKeeper, POLL_INTERVAL, STATE_SILENCE_LIMIT};
-use crate::csv::axis_position;
 use crate::error::Error;
 
 /// Margin on top of the task's `timeout_s` before the client gives up on its own (daemon
@@ -168,7 +167,7 @@ impl Tracker {
         let (t0, z0) = if self.started {
             (self.t0, self.z0)
         } else {
-            (s.time_s, axis_position(s))
+            (s.time_s, s.axis_position())
         };
         Progress {
             started: self.started,
@@ -177,7 +176,7 @@ impl Tracker {
             alpha: s.alpha,
             f_hat: s.f_hat,
             mode: ModeCode::from_u32(s.mode),
-            travel_mm: (z0 - axis_position(s)) * 1e3,
+            travel_mm: (z0 - s.axis_position()) * 1e3,
             elapsed_s: s.time_s - t0,
             switches: s.phase_switches,
         }
@@ -196,7 +195,7 @@ impl Tracker {
             if ours && (running || late_end) {
                 self.started = true;
                 self.t0 = s.time_s;
-                self.z0 = axis_position(s);
+                self.z0 = s.axis_position();
             } else {
                 return false;
             }
@@ -208,7 +207,7 @@ impl Tracker {
         sm.switches = s.phase_switches;
         sm.fault_code = s.fault_code;
         sm.duration_s = s.time_s - self.t0;
-        sm.max_travel_mm = sm.max_travel_mm.max((self.z0 - axis_position(s)) * 1e3);
+        sm.max_travel_mm = sm.max_travel_mm.max((self.z0 - s.axis_position()) * 1e3);
         let faulted = s.robot_state == RobotStateCode::Fault.as_u32();
         if s.task_outcome != 0 || faulted {
             sm.outcome_code = s.task_outcome;
@@ -264,7 +263,7 @@ pub fn run_task(
         task: request.task,
         started: false,
         t0: first.time_s,
-        z0: axis_position(&first),
+        z0: first.axis_position(),
         summary: TaskSummary::new(request.task),
     };
     let limit_s = request.params.timeout_s + TIMEOUT_MARGIN_S;

@@ -1290,7 +1290,7 @@ impl Controller {
         let (wrench, tare_accepted) = self.tared_wrench(&jac, &tau_ext, out)?;
         // Contact force along the task axis (+z of the task frame, against the approach
         // direction): see `osif` for the sign.
-        let f_hat = (self.r_task.inverse() * Vector3::new(wrench[0], wrench[1], wrench[2])).z;
+        let f_hat = self.axis_coord(&Vector3::new(wrench[0], wrench[1], wrench[2]));
         out.f_hat = f_hat;
         out.task_direction = self.task_direction;
 
@@ -1681,8 +1681,8 @@ impl Controller {
         if self.tare.phase() == TarePhase::Rejected {
             self.tare_rejected(&out.tcp_rotation);
         }
+        let z = self.axis_coord(&reference.p_c);
         if let Some(task) = self.task.as_mut() {
-            let z = (self.r_task.inverse() * reference.p_c).z;
             let directive = task.step(&TaskInput {
                 dt: self.cfg.dt,
                 z,
@@ -1724,7 +1724,7 @@ impl Controller {
             }
         }
         if self.task.is_none() || out.activity == ControlActivity::Hold {
-            out.axis = idle_axis_output(&self.cfg.adapt, self.axis_coord(&reference.p_c));
+            out.axis = idle_axis_output(&self.cfg.adapt, z);
         }
         if out.axis.z_c.is_finite() && !self.contact_point.x.is_finite() {
             self.contact_point = at_axis_coord(&self.r_task, &reference.p_c, out.axis.z_c);
@@ -1778,7 +1778,8 @@ impl Controller {
         Ok(())
     }
 
-    /// The coordinate of `p` along the task axis (its z in the task frame), m.
+    /// The coordinate of `v` along the task axis (its z in the task frame): a position's
+    /// height (m), a force's component against the approach (N).
     fn axis_coord(&self, p: &Vector3<f64>) -> f64 {
         (self.r_task.inverse() * p).z
     }

@@ -336,6 +336,15 @@ impl StateV3 {
         }
     }
 
+    /// The TCP's coordinate along the task axis, `-d · p` (m): its "height" for the task (the
+    /// z coordinate for the default direction, base -z).
+    #[must_use]
+    pub const fn axis_position(&self) -> f64 {
+        let d = self.task_direction_o;
+        let p = self.o_p_tcp;
+        -(d[0] * p[0] + d[1] * p[1] + d[2] * p[2])
+    }
+
     /// The ground-truth wrench in O (N, N m) when the HAL provides one.
     #[must_use]
     pub const fn ground_truth(&self) -> Option<[f64; 6]> {

@@ -74,7 +74,7 @@ use crate::impedance::{
 };
 use crate::joint::{
     DynamicsCompensation, Jacobian, JointConfig, JointConfigError, JointFriction, JointPid,
-    JointReference, JointReferenceInput,
+    JointReference, JointReferenceInput, VelocityFeedback,
 };
 use crate::motion::{MotionGenerator, MotionPhase};
 use crate::moving::{MoveOutcome, MovePhase, MoveRequest, MoveRunner, MoveStatus, MoveTracking};
@@ -89,8 +89,8 @@ use crate::task::{
     TaskPhase, TaskRunner,
 };
 use crate::wrench::{
-    DEFAULT_TARE_MAX_FORCE_N, DEFAULT_TARE_MAX_SHIFT_N, PayloadCheck, PayloadDiagnosis, TareLimits,
-    TarePhase, WrenchConfig, WrenchConfigError, WrenchEstimator, WrenchTare,
+    DEFAULT_TARE_MAX_FORCE_N, DEFAULT_TARE_MAX_SHIFT_N, PayloadCheck, PayloadDiagnosis, TareDrift,
+    TareLimits, TarePhase, WrenchConfig, WrenchConfigError, WrenchEstimator, WrenchTare,
 };
 use nalgebra::{Rotation3, Vector3, Vector6};
 use osif_hal::model::{InertiaProblem, Kinematics, PandaModel, RigidInertia};
@@ -187,6 +187,9 @@ pub struct ControllerConfig {
     /// with `payload-detected`) or "apply" (the estimate goes into the model, the tare runs
     /// again).
     pub tare_payload: TarePayload,
+    /// The tare follows the estimate's free-space drift along a task's approach (its slope
+    /// against the axis position, [`TareDrift`]); `false`: the start tare only, as the spec.
+    pub tare_follows_approach: bool,
     /// The payload the gripper carries, declared: its mass, kg ([0, 3]), and its COM in the
     /// flange frame, m (each within ±0.3). A point mass, added to the model on top of whatever
     /// the HAL's model carries (the hand, the Franka's `[hal.franka] load-*`); the controller
@@ -278,6 +281,7 @@ impl Default for ControllerConfig {
             tare_max_force_n: DEFAULT_TARE_MAX_FORCE_N,
             tare_max_shift_n: DEFAULT_TARE_MAX_SHIFT_N,
             tare_payload: TarePayload::Refuse,
+            tare_follows_approach: true,
             payload_mass_kg: 0.0,
             payload_com_m: [0.0; 3],
             impedance: ImpedanceConfig::default(),
@@ -725,6 +729,12 @@ pub struct Controller {
     estimator: Estimator,
     wrench: WrenchEstimator,
     tare: WrenchTare,
+    /// The tare's drift along a task's approach (boxed at setup: 13 KiB of delay line).
+    #[allow(
+        clippy::disallowed_types,
+        reason = "boxed once at setup; the step only borrows"
+    )]
+    drift: Box<TareDrift>,
     axis: OsifAxis,
     impedance: CartesianImpedance,
     joint_ref: JointReference,
@@ -840,6 +850,11 @@ impl Controller {
             MotionGenerator::new(dt)
                 .map_err(|_| ControllerConfigError::Inconsistent("dt must be finite and > 0"))?,
         );
+        #[allow(
+            clippy::disallowed_types,
+            reason = "boxed once at setup; the step only borrows"
+        )]
+        let drift = Box::new(TareDrift::default());
         let idle_axis = idle_axis_output(&cfg.adapt, p0.z);
         let mut c = Self {
             cfg,
@@ -848,6 +863,7 @@ impl Controller {
             wrench: WrenchEstimator::new(cfg.wrench)?,
             tare: WrenchTare::new(cfg.tare_settle_steps, cfg.tare_average_steps)?
                 .with_limits(cfg.tare_limits())?,
+            drift,
             axis,
             impedance: CartesianImpedance::new(cfg.impedance, &p0, &r0)?,
             joint_ref: JointReference::new(cfg.joint, &q0)?,
@@ -1648,14 +1664,56 @@ impl Controller {
                 .moving
                 .as_ref()
                 .is_some_and(|m| m.status.phase == MovePhase::Tare);
-        let wrench = if task_taring || self.tare.phase() == TarePhase::Done {
+        let was_done = self.tare.phase() == TarePhase::Done;
+        let mut wrench = if task_taring || was_done {
             self.tare.step(&w.wrench)
         } else {
             w.wrench
         };
+        self.follow_tare_drift(was_done, &mut wrench, &out.tcp_position);
         out.tare = *self.tare.tare();
         out.wrench = wrench;
         Ok((wrench, self.tare.phase() == TarePhase::Done))
+    }
+
+    /// The tare's drift along the current (or last) task's approach ([`TareDrift`]).
+    pub fn tare_drift(&self) -> &TareDrift {
+        &self.drift
+    }
+
+    /// Step 2b: the tare follows the estimate's free-space drift along a task's approach
+    /// ([`TareDrift`]): started where the task's tare completes, fed over the approach in
+    /// impact mode, frozen from contact on, off whenever no tare is done (a move's tare, a
+    /// reset). Corrects the tared `wrench`'s force at the measured TCP.
+    fn follow_tare_drift(&mut self, was_done: bool, wrench: &mut Vector6<f64>, tcp: &Vector3<f64>) {
+        if self.tare.phase() != TarePhase::Done {
+            self.drift.clear();
+            return;
+        }
+        let s = self.axis_coord(tcp);
+        let phase = self.task.as_ref().map(TaskRunner::phase);
+        if !was_done {
+            if phase == Some(TaskPhase::Tare) && self.cfg.tare_follows_approach {
+                self.drift.start(s);
+            }
+            return;
+        }
+        if !self.drift.active() {
+            return;
+        }
+        let force = Vector3::new(wrench[0], wrench[1], wrench[2]);
+        match phase {
+            Some(TaskPhase::Approach) if self.axis.mode() == Mode::Impact => {
+                self.drift
+                    .observe_approach(s, &force, self.axis_coord(&force));
+            }
+            Some(TaskPhase::Tare | TaskPhase::Clear) => {}
+            _ => self.drift.freeze(),
+        }
+        let c = self.drift.correction(s);
+        wrench[0] -= c.x;
+        wrench[1] -= c.y;
+        wrench[2] -= c.z;
     }
 
     /// Step 3: the task's directive and, while it drives the axis, the OSIF axis (fuzzy α,
@@ -1821,9 +1879,19 @@ impl Controller {
         // From this cycle's kinematics (bit-identical to `torque(q, dq)`): the RNEA reuses the
         // controller's sines and cosines instead of computing its own.
         let comp = self.comp.torque_with(&self.model, kin, &s.dq) + g_payload;
+        // The derivative term's velocity (`VelocityFeedback`): the EKF's posterior when asked
+        // for and finite, else the measurement.
+        let dq_feedback = match (&self.estimator, self.cfg.joint.velocity_feedback) {
+            (Estimator::Ekf(ekf), VelocityFeedback::Estimate)
+                if ekf.estimate().dq.iter().all(|v| v.is_finite()) =>
+            {
+                ekf.estimate().dq
+            }
+            _ => s.dq,
+        };
         let torque = *self
             .pid
-            .step(&sp, &s.q, &s.dq, &comp)
+            .step(&sp, &s.q, &dq_feedback, &comp)
             .map_err(|_| ControllerFault::Pid)?;
         self.comp_prev = comp;
         out.tau_cmd = torque.tau_cmd;

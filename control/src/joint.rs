@@ -49,6 +49,28 @@ use serde::Deserialize;
 /// The TCP Jacobian (linear rows first, base frame).
 pub type Jacobian = SMatrix<f64, 6, DOF>;
 
+/// The joint velocity the PID of eq. (5) damps with (`[controller.joint] velocity-feedback`).
+///
+/// Beyond the spec, which feeds the measured q̇: the encoders' noise, through K_d, is torque
+/// noise, and on a stiff surface torque noise is force noise (at 50 kN/m, 12 µm is 0.6 N). The
+/// EKF already estimates q̇ from the measurement and the model of this very loop, so the
+/// derivative term acts on that estimate (the posterior of this cycle: no extra lag beyond the
+/// filter's own). Measured on the sweep (`docs/sweep/sweep.md`, 288 probes, against
+/// `measured` in the same build): the hold's true-force jitter at 50 kN/m with twice the
+/// encoder noise 0.189 → 0.138 N RMS, the largest overshoot 5.13 → 4.26 %, the mean
+/// steady-state error 0.081 → 0.066 N (nominal plant) and 0.192 → 0.171 N (worst), the mean
+/// settling time 2.55 → 1.81 s (worst); the impact peaks, lags and switches unchanged. With
+/// another estimator (momentum observer, a sensor) there is no filtered q̇ and the measurement
+/// is used; a non-finite estimate falls back to it as well.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum VelocityFeedback {
+    /// The EKF's estimate of q̇ (the default).
+    Estimate,
+    /// The measured q̇ (the spec).
+    Measured,
+}
+
 /// The joint level (spec §2): the joint reference of eq. (4) and the PID of eq. (5), the
 /// config's `[controller.joint]`. `Default` is the spec's (§2) with the Panda's torque limits.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
@@ -73,6 +95,9 @@ pub struct JointConfig {
     /// Anti-windup clamp on `|K_i ∫e|`, N m.
     #[serde(deserialize_with = "joint_vector")]
     pub integral_limit: JointVector,
+    /// The joint velocity the PID's derivative term acts on: the EKF's estimate or the
+    /// measurement ([`VelocityFeedback`]).
+    pub velocity_feedback: VelocityFeedback,
     /// Saturation of the total command, N m (87 J1-4, 12 J5-7; not a key: the safety guard's
     /// torque limit).
     #[serde(skip)]
@@ -96,6 +121,7 @@ impl Default for JointConfig {
             integral_limit: JointVector::from_column_slice(&[
                 25.0, 25.0, 25.0, 25.0, 5.0, 5.0, 5.0,
             ]),
+            velocity_feedback: VelocityFeedback::Estimate,
             tau_max: JointVector::from_column_slice(&[87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0]),
             dt: 1e-3,
         }

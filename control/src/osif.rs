@@ -120,8 +120,9 @@
 //!   sample at f_ref the true force was still 2 N short at twice the encoder noise (28.0 N, f̂
 //!   0.7 N RMS), the position term's damping went early and the force overshot to 31.3 N
 //!   (20 ms mean; 30.6 N with the filter: overshoot ≤ 5 % in 71/72 of the sweep's worst-plant
-//!   tracking runs, 68/72 before; the one left is a 0.6 N spike of the true force's jitter on
-//!   a 3 % overshoot). Before that, while the force rises, the reference's travel *is* the deformation (environment plus inner
+//!   tracking runs, 68/72 before; the one left was a 0.6 N spike of the true force's jitter on
+//!   a 3 % overshoot, gone since the PID damps with the EKF's q̇, `joint::VelocityFeedback`).
+//!   Before that, while the force rises, the reference's travel *is* the deformation (environment plus inner
 //!   loop) and its position feedback is what damps the rise (ζ ≈ 1 for series stiffnesses of
 //!   2.5-4.4 kN/m; the force-model x alone would give ζ ≈ 0.45 there and ~20 % overshoot).
 //!   Measured on the simulated Panda: steady-state error 0.09-0.19 N and overshoot 1.9-3.4 %

@@ -609,3 +609,284 @@ impl WrenchTare {
         Ok(force)
     }
 }
+
+/// Samples the drift fit waits before it takes one in (see [`TareDrift`]): a contact that has
+/// begun but is not yet suspected never enters the fit.
+const DRIFT_DELAY_STEPS: usize = 400;
+/// Samples per point of the drift fit (see [`TareDrift`]).
+const DRIFT_BATCH_STEPS: u32 = 50;
+
+/// The tare following the estimator's free-space bias along the approach (beyond the spec's
+/// start-of-task tare; a decision measured in lab/EXPERIMENTS.md).
+///
+/// Why: the estimate's model error (the links' masses, an undeclared part) is a function of the
+/// pose, so the tare taken at the start is right there and drifts as the arm travels: 0.12 N
+/// over a 5 cm approach with a 6 % mass error, 0.06 N with an undeclared 0.5 kg part, and the
+/// same trend continues to the contact (0.19 and 0.15 N there), where the force law regulates
+/// the estimate and the true force is short by as much. Free space is the only place the bias
+/// can be seen, so while the task approaches, a line is fitted to the tared force against the
+/// TCP's coordinate along the task axis, and its **slope only** is applied, from the tare's own
+/// position: `f_corrected = f − g (s − s_tare)`. Not its offset: at the approach speed the
+/// estimate also carries the friction model's error (0.19 N with friction × 1.3), which is gone
+/// when the arm stands pressed, and a constant does not vary with s.
+///
+/// The slope of a noisy estimate extrapolated over the approach is itself noisy (twice the
+/// Panda's encoder noise gave ±3 N/m over 4 cm, as large as a 6 % mass error's drift), so it
+/// is fitted to 50 ms means (their scatter about the line gives its standard error honestly,
+/// slow noise included) and shrunk by its significance: `g (1 − k se²/g²)`, zero when
+/// `|g| < √k se` ([`DRIFT_SHRINK`]). A slope that is not measurably there is not applied.
+///
+/// A sample enters the fit [`DRIFT_DELAY_STEPS`] cycles after it was measured, and the fit
+/// freezes (for the rest of the task) as soon as contact is suspected: the task left the
+/// approach, the axis switched to force mode, or the 20 ms mean of the axis force rose
+/// [`DRIFT_ONSET_SIGMAS`] of its noise above its 0.5 s mean. The samples still waiting are
+/// dropped then, so a slow contact (1 kN/m at 4 mm/s crosses 1 N in 250 ms) is not taken for
+/// drift. The first
+/// `DRIFT_SKIP_STEPS` of the approach (its acceleration) are left out, and the slope is used
+/// only from `DRIFT_MIN_POINTS` points on. Forces only: the moments keep the start tare.
+/// Fixed storage: RT-safe.
+#[derive(Debug, Clone)]
+pub struct TareDrift {
+    /// Position of the tare (the correction is zero there), m.
+    s0: f64,
+    /// Delay line of (s − s0, force) samples not yet in the fit.
+    pending: [(f64, Vector3<f64>); DRIFT_DELAY_STEPS],
+    head: usize,
+    len: usize,
+    /// The 50 ms mean being summed.
+    batch_n: u32,
+    batch_s: f64,
+    batch_f: Vector3<f64>,
+    /// Least-squares sums over the points (50 ms means; s relative to s0).
+    points: f64,
+    sum_s: f64,
+    sum_ss: f64,
+    sum_f: Vector3<f64>,
+    sum_sf: Vector3<f64>,
+    sum_ff: Vector3<f64>,
+    /// Approach cycles seen (for the skipped start).
+    approach_steps: u32,
+    /// The contact watch: 20 ms and 0.5 s means of the axis force.
+    fast: f64,
+    slow: f64,
+    /// The variance of `fast − slow` in free space.
+    var_d: f64,
+    active: bool,
+    frozen: bool,
+    /// The least-squares slope and the shrunk one in use, N/m.
+    fitted: Vector3<f64>,
+    slope: Vector3<f64>,
+}
+
+/// See [`TareDrift`]: the shrinkage k. Measured on synthetic 4.9 cm approaches
+/// (`control/tests/tare_drift.rs`, 40 seeds, a -5 N/m drift = 0.25 N at the contact; no drift):
+/// k = 1 leaves 0.098 / 0.169 N RMS of the drift (the Panda's noise / twice it) and injects
+/// 0.061 / 0.122 N RMS where there is none; k = 2 leaves 0.108 / 0.184 N and injects 0.047 /
+/// 0.094 N; k = 4 leaves 0.132 N and injects 0.029 / 0.058 N. k = 2: most of a real drift goes,
+/// and a well-modelled arm loses little.
+pub const DRIFT_SHRINK: f64 = 2.0;
+/// See [`TareDrift`]: cycles of approach left out at its start (its acceleration and the
+/// LQR velocity loop's settling, whose dynamic model error is not the pose's).
+pub const DRIFT_SKIP_STEPS: u32 = 300;
+/// See [`TareDrift`]: points (50 ms means, 0.5 s) before the slope is used: six points over a
+/// 1 cm approach fitted -37 N/m to a drift of about -2, their scatter no guide with four
+/// degrees of freedom.
+pub const DRIFT_MIN_POINTS: f64 = 10.0;
+/// See [`TareDrift`]: contact is suspected when the 20 ms mean exceeds the 0.5 s mean by this
+/// many of the difference's standard deviations (as measured over the approach), and by at
+/// least `DRIFT_ONSET_MIN_N`. 3.5 σ tripped on noise alone (seed 2, twice the encoder noise:
+/// 0.67 N with σ 0.17 N); 6 σ is 1.0 N there, 0.5 N with the Panda's own noise.
+pub const DRIFT_ONSET_SIGMAS: f64 = 6.0;
+/// See [`DRIFT_ONSET_SIGMAS`], N.
+pub const DRIFT_ONSET_MIN_N: f64 = 0.4;
+
+impl Default for TareDrift {
+    fn default() -> Self {
+        Self {
+            s0: 0.0,
+            pending: [(0.0, Vector3::zeros()); DRIFT_DELAY_STEPS],
+            head: 0,
+            len: 0,
+            batch_n: 0,
+            batch_s: 0.0,
+            batch_f: Vector3::zeros(),
+            points: 0.0,
+            sum_s: 0.0,
+            sum_ss: 0.0,
+            sum_f: Vector3::zeros(),
+            sum_sf: Vector3::zeros(),
+            sum_ff: Vector3::zeros(),
+            approach_steps: 0,
+            fast: 0.0,
+            slow: 0.0,
+            var_d: 0.0,
+            active: false,
+            frozen: false,
+            fitted: Vector3::zeros(),
+            slope: Vector3::zeros(),
+        }
+    }
+}
+
+impl TareDrift {
+    /// Off: no correction (between tasks, during moves). RT-safe.
+    pub fn clear(&mut self) {
+        *self = Self {
+            pending: self.pending,
+            ..Self::default()
+        };
+    }
+
+    /// Starts following from a tare taken at axis coordinate `s0`. RT-safe.
+    pub fn start(&mut self, s0: f64) {
+        self.clear();
+        if s0.is_finite() {
+            self.s0 = s0;
+            self.active = true;
+        }
+    }
+
+    /// Whether it corrects (a task's tare is done and it was started).
+    pub fn active(&self) -> bool {
+        self.active
+    }
+
+    /// The slope in use (shrunk by its significance), N/m.
+    pub fn slope(&self) -> &Vector3<f64> {
+        &self.slope
+    }
+
+    /// The least-squares slope before shrinking, N/m.
+    pub fn fitted_slope(&self) -> &Vector3<f64> {
+        &self.fitted
+    }
+
+    /// Points (50 ms means) in the fit.
+    pub fn points(&self) -> f64 {
+        self.points
+    }
+
+    /// Whether the fit stopped taking samples.
+    pub fn frozen(&self) -> bool {
+        self.frozen
+    }
+
+    /// The force correction at axis coordinate `s`, to subtract from the tared force.
+    pub fn correction(&self, s: f64) -> Vector3<f64> {
+        let ds = s - self.s0;
+        if self.active && ds.is_finite() {
+            self.slope * ds
+        } else {
+            Vector3::zeros()
+        }
+    }
+
+    /// One approach cycle: the tared (uncorrected) force `f`, its component along the task
+    /// axis `f_axis`, at axis coordinate `s`. RT-safe.
+    pub fn observe_approach(&mut self, s: f64, f: &Vector3<f64>, f_axis: f64) {
+        if !self.active || self.frozen {
+            return;
+        }
+        if !(s.is_finite() && f_axis.is_finite() && f.iter().all(|v| v.is_finite())) {
+            return;
+        }
+        self.approach_steps = self.approach_steps.saturating_add(1);
+        // Exponential means, time constants 20 and 500 cycles; the slow one starts as the plain
+        // mean of the skipped start's second half (one noisy sample would trip the watch).
+        let k = self.approach_steps;
+        self.fast += (f_axis - self.fast) / 20.0;
+        if k <= DRIFT_SKIP_STEPS {
+            let half = DRIFT_SKIP_STEPS / 2;
+            if k <= half {
+                self.fast = f_axis;
+            } else {
+                let n = f64::from(k - half);
+                self.slow += (f_axis - self.slow) / n;
+                let d = self.fast - self.slow;
+                self.var_d += (d * d - self.var_d) / n;
+            }
+            return;
+        }
+        self.slow += (f_axis - self.slow) / 500.0;
+        // The watch's threshold from the noise it sees: DRIFT_ONSET_SIGMAS standard deviations
+        // of the difference (its variance a 1 s mean; seeded over the skip's second half).
+        let d = self.fast - self.slow;
+        let threshold = (DRIFT_ONSET_SIGMAS * self.var_d.sqrt()).max(DRIFT_ONSET_MIN_N);
+        if d > threshold {
+            self.freeze();
+            return;
+        }
+        // Only differences well inside the threshold update it, so that a slow rise cannot
+        // carry the threshold up with it.
+        if d.abs() < 0.5 * threshold {
+            self.var_d += (d * d - self.var_d) / 1000.0;
+        }
+        let sample = (s - self.s0, *f);
+        if self.len == DRIFT_DELAY_STEPS {
+            let (ds, fo) = self.pending[self.head];
+            self.take_in(ds, &fo);
+            self.pending[self.head] = sample;
+            self.head = (self.head + 1) % DRIFT_DELAY_STEPS;
+        } else {
+            self.pending[(self.head + self.len) % DRIFT_DELAY_STEPS] = sample;
+            self.len += 1;
+        }
+    }
+
+    /// Contact is suspected (or the approach is over): the fit keeps what it has and drops the
+    /// samples still waiting. RT-safe.
+    pub fn freeze(&mut self) {
+        self.frozen = true;
+        self.len = 0;
+    }
+
+    fn take_in(&mut self, ds: f64, f: &Vector3<f64>) {
+        self.batch_n += 1;
+        self.batch_s += ds;
+        self.batch_f += f;
+        if self.batch_n < DRIFT_BATCH_STEPS {
+            return;
+        }
+        let k = f64::from(self.batch_n);
+        let (s, f) = (self.batch_s / k, self.batch_f / k);
+        self.batch_n = 0;
+        self.batch_s = 0.0;
+        self.batch_f = Vector3::zeros();
+        self.points += 1.0;
+        self.sum_s += s;
+        self.sum_ss += s * s;
+        self.sum_f += f;
+        self.sum_sf += f * s;
+        self.sum_ff += f.component_mul(&f);
+        let m = self.points;
+        if m < DRIFT_MIN_POINTS {
+            return;
+        }
+        // Centred sums; slope Sxy / Sxx, its variance (RSS / (m − 2)) / Sxx.
+        let s_ss = self.sum_ss - self.sum_s * self.sum_s / m;
+        if !(s_ss.is_finite() && s_ss > 0.0) {
+            return;
+        }
+        let mut used = Vector3::zeros();
+        let mut fitted = Vector3::zeros();
+        for i in 0..3 {
+            let s_sf = self.sum_sf[i] - self.sum_s * self.sum_f[i] / m;
+            let s_ff = self.sum_ff[i] - self.sum_f[i] * self.sum_f[i] / m;
+            let g = s_sf / s_ss;
+            let rss = (s_ff - g * s_sf).max(0.0);
+            let se2 = rss / (m - 2.0) / s_ss;
+            fitted[i] = g;
+            // Shrunk by significance: g (1 − k se²/g²), zero when |g| < √k se.
+            let k = DRIFT_SHRINK;
+            used[i] = if g * g > k * se2 {
+                g - k * se2 / g
+            } else {
+                0.0
+            };
+        }
+        if used.iter().chain(fitted.iter()).all(|v| v.is_finite()) {
+            self.fitted = fitted;
+            self.slope = used;
+        }
+    }
+}

@@ -15,8 +15,20 @@ use osif_lab::{metrics, shipped, sweep};
 fn main() {
     let a: Vec<String> = std::env::args().skip(1).collect();
     let num = |i: usize, d: f64| a.get(i).and_then(|s| s.parse().ok()).unwrap_or(d);
+    // `nominal`, `worst`, or a custom plant `NOISE,MASS_ERR,FRICTION,PAYLOAD_KG` (one factor
+    // of the worst corner at a time).
     let plant = match a.get(4).map(String::as_str) {
         Some("nominal") => sweep::PLANTS[0],
+        Some(custom) if custom.contains(',') => {
+            let v: Vec<f64> = custom.split(',').map(|x| x.parse().unwrap()).collect();
+            sweep::Plant {
+                name: "custom",
+                noise_scale: v[0],
+                mass_error_frac: v[1],
+                friction: v[2],
+                payload_kg: v[3],
+            }
+        }
         _ => sweep::PLANTS[1],
     };
     let case = sweep::Case {
@@ -43,6 +55,14 @@ fn main() {
         }
         _ => sweep::inputs_of(&shipped(&dir, "probe-10n", TaskKind::Probe).unwrap(), &case),
     };
+    // TRACE_ESTIMATOR=sensor|observer|ekf overrides the estimator (which noise path is whose).
+    let inputs = match std::env::var("TRACE_ESTIMATOR") {
+        Ok(e) => osif_lab::Inputs {
+            estimator: Some(e),
+            ..inputs
+        },
+        Err(_) => inputs,
+    };
     println!("# {}", inputs.name);
     println!(
         "#      t mode   alpha   f_hat  f_true    push     k_t      d_t   z_true_mm  vz_mm/s phase fb"
@@ -50,9 +70,14 @@ fn main() {
     let mut k = 0u64;
     let mut prev_mode = Mode::Impact;
     let mut exit_band = 0.0;
+    let mut drift = (0.0, 0.0, 0.0, false);
     let run = osif_lab::run_observed(&inputs, false, |s, c| {
         let ax = c.last_output().axis;
         exit_band = c.axis().exit_force();
+        let d = c.tare_drift();
+        if d.active() {
+            drift = (d.slope().z, d.fitted_slope().z, d.points(), d.frozen());
+        }
         let switched = ax.mode != prev_mode;
         prev_mode = ax.mode;
         if s.t >= t_from && s.t <= t_to && (k.is_multiple_of(every) || switched) {
@@ -77,12 +102,37 @@ fn main() {
     })
     .unwrap();
     let m = metrics::compute(&run);
+    // The last second of the hold split into the mean offset (bias) and the jitter around it,
+    // for the true force and the estimate.
+    let hold = osif_msgs::TaskPhaseCode::Hold.as_u32();
+    if let Some(last) = run.samples.iter().rposition(|x| x.task_phase == hold) {
+        let from = run.samples[last].t - 1.0;
+        let w: Vec<_> = run.samples[..=last]
+            .iter()
+            .filter(|x| x.task_phase == hold && x.t >= from)
+            .collect();
+        let n = w.len() as f64;
+        let stats = |f: &dyn Fn(&osif_lab::Sample) -> f64| {
+            let mean = w.iter().map(|x| f(x)).sum::<f64>() / n;
+            let sd = (w.iter().map(|x| (f(x) - mean).powi(2)).sum::<f64>() / n).sqrt();
+            (mean - case.f_ref, sd)
+        };
+        let (bt, st) = stats(&|x| x.f_true());
+        let (bh, sh) = stats(&|x| x.f_hat);
+        println!(
+            "# last second of hold: true force offset {bt:+.3} N sd {st:.3} N; estimate offset {bh:+.3} N sd {sh:.3} N"
+        );
+    }
     println!(
         "# outcome {} switches {} fallbacks {} exit band {:.3} N",
         osif_lab::outcome_text(run.outcome),
         m.phase_switches,
         run.sdre_fallbacks,
         exit_band
+    );
+    println!(
+        "# tare drift: slope z {:.3} N/m (fitted {:.3}) from {} points (frozen {})",
+        drift.0, drift.1, drift.2, drift.3
     );
     println!("# {}", serde_json::to_string(&m).unwrap());
 }

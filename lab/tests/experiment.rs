@@ -278,8 +278,11 @@ fn assert_sweep_goals(results: &[sweep::CaseResult]) {
             "{name}: time to contact {:?}",
             m.time_to_contact_s
         );
-        if r.case.f_ref > r.case.f_imp && r.case.plant.name == "nominal" {
-            assert!(v.ss_error && v.overshoot, "{name}: {m:?}");
+        if r.case.f_ref > r.case.f_imp {
+            assert!(v.ss_error, "{name}: {m:?}");
+            if r.case.plant.name == "nominal" {
+                assert!(v.overshoot, "{name}: {m:?}");
+            }
         }
     }
     let sum = sweep::Summary::of(results);
@@ -288,6 +291,70 @@ fn assert_sweep_goals(results: &[sweep::CaseResult]) {
         sum.impact_ratio_stiffest_min
             .is_some_and(|x| x >= sweep::GOAL_IMPACT_RATIO_STIFFEST),
         "{sum:?}"
+    );
+}
+
+/// The tare following the estimate's drift along the approach (`[controller]
+/// tare-follows-approach`, `osif_control::wrench::TareDrift`) on the sweep's worst plant (6 %
+/// mass error, 0.5 kg undeclared, twice the noise) from 5 cm: without it the hold's true force is
+/// short by the pose-dependent bias the start tare cannot know (0.31 N measured: the test fails
+/// if that bias disappears and proves nothing); with it the offset shrinks by a third.
+#[test]
+fn the_tare_following_the_approach_removes_most_of_the_model_error_bias_in_contact() {
+    let base = probe("probe-10n");
+    let case = sweep::Case {
+        stiffness: 10e3,
+        standoff_m: 0.05,
+        f_imp: 20.0,
+        f_ref: 30.0,
+        seed: 2,
+        plant: sweep::PLANTS[1],
+    };
+    let offset = |follow: bool| {
+        let inputs = Inputs {
+            config_toml: Some(format!("[controller]\ntare-follows-approach = {follow}\n")),
+            ..sweep::inputs_of(&base, &case)
+        };
+        let run = experiment::run(&inputs, false).unwrap();
+        let m = metrics::compute(&run);
+        assert!(m.task_completed && m.phase_switches == 1, "{m:?}");
+        // The mean true force over the last second of the hold, against f_ref.
+        let hold = osif_msgs::TaskPhaseCode::Hold.as_u32();
+        let last = run
+            .samples
+            .iter()
+            .rposition(|x| x.task_phase == hold)
+            .unwrap();
+        let from = run.samples[last].t - 1.0;
+        let w: Vec<f64> = run.samples[..=last]
+            .iter()
+            .filter(|x| x.task_phase == hold && x.t >= from)
+            .map(|x| x.f_true())
+            .collect();
+        (w.iter().sum::<f64>() / w.len() as f64 - case.f_ref, m)
+    };
+    let (without, m_without) = offset(false);
+    let (with, m_with) = offset(true);
+    println!(
+        "hold's true force - f_ref: start tare only {without:+.3} N (steady-state error {:.3} N), \
+         following the approach {with:+.3} N ({:.3} N)",
+        m_without.steady_state_force_error_n.unwrap_or(f64::NAN),
+        m_with.steady_state_force_error_n.unwrap_or(f64::NAN),
+    );
+    assert!(
+        without < -0.25,
+        "the model error no longer biases the contact: {without}"
+    );
+    // Measured -0.214 N: a third of the bias goes (the slope is shrunk by its noise).
+    assert!(
+        with.abs() < without.abs() - 0.08,
+        "{with} against {without}"
+    );
+    assert!(
+        m_with
+            .steady_state_force_error_n
+            .is_some_and(|e| e <= GOAL_SS_ERROR_N),
+        "{m_with:?}"
     );
 }
 

@@ -21,7 +21,7 @@
 #endif
 
 /* Protocol constants (osif-msgs, msgs/src/lib.rs). */
-#define OSIF_WIRE_VERSION 3u
+#define OSIF_WIRE_VERSION 4u
 #define OSIF_DOF 7u
 #define OSIF_STATE_SERVICE "osif/state"
 #define OSIF_COMMAND_SERVICE "osif/command"
@@ -215,7 +215,7 @@ typedef struct osif_TaskParamsV2 {
     double direction[3];
     double clear_m;
     uint32_t direction_frame;
-    uint32_t reserved;
+    uint32_t k_e_max_n_per_m;
 #ifdef __cplusplus
     static constexpr const char *IOX2_TYPE_NAME = "osif::TaskParamsV2";
 #endif
@@ -231,7 +231,7 @@ OSIF_STATIC_ASSERT(offsetof(osif_TaskParamsV2, depth_m) == 40, "osif_TaskParamsV
 OSIF_STATIC_ASSERT(offsetof(osif_TaskParamsV2, direction) == 48, "osif_TaskParamsV2.direction: offset differs from the Rust type");
 OSIF_STATIC_ASSERT(offsetof(osif_TaskParamsV2, clear_m) == 72, "osif_TaskParamsV2.clear_m: offset differs from the Rust type");
 OSIF_STATIC_ASSERT(offsetof(osif_TaskParamsV2, direction_frame) == 80, "osif_TaskParamsV2.direction_frame: offset differs from the Rust type");
-OSIF_STATIC_ASSERT(offsetof(osif_TaskParamsV2, reserved) == 84, "osif_TaskParamsV2.reserved: offset differs from the Rust type");
+OSIF_STATIC_ASSERT(offsetof(osif_TaskParamsV2, k_e_max_n_per_m) == 84, "osif_TaskParamsV2.k_e_max_n_per_m: offset differs from the Rust type");
 
 /* osif::MoveParamsV1: 136 bytes, alignment 8. */
 #define OSIF_MOVE_PARAMS_V1_TYPE_NAME "osif::MoveParamsV1"
@@ -363,6 +363,7 @@ OSIF_STATIC_ASSERT(offsetof(osif_ReplyV1, reserved) == 49, "osif_ReplyV1.reserve
 #define OSIF_FIELD_INTERPOLATION 18u /* interpolation: the move's interpolation (auto, joint or cartesian) */
 #define OSIF_FIELD_PAYLOAD_MASS 19u /* payload-mass: the payload mass (kg) */
 #define OSIF_FIELD_PAYLOAD_COM 20u /* payload-com: the payload centre of mass in the flange frame (m) */
+#define OSIF_FIELD_K_E_MAX 21u /* k-e-max: the task's stiffest expected surface k_e_max (N/m) */
 
 /* RobotStateCode: carried in StateV3.robot_state, ReplyV1.robot_state. */
 #define OSIF_ROBOT_STATE_IDLE 0u /* idle: no task is running */

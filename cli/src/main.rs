@@ -83,6 +83,25 @@ struct TaskArgs {
     /// crossed at the clearance speed ([controller.impact] clear-speed) before the approach.
     #[arg(long, default_value_t = 0.0)]
     clear: f64,
+    /// The stiffest surface this task may meet, N/m (e.g. 5e3 for foam, 5e4 for wood through the
+    /// arm): the approach speed is chosen so that its impact stays within f_imp. Default: the
+    /// daemon's [controller.impact] k-e-max (50 kN/m). A softer value approaches faster, and a
+    /// surface stiffer than declared is met harder (as √K_e).
+    #[arg(long = "k-e-max", value_parser = parse_stiffness)]
+    k_e_max: Option<u32>,
+}
+
+/// Parses a stiffness in N/m (a finite number >= 1, e.g. `5000` or `5e3`), rounded to the
+/// wire's integer N/m; the daemon checks its range.
+fn parse_stiffness(s: &str) -> Result<u32, String> {
+    let v: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("{s:?} is not a number (N/m, e.g. 5000 or 5e3)"))?;
+    if !(v.is_finite() && v >= 1.0 && v <= f64::from(u32::MAX)) {
+        return Err(format!("{s:?}: give a stiffness in N/m, from 100 to 1e7"));
+    }
+    Ok(v.round() as u32)
 }
 
 /// `--direction`: a base-frame vector or the tool's z axis.
@@ -140,7 +159,7 @@ impl TaskArgs {
             direction,
             clear_m: self.clear,
             direction_frame: frame.as_u32(),
-            reserved: 0,
+            k_e_max_n_per_m: self.k_e_max.unwrap_or(0),
         }
     }
 }

@@ -1553,7 +1553,16 @@ impl Controller {
         kin: &Kinematics<DOF>,
         jac: &Jacobian,
     ) -> Result<(), ControllerFault> {
-        let p = &self.cfg.impact;
+        // The task's own stiffest surface, when it declares one (else the configured).
+        let task_k_e_max = self.task.as_ref().map_or(0.0, |t| t.params().k_e_max);
+        let p = &ImpactParams {
+            k_e_max: if task_k_e_max > 0.0 {
+                task_k_e_max
+            } else {
+                self.cfg.impact.k_e_max
+            },
+            ..self.cfg.impact
+        };
         let (f_imp, _) = self.axis.references();
         let speed = match p.approach {
             ApproachSpeed::Eq30 => None,

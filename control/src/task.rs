@@ -104,7 +104,15 @@ pub struct TaskParams {
     /// Declared free-space clearance along the direction, crossed first at the clearance speed
     /// (`[controller.impact] clear-speed`), m; 0 = none; less than `max_travel_m`.
     pub clear_m: f64,
+    /// The stiffest surface this task may meet, N/m: the impact-model approach chooses its
+    /// speed for it ([`crate::impact::impact_model_speed`]); 0 = the configured
+    /// `[controller.impact] k-e-max`; else within [`K_E_MAX_RANGE`].
+    pub k_e_max: f64,
 }
+
+/// A task's own K_e,max when not the configured one (0), N/m: the range of
+/// `[controller.impact] k-e-max` (and of the wire's `K_E_MAX_RANGE`).
+pub const K_E_MAX_RANGE: [f64; 2] = [100.0, 1e7];
 
 impl TaskParams {
     /// A probe with the paper's values: 10 N impact limit, 30 N, 2 s hold, 10 cm, 60 s.
@@ -120,6 +128,7 @@ impl TaskParams {
             direction: BASE_DOWN,
             direction_frame: DirectionFrame::Base,
             clear_m: 0.0,
+            k_e_max: 0.0,
         }
     }
 
@@ -154,6 +163,7 @@ pub enum TaskField {
     DepthM,
     Direction,
     ClearM,
+    KeMax,
 }
 
 impl TaskField {
@@ -167,6 +177,7 @@ impl TaskField {
             Self::DepthM => "depth_m",
             Self::Direction => "direction",
             Self::ClearM => "clear_m",
+            Self::KeMax => "k_e_max",
         }
     }
 }
@@ -207,6 +218,7 @@ impl TaskParams {
             direction: BASE_DOWN,
             direction_frame: DirectionFrame::Base,
             clear_m: 0.0,
+            k_e_max: 0.0,
         }
     }
 
@@ -254,6 +266,18 @@ impl TaskParams {
                 value: self.clear_m,
                 min: 0.0,
                 max: self.max_travel_m,
+            });
+        }
+        if !self.k_e_max.is_finite() {
+            return Err(TaskParamError::NotFinite(TaskField::KeMax));
+        }
+        let [lo, hi] = K_E_MAX_RANGE;
+        if !(self.k_e_max == 0.0 || (self.k_e_max >= lo && self.k_e_max <= hi)) {
+            return Err(TaskParamError::OutOfRange {
+                field: TaskField::KeMax,
+                value: self.k_e_max,
+                min: lo,
+                max: hi,
             });
         }
         Ok(())

@@ -89,3 +89,53 @@ fn a_wall_is_probed_along_minus_x_and_bad_directions_and_clearances_are_refused(
     assert_eq!(d.terminate(), Some(0));
     let _ = std::fs::remove_file(wall);
 }
+
+/// `--k-e-max` (issue 16 item 2: K_e,max as a CLI flag besides the config key): the shipped
+/// probe's surface is 10 kN/m, 3 cm below; declaring it (instead of the default 50 kN/m) lets
+/// the impact-model approach run faster (28 against 14.9 mm/s: √5 capped by the blocked-push
+/// bound), so the same probe takes less daemon time (measured: 7.37 s against 8.37 s, tare,
+/// approach, hold and retract); a value outside
+/// 100 N/m .. 10 MN/m is refused by the daemon naming `k-e-max` and nothing starts; one that is
+/// not a number never leaves the CLI.
+#[test]
+fn a_probe_declares_its_stiffest_surface_and_a_bad_one_is_refused() {
+    let _w = Watchdog::arm("cli_k_e_max", Duration::from_secs(300));
+    let prefix = unique_prefix("kemax");
+    let mut d = Daemon::start(&prefix, "probe-10n", 0.0);
+    let mut observer = RawClient::connect(&prefix, 97);
+    assert!(observer.wait_for_state(Duration::from_secs(30)).is_some());
+
+    let o = osif(&prefix, &["probe", "--k-e-max", "stiff"]);
+    assert_eq!(o.status.code(), Some(2), "{o:?}");
+    for bad in ["50", "2e7"] {
+        let o = osif(&prefix, &["probe", "--k-e-max", bad]);
+        assert_eq!(o.status.code(), Some(3), "{bad}: {o:?}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            err.contains("k-e-max") && err.contains("out-of-range"),
+            "{err}"
+        );
+        let s = observer.wait_for_state(Duration::from_secs(5)).unwrap();
+        assert_ne!(s.robot_state, RobotStateCode::Running as u32);
+    }
+
+    let duration = |extra: &[&str]| {
+        let mut args = vec!["probe", "--hold", "0.5", "--f-ref", "20"];
+        args.extend_from_slice(extra);
+        let o = osif(&prefix, &args);
+        let out = String::from_utf8_lossy(&o.stdout).into_owned();
+        assert_eq!(
+            o.status.code(),
+            Some(0),
+            "{out}\n{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        assert!(out.contains("completed"), "{out}");
+        numbers_after(&out, "duration", 1)[0]
+    };
+    let default = duration(&[]);
+    let declared = duration(&["--k-e-max", "1e4"]);
+    println!("probe duration: default k-e-max {default:.3} s, --k-e-max 1e4 {declared:.3} s");
+    assert!(declared < default - 0.5, "{declared} against {default}");
+    assert_eq!(d.terminate(), Some(0));
+}

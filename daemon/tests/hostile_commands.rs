@@ -346,19 +346,27 @@ fn hostile_params() -> BoxedStrategy<TaskParamsV2> {
         ],
         prop_oneof![3 => Just(0.0), 1 => hostile_f64()],
         prop_oneof![4 => 0u32..=1, 1 => any::<u32>()],
+        // The stiffest expected surface: mostly the default, its edges, or anything.
+        prop_oneof![
+            3 => Just(0u32),
+            1 => prop::sample::select(vec![99u32, 100, 50_000, 10_000_000, 10_000_001]),
+            1 => any::<u32>(),
+        ],
     )
-        .prop_map(|(p, direction, clear_m, direction_frame)| TaskParamsV2 {
-            f_imp_max: p[0],
-            f_ref: p[1],
-            hold_s: p[2],
-            max_travel_m: p[3],
-            timeout_s: p[4],
-            depth_m: p[5],
-            direction,
-            clear_m,
-            direction_frame,
-            reserved: 0,
-        })
+        .prop_map(
+            |(p, direction, clear_m, direction_frame, k_e_max_n_per_m)| TaskParamsV2 {
+                f_imp_max: p[0],
+                f_ref: p[1],
+                hold_s: p[2],
+                max_travel_m: p[3],
+                timeout_s: p[4],
+                depth_m: p[5],
+                direction,
+                clear_m,
+                direction_frame,
+                k_e_max_n_per_m,
+            },
+        )
         .boxed()
 }
 
@@ -720,5 +728,6 @@ fn field(f: TaskField) -> FieldId {
         TaskField::DepthM => FieldId::DepthM,
         TaskField::Direction => FieldId::Direction,
         TaskField::ClearM => FieldId::ClearM,
+        TaskField::KeMax => FieldId::KeMax,
     }
 }

@@ -159,6 +159,9 @@ pub struct Inputs {
     /// The task's declared free-space clearance, m; absent: none.
     #[serde(default)]
     pub clear_m: Option<f64>,
+    /// The task's stiffest expected surface, N/m; absent: the config's `k-e-max`.
+    #[serde(default)]
+    pub k_e_max_n_per_m: Option<f64>,
     /// The run ends at this simulated time at the latest, s.
     pub max_time_s: f64,
     /// Time recorded after the task outcome became final, s.
@@ -228,6 +231,7 @@ impl Inputs {
             payload_mass_kg: None,
             direction: None,
             clear_m: None,
+            k_e_max_n_per_m: None,
             max_time_s: 40.0,
             after_outcome_s: 0.5,
         }
@@ -262,6 +266,7 @@ impl Inputs {
             direction: self.direction.unwrap_or(BASE_DOWN),
             direction_frame: DirectionFrame::Base,
             clear_m: self.clear_m.unwrap_or(0.0),
+            k_e_max: self.k_e_max_n_per_m.unwrap_or(0.0),
         })
     }
 

@@ -358,6 +358,42 @@ fn the_tare_following_the_approach_removes_most_of_the_model_error_bias_in_conta
     );
 }
 
+/// A task's own K_e,max (`--k-e-max`, `TaskParamsV2::k_e_max_n_per_m`): on the shipped 10 kN/m
+/// surface, declaring 10 kN/m instead of the default 50 kN/m approaches faster (up to √5; here
+/// the blocked-push bound `η f_imp / (h D_min)` = 28 mm/s caps it: 27.9 against 14.9 mm/s), and
+/// the impact, now using more of the limit (6.76 against 3.71 N), stays within it.
+#[test]
+fn a_task_declaring_its_stiffest_surface_approaches_faster_within_the_limit() {
+    let base = probe("probe-10n");
+    let run = |k: Option<f64>| {
+        let inputs = Inputs {
+            k_e_max_n_per_m: k,
+            ..base.clone()
+        };
+        metrics::compute(&experiment::run(&inputs, false).unwrap())
+    };
+    let (default, declared) = (run(None), run(Some(1e4)));
+    let v = |m: &Metrics| m.approach_speed_mps.unwrap();
+    let peak = |m: &Metrics| m.impact_peak_n.unwrap();
+    println!(
+        "default k-e-max: {:.1} mm/s, impact {:.2} N; declared 10 kN/m: {:.1} mm/s, impact {:.2} N",
+        v(&default) * 1e3,
+        peak(&default),
+        v(&declared) * 1e3,
+        peak(&declared)
+    );
+    let ratio = v(&declared) / v(&default);
+    assert!(
+        ratio > 1.7 && ratio < 5f64.sqrt() + 0.05,
+        "speed ratio {ratio}"
+    );
+    for m in [&default, &declared] {
+        assert!(m.task_completed && m.phase_switches == 1, "{m:?}");
+        assert!(peak(m) <= m.f_ref_imp_n, "{m:?}");
+    }
+    assert!(peak(&declared) > 1.5 * peak(&default));
+}
+
 #[test]
 fn the_quick_sweep_meets_the_goals() {
     let base = probe("probe-10n");

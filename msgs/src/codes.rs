@@ -177,6 +177,8 @@ wire_code! {
         PayloadMass = 19, "payload-mass", "the payload mass (kg)";
         /// The payload centre of mass in the flange frame (m).
         PayloadCom = 20, "payload-com", "the payload centre of mass in the flange frame (m)";
+        /// The task's stiffest expected surface K_e,max (N/m).
+        KeMax = 21, "k-e-max", "the task's stiffest expected surface k_e_max (N/m)";
     }
 }
 

@@ -132,8 +132,8 @@ pub use payloads::{
     CommandV2, MoveParamsV1, PayloadV1, ReplyV1, SetpointV1, StateV3, TaskParamsV2,
 };
 pub use validate::{
-    CONTACT_FORCE_RANGE, JOINT_RANGE, PAYLOAD_COM_RANGE, PAYLOAD_MASS_RANGE, POSITION_RANGE,
-    Refusal, TaskLimits, UNIT_TOLERANCE,
+    CONTACT_FORCE_RANGE, JOINT_RANGE, K_E_MAX_RANGE, PAYLOAD_COM_RANGE, PAYLOAD_MASS_RANGE,
+    POSITION_RANGE, Refusal, TaskLimits, UNIT_TOLERANCE,
 };
 
 /// Version of the wire protocol (layouts and code meanings). See the crate docs, "Versioning".
@@ -145,7 +145,10 @@ pub use validate::{
 /// [`MoveParamsV1`] and [`PayloadV1`], `Move`/`SetPayload`), [`StateV3`] (direction, contact point,
 /// move progress, payload), [`RefusalReason::Unreachable`], task phases `clear`/`moving`/
 /// `stopping`, outcomes `unexpected-contact`/`payload-detected`.
-pub const WIRE_VERSION: u32 = 3;
+///
+/// 4: a task's stiffest expected surface, [`TaskParamsV2::k_e_max_n_per_m`] (the block's
+/// reserved bytes; 0 keeps the daemon's), [`FieldId::KeMax`].
+pub const WIRE_VERSION: u32 = 4;
 
 /// Joints of the arm (Franka Panda).
 pub const DOF: usize = 7;

@@ -529,8 +529,11 @@ pub struct TaskParamsV2 {
     pub clear_m: f64,
     /// The frame of `direction`, a [`DirectionFrame`] code.
     pub direction_frame: u32,
-    /// Always zero; keeps the size a multiple of 8 without implicit padding.
-    pub reserved: u32,
+    /// The stiffest surface this task may meet, K_e,max, N/m: the impact-model approach chooses
+    /// its speed for it; 0 = the daemon's `[controller.impact] k-e-max`, else within
+    /// [`TaskLimits::k_e_max`](crate::TaskLimits). An integer (N/m is finer than any surface is
+    /// known) in what were the block's four reserved bytes, so the layout is unchanged.
+    pub k_e_max_n_per_m: u32,
 }
 
 impl TaskParamsV2 {
@@ -547,7 +550,7 @@ impl TaskParamsV2 {
             direction: [0.0; 3],
             clear_m: 0.0,
             direction_frame: 0,
-            reserved: 0,
+            k_e_max_n_per_m: 0,
         }
     }
 

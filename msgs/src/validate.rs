@@ -20,6 +20,10 @@ pub const JOINT_RANGE: [f64; 2] = [-7.0, 7.0];
 pub const PAYLOAD_MASS_RANGE: [f64; 2] = [0.0, 3.0];
 /// Each coordinate of the payload's centre of mass in the flange frame, m.
 pub const PAYLOAD_COM_RANGE: [f64; 2] = [-0.3, 0.3];
+/// A task's stiffest expected surface when not the default (0), N/m: the range of the
+/// controller's `[controller.impact] k-e-max` (a sponge to steel through the arm's own
+/// compliance).
+pub const K_E_MAX_RANGE: [u32; 2] = [100, 10_000_000];
 
 /// A refusal: why, and which field (or [`FieldId::None`]). This is what [`ReplyV1::refuse`]
 /// takes.
@@ -104,7 +108,8 @@ impl TaskParamsV2 {
         Ok(())
     }
 
-    /// The axis fields both tasks share, after `depth_m` (direction, clear_m, direction_frame).
+    /// The axis fields both tasks share, after `depth_m` (direction, clear_m, direction_frame,
+    /// k_e_max_n_per_m: 0 or in [`K_E_MAX_RANGE`]).
     const fn validate_axis(&self) -> Result<(), Refusal> {
         check!(unit(&self.direction, FieldId::Direction));
         // The clearance is crossed before the approach: it must leave some travel to find the
@@ -117,6 +122,10 @@ impl TaskParamsV2 {
         }
         if self.frame().is_none() {
             return Err((RefusalReason::OutOfRange, FieldId::DirectionFrame));
+        }
+        let k = self.k_e_max_n_per_m;
+        if k != 0 && !(k >= K_E_MAX_RANGE[0] && k <= K_E_MAX_RANGE[1]) {
+            return Err((RefusalReason::OutOfRange, FieldId::KeMax));
         }
         Ok(())
     }

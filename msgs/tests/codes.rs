@@ -80,6 +80,7 @@ fn codes_have_the_documented_numbers() {
     assert_eq!(CommandKind::SetPayload.as_u32(), 12);
     assert_eq!(FieldId::Direction.as_u32(), 9);
     assert_eq!(FieldId::PayloadCom.as_u32(), 20);
+    assert_eq!(FieldId::KeMax.as_u32(), 21);
     assert_eq!(RobotStateCode::Moving.as_u32(), 4);
     assert_eq!(TaskId::Move.as_u32(), 3);
     assert_eq!(DirectionFrame::Tool.as_u32(), 1);
@@ -90,7 +91,7 @@ fn codes_have_the_documented_numbers() {
 #[test]
 fn unknown_codes_decode_to_none() {
     assert_eq!(RefusalReason::from_u32(12), None);
-    assert_eq!(FieldId::from_u32(21), None);
+    assert_eq!(FieldId::from_u32(22), None);
     assert_eq!(RobotStateCode::from_u32(5), None);
     assert_eq!(TaskId::from_u32(4), None);
     assert_eq!(ModeCode::from_u32(2), None);

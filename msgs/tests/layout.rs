@@ -148,7 +148,7 @@ fn task_params_have_no_padding() {
             direction,
             clear_m,
             direction_frame,
-            reserved
+            k_e_max_n_per_m
         ]
     );
 }

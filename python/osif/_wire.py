@@ -2,7 +2,7 @@
 # edit: osif-wiregen's tests fail when this file and the Rust layout (sizes, offsets, type names,
 # code values) differ. Field meanings and units: msgs/src/payloads.rs.
 """osif's wire types: ctypes mirrors of the iceoryx2 payloads, the code tables and the protocol
-constants (service names, QoS) of osif-msgs, wire version 3."""
+constants (service names, QoS) of osif-msgs, wire version 4."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import enum
 from typing import Dict, Optional, Tuple, Type, TypeVar
 
 # Protocol constants (osif-msgs, msgs/src/lib.rs).
-WIRE_VERSION = 3
+WIRE_VERSION = 4
 DOF = 7
 STATE_SERVICE = "osif/state"
 COMMAND_SERVICE = "osif/command"
@@ -153,7 +153,7 @@ class TaskParamsV2(ctypes.Structure):
         ("direction", ctypes.c_double * 3),
         ("clear_m", ctypes.c_double),
         ("direction_frame", ctypes.c_uint32),
-        ("reserved", ctypes.c_uint32),
+        ("k_e_max_n_per_m", ctypes.c_uint32),
     ]
 
     @staticmethod
@@ -251,7 +251,7 @@ SIZES: Dict[str, int] = {
 OFFSETS: Dict[str, Dict[str, int]] = {
     "StateV3": {"seq": 0, "daemon_instance_id": 8, "time_s": 16, "q": 24, "dq": 80, "tau_cmd": 136, "o_p_tcp": 192, "o_q_tcp": 216, "o_v_tcp": 248, "o_omega_tcp": 272, "f_ext_hat_o": 296, "f_tare_o": 344, "f_hat": 392, "alpha": 400, "k_t": 408, "d_t": 416, "z_c_latched": 424, "f_ext_true_o": 432, "task_direction_o": 480, "contact_point_o": 504, "motion_progress": 528, "payload_mass_kg": 536, "payload_com_m": 544, "tare_payload_kg": 568, "lease_holder_id": 576, "cycles": 584, "missed_deadlines": 592, "sdre_fallbacks": 600, "last_setpoint_refused_seq": 608, "wire_version": 616, "robot_state": 620, "task_id": 624, "task_phase": 628, "task_outcome": 632, "fault_code": 636, "mode": 640, "longest_miss_run": 644, "last_wake_latency_ns": 648, "last_compute_ns": 652, "max_compute_ns": 656, "phase_switches": 660, "setpoints_received": 664, "setpoints_applied": 668, "setpoints_refused": 672, "last_setpoint_refusal": 676, "has_ground_truth": 680, "robot_mode": 681, "fci_version": 682, "command_success_pct": 683, "robot_fault": 684, "last_setpoint_refusal_field": 685, "reserved": 686, },
     "SetpointV1": {"lease_token": 0, "seq": 8, "f_ref_imp": 16, "f_ref": 24, "valid_mask": 32, "wire_version": 36, },
-    "TaskParamsV2": {"f_imp_max": 0, "f_ref": 8, "hold_s": 16, "max_travel_m": 24, "timeout_s": 32, "depth_m": 40, "direction": 48, "clear_m": 72, "direction_frame": 80, "reserved": 84, },
+    "TaskParamsV2": {"f_imp_max": 0, "f_ref": 8, "hold_s": 16, "max_travel_m": 24, "timeout_s": 32, "depth_m": 40, "direction": 48, "clear_m": 72, "direction_frame": 80, "k_e_max_n_per_m": 84, },
     "MoveParamsV1": {"q": 0, "o_p": 56, "o_q": 80, "velocity_scale": 112, "contact_force_n": 120, "target": 128, "interpolation": 132, },
     "PayloadV1": {"mass_kg": 0, "com_m": 8, },
     "CommandV2": {"client_id": 0, "lease_token": 8, "request_seq": 16, "params": 24, "motion": 112, "payload": 248, "kind": 280, "wire_version": 284, },
@@ -364,6 +364,7 @@ class FieldId(WireCode):
     INTERPOLATION = 18
     PAYLOAD_MASS = 19
     PAYLOAD_COM = 20
+    K_E_MAX = 21
 
 
 _CODE_TEXT["FieldId"] = {
@@ -388,6 +389,7 @@ _CODE_TEXT["FieldId"] = {
     18: ("interpolation", "the move's interpolation (auto, joint or cartesian)"),
     19: ("payload-mass", "the payload mass (kg)"),
     20: ("payload-com", "the payload centre of mass in the flange frame (m)"),
+    21: ("k-e-max", "the task's stiffest expected surface k_e_max (N/m)"),
 }
 
 

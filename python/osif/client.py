@@ -10,6 +10,7 @@ own iceoryx2 node and ports.
 from __future__ import annotations
 
 import itertools
+import math
 import random
 import threading
 import time
@@ -714,18 +715,20 @@ class Client:
         t._own_lease = own_lease  # type: ignore[attr-defined]
         return t
 
-    def start_probe(self, f_ref: float = 30.0, f_imp: float = 10.0, hold: float = 2.0, max_travel: float = 0.1, timeout: float = 60.0, *, direction: Direction = BASE_DOWN, clear: float = 0.0) -> Task:
+    def start_probe(self, f_ref: float = 30.0, f_imp: float = 10.0, hold: float = 2.0, max_travel: float = 0.1, timeout: float = 60.0, *, direction: Direction = BASE_DOWN, clear: float = 0.0, k_e_max: Optional[float] = None) -> Task:
         """Starts a probe: impact control along `direction` (a unit vector in the base frame,
         or "tool" for the TCP's z axis; default base -z) at the speed that bounds the impact
-        force to `f_imp` N, force control at `f_ref` N on contact, hold `hold` s, retract.
-        `clear` m of declared free space are crossed first at the clearance speed. Fails after
-        `max_travel` m without contact or `timeout` s. Holds the lease until the task is
-        followed to its end (`Task.wait`) unless a `with client.lease()` block holds it."""
-        return self._start(CommandKind.START_PROBE, TaskId.PROBE, _params(f_imp, f_ref, hold, max_travel, timeout, 0.0, direction, clear))
+        force to `f_imp` N on a surface as stiff as `k_e_max` N/m (default: the daemon's
+        `[controller.impact] k-e-max`, 50 kN/m), force control at `f_ref` N on contact, hold
+        `hold` s, retract. `clear` m of declared free space are crossed first at the clearance
+        speed. Fails after `max_travel` m without contact or `timeout` s. Holds the lease until
+        the task is followed to its end (`Task.wait`) unless a `with client.lease()` block
+        holds it."""
+        return self._start(CommandKind.START_PROBE, TaskId.PROBE, _params(f_imp, f_ref, hold, max_travel, timeout, 0.0, direction, clear, k_e_max))
 
-    def start_assemble(self, depth: float = 0.05, f_ref: float = 30.0, f_imp: float = 10.0, hold: float = 2.0, max_travel: float = 0.1, timeout: float = 60.0, *, direction: Direction = BASE_DOWN, clear: float = 0.0) -> Task:
+    def start_assemble(self, depth: float = 0.05, f_ref: float = 30.0, f_imp: float = 10.0, hold: float = 2.0, max_travel: float = 0.1, timeout: float = 60.0, *, direction: Direction = BASE_DOWN, clear: float = 0.0, k_e_max: Optional[float] = None) -> Task:
         """Starts an assembly: as a probe, inserting to `depth` m along the direction."""
-        return self._start(CommandKind.START_ASSEMBLE, TaskId.ASSEMBLE, _params(f_imp, f_ref, hold, max_travel, timeout, depth, direction, clear))
+        return self._start(CommandKind.START_ASSEMBLE, TaskId.ASSEMBLE, _params(f_imp, f_ref, hold, max_travel, timeout, depth, direction, clear, k_e_max))
 
     def start_move(self, *, joints: Optional[Sequence[float]] = None, position: Optional[Sequence[float]] = None, orientation: Optional[Sequence[float]] = None, speed: float = 1.0, contact_force: float = 0.0, interpolation: str = "auto", timeout: float = 60.0) -> Task:
         """Starts a move along a jerk-limited, time-optimal trajectory: to `joints` (rad, seven),
@@ -791,15 +794,15 @@ class Client:
             if getattr(t, "_own_lease", False):
                 t._lease.release()
 
-    def probe(self, f_ref: float = 30.0, f_imp: float = 10.0, hold: float = 2.0, max_travel: float = 0.1, timeout: float = 60.0, on_state: Optional[Callable[[StateV3], Any]] = None, decimation: int = 1, *, direction: Direction = BASE_DOWN, clear: float = 0.0) -> TaskResult:
+    def probe(self, f_ref: float = 30.0, f_imp: float = 10.0, hold: float = 2.0, max_travel: float = 0.1, timeout: float = 60.0, on_state: Optional[Callable[[StateV3], Any]] = None, decimation: int = 1, *, direction: Direction = BASE_DOWN, clear: float = 0.0, k_e_max: Optional[float] = None) -> TaskResult:
         """Runs a probe to its outcome (see `start_probe`); `on_state` sees every
         `decimation`-th state sample. Returns the TaskResult when it completed; raises
         TaskAborted, RobotFault, TaskTimeout, DaemonLost, LeaseLost, CommandRefused."""
-        return self._run(self.start_probe(f_ref, f_imp, hold, max_travel, timeout, direction=direction, clear=clear), on_state, decimation)
+        return self._run(self.start_probe(f_ref, f_imp, hold, max_travel, timeout, direction=direction, clear=clear, k_e_max=k_e_max), on_state, decimation)
 
-    def assemble(self, depth: float = 0.05, f_ref: float = 30.0, f_imp: float = 10.0, hold: float = 2.0, max_travel: float = 0.1, timeout: float = 60.0, on_state: Optional[Callable[[StateV3], Any]] = None, decimation: int = 1, *, direction: Direction = BASE_DOWN, clear: float = 0.0) -> TaskResult:
+    def assemble(self, depth: float = 0.05, f_ref: float = 30.0, f_imp: float = 10.0, hold: float = 2.0, max_travel: float = 0.1, timeout: float = 60.0, on_state: Optional[Callable[[StateV3], Any]] = None, decimation: int = 1, *, direction: Direction = BASE_DOWN, clear: float = 0.0, k_e_max: Optional[float] = None) -> TaskResult:
         """Runs an assembly to its outcome (see `start_assemble` and `probe`)."""
-        return self._run(self.start_assemble(depth, f_ref, f_imp, hold, max_travel, timeout, direction=direction, clear=clear), on_state, decimation)
+        return self._run(self.start_assemble(depth, f_ref, f_imp, hold, max_travel, timeout, direction=direction, clear=clear, k_e_max=k_e_max), on_state, decimation)
 
     # -- lifetime ---------------------------------------------------------------------------
 
@@ -828,7 +831,7 @@ def _axis_position(s: StateV3) -> float:
     return -float(d[0] * p[0] + d[1] * p[1] + d[2] * p[2])
 
 
-def _params(f_imp: float, f_ref: float, hold: float, max_travel: float, timeout: float, depth: float, direction: Direction = BASE_DOWN, clear: float = 0.0) -> w.TaskParamsV2:
+def _params(f_imp: float, f_ref: float, hold: float, max_travel: float, timeout: float, depth: float, direction: Direction = BASE_DOWN, clear: float = 0.0, k_e_max: Optional[float] = None) -> w.TaskParamsV2:
     p = w.TaskParamsV2()
     p.f_imp_max, p.f_ref, p.hold_s = float(f_imp), float(f_ref), float(hold)
     p.max_travel_m, p.timeout_s, p.depth_m = float(max_travel), float(timeout), float(depth)
@@ -844,6 +847,12 @@ def _params(f_imp: float, f_ref: float, hold: float, max_travel: float, timeout:
         p.direction[0], p.direction[1], p.direction[2] = d
         p.direction_frame = int(DirectionFrame.BASE)
     p.clear_m = float(clear)
+    if k_e_max is not None:
+        # N/m as the wire's integer; the daemon refuses it outside 100..1e7 (field k-e-max).
+        k = float(k_e_max)
+        if not (math.isfinite(k) and 0.0 < k < 2.0**32):
+            raise ValueError(f"k_e_max {k_e_max!r}: give a stiffness in N/m (100 to 1e7)")
+        p.k_e_max_n_per_m = int(round(k))
     return p
 
 

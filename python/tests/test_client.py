@@ -257,6 +257,21 @@ def test_a_direction_and_a_clearance_reach_the_daemon_and_bad_ones_are_refused(d
         assert not robot.holds_lease
 
 
+def test_a_task_declares_its_stiffest_surface_and_a_bad_one_is_refused(daemon: Daemon) -> None:
+    with osif.Client(daemon.prefix) as robot:
+        # The shipped surface is 10 kN/m: declaring 10 kN/m (not the default 50) lets the
+        # approach run sqrt(5) times faster and the impact stays within the 10 N limit.
+        result = robot.probe(f_ref=20.0, hold=0.3, k_e_max=1e4)
+        assert result.outcome == TaskOutcomeCode.COMPLETED
+        for bad in (50.0, 2e7):
+            with pytest.raises(osif.CommandRefused) as refused:
+                robot.probe(k_e_max=bad)
+            assert (refused.value.reason, refused.value.field) == (RefusalReason.OUT_OF_RANGE, FieldId.K_E_MAX)
+        with pytest.raises(ValueError):
+            robot.probe(k_e_max=math.nan)
+        assert not robot.holds_lease
+
+
 def _payload_after(robot: osif.Client, mass: float) -> osif.StateV3:
     """The first state sample (within 1 s) that carries `mass`: the sample published in the
     cycle that applied the command may be older than the reply."""

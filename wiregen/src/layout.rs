@@ -265,7 +265,7 @@ pub fn layouts() -> Result<Vec<Layout>, LayoutError> {
                 direction,
                 clear_m,
                 direction_frame,
-                reserved
+                k_e_max_n_per_m
             ]
         ),
         layout!(

@@ -175,7 +175,13 @@ pub fn wire_params(p: &TaskParams) -> TaskParamsV2 {
             DirectionFrame::Tool => osif_msgs::DirectionFrame::Tool,
         }
         .as_u32(),
-        reserved: 0,
+        // N/m as an integer on the wire (0: the daemon's); a value the controller accepted is
+        // within 100..1e7, which u32 holds exactly when rounded.
+        k_e_max_n_per_m: if p.k_e_max.is_finite() && p.k_e_max > 0.0 {
+            p.k_e_max.round().min(f64::from(u32::MAX)) as u32
+        } else {
+            0
+        },
     }
 }
 
@@ -196,6 +202,7 @@ pub fn task_params(kind: TaskKind, p: &TaskParamsV2) -> TaskParams {
             _ => DirectionFrame::Base,
         },
         clear_m: p.clear_m,
+        k_e_max: f64::from(p.k_e_max_n_per_m),
     }
 }
 

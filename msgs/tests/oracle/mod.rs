@@ -125,6 +125,10 @@ pub fn oracle_params(p: &TaskParamsV2, kind: CommandKind) -> Result<(), Refusal>
     if p.direction_frame > 1 {
         return Err((RefusalReason::OutOfRange, FieldId::DirectionFrame));
     }
+    // The stiffest expected surface: 0 (the daemon's) or 100 N/m .. 10 MN/m.
+    if p.k_e_max_n_per_m != 0 && !(100..=10_000_000).contains(&p.k_e_max_n_per_m) {
+        return Err((RefusalReason::OutOfRange, FieldId::KeMax));
+    }
     Ok(())
 }
 
@@ -438,7 +442,11 @@ impl<'a> Bytes<'a> {
             direction: self.direction(),
             clear_m: if self.u8() < 192 { 0.0 } else { self.f64() },
             direction_frame: self.code(1),
-            reserved: 0,
+            k_e_max_n_per_m: match self.u8() % 4 {
+                0 | 1 => 0,
+                2 => [99, 100, 50_000, 10_000_000, 10_000_001][usize::from(self.u8() % 5)],
+                _ => self.u32(),
+            },
         }
     }
 

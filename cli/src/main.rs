@@ -718,8 +718,20 @@ fn run_task_printing(
 }
 
 fn run_one(client: &mut Client, request: TaskRequest) -> Result<i32, Error> {
-    let summary = run_task_printing(client, &request, |_, _| Ok(()))?;
+    // The task's samples, for its contact metrics (from ground truth when the HAL has it, the
+    // simulator; on a robot only the estimated final error is known).
+    let mut rows = Vec::new();
+    let summary = run_task_printing(client, &request, |s, p| {
+        if p.started {
+            rows.push(row_of(s));
+        }
+        Ok(())
+    })?;
     print_summary(&summary);
+    if !rows.is_empty() {
+        let m = task_metrics(&rows, request.params.f_imp_max, request.params.f_ref);
+        print_task_metrics(&m, request.params.f_imp_max);
+    }
     Ok(exit::OK)
 }
 

@@ -131,6 +131,10 @@ fn a_probe_declares_its_stiffest_surface_and_a_bad_one_is_refused() {
             String::from_utf8_lossy(&o.stderr)
         );
         assert!(out.contains("completed"), "{out}");
+        // The summary's ground-truth metrics: the impact within the 10 N limit, one switch.
+        let peak = numbers_after(&out, "impact peak", 1)[0];
+        assert!(peak > 0.5 && peak <= 10.0, "{out}");
+        assert!(out.contains("false switches 0"), "{out}");
         numbers_after(&out, "duration", 1)[0]
     };
     let default = duration(&[]);

@@ -17,6 +17,8 @@
 //!   hostile parameter sets against the same rules, and the controller's own check
 //!   (`TaskParams::validate`) consistent with it.
 
+#[path = "../../msgs/tests/strategy/mod.rs"]
+mod strategy;
 use osif_control::task::{TaskField, TaskKind, TaskLimits, TaskParamError, TaskParams};
 use osif_daemon::svc::{Service, SvcSettings, task_params};
 use osif_hal::Hal;
@@ -190,6 +192,10 @@ fn rule_params(
     if frame_code > 1 {
         return Err((RefusalReason::OutOfRange, FieldId::DirectionFrame));
     }
+    // The stiffest expected surface: 0 (the configured one) or 100 N/m to 10 MN/m.
+    if p.k_e_max != 0.0 && !(100.0..=1e7).contains(&p.k_e_max) {
+        return Err((RefusalReason::OutOfRange, FieldId::KeMax));
+    }
     Ok(())
 }
 
@@ -336,38 +342,7 @@ fn hostile_f64() -> impl Strategy<Value = f64> {
 }
 
 fn hostile_params() -> BoxedStrategy<TaskParamsV2> {
-    (
-        prop::array::uniform6(hostile_f64()),
-        // Mostly a valid direction (so the other fields are reached), sometimes a hostile one.
-        prop_oneof![
-            3 => Just(TaskParamsV2::BASE_DOWN),
-            1 => Just([1.0, 0.0, 0.0]),
-            1 => prop::array::uniform3(hostile_f64()),
-        ],
-        prop_oneof![3 => Just(0.0), 1 => hostile_f64()],
-        prop_oneof![4 => 0u32..=1, 1 => any::<u32>()],
-        // The stiffest expected surface: mostly the default, its edges, or anything.
-        prop_oneof![
-            3 => Just(0u32),
-            1 => prop::sample::select(vec![99u32, 100, 50_000, 10_000_000, 10_000_001]),
-            1 => any::<u32>(),
-        ],
-    )
-        .prop_map(
-            |(p, direction, clear_m, direction_frame, k_e_max_n_per_m)| TaskParamsV2 {
-                f_imp_max: p[0],
-                f_ref: p[1],
-                hold_s: p[2],
-                max_travel_m: p[3],
-                timeout_s: p[4],
-                depth_m: p[5],
-                direction,
-                clear_m,
-                direction_frame,
-                k_e_max_n_per_m,
-            },
-        )
-        .boxed()
+    strategy::hostile_params(|| hostile_f64().boxed())
 }
 
 fn hostile_command(token: u64) -> impl Strategy<Value = CommandV2> {

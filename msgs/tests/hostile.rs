@@ -11,6 +11,7 @@
 //! * validation is pure: the payload is bit-identical afterwards and a second call agrees.
 
 mod oracle;
+mod strategy;
 
 use osif_msgs::{CommandV2, MoveParamsV1, PayloadV1, SetpointV1, TaskParamsV2, WIRE_VERSION};
 use proptest::prelude::*;
@@ -49,38 +50,7 @@ fn hostile_f64() -> impl Strategy<Value = f64> {
 }
 
 fn hostile_params() -> BoxedStrategy<TaskParamsV2> {
-    (
-        prop::array::uniform6(hostile_f64()),
-        // Mostly a valid direction (so the other fields are reached), sometimes a hostile one.
-        prop_oneof![
-            3 => Just(TaskParamsV2::BASE_DOWN),
-            1 => Just([1.0, 0.0, 0.0]),
-            1 => prop::array::uniform3(hostile_f64()),
-        ],
-        prop_oneof![3 => Just(0.0), 1 => hostile_f64()],
-        prop_oneof![4 => 0u32..=1, 1 => any::<u32>()],
-        // The stiffest expected surface: mostly the default, its edges, or anything.
-        prop_oneof![
-            3 => Just(0u32),
-            1 => prop::sample::select(vec![99u32, 100, 50_000, 10_000_000, 10_000_001]),
-            1 => any::<u32>(),
-        ],
-    )
-        .prop_map(
-            |(p, direction, clear_m, direction_frame, k_e_max_n_per_m)| TaskParamsV2 {
-                f_imp_max: p[0],
-                f_ref: p[1],
-                hold_s: p[2],
-                max_travel_m: p[3],
-                timeout_s: p[4],
-                depth_m: p[5],
-                direction,
-                clear_m,
-                direction_frame,
-                k_e_max_n_per_m,
-            },
-        )
-        .boxed()
+    strategy::hostile_params(|| hostile_f64().boxed())
 }
 
 /// `CommandV2`'s size in 8-byte words.

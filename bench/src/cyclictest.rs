@@ -2,16 +2,33 @@
 //! same period, priority and core as osifd's RT thread and parses its histogram output
 //! (`-m -q -h <buckets>`).
 //!
-//! The histogram has 1 µs buckets `[i, i+1)` from 0 to `buckets - 1` plus an overflow count;
-//! quantiles are the daemon's own ([`osif_rt::timing::bucket_quantile`]): the bucket's upper
-//! edge (capped at the maximum), and the maximum for samples in the overflow, so both sides
-//! are read the same way.
+//! The histogram has 1 µs buckets `[i, i+1)` from 0 to `buckets - 1` plus an overflow count.
+//! It is asked for 20 ms ([`BUCKETS`]) so that the periods its late wake-ups skipped can be
+//! counted ([`CyclictestHistogram::periods_skipped`]); quantiles only read its first 2 ms
+//! ([`QUANTILE_BUCKETS`], the daemon's own histogram size) with the daemon's own rule
+//! ([`osif_rt::timing::bucket_quantile`]): the bucket's upper edge (capped at the maximum), and
+//! the maximum for samples beyond 2 ms, so both sides are read the same way.
 
 use std::path::PathBuf;
 use std::process::Command;
 
-/// Buckets asked of cyclictest: 1 µs up to 2 ms, as the daemon's wake histogram.
-pub const BUCKETS: usize = 2000;
+/// Buckets asked of cyclictest: 1 µs up to 20 ms, so that a late wake-up of up to 20 periods
+/// (at 1 kHz) is counted exactly in [`CyclictestHistogram::periods_skipped`].
+pub const BUCKETS: usize = 20_000;
+
+/// The buckets the quantiles read: 1 µs up to 2 ms, the daemon's wake histogram
+/// ([`osif_rt::timing::LINEAR_US`]); a quantile beyond them is the maximum, on both sides.
+pub const QUANTILE_BUCKETS: usize = osif_rt::timing::LINEAR_US;
+
+/// The periods cyclictest's late wake-ups skipped ([`CyclictestHistogram::periods_skipped`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SkippedPeriods {
+    /// Σ floor(latency / period) over the wake-ups.
+    pub periods: u64,
+    /// More than one wake-up was beyond the histogram: all but the largest (known from
+    /// `Max Latencies`) are counted as if at the histogram's end, so `periods` is a lower bound.
+    pub lower_bound: bool,
+}
 
 /// The printed message when cyclictest is missing.
 pub const NOT_FOUND: &str = "cyclictest not found: install rt-tests (apt-get install rt-tests)";
@@ -129,9 +146,41 @@ impl CyclictestHistogram {
     }
 
     /// The `p`-quantile (0..1) in µs: the bucket's upper edge, capped at the maximum; the
-    /// maximum for a quantile in the overflow.
+    /// maximum for a quantile beyond the first [`QUANTILE_BUCKETS`] (as the daemon's own
+    /// histogram reads it) or in the overflow.
     pub fn quantile_us(&self, p: f64) -> f64 {
-        osif_rt::timing::bucket_quantile(&self.buckets, self.samples(), 1.0, self.max_us, p)
+        let linear = &self.buckets[..self.buckets.len().min(QUANTILE_BUCKETS)];
+        osif_rt::timing::bucket_quantile(linear, self.samples(), 1.0, self.max_us, p)
+    }
+
+    /// The periods the late wake-ups skipped, counted as osifd counts its missed deadlines:
+    /// cyclictest's loop (`while (now > next) next += interval`) silently steps over every
+    /// period that passed, so a wake-up `latency` late skips floor(latency / `period_us`) of
+    /// them, while it counts as one late wake-up. Bucket `i` holds `[i, i + 1)` µs, so its
+    /// wake-ups skip floor(i / period) each (exact for an integer period). A wake-up in the
+    /// overflow was at least `buckets` µs late: the largest is `Max Latencies`, every other
+    /// one is counted at the histogram's end (a lower bound when there are several).
+    pub fn periods_skipped(&self, period_us: u64) -> SkippedPeriods {
+        let period = period_us.max(1);
+        let in_buckets: u64 = self
+            .buckets
+            .iter()
+            .enumerate()
+            .map(|(i, n)| n.saturating_mul(i as u64 / period))
+            .sum();
+        let at_end = self.buckets.len() as u64 / period;
+        let overflow = match self.overflows {
+            0 => 0,
+            n => {
+                // `Max Latencies` is an integer µs count; never below the histogram's end.
+                let largest = ((self.max_us.max(0.0) as u64) / period).max(at_end);
+                largest + (n - 1) * at_end
+            }
+        };
+        SkippedPeriods {
+            periods: in_buckets + overflow,
+            lower_bound: self.overflows > 1,
+        }
     }
 
     /// Wake-ups at least `us` late (bucket `us` and above, and the overflow; exact when
@@ -339,6 +388,126 @@ mod tests {
         assert!(matches!(parse(&out_of_order), Err(ParseError::Line { .. })));
     }
 
+    /// A cyclictest output of `len` buckets (zeros but `counts`), as `-q -h len -t 1` prints
+    /// it, with `overflows` beyond them and the maximum `max`.
+    fn synthetic(len: usize, counts: &[(usize, u64)], overflows: u64, max: u64) -> String {
+        let mut b = vec![0u64; len];
+        for &(i, n) in counts {
+            b[i] += n;
+        }
+        let mut s = String::from("# /dev/cpu_dma_latency set to 0us\n# Histogram\n");
+        for (i, n) in b.iter().enumerate() {
+            s.push_str(&format!("{i:06} {n:06}\n"));
+        }
+        let min = b.iter().position(|n| *n > 0).unwrap_or(0);
+        s.push_str(&format!(
+            "# Total: {:09}\n# Min Latencies: {min:05}\n# Avg Latencies: 00020\n\
+             # Max Latencies: {max:05}\n# Histogram Overflows: {overflows:05}\n\
+             # Histogram Overflow at cycle number:\n# Thread 0: 00007\n",
+            b.iter().sum::<u64>()
+        ));
+        s
+    }
+
+    #[test]
+    fn periods_skipped_count_floor_latency_over_period() {
+        // 1 kHz, 3.5 ms of buckets: 5 on time, one just under a period (0), two of one
+        // period (1 each), one just under two (1), one of two (2), one at the end (3).
+        let counts = [
+            (10, 5),
+            (999, 1),
+            (1000, 2),
+            (1999, 1),
+            (2000, 1),
+            (3499, 1),
+        ];
+        let none = parse(&synthetic(3500, &counts, 0, 3499)).unwrap();
+        assert_eq!(none.at_least_us(1000), 5, "late wake-ups (events)");
+        assert_eq!(
+            none.periods_skipped(1000),
+            SkippedPeriods {
+                periods: 2 + 1 + 2 + 3,
+                lower_bound: false
+            }
+        );
+        // The same period count at 500 µs: floor(i / 500).
+        assert_eq!(none.periods_skipped(500).periods, 1 + 2 * 2 + 3 + 4 + 6);
+        // One overflow: it is the maximum, exact (12.345 ms: 12 periods).
+        let one = parse(&synthetic(3500, &counts, 1, 12_345)).unwrap();
+        assert_eq!(
+            one.periods_skipped(1000),
+            SkippedPeriods {
+                periods: 8 + 12,
+                lower_bound: false
+            }
+        );
+        // Three: the largest is known, the other two are at least 3.5 ms (3 periods each).
+        let three = parse(&synthetic(3500, &counts, 3, 12_345)).unwrap();
+        assert_eq!(three.at_least_us(1000), 5 + 3);
+        assert_eq!(
+            three.periods_skipped(1000),
+            SkippedPeriods {
+                periods: 8 + 12 + 2 * 3,
+                lower_bound: true
+            }
+        );
+        // Pooled runs keep the count: each run's own, the overflows then a lower bound.
+        let pooled = one.merge(&none);
+        assert_eq!(pooled.periods_skipped(1000).periods, 8 + 8 + 12);
+        assert!(!pooled.periods_skipped(1000).lower_bound);
+        assert!(one.merge(&one).periods_skipped(1000).lower_bound);
+        // The captured sample (31 buckets, 116 overflows up to 7.983 ms): the 115 others are
+        // counted at 0 periods, so 7 is all that is known.
+        let h = parse(SAMPLE).unwrap();
+        assert_eq!(
+            h.periods_skipped(1000),
+            SkippedPeriods {
+                periods: 7,
+                lower_bound: true
+            }
+        );
+    }
+
+    #[test]
+    fn the_long_histogram_reads_as_the_daemons_below_2_ms() {
+        // The same wake-ups as a 20 ms histogram and as a 2 ms one (the rest in the
+        // overflow): every quantile is the same, the 2 ms side reading the maximum beyond.
+        let counts = [
+            (12, 900),
+            (40, 60),
+            (150, 25),
+            (1500, 9),
+            (2500, 4),
+            (15_000, 2),
+        ];
+        let long = parse(&synthetic(BUCKETS, &counts, 0, 15_000)).unwrap();
+        let short_counts: Vec<_> = counts.iter().copied().filter(|c| c.0 < 2000).collect();
+        let short = parse(&synthetic(2000, &short_counts, 6, 15_000)).unwrap();
+        assert_eq!(long.samples(), short.samples());
+        for p in [0.0, 0.5, 0.9, 0.96, 0.99, 0.993, 0.995, 0.999, 1.0] {
+            assert_eq!(long.quantile_us(p), short.quantile_us(p), "p = {p}");
+        }
+        assert_eq!(long.quantile_us(0.5), 13.0);
+        assert_eq!(long.quantile_us(0.99), 1501.0);
+        assert_eq!(long.quantile_us(0.999), 15_000.0);
+        assert_eq!(long.at_least_us(1000), short.at_least_us(1000));
+        // The long one counts the skipped periods exactly, the short one as a lower bound.
+        assert_eq!(
+            long.periods_skipped(1000),
+            SkippedPeriods {
+                periods: 9 + 4 * 2 + 2 * 15,
+                lower_bound: false
+            }
+        );
+        assert_eq!(
+            short.periods_skipped(1000),
+            SkippedPeriods {
+                periods: 9 + 15 + 5 * 2,
+                lower_bound: true
+            }
+        );
+    }
+
     #[test]
     fn arguments() {
         let r = CyclictestRun {
@@ -351,9 +520,9 @@ mod tests {
         };
         assert_eq!(
             r.args().join(" "),
-            "-m -q -t 1 -p 80 -a 1 -i 1000 -l 5000 -h 2000"
+            "-m -q -t 1 -p 80 -a 1 -i 1000 -l 5000 -h 20000"
         );
         let laptop = CyclictestRun { laptop: true, ..r };
-        assert!(laptop.args().join(" ").ends_with("-h 2000 --laptop"));
+        assert!(laptop.args().join(" ").ends_with("-h 20000 --laptop"));
     }
 }

@@ -251,6 +251,9 @@ impl<H: Hal> Hal for PhasedHal<H> {
     fn recover(&mut self) -> Result<(), osif_hal::HalError> {
         self.inner.recover()
     }
+    fn warm(&self) {
+        self.inner.warm()
+    }
 }
 
 /// The daemon's sink (the SPSC ring) timing write end → push done into `publish`. RT-safe.
@@ -394,7 +397,8 @@ mod tests {
             osif_rt::LoopPacing::Nanosleep {
                 period_ns: 1_000_000,
                 spin_ns: 100_000,
-                warm: false
+                warm: false,
+                warm_compute: false
             }
         );
         assert_eq!(c.max_cycles, Some(5));

@@ -113,6 +113,7 @@ fn jitter_json_has_every_documented_key() {
     }
     for k in [
         "cyclictest.over_1ms",
+        "cyclictest.periods_skipped",
         "cyclictest.samples",
         "ratio_p50",
         "ratio_p99",
@@ -123,6 +124,8 @@ fn jitter_json_has_every_documented_key() {
     boolean(&v, "realtime");
     boolean(&v, "load");
     boolean(&v, "cyclictest.available");
+    let lower_bound = get(&v, "cyclictest.periods_skipped_lower_bound");
+    assert!(lower_bound.is_boolean() || lower_bound.is_null());
     assert!(get(&v, "date").is_string());
     assert_eq!(get(&v, "seconds"), 1);
     assert_eq!(get(&v, "osifd.cycles"), 1000);

@@ -1898,6 +1898,24 @@ impl Controller {
         out.tau_pid = torque.tau_pid;
         Ok(())
     }
+
+    /// A dry run of the next cycle's heaviest pure computations at `q`, `dq` (the last
+    /// measured state), the results discarded: the forward kinematics, the TCP Jacobian and
+    /// twist, the dynamics compensation (the RNEA), the model's and the added payload's gravity
+    /// and the mass matrix (the EKF's CRBA). For the RT loop's spin before a deadline
+    /// (`[rt] warm-compute`): the cycle then meets that code and its data warm. Changes
+    /// nothing; no allocation, no lock, no system call. RT-safe.
+    pub fn warm(&self, q: &JointVector, dq: &JointVector) {
+        let (q, dq) = (std::hint::black_box(q), std::hint::black_box(dq));
+        let kin = self.model.forward_kinematics(q);
+        let jac = self.model.tcp_jacobian(&kin);
+        std::hint::black_box(jac * dq);
+        std::hint::black_box(self.comp.torque_with(&self.model, &kin, dq));
+        std::hint::black_box(self.model.gravity_torque_with(&kin));
+        std::hint::black_box(self.added_payload_gravity(&kin, &jac));
+        std::hint::black_box(self.model.mass_matrix_with(&kin));
+        std::hint::black_box(&kin);
+    }
 }
 
 /// Where this cycle's joint setpoint comes from: eq. (4) from the compliant reference, or a

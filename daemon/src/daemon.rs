@@ -219,6 +219,7 @@ pub fn sim_setup_with<H: Hal>(
                 period_ns: cfg.rt.period().as_nanos() as u64,
                 spin_ns: u64::from(cfg.rt.spin_us) * 1000,
                 warm: cfg.rt.warm_cache,
+                warm_compute: cfg.rt.warm_compute,
             },
         ),
     };

@@ -64,6 +64,7 @@ fn the_reference_file_writes_every_key() {
         "spin-us",
         "idle-poll",
         "warm-cache",
+        "warm-compute",
         "kind",
         "scenario",
         "host",
@@ -846,7 +847,14 @@ fn the_rt_core_keys_are_read_and_checked() {
     let d = DaemonConfig::default();
     assert!(!d.rt.isolate_non_rt && !d.rt.idle_poll);
     assert_eq!((d.rt.spin_us, d.rt.cpu_dma_latency_us), (100, None));
-    assert!(!d.rt.warm_cache);
+    assert!(!d.rt.warm_cache && !d.rt.warm_compute);
+    assert!(
+        parse("[rt]\nwarm-compute = true\n")
+            .unwrap()
+            .rt
+            .warm_compute
+    );
+    assert_names("[rt]\nwarm-compute = 1\n", "rt.warm-compute");
     let cfg = parse(
         "[rt]\nisolate-non-rt = true\nspin-us = 50\ncpu-dma-latency-us = 0\nidle-poll = true\n",
     )

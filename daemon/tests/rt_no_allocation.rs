@@ -94,8 +94,9 @@ fn the_rt_loop_allocates_nothing_through_a_probe() {
                 &mut publish,
             );
         }
-        // osifd's own clock with its spin margin and the cache warming (`[rt] spin-us`,
-        // `warm-cache`): the sleep, the spin and the prefetch allocate nothing either.
+        // osifd's own clock with its spin margin, the cache warming and the dry compute pass
+        // (`[rt] spin-us`, `warm-cache`, `warm-compute`): the sleep, the spin, the prefetch and
+        // the controller's and the simulated Panda's warm passes allocate nothing either.
         stopped
             .stopped
             .store(false, std::sync::atomic::Ordering::Relaxed);
@@ -103,6 +104,7 @@ fn the_rt_loop_allocates_nothing_through_a_probe() {
             period_ns: 1_000_000,
             spin_ns: 100_000,
             warm: true,
+            warm_compute: true,
         };
         run_loop(&mut cycle, &mut rt_end, spinning, Some(9_200), &mut publish);
     });

@@ -91,6 +91,7 @@ fn run_with_stall(stall_ms: u64) -> Trace {
             period_ns: 1_000_000,
             spin_ns: 0,
             warm: false,
+            warm_compute: false,
         },
         Some(CYCLES),
         &mut publish,

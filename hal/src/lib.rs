@@ -252,4 +252,11 @@ pub trait Hal {
     fn recover(&mut self) -> Result<(), HalError> {
         Ok(())
     }
+
+    /// A dry run of the heaviest pure computation the next cycle's [`Hal::read`] /
+    /// [`Hal::write`] will do (a simulator's model), its results discarded: the loop calls it
+    /// in the spin before a deadline (`[rt] warm-compute`) so that the cycle meets that code
+    /// warm. No side effect, no allocation, no lock, no system call. RT-safe. The default
+    /// (a robot: nothing of its own to compute) does nothing.
+    fn warm(&self) {}
 }

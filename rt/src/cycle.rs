@@ -162,6 +162,15 @@ impl<H: Hal> Cycle<H> {
         &self.state
     }
 
+    /// A dry run of the next cycle's heaviest pure computations, discarded: the controller's
+    /// model at the last measured state ([`Controller::warm`]) and the HAL's own
+    /// ([`Hal::warm`], the simulated Panda's physics). For the spin before a deadline
+    /// (`[rt] warm-compute`). Changes nothing. RT-safe.
+    pub fn warm(&self) {
+        self.controller.warm(&self.state.q, &self.state.dq);
+        self.hal.warm();
+    }
+
     /// The lease holder shown in the state message (the lease lives on the non-RT side).
     pub fn set_lease_holder(&mut self, id: u64) {
         self.lease_holder = id;

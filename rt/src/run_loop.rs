@@ -18,11 +18,14 @@ pub enum LoopPacing {
     /// the clock up to it: the wake-up's own latency (an idle vCPU's exit, the kernel's wake
     /// path) is then spent before the deadline, at the price of `spin_ns` of CPU per cycle
     /// (`[rt] spin-us`, `docs/rt-tuning.md`). With `warm` the spin first prefetches the
-    /// cycle's own memory (`[rt] warm-cache`).
+    /// cycle's own memory (`[rt] warm-cache`); with `warm_compute` it then runs a dry pass of
+    /// the cycle's heaviest pure computations ([`Cycle::warm`], `[rt] warm-compute`) before
+    /// spinning on the clock.
     Nanosleep {
         period_ns: u64,
         spin_ns: u64,
         warm: bool,
+        warm_compute: bool,
     },
     /// Simulated time; the loop runs `speed` × faster than real time (0: as fast as it can).
     Lockstep { period_ns: u64, speed: f64 },
@@ -59,9 +62,14 @@ pub fn run_loop<H: Hal>(
         }
     };
     // Never spin for a whole period (the config refuses it; this keeps the loop sound anyway).
-    let (spin, warm) = match pacing {
-        LoopPacing::Nanosleep { spin_ns, warm, .. } => (spin_ns.min(period / 2), warm),
-        _ => (0, false),
+    let (spin, warm, warm_compute) = match pacing {
+        LoopPacing::Nanosleep {
+            spin_ns,
+            warm,
+            warm_compute,
+            ..
+        } => (spin_ns.min(period / 2), warm, warm_compute),
+        _ => (0, false, false),
     };
     let mut next = now_ns() + period;
     let mut shutdown_at: Option<u64> = None;
@@ -81,6 +89,10 @@ pub fn run_loop<H: Hal>(
                 .record(now_ns().saturating_sub(early));
             if warm {
                 prefetch(cycle);
+            }
+            if warm_compute {
+                // Inside the margin: a pass longer than what is left of it delays the cycle.
+                cycle.warm();
             }
             spin_until_ns(next);
         } else if period > 0 {

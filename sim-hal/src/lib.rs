@@ -398,6 +398,16 @@ impl Hal for SimHal {
         Ok(())
     }
 
+    /// The next cycle's model evaluation, discarded: the robot's own compensation (nominal
+    /// gravity and friction) and the plant's first RK4 stage (contact, friction, forward
+    /// dynamics) at the current state and motor torque. Changes nothing. RT-safe.
+    fn warm(&self) {
+        let (q, dq) = (self.plant.q(), self.plant.dq());
+        let comp = self.nominal.gravity_torque(q) + self.nominal_friction.torque(dq);
+        std::hint::black_box(&comp);
+        self.plant.warm(&self.tau_motor);
+    }
+
     fn capabilities(&self) -> Capabilities {
         Capabilities {
             dof: DOF,

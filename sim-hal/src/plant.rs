@@ -294,6 +294,13 @@ impl Plant {
             !self.env.latched() && self.env.distance_bound(&p) > 2.0 * speed * duration + 2e-3;
     }
 
+    /// The first stage of the next physics step at the current state under `tau` (contact,
+    /// friction, forward dynamics), its result discarded: a dry run that warms that code for
+    /// the step ([`osif_hal::Hal::warm`]). Changes nothing. RT-safe.
+    pub fn warm(&self, tau: &JointVector) {
+        let _ = std::hint::black_box(self.derivative(&self.q, &self.dq, tau));
+    }
+
     /// One physics step with the motor torque `tau` held. On a fault the state stays finite
     /// and the fault is latched (and returned). RT-safe.
     pub fn step(&mut self, tau: &JointVector) -> Result<(), RobotFault> {

@@ -6,7 +6,7 @@
 //!    client processes (this binary in `--churn-client` mode: each opens a node and a state
 //!    subscriber, drains samples for 50 ms, drops both, 10 times a second). Both run for the
 //!    whole measurement, cyclictest included.
-//! 2. cyclictest for N/2 s (1 kHz, SCHED_FIFO 80, the RT core, `-m -q -h 2000`).
+//! 2. cyclictest for N/2 s (1 kHz, SCHED_FIFO 80, the RT core, `-m -q -h 20000`).
 //! 3. osifd for N s: the cycle osifd builds from its default config on probe-10n
 //!    (`osif_daemon::daemon::sim_setup_with`: `Cycle<SimHal>`, `SimPacing::Caller`, the
 //!    config's controller and guard) on the config's 1 MiB-stack thread, `setup_current_thread`
@@ -208,6 +208,14 @@ fn compute_json(c: &Histogram) -> Value {
         "p999": round3(c.quantile_us(0.999)),
         "max": round3(c.max_us()),
     })
+}
+
+/// cyclictest's late wake-ups in osifd's unit: the periods they skipped
+/// ([`CyclictestHistogram::periods_skipped`]), and whether that is a lower bound (more than
+/// one wake-up beyond its histogram).
+fn ct_periods(h: &CyclictestHistogram, period_us: u32) -> (u64, bool) {
+    let s = h.periods_skipped(u64::from(period_us));
+    (s.periods, s.lower_bound)
 }
 
 fn null_wake() -> Value {
@@ -567,6 +575,8 @@ fn run(args: &Args) -> Result<(), String> {
             "wake_latency_us": ct.as_ref().map_or_else(null_wake, ct_wake),
             "wake_mean_us": ct.as_ref().map(|h| round3(h.avg_us)),
             "over_1ms": ct.as_ref().map(|h| h.at_least_us(1000)),
+            "periods_skipped": ct.as_ref().map(|h| ct_periods(h, cfg.rt.period_us).0),
+            "periods_skipped_lower_bound": ct.as_ref().map(|h| ct_periods(h, cfg.rt.period_us).1),
             "before_max_us": before.as_ref().map(|h| h.max_us),
             "after_max_us": after.as_ref().map(|h| h.max_us),
         },
@@ -637,14 +647,26 @@ fn print_report(r: &Value) {
         cell(&o["compute_us"]["max"])
     );
     println!(
-        "osifd missed deadlines {}  longest run {}  worst success rate /100 cycles {}   cyclictest wake-ups > 1 ms {}",
-        o["missed_deadlines"],
-        o["longest_miss_run"],
-        o["worst_success_rate_100"],
+        "late wake-ups (> 1 ms, events): osifd {}  cyclictest {}",
+        cell(&o["wake_over_1ms"]),
         cell(&r["cyclictest"]["over_1ms"])
     );
     println!(
-        "(osifd histograms: 1 µs buckets to 2 ms, quantiles at the bucket's upper edge; cyclictest read the same way)"
+        "periods missed: osifd {} (missed deadlines)  cyclictest {}{} (skipped by its late wake-ups)",
+        cell(&o["missed_deadlines"]),
+        if r["cyclictest"]["periods_skipped_lower_bound"] == json!(true) {
+            "≥ "
+        } else {
+            ""
+        },
+        cell(&r["cyclictest"]["periods_skipped"])
+    );
+    println!(
+        "osifd longest miss run {}  worst success rate /100 cycles {}",
+        o["longest_miss_run"], o["worst_success_rate_100"],
+    );
+    println!(
+        "(osifd histograms: 1 µs buckets to 2 ms, quantiles at the bucket's upper edge; cyclictest read the same way; compare events with events, periods with periods)"
     );
 }
 
@@ -1050,6 +1072,8 @@ fn run_flood(args: &Args) -> Result<(), String> {
             "error": ct_err,
             "wake_latency_us": ct.as_ref().map_or_else(null_wake, ct_wake),
             "over_1ms": ct.as_ref().map(|h| h.at_least_us(1000)),
+            "periods_skipped": ct.as_ref().map(|h| ct_periods(h, cfg.rt.period_us).0),
+            "periods_skipped_lower_bound": ct.as_ref().map(|h| ct_periods(h, cfg.rt.period_us).1),
         },
     });
     println!(
@@ -1357,6 +1381,9 @@ fn run_process(args: &Args) -> Result<(), String> {
             v["wake_latency_us"] = ct_wake(h);
             v["wake_mean_us"] = json!(round3(h.avg_us));
             v["wake_over_1ms"] = json!(h.at_least_us(1000));
+            let (periods, lower_bound) = ct_periods(h, cfg.rt.period_us);
+            v["periods_missed"] = json!(periods);
+            v["periods_missed_lower_bound"] = json!(lower_bound);
             v["samples"] = json!(h.samples());
         }
         if let Some(t) = &pool.timing {
@@ -1366,6 +1393,9 @@ fn run_process(args: &Args) -> Result<(), String> {
                     v[k] = x;
                 }
             }
+            // The same quantity as cyclictest's `periods_missed`, under the same key.
+            v["periods_missed"] = json!(t.missed_deadlines);
+            v["periods_missed_lower_bound"] = json!(false);
             if !matches!(row, Row::Tight) {
                 v["ratio_p50"] = ratio(t.wake.quantile_us(0.5), ct_q(0.5));
                 v["ratio_p99"] = ratio(t.wake.quantile_us(0.99), ct_q(0.99));
@@ -1411,7 +1441,7 @@ fn print_process_report(r: &Value) {
         r["seconds"], r["rounds"], r["cpu"], r["load"], r["clients"]
     );
     println!(
-        "  {:<24} {:>6} {:>6} {:>6} {:>7} {:>7} {:>6} {:>6} | {:>7} {:>7} | {:>5} {:>5} {:>6}",
+        "  {:<24} {:>6} {:>6} {:>6} {:>7} {:>7} {:>6} {:>7} | {:>7} {:>7} | {:>5} {:>5} {:>6}",
         "row",
         "p50",
         "p99",
@@ -1429,8 +1459,13 @@ fn print_process_report(r: &Value) {
     if let Some(rows) = r["rows"].as_array() {
         for v in rows {
             let w = &v["wake_latency_us"];
+            let missed = if v["periods_missed_lower_bound"] == json!(true) {
+                format!("≥{}", cell(&v["periods_missed"]))
+            } else {
+                cell(&v["periods_missed"])
+            };
             println!(
-                "  {:<24} {:>6} {:>6} {:>6} {:>7} {:>7} {:>6} {:>6} | {:>7} {:>7} | {:>5} {:>5} {:>6}",
+                "  {:<24} {:>6} {:>6} {:>6} {:>7} {:>7} {:>6} {:>7} | {:>7} {:>7} | {:>5} {:>5} {:>6}",
                 v["name"].as_str().unwrap_or(""),
                 cell(&w["p50"]),
                 cell(&w["p99"]),
@@ -1438,7 +1473,7 @@ fn print_process_report(r: &Value) {
                 cell(&w["max"]),
                 cell(&v["wake_mean_us"]),
                 cell(&v["wake_over_1ms"]),
-                cell(&v["missed_deadlines"]),
+                missed,
                 cell(&v["compute_us"]["p50"]),
                 cell(&v["compute_us"]["p99"]),
                 cell(&v["ratio_p50"]),
@@ -1472,7 +1507,7 @@ fn print_process_report(r: &Value) {
         }
     }
     println!(
-        "(wake-up latency µs; cpt = compute per cycle µs; r50/r99 = ratio to cyclictest; cpt/t = compute p50 / tight loop's)"
+        "(wake-up latency µs; >1ms = late wake-ups (events); missed = periods missed: osifd's missed deadlines, cyclictest's periods skipped by its late wake-ups, ≥ a lower bound; cpt = compute per cycle µs; r50/r99 = ratio to cyclictest; cpt/t = compute p50 / tight loop's)"
     );
 }
 

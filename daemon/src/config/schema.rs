@@ -189,6 +189,11 @@ pub struct RtConfig {
     /// With `spin-us` > 0: before spinning, prefetch the RT cycle's own memory (its state, the
     /// controller's and the HAL's inline data) into the caches.
     pub warm_cache: bool,
+    /// With `spin-us` > 0: before spinning, run a dry pass of the next cycle's heaviest pure
+    /// computations, discarded (the controller's kinematics, Jacobian, RNEA and mass matrix at
+    /// the last measured state, and the simulated Panda's model), so that the cycle meets
+    /// that code warm (`docs/rt-tuning.md`). Takes a few µs of the margin.
+    pub warm_compute: bool,
     /// While osifd runs, hold `/dev/cpu_dma_latency` at this value, µs (0 = idle cores poll
     /// instead of halting, as cyclictest does by default); absent = the kernel's default.
     /// Needs root; refused: a warning.
@@ -214,6 +219,7 @@ impl Default for RtConfig {
             isolate_non_rt: false,
             spin_us: 100,
             warm_cache: false,
+            warm_compute: false,
             cpu_dma_latency_us: None,
             idle_poll: false,
         }

@@ -89,6 +89,19 @@ fn bench_controller_step(c: &mut Criterion) {
                 k += 1;
             })
         });
+        if est == EstimatorKind::Ekf {
+            // The `[rt] warm-compute` dry pass at a recorded state (what the spin runs before a
+            // deadline): the step beside it shows the share of the cycle it touches.
+            let mut ctrl = rec.controller.clone();
+            ctrl.start_task(rec.task).unwrap();
+            for input in &rec.inputs[..rec.inputs.len().min(3000)] {
+                ctrl.step(input, &mut out);
+            }
+            let s = rec.inputs[rec.inputs.len().min(3000) - 1].state;
+            g.bench_function("warm_ekf", |b| {
+                b.iter(|| ctrl.warm(black_box(&s.q), black_box(&s.dq)))
+            });
+        }
     }
     g.finish();
 }

@@ -735,6 +735,14 @@ pub struct Controller {
         reason = "boxed once at setup; the step only borrows"
     )]
     drift: Box<TareDrift>,
+    /// `[rt] warm-compute`: a scratch EKF the warm pass copies the filter into and steps on
+    /// the last input (boxed at setup; `None` without the EKF), and that input.
+    #[allow(
+        clippy::disallowed_types,
+        reason = "boxed once at setup; the warm pass only borrows"
+    )]
+    warm_ekf: Option<Box<Ekf>>,
+    last_ekf_input: Option<EkfInput>,
     axis: OsifAxis,
     impedance: CartesianImpedance,
     joint_ref: JointReference,
@@ -855,6 +863,14 @@ impl Controller {
             reason = "boxed once at setup; the step only borrows"
         )]
         let drift = Box::new(TareDrift::default());
+        #[allow(
+            clippy::disallowed_types,
+            reason = "boxed once at setup; the warm pass only borrows"
+        )]
+        let warm_ekf = match &estimator {
+            Estimator::Ekf(ekf) => Some(Box::new((**ekf).clone())),
+            _ => None,
+        };
         let idle_axis = idle_axis_output(&cfg.adapt, p0.z);
         let mut c = Self {
             cfg,
@@ -864,6 +880,8 @@ impl Controller {
             tare: WrenchTare::new(cfg.tare_settle_steps, cfg.tare_average_steps)?
                 .with_limits(cfg.tare_limits())?,
             drift,
+            warm_ekf,
+            last_ekf_input: None,
             axis,
             impedance: CartesianImpedance::new(cfg.impedance, &p0, &r0)?,
             joint_ref: JointReference::new(cfg.joint, &q0)?,
@@ -1602,19 +1620,18 @@ impl Controller {
                     ekf.estimate().tau_ext
                 } else {
                     let sp = self.joint_ref.setpoint();
+                    let ekf_input = EkfInput {
+                        q: s.q,
+                        dq: s.dq,
+                        tau_pid: u_prev,
+                        jacobian: *jac,
+                        q_d: sp.q_d,
+                        dq_d: sp.dq_d,
+                        int_q_d: sp.int_q_d,
+                    };
+                    self.last_ekf_input = Some(ekf_input);
                     let e = ekf
-                        .step(
-                            &self.model,
-                            &EkfInput {
-                                q: s.q,
-                                dq: s.dq,
-                                tau_pid: u_prev,
-                                jacobian: *jac,
-                                q_d: sp.q_d,
-                                dq_d: sp.dq_d,
-                                int_q_d: sp.int_q_d,
-                            },
-                        )
+                        .step(&self.model, &ekf_input)
                         .map_err(|_| ControllerFault::Estimator)?;
                     out.estimator_healthy = e.healthy;
                     out.nis_average = e.nis_average;
@@ -1911,10 +1928,21 @@ impl Controller {
     /// A dry run of the next cycle's heaviest pure computations at `q`, `dq` (the last
     /// measured state), the results discarded: the forward kinematics, the TCP Jacobian and
     /// twist, the dynamics compensation (the RNEA), the model's and the added payload's gravity
-    /// and the mass matrix (the EKF's CRBA). For the RT loop's spin before a deadline
-    /// (`[rt] warm-compute`): the cycle then meets that code and its data warm. Changes
-    /// nothing; no allocation, no lock, no system call. RT-safe.
-    pub fn warm(&self, q: &JointVector, dq: &JointVector) {
+    /// and the mass matrix (the EKF's CRBA), and one EKF step on a scratch copy of the filter
+    /// with the last cycle's input. For the RT loop's spin before a deadline (`[rt]
+    /// warm-compute`): the cycle then meets that code and its data warm. Changes nothing the
+    /// cycle reads (only the scratch filter); no allocation, no lock, no system call. RT-safe.
+    pub fn warm(&mut self, q: &JointVector, dq: &JointVector) {
+        // The EKF, the largest part of a cycle: its state copied into the scratch filter (plain
+        // data, no allocation) and stepped once on the last input, the result discarded.
+        if let (Estimator::Ekf(ekf), Some(scratch), Some(input)) = (
+            &self.estimator,
+            self.warm_ekf.as_mut(),
+            self.last_ekf_input.as_ref(),
+        ) {
+            scratch.clone_from(ekf);
+            let _ = std::hint::black_box(scratch.step(&self.model, input));
+        }
         let (q, dq) = (std::hint::black_box(q), std::hint::black_box(dq));
         let kin = self.model.forward_kinematics(q);
         let jac = self.model.tcp_jacobian(&kin);

@@ -23,7 +23,7 @@ fn the_warm_pass_changes_nothing_and_allocates_nothing() {
             plain.start_task(TaskParams::probe());
             warmed.start_task(TaskParams::probe());
         }
-        let cycle = &warmed.cycle;
+        let cycle = &mut warmed.cycle;
         warm_allocations += allocations_in(|| cycle.warm());
         plain.step();
         warmed.step();

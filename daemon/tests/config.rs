@@ -846,10 +846,10 @@ fn errors_name_the_file_the_line_the_key_and_what_was_expected() {
 fn the_rt_core_keys_are_read_and_checked() {
     let d = DaemonConfig::default();
     assert!(!d.rt.isolate_non_rt && !d.rt.idle_poll);
-    assert_eq!((d.rt.spin_us, d.rt.cpu_dma_latency_us), (100, None));
-    assert!(!d.rt.warm_cache && !d.rt.warm_compute);
+    assert_eq!((d.rt.spin_us, d.rt.cpu_dma_latency_us), (200, None));
+    assert!(!d.rt.warm_cache && d.rt.warm_compute);
     assert!(
-        parse("[rt]\nwarm-compute = true\n")
+        !parse("[rt]\nwarm-compute = false\n")
             .unwrap()
             .rt
             .warm_compute

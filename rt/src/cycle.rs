@@ -166,7 +166,7 @@ impl<H: Hal> Cycle<H> {
     /// model at the last measured state ([`Controller::warm`]) and the HAL's own
     /// ([`Hal::warm`], the simulated Panda's physics). For the spin before a deadline
     /// (`[rt] warm-compute`). Changes nothing. RT-safe.
-    pub fn warm(&self) {
+    pub fn warm(&mut self) {
         self.controller.warm(&self.state.q, &self.state.dq);
         self.hal.warm();
     }

@@ -61,6 +61,11 @@ pub fn run_loop<H: Hal>(
             }
         }
     };
+    // The warm pass (`Cycle::warm`) takes ~3.5 µs on the development VM (the controller's part
+    // 3.2 µs, criterion `controller/warm_ekf`: the EKF step on a scratch copy, the model's
+    // kinematics and dynamics; then the simulated Panda's first RK4 stage); it runs only when
+    // about five times that is left before the deadline.
+    const WARM_COMPUTE_ROOM_NS: u64 = 20_000;
     // Never spin for a whole period (the config refuses it; this keeps the loop sound anyway).
     let (spin, warm, warm_compute) = match pacing {
         LoopPacing::Nanosleep {
@@ -90,8 +95,9 @@ pub fn run_loop<H: Hal>(
             if warm {
                 prefetch(cycle);
             }
-            if warm_compute {
-                // Inside the margin: a pass longer than what is left of it delays the cycle.
+            // Only with room left in the margin: a pass that outlasts it delays the cycle (the
+            // early wake-up itself was late by up to ~100 µs on the development VM).
+            if warm_compute && now_ns().saturating_add(WARM_COMPUTE_ROOM_NS) <= next {
                 cycle.warm();
             }
             spin_until_ns(next);

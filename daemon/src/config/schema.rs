@@ -182,17 +182,20 @@ pub struct RtConfig {
     pub isolate_non_rt: bool,
     /// Wake this many µs before each deadline and spin on the clock up to it (0 = sleep to the
     /// deadline), 0..=1000; the loop uses at most half the period. Costs that much CPU per
-    /// cycle on the RT core. 100: the cycle then starts within ~1 µs of its deadline unless
-    /// the early wake-up itself is more than 100 µs late (`docs/rt-tuning.md`). Only for the
+    /// cycle on the RT core. 200: the cycle then starts within ~1 µs of its deadline unless
+    /// the early wake-up itself is more than 200 µs late (its p99 was 43-189 µs on the
+    /// development VM, so 100 left the p99 to chance; `docs/rt-tuning.md`). Only for the
     /// daemon's own clock (`nanosleep` pacing): a robot's packets pace without it.
     pub spin_us: u32,
     /// With `spin-us` > 0: before spinning, prefetch the RT cycle's own memory (its state, the
     /// controller's and the HAL's inline data) into the caches.
     pub warm_cache: bool,
     /// With `spin-us` > 0: before spinning, run a dry pass of the next cycle's heaviest pure
-    /// computations, discarded (the controller's kinematics, Jacobian, RNEA and mass matrix at
-    /// the last measured state, and the simulated Panda's model), so that the cycle meets
-    /// that code warm (`docs/rt-tuning.md`). Takes a few µs of the margin.
+    /// computations, discarded (one EKF step on a scratch copy, the controller's kinematics,
+    /// Jacobian, RNEA and mass matrix at the last measured state, and the simulated Panda's
+    /// model), so that the cycle meets that code warm (`docs/rt-tuning.md`: the in-loop compute
+    /// median 13 → 11 µs loaded, 10 → 9 µs idle, tight loop 8). Takes ~3.5 µs of the margin,
+    /// and runs only with 20 µs of it left.
     pub warm_compute: bool,
     /// While osifd runs, hold `/dev/cpu_dma_latency` at this value, µs (0 = idle cores poll
     /// instead of halting, as cyclictest does by default); absent = the kernel's default.
@@ -217,9 +220,9 @@ impl Default for RtConfig {
             timer_slack_ns: 1,
             service_priority: 10,
             isolate_non_rt: false,
-            spin_us: 100,
+            spin_us: 200,
             warm_cache: false,
-            warm_compute: false,
+            warm_compute: true,
             cpu_dma_latency_us: None,
             idle_poll: false,
         }

@@ -396,9 +396,9 @@ mod tests {
             c.pacing,
             osif_rt::LoopPacing::Nanosleep {
                 period_ns: 1_000_000,
-                spin_ns: 100_000,
+                spin_ns: 200_000,
                 warm: false,
-                warm_compute: false
+                warm_compute: true
             }
         );
         assert_eq!(c.max_cycles, Some(5));

@@ -18,11 +18,17 @@ use osif_testkit::watchdog::{KillOnAbort, kill_on_abort};
 pub const DRAIN_BUDGET: Duration = Duration::from_millis(20);
 
 /// The `osif` binary of this build (cargo builds every bin of the workspace before the tests of
-/// `cargo test --workspace`; a narrower invocation builds it here).
+/// `cargo test --workspace`; a narrower invocation builds it here, and so does a tree where it is
+/// older than this build's osifd: both embed the daemon library, so it may be stale).
 pub fn osif_bin() -> std::path::PathBuf {
     let osifd = std::path::PathBuf::from(env!("CARGO_BIN_EXE_osifd"));
     let osif = osifd.with_file_name("osif");
-    if !osif.exists() {
+    let modified = |p: &std::path::Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
+    let stale = match (modified(&osif), modified(&osifd)) {
+        (Some(cli), Some(daemon)) => cli < daemon,
+        _ => true,
+    };
+    if stale {
         let release = osifd.to_string_lossy().contains("/release/");
         let mut c = Command::new(env!("CARGO"));
         c.args(["build", "-p", "osif-cli", "--bin", "osif"]);

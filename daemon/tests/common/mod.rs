@@ -19,25 +19,32 @@ pub const DRAIN_BUDGET: Duration = Duration::from_millis(20);
 
 /// The `osif` binary of this build (cargo builds every bin of the workspace before the tests of
 /// `cargo test --workspace`; a narrower invocation builds it here, and so does a tree where it is
-/// older than this build's osifd: both embed the daemon library, so it may be stale).
+/// older than this build's osifd: both embed the daemon library, so it may be stale). Checked
+/// once per test binary.
 pub fn osif_bin() -> std::path::PathBuf {
-    let osifd = std::path::PathBuf::from(env!("CARGO_BIN_EXE_osifd"));
-    let osif = osifd.with_file_name("osif");
-    let modified = |p: &std::path::Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
-    let stale = match (modified(&osif), modified(&osifd)) {
-        (Some(cli), Some(daemon)) => cli < daemon,
-        _ => true,
-    };
-    if stale {
-        let release = osifd.to_string_lossy().contains("/release/");
-        let mut c = Command::new(env!("CARGO"));
-        c.args(["build", "-p", "osif-cli", "--bin", "osif"]);
-        if release {
-            c.arg("--release");
-        }
-        assert!(c.status().unwrap().success(), "building the osif CLI");
-    }
-    osif
+    static CHECKED: std::sync::OnceLock<std::path::PathBuf> = std::sync::OnceLock::new();
+    CHECKED
+        .get_or_init(|| {
+            let osifd = std::path::PathBuf::from(env!("CARGO_BIN_EXE_osifd"));
+            let osif = osifd.with_file_name("osif");
+            let modified =
+                |p: &std::path::Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
+            let stale = match (modified(&osif), modified(&osifd)) {
+                (Some(cli), Some(daemon)) => cli < daemon,
+                _ => true,
+            };
+            if stale {
+                let release = osifd.to_string_lossy().contains("/release/");
+                let mut c = Command::new(env!("CARGO"));
+                c.args(["build", "-p", "osif-cli", "--bin", "osif"]);
+                if release {
+                    c.arg("--release");
+                }
+                assert!(c.status().unwrap().success(), "building the osif CLI");
+            }
+            osif
+        })
+        .clone()
 }
 
 /// A running osifd (killed by a watchdog that fires).

@@ -20,6 +20,15 @@ fn osif(prefix: &str, args: &[&str]) -> std::process::Output {
     osif_cli(prefix, args)
 }
 
+/// The daemon refused the task as out of range naming `field` (exit 3), and nothing started.
+fn assert_refused_and_idle(o: &std::process::Output, field: &str, observer: &mut RawClient) {
+    assert_eq!(o.status.code(), Some(3), "{o:?}");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains(field) && err.contains("out-of-range"), "{err}");
+    let s = observer.wait_for_state(Duration::from_secs(5)).unwrap();
+    assert_ne!(s.robot_state, RobotStateCode::Running as u32);
+}
+
 #[test]
 fn a_wall_is_probed_along_minus_x_and_bad_directions_and_clearances_are_refused() {
     let _w = Watchdog::arm("cli_direction", Duration::from_secs(300));
@@ -50,14 +59,7 @@ fn a_wall_is_probed_along_minus_x_and_bad_directions_and_clearances_are_refused(
             "0.1",
         ],
     );
-    assert_eq!(o.status.code(), Some(3), "{o:?}");
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(
-        err.contains("clear-m") && err.contains("out-of-range"),
-        "{err}"
-    );
-    let s = observer.wait_for_state(Duration::from_secs(5)).unwrap();
-    assert_ne!(s.robot_state, RobotStateCode::Running as u32);
+    assert_refused_and_idle(&o, "clear-m", &mut observer);
 
     // The wall along -x with 1 cm declared free.
     let o = osif(
@@ -109,14 +111,7 @@ fn a_probe_declares_its_stiffest_surface_and_a_bad_one_is_refused() {
     assert_eq!(o.status.code(), Some(2), "{o:?}");
     for bad in ["50", "2e7"] {
         let o = osif(&prefix, &["probe", "--k-e-max", bad]);
-        assert_eq!(o.status.code(), Some(3), "{bad}: {o:?}");
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert!(
-            err.contains("k-e-max") && err.contains("out-of-range"),
-            "{err}"
-        );
-        let s = observer.wait_for_state(Duration::from_secs(5)).unwrap();
-        assert_ne!(s.robot_state, RobotStateCode::Running as u32);
+        assert_refused_and_idle(&o, "k-e-max", &mut observer);
     }
 
     let duration = |extra: &[&str]| {

@@ -729,8 +729,18 @@ impl Default for TareDrift {
 }
 
 impl TareDrift {
-    /// Off: no correction (between tasks, during moves). RT-safe.
+    /// Off: no correction (between tasks, during moves). RT-safe. Called every cycle without a
+    /// tare, so an inactive drift returns at once (its correction is zero, and
+    /// [`TareDrift::start`] resets it fully): resetting it would copy the 13 KiB delay line
+    /// each cycle.
     pub fn clear(&mut self) {
+        if self.active {
+            self.reset();
+        }
+    }
+
+    /// Every field at its default but the delay line's storage (emptied by `len = 0`).
+    fn reset(&mut self) {
         *self = Self {
             pending: self.pending,
             ..Self::default()
@@ -739,7 +749,7 @@ impl TareDrift {
 
     /// Starts following from a tare taken at axis coordinate `s0`. RT-safe.
     pub fn start(&mut self, s0: f64) {
-        self.clear();
+        self.reset();
         if s0.is_finite() {
             self.s0 = s0;
             self.active = true;

@@ -20,6 +20,19 @@ fn osif(prefix: &str, args: &[&str]) -> std::process::Output {
     osif_cli(prefix, args)
 }
 
+/// The CLI's stdout of a task that completed (exit 0, outcome `completed`).
+fn completed_output(o: &std::process::Output) -> String {
+    let out = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{out}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(out.contains("completed"), "{out}");
+    out
+}
+
 /// The daemon refused the task as out of range naming `field` (exit 3), and nothing started.
 fn assert_refused_and_idle(o: &std::process::Output, field: &str, observer: &mut RawClient) {
     assert_eq!(o.status.code(), Some(3), "{o:?}");
@@ -76,14 +89,7 @@ fn a_wall_is_probed_along_minus_x_and_bad_directions_and_clearances_are_refused(
             "20",
         ],
     );
-    let out = String::from_utf8_lossy(&o.stdout);
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{out}\n{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    assert!(out.contains("completed"), "{out}");
+    completed_output(&o);
     let s = observer.wait_for_state(Duration::from_secs(5)).unwrap();
     assert_eq!(s.task_direction_o, [-1.0, 0.0, 0.0]);
     let p = s.contact_point().expect("the contact point is latched");
@@ -117,15 +123,7 @@ fn a_probe_declares_its_stiffest_surface_and_a_bad_one_is_refused() {
     let duration = |extra: &[&str]| {
         let mut args = vec!["probe", "--hold", "0.5", "--f-ref", "20"];
         args.extend_from_slice(extra);
-        let o = osif(&prefix, &args);
-        let out = String::from_utf8_lossy(&o.stdout).into_owned();
-        assert_eq!(
-            o.status.code(),
-            Some(0),
-            "{out}\n{}",
-            String::from_utf8_lossy(&o.stderr)
-        );
-        assert!(out.contains("completed"), "{out}");
+        let out = completed_output(&osif(&prefix, &args));
         // The summary's ground-truth metrics: the impact within the 10 N limit, one switch.
         let peak = numbers_after(&out, "impact peak", 1)[0];
         assert!(peak > 0.5 && peak <= 10.0, "{out}");

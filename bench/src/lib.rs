@@ -3,6 +3,7 @@
 #![deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 pub mod cyclictest;
 pub mod fll;
+pub mod isolate;
 pub mod math_check;
 pub mod model_check;
 pub mod osifd_process;

@@ -44,6 +44,14 @@ impl Variant {
         })
     }
 
+    /// `key = value` under `[rt]` unless the variant sets `key` itself.
+    pub fn with_default(mut self, key: &str, value: &str) -> Self {
+        if !self.rt.iter().any(|(k, _)| k == key) {
+            self.rt.push((key.to_string(), value.to_string()));
+        }
+        self
+    }
+
     /// The config file's text (every other key: osifd's default).
     pub fn config_toml(&self, scenario: Option<&Path>) -> String {
         let mut s = String::from("[rt]\n");
@@ -193,6 +201,13 @@ mod tests {
         );
         // The config osifd will read is a valid one.
         osif_daemon::config::DaemonConfig::from_toml_str(&v.config_toml(None), "v.toml").unwrap();
+        // The harness's core goes in unless the variant names one.
+        let v = Variant::parse("a:spin-us=0")
+            .unwrap()
+            .with_default("cpu", "1");
+        assert_eq!(v.describe(), "spin-us=0,cpu=1");
+        let v = Variant::parse("b:cpu=0").unwrap().with_default("cpu", "1");
+        assert_eq!(v.describe(), "cpu=0");
         assert!(Variant::parse(":spin-us=1").is_err());
         assert!(Variant::parse("x:spin-us").is_err());
     }

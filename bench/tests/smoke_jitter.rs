@@ -127,6 +127,8 @@ fn jitter_json_has_every_documented_key() {
     let lower_bound = get(&v, "cyclictest.periods_skipped_lower_bound");
     assert!(lower_bound.is_boolean() || lower_bound.is_null());
     assert!(get(&v, "date").is_string());
+    // Without --isolate nothing was moved, and the report says so.
+    assert!(get(&v, "isolation").is_null());
     assert_eq!(get(&v, "seconds"), 1);
     assert_eq!(get(&v, "osifd.cycles"), 1000);
     assert_eq!(get(&v, "clients"), 1);

@@ -86,7 +86,7 @@ pub fn place_non_rt_threads(cfg: &mut DaemonConfig) -> Option<bool> {
     if !cfg.rt.isolate_non_rt {
         return None;
     }
-    let rt_core = cfg.rt.cpu.or_else(osif_rt::last_core)?;
+    let rt_core = cfg.rt.cpu.or_else(osif_rt::default_rt_core)?;
     cfg.rt.cpu = Some(rt_core);
     Some(osif_rt::keep_off_core(rt_core))
 }
@@ -128,7 +128,7 @@ impl IdlePoll {
         if !cfg.rt.idle_poll {
             return None;
         }
-        let cpu = cfg.rt.cpu.or_else(osif_rt::last_core)?;
+        let cpu = cfg.rt.cpu.or_else(osif_rt::default_rt_core)?;
         let path = std::path::PathBuf::from(format!(
             "/sys/devices/system/cpu/cpu{cpu}/power/pm_qos_resume_latency_us"
         ));

@@ -40,7 +40,8 @@ pub mod timing;
 
 pub use cycle::{Cycle, RobotState};
 pub use os::{
-    Realtime, RtGranted, RtSettings, RtSetupError, keep_off_core, last_core, pause,
-    set_service_thread_priority, setup_current_thread,
+    Realtime, RtGranted, RtSettings, RtSetupError, choose_rt_core, default_rt_core,
+    format_cpu_list, keep_off_core, parse_cpu_list, pause, set_service_thread_priority,
+    setup_current_thread,
 };
 pub use run_loop::{LoopExit, LoopPacing, SHUTDOWN_HOLD_CYCLES, run_loop};

@@ -66,9 +66,77 @@ pub fn keep_off_core(rt_core: usize) -> bool {
     }
 }
 
-/// The last core (the default RT core: the kernel and other work keep core 0).
-pub fn last_core() -> Option<usize> {
-    core_affinity::get_core_ids().and_then(|ids| ids.iter().map(|c| c.id).max())
+/// The RT thread's default core (`[rt] cpu` absent): the last core the kernel isolates
+/// (`isolcpus=`, listed in `/sys/devices/system/cpu/isolated`) when it isolates any, else the
+/// last core the calling thread may run on (the kernel and other work keep core 0). The
+/// isolated cores come first because `isolcpus=` leaves them out of every process's affinity:
+/// "the last core we may run on" would be a housekeeping core on exactly the PC laid out for
+/// real time (deploy/README.md, section 3).
+pub fn default_rt_core() -> Option<usize> {
+    let isolated = std::fs::read_to_string("/sys/devices/system/cpu/isolated")
+        .ok()
+        .and_then(|s| parse_cpu_list(&s))
+        .unwrap_or_default();
+    let allowed: Vec<usize> = core_affinity::get_core_ids()
+        .map(|ids| ids.iter().map(|c| c.id).collect())
+        .unwrap_or_default();
+    choose_rt_core(&isolated, &allowed)
+}
+
+/// [`default_rt_core`]'s rule: the last isolated core, else the last allowed one.
+pub fn choose_rt_core(isolated: &[usize], allowed: &[usize]) -> Option<usize> {
+    isolated
+        .iter()
+        .max()
+        .or_else(|| allowed.iter().max())
+        .copied()
+}
+
+/// A kernel CPU list (`0-2,5`, as in `/sys/devices/system/cpu/isolated` and
+/// `/proc/irq/N/smp_affinity_list`), sorted and without duplicates; an empty or blank text is
+/// the empty list. `None` for anything else. Cores beyond 4095 are refused (no such machine;
+/// it bounds what a corrupt file can make us allocate).
+pub fn parse_cpu_list(text: &str) -> Option<Vec<usize>> {
+    const MAX_CPU: usize = 4095;
+    let mut cpus = Vec::new();
+    for part in text.trim().split(',').filter(|p| !p.trim().is_empty()) {
+        let (lo, hi) = match part.trim().split_once('-') {
+            Some((a, b)) => (a.trim().parse().ok()?, b.trim().parse().ok()?),
+            None => {
+                let c: usize = part.trim().parse().ok()?;
+                (c, c)
+            }
+        };
+        if lo > hi || hi > MAX_CPU {
+            return None;
+        }
+        cpus.extend(lo..=hi);
+    }
+    cpus.sort_unstable();
+    cpus.dedup();
+    Some(cpus)
+}
+
+/// A CPU list in the kernel's form (`0-2,5`; empty for none), [`parse_cpu_list`]'s inverse.
+pub fn format_cpu_list(cpus: &[usize]) -> String {
+    let mut sorted = cpus.to_vec();
+    sorted.sort_unstable();
+    sorted.dedup();
+    let mut parts = Vec::new();
+    let mut i = 0;
+    while i < sorted.len() {
+        let start = sorted[i];
+        while i + 1 < sorted.len() && sorted[i + 1] == sorted[i] + 1 {
+            i += 1;
+        }
+        parts.push(if sorted[i] == start {
+            start.to_string()
+        } else {
+            format!("{start}-{}", sorted[i])
+        });
+        i += 1;
+    }
+    parts.join(",")
 }
 
 /// Applies the settings to the calling thread (call it first thing on the RT thread).
@@ -81,7 +149,7 @@ pub fn setup_current_thread(s: &RtSettings) -> Result<RtGranted, RtSetupError> {
         g.failures
             .push(format!("mlockall: {}", std::io::Error::last_os_error()));
     }
-    let cpu = s.cpu.or_else(last_core);
+    let cpu = s.cpu.or_else(default_rt_core);
     if let Some(cpu) = cpu {
         if core_affinity::set_for_current(core_affinity::CoreId { id: cpu }) {
             g.cpu = Some(cpu);
@@ -260,11 +328,46 @@ mod tests {
                 let expected: Vec<usize> = before.into_iter().filter(|&c| c != core).collect();
                 assert_eq!(after, expected);
                 // The RT thread's default core is found before narrowing (daemon's
-                // place_non_rt_threads): afterwards "the last core" is another one.
-                assert_ne!(last_core(), Some(core));
+                // place_non_rt_threads): afterwards "the last core" is another one (on a
+                // kernel that isolates none; an isolated core is the default either way).
+                let isolated = std::fs::read_to_string("/sys/devices/system/cpu/isolated")
+                    .ok()
+                    .and_then(|s| parse_cpu_list(&s))
+                    .unwrap_or_default();
+                if isolated.is_empty() {
+                    assert_ne!(default_rt_core(), Some(core));
+                }
             }
         })
         .join()
         .unwrap();
+    }
+
+    #[test]
+    fn cpu_lists_read_and_write_the_kernels_form() {
+        assert_eq!(parse_cpu_list("0-2,5\n"), Some(vec![0, 1, 2, 5]));
+        assert_eq!(parse_cpu_list("7"), Some(vec![7]));
+        assert_eq!(parse_cpu_list(""), Some(vec![]));
+        assert_eq!(parse_cpu_list("\n"), Some(vec![]));
+        assert_eq!(parse_cpu_list("3,1-2,2"), Some(vec![1, 2, 3]));
+        for bad in ["a", "2-1", "1-", "-1", "0-99999", "1;2"] {
+            assert_eq!(parse_cpu_list(bad), None, "{bad:?}");
+        }
+        assert_eq!(format_cpu_list(&[5, 0, 1, 2, 7, 8]), "0-2,5,7-8");
+        assert_eq!(format_cpu_list(&[]), "");
+        for cpus in [vec![0], vec![0, 1], vec![1, 3, 4, 5, 9]] {
+            assert_eq!(parse_cpu_list(&format_cpu_list(&cpus)), Some(cpus));
+        }
+    }
+
+    /// `isolcpus=7` on an 8-core PC: every process's affinity is 0-6, and the RT thread's
+    /// default must still be the isolated core; without isolation, the last allowed core.
+    #[test]
+    fn the_default_rt_core_is_the_isolated_one_when_the_kernel_isolates_any() {
+        let housekeeping: Vec<usize> = (0..7).collect();
+        assert_eq!(choose_rt_core(&[7], &housekeeping), Some(7));
+        assert_eq!(choose_rt_core(&[6, 7], &[0, 1, 2, 3, 4, 5]), Some(7));
+        assert_eq!(choose_rt_core(&[], &[0, 1]), Some(1));
+        assert_eq!(choose_rt_core(&[], &[]), None);
     }
 }

@@ -838,7 +838,7 @@ fn pong(prefix: &str, cpu: Option<usize>) -> Result<(), String> {
 /// The ping side: spawns the pong process, waits until it answers, then times round trips
 /// for `seconds`.
 fn ping(prefix: &str, seconds: u64) -> Result<Value, String> {
-    let last = osif_rt::last_core().unwrap_or(0);
+    let last = osif_rt::default_rt_core().unwrap_or(0);
     let exe = std::env::current_exe().map_err(|e| e.to_string())?;
     let mut child = Command::new(exe)
         .args(["--pong", prefix, "--pong-cpu", &last.to_string()])

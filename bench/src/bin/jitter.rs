@@ -28,6 +28,7 @@
 
 use clap::Parser;
 use osif_bench::cyclictest::{self, CyclictestHistogram, CyclictestRun};
+use osif_bench::isolate::{self, Isolation};
 use osif_bench::osifd_process::Variant;
 use osif_bench::rt_run::{self, PublisherLive, round3};
 use osif_control::task::TaskParams;
@@ -42,8 +43,8 @@ use serde_json::{Value, json};
 use std::io::{BufRead, Write};
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -99,18 +100,95 @@ struct Args {
     /// `--osifd`: also cyclictest `--laptop` (without its /dev/cpu_dma_latency = 0) as a row.
     #[arg(long)]
     ct_laptop: bool,
+    /// The RT core of every row (default: osifd's, the last isolated core or else the last
+    /// core this process may use).
+    #[arg(long)]
+    cpu: Option<usize>,
+    /// Keep the RT core for the RT thread for the run, as `isolcpus=` would on a robot PC
+    /// (deploy/README.md, section 3): every other task and device interrupt that can leave it
+    /// is moved off it, and put back at the end (or at the next start after an interrupted
+    /// run). The load and the clients then run on the other cores. Needs root.
+    #[arg(long)]
+    isolate: bool,
     /// Internal: run as a churning state client on this service prefix.
     #[arg(long, hide = true)]
     churn_client: Option<String>,
+    /// What `--isolate` did, for the reports (null without it).
+    #[arg(skip)]
+    isolation: Value,
+}
+
+static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_signal(_: libc::c_int) {
+    INTERRUPTED.store(true, Ordering::Relaxed);
+}
+
+/// `--isolate`: the RT core emptied for the run. The isolation is kept where a signal watcher
+/// can put it back before the process dies on Ctrl-C or SIGTERM (a kill -9 leaves the journal,
+/// undone at the next `--isolate` start).
+fn isolate(args: &mut Args, cpu: usize) -> Result<Arc<Mutex<Option<Isolation>>>, String> {
+    let journal = isolate::default_journal();
+    let iso = Isolation::apply(cpu, isolate::all_task_ids(), true, &journal)?;
+    let s = iso.summary().clone();
+    eprintln!(
+        "isolated core {cpu}: {} tasks and {} interrupts moved off it ({} per-CPU tasks and {} interrupts stay); journal {}",
+        s.tasks_moved,
+        s.irqs_moved,
+        s.tasks_stayed,
+        s.irqs_stayed,
+        journal.display()
+    );
+    args.isolation = json!({
+        "core": cpu,
+        "tasks_moved": s.tasks_moved,
+        "tasks_stayed": s.tasks_stayed,
+        "irqs_moved": s.irqs_moved,
+        "irqs_stayed": s.irqs_stayed,
+    });
+    let shared = Arc::new(Mutex::new(Some(iso)));
+    // SAFETY: installing a handler that only stores to an atomic (async-signal-safe).
+    unsafe {
+        libc::signal(libc::SIGINT, on_signal as *const () as libc::sighandler_t);
+        libc::signal(libc::SIGTERM, on_signal as *const () as libc::sighandler_t);
+    }
+    let watched = shared.clone();
+    std::thread::spawn(move || {
+        loop {
+            std::thread::sleep(Duration::from_millis(50));
+            if INTERRUPTED.load(Ordering::Relaxed) {
+                if let Some(iso) = watched.lock().ok().and_then(|mut g| g.take()) {
+                    eprintln!("interrupted: {} affinities put back", iso.restore());
+                }
+                std::process::exit(130);
+            }
+        }
+    });
+    Ok(shared)
 }
 
 fn main() {
-    let args = Args::parse();
+    let mut args = Args::parse();
     iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
     if let Some(prefix) = &args.churn_client {
         churn_client(prefix);
         return;
     }
+    // The RT core is decided before `--isolate` narrows this process's affinity (after it,
+    // "the last core this process may use" is another one), and given to every row.
+    let cpu = args.cpu.or_else(osif_rt::default_rt_core).unwrap_or(0);
+    args.cpu = Some(cpu);
+    let isolation = if args.isolate {
+        match isolate(&mut args, cpu) {
+            Ok(iso) => Some(iso),
+            Err(e) => {
+                eprintln!("error: {e}");
+                std::process::exit(2);
+            }
+        }
+    } else {
+        None
+    };
     let result = if args.osifd {
         run_process(&args)
     } else if args.flood_hz.is_some() {
@@ -118,6 +196,9 @@ fn main() {
     } else {
         run(&args)
     };
+    if let Some(iso) = isolation.and_then(|m| m.lock().ok().and_then(|mut g| g.take())) {
+        eprintln!("isolation ended: {} affinities put back", iso.restore());
+    }
     if let Err(e) = result {
         eprintln!("error: {e}");
         std::process::exit(2);
@@ -511,8 +592,9 @@ fn run(args: &Args) -> Result<(), String> {
     }
     let date = rt_run::utc_now_iso();
     let prefix = rt_run::unique_prefix("jitter");
-    let cfg = rt_run::daemon_config(args.scenario.as_deref());
-    let cpu = osif_rt::last_core().unwrap_or(0);
+    let cpu = args.cpu.unwrap_or(0);
+    let mut cfg = rt_run::daemon_config(args.scenario.as_deref());
+    cfg.rt.cpu = Some(cpu);
     let load_stop = Arc::new(AtomicBool::new(false));
     let load = args.load.then(|| {
         eprintln!("load: a busy arithmetic thread on core 0");
@@ -543,6 +625,7 @@ fn run(args: &Args) -> Result<(), String> {
     let ct_q = |p: f64| ct.as_ref().map(|h| h.quantile_us(p));
     let report = json!({
         "schema": "osif-jitter/1",
+        "isolation": args.isolation,
         "date": date,
         "seconds": args.seconds,
         "realtime": o.realtime,
@@ -1005,8 +1088,9 @@ fn run_flood(args: &Args) -> Result<(), String> {
         return Err("--seconds must be at least 1".into());
     }
     let date = rt_run::utc_now_iso();
-    let cfg = rt_run::daemon_config(args.scenario.as_deref());
-    let cpu = osif_rt::last_core().unwrap_or(0);
+    let cpu = args.cpu.unwrap_or(0);
+    let mut cfg = rt_run::daemon_config(args.scenario.as_deref());
+    cfg.rt.cpu = Some(cpu);
     let load_stop = Arc::new(AtomicBool::new(false));
     let load = args.load.then(|| {
         eprintln!("load: a busy arithmetic thread on core 0");
@@ -1057,6 +1141,7 @@ fn run_flood(args: &Args) -> Result<(), String> {
     let q = |r: &FloodRun, p: f64| r.timing.wake.quantile_us(p);
     let report = json!({
         "schema": "osif-jitter-flood/1",
+        "isolation": args.isolation,
         "date": date,
         "seconds": args.seconds,
         "load": args.load,
@@ -1272,19 +1357,24 @@ fn run_process(args: &Args) -> Result<(), String> {
     if args.ct_laptop {
         rows.push(Row::Cyclictest { laptop: true });
     }
+    // Every osifd on the rows' core (its own default would be another after `--isolate`).
+    let core = args.cpu.unwrap_or(0).to_string();
     if args.variant.is_empty() {
-        rows.push(Row::Osifd(Variant::parse("default")?));
+        rows.push(Row::Osifd(
+            Variant::parse("default")?.with_default("cpu", &core),
+        ));
     }
     for v in &args.variant {
-        rows.push(Row::Osifd(Variant::parse(v)?));
+        rows.push(Row::Osifd(Variant::parse(v)?.with_default("cpu", &core)));
     }
     if args.in_process {
         rows.push(Row::InProcess);
     }
     rows.push(Row::Tight);
     let date = rt_run::utc_now_iso();
-    let cfg = rt_run::daemon_config(args.scenario.as_deref());
-    let cpu = osif_rt::last_core().unwrap_or(0);
+    let cpu = args.cpu.unwrap_or(0);
+    let mut cfg = rt_run::daemon_config(args.scenario.as_deref());
+    cfg.rt.cpu = Some(cpu);
     let cycles = (args.seconds * 1000 / args.rounds).max(1);
     let dir = std::env::temp_dir();
     let load_stop = Arc::new(AtomicBool::new(false));
@@ -1413,6 +1503,7 @@ fn run_process(args: &Args) -> Result<(), String> {
     }
     let report = json!({
         "schema": "osif-jitter-osifd/1",
+        "isolation": args.isolation,
         "date": date,
         "seconds": args.seconds,
         "rounds": args.rounds,
@@ -1440,6 +1531,12 @@ fn print_process_report(r: &Value) {
         "jitter --osifd, {} s per row ({} rounds) at 1 kHz on core {}, load {}, clients {}",
         r["seconds"], r["rounds"], r["cpu"], r["load"], r["clients"]
     );
+    if let Some(i) = r["isolation"].as_object() {
+        println!(
+            "  isolated: {} tasks and {} interrupts off core {} ({} per-CPU tasks, {} interrupts stayed)",
+            i["tasks_moved"], i["irqs_moved"], i["core"], i["tasks_stayed"], i["irqs_stayed"]
+        );
+    }
     println!(
         "  {:<24} {:>6} {:>6} {:>6} {:>7} {:>7} {:>6} {:>7} | {:>7} {:>7} | {:>5} {:>5} {:>6}",
         "row",

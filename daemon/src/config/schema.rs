@@ -150,7 +150,8 @@ pub struct DaemonConfig {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
 pub struct RtConfig {
-    /// CPU the RT thread is pinned to (0-based); absent = the last online core.
+    /// CPU the RT thread is pinned to (0-based); absent = the last isolated core
+    /// (`isolcpus=`) if the kernel isolates any, else the last core osifd may run on.
     pub cpu: Option<usize>,
     /// SCHED_FIFO priority of the RT thread, 1..=99 (80: above IRQ threads' default 50, below
     /// the kernel's watchdogs at 99).

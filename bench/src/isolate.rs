@@ -69,8 +69,12 @@ impl Moved {
 pub struct IsolationSummary {
     pub core: usize,
     pub tasks_moved: usize,
-    /// Tasks that may run on the core and refused to leave it (per-CPU kernel threads).
+    /// Tasks that may run on the core and elsewhere and refused to leave it (kernel threads
+    /// whose affinity the kernel keeps).
     pub tasks_stayed: usize,
+    /// Tasks bound to the core alone, left there: per-CPU kernel threads, or whatever someone
+    /// pinned there on purpose (worth a look on a robot PC: `ps -eLo pid,psr,comm`).
+    pub tasks_pinned: usize,
     pub irqs_moved: usize,
     /// Interrupts that refused (per-CPU, or managed by their driver).
     pub irqs_stayed: usize,
@@ -125,7 +129,11 @@ impl Isolation {
             let Ok(cpus) = task_affinity(tid) else {
                 continue; // gone
             };
-            if !cpus.contains(&core) || cpus.len() < 2 {
+            if !cpus.contains(&core) {
+                continue;
+            }
+            if cpus.len() < 2 {
+                summary.tasks_pinned += 1;
                 continue;
             }
             let narrowed: Vec<usize> = cpus.iter().copied().filter(|&c| c != core).collect();

@@ -132,9 +132,10 @@ fn isolate(args: &mut Args, cpu: usize) -> Result<Arc<Mutex<Option<Isolation>>>,
     let iso = Isolation::apply(cpu, isolate::all_task_ids(), true, &journal)?;
     let s = iso.summary().clone();
     eprintln!(
-        "isolated core {cpu}: {} tasks and {} interrupts moved off it ({} per-CPU tasks and {} interrupts stay); journal {}",
+        "isolated core {cpu}: {} tasks and {} interrupts moved off it; {} tasks bound to it alone, {} that refused and {} interrupts that refused stay; journal {}",
         s.tasks_moved,
         s.irqs_moved,
+        s.tasks_pinned,
         s.tasks_stayed,
         s.irqs_stayed,
         journal.display()
@@ -143,6 +144,7 @@ fn isolate(args: &mut Args, cpu: usize) -> Result<Arc<Mutex<Option<Isolation>>>,
         "core": cpu,
         "tasks_moved": s.tasks_moved,
         "tasks_stayed": s.tasks_stayed,
+        "tasks_pinned": s.tasks_pinned,
         "irqs_moved": s.irqs_moved,
         "irqs_stayed": s.irqs_stayed,
     });
@@ -1533,8 +1535,13 @@ fn print_process_report(r: &Value) {
     );
     if let Some(i) = r["isolation"].as_object() {
         println!(
-            "  isolated: {} tasks and {} interrupts off core {} ({} per-CPU tasks, {} interrupts stayed)",
-            i["tasks_moved"], i["irqs_moved"], i["core"], i["tasks_stayed"], i["irqs_stayed"]
+            "  isolated: {} tasks and {} interrupts off core {} ({} tasks bound to it, {} tasks and {} interrupts refused)",
+            i["tasks_moved"],
+            i["irqs_moved"],
+            i["core"],
+            i["tasks_pinned"],
+            i["tasks_stayed"],
+            i["irqs_stayed"]
         );
     }
     println!(

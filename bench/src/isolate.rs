@@ -14,7 +14,7 @@
 //!
 //! Needs root (CAP_SYS_NICE for other users' tasks, root for `/proc/irq`). Not for the RT path.
 
-use osif_rt::{format_cpu_list, parse_cpu_list};
+use osif_rt::{format_cpu_list, parse_cpu_list, set_thread_affinity, thread_affinity};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
@@ -64,8 +64,8 @@ impl Moved {
     }
 }
 
-/// What [`Isolation::apply`] did.
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
+/// What [`Isolation::apply`] did (the `isolation` object of `jitter`'s reports).
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize)]
 pub struct IsolationSummary {
     pub core: usize,
     pub tasks_moved: usize,
@@ -126,7 +126,7 @@ impl Isolation {
         };
         let mut denied = 0usize;
         for tid in tids {
-            let Ok(cpus) = task_affinity(tid) else {
+            let Ok(cpus) = thread_affinity(tid) else {
                 continue; // gone
             };
             if !cpus.contains(&core) {
@@ -136,10 +136,10 @@ impl Isolation {
                 summary.tasks_pinned += 1;
                 continue;
             }
-            let narrowed: Vec<usize> = cpus.iter().copied().filter(|&c| c != core).collect();
+            let narrowed = without(&cpus, core);
             let m = Moved::Task { tid, cpus };
             record(&m)?;
-            match set_task_affinity(tid, &narrowed) {
+            match set_thread_affinity(tid, &narrowed) {
                 Ok(()) => {
                     moved.push(m);
                     summary.tasks_moved += 1;
@@ -167,7 +167,7 @@ impl Isolation {
                 if !cpus.contains(&core) || cpus.len() < 2 {
                     continue;
                 }
-                let narrowed: Vec<usize> = cpus.iter().copied().filter(|&c| c != core).collect();
+                let narrowed = without(&cpus, core);
                 let m = Moved::Irq { irq, cpus };
                 record(&m)?;
                 match std::fs::write(&path, format_cpu_list(&narrowed)) {
@@ -224,9 +224,13 @@ pub fn restore_journal(journal: &Path) -> Result<usize, String> {
     Ok(n)
 }
 
+fn without(cpus: &[usize], core: usize) -> Vec<usize> {
+    cpus.iter().copied().filter(|&c| c != core).collect()
+}
+
 fn put_back(m: &Moved) -> bool {
     match m {
-        Moved::Task { tid, cpus } => set_task_affinity(*tid, cpus).is_ok(),
+        Moved::Task { tid, cpus } => set_thread_affinity(*tid, cpus).is_ok(),
         Moved::Irq { irq, cpus } => {
             std::fs::write(irq_list_path(irq), format_cpu_list(cpus)).is_ok()
         }
@@ -275,36 +279,6 @@ fn irq_ids() -> Vec<String> {
 
 fn irq_list_path(irq: &str) -> PathBuf {
     PathBuf::from(format!("/proc/irq/{irq}/smp_affinity_list"))
-}
-
-/// A thread's CPU affinity.
-pub fn task_affinity(tid: i32) -> std::io::Result<Vec<usize>> {
-    // SAFETY: a zeroed cpu_set_t is a valid empty set that sched_getaffinity fills; CPU_ISSET
-    // reads within it (c < CPU_SETSIZE).
-    unsafe {
-        let mut set: libc::cpu_set_t = std::mem::zeroed();
-        if libc::sched_getaffinity(tid, std::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
-            return Err(std::io::Error::last_os_error());
-        }
-        Ok((0..libc::CPU_SETSIZE as usize)
-            .filter(|&c| libc::CPU_ISSET(c, &set))
-            .collect())
-    }
-}
-
-/// Sets a thread's CPU affinity.
-pub fn set_task_affinity(tid: i32, cpus: &[usize]) -> std::io::Result<()> {
-    // SAFETY: as in `task_affinity`; CPU_SET only for cores below CPU_SETSIZE.
-    unsafe {
-        let mut set: libc::cpu_set_t = std::mem::zeroed();
-        for &c in cpus.iter().filter(|&&c| c < libc::CPU_SETSIZE as usize) {
-            libc::CPU_SET(c, &mut set);
-        }
-        if libc::sched_setaffinity(tid, std::mem::size_of::<libc::cpu_set_t>(), &set) != 0 {
-            return Err(std::io::Error::last_os_error());
-        }
-    }
-    Ok(())
 }
 
 /// The calling thread's id.
@@ -359,7 +333,7 @@ mod tests {
             let _ = stop_rx.recv();
         });
         let tid = rx.recv().unwrap();
-        let before = task_affinity(tid).unwrap();
+        let before = thread_affinity(tid).unwrap();
         let core = *before.iter().max().unwrap();
         let dir = std::env::temp_dir().join(format!("osif-isolate-test-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
@@ -369,7 +343,7 @@ mod tests {
             assert_eq!(iso.summary().tasks_moved, 0);
         } else {
             assert_eq!(iso.summary().tasks_moved, 1);
-            let during = task_affinity(tid).unwrap();
+            let during = thread_affinity(tid).unwrap();
             assert!(!during.contains(&core));
             assert_eq!(during.len(), before.len() - 1);
             // What an interruption would leave behind: the thread and its set.
@@ -380,19 +354,18 @@ mod tests {
             );
         }
         assert_eq!(iso.restore(), usize::from(before.len() >= 2));
-        assert_eq!(task_affinity(tid).unwrap(), before);
+        assert_eq!(thread_affinity(tid).unwrap(), before);
         assert!(!journal.exists());
         // A journal left by a run that died is undone at the next start.
         if before.len() >= 2 {
-            let narrowed: Vec<usize> = before.iter().copied().filter(|&c| c != core).collect();
-            set_task_affinity(tid, &narrowed).unwrap();
+            set_thread_affinity(tid, &without(&before, core)).unwrap();
             std::fs::write(
                 &journal,
                 format!("task {tid} {}\n", format_cpu_list(&before)),
             )
             .unwrap();
             let iso = Isolation::apply(core, [], false, &journal).unwrap();
-            assert_eq!(task_affinity(tid).unwrap(), before);
+            assert_eq!(thread_affinity(tid).unwrap(), before);
             drop(iso);
             assert!(!journal.exists());
         }

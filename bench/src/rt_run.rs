@@ -33,12 +33,7 @@ pub fn now_ns() -> u64 {
 
 /// Pins the calling thread to one core; `false` when refused.
 pub fn pin_current_thread(cpu: usize) -> bool {
-    // SAFETY: a zeroed cpu_set_t filled with CPU_SET for the calling thread (pid 0).
-    unsafe {
-        let mut set: libc::cpu_set_t = std::mem::zeroed();
-        libc::CPU_SET(cpu, &mut set);
-        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) == 0
-    }
+    cpu < libc::CPU_SETSIZE as usize && osif_rt::set_thread_affinity(0, &[cpu]).is_ok()
 }
 
 /// The default scenario, `config/scenarios/probe-10n.toml` of this workspace.

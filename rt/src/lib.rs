@@ -41,7 +41,7 @@ pub mod timing;
 pub use cycle::{Cycle, RobotState};
 pub use os::{
     Realtime, RtGranted, RtSettings, RtSetupError, choose_rt_core, default_rt_core,
-    format_cpu_list, keep_off_core, parse_cpu_list, pause, set_service_thread_priority,
-    setup_current_thread,
+    format_cpu_list, isolated_cores, keep_off_core, parse_cpu_list, pause,
+    set_service_thread_priority, set_thread_affinity, setup_current_thread, thread_affinity,
 };
 pub use run_loop::{LoopExit, LoopPacing, SHUTDOWN_HOLD_CYCLES, run_loop};

@@ -49,21 +49,54 @@ pub struct RtSetupError(pub String);
 /// is moved to a core the process was kept from. Setup; best effort: returns whether the kernel
 /// accepted it, `false` when no other core is left (a 1-core machine).
 pub fn keep_off_core(rt_core: usize) -> bool {
-    if rt_core >= 1024 {
+    if rt_core >= libc::CPU_SETSIZE as usize {
         return false;
     }
-    // SAFETY: a zeroed cpu_set_t is a valid empty set; sched_getaffinity fills it for the
-    // calling thread (pid 0); CPU_CLR / CPU_COUNT stay within it (rt_core < CPU_SETSIZE);
-    // sched_setaffinity reads it.
+    let Ok(cpus) = thread_affinity(0) else {
+        return false;
+    };
+    let rest: Vec<usize> = cpus.into_iter().filter(|&c| c != rt_core).collect();
+    !rest.is_empty() && set_thread_affinity(0, &rest).is_ok()
+}
+
+/// A thread's CPU affinity (`tid` 0: the calling thread), sorted. Setup.
+pub fn thread_affinity(tid: i32) -> std::io::Result<Vec<usize>> {
+    // SAFETY: a zeroed cpu_set_t is a valid empty set that sched_getaffinity fills; CPU_ISSET
+    // reads within it (c < CPU_SETSIZE).
     unsafe {
         let mut set: libc::cpu_set_t = std::mem::zeroed();
-        let size = std::mem::size_of::<libc::cpu_set_t>();
-        if libc::sched_getaffinity(0, size, &mut set) != 0 {
-            return false;
+        if libc::sched_getaffinity(tid, std::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
+            return Err(std::io::Error::last_os_error());
         }
-        libc::CPU_CLR(rt_core, &mut set);
-        libc::CPU_COUNT(&set) > 0 && libc::sched_setaffinity(0, size, &set) == 0
+        Ok((0..libc::CPU_SETSIZE as usize)
+            .filter(|&c| libc::CPU_ISSET(c, &set))
+            .collect())
     }
+}
+
+/// Sets a thread's CPU affinity (`tid` 0: the calling thread); cores beyond CPU_SETSIZE are
+/// ignored. Setup.
+pub fn set_thread_affinity(tid: i32, cpus: &[usize]) -> std::io::Result<()> {
+    // SAFETY: as in `thread_affinity`; CPU_SET only for cores below CPU_SETSIZE.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        for &c in cpus.iter().filter(|&&c| c < libc::CPU_SETSIZE as usize) {
+            libc::CPU_SET(c, &mut set);
+        }
+        if libc::sched_setaffinity(tid, std::mem::size_of::<libc::cpu_set_t>(), &set) != 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+    }
+    Ok(())
+}
+
+/// The cores the kernel isolates (`isolcpus=`, `/sys/devices/system/cpu/isolated`); empty when
+/// it isolates none or does not say.
+pub fn isolated_cores() -> Vec<usize> {
+    std::fs::read_to_string("/sys/devices/system/cpu/isolated")
+        .ok()
+        .and_then(|s| parse_cpu_list(&s))
+        .unwrap_or_default()
 }
 
 /// The RT thread's default core (`[rt] cpu` absent): the last core the kernel isolates
@@ -73,10 +106,7 @@ pub fn keep_off_core(rt_core: usize) -> bool {
 /// "the last core we may run on" would be a housekeeping core on exactly the PC laid out for
 /// real time (deploy/README.md, section 3).
 pub fn default_rt_core() -> Option<usize> {
-    let isolated = std::fs::read_to_string("/sys/devices/system/cpu/isolated")
-        .ok()
-        .and_then(|s| parse_cpu_list(&s))
-        .unwrap_or_default();
+    let isolated = isolated_cores();
     let allowed: Vec<usize> = core_affinity::get_core_ids()
         .map(|ids| ids.iter().map(|c| c.id).collect())
         .unwrap_or_default();
@@ -300,15 +330,7 @@ mod tests {
     use super::*;
 
     fn allowed() -> Vec<usize> {
-        // SAFETY: as in keep_off_core.
-        unsafe {
-            let mut set: libc::cpu_set_t = std::mem::zeroed();
-            assert_eq!(
-                libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set),
-                0
-            );
-            (0..1024).filter(|&c| libc::CPU_ISSET(c, &set)).collect()
-        }
+        thread_affinity(0).unwrap()
     }
 
     /// On a thread of its own (the affinity is per thread): the core leaves the thread's set,
@@ -330,11 +352,7 @@ mod tests {
                 // The RT thread's default core is found before narrowing (daemon's
                 // place_non_rt_threads): afterwards "the last core" is another one (on a
                 // kernel that isolates none; an isolated core is the default either way).
-                let isolated = std::fs::read_to_string("/sys/devices/system/cpu/isolated")
-                    .ok()
-                    .and_then(|s| parse_cpu_list(&s))
-                    .unwrap_or_default();
-                if isolated.is_empty() {
+                if isolated_cores().is_empty() {
                     assert_ne!(default_rt_core(), Some(core));
                 }
             }

@@ -140,14 +140,7 @@ fn isolate(args: &mut Args, cpu: usize) -> Result<Arc<Mutex<Option<Isolation>>>,
         s.irqs_stayed,
         journal.display()
     );
-    args.isolation = json!({
-        "core": cpu,
-        "tasks_moved": s.tasks_moved,
-        "tasks_stayed": s.tasks_stayed,
-        "tasks_pinned": s.tasks_pinned,
-        "irqs_moved": s.irqs_moved,
-        "irqs_stayed": s.irqs_stayed,
-    });
+    args.isolation = json!(s);
     let shared = Arc::new(Mutex::new(Some(iso)));
     // SAFETY: installing a handler that only stores to an atomic (async-signal-safe).
     unsafe {
